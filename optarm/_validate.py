@@ -1,0 +1,96 @@
+"""Validation of public numeric inputs: clear `InputError`s instead of NumPy tracebacks."""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from optarm.errors import InputError
+
+
+def _as_float_array(name: str, value: ArrayLike, where: str) -> np.ndarray:
+    try:
+        array = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise InputError(
+            f"The '{name}' argument of {where} must be an array of numbers. Got {value!r}."
+        ) from None
+    return array
+
+
+def as_vector(name: str, value: ArrayLike, size: int, where: str) -> np.ndarray:
+    """Return `value` as a finite float (size,) array or raise `InputError` naming it."""
+    array = _as_float_array(name, value, where)
+    if array.shape != (size,):
+        if array.size == size and array.ndim == 2 and 1 in array.shape:
+            array = array.reshape(size)
+        else:
+            raise InputError(
+                f"The '{name}' argument of {where} must have shape ({size},). "
+                f"Got shape {array.shape}."
+            )
+    if not np.isfinite(array).all():
+        raise InputError(
+            f"The '{name}' argument of {where} must be finite. Got {array.tolist()}."
+        )
+    return array
+
+
+def as_matrix(name: str, value: ArrayLike, shape: tuple[int, int], where: str) -> np.ndarray:
+    """Return `value` as a finite float array of `shape` or raise `InputError` naming it."""
+    array = _as_float_array(name, value, where)
+    if array.shape != shape:
+        raise InputError(
+            f"The '{name}' argument of {where} must have shape {shape}. Got shape {array.shape}."
+        )
+    if not np.isfinite(array).all():
+        raise InputError(f"The '{name}' argument of {where} must be finite.")
+    return array
+
+
+def as_array(name: str, value: ArrayLike, where: str) -> np.ndarray:
+    """Return `value` as a finite float array of any shape or raise `InputError`."""
+    array = _as_float_array(name, value, where)
+    if not np.isfinite(array).all():
+        raise InputError(f"The '{name}' argument of {where} must be finite.")
+    return array
+
+
+def as_batch(name: str, value: ArrayLike, size: int, where: str) -> np.ndarray:
+    """Return `value` as a finite float (N, size) array or raise `InputError`."""
+    array = _as_float_array(name, value, where)
+    if array.ndim != 2 or array.shape[1] != size:
+        raise InputError(
+            f"The '{name}' argument of {where} must have shape (N, {size}). "
+            f"Got shape {array.shape}."
+        )
+    if not np.isfinite(array).all():
+        raise InputError(f"The '{name}' argument of {where} must be finite.")
+    return array
+
+
+def as_float(name: str, value: object, where: str, minimum: float | None = None,
+             strict: bool = False) -> float:
+    """Return `value` as a finite float (optionally >= or > `minimum`) or raise `InputError`."""
+    bound = "" if minimum is None else (f" > {minimum:g}" if strict else f" >= {minimum:g}")
+    message = f"The '{name}' option of {where} must be a float{bound}. Got {value!r}."
+    if isinstance(value, bool):
+        raise InputError(message)
+    try:
+        number = float(value)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        raise InputError(message) from None
+    if not np.isfinite(number):
+        raise InputError(message)
+    if minimum is not None and (number < minimum or (strict and number == minimum)):
+        raise InputError(message)
+    return number
+
+
+def as_int(name: str, value: object, where: str, minimum: int = 0) -> int:
+    """Return `value` as an int >= `minimum` or raise `InputError`."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
+        raise InputError(
+            f"The '{name}' option of {where} must be an integer >= {minimum}. Got {value!r}."
+        )
+    return int(value)

@@ -1,0 +1,76 @@
+"""The `optarm` command line: one subcommand per job, one readable line per error."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+
+import numpy as np
+
+from optarm.errors import OptarmError
+from optarm.model import Robot, load_robot
+
+__all__ = ["main"]
+
+
+def _robot(spec: str) -> Robot:
+    """A robot from a name (`load_robot`) or a path to a URDF file."""
+    if spec.endswith(".urdf"):
+        return Robot.from_urdf(spec)
+    return load_robot(spec)
+
+
+def _fmt(x: float) -> str:
+    return "inf" if np.isposinf(x) else "-inf" if np.isneginf(x) else f"{x:.6g}"
+
+
+def info_text(robot: Robot) -> str:
+    """A human-readable description of a robot: joints, axes, limits, frames."""
+    lines = [f"{robot.name}: {robot.nq} moving joints, end-effector frame '{robot.ee_frame}'"]
+    header = ("joint", "type", "axis", "lower", "upper", "velocity", "effort", "mass")
+    rows = [header]
+    for joint, body in zip(robot.joints, robot.bodies, strict=True):
+        axis = " ".join(f"{a:g}" for a in np.round(joint.axis, 6))
+        rows.append((joint.name, joint.kind, f"({axis})", _fmt(joint.lower), _fmt(joint.upper),
+                     _fmt(joint.velocity_limit), _fmt(joint.effort_limit), f"{body.mass:g}"))
+    widths = [max(len(r[i]) for r in rows) for i in range(len(header))]
+    for r in rows:
+        lines.append("  " + "  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)))
+    lines.append(f"frames ({len(robot.frame_names)}): " + ", ".join(robot.frame_names))
+    T = robot.fk(np.zeros(robot.nq))
+    lines.append("ee position at q = 0 [m]: " + " ".join(f"{v:.5f}" for v in T[:3, 3]))
+    return "\n".join(lines)
+
+
+def _cmd_info(args: argparse.Namespace) -> int:
+    print(info_text(_robot(args.robot)))
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of the `optarm` command."""
+    parser = argparse.ArgumentParser(
+        prog="optarm",
+        description="Optimization-based IK, trajectories and dynamics of serial robot arms.",
+    )
+    sub = parser.add_subparsers(dest="command", required=True)
+    info = sub.add_parser("info", help="joints, axes, limits and frames of a robot")
+    info.add_argument("robot", help="a robot name (ur4, ur5, panda, ...) or a URDF path")
+    info.set_defaults(run=_cmd_info)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the command line; returns the exit status (2 on bad input)."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return args.run(args)
+    except OptarmError as error:
+        print(f"optarm {args.command}: error: {error}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,105 @@
+"""The errors optarm raises on bad input: one root, specific subclasses carrying data."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+__all__ = [
+    "OptarmError",
+    "URDFError",
+    "UnsupportedJointError",
+    "FrameNotFound",
+    "RobotNotFound",
+    "InputError",
+    "ProblemError",
+    "SolverNotFound",
+    "CompilerError",
+    "MissingDependency",
+]
+
+
+class OptarmError(Exception):
+    """Root of every error optarm raises on bad input."""
+
+
+class URDFError(OptarmError):
+    """A URDF file is missing, unreadable or malformed."""
+
+    def __init__(self, path: str, reason: str):
+        self.path = path
+        self.reason = reason
+        super().__init__(f"Cannot read the URDF '{path}': {reason}")
+
+
+class UnsupportedJointError(URDFError):
+    """A joint type optarm does not model (only revolute, continuous, prismatic, fixed)."""
+
+    def __init__(self, path: str, joint: str, joint_type: str):
+        self.joint = joint
+        self.joint_type = joint_type
+        super().__init__(
+            path,
+            f"joint '{joint}' has type '{joint_type}'; optarm supports revolute, continuous, "
+            "prismatic and fixed joints",
+        )
+
+
+def _listing(names: Sequence[str], limit: int = 40) -> str:
+    shown = ", ".join(f"'{n}'" for n in names[:limit])
+    more = len(names) - limit
+    return shown + (f" and {more} more" if more > 0 else "")
+
+
+class FrameNotFound(OptarmError):
+    """A frame name that the robot does not have; `valid` lists the ones it has."""
+
+    def __init__(self, frame: str, valid: Sequence[str]):
+        self.frame = frame
+        self.valid = list(valid)
+        super().__init__(f"The robot has no frame '{frame}'. Valid frames: {_listing(self.valid)}.")
+
+
+class RobotNotFound(OptarmError):
+    """A robot name that `load_robot` cannot resolve; `known` lists the ones it can."""
+
+    def __init__(self, name: str, known: Sequence[str], hint: str = ""):
+        self.name = name
+        self.known = list(known)
+        super().__init__(
+            f"Unknown robot '{name}'. Known robots: {_listing(self.known)}.{hint}"
+        )
+
+
+class InputError(OptarmError, ValueError):
+    """A numeric argument of the wrong shape, type or value."""
+
+
+class ProblemError(OptarmError):
+    """A problem or study file that cannot be used as written."""
+
+
+class SolverNotFound(OptarmError):
+    """A solver name that is not in the registry; `available` lists the registered ones."""
+
+    def __init__(self, kind: str, name: str, available: Sequence[str]):
+        self.kind = kind
+        self.name = name
+        self.available = list(available)
+        super().__init__(
+            f"Unknown {kind} '{name}'. Available: {_listing(self.available)}."
+        )
+
+
+class CompilerError(OptarmError):
+    """The C compiler is missing or failed."""
+
+
+class MissingDependency(OptarmError, ImportError):
+    """An optional dependency is not installed; the message names the pip extra."""
+
+    def __init__(self, package: str, extra: str, purpose: str):
+        self.package = package
+        self.extra = extra
+        super().__init__(
+            f"{purpose} needs the '{package}' package. Install it with: pip install 'optarm[{extra}]'"
+        )

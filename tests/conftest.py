@@ -1,0 +1,68 @@
+"""Shared fixtures and tolerances of the test suite."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+import optarm
+
+DATA = Path(__file__).parent / "data"
+ODD_URDF = DATA / "odd.urdf"
+
+# Tolerances, in one place.
+TOL_KINEMATICS = 1e-10   # FK, Jacobians, J̇q̇ against Pinocchio
+TOL_DYNAMICS = 1e-9      # RNEA, g, M, c, forward dynamics against Pinocchio
+TOL_TABLE = 5e-6         # the lab's printed tables (5 decimals)
+
+ROBOT_NAMES = ["ur4", "ur5", "panda", "odd"]
+
+
+def make_robot(name: str) -> optarm.Robot:
+    """A robot of the test set: shipped, from example-robot-data, or the odd test tree."""
+    if name == "odd":
+        return optarm.Robot.from_urdf(ODD_URDF, ee_frame="tool")
+    return optarm.load_robot(name)
+
+
+_CACHE: dict[str, optarm.Robot] = {}
+
+
+def cached_robot(name: str) -> optarm.Robot:
+    if name not in _CACHE:
+        _CACHE[name] = make_robot(name)
+    return _CACHE[name]
+
+
+@pytest.fixture(params=ROBOT_NAMES)
+def robot(request) -> optarm.Robot:
+    return cached_robot(request.param)
+
+
+def random_q(robot: optarm.Robot, rng: np.random.Generator, n: int | None = None) -> np.ndarray:
+    """Seeded random configurations within the limits (±π for unbounded joints)."""
+    lower = np.where(np.isfinite(robot.lower), robot.lower, -np.pi)
+    upper = np.where(np.isfinite(robot.upper), robot.upper, np.pi)
+    shape = (robot.nq,) if n is None else (n, robot.nq)
+    return rng.uniform(lower, upper, size=shape)
+
+
+def edge_q(robot: optarm.Robot) -> list[np.ndarray]:
+    """Edge configurations: zero, ±π, at the limits (clipped into range)."""
+    lower = np.where(np.isfinite(robot.lower), robot.lower, -np.pi)
+    upper = np.where(np.isfinite(robot.upper), robot.upper, np.pi)
+    out = [np.zeros(robot.nq), lower.copy(), upper.copy()]
+    for value in (np.pi, -np.pi):
+        out.append(np.clip(np.full(robot.nq, value), lower, upper))
+    return out
+
+
+def pin_frame_id(robot: optarm.Robot, frame: str) -> int:
+    """Pinocchio's id of a frame, preferring the body frame when names repeat."""
+    model = robot.pinocchio_model
+    ids = [i for i, f in enumerate(model.frames) if f.name == frame]
+    body = [i for i in ids if model.frames[i].type == pin.FrameType.BODY]
+    return (body or ids)[0]

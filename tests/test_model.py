@@ -1,0 +1,128 @@
+"""Loading robots, their properties, and every error path of the model."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from conftest import ODD_URDF, cached_robot
+
+import optarm
+from optarm.model import robot_names
+
+
+def test_shipped_robots_properties():
+    ur4, ur5 = cached_robot("ur4"), cached_robot("ur5")
+    assert (ur4.nq, ur4.nv, ur5.nq) == (4, 4, 6)
+    assert ur5.joint_names == ["shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint",
+                               "wrist_1_joint", "wrist_2_joint", "wrist_3_joint"]
+    assert ur4.ee_frame == "ee_link" and "ee_link" in ur4.frame_names
+    assert np.allclose(ur5.lower, -3.14159265) and np.allclose(ur5.upper, 3.14159265)
+    assert ur5.velocity_limit.tolist() == [3.15, 3.15, 3.15, 3.2, 3.2, 3.2]
+    assert ur5.effort_limit.tolist() == [150, 150, 150, 28, 28, 28]
+
+
+def test_odd_tree_joint_kinds_and_limits():
+    odd = cached_robot("odd")
+    # Pinocchio's depth-first order (its idx_q): the branch comes before the slide.
+    assert odd.joint_names == ["tilted", "branch", "slide", "spin", "wrist"]
+    assert odd.joint_types == ["revolute", "revolute", "prismatic", "continuous", "revolute"]
+    spin = odd.joint_names.index("spin")
+    assert np.isinf(odd.lower[spin]) and np.isinf(odd.upper[spin])
+    assert np.allclose(odd.joints[0].axis, [0.48, 0.6, 0.64])
+    assert "link2b" in odd.frame_names  # the mid-chain fixed link is a frame
+
+
+def test_every_example_robot_data_name_loads():
+    for name in robot_names():
+        robot = optarm.load_robot(name)
+        T = robot.fk(np.zeros(robot.nq))
+        assert T.shape == (4, 4) and np.isfinite(T).all()
+
+
+def test_default_ee_frame_is_last_frame_without_ee_link():
+    robot = optarm.Robot.from_urdf(ODD_URDF)
+    assert robot.ee_frame == robot.frame_names[-1]
+
+
+def test_unknown_robot_lists_known_names():
+    with pytest.raises(optarm.RobotNotFound, match="Unknown robot 'nope'. Known robots: 'ur4', 'ur5'"):
+        optarm.load_robot("nope")
+
+
+def test_missing_urdf(tmp_path):
+    with pytest.raises(optarm.URDFError, match="no such file"):
+        optarm.Robot.from_urdf(tmp_path / "missing.urdf")
+
+
+def test_malformed_urdf_names_the_line(tmp_path):
+    path = tmp_path / "bad.urdf"
+    path.write_text('<?xml version="1.0"?>\n<robot name="x">\n  <link name="a">\n</robot>\n')
+    with pytest.raises(optarm.URDFError, match="malformed XML at line 4"):
+        optarm.Robot.from_urdf(path)
+
+
+def test_not_a_robot_root(tmp_path):
+    path = tmp_path / "bad.urdf"
+    path.write_text("<sdf/>")
+    with pytest.raises(optarm.URDFError, match="expected <robot>"):
+        optarm.Robot.from_urdf(path)
+
+
+@pytest.mark.parametrize("kind", ["floating", "planar", "spherical"])
+def test_unsupported_joint_names_joint_and_type(tmp_path, kind):
+    text = ODD_URDF.read_text().replace('name="slide" type="prismatic"', f'name="slide" type="{kind}"')
+    path = tmp_path / "unsupported.urdf"
+    path.write_text(text)
+    with pytest.raises(optarm.UnsupportedJointError, match=f"joint 'slide' has type '{kind}'") as info:
+        optarm.Robot.from_urdf(path)
+    assert info.value.joint == "slide" and info.value.joint_type == kind
+
+
+def test_robot_without_moving_joints(tmp_path):
+    path = tmp_path / "static.urdf"
+    path.write_text('<robot name="s"><link name="a"/><link name="b"/>'
+                    '<joint name="j" type="fixed"><parent link="a"/><child link="b"/></joint></robot>')
+    with pytest.raises(optarm.URDFError, match="no moving joint"):
+        optarm.Robot.from_urdf(path)
+
+
+def test_unknown_frame_lists_valid_frames():
+    robot = cached_robot("ur4")
+    with pytest.raises(optarm.FrameNotFound, match="no frame 'tool0'. Valid frames: 'universe'") as info:
+        robot.fk(np.zeros(4), frame="tool0")
+    assert "ee_link" in info.value.valid
+    with pytest.raises(optarm.FrameNotFound):
+        optarm.Robot.from_urdf(ODD_URDF, ee_frame="nowhere")
+
+
+@pytest.mark.parametrize("method", ["fk", "jacobian", "analytic_jacobian", "gravity", "mass_matrix"])
+def test_q_of_wrong_length_says_expected_length(method):
+    robot = cached_robot("ur4")
+    with pytest.raises(optarm.InputError, match=rf"'q' argument of Robot.{method} must have shape \(4,\). Got shape \(6,\)"):
+        getattr(robot, method)(np.zeros(6))
+
+
+def test_non_finite_and_non_numeric_q():
+    robot = cached_robot("ur4")
+    with pytest.raises(optarm.InputError, match="must be finite"):
+        robot.fk([0, np.nan, 0, 0])
+    with pytest.raises(optarm.InputError, match="must be finite"):
+        robot.jacobian([0, np.inf, 0, 0])
+    with pytest.raises(optarm.InputError, match="must be an array of numbers"):
+        robot.fk(["a", "b", "c", "d"])
+    with pytest.raises(optarm.InputError, match=r"'qd' argument of Robot.jdot_qdot"):
+        robot.jdot_qdot(np.zeros(4), np.zeros(3))
+
+
+def test_results_are_independent_copies():
+    robot = cached_robot("ur4")
+    T1 = robot.fk(np.zeros(4))
+    T2 = robot.fk(np.ones(4))
+    assert not np.allclose(T1, T2)
+    assert np.allclose(T1, robot.fk(np.zeros(4)))
+
+
+def test_errors_are_optarm_errors():
+    for cls in (optarm.URDFError, optarm.FrameNotFound, optarm.RobotNotFound, optarm.InputError,
+                optarm.UnsupportedJointError, optarm.MissingDependency):
+        assert issubclass(cls, optarm.OptarmError)
