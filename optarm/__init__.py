@@ -9,7 +9,9 @@ from optarm.errors import (
     InputError,
     MissingDependency,
     OptarmError,
+    ProblemError,
     RobotNotFound,
+    SolverNotFound,
     UnsupportedJointError,
     URDFError,
 )
@@ -32,4 +34,6 @@ __all__ = [
     "RobotNotFound",
     "InputError",
     "MissingDependency",
+    "ProblemError",
+    "SolverNotFound",
 ]

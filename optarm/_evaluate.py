@@ -25,26 +25,28 @@ class Evaluator:
     def __init__(self, function: ca.Function):
         self.function = function
         self._buffer, self._evaluate = function.buffer()
-        self._inputs: list[np.ndarray] = []
+        self.inputs: list[np.ndarray] = []
         for i in range(function.n_in()):
             rows, cols = function.size_in(i)
             storage = np.zeros((cols, rows))
             self._buffer.set_arg(i, memoryview(storage))
-            self._inputs.append(storage.reshape(rows) if cols == 1 else storage.T)
-        self._outputs: list[np.ndarray] = []
+            self.inputs.append(storage.reshape(rows) if cols == 1 else storage.T)
+        self.outputs: list[np.ndarray] = []
         for i in range(function.n_out()):
             if not function.sparsity_out(i).is_dense():
                 raise ValueError(f"output {i} of {function.name()} must be dense")
             rows, cols = function.size_out(i)
             storage = np.zeros((cols, rows))
             self._buffer.set_res(i, memoryview(storage))
-            self._outputs.append(storage.reshape(rows) if cols == 1 else storage.T)
+            self.outputs.append(storage.reshape(rows) if cols == 1 else storage.T)
         self._single = function.n_out() == 1
+        self.evaluate = self._evaluate
+        """Evaluate on the current `inputs`, writing into `outputs` (no copies; hot loops)."""
 
     def __call__(self, *args: np.ndarray) -> np.ndarray | tuple[np.ndarray, ...]:
-        for storage, value in zip(self._inputs, args, strict=True):
+        for storage, value in zip(self.inputs, args, strict=True):
             storage[...] = value
         self._evaluate()
         if self._single:
-            return self._outputs[0].copy()
-        return tuple(out.copy() for out in self._outputs)
+            return self.outputs[0].copy()
+        return tuple(out.copy() for out in self.outputs)

@@ -36,7 +36,7 @@ def info_text(robot: Robot) -> str:
                      _fmt(joint.velocity_limit), _fmt(joint.effort_limit), f"{body.mass:g}"))
     widths = [max(len(r[i]) for r in rows) for i in range(len(header))]
     for r in rows:
-        lines.append("  " + "  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)))
+        lines.append(("  " + "  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True))).rstrip())
     lines.append(f"frames ({len(robot.frame_names)}): " + ", ".join(robot.frame_names))
     T = robot.fk(np.zeros(robot.nq))
     lines.append("ee position at q = 0 [m]: " + " ".join(f"{v:.5f}" for v in T[:3, 3]))
@@ -46,6 +46,47 @@ def info_text(robot: Robot) -> str:
 def _cmd_info(args: argparse.Namespace) -> int:
     print(info_text(_robot(args.robot)))
     return 0
+
+
+def _table(rows: list[tuple[str, ...]]) -> str:
+    widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
+    return "\n".join("  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)).rstrip()
+                     for r in rows)
+
+
+def _expect_text(outcome) -> str:
+    if not outcome.checks:
+        return "-"
+    failed = [c for c in outcome.checks if not c.ok]
+    if not failed:
+        return "ok"
+    return "FAIL " + "; ".join(f"{c.key}: expected {c.expected}, got {c.actual}" for c in failed)
+
+
+def _cmd_solve(args: argparse.Namespace) -> int:
+    import json
+
+    from optarm.problems import load_problems, run_problem
+
+    problems = load_problems(args.path)  # every file is checked before anything runs
+    outcomes = [run_problem(p) for p in problems]
+    if args.json:
+        doc = [{"problem": o.problem.name, "path": o.problem.path, "kind": o.problem.kind,
+                "robot": o.problem.robot_name, **o.summary, "passed": o.passed,
+                "checks": [{"key": c.key, "expected": c.expected, "actual": c.actual,
+                            "ok": c.ok} for c in o.checks]} for o in outcomes]
+        print(json.dumps(doc, indent=2, default=float))
+    else:
+        rows = [("problem", "robot", "method", "status", "iter", "error", "expect")]
+        for o in outcomes:
+            s = o.summary
+            rows.append((o.problem.name, o.problem.robot_name, str(s.get("method", "")),
+                         str(s.get("status", "")), str(s.get("iterations", "")),
+                         f"{s['error']:.3g}" if "error" in s else "", _expect_text(o)))
+        print(_table(rows))
+        passed = sum(o.passed for o in outcomes)
+        print(f"{passed} of {len(outcomes)} problems met their expectations.")
+    return 0 if all(o.passed for o in outcomes) else 1
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -58,6 +99,10 @@ def build_parser() -> argparse.ArgumentParser:
     info = sub.add_parser("info", help="joints, axes, limits and frames of a robot")
     info.add_argument("robot", help="a robot name (ur4, ur5, panda, ...) or a URDF path")
     info.set_defaults(run=_cmd_info)
+    solve = sub.add_parser("solve", help="run a problem file or every problem of a folder")
+    solve.add_argument("path", help="a problem .toml file or a folder of them")
+    solve.add_argument("--json", action="store_true", help="print one JSON document")
+    solve.set_defaults(run=_cmd_solve)
     return parser
 
 

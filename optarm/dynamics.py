@@ -17,9 +17,9 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from optarm.symbolic import Body, Frame, SymbolicModel
+from optarm.symbolic import Body, Frame, SymbolicModel, cholesky_solve
 
-__all__ = ["GRAVITY", "rnea_expression", "cholesky_solve", "dynamics_functions"]
+__all__ = ["GRAVITY", "rnea_expression", "dynamics_functions"]
 
 GRAVITY = np.array([0.0, 0.0, -9.81])
 """Default gravity vector [m/s²] in the world frame."""
@@ -95,25 +95,6 @@ def rnea_expression(
             force[joint.parent] = force[joint.parent] + f_parent
             moment[joint.parent] = moment[joint.parent] + R @ moment[k] + ca.cross(p, f_parent)
     return tau
-
-
-def cholesky_solve(M: ca.SX, b: ca.SX) -> ca.SX:
-    """Solve M·x = b for a symmetric positive definite M by a symbolic Cholesky factorisation."""
-    n = M.shape[0]
-    L = ca.SX.zeros(n, n)
-    for j in range(n):
-        d = M[j, j] - sum((L[j, k] ** 2 for k in range(j)), ca.SX(0))
-        L[j, j] = ca.sqrt(d)
-        for i in range(j + 1, n):
-            s = M[i, j] - sum((L[i, k] * L[j, k] for k in range(j)), ca.SX(0))
-            L[i, j] = s / L[j, j]
-    y = ca.SX.zeros(n)
-    for i in range(n):
-        y[i] = (b[i] - sum((L[i, k] * y[k] for k in range(i)), ca.SX(0))) / L[i, i]
-    x = ca.SX.zeros(n)
-    for i in reversed(range(n)):
-        x[i] = (y[i] - sum((L[k, i] * x[k] for k in range(i + 1, n)), ca.SX(0))) / L[i, i]
-    return x
 
 
 def dynamics_functions(

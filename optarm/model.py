@@ -200,6 +200,7 @@ class Robot:
         self.symbolic = SymbolicModel(self.joints, self.frames)
         self._frame_functions: dict[str, dict[str, ca.Function]] = {}
         self._evaluators: dict[tuple[str, str], Evaluator] = {}
+        self._cache: dict[tuple, object] = {}
         ee = self.frames[self._frame_index[ee_frame]]
         self.functions: dict[str, ca.Function] = {
             **self.frame_functions(ee_frame),
@@ -277,6 +278,16 @@ class Robot:
             suffix = "" if f.name == self.ee_frame else "_" + c_name(f.name)
             self._frame_functions[f.name] = self.symbolic.frame_functions(f, suffix)
         return self._frame_functions[f.name]
+
+    def cached(self, key: tuple, build):
+        """The object cached under `key`, built by ``build()`` on first use.
+
+        Solvers keep what they build from the symbolic model here (step functions, NLPs), so
+        that it is built once per robot and reused by every call.
+        """
+        if key not in self._cache:
+            self._cache[key] = build()
+        return self._cache[key]
 
     def _evaluator(self, kind: str, frame: str | None) -> Evaluator:
         key = (kind, self.ee_frame if frame is None else frame)

@@ -104,6 +104,25 @@ def axis_rotation(axis: np.ndarray, angle: ca.SX) -> ca.SX:
     return ca.SX.eye(3) + s * K + (1 - c) * (K @ K)
 
 
+def cholesky_solve(M: ca.SX, b: ca.SX) -> ca.SX:
+    """Solve M·x = b for a symmetric positive definite M by a symbolic Cholesky factorisation."""
+    n = M.shape[0]
+    L = ca.SX.zeros(n, n)
+    for j in range(n):
+        d = M[j, j] - sum((L[j, k] ** 2 for k in range(j)), ca.SX(0))
+        L[j, j] = ca.sqrt(d)
+        for i in range(j + 1, n):
+            s = M[i, j] - sum((L[i, k] * L[j, k] for k in range(j)), ca.SX(0))
+            L[i, j] = s / L[j, j]
+    y = ca.SX.zeros(n)
+    for i in range(n):
+        y[i] = (b[i] - sum((L[i, k] * y[k] for k in range(i)), ca.SX(0))) / L[i, i]
+    x = ca.SX.zeros(n)
+    for i in reversed(range(n)):
+        x[i] = (y[i] - sum((L[k, i] * x[k] for k in range(i + 1, n)), ca.SX(0))) / L[i, i]
+    return x
+
+
 def rpy_rates_from_omega(R: ca.SX) -> ca.SX:
     """T⁻¹ with ω = T·(roll_dot, pitch_dot, yaw_dot), at the RPY angles of R (DESIGN.md)."""
     pitch = ca.atan2(-R[2, 0], ca.sqrt(R[2, 1] ** 2 + R[2, 2] ** 2))

@@ -1,0 +1,90 @@
+"""The "ik" problem kind: a task, a guess and solver options, run by `ik.solve`."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from optarm import ik
+from optarm.errors import ProblemError
+from optarm.problems import Kind, Problem
+
+TASKS = {"position": ik.Position, "position_roll": ik.PositionRoll, "pose": ik.Pose}
+
+SOLVER_KEYS = ("method", "q_init", "line_search", "damping", "tol", "max_iter", "beta", "wrap",
+               "error_tol", "solver", "lower", "upper", "restarts", "time_budget", "seed")
+EXPECT_KEYS = ("converged", "status", "max_iterations", "min_iterations", "max_error",
+               "min_error", "max_abs_q", "min_abs_q", "max_limit_violation", "max_gradient")
+
+
+def make_task(problem: Problem, robot) -> ik.Task:
+    """The ik task of a problem's [task] table."""
+    task = problem.reader("task")
+    kind = task.string("type", choices=tuple(TASKS))
+    cls = TASKS[kind]
+    frame = task.values.get("frame")
+    if kind == "pose":
+        position = task.vector("target", 3)
+        rpy = task.vector("rpy", 3)
+        from optarm.rotations import matrix_from_rpy
+
+        T = np.eye(4)
+        T[0:3, 0:3] = matrix_from_rpy(rpy)
+        T[0:3, 3] = position
+        return cls(T, frame=frame)
+    return cls(task.vector("target", cls.target_size), frame=frame)
+
+
+def solve_options(problem: Problem, robot) -> dict:
+    """Keyword arguments of `ik.solve` from the [solver] and [posture] tables."""
+    solver = problem.reader("solver")
+    options = {}
+    method = solver.string("method", "gauss-newton")
+    if method not in ik.METHODS:
+        raise ProblemError(f"{problem.path}: [solver] method must be one of "
+                           f"{', '.join(sorted(ik.METHODS))}. Got {method!r}.")
+    options["method"] = method
+    for key in ("line_search", "wrap"):
+        if solver.has(key):
+            options[key] = solver.boolean(key)
+    for key in ("damping", "tol", "beta", "error_tol", "time_budget"):
+        if solver.has(key):
+            options[key] = solver.number(key)
+    for key in ("max_iter", "restarts", "seed"):
+        if solver.has(key):
+            options[key] = solver.integer(key)
+    if solver.has("solver"):
+        options["solver"] = solver.string("solver")
+    if solver.has("lower") or solver.has("upper"):
+        options["limits"] = (solver.vector("lower", robot.nq, default=robot.lower),
+                             solver.vector("upper", robot.nq, default=robot.upper))
+    posture = problem.reader("posture")
+    if posture.values:
+        options["posture"] = ik.Posture(posture.vector("q", robot.nq),
+                                        posture.number("weight"))
+    return options
+
+
+def run(problem: Problem):
+    """Solve the problem's IK and summarise the result."""
+    robot = problem.robot()
+    task = make_task(problem, robot)
+    options = solve_options(problem, robot)
+    q_init = problem.reader("solver").vector("q_init", robot.nq, default=np.zeros(robot.nq))
+    res = ik.solve(robot, task, q_init, **options)
+    limits = options.get("limits", (robot.lower, robot.upper))
+    violation = float(np.max(np.maximum(limits[0] - res.q, 0) + np.maximum(res.q - limits[1], 0)))
+    summary = {
+        "method": res.method, "status": res.status, "converged": res.converged,
+        "iterations": res.iterations, "error": res.error, "gradient": float(res.gradients[-1]),
+        "abs_q": float(np.abs(res.q).max()), "limit_violation": violation,
+        "solve_time": res.solve_time, "q": res.q.tolist(),
+    }
+    return res, summary
+
+
+KIND = Kind(
+    tables={"task": ("type", "target", "rpy", "frame"), "solver": SOLVER_KEYS,
+            "posture": ("q", "weight"), "expect": EXPECT_KEYS},
+    run=run,
+    expect=EXPECT_KEYS,
+)

@@ -1,0 +1,52 @@
+"""The result of an IK solve."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+__all__ = ["IKResult", "IKWarning", "STATUSES"]
+
+STATUSES = {
+    "converged": "the gradient vanished and the task error is within error_tol",
+    "local_minimum": "the gradient vanished but the task error is above error_tol "
+                     "(target out of reach, or a posture weight that pulls away)",
+    "max_iter": "max_iter iterations without meeting the stopping test",
+    "line_search_failed": "no step along the search direction decreased the error",
+    "diverged": "the iterate became non-finite",
+    "solver_failed": "the underlying NLP or QP solver reported a failure",
+}
+
+
+class IKWarning(UserWarning):
+    """An IK solve that did not converge (the result says how and why)."""
+
+
+@dataclass(frozen=True)
+class IKResult:
+    """What `ik.solve` found.
+
+    Attributes:
+        q: (nq,) final joint positions [rad, m] (wrapped when asked).
+        converged: True when the status is "converged".
+        status: one of `STATUSES`.
+        iterations: steps taken (all restarts included for constrained solvers).
+        error: final task-error norm ‖e‖.
+        errors: (iterations + 1,) task-error norm at each iterate (the lab's plot data).
+        gradients: (iterations + 1,) norm of the gradient J̄ᵀē at each iterate.
+        solve_time: wall time of the solve [s].
+        method: the method that produced it.
+        restarts: restarts used (constrained methods).
+    """
+
+    q: np.ndarray
+    converged: bool
+    status: str
+    iterations: int
+    error: float
+    errors: np.ndarray = field(repr=False)
+    gradients: np.ndarray = field(repr=False)
+    solve_time: float
+    method: str = "gauss-newton"
+    restarts: int = 0

@@ -1,0 +1,186 @@
+"""IK tasks: what the end effector must reach, as symbolic error and Jacobian.
+
+A task turns the robot's symbolic model into an error e(q, target) (zero when the task is met;
+angle errors wrapped into (−π, π]) and its Jacobian ∂e/∂q. The target is a parameter of the
+CasADi expressions, so one step function per task kind serves every target.
+"""
+
+from __future__ import annotations
+
+from typing import ClassVar
+
+import casadi as ca
+import numpy as np
+from numpy.typing import ArrayLike
+
+from optarm._validate import as_float, as_matrix, as_vector
+from optarm.errors import InputError
+from optarm.symbolic import Frame, SymbolicModel, rpy_rates_from_omega
+
+__all__ = ["Task", "Position", "PositionRoll", "Pose", "Posture", "log3"]
+
+# Below this squared sine of the rotation angle, log3 uses its Taylor expansion.
+_LOG3_SMALL = 1e-10
+
+
+def wrap_symbolic(angle: ca.SX) -> ca.SX:
+    """An angle wrapped into (−π, π], smooth (derivative 1) away from ±π."""
+    return ca.atan2(ca.sin(angle), ca.cos(angle))
+
+
+def log3(R: ca.SX) -> ca.SX:
+    """Rotation vector (axis · angle) of a rotation matrix, differentiable at the identity."""
+    v = 0.5 * ca.vertcat(R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1])  # sinθ·axis
+    c = 0.5 * (R[0, 0] + R[1, 1] + R[2, 2] - 1)  # cosθ
+    s2 = ca.dot(v, v)
+    s = ca.sqrt(ca.fmax(s2, _LOG3_SMALL))
+    factor = ca.if_else(s2 < _LOG3_SMALL, 1 + s2 / 6 + 3 * s2**2 / 40, ca.atan2(s, c) / s)
+    return factor * v
+
+
+class Task:
+    """Base class: an end-effector task with a numeric target.
+
+    Subclasses set `size` (rows of the error), `target_size` (length of the target
+    parameter vector) and implement `expressions` and `parameters`.
+
+    Args:
+        frame: the frame that must meet the task; default the robot's ee frame.
+    """
+
+    kind: ClassVar[str] = "task"
+    size: ClassVar[int] = 0
+    target_size: ClassVar[int] = 0
+
+    def __init__(self, frame: str | None = None):
+        self.frame = frame
+
+    def expressions(self, model: SymbolicModel, frame: Frame,
+                    target: ca.SX) -> tuple[ca.SX, ca.SX]:
+        """Error e (size,) and its Jacobian (size, nq) as SX of (model.q, target)."""
+        raise NotImplementedError
+
+    def parameters(self) -> np.ndarray:
+        """The numeric target as the flat parameter vector of `expressions`."""
+        raise NotImplementedError
+
+    def position(self) -> np.ndarray:
+        """The target position (3,) [m]."""
+        return self.parameters()[0:3]
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}({self.parameters().round(6).tolist()})"
+
+
+class Position(Task):
+    """Reach a position: e = p(q) − p_d (3 rows, the linear rows of the Jacobian).
+
+    Args:
+        p: (3,) target position in the world [m].
+        frame: the frame that must reach it; default the ee frame.
+    """
+
+    kind = "position"
+    size = 3
+    target_size = 3
+
+    def __init__(self, p: ArrayLike, frame: str | None = None):
+        super().__init__(frame)
+        self.p = as_vector("p", p, 3, "ik.Position")
+
+    def expressions(self, model, frame, target):
+        _, p = model.placement(frame)
+        J = model.jacobian(frame)
+        return p - target, J[0:3, :]
+
+    def parameters(self):
+        return self.p
+
+
+class PositionRoll(Task):
+    """The lab's 4-DoF task: position and the roll angle of the frame.
+
+    e = [p(q) − p_d; wrap(roll(q) − roll_d)] with the rows x, y, z and roll of the analytic
+    Jacobian.
+
+    Args:
+        p_and_roll: (4,) ``[x, y, z, roll]`` [m, m, m, rad].
+        frame: the frame that must reach it; default the ee frame.
+    """
+
+    kind = "position_roll"
+    size = 4
+    target_size = 4
+
+    def __init__(self, p_and_roll: ArrayLike, frame: str | None = None):
+        super().__init__(frame)
+        self.p_and_roll = as_vector("p_and_roll", p_and_roll, 4, "ik.PositionRoll")
+
+    def expressions(self, model, frame, target):
+        R, p = model.placement(frame)
+        J = model.jacobian(frame)
+        roll = ca.atan2(R[2, 1], R[2, 2])
+        roll_rate_row = (rpy_rates_from_omega(R) @ J[3:6, :])[0, :]
+        e = ca.vertcat(p - target[0:3], wrap_symbolic(roll - target[3]))
+        return e, ca.vertcat(J[0:3, :], roll_rate_row)
+
+    def parameters(self):
+        return self.p_and_roll
+
+
+class Pose(Task):
+    """Reach a full pose: e = [p(q) − p_d; log3(R(q) R_dᵀ)] (6 rows).
+
+    The orientation error is the rotation vector taking the target orientation to the current
+    one, in world axes (norm = the angle between them, in [0, π]); its Jacobian is the exact
+    derivative (CasADi AD of the expression).
+
+    Args:
+        T_world_ee: (4, 4) target pose in the world.
+        frame: the frame that must reach it; default the ee frame.
+    """
+
+    kind = "pose"
+    size = 6
+    target_size = 12
+
+    def __init__(self, T_world_ee: ArrayLike, frame: str | None = None):
+        super().__init__(frame)
+        T = as_matrix("T_world_ee", T_world_ee, (4, 4), "ik.Pose")
+        R = T[0:3, 0:3]
+        if np.abs(R @ R.T - np.eye(3)).max() > 1e-6 or np.linalg.det(R) < 0:
+            raise InputError("The 'T_world_ee' argument of ik.Pose must hold a rotation matrix "
+                             "(orthonormal, determinant +1) in its upper-left 3x3 block.")
+        self.T_world_ee = T
+
+    def expressions(self, model, frame, target):
+        R, p = model.placement(frame)
+        R_d = ca.reshape(target[3:12], 3, 3)
+        e = ca.vertcat(p - target[0:3], log3(R @ R_d.T))
+        return e, ca.jacobian(e, model.q)
+
+    def parameters(self):
+        return np.concatenate([self.T_world_ee[0:3, 3], self.T_world_ee[0:3, 0:3].ravel("F")])
+
+    def __repr__(self) -> str:
+        return f"Pose(p={self.T_world_ee[0:3, 3].round(6).tolist()})"
+
+
+class Posture:
+    """The lab's postural task: stay close to q_p, with weight w.
+
+    Adds w·(q − q_p) to the error vector, so the Gauss-Newton step becomes
+    Δq = −(JᵀJ + w²I)⁻¹(Jᵀe_x + w²e_q) (section 2.6).
+
+    Args:
+        q_posture: (nq,) postural configuration [rad, m].
+        weight: w >= 0.
+    """
+
+    def __init__(self, q_posture: ArrayLike, weight: float = 1e-2):
+        self.q_posture = as_vector("q_posture", q_posture, len(np.atleast_1d(q_posture)),
+                                   "ik.Posture")
+        self.weight = as_float("weight", weight, "ik.Posture", minimum=0.0)
+
+    def __repr__(self) -> str:
+        return f"Posture({self.q_posture.round(6).tolist()}, weight={self.weight:g})"

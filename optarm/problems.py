@@ -1,0 +1,287 @@
+"""Problem files: TOML descriptions of experiments, run by `optarm solve`.
+
+A problem names a robot, what to do (an IK task, later trajectories and simulations), the
+solver options, and an optional ``[expect]`` table that turns the problem set into a
+regression suite. The format is documented in ``problems/README.md``. Numbers may be written
+as expressions of ``pi`` (``"pi/3"``, ``"-pi"``, ``"2*pi"``).
+"""
+
+from __future__ import annotations
+
+import ast
+import functools
+import math
+import operator
+import time
+import tomllib
+import warnings
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from optarm.errors import OptarmError, ProblemError
+
+__all__ = ["Problem", "Outcome", "load_problem", "load_problems", "run_problem", "kinds", "Kind", "Check"]
+
+_OPERATORS = {ast.Add: operator.add, ast.Sub: operator.sub, ast.Mult: operator.mul,
+              ast.Div: operator.truediv, ast.Pow: operator.pow, ast.USub: operator.neg,
+              ast.UAdd: operator.pos}
+
+
+def _expression(text: str) -> float:
+    """Evaluate a numeric expression of numbers, pi, + - * / ** and parentheses."""
+    def walk(node: ast.AST) -> float:
+        if isinstance(node, ast.Constant) and isinstance(node.value, (int, float)):
+            return float(node.value)
+        if isinstance(node, ast.Name) and node.id == "pi":
+            return math.pi
+        if isinstance(node, ast.BinOp) and type(node.op) in _OPERATORS:
+            return _OPERATORS[type(node.op)](walk(node.left), walk(node.right))
+        if isinstance(node, ast.UnaryOp) and type(node.op) in _OPERATORS:
+            return _OPERATORS[type(node.op)](walk(node.operand))
+        raise ValueError(text)
+    return walk(ast.parse(text, mode="eval").body)
+
+
+@dataclass
+class _Reader:
+    """Typed access to one TOML table, with errors that name the file and the key."""
+
+    path: str
+    table: str
+    values: dict[str, Any]
+    allowed: tuple[str, ...]
+    used: set[str] = field(default_factory=set)
+
+    def __post_init__(self):
+        unknown = sorted(set(self.values) - set(self.allowed))
+        if unknown:
+            raise ProblemError(f"{self.path}: unknown key(s) {unknown} in [{self.table}]; "
+                               f"allowed: {', '.join(self.allowed)}.")
+
+    def _where(self, key: str) -> str:
+        return f"{self.path}: [{self.table}] {key}"
+
+    def has(self, key: str) -> bool:
+        return key in self.values
+
+    def number(self, key: str, default: float | None = None) -> float:
+        if key not in self.values:
+            if default is None:
+                raise ProblemError(f"{self._where(key)} is required (a number).")
+            return default
+        return self._to_number(key, self.values[key])
+
+    def _to_number(self, key: str, value: Any) -> float:
+        if isinstance(value, bool):
+            raise ProblemError(f"{self._where(key)} must be a number. Got {value!r}.")
+        if isinstance(value, (int, float)):
+            return float(value)
+        if isinstance(value, str):
+            try:
+                return _expression(value)
+            except (ValueError, SyntaxError, ZeroDivisionError):
+                pass
+        raise ProblemError(f"{self._where(key)} must be a number or an expression of pi "
+                           f"such as \"pi/3\". Got {value!r}.")
+
+    def vector(self, key: str, size: int | None = None, default: Any = None) -> np.ndarray:
+        if key not in self.values:
+            if default is None:
+                raise ProblemError(f"{self._where(key)} is required (a list of numbers).")
+            return np.asarray(default, dtype=float)
+        value = self.values[key]
+        if not isinstance(value, list):
+            raise ProblemError(f"{self._where(key)} must be a list of numbers. Got {value!r}.")
+        out = np.array([self._to_number(key, v) for v in value])
+        if size is not None and out.size != size:
+            raise ProblemError(f"{self._where(key)} must have {size} entries. Got {out.size}.")
+        return out
+
+    def integer(self, key: str, default: int | None = None) -> int:
+        value = self.values.get(key, default)
+        if value is None or isinstance(value, bool) or not isinstance(value, int):
+            raise ProblemError(f"{self._where(key)} must be an integer. Got {value!r}.")
+        return value
+
+    def boolean(self, key: str, default: bool = False) -> bool:
+        value = self.values.get(key, default)
+        if not isinstance(value, bool):
+            raise ProblemError(f"{self._where(key)} must be true or false. Got {value!r}.")
+        return value
+
+    def string(self, key: str, default: str | None = None, choices: Any = None) -> str:
+        value = self.values.get(key, default)
+        if not isinstance(value, str):
+            raise ProblemError(f"{self._where(key)} must be a string. Got {value!r}.")
+        if choices is not None and value not in choices:
+            raise ProblemError(f"{self._where(key)} must be one of {', '.join(choices)}. "
+                               f"Got {value!r}.")
+        return value
+
+
+@dataclass
+class Problem:
+    """A problem read from a file: its tables, already checked for unknown keys."""
+
+    path: str
+    name: str
+    kind: str
+    robot_name: str
+    description: str
+    tables: dict[str, dict[str, Any]]
+
+    def reader(self, table: str) -> _Reader:
+        kind = kinds()[self.kind]
+        return _Reader(self.path, table, self.tables.get(table, {}), kind.tables[table])
+
+    def robot(self):
+        """The problem's robot (loaded once per process and shared by its problems)."""
+        return _cached_robot(self.robot_name)
+
+
+_ROBOTS: dict[str, Any] = {}
+
+
+def _cached_robot(name: str):
+    from optarm.model import Robot, load_robot
+
+    if name not in _ROBOTS:
+        _ROBOTS[name] = Robot.from_urdf(name) if name.endswith(".urdf") else load_robot(name)
+    return _ROBOTS[name]
+
+
+@dataclass
+class Check:
+    """One expectation: what was asked, what was found, whether it holds."""
+
+    key: str
+    expected: Any
+    actual: Any
+    ok: bool
+
+
+@dataclass
+class Outcome:
+    """The result of running a problem.
+
+    Attributes:
+        problem: the problem.
+        result: the solver's result object (an `IKResult`, a trajectory, a simulation log).
+        summary: the table row: {"method", "status", "iterations", "error", ...}.
+        checks: the expectations and whether each held.
+    """
+
+    problem: Problem
+    result: Any
+    summary: dict[str, Any]
+    checks: list[Check]
+    run_time: float = 0.0
+
+    @property
+    def passed(self) -> bool:
+        return all(c.ok for c in self.checks)
+
+
+@dataclass(frozen=True)
+class Kind:
+    """A problem kind: its tables with their allowed keys, and how to run it."""
+
+    tables: dict[str, tuple[str, ...]]
+    run: Callable[[Problem], tuple[Any, dict[str, Any]]]
+    expect: tuple[str, ...]
+
+
+def _expect_checks(problem: Problem, summary: dict[str, Any]) -> list[Check]:
+    """Evaluate the [expect] table against the summary row."""
+    reader = problem.reader("expect")
+    checks = []
+    for key, expected in reader.values.items():
+        if key.startswith("max_") or key.startswith("min_"):
+            field_name = key[4:]
+            actual = summary.get(field_name)
+            bound = reader.number(key)
+            ok = actual is not None and (actual <= bound if key.startswith("max_") else actual >= bound)
+            checks.append(Check(key, bound, actual, bool(ok)))
+        else:
+            actual = summary.get(key)
+            checks.append(Check(key, expected, actual, actual == expected))
+    return checks
+
+
+@functools.cache
+def kinds() -> dict[str, Kind]:
+    """Problem kinds by name ("ik", ...), each defined in its own module."""
+    from optarm import _problem_ik
+
+    return {"ik": _problem_ik.KIND}
+
+
+def load_problem(path: str | Path) -> Problem:
+    """Read and check a problem file.
+
+    Raises:
+        ProblemError: unreadable file, TOML syntax (with its line), unknown tables or keys
+            (listing the allowed ones), missing robot or kind.
+    """
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as error:
+        raise ProblemError(f"{path}: cannot read: {error.strerror}") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as error:
+        raise ProblemError(f"{path}: TOML syntax error: {error}") from None
+    head = _Reader(str(path), "problem", data.get("problem", {}),
+                   ("name", "description", "robot", "kind"))
+    if "problem" not in data:
+        raise ProblemError(f"{path}: a problem file needs a [problem] table with 'robot'.")
+    kind_name = head.string("kind", "ik", choices=sorted(kinds()))
+    kind = kinds()[kind_name]
+    allowed = ("problem", *kind.tables)
+    unknown = sorted(set(data) - set(allowed))
+    if unknown:
+        raise ProblemError(f"{path}: unknown table(s) {unknown}; allowed for kind "
+                           f"'{kind_name}': {', '.join(allowed)}.")
+    tables = {name: data[name] for name in kind.tables if name in data}
+    for name, value in tables.items():
+        if not isinstance(value, dict):
+            raise ProblemError(f"{path}: '{name}' must be a table.")
+    problem = Problem(path=str(path), name=head.string("name", path.stem),
+                      kind=kind_name, robot_name=head.string("robot"),
+                      description=head.string("description", ""), tables=tables)
+    for name in kind.tables:  # check every table's keys now, before anything runs
+        problem.reader(name)
+    return problem
+
+
+def load_problems(path: str | Path) -> list[Problem]:
+    """A problem file, or every ``*.toml`` problem of a folder (sorted by name)."""
+    path = Path(path)
+    if path.is_dir():
+        files = sorted(p for p in path.glob("*.toml"))
+        if not files:
+            raise ProblemError(f"{path}: no *.toml problem files in this folder.")
+        return [load_problem(p) for p in files]
+    if not path.exists():
+        raise ProblemError(f"{path}: no such file or folder.")
+    return [load_problem(path)]
+
+
+def run_problem(problem: Problem) -> Outcome:
+    """Run a problem and check its expectations (solver warnings are folded into the status)."""
+    start = time.perf_counter()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        try:
+            result, summary = kinds()[problem.kind].run(problem)
+        except ProblemError:
+            raise
+        except OptarmError as error:
+            raise ProblemError(f"{problem.path}: {error}") from None
+    checks = _expect_checks(problem, summary)
+    return Outcome(problem, result, summary, checks, time.perf_counter() - start)

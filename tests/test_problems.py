@@ -1,0 +1,125 @@
+"""Problem files and `optarm solve`: the shipped set, the output, and bad files."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from optarm.cli import main
+from optarm.errors import ProblemError
+from optarm.problems import load_problem, load_problems, run_problem
+
+PROBLEMS = Path(__file__).parents[1] / "problems"
+
+GOOD = """\
+[problem]
+robot = "ur4"
+
+[task]
+type = "position_roll"
+target = [-0.5, -0.2, 0.5, "pi/3"]
+
+[solver]
+q_init = [0.5, -1.5, 1.0, "-pi"]
+line_search = true
+
+[expect]
+converged = true
+max_iterations = 12
+"""
+
+
+def _write(tmp_path, text, name="p.toml"):
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+def test_every_shipped_problem_meets_its_expectations():
+    problems = load_problems(PROBLEMS)
+    assert len(problems) >= 18
+    failed = [(o.problem.name, [c for c in o.checks if not c.ok])
+              for o in map(run_problem, problems) if not o.passed]
+    assert not failed
+
+
+def test_shipped_problems_all_have_expectations():
+    for problem in load_problems(PROBLEMS):
+        assert problem.tables.get("expect"), problem.name
+
+
+def test_expectations_are_really_checked(tmp_path):
+    path = _write(tmp_path, GOOD.replace("max_iterations = 12", "max_iterations = 3"))
+    outcome = run_problem(load_problem(path))
+    assert not outcome.passed
+    failed = [c for c in outcome.checks if not c.ok]
+    assert [c.key for c in failed] == ["max_iterations"] and failed[0].actual == 10
+
+
+def test_pi_expressions():
+    problem = load_problem(PROBLEMS / "lab_2_4_elbow_up.toml")
+    import numpy as np
+
+    assert problem.reader("task").vector("target", 4)[3] == np.pi / 3
+
+
+def test_cli_table_and_exit_status(tmp_path, capsys):
+    good = _write(tmp_path, GOOD, "good.toml")
+    assert main(["solve", str(good)]) == 0
+    out = capsys.readouterr().out
+    assert "good" in out and "converged" in out and "ok" in out
+    assert "1 of 1 problems met their expectations." in out
+    bad = _write(tmp_path, GOOD.replace("max_iterations = 12", "max_iterations = 3"), "bad.toml")
+    assert main(["solve", str(bad)]) == 1
+    assert "FAIL max_iterations: expected 3.0, got 10" in capsys.readouterr().out
+
+
+def test_cli_json(tmp_path, capsys):
+    good = _write(tmp_path, GOOD, "good.toml")
+    assert main(["solve", str(good), "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc[0]["problem"] == "good" and doc[0]["status"] == "converged"
+    assert doc[0]["iterations"] == 10 and doc[0]["passed"] is True
+    assert len(doc[0]["q"]) == 4
+
+
+BAD_FILES = [
+    (GOOD.replace("line_search = true", "line_search = = true"), r"TOML syntax error: .*\(at line 10"),
+    (GOOD.replace("line_search = true", "line_serch = true"),
+     r"unknown key\(s\) \['line_serch'\] in \[solver\]; allowed: method, q_init, line_search"),
+    (GOOD.replace('target = [-0.5, -0.2, 0.5, "pi/3"]', "target = [-0.5, -0.2, 0.5]"),
+     r"\[task\] target must have 4 entries. Got 3."),
+    (GOOD.replace("[solver]", '[solver]\nmethod = "newton"'),
+     r"\[solver\] method must be one of gauss-newton"),
+    (GOOD.replace('type = "position_roll"', 'type = "orientation"'),
+     r"\[task\] type must be one of position, position_roll, pose"),
+    (GOOD + "\n[extra]\nx = 1\n", r"unknown table\(s\) \['extra'\]"),
+    (GOOD.replace('robot = "ur4"', 'robot = "ur9"'), "Unknown robot 'ur9'"),
+    (GOOD.replace('"-pi"]', '"-tau"]'), "must be a number or an expression of pi"),
+    (GOOD.replace("line_search = true", "line_search = 1"), "line_search must be true or false"),
+    (GOOD.replace("[expect]", "[expect]\nmax_speed = 3"), r"unknown key\(s\) \['max_speed'\] in \[expect\]"),
+]
+
+
+@pytest.mark.parametrize("text, message", BAD_FILES)
+def test_bad_files_give_one_clear_line_and_exit_2(tmp_path, text, message):
+    path = _write(tmp_path, text)
+    with pytest.raises(ProblemError, match=message):
+        run_problem(load_problem(path))
+    proc = subprocess.run([sys.executable, "-m", "optarm", "solve", str(path)],
+                          capture_output=True, text=True)
+    assert proc.returncode == 2, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("optarm solve: error:"), proc.stderr
+    assert "Traceback" not in proc.stderr
+
+
+def test_missing_path_and_empty_folder(tmp_path):
+    with pytest.raises(ProblemError, match="no such file or folder"):
+        load_problems(tmp_path / "nothing.toml")
+    with pytest.raises(ProblemError, match="no \\*.toml problem files"):
+        load_problems(tmp_path)
