@@ -263,3 +263,24 @@ def test_bad_task_arguments():
         ik.Pose(np.diag([1, 1, 2, 1.0]))
     with pytest.raises(optarm.InputError, match="'weight' option of ik.Posture must be a float >= 0"):
         ik.Posture([0, 0], weight=-1)
+
+
+def test_compiled_and_interpreted_iterations_agree(monkeypatch):
+    """The C-compiled step functions and CasADi's virtual machine give the same iterates."""
+    from optarm import codegen
+    from optarm.ik.gauss_newton import stepper
+
+    task = ik.PositionRoll(TARGET)
+    compiled_robot = optarm.load_robot("ur4")
+    monkeypatch.setenv("OPTARM_JIT", "0")
+    vm_robot = optarm.load_robot("ur4")
+    vm = ik.solve(vm_robot, task, BAD_GUESS)
+    assert not stepper(vm_robot, task).compiled
+    monkeypatch.delenv("OPTARM_JIT")
+    if not codegen.jit_enabled():
+        pytest.fail("no C compiler: the compiled path cannot be tested here")
+    comp = ik.solve(compiled_robot, task, BAD_GUESS)
+    assert stepper(compiled_robot, task).compiled
+    assert comp.iterations == vm.iterations
+    assert np.abs(comp.q - vm.q).max() < 1e-9
+    assert np.abs(comp.errors - vm.errors).max() < 1e-9

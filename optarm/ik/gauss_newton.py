@@ -12,6 +12,7 @@ import time
 import casadi as ca
 import numpy as np
 
+from optarm import codegen
 from optarm._evaluate import Evaluator
 from optarm.ik.result import IKResult
 from optarm.ik.tasks import Task
@@ -75,25 +76,100 @@ def cost_function(robot, task: Task) -> ca.Function:
     return robot.cached(("ik_cost", _name(robot, task)), build)
 
 
+CHUNK = 4
+"""Gauss-Newton iterations per call of the chunked step function (constant step size)."""
+
+
+def chunk_function(robot, task: Task, steps: int = CHUNK) -> ca.Function:
+    """`steps` constant-step Gauss-Newton iterations in one CasADi function.
+
+    Inputs ``q, target, q_posture, weight, damping, tol, budget``; the iteration stops (and q
+    freezes) once ‖J̄ᵀē‖ < tol or `budget` steps were taken. Outputs ``q`` (the last iterate),
+    ``taken`` (steps taken), and ``error`` and ``gradient`` norms at each of the `steps`
+    iterates visited (entry k belongs to the k-th iterate of the call). The Python loop calls
+    it until it stops: one call per `steps` iterations instead of one per iteration.
+    """
+    def build():
+        step = step_function(robot, task)
+        q = ca.SX.sym("q", robot.nq)
+        target = ca.SX.sym("target", task.target_size)
+        q_posture = ca.SX.sym("q_posture", robot.nq)
+        weight, damping = ca.SX.sym("weight"), ca.SX.sym("damping")
+        tol, budget = ca.SX.sym("tol"), ca.SX.sym("budget")
+        x, taken, active = q, ca.SX(0), ca.SX(1)
+        errors, gradients = [], []
+        for _ in range(steps):
+            error, gradient, dq, _ = step(x, target, q_posture, weight, damping)
+            gnorm = ca.norm_2(gradient)
+            errors.append(error)
+            gradients.append(gnorm)
+            active = active * (gnorm >= tol) * (taken < budget)
+            x = x + active * dq
+            taken = taken + active
+        return ca.Function(
+            f"ik_chunk_{_name(robot, task)}",
+            [q, target, q_posture, weight, damping, tol, budget],
+            [x, taken, ca.vertcat(*errors), ca.vertcat(*gradients)],
+            ["q", "target", "q_posture", "weight", "damping", "tol", "budget"],
+            ["q_next", "taken", "error", "gradient"],
+        )
+    return robot.cached(("ik_chunk", _name(robot, task), steps), build)
+
+
 class Stepper:
-    """Evaluators of the step and cost functions with the task's parameters bound."""
+    """Evaluators of the step, chunk and cost functions; `bind` sets the task's parameters.
+
+    The functions are compiled to C (`codegen.jit`, cached on disk) when a C compiler is
+    available and OPTARM_JIT is not "0"; otherwise CasADi's virtual machine evaluates them.
+    """
 
     def __init__(self, robot, task: Task):
-        self.step = Evaluator(step_function(robot, task))
-        self.cost = Evaluator(cost_function(robot, task))
+        functions = [step_function(robot, task), cost_function(robot, task),
+                     chunk_function(robot, task)]
+        if codegen.jit_enabled():
+            functions = [codegen.jit(f) for f in functions]
+        self.compiled = codegen.jit_enabled()
+        self.step, self.cost, self.chunk = (Evaluator(f) for f in functions)
 
-    def bind(self, task: Task, q_posture: np.ndarray, weight: float, damping: float) -> None:
+    def bind(self, task: Task, q_posture: np.ndarray, weight: float, damping: float,
+             tol: float) -> None:
         target = task.parameters()
-        for ev in (self.step, self.cost):
+        for ev in (self.step, self.cost, self.chunk):
             ev.inputs[1][:] = target
             ev.inputs[2][:] = q_posture
             ev.inputs[3][...] = weight
         self.step.inputs[4][...] = damping
+        self.chunk.inputs[4][...] = damping
+        self.chunk.inputs[5][...] = tol
 
 
 def stepper(robot, task: Task) -> Stepper:
     """The robot's cached `Stepper` for this task kind (not thread-safe)."""
     return robot.cached(("ik_stepper", _name(robot, task)), lambda: Stepper(robot, task))
+
+
+def _constant_step(s: Stepper, q: np.ndarray, max_iter: int, tol: float, errors: list,
+                   gradients: list) -> tuple[np.ndarray, int, bool]:
+    """Constant-step iterations by chunks; returns (q, iterations, stopped on the gradient)."""
+    chunk = s.chunk
+    q_in, budget_in = chunk.inputs[0], chunk.inputs[6]
+    q_out, taken_out, error_out, gradient_out = chunk.outputs
+    iterations = 0
+    while True:
+        q_in[:] = q
+        budget_in[...] = max_iter - iterations
+        chunk.evaluate()
+        taken = int(taken_out[0])
+        q = q_out.copy()
+        iterations += taken
+        if taken < CHUNK:  # stopped inside this call, at iterate `taken`
+            errors.extend(error_out[:taken + 1].tolist())
+            gradients.extend(gradient_out[:taken + 1].tolist())
+            return q, iterations, bool(gradient_out[taken] < tol)
+        errors.extend(error_out.tolist())
+        gradients.extend(gradient_out.tolist())
+        if not np.isfinite(q).all():
+            return q, iterations, False
 
 
 def solve(robot, task: Task, q_init: np.ndarray, *, line_search: bool, damping: float,
@@ -102,49 +178,53 @@ def solve(robot, task: Task, q_init: np.ndarray, *, line_search: bool, damping: 
     """Run Gauss-Newton from `q_init` (inputs already validated by `ik.solve`)."""
     start = time.perf_counter()
     s = stepper(robot, task)
-    s.bind(task, q_posture, weight, damping)
-    step_in, (error_out, gradient_out, step_out, cost_out) = s.step.inputs[0], s.step.outputs
-    cost_in = s.cost.inputs[0]
-    cost_value = s.cost.outputs[0]
+    s.bind(task, q_posture, weight, damping, tol)
     q = q_init.copy()
-    errors, gradients = [], []
-    status = "max_iter"
-    iterations = 0
-    while True:
-        step_in[:] = q
-        s.step.evaluate()
-        error = float(error_out[0])
-        gradient = float(np.sqrt(gradient_out @ gradient_out))
-        errors.append(error)
-        gradients.append(gradient)
-        if not (np.isfinite(error) and np.isfinite(gradient)):
-            status = "diverged"
-            break
-        if gradient < tol:
-            status = "converged" if error <= error_tol else "local_minimum"
-            break
-        if iterations >= max_iter:
-            break
-        if line_search:
-            cost0 = float(cost_out[0])
-            alpha = 1.0
-            while True:
-                cost_in[:] = q + alpha * step_out
-                s.cost.evaluate()
-                if cost_value[0] < cost0:
-                    break
-                alpha *= beta
-                if alpha < ALPHA_MIN:
-                    status = "line_search_failed"
-                    break
-            if status == "line_search_failed":
-                break
-            q = q + alpha * step_out
-        else:
-            q = q + step_out
-        iterations += 1
+    errors: list[float] = []
+    gradients: list[float] = []
+    if line_search:
+        q, iterations, status = _line_search(s, q, max_iter, tol, beta, errors, gradients)
+    else:
+        q, iterations, stationary = _constant_step(s, q, max_iter, tol, errors, gradients)
+        status = "stationary" if stationary else "max_iter"
+    if not (np.isfinite(errors[-1]) and np.isfinite(gradients[-1]) and np.isfinite(q).all()):
+        status = "diverged"
+    elif status == "stationary":
+        status = "converged" if errors[-1] <= error_tol else "local_minimum"
     return IKResult(
         q=q, converged=status == "converged", status=status, iterations=iterations,
         error=errors[-1], errors=np.array(errors), gradients=np.array(gradients),
         solve_time=time.perf_counter() - start, method="gauss-newton",
     )
+
+
+def _line_search(s: Stepper, q: np.ndarray, max_iter: int, tol: float, beta: float,
+                 errors: list, gradients: list) -> tuple[np.ndarray, int, str]:
+    """Iterations with backtracking (α ← βα while ½‖ē‖² does not decrease, α >= ALPHA_MIN)."""
+    step_in, (error_out, gradient_out, step_out, cost_out) = s.step.inputs[0], s.step.outputs
+    cost_in, cost_value = s.cost.inputs[0], s.cost.outputs[0]
+    iterations = 0
+    while True:
+        step_in[:] = q
+        s.step.evaluate()
+        gnorm = float(np.sqrt(gradient_out @ gradient_out))
+        errors.append(float(error_out[0]))
+        gradients.append(gnorm)
+        if not np.isfinite(gnorm):
+            return q, iterations, "diverged"
+        if gnorm < tol:
+            return q, iterations, "stationary"
+        if iterations >= max_iter:
+            return q, iterations, "max_iter"
+        cost0 = float(cost_out[0])
+        alpha = 1.0
+        while True:
+            cost_in[:] = q + alpha * step_out
+            s.cost.evaluate()
+            if cost_value[0] < cost0:
+                break
+            alpha *= beta
+            if alpha < ALPHA_MIN:
+                return q, iterations, "line_search_failed"
+        q = q + alpha * step_out
+        iterations += 1
