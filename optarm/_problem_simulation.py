@@ -1,0 +1,51 @@
+"""The "simulation" problem kind: the arm released from a state, with damping and end-stops."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from optarm import simulate
+from optarm.problems import Kind, Problem
+
+EXPECT_KEYS = ("max_energy_drift", "min_energy_drift", "min_energy_loss", "max_energy_loss",
+               "max_final_speed", "min_final_speed", "max_penetration", "min_penetration",
+               "max_travel", "min_travel")
+
+
+def run(problem: Problem):
+    """Simulate and summarise: energy drift and loss, final speed, end-stop penetration."""
+    robot = problem.robot()
+    sim = problem.reader("simulation")
+    stops = problem.reader("end_stops")
+    n = robot.nq
+    damping = sim.values.get("damping", 0.0)
+    damping = sim.vector("damping", n) if isinstance(damping, list) else sim.number("damping", 0.0)
+    end_stops = None
+    if stops.values:
+        end_stops = simulate.EndStops(
+            stops.vector("lower", n), stops.vector("upper", n),
+            stiffness=stops.number("stiffness", 1e4), damping=stops.number("damping", 1e2))
+    log = simulate.run(robot, sim.vector("q0", n), sim.vector("qd0", n, default=np.zeros(n)),
+                       sim.number("duration"), dt=sim.number("dt", 1e-3), damping=damping,
+                       end_stops=end_stops)
+    penetration = 0.0
+    if end_stops is not None:
+        lower, upper = np.asarray(end_stops.lower), np.asarray(end_stops.upper)
+        penetration = float(np.max(np.maximum(log.q - upper, 0) + np.maximum(lower - log.q, 0)))
+    summary = {
+        "method": "euler", "status": "simulated", "iterations": len(log.t) - 1,
+        "energy_drift": float(np.abs(log.energy - log.energy[0]).max()),
+        "energy_loss": float(log.energy[0] - log.energy[-1]),
+        "final_speed": float(np.abs(log.qd[-1]).max()), "penetration": penetration,
+        "travel": float(np.abs(np.diff(log.q, axis=0)).sum()),
+        "run_time": log.run_time, "q": log.q[-1].tolist(),
+    }
+    return log, summary
+
+
+KIND = Kind(
+    tables={"simulation": ("q0", "qd0", "duration", "dt", "damping"),
+            "end_stops": ("lower", "upper", "stiffness", "damping"), "expect": EXPECT_KEYS},
+    run=run,
+    expect=EXPECT_KEYS,
+)

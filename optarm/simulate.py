@@ -1,0 +1,229 @@
+"""Forward simulation of the arm: the lab's improved explicit Euler, damping, end-stops.
+
+One step is a CasADi function (`step_function`) of the symbolic model:
+
+    q̈ = M⁻¹(τ − c − g),  τ = τ_ext − b·q̇ + τ_stops
+    q̇ ← q̇ + q̈·dt,       q ← q + q̇·dt + ½·q̈·dt²     (q̇ of the start of the step)
+
+with end-stops as a spring-damper acting only beyond a limit (the lab's section 3.7). Without
+a torque callback, steps run by chunks (`casadi.Function.mapaccum`) compiled to C, so a
+simulation is a handful of calls, not one Python iteration per step.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+from numpy.typing import ArrayLike
+
+from optarm import codegen
+from optarm._evaluate import Evaluator
+from optarm._validate import as_float, as_vector
+from optarm.errors import InputError
+
+__all__ = ["EndStops", "SimulationLog", "run", "step_function"]
+
+CHUNK = 100
+"""Steps per call of the chunked simulation."""
+
+
+@dataclass(frozen=True)
+class EndStops:
+    """Joint end-stops: a spring-damper torque active only beyond a limit.
+
+    Beyond the upper limit the torque is ``−stiffness·(q − upper) − damping·q̇`` (and
+    symmetrically below the lower one); zero within the range.
+
+    Args:
+        lower, upper: (nq,) limits [rad, m]; ±inf for a joint without end-stop.
+        stiffness: N·m/rad (scalar or per joint).
+        damping: N·m·s/rad (scalar or per joint).
+    """
+
+    lower: ArrayLike
+    upper: ArrayLike
+    stiffness: ArrayLike = 1e4
+    damping: ArrayLike = 1e2
+
+
+@dataclass(frozen=True)
+class SimulationLog:
+    """What `run` recorded at every sample.
+
+    Attributes:
+        t: (N+1,) times [s].
+        q, qd, qdd: (N+1, nq) joint positions, velocities, accelerations.
+        energy: (N+1,) kinetic + potential energy [J] (end-stop springs excluded).
+        run_time: wall time of the simulation [s].
+    """
+
+    t: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    qdd: np.ndarray
+    energy: np.ndarray
+    run_time: float = field(default=0.0)
+
+
+def step_function(robot) -> ca.Function:
+    """One simulation step as a CasADi function (built once per robot).
+
+    Inputs ``q, qd, tau (external torque), dt, damping (nv), lower, upper, stiffness (nv),
+    stop_damping (nv)``; outputs ``q_next, qd_next, qdd`` (at the start of the step) and
+    ``energy`` (kinetic + potential at the start of the step).
+    """
+    def build():
+        n = robot.nq
+        fd = robot.functions["forward_dynamics"]
+        energy = robot.functions["energy"]
+        q, qd, tau = ca.SX.sym("q", n), ca.SX.sym("qd", n), ca.SX.sym("tau", n)
+        dt, b = ca.SX.sym("dt"), ca.SX.sym("damping", n)
+        lower, upper = ca.SX.sym("lower", n), ca.SX.sym("upper", n)
+        k_stop, d_stop = ca.SX.sym("stiffness", n), ca.SX.sym("stop_damping", n)
+        above = ca.fmax(q - upper, 0)
+        below = ca.fmin(q - lower, 0)
+        beyond = ca.logic_or(above > 0, below < 0)
+        tau_stops = -k_stop * (above + below) - beyond * d_stop * qd
+        qdd = fd(q, qd, tau - b * qd + tau_stops)
+        kinetic, potential = energy(q, qd)
+        return ca.Function(
+            "simulation_step", [q, qd, tau, dt, b, lower, upper, k_stop, d_stop],
+            [q + qd * dt + 0.5 * qdd * dt**2, qd + qdd * dt, qdd, kinetic + potential],
+            ["q", "qd", "tau", "dt", "damping", "lower", "upper", "stiffness", "stop_damping"],
+            ["q_next", "qd_next", "qdd", "energy"],
+        )
+    return robot.cached(("simulation_step",), build)
+
+
+def _chunk_function(robot) -> ca.Function:
+    """`CHUNK` steps in one call: states accumulated, per-step outputs stacked as columns."""
+    def build():
+        n = robot.nq
+        step = step_function(robot)
+        state = ca.SX.sym("state", 2 * n)
+        args = [ca.SX.sym(step.name_in(i), step.size1_in(i)) for i in range(2, step.n_in())]
+        q_next, qd_next, qdd, energy = step(state[:n], state[n:], *args)
+        flat = ca.Function("simulation_step_flat", [state, *args],
+                           [ca.vertcat(q_next, qd_next), ca.vertcat(state, qdd, energy)])
+        return flat.mapaccum("simulation_chunk", CHUNK)
+    return robot.cached(("simulation_chunk",), build)
+
+
+def _evaluators(robot) -> tuple[Evaluator, Evaluator]:
+    def build():
+        functions = [step_function(robot), _chunk_function(robot)]
+        if codegen.jit_enabled():
+            functions = [codegen.jit(f) for f in functions]
+        return tuple(Evaluator(f) for f in functions)
+    return robot.cached(("simulation_evaluators",), build)
+
+
+def _limit(name: str, value: ArrayLike, n: int, where: str) -> np.ndarray:
+    """(n,) limits that may be ±inf (no end-stop) but not NaN."""
+    try:
+        array = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise InputError(f"The '{name}' option of {where} must be numbers. Got {value!r}.") from None
+    if array.shape != (n,) or np.isnan(array).any():
+        raise InputError(f"The '{name}' option of {where} must have shape ({n},) without NaN. "
+                         f"Got {array.tolist()}.")
+    return array
+
+
+def _per_joint(name: str, value: ArrayLike, n: int, where: str) -> np.ndarray:
+    array = np.asarray(value, dtype=float) if not isinstance(value, str) else value
+    if isinstance(array, np.ndarray) and array.ndim == 0:
+        return np.full(n, as_float(name, float(array), where, minimum=0.0))
+    vector = as_vector(name, value, n, where)
+    if (vector < 0).any():
+        raise InputError(f"The '{name}' option of {where} must be >= 0 per joint. "
+                         f"Got {vector.tolist()}.")
+    return vector
+
+
+def run(robot, q0: ArrayLike, qd0: ArrayLike, duration: float, dt: float = 1e-3,
+        damping: ArrayLike = 0.0, end_stops: EndStops | None = None,
+        torque: Callable[[float, np.ndarray, np.ndarray], ArrayLike] | None = None
+        ) -> SimulationLog:
+    """Simulate the arm from (q0, q̇0) for `duration` seconds.
+
+    Args:
+        robot: the `optarm.Robot`.
+        q0, qd0: (nq,) initial joint positions [rad, m] and velocities.
+        duration: simulated time [s] (> 0); the number of steps is round(duration / dt).
+        dt: time step [s] (> 0).
+        damping: viscous joint damping b [N·m·s/rad], scalar or (nq,): τ = −b·q̇.
+        end_stops: optional `EndStops`.
+        torque: optional external torque τ(t, q, q̇) -> (nq,) [N·m], called every step.
+
+    Returns:
+        A `SimulationLog` with N + 1 samples.
+
+    Raises:
+        InputError: a malformed argument, or a torque callback returning the wrong shape.
+    """
+    where = "simulate.run"
+    n = robot.nq
+    q = as_vector("q0", q0, n, where)
+    qd = as_vector("qd0", qd0, n, where)
+    duration = as_float("duration", duration, where, minimum=0.0, strict=True)
+    dt = as_float("dt", dt, where, minimum=0.0, strict=True)
+    b = _per_joint("damping", damping, n, where)
+    if end_stops is None:
+        lower, upper = np.full(n, -np.inf), np.full(n, np.inf)
+        k_stop = d_stop = np.zeros(n)
+    elif isinstance(end_stops, EndStops):
+        lower = _limit("end_stops.lower", end_stops.lower, n, where)
+        upper = _limit("end_stops.upper", end_stops.upper, n, where)
+        if (lower > upper).any():
+            raise InputError(f"The end_stops of {where} need lower <= upper for every joint. "
+                             f"Got lower {lower.tolist()}, upper {upper.tolist()}.")
+        k_stop = _per_joint("end_stops.stiffness", end_stops.stiffness, n, where)
+        d_stop = _per_joint("end_stops.damping", end_stops.damping, n, where)
+    else:
+        raise InputError(f"The 'end_stops' option of {where} must be a simulate.EndStops or None.")
+    steps = max(1, int(round(duration / dt)))
+    start = time.perf_counter()
+    single, chunk = _evaluators(robot)
+    # Parameters: inputs 3.. of the step, 2.. of the chunk (whose columns are the steps).
+    for i, value in enumerate([dt, b, lower, upper, k_stop, d_stop]):
+        single.inputs[3 + i][...] = value
+        chunk.inputs[2 + i][...] = np.reshape(value, (-1, 1))
+    q_log = np.empty((steps + 1, n))
+    qd_log = np.empty((steps + 1, n))
+    qdd_log = np.empty((steps + 1, n))
+    energy = np.empty(steps + 1)
+    k = 0
+    if torque is None:
+        chunk.inputs[1][...] = 0.0
+        state_in, (state_out, record) = chunk.inputs[0], chunk.outputs
+        state_in[:n], state_in[n:] = q, qd
+        while steps - k >= CHUNK:
+            chunk.evaluate()
+            q_log[k:k + CHUNK] = record[:n].T
+            qd_log[k:k + CHUNK] = record[n:2 * n].T
+            qdd_log[k:k + CHUNK] = record[2 * n:3 * n].T
+            energy[k:k + CHUNK] = record[3 * n]
+            state_in[:] = state_out[:, -1]
+            k += CHUNK
+        q, qd = state_in[:n].copy(), state_in[n:].copy()
+    q_in, qd_in, tau_in = single.inputs[0], single.inputs[1], single.inputs[2]
+    q_next, qd_next, qdd_out, energy_out = single.outputs
+    tau_in[:] = 0.0
+    for k in range(k, steps + 1):
+        q_in[:], qd_in[:] = q, qd
+        if torque is not None:
+            value = np.asarray(torque(k * dt, q.copy(), qd.copy()), dtype=float)
+            if value.shape != (n,):
+                raise InputError(f"The 'torque' callback of {where} must return shape ({n},). "
+                                 f"Got {value.shape}.")
+            tau_in[:] = value
+        single.evaluate()
+        q_log[k], qd_log[k], qdd_log[k], energy[k] = q, qd, qdd_out, energy_out[0]
+        q, qd = q_next.copy(), qd_next.copy()
+    return SimulationLog(t=np.arange(steps + 1) * dt, q=q_log, qd=qd_log, qdd=qdd_log,
+                         energy=energy, run_time=time.perf_counter() - start)
