@@ -11,6 +11,9 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
+from optarm._validate import as_vector
+from optarm.errors import InputError
+
 
 class Evaluator:
     """Calls a dense-output `casadi.Function` through its buffer.
@@ -50,3 +53,67 @@ class Evaluator:
         if self._single:
             return self.outputs[0].copy()
         return tuple(out.copy() for out in self.outputs)
+
+
+def with_finite_flag(function: ca.Function) -> ca.Function:
+    """`function` with one more output, ``finite``: 1 when every input entry is finite, else 0.
+
+    The check runs inside the (compiled) function, so validating inputs costs no NumPy call.
+    """
+    inputs = [ca.SX.sym(function.name_in(i), function.sparsity_in(i))
+              for i in range(function.n_in())]
+    outputs = function.call(inputs)
+    entries = ca.vertcat(*[ca.vec(x) for x in inputs])
+    finite = ca.mmin(ca.fabs(entries) < ca.inf)
+    return ca.Function(f"{function.name()}_checked", inputs, [*outputs, finite],
+                       [*function.name_in()], [*function.name_out(), "finite"])
+
+
+class CheckedEvaluator(Evaluator):
+    """An `Evaluator` of a `with_finite_flag` function whose inputs are all vectors.
+
+    Calls validate cheaply: a NumPy float array of the right shape goes straight into the
+    buffer; anything else, or a non-finite entry (flagged by the function itself), goes through
+    `as_vector`, which raises the `InputError` that names the argument.
+    """
+
+    def __init__(self, function: ca.Function, where: str):
+        super().__init__(function)
+        self.where = where
+        self.names = function.name_in()
+        self._sizes = [function.size1_in(i) for i in range(function.n_in())]
+        self._flag = self.outputs[-1]
+        self._results = self.outputs[:-1]
+        self._single = len(self._results) == 1
+
+        self._shapes = [(size,) for size in self._sizes]
+        self.fast = self._call1 if function.n_in() == 1 and self._single else self.__call__
+        """The fastest way to call it: `_call1` for one input and one output (no loops)."""
+
+    def _invalid(self, args) -> InputError:
+        for size, name, value in zip(self._sizes, self.names, args, strict=True):
+            as_vector(name, value, size, self.where)
+        return InputError(f"The arguments of {self.where} must be finite.")
+
+    def _call1(self, value):
+        if type(value) is not np.ndarray or value.shape != self._shapes[0]:
+            value = as_vector(self.names[0], value, self._sizes[0], self.where)
+        self.inputs[0][...] = value
+        self._evaluate()
+        if self._flag[0] != 1.0:
+            raise self._invalid((value,))
+        return self._results[0].copy()
+
+    def __call__(self, *args):
+        if len(args) != len(self.inputs):
+            raise TypeError(f"{self.where} takes {len(self.inputs)} arguments")
+        for storage, shape, name, value in zip(self.inputs, self._shapes, self.names, args):
+            if type(value) is not np.ndarray or value.shape != shape:
+                value = as_vector(name, value, shape[0], self.where)
+            storage[...] = value
+        self._evaluate()
+        if self._flag[0] != 1.0:
+            raise self._invalid(args)
+        if self._single:
+            return self._results[0].copy()
+        return tuple(out.copy() for out in self._results)

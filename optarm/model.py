@@ -13,8 +13,8 @@ import casadi as ca
 import numpy as np
 from numpy.typing import ArrayLike
 
-from optarm import dynamics
-from optarm._evaluate import Evaluator
+from optarm import codegen, dynamics
+from optarm._evaluate import CheckedEvaluator, with_finite_flag
 from optarm._validate import as_vector
 from optarm.errors import FrameNotFound, MissingDependency, RobotNotFound, URDFError, \
     UnsupportedJointError
@@ -38,6 +38,8 @@ _EXAMPLE_ROBOT_DATA = {
     "z1": ("robots/z1_description/urdf/z1.urdf", "link06", ()),
     "kinova": ("robots/kinova_description/robots/kinova.urdf", "j2s6s200_end_effector", ()),
 }
+
+_ZERO_WRENCH = np.zeros(6)
 
 _URDF_JOINT_TYPES = {"revolute", "continuous", "prismatic", "fixed"}
 
@@ -199,8 +201,9 @@ class Robot:
         self.effort_limit = np.array([j.effort_limit for j in self.joints])
         self.symbolic = SymbolicModel(self.joints, self.frames)
         self._frame_functions: dict[str, dict[str, ca.Function]] = {}
-        self._evaluators: dict[tuple[str, str], Evaluator] = {}
+        self._evaluators: dict[tuple[str, str | None], CheckedEvaluator] = {}
         self._cache: dict[tuple, object] = {}
+        self._calls: dict[tuple[str, str | None], object] = {}
         ee = self.frames[self._frame_index[ee_frame]]
         self.functions: dict[str, ca.Function] = {
             **self.frame_functions(ee_frame),
@@ -289,19 +292,27 @@ class Robot:
             self._cache[key] = build()
         return self._cache[key]
 
-    def _evaluator(self, kind: str, frame: str | None) -> Evaluator:
-        key = (kind, self.ee_frame if frame is None else frame)
+    def _call(self, kind: str, frame: str | None = None):
+        """The fast call of a function's evaluator, looked up once per (function, frame)."""
+        call = self._calls.get((kind, frame))
+        if call is None:
+            call = self._calls[kind, frame] = self._evaluator(kind, frame).fast
+        return call
+
+    def _evaluator(self, kind: str, frame: str | None) -> CheckedEvaluator:
+        """The evaluator of a function (compiled to C when a compiler is available)."""
+        key = (kind, frame)
         evaluator = self._evaluators.get(key)
-        if evaluator is None:
+        if evaluator is None:  # built once per function and frame
             if kind in ("fk", "jacobian", "analytic_jacobian", "jdot_qdot"):
                 function = self.frame_functions(frame)[kind]
             else:
                 function = self.functions[kind]
-            evaluator = self._evaluators[key] = Evaluator(function)
+            function = with_finite_flag(function)
+            if codegen.jit_enabled():
+                function = codegen.jit(function)
+            evaluator = self._evaluators[key] = CheckedEvaluator(function, f"Robot.{kind}")
         return evaluator
-
-    def _q(self, q: ArrayLike, where: str, name: str = "q") -> np.ndarray:
-        return as_vector(name, q, self.nq, f"Robot.{where}")
 
     # -- kinematics ---------------------------------------------------------------------------
 
@@ -315,7 +326,7 @@ class Robot:
         Returns:
             (4, 4) homogeneous transform T_world_frame.
         """
-        return self._evaluator("fk", frame)(self._q(q, "fk"))
+        return self._call("fk", frame)(q)
 
     def jacobian(self, q: ArrayLike, frame: str | None = None) -> np.ndarray:
         """Geometric Jacobian of a frame: rows [linear; angular], world axes, frame origin.
@@ -327,7 +338,7 @@ class Robot:
         Returns:
             (6, nv) Jacobian, the same numbers as Pinocchio's LOCAL_WORLD_ALIGNED frame Jacobian.
         """
-        return self._evaluator("jacobian", frame)(self._q(q, "jacobian"))
+        return self._call("jacobian", frame)(q)
 
     def analytic_jacobian(self, q: ArrayLike, frame: str | None = None) -> np.ndarray:
         """Analytic Jacobian: linear rows as `jacobian`, angular rows roll, pitch, yaw rates.
@@ -339,7 +350,7 @@ class Robot:
         Returns:
             (6, nv) ``blockdiag(I, T⁻¹) @ J`` (singular at pitch = ±π/2).
         """
-        return self._evaluator("analytic_jacobian", frame)(self._q(q, "analytic_jacobian"))
+        return self._call("analytic_jacobian", frame)(q)
 
     def jdot_qdot(self, q: ArrayLike, qd: ArrayLike, frame: str | None = None) -> np.ndarray:
         """J̇·q̇ of a frame: its classical acceleration at q̈ = 0.
@@ -351,8 +362,7 @@ class Robot:
         Returns:
             (6,) [linear; angular] acceleration, world axes.
         """
-        return self._evaluator("jdot_qdot", frame)(
-            self._q(q, "jdot_qdot"), self._q(qd, "jdot_qdot", "qd"))
+        return self._call("jdot_qdot", frame)(q, qd)
 
     # -- dynamics -----------------------------------------------------------------------------
 
@@ -369,42 +379,36 @@ class Robot:
         Returns:
             (nv,) joint torques [N·m or N].
         """
-        where = "Robot.rnea"
-        g = dynamics.GRAVITY if gravity is None else as_vector("gravity", gravity, 3, where)
-        f = np.zeros(6) if f_ee is None else as_vector("f_ee", f_ee, 6, where)
-        return self._evaluator("rnea", None)(
-            self._q(q, "rnea"), self._q(qd, "rnea", "qd"), self._q(qdd, "rnea", "qdd"), g, f)
+        return self._call("rnea")(
+            q, qd, qdd, dynamics.GRAVITY if gravity is None else gravity,
+            _ZERO_WRENCH if f_ee is None else f_ee)
 
     def gravity(self, q: ArrayLike) -> np.ndarray:
         """Gravity torques g(q) (nv,) under the default gravity."""
-        return self._evaluator("gravity", None)(self._q(q, "gravity"))
+        return self._call("gravity")(q)
 
     def mass_matrix(self, q: ArrayLike) -> np.ndarray:
         """Joint-space inertia matrix M(q) (nv, nv), symmetric positive definite."""
-        return self._evaluator("mass_matrix", None)(self._q(q, "mass_matrix"))
+        return self._call("mass_matrix")(q)
 
     def coriolis(self, q: ArrayLike, qd: ArrayLike) -> np.ndarray:
         """Coriolis and centrifugal torques c(q, q̇) (nv,), gravity excluded."""
-        return self._evaluator("coriolis", None)(
-            self._q(q, "coriolis"), self._q(qd, "coriolis", "qd"))
+        return self._call("coriolis")(q, qd)
 
     def forward_dynamics(self, q: ArrayLike, qd: ArrayLike, tau: ArrayLike) -> np.ndarray:
         """Joint accelerations q̈ = M⁻¹(τ − c − g) (nv,) under the default gravity."""
-        return self._evaluator("forward_dynamics", None)(
-            self._q(q, "forward_dynamics"), self._q(qd, "forward_dynamics", "qd"),
-            self._q(tau, "forward_dynamics", "tau"))
+        return self._call("forward_dynamics")(q, qd, tau)
 
     def energy(self, q: ArrayLike, qd: ArrayLike) -> tuple[float, float]:
         """Kinetic and potential energy [J] (potential zero at the world origin's height)."""
-        kinetic, potential = self._evaluator("energy", None)(
-            self._q(q, "energy"), self._q(qd, "energy", "qd"))
+        kinetic, potential = self._call("energy")(q, qd)
         return float(kinetic[0]), float(potential[0])
 
     # -- Pinocchio boundary -----------------------------------------------------------------
 
     def pinocchio_configuration(self, q: ArrayLike) -> np.ndarray:
         """Pinocchio's configuration vector for q (continuous joints as cos, sin)."""
-        q = self._q(q, "pinocchio_configuration")
+        q = as_vector("q", q, self.nq, "Robot.pinocchio_configuration")
         model = self.pinocchio_model
         out = np.zeros(model.nq)
         for k in range(self.nq):
