@@ -13,7 +13,9 @@ TASKS = {"position": ik.Position, "position_roll": ik.PositionRoll, "pose": ik.P
 SOLVER_KEYS = ("method", "q_init", "line_search", "damping", "tol", "max_iter", "beta", "wrap",
                "error_tol", "solver", "lower", "upper", "restarts", "time_budget", "seed")
 EXPECT_KEYS = ("converged", "status", "max_iterations", "min_iterations", "max_error",
-               "min_error", "max_abs_q", "min_abs_q", "max_limit_violation", "max_gradient")
+               "min_error", "max_abs_q", "min_abs_q", "max_limit_violation",
+               "min_limit_violation", "max_gradient", "min_restarts", "max_restarts",
+               "lower", "upper")
 
 
 def make_task(problem: Problem, robot) -> ik.Task:
@@ -71,12 +73,17 @@ def run(problem: Problem):
     options = solve_options(problem, robot)
     q_init = problem.reader("solver").vector("q_init", robot.nq, default=np.zeros(robot.nq))
     res = ik.solve(robot, task, q_init, **options)
+    expect = problem.reader("expect")
     limits = options.get("limits", (robot.lower, robot.upper))
+    if expect.has("lower") or expect.has("upper"):  # the limits the result is checked against
+        limits = (expect.vector("lower", robot.nq, default=limits[0]),
+                  expect.vector("upper", robot.nq, default=limits[1]))
     violation = float(np.max(np.maximum(limits[0] - res.q, 0) + np.maximum(res.q - limits[1], 0)))
     summary = {
         "method": res.method, "status": res.status, "converged": res.converged,
         "iterations": res.iterations, "error": res.error, "gradient": float(res.gradients[-1]),
         "abs_q": float(np.abs(res.q).max()), "limit_violation": violation,
+        "restarts": res.restarts,
         "solve_time": res.solve_time, "q": res.q.tolist(),
     }
     return res, summary

@@ -200,6 +200,8 @@ def _expect_checks(problem: Problem, summary: dict[str, Any]) -> list[Check]:
     reader = problem.reader("expect")
     checks = []
     for key, expected in reader.values.items():
+        if key in ("lower", "upper"):  # parameters of a check, not checks
+            continue
         if key.startswith("max_") or key.startswith("min_"):
             field_name = key[4:]
             actual = summary.get(field_name)

@@ -11,7 +11,8 @@ from numpy.typing import ArrayLike
 
 from optarm._validate import as_float, as_int, as_vector
 from optarm.errors import InputError, SolverNotFound
-from optarm.ik import gauss_newton
+from optarm.ik import gauss_newton, nlp, qp
+from optarm.ik.limits import RESTARTS
 from optarm.ik.result import STATUSES, IKResult, IKWarning
 from optarm.ik.tasks import Posture, Task
 from optarm.rotations import wrap_angles
@@ -20,7 +21,11 @@ __all__ = ["solve", "METHODS", "wrap_joints"]
 
 _WHERE = "ik.solve"
 
-METHODS: dict[str, Callable[..., IKResult]] = {"gauss-newton": gauss_newton.solve}
+METHODS: dict[str, Callable[..., IKResult]] = {
+    "gauss-newton": gauss_newton.solve,
+    "nlp": nlp.solve,
+    "qp": qp.solve,
+}
 """Registered IK methods by name."""
 
 
@@ -45,7 +50,8 @@ def solve(robot, task: Task, q_init: ArrayLike, method: str = "gauss-newton", *,
           line_search: bool = False, damping: float = 1e-8, tol: float = 1e-6,
           max_iter: int = 200, beta: float = 0.5, wrap: bool = False,
           posture: Posture | None = None, limits: tuple[ArrayLike, ArrayLike] | None = None,
-          solver: str | None = None, error_tol: float = 1e-4, **options) -> IKResult:
+          solver: str | None = None, error_tol: float = 1e-4, restarts: int | None = None,
+          time_budget: float | None = None, seed: int = 0) -> IKResult:
     """Solve an inverse kinematics problem.
 
     Gauss-Newton (the lab's Fig. 3): e = x(q) − x_d, step Δq = −(J̄ᵀJ̄ + λI)⁻¹J̄ᵀē, stop when
@@ -64,10 +70,15 @@ def solve(robot, task: Task, q_init: ArrayLike, method: str = "gauss-newton", *,
         beta: line-search reduction factor in (0, 1).
         wrap: wrap revolute joints of the result into [−π, π).
         posture: optional `Posture` (redundancy resolution, the lab's section 2.6).
-        limits: (lower, upper) joint limits for constrained methods.
-        solver: the NLP/QP solver name for constrained methods.
+        limits: (lower, upper) joint limits of "nlp" and "qp" (default: the robot's; ±inf for
+            continuous joints). Every q they return is within them.
+        solver: "nlp": an nlpsol plugin of `nlp.SOLVERS` (default "ipopt"); "qp": a
+            qpsolvers backend (default "proxqp").
         error_tol: task-error norm below which a stationary point counts as converged.
-        **options: further options of constrained methods.
+        restarts: "nlp"/"qp": restarts from seeded random guesses within the limits when a
+            solve fails (default `RESTARTS`).
+        time_budget: "nlp"/"qp": stop restarting after this many seconds.
+        seed: seed of the restart guesses.
 
     Returns:
         An `IKResult`. Not converging is a status and an `IKWarning`, never an exception.
@@ -105,14 +116,22 @@ def solve(robot, task: Task, q_init: ArrayLike, method: str = "gauss-newton", *,
     common = dict(line_search=bool(line_search), damping=damping, tol=tol, max_iter=max_iter,
                   beta=beta, q_posture=q_posture, weight=weight, error_tol=error_tol)
     if method == "gauss-newton":
-        if limits is not None or solver is not None or options:
-            extra = [k for k, v in (("limits", limits), ("solver", solver)) if v is not None]
-            raise InputError(f"The option(s) {extra + sorted(options)} of {_WHERE} do not apply "
-                             "to method 'gauss-newton'.")
+        extra = [k for k, v in (("limits", limits), ("solver", solver), ("restarts", restarts),
+                                ("time_budget", time_budget)) if v is not None]
+        if extra:
+            raise InputError(f"The option(s) {extra} of {_WHERE} do not apply to method "
+                             "'gauss-newton' (they are for 'nlp' and 'qp').")
         result = METHODS[method](robot, task, q0, **common)
     else:
-        result = METHODS[method](robot, task, q0, limits=limits, solver=solver, **common,
-                                 **options)
+        restarts = RESTARTS if restarts is None else as_int("restarts", restarts, _WHERE)
+        if time_budget is not None:
+            time_budget = as_float("time_budget", time_budget, _WHERE, minimum=0.0)
+        seed = as_int("seed", seed, _WHERE)
+        if solver is not None and not isinstance(solver, str):
+            raise InputError(f"The 'solver' option of {_WHERE} must be a string. Got {solver!r}.")
+        result = METHODS[method](robot, task, q0, limits=limits, solver=solver,
+                                 restarts=restarts, time_budget=time_budget, seed=seed,
+                                 **common)
     if wrap:
         result = dataclasses.replace(result, q=wrap_joints(robot, result.q))
     if not result.converged:

@@ -1,0 +1,160 @@
+"""What the constrained IK methods share: joint limits, the initial guess, restarts."""
+
+from __future__ import annotations
+
+import time
+import warnings
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from optarm.errors import InputError
+from optarm.ik.result import IKWarning
+
+__all__ = ["resolve_limits", "clip_guess", "Attempt", "with_restarts", "RESTARTS",
+           "LIMIT_TOLERANCE", "Box"]
+
+RESTARTS = 5
+"""Default number of restarts from random guesses when a constrained solve fails."""
+
+LIMIT_TOLERANCE = 1e-9
+"""Largest violation of a limit a constrained method may return (it returns none)."""
+
+# Unbounded (continuous) joints draw their random restart guesses in [-pi, pi).
+_UNBOUNDED_RANGE = np.pi
+
+
+def resolve_limits(robot, limits: tuple[ArrayLike, ArrayLike] | None,
+                   where: str) -> tuple[np.ndarray, np.ndarray]:
+    """Validated (lower, upper) joint limits; default the robot's (±inf for continuous joints).
+
+    Raises:
+        InputError: not a pair, wrong lengths, NaN, or lower > upper (naming the joint).
+    """
+    if limits is None:
+        return robot.lower.copy(), robot.upper.copy()
+    try:
+        lower, upper = limits
+        lower = np.asarray(lower, dtype=float)
+        upper = np.asarray(upper, dtype=float)
+    except (TypeError, ValueError):
+        raise InputError(f"The 'limits' option of {where} must be a pair (lower, upper) of "
+                         f"({robot.nq},) arrays. Got {limits!r}.") from None
+    for name, value in (("lower", lower), ("upper", upper)):
+        if value.shape != (robot.nq,):
+            raise InputError(f"The 'limits' option of {where} needs {name} of shape "
+                             f"({robot.nq},). Got shape {value.shape}.")
+        if np.isnan(value).any():
+            raise InputError(f"The 'limits' option of {where} has NaN in {name}.")
+    bad = np.flatnonzero(lower > upper)
+    if bad.size:
+        k = int(bad[0])
+        raise InputError(f"The 'limits' option of {where} has lower > upper for joint "
+                         f"'{robot.joint_names[k]}': lower {lower[k]:g}, upper {upper[k]:g}.")
+    return lower, upper
+
+
+PERIODIC_SLACK = 1e-6
+"""A revolute joint whose range spans at least 2π − this is periodic (see `Box`)."""
+
+
+@dataclass(frozen=True)
+class Box:
+    """The joint limits as the constrained solvers see them.
+
+    A revolute joint whose range spans a full turn (upper − lower >= 2π − `PERIODIC_SLACK`,
+    e.g. ±π or ±2π) is periodic: every angle has an equivalent within its range, so its bound
+    is an artificial cut, not an end-stop, and cutting the circle there only creates spurious
+    local minima. The solvers leave periodic joints unbounded and `into_range` returns the
+    equivalent angle within the limits (moved by at most the range's shortfall from a full
+    turn, ~4e-9 rad for ±3.14159265). Every other joint keeps its bounds.
+
+    Attributes:
+        lower, upper: (nq,) the limits every returned q satisfies.
+        solver_lower, solver_upper: the bounds given to the solver (±inf where periodic).
+        periodic: (nq,) mask of the periodic joints.
+    """
+
+    lower: np.ndarray
+    upper: np.ndarray
+    solver_lower: np.ndarray
+    solver_upper: np.ndarray
+    periodic: np.ndarray
+
+    @classmethod
+    def of(cls, robot, lower: np.ndarray, upper: np.ndarray) -> Box:
+        angular = np.array([kind != "prismatic" for kind in robot.joint_types])
+        periodic = angular & (upper - lower >= 2 * np.pi - PERIODIC_SLACK)
+        return cls(lower, upper, np.where(periodic, -np.inf, lower),
+                   np.where(periodic, np.inf, upper), periodic)
+
+    def into_range(self, q: np.ndarray) -> np.ndarray:
+        """q with periodic joints moved by the fewest whole turns into their range."""
+        turn = 2 * np.pi
+        out = q.copy()
+        k = self.periodic & np.isfinite(q)
+        low = k & (out < self.lower)
+        out[low] += turn * np.ceil((self.lower[low] - out[low]) / turn)
+        high = k & (out > self.upper)
+        out[high] -= turn * np.ceil((out[high] - self.upper[high]) / turn)
+        return np.clip(out, self.lower, self.upper)  # the sliver short of a full turn
+
+
+def clip_guess(robot, q0: np.ndarray, lower: np.ndarray, upper: np.ndarray,
+               where: str) -> np.ndarray:
+    """The guess clipped into the limits; an `IKWarning` names the joints that were outside."""
+    clipped = np.clip(q0, lower, upper)
+    outside = np.flatnonzero(clipped != q0)
+    if outside.size:
+        names = ", ".join(f"'{robot.joint_names[k]}' ({q0[k]:.4g} not in [{lower[k]:.4g}, "
+                          f"{upper[k]:.4g}])" for k in outside)
+        warnings.warn(IKWarning(f"{where}: the initial guess is outside the limits for {names}; "
+                                "it was clipped into them."), stacklevel=4)
+    return clipped
+
+
+def random_guess(rng: np.random.Generator, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
+    """A uniform random configuration within the limits (±π for unbounded joints)."""
+    span = 2 * _UNBOUNDED_RANGE
+    lo = np.where(np.isfinite(lower), lower,
+                  np.where(np.isfinite(upper), upper - span, -_UNBOUNDED_RANGE))
+    hi = np.where(np.isfinite(upper), upper, lo + span)
+    return rng.uniform(lo, hi)
+
+
+@dataclass
+class Attempt:
+    """One constrained solve from one guess."""
+
+    q: np.ndarray
+    error: float
+    status: str          # "converged", "local_minimum", "max_iter", "solver_failed", ...
+    iterations: int
+    errors: list
+    gradients: list
+
+
+def with_restarts(attempt: Callable[[np.ndarray], Attempt], q0: np.ndarray,
+                  lower: np.ndarray, upper: np.ndarray, restarts: int,
+                  time_budget: float | None, seed: int) -> tuple[Attempt, int, int]:
+    """Run `attempt` from q0, then from seeded random guesses until one converges.
+
+    Stops at the first converged attempt, after `restarts` restarts, or once `time_budget`
+    seconds have passed. Returns (the best attempt: converged, else least error; restarts used;
+    total iterations).
+    """
+    start = time.perf_counter()
+    rng = np.random.default_rng(seed)
+    best = attempt(q0)
+    total = best.iterations
+    used = 0
+    while (best.status != "converged" and used < restarts
+           and (time_budget is None or time.perf_counter() - start < time_budget)):
+        used += 1
+        trial = attempt(random_guess(rng, lower, upper))
+        total += trial.iterations
+        if trial.status == "converged" or trial.error < best.error:
+            best = trial
+    return best, used, total

@@ -1,0 +1,179 @@
+"""Joint-limit-constrained IK by sequential quadratic programming (qpsolvers backends).
+
+Each iteration solves the Gauss-Newton model within the box of the limits,
+
+    min_Δq ½‖J̄Δq + ē‖² + ½λ‖Δq‖²   s.t.  lower − q ≤ Δq ≤ upper − q,
+
+through `qpsolvers.solve_qp` (ProxQP by default), with an optional backtracking line search,
+and stops on the first-order optimality of the bounded problem: the projected gradient
+‖q − clip(q − J̄ᵀē, lower, upper)‖ < tol. The QP data (H = J̄ᵀJ̄ + (w² + λ)I, J̄ᵀē) come from
+one CasADi function built once per robot and task kind.
+"""
+
+from __future__ import annotations
+
+import time
+
+import casadi as ca
+import numpy as np
+
+from optarm import codegen
+from optarm._evaluate import Evaluator
+from optarm.errors import MissingDependency, SolverNotFound
+from optarm.ik import gauss_newton
+from optarm.ik.limits import Attempt, Box, clip_guess, resolve_limits, with_restarts
+from optarm.ik.result import IKResult
+from optarm.ik.tasks import Task
+
+__all__ = ["available_solvers", "qp_function", "solve"]
+
+DEFAULT_SOLVER = "proxqp"
+
+# Tolerances handed to the backends: the box QP must be solved accurately, or the outer
+# iteration stalls short of the projected-gradient test.
+_SOLVER_OPTIONS = {
+    "proxqp": {"eps_abs": 1e-12, "eps_rel": 0.0},
+    "osqp": {"eps_abs": 1e-10, "eps_rel": 1e-10, "max_iter": 20000, "verbose": False},
+}
+
+_SPARSE = {"osqp"}  # backends that want a scipy.sparse matrix
+
+_BIG = 1e20  # stands for an infinite bound in the QP backends
+
+STALL = 1e-14
+"""A step shorter than this (‖αΔq‖) ends the iteration: the bounded problem is stationary."""
+
+
+def _qpsolvers():
+    try:
+        import qpsolvers
+    except ImportError:
+        raise MissingDependency("qpsolvers", "qp", "The 'qp' IK method") from None
+    return qpsolvers
+
+
+def available_solvers() -> list[str]:
+    """The qpsolvers backends installed here."""
+    return sorted(_qpsolvers().available_solvers)
+
+
+def qp_function(robot, task: Task) -> ca.Function:
+    """``(q, target, q_posture, weight, damping) -> (H, gradient, error, cost)`` (cached)."""
+    def build():
+        q, target, q_posture, weight, e, J, e_q, cost = gauss_newton._expressions(robot, task)
+        damping = ca.SX.sym("damping")
+        H = J.T @ J + (weight**2 + damping) * ca.SX.eye(robot.nq)
+        gradient = J.T @ e + weight**2 * e_q
+        return ca.Function(
+            f"ik_qp_{gauss_newton._name(robot, task)}", [q, target, q_posture, weight, damping],
+            [ca.densify(H), ca.densify(gradient), ca.norm_2(e), cost],
+            ["q", "target", "q_posture", "weight", "damping"],
+            ["H", "gradient", "error", "cost"])
+    return robot.cached(("ik_qp", gauss_newton._name(robot, task)), build)
+
+
+def _evaluator(robot, task: Task) -> Evaluator:
+    def build():
+        f = qp_function(robot, task)
+        return Evaluator(codegen.jit(f) if codegen.jit_enabled() else f)
+    return robot.cached(("ik_qp_evaluator", gauss_newton._name(robot, task)), build)
+
+
+def solve(robot, task: Task, q_init: np.ndarray, *, limits, solver: str | None,
+          line_search: bool, damping: float, tol: float, max_iter: int, beta: float,
+          q_posture: np.ndarray, weight: float, error_tol: float, restarts: int,
+          time_budget: float | None, seed: int) -> IKResult:
+    """Constrained IK by sequential QP, with restarts (inputs validated by `ik.solve`)."""
+    start = time.perf_counter()
+    qpsolvers = _qpsolvers()
+    from scipy.sparse import csc_matrix
+
+    solver = solver or DEFAULT_SOLVER
+    if solver not in qpsolvers.available_solvers:
+        raise SolverNotFound("QP solver", solver, available_solvers())
+    options = _SOLVER_OPTIONS.get(solver, {})
+    lower, upper = resolve_limits(robot, limits, "ik.solve")
+    box = Box.of(robot, lower, upper)
+    lb, ub = box.solver_lower, box.solver_upper
+    ev = _evaluator(robot, task)
+    ev.inputs[1][:] = task.parameters()
+    ev.inputs[2][:] = q_posture
+    ev.inputs[3][...] = weight
+    ev.inputs[4][...] = damping
+    H_out = ev.outputs[0]
+    s = gauss_newton.stepper(robot, task)
+    s.bind(task, q_posture, weight, damping, tol)
+    step_in, (error_out, g_out, step_out, cost_out) = s.step.inputs[0], s.step.outputs
+    cost_in, cost_value = s.cost.inputs[0], s.cost.outputs[0]
+    deadline = np.inf if time_budget is None else start + time_budget
+
+    def box_step(q: np.ndarray) -> np.ndarray | None:
+        """The QP step: the Gauss-Newton step itself when it stays within the box (then it is
+        the QP's solution), else the backend's solution."""
+        free = q + step_out
+        if (free >= lb).all() and (free <= ub).all():
+            return step_out.copy()
+        ev.inputs[0][:] = q
+        ev.evaluate()
+        H = csc_matrix(H_out) if solver in _SPARSE else H_out.copy()
+        return qpsolvers.solve_qp(H, g_out.copy(), lb=np.maximum(lb - q, -_BIG),
+                                  ub=np.minimum(ub - q, _BIG), solver=solver, **options)
+
+    def attempt(guess: np.ndarray) -> Attempt:
+        q = guess.copy()
+        errors, gradients = [], []
+        status = "max_iter"
+        iterations = 0
+        while True:
+            step_in[:] = q
+            s.step.evaluate()
+            error = float(error_out[0])
+            projected = float(np.linalg.norm(q - np.clip(q - g_out, lb, ub)))
+            errors.append(error)
+            gradients.append(projected)
+            if not np.isfinite(error):
+                status = "diverged"
+                break
+            if projected < tol:
+                status = "converged" if error <= error_tol else "local_minimum"
+                break
+            if iterations >= max_iter or time.perf_counter() > deadline:
+                break
+            dq = box_step(q)
+            if dq is None or not np.isfinite(dq).all():
+                status = "solver_failed"
+                break
+            alpha = 1.0
+            if line_search:
+                cost0 = float(cost_out[0])
+                while True:
+                    cost_in[:] = q + alpha * dq
+                    s.cost.evaluate()
+                    if cost_value[0] < cost0:
+                        break
+                    alpha *= beta
+                    if alpha < gauss_newton.ALPHA_MIN:
+                        status = "line_search_failed"
+                        break
+                if status == "line_search_failed":
+                    break
+            q_next = np.clip(q + alpha * dq, lb, ub)
+            iterations += 1
+            if np.linalg.norm(q_next - q) < STALL:
+                q = q_next
+                status = "converged" if error <= error_tol else "local_minimum"
+                break
+            q = q_next
+        q = box.into_range(q)
+        cost_in[:] = q
+        s.cost.evaluate()
+        error = float(s.cost.outputs[1][0])
+        return Attempt(q, error if np.isfinite(error) else np.inf, status, iterations, errors,
+                       gradients)
+
+    q0 = clip_guess(robot, q_init, lower, upper, "ik.solve")
+    best, used, total = with_restarts(attempt, q0, lower, upper, restarts, time_budget, seed)
+    return IKResult(q=best.q, converged=best.status == "converged", status=best.status,
+                    iterations=total, error=best.error, errors=np.array(best.errors),
+                    gradients=np.array(best.gradients),
+                    solve_time=time.perf_counter() - start, method="qp", restarts=used)
