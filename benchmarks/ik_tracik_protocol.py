@@ -1,18 +1,27 @@
 """IK benchmark, TRAC-IK protocol: random q within the limits → FK → IK from the mid-limit seed.
 
-Success: every position axis within `--tol` [m] and every component of the orientation error
-(log map) within `--tol` [rad]. Reports the success rate and mean / median / p95 time per solve
-for optarm's Gauss-Newton (with and without line search) and, side by side in the same run, a
-Pinocchio damped-least-squares loop written as in Pinocchio's inverse-kinematics example.
+A solve succeeds when every position axis is within `--tol` [m], every component of the
+orientation error (log map) within `--tol` [rad], and q within the joint limits. Reported per
+method: success rate, mean time per solve (failures included), median and p95. Every method
+runs on the same targets in the same process, side by side:
 
-Run: ``python benchmarks/ik_tracik_protocol.py --robot ur5 --samples 2000``
+- optarm ``gauss-newton`` (constant step), ``gauss-newton-ls`` (line search), ``gauss-newton-wrap``
+  (wrapped: the unconstrained baseline; fails when it leaves the limits);
+- optarm constrained ``nlp-<solver>`` and ``qp-<solver>`` with restarts within `--budget`;
+- ``pinocchio-dls``: the damped least-squares loop of Pinocchio's IK example;
+- ``tracik``: TRAC-IK itself (the ``pytracik`` wheel), with the same budget and tolerance.
+
+Run: ``python benchmarks/ik_tracik_protocol.py --robot ur5 --samples 10000``
 """
 
 from __future__ import annotations
 
 import argparse
+import re
+import tempfile
 import time
 import warnings
+from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
@@ -20,6 +29,9 @@ from _common import machine, markdown_table, stats_ms
 
 import optarm
 from optarm import ik
+
+DEFAULT_METHODS = ["gauss-newton", "gauss-newton-wrap", "nlp-fatrop", "nlp-ipopt", "qp-daqp",
+                   "qp-proxqp", "pinocchio-dls", "tracik"]
 
 
 def pose_errors(robot, q, T_target) -> tuple[float, float]:
@@ -30,10 +42,19 @@ def pose_errors(robot, q, T_target) -> tuple[float, float]:
     return float(dp), float(dR)
 
 
-def optarm_gn(robot, line_search: bool):
+def optarm_method(robot, name: str, budget: float, max_iter: int):
+    """A solve function for one of optarm's methods."""
+    if name.startswith("gauss-newton"):
+        options = {"line_search": name == "gauss-newton-ls", "wrap": name == "gauss-newton-wrap",
+                   "max_iter": 100}
+    else:
+        method, solver = name.split("-", 1)
+        options = {"method": method, "solver": solver, "restarts": 10_000,
+                   "time_budget": budget, "max_iter": max_iter,
+                   "line_search": method == "qp"}
+
     def solve(T_target, seed):
-        res = ik.solve(robot, ik.Pose(T_target), seed, line_search=line_search, max_iter=100)
-        return res.q
+        return ik.solve(robot, ik.Pose(T_target), seed, **options).q
     return solve
 
 
@@ -60,47 +81,85 @@ def pinocchio_dls(robot, eps: float, it_max: int = 1000, dt: float = 1e-1, damp:
     return solve
 
 
-def run(robot_name: str, samples: int, tol: float, seed: int) -> str:
+def tracik(robot, budget: float, eps: float, workdir: Path):
+    """TRAC-IK on a copy of the URDF it can read (see PEERS.md's quirks)."""
+    from trac_ik import TracIK
+
+    text = Path(robot.urdf_path).read_text()
+    text = re.sub(r"<safety_controller[^>]*/>", "", text)  # it misreads limits with these
+    root = re.search(r'<link\s+name="([^"]+)"', text).group(1)
+    if 'name="world"' not in text:  # KDL refuses a root link with inertia
+        text = text.replace("</robot>", f'<link name="world"/><joint name="world_fixed" '
+                            f'type="fixed"><parent link="world"/><child link="{root}"/>'
+                            '</joint></robot>')
+    path = workdir / f"{robot.name}_tracik.urdf"
+    path.write_text(text)
+    solver = TracIK("world", robot.ee_frame, str(path), timeout=budget, epsilon=eps)
+    lower, upper = solver.joint_limits
+    if np.abs(lower - robot.lower).max() > 1e-6 or np.abs(upper - robot.upper).max() > 1e-6:
+        raise RuntimeError(f"TRAC-IK read other joint limits: {lower}, {upper}")
+
+    def solve(T_target, seed):
+        q = solver.ik(T_target[:3, 3], T_target[:3, :3], seed_jnt_values=seed)
+        return seed if q is None else np.asarray(q, dtype=float)
+    return solve
+
+
+def run(robot_name: str, samples: int, tol: float, budget: float, seed: int,
+        methods: list[str], max_iter: int) -> str:
     robot = optarm.load_robot(robot_name)
     rng = np.random.default_rng(seed)
-    lower = np.where(np.isfinite(robot.lower), robot.lower, -np.pi)
-    upper = np.where(np.isfinite(robot.upper), robot.upper, np.pi)
-    qs = rng.uniform(lower, upper, (samples, robot.nq))
+    qs = rng.uniform(robot.lower, robot.upper, (samples, robot.nq))
     targets = [robot.fk(q) for q in qs]
     q_seed = robot.mid_limits
-    methods = {
-        "optarm gauss-newton": optarm_gn(robot, False),
-        "optarm gauss-newton + line search": optarm_gn(robot, True),
-        "pinocchio DLS (its IK example)": pinocchio_dls(robot, eps=tol),
-    }
     rows = []
-    for name, solve in methods.items():
-        solve(targets[0], q_seed)  # warm-up: builds what is built once
-        times, ok = [], 0
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            for T in targets:
-                start = time.perf_counter()
-                q = solve(T, q_seed)
-                times.append(time.perf_counter() - start)
-                dp, dR = pose_errors(robot, q, T)
-                ok += dp < tol and dR < tol
-        s = stats_ms(np.array(times))
-        rows.append([name, f"{100 * ok / samples:.2f} %", f"{s['mean']:.3f}",
-                     f"{s['median']:.3f}", f"{s['p95']:.3f}"])
+    with tempfile.TemporaryDirectory() as workdir:
+        for name in methods:
+            if name == "pinocchio-dls":
+                solve = pinocchio_dls(robot, eps=tol)
+            elif name == "tracik":
+                try:
+                    solve = tracik(robot, budget, tol, Path(workdir))
+                except ImportError:
+                    rows.append([name, "not installed (pip install pytracik)", "", "", ""])
+                    continue
+            else:
+                solve = optarm_method(robot, name, budget, max_iter)
+            solve(targets[0], q_seed)  # warm-up: builds (and compiles) what is built once
+            times, ok = [], 0
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                for T in targets:
+                    start = time.perf_counter()
+                    q = solve(T, q_seed)
+                    elapsed = time.perf_counter() - start
+                    dp, dR = pose_errors(robot, q, T)
+                    inside = (q >= robot.lower - 1e-9).all() and (q <= robot.upper + 1e-9).all()
+                    success = dp < tol and dR < tol and inside
+                    ok += success
+                    times.append(elapsed)
+            s = stats_ms(np.array(times))
+            rows.append([name, f"{100 * ok / samples:.2f} %", f"{s['mean']:.3f}",
+                         f"{s['median']:.3f}", f"{s['p95']:.3f}"])
     return (f"robot {robot_name}, {samples} samples, seed {seed}, tolerance {tol:g} per axis, "
-            f"mid-limit seed\n{machine()}\n\n"
+            f"budget {budget * 1e3:g} ms, mid-limit seed, success requires the limits\n"
+            f"{machine()}\n\n"
             + markdown_table(["method", "solved", "mean ms", "median ms", "p95 ms"], rows))
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--robot", default="ur5")
-    parser.add_argument("--samples", type=int, default=2000)
+    parser.add_argument("--samples", type=int, default=10_000)
     parser.add_argument("--tol", type=float, default=1e-5)
+    parser.add_argument("--budget", type=float, default=0.005, help="seconds per solve")
+    parser.add_argument("--max-iter", type=int, default=15,
+                        help="iterations per attempt of the constrained methods")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--methods", nargs="+", default=DEFAULT_METHODS)
     args = parser.parse_args()
-    print(run(args.robot, args.samples, args.tol, args.seed))
+    print(run(args.robot, args.samples, args.tol, args.budget, args.seed, args.methods,
+              args.max_iter))
 
 
 if __name__ == "__main__":
