@@ -217,9 +217,10 @@ def _expect_checks(problem: Problem, summary: dict[str, Any]) -> list[Check]:
 @functools.cache
 def kinds() -> dict[str, Kind]:
     """Problem kinds by name ("ik", ...), each defined in its own module."""
-    from optarm import _problem_ik, _problem_simulation
+    from optarm import _problem_ik, _problem_simulation, _problem_trajectory
 
-    return {"ik": _problem_ik.KIND, "simulation": _problem_simulation.KIND}
+    return {"ik": _problem_ik.KIND, "simulation": _problem_simulation.KIND,
+            "trajectory": _problem_trajectory.KIND}
 
 
 def load_problem(path: str | Path) -> Problem:

@@ -105,8 +105,14 @@ def axis_rotation(axis: np.ndarray, angle: ca.SX) -> ca.SX:
 
 
 def cholesky_solve(M: ca.SX, b: ca.SX) -> ca.SX:
-    """Solve M·x = b for a symmetric positive definite M by a symbolic Cholesky factorisation."""
+    """Solve M·X = B for a symmetric positive definite M by a symbolic Cholesky factorisation.
+
+    Args:
+        M: (n, n) SX, symmetric positive definite.
+        b: (n,) or (n, k) right-hand side(s).
+    """
     n = M.shape[0]
+    b = ca.SX(b)
     L = ca.SX.zeros(n, n)
     for j in range(n):
         d = M[j, j] - sum((L[j, k] ** 2 for k in range(j)), ca.SX(0))
@@ -114,12 +120,18 @@ def cholesky_solve(M: ca.SX, b: ca.SX) -> ca.SX:
         for i in range(j + 1, n):
             s = M[i, j] - sum((L[i, k] * L[j, k] for k in range(j)), ca.SX(0))
             L[i, j] = s / L[j, j]
-    y = ca.SX.zeros(n)
+    y = ca.SX.zeros(b.shape)
     for i in range(n):
-        y[i] = (b[i] - sum((L[i, k] * y[k] for k in range(i)), ca.SX(0))) / L[i, i]
-    x = ca.SX.zeros(n)
+        acc = b[i, :]
+        for k in range(i):
+            acc = acc - L[i, k] * y[k, :]
+        y[i, :] = acc / L[i, i]
+    x = ca.SX.zeros(b.shape)
     for i in reversed(range(n)):
-        x[i] = (y[i] - sum((L[k, i] * x[k] for k in range(i + 1, n)), ca.SX(0))) / L[i, i]
+        acc = y[i, :]
+        for k in range(i + 1, n):
+            acc = acc - L[k, i] * x[k, :]
+        x[i, :] = acc / L[i, i]
     return x
 
 

@@ -138,3 +138,14 @@ def test_functions_have_named_inputs_and_outputs():
     other = robot.frame_functions("wrist_2_link")
     assert other["fk"].name() == "fk_wrist_2_link"
     assert robot.frame_functions("wrist_2_link") is other  # built once, cached
+
+
+def test_cholesky_solve_vector_and_matrix_right_hand_sides():
+    from optarm.symbolic import cholesky_solve
+
+    rng = np.random.default_rng(7)
+    A = rng.normal(size=(5, 5))
+    M = A @ A.T + 5 * np.eye(5)
+    for b in (rng.normal(size=5), rng.normal(size=(5, 3))):
+        x = np.array(ca.evalf(cholesky_solve(ca.SX(M), ca.SX(b))))
+        assert np.abs(x.reshape(b.shape) - np.linalg.solve(M, b)).max() < 1e-12
