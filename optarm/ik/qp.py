@@ -24,6 +24,7 @@ from optarm.ik import gauss_newton
 from optarm.ik.limits import Attempt, Box, clip_guess, resolve_limits, with_restarts
 from optarm.ik.result import IKResult
 from optarm.ik.tasks import Task
+from optarm.symbolic import cholesky_solve
 
 __all__ = ["available_solvers", "qp_function", "solve"]
 
@@ -58,17 +59,33 @@ def available_solvers() -> list[str]:
 
 
 def qp_function(robot, task: Task) -> ca.Function:
-    """``(q, target, q_posture, weight, damping) -> (H, gradient, error, cost)`` (cached)."""
+    """One sequential-QP iteration's data, as a CasADi function (cached on the robot).
+
+    Inputs ``q, target, q_posture, weight, damping, lb, ub`` (±inf allowed); outputs ``H``
+    (J̄ᵀJ̄ + (w² + λ)I), ``gradient`` (J̄ᵀē), ``error`` (‖e‖), ``projected`` (the projected
+    gradient norm ‖q − clip(q − J̄ᵀē, lb, ub)‖), ``step`` (the unconstrained Gauss-Newton step
+    −H⁻¹J̄ᵀē), ``inside`` (1 when q + step is within [lb, ub]: then it is the QP's solution),
+    ``cost`` (½‖ē‖² at q) and ``cost_step`` (at q + step). One call per iteration, so the
+    Python loop only reads scalars unless a bound is active.
+    """
     def build():
         q, target, q_posture, weight, e, J, e_q, cost = gauss_newton._expressions(robot, task)
         damping = ca.SX.sym("damping")
+        lb, ub = ca.SX.sym("lb", robot.nq), ca.SX.sym("ub", robot.nq)
         H = J.T @ J + (weight**2 + damping) * ca.SX.eye(robot.nq)
         gradient = J.T @ e + weight**2 * e_q
+        step = -cholesky_solve(H, gradient)
+        projected = ca.norm_2(q - ca.fmin(ca.fmax(q - gradient, lb), ub))
+        trial = q + step
+        inside = ca.mmin(ca.vertcat(trial >= lb, trial <= ub))
+        cost_of = ca.Function("cost", [q, target, q_posture, weight], [cost])
         return ca.Function(
-            f"ik_qp_{gauss_newton._name(robot, task)}", [q, target, q_posture, weight, damping],
-            [ca.densify(H), ca.densify(gradient), ca.norm_2(e), cost],
-            ["q", "target", "q_posture", "weight", "damping"],
-            ["H", "gradient", "error", "cost"])
+            f"ik_qp_{gauss_newton._name(robot, task)}",
+            [q, target, q_posture, weight, damping, lb, ub],
+            [ca.densify(H), ca.densify(gradient), ca.norm_2(e), projected, ca.densify(step),
+             inside, cost, cost_of(trial, target, q_posture, weight)],
+            ["q", "target", "q_posture", "weight", "damping", "lb", "ub"],
+            ["H", "gradient", "error", "projected", "step", "inside", "cost", "cost_step"])
     return robot.cached(("ik_qp", gauss_newton._name(robot, task)), build)
 
 
@@ -86,8 +103,6 @@ def solve(robot, task: Task, q_init: np.ndarray, *, limits, solver: str | None,
     """Constrained IK by sequential QP, with restarts (inputs validated by `ik.solve`)."""
     start = time.perf_counter()
     qpsolvers = _qpsolvers()
-    from scipy.sparse import csc_matrix
-
     solver = solver or DEFAULT_SOLVER
     if solver not in qpsolvers.available_solvers:
         raise SolverNotFound("QP solver", solver, available_solvers())
@@ -96,28 +111,38 @@ def solve(robot, task: Task, q_init: np.ndarray, *, limits, solver: str | None,
     box = Box.of(robot, lower, upper)
     lb, ub = box.solver_lower, box.solver_upper
     ev = _evaluator(robot, task)
+    q_in = ev.inputs[0]
     ev.inputs[1][:] = task.parameters()
     ev.inputs[2][:] = q_posture
     ev.inputs[3][...] = weight
     ev.inputs[4][...] = damping
-    H_out = ev.outputs[0]
+    ev.inputs[5][:] = lb
+    ev.inputs[6][:] = ub
+    H_out, g_out, error_out, projected_out, step_out, inside_out, cost_out, cost_step_out = \
+        ev.outputs
     s = gauss_newton.stepper(robot, task)
     s.bind(task, q_posture, weight, damping, tol)
-    step_in, (error_out, g_out, step_out, cost_out) = s.step.inputs[0], s.step.outputs
-    cost_in, cost_value = s.cost.inputs[0], s.cost.outputs[0]
+    cost_in, (cost_value, error_value) = s.cost.inputs[0], s.cost.outputs
     deadline = np.inf if time_budget is None else start + time_budget
 
-    def box_step(q: np.ndarray) -> np.ndarray | None:
-        """The QP step: the Gauss-Newton step itself when it stays within the box (then it is
-        the QP's solution), else the backend's solution."""
-        free = q + step_out
-        if (free >= lb).all() and (free <= ub).all():
-            return step_out.copy()
-        ev.inputs[0][:] = q
-        ev.evaluate()
-        H = csc_matrix(H_out) if solver in _SPARSE else H_out.copy()
+    def qp_step(q: np.ndarray) -> np.ndarray | None:
+        if solver in _SPARSE:
+            from scipy.sparse import csc_matrix
+
+            H = csc_matrix(H_out)
+        else:
+            H = H_out.copy()
         return qpsolvers.solve_qp(H, g_out.copy(), lb=np.maximum(lb - q, -_BIG),
                                   ub=np.minimum(ub - q, _BIG), solver=solver, **options)
+
+    def backtrack(q: np.ndarray, dq: np.ndarray, cost0: float, alpha: float) -> float | None:
+        while alpha >= gauss_newton.ALPHA_MIN:
+            cost_in[:] = q + alpha * dq
+            s.cost.evaluate()
+            if cost_value[0] < cost0:
+                return alpha
+            alpha *= beta
+        return None
 
     def attempt(guess: np.ndarray) -> Attempt:
         q = guess.copy()
@@ -125,10 +150,9 @@ def solve(robot, task: Task, q_init: np.ndarray, *, limits, solver: str | None,
         status = "max_iter"
         iterations = 0
         while True:
-            step_in[:] = q
-            s.step.evaluate()
-            error = float(error_out[0])
-            projected = float(np.linalg.norm(q - np.clip(q - g_out, lb, ub)))
+            q_in[:] = q
+            ev.evaluate()
+            error, projected = float(error_out[0]), float(projected_out[0])
             errors.append(error)
             gradients.append(projected)
             if not np.isfinite(error):
@@ -139,27 +163,25 @@ def solve(robot, task: Task, q_init: np.ndarray, *, limits, solver: str | None,
                 break
             if iterations >= max_iter or time.perf_counter() > deadline:
                 break
-            dq = box_step(q)
-            if dq is None or not np.isfinite(dq).all():
-                status = "solver_failed"
-                break
+            if inside_out[0] == 1.0:  # the Gauss-Newton step is the QP's solution
+                dq = step_out.copy()
+                full_ok = cost_step_out[0] < cost_out[0]
+            else:
+                dq = qp_step(q)
+                if dq is None or not np.isfinite(dq).all():
+                    status = "solver_failed"
+                    break
+                full_ok = False
             alpha = 1.0
-            if line_search:
-                cost0 = float(cost_out[0])
-                while True:
-                    cost_in[:] = q + alpha * dq
-                    s.cost.evaluate()
-                    if cost_value[0] < cost0:
-                        break
-                    alpha *= beta
-                    if alpha < gauss_newton.ALPHA_MIN:
-                        status = "line_search_failed"
-                        break
-                if status == "line_search_failed":
+            if line_search and not full_ok:
+                alpha = backtrack(q, dq, float(cost_out[0]), 1.0 if inside_out[0] != 1.0
+                                  else beta)
+                if alpha is None:
+                    status = "line_search_failed"
                     break
             q_next = np.clip(q + alpha * dq, lb, ub)
             iterations += 1
-            if np.linalg.norm(q_next - q) < STALL:
+            if np.abs(q_next - q).max() < STALL:
                 q = q_next
                 status = "converged" if error <= error_tol else "local_minimum"
                 break
@@ -167,7 +189,7 @@ def solve(robot, task: Task, q_init: np.ndarray, *, limits, solver: str | None,
         q = box.into_range(q)
         cost_in[:] = q
         s.cost.evaluate()
-        error = float(s.cost.outputs[1][0])
+        error = float(error_value[0])
         return Attempt(q, error if np.isfinite(error) else np.inf, status, iterations, errors,
                        gradients)
 
