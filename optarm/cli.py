@@ -89,6 +89,21 @@ def _cmd_solve(args: argparse.Namespace) -> int:
     return 0 if all(o.passed for o in outcomes) else 1
 
 
+def _cmd_codegen(args: argparse.Namespace) -> int:
+    from optarm import codegen
+
+    robot = _robot(args.robot)
+    names = [n.strip() for n in args.functions.split(",") if n.strip()]
+    generated = codegen.generate(robot, names, args.out, prefix=args.prefix, batch=args.batch)
+    print(f"wrote {generated.source}, {generated.header} and {generated.readme}")
+    print("functions: " + ", ".join(generated.symbols))
+    if args.compile:
+        lib = codegen.compile(robot, names, directory=args.out, prefix=args.prefix,
+                              batch=args.batch)
+        print(f"compiled {lib.path}" + (" (reused from the cache)" if lib.reused else ""))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the `optarm` command."""
     parser = argparse.ArgumentParser(
@@ -103,6 +118,18 @@ def build_parser() -> argparse.ArgumentParser:
     solve.add_argument("path", help="a problem .toml file or a folder of them")
     solve.add_argument("--json", action="store_true", help="print one JSON document")
     solve.set_defaults(run=_cmd_solve)
+    gen = sub.add_parser("codegen", help="write C code of a robot's functions")
+    gen.add_argument("robot", help="a robot name or a URDF path")
+    gen.add_argument("--functions", default="fk,jacobian,rnea",
+                     help="comma-separated names (fk, jacobian, analytic_jacobian, jdot_qdot, "
+                          "rnea, gravity, mass_matrix, coriolis, forward_dynamics, energy, "
+                          "ik_step_position, ik_step_position_roll, ik_step_pose, "
+                          "simulation_step; <name>_batch for batched variants)")
+    gen.add_argument("--out", required=True, help="output folder")
+    gen.add_argument("--prefix", default=None, help="C prefix (default: the robot's name)")
+    gen.add_argument("--batch", type=int, default=1000, help="calls of the _batch variants")
+    gen.add_argument("--compile", action="store_true", help="also build a shared library")
+    gen.set_defaults(run=_cmd_codegen)
     return parser
 
 

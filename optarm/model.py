@@ -14,10 +14,10 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from optarm import codegen, dynamics
-from optarm._evaluate import CheckedEvaluator, with_finite_flag
+from optarm._evaluate import CheckedEvaluator, Evaluator, with_finite_flag
 from optarm._validate import as_vector
-from optarm.errors import FrameNotFound, MissingDependency, RobotNotFound, URDFError, \
-    UnsupportedJointError
+from optarm.errors import FrameNotFound, InputError, MissingDependency, RobotNotFound, \
+    URDFError, UnsupportedJointError
 from optarm.symbolic import Body, Frame, Joint, SymbolicModel, c_name
 
 __all__ = ["Robot", "load_robot", "robot_names"]
@@ -403,6 +403,69 @@ class Robot:
         """Kinetic and potential energy [J] (potential zero at the world origin's height)."""
         kinetic, potential = self._call("energy")(q, qd)
         return float(kinetic[0]), float(potential[0])
+
+    # -- batches ---------------------------------------------------------------------------
+
+    BATCH = 256
+    """Calls per evaluation of the batched (mapped) functions."""
+
+    def batch(self, name: str, *args: ArrayLike, frame: str | None = None) -> np.ndarray:
+        """Evaluate one function over N inputs at once (a `casadi.Function.map`, compiled).
+
+        Args:
+            name: "fk", "jacobian", "analytic_jacobian", "jdot_qdot", "rnea", "gravity",
+                "mass_matrix", "coriolis", "forward_dynamics".
+            *args: one (N, size) array per input of the function, e.g. ``qs`` (N, nq) for
+                "fk", ``(qs, qds, qdds)`` for "rnea" (gravity and f_ee take their defaults).
+            frame: for kinematic functions, the frame (default the ee frame).
+
+        Returns:
+            (N, ...) stacked outputs: (N, 4, 4) for "fk", (N, 6, nv) for "jacobian", (N, nv)
+            for torques.
+        """
+        from optarm._validate import as_batch
+
+        kinematic = name in ("fk", "jacobian", "analytic_jacobian", "jdot_qdot")
+        if not kinematic and name not in ("rnea", "gravity", "mass_matrix", "coriolis",
+                                          "forward_dynamics"):
+            raise InputError(f"Robot.batch cannot evaluate '{name}'.")
+        where = f"Robot.batch('{name}')"
+        ev = self._batch_evaluator(name, frame if kinematic else None)
+        n_user = len(ev.function.name_in()) - (2 if name == "rnea" else 0)
+        if len(args) != n_user:
+            raise InputError(f"{where} takes {n_user} arrays "
+                             f"({', '.join(ev.function.name_in()[:n_user])}). Got {len(args)}.")
+        arrays = [as_batch(n, a, ev.inputs[i].shape[0], where)
+                  for i, (n, a) in enumerate(zip(ev.function.name_in(), args))]
+        count = len(arrays[0])
+        if any(len(a) != count for a in arrays):
+            raise InputError(f"The arrays of {where} must have the same number of rows.")
+        if name == "rnea":
+            ev.inputs[3][...] = dynamics.GRAVITY[:, None]
+            ev.inputs[4][...] = 0.0
+        rows, cols = ev.function.size_out(0)
+        per_call = cols // self.BATCH
+        out = np.empty((count, rows, per_call))
+        for start in range(0, count, self.BATCH):
+            chunk = [a[start:start + self.BATCH] for a in arrays]
+            k = len(chunk[0])
+            for storage, part in zip(ev.inputs, chunk):
+                storage[:, :k] = part.T
+                storage[:, k:] = part[-1:].T  # padding: repeat the last row
+            ev.evaluate()
+            out[start:start + k] = ev.outputs[0].reshape(rows, self.BATCH, per_call)[:, :k] \
+                .transpose(1, 0, 2)
+        return out[:, :, 0] if per_call == 1 else out
+
+    def _batch_evaluator(self, name: str, frame: str | None):
+        def build():
+            if name in ("fk", "jacobian", "analytic_jacobian", "jdot_qdot"):
+                f = self.frame_functions(frame)[name]
+            else:
+                f = self.functions[name]
+            mapped = f.map(f"{f.name()}_batch{self.BATCH}", "serial", self.BATCH, [], [], {})
+            return Evaluator(codegen.jit(mapped) if codegen.jit_enabled() else mapped)
+        return self.cached(("batch", name, frame), build)
 
     # -- Pinocchio boundary -----------------------------------------------------------------
 
