@@ -89,9 +89,30 @@ def run(problem: Problem):
     return res, summary
 
 
+def plot(outcome, path):
+    from optarm import plots
+
+    return plots.ik_convergence(outcome.result, path, title=f"{outcome.problem.name}: "
+                                f"{outcome.result.status} in {outcome.result.iterations} it.")
+
+
+def scene(outcome):
+    """The robot at the solution, a marker at the target."""
+    from optarm import viz
+
+    problem = outcome.problem
+    robot = problem.robot()
+    s = viz.Scene()
+    s.add_robot(robot, outcome.result.q)
+    s.add_marker(make_task(problem, robot).position())
+    return s
+
+
 KIND = Kind(
     tables={"task": ("type", "target", "rpy", "frame"), "solver": SOLVER_KEYS,
             "posture": ("q", "weight"), "expect": EXPECT_KEYS},
     run=run,
     expect=EXPECT_KEYS,
+    plot=plot,
+    scene=scene,
 )

@@ -43,9 +43,29 @@ def run(problem: Problem):
     return log, summary
 
 
+def plot(outcome, path):
+    from optarm import plots
+
+    robot = outcome.problem.robot()
+    return plots.simulation(outcome.result, path, names=robot.joint_names,
+                            title=outcome.problem.name)
+
+
+def scene(outcome):
+    from optarm import viz
+
+    log = outcome.result
+    s = viz.Scene()
+    drawing = s.add_robot(outcome.problem.robot(), log.q[0])
+    s.animate(drawing, log.t, log.q)
+    return s
+
+
 KIND = Kind(
     tables={"simulation": ("q0", "qd0", "duration", "dt", "damping"),
             "end_stops": ("lower", "upper", "stiffness", "damping"), "expect": EXPECT_KEYS},
     run=run,
     expect=EXPECT_KEYS,
+    plot=plot,
+    scene=scene,
 )

@@ -84,4 +84,32 @@ def _tables():
             "expect": EXPECT_KEYS}
 
 
-KIND = Kind(tables=_tables(), run=run, expect=EXPECT_KEYS)
+def plot(outcome, path):
+    from optarm import plots
+
+    result = outcome.result
+    if isinstance(result, dict):  # joint-space move
+        return plots.joint_path(result["positions"], path, title=(
+            f"{outcome.problem.name}: {outcome.summary['deviation'] * 100:.1f} cm off the line"))
+    return plots.line_tracking(result, path, title=f"{outcome.problem.name}: "
+                               f"{result.max_deviation:.1e} m off the line")
+
+
+def scene(outcome):
+    from optarm import viz
+
+    robot = outcome.problem.robot()
+    result = outcome.result
+    s = viz.Scene()
+    if isinstance(result, dict):
+        t, q, positions = result["t"], result["q"], result["positions"]
+    else:
+        t, q, positions = result.t, result.q, result.positions
+        s.add_line(result.desired[0], result.desired[-1], name="desired")
+    s.add_path(positions, name="end_effector")
+    drawing = s.add_robot(robot, q[0])
+    s.animate(drawing, t, q)
+    return s
+
+
+KIND = Kind(tables=_tables(), run=run, expect=EXPECT_KEYS, plot=plot, scene=scene)

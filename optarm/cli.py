@@ -8,7 +8,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from optarm.errors import OptarmError
+from optarm.errors import InputError, OptarmError
 from optarm.model import Robot, load_robot
 
 __all__ = ["main"]
@@ -69,7 +69,13 @@ def _cmd_solve(args: argparse.Namespace) -> int:
     from optarm.problems import load_problems, run_problem
 
     problems = load_problems(args.path)  # every file is checked before anything runs
-    outcomes = [run_problem(p) for p in problems]
+    outcomes = []
+    for problem in _progress(problems, "solving"):
+        outcomes.append(run_problem(problem))
+        if args.plot:
+            from optarm.problems import plot_outcome
+
+            plot_outcome(outcomes[-1], args.plot)
     if args.json:
         doc = [{"problem": o.problem.name, "path": o.problem.path, "kind": o.problem.kind,
                 "robot": o.problem.robot_name, **o.summary, "passed": o.passed,
@@ -87,6 +93,44 @@ def _cmd_solve(args: argparse.Namespace) -> int:
         passed = sum(o.passed for o in outcomes)
         print(f"{passed} of {len(outcomes)} problems met their expectations.")
     return 0 if all(o.passed for o in outcomes) else 1
+
+
+def _progress(items, label: str):
+    """Iterate, showing a one-line progress counter on a terminal (stderr)."""
+    items = list(items)
+    show = sys.stderr.isatty() and len(items) > 1
+    for i, item in enumerate(items):
+        if show:
+            print(f"\r{label} {i + 1}/{len(items)}", end="", file=sys.stderr, flush=True)
+        yield item
+    if show:
+        print("\r" + " " * (len(label) + 12) + "\r", end="", file=sys.stderr, flush=True)
+
+
+def _cmd_view(args: argparse.Namespace) -> int:
+    from optarm import viz
+    from optarm.problems import load_problem, run_problem, scene_of
+
+    if args.target.endswith(".toml"):
+        outcome = run_problem(load_problem(args.target))
+        scene = scene_of(outcome)
+        what = f"problem {outcome.problem.name}"
+    else:
+        robot = _robot(args.target)
+        q = np.zeros(robot.nq) if args.q is None else np.array(args.q, dtype=float)
+        if q.shape != (robot.nq,):
+            raise InputError(f"--q needs {robot.nq} values for {robot.name}. Got {q.size}.")
+        scene = viz.Scene()
+        scene.add_robot(robot, q)
+        what = f"{robot.name} at q = {q.round(4).tolist()}"
+    if args.html:
+        path = scene.save_html(args.html)
+        print(f"wrote {path} ({what}); open it in a browser, offline")
+        return 0
+    live = scene.serve(args.port)
+    print(f"{what}: open {live.url} (meshcat on 127.0.0.1 only); Ctrl-C to stop")
+    live.wait_forever()
+    return 0
 
 
 def _cmd_codegen(args: argparse.Namespace) -> int:
@@ -117,7 +161,15 @@ def build_parser() -> argparse.ArgumentParser:
     solve = sub.add_parser("solve", help="run a problem file or every problem of a folder")
     solve.add_argument("path", help="a problem .toml file or a folder of them")
     solve.add_argument("--json", action="store_true", help="print one JSON document")
+    solve.add_argument("--plot", metavar="DIR", default=None,
+                       help="write one PNG per problem into DIR (named after it)")
     solve.set_defaults(run=_cmd_solve)
+    view = sub.add_parser("view", help="show a robot or a problem's result in meshcat")
+    view.add_argument("target", help="a robot name, a URDF path, or a problem .toml")
+    view.add_argument("--q", nargs="+", type=float, default=None, help="joint positions")
+    view.add_argument("--html", default=None, help="write a self-contained HTML page")
+    view.add_argument("--port", type=int, default=None, help="port of the live server")
+    view.set_defaults(run=_cmd_view)
     gen = sub.add_parser("codegen", help="write C code of a robot's functions")
     gen.add_argument("robot", help="a robot name or a URDF path")
     gen.add_argument("--functions", default="fk,jacobian,rnea",

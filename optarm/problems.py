@@ -24,7 +24,8 @@ import numpy as np
 
 from optarm.errors import OptarmError, ProblemError
 
-__all__ = ["Problem", "Outcome", "load_problem", "load_problems", "run_problem", "kinds", "Kind", "Check"]
+__all__ = ["Problem", "Outcome", "load_problem", "load_problems", "run_problem", "kinds", "Kind",
+           "Check", "plot_outcome", "scene_of"]
 
 _OPERATORS = {ast.Add: operator.add, ast.Sub: operator.sub, ast.Mult: operator.mul,
               ast.Div: operator.truediv, ast.Pow: operator.pow, ast.USub: operator.neg,
@@ -188,11 +189,13 @@ class Outcome:
 
 @dataclass(frozen=True)
 class Kind:
-    """A problem kind: its tables with their allowed keys, and how to run it."""
+    """A problem kind: its tables with their allowed keys, how to run, plot and show it."""
 
     tables: dict[str, tuple[str, ...]]
     run: Callable[[Problem], tuple[Any, dict[str, Any]]]
     expect: tuple[str, ...]
+    plot: Callable[[Outcome, Path], Path] | None = None
+    scene: Callable[[Outcome], Any] | None = None
 
 
 def _expect_checks(problem: Problem, summary: dict[str, Any]) -> list[Check]:
@@ -273,6 +276,17 @@ def load_problems(path: str | Path) -> list[Problem]:
     if not path.exists():
         raise ProblemError(f"{path}: no such file or folder.")
     return [load_problem(path)]
+
+
+def plot_outcome(outcome: Outcome, directory: str | Path) -> Path:
+    """Write the outcome's plot as DIR/<problem name>.png."""
+    kind = kinds()[outcome.problem.kind]
+    return kind.plot(outcome, Path(directory) / f"{outcome.problem.name}.png")
+
+
+def scene_of(outcome: Outcome):
+    """A `viz.Scene` showing the outcome (the solution, or the motion animated)."""
+    return kinds()[outcome.problem.kind].scene(outcome)
 
 
 def run_problem(problem: Problem) -> Outcome:

@@ -12,6 +12,7 @@ import optarm
 
 DATA = Path(__file__).parent / "data"
 ODD_URDF = DATA / "odd.urdf"
+PROBLEMS_DIR = Path(__file__).parents[1] / "problems"
 
 # Tolerances, in one place.
 TOL_KINEMATICS = 1e-10   # FK, Jacobians, J̇q̇ against Pinocchio

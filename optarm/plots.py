@@ -1,0 +1,142 @@
+"""Plots (matplotlib, Agg backend, PNG): what the lab plots, for any result of optarm.
+
+Every function takes a result and a path, writes one PNG and returns its path.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from optarm.errors import MissingDependency
+
+__all__ = ["ik_convergence", "joint_trajectories", "line_tracking", "simulation",
+           "quintic_vs_ruckig", "joint_path"]
+
+
+def _pyplot():
+    try:
+        import matplotlib
+    except ImportError:
+        raise MissingDependency("matplotlib", "plot", "Plotting") from None
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _save(fig, path) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    _pyplot().close(fig)
+    return path
+
+
+def ik_convergence(result, path, title: str = "") -> Path:
+    """The lab's IK plots: task-error and gradient norms per iteration (semilog)."""
+    plt = _pyplot()
+    fig, axes = plt.subplots(1, 2, figsize=(9, 3.4))
+    k = np.arange(len(result.errors))
+    for ax, values, label in ((axes[0], result.errors, "‖e‖ task error"),
+                              (axes[1], result.gradients, "‖J̄ᵀē‖ gradient")):
+        ax.semilogy(k, np.maximum(values, 1e-17), "o-", ms=3)
+        ax.set_xlabel("iteration")
+        ax.set_ylabel(label)
+        ax.grid(True, which="both", alpha=0.3)
+    fig.suptitle(title or f"{result.method}: {result.status} in {result.iterations} iterations")
+    return _save(fig, path)
+
+
+def joint_trajectories(t, q, qd, qdd, path, names=None, title: str = "") -> Path:
+    """Joint positions, velocities and accelerations against time."""
+    plt = _pyplot()
+    fig, axes = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
+    for ax, values, label in zip(axes, (q, qd, qdd), ("q [rad]", "q̇ [rad/s]", "q̈ [rad/s²]")):
+        for j in range(values.shape[1]):
+            ax.plot(t, values[:, j], label=names[j] if names else f"q{j + 1}")
+        ax.set_ylabel(label)
+        ax.grid(True, alpha=0.3)
+    axes[0].legend(fontsize=7, ncol=3)
+    axes[-1].set_xlabel("t [s]")
+    fig.suptitle(title)
+    return _save(fig, path)
+
+
+def line_tracking(line, path, title: str = "") -> Path:
+    """The end-effector path against the desired line, and the tracking error over time."""
+    plt = _pyplot()
+    fig = plt.figure(figsize=(10, 4))
+    ax = fig.add_subplot(1, 2, 1, projection="3d")
+    ax.plot(*line.desired.T, "g--", label="desired line")
+    ax.plot(*line.positions.T, "b-", lw=1, label="end effector")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_zlabel("z [m]")
+    ax.legend(fontsize=7)
+    ax2 = fig.add_subplot(1, 2, 2)
+    error = np.linalg.norm(line.positions - line.desired, axis=1)
+    ax2.semilogy(line.t, np.maximum(error, 1e-16))
+    ax2.set_xlabel("t [s]")
+    ax2.set_ylabel("‖p − p_d‖ [m]")
+    ax2.grid(True, which="both", alpha=0.3)
+    fig.suptitle(title or f"line at {line.level} level: {line.status}, "
+                 f"max deviation {line.max_deviation:.2e} m")
+    return _save(fig, path)
+
+
+def joint_path(positions, path, title: str = "") -> Path:
+    """An end-effector path in 3-D with the straight segment between its ends."""
+    plt = _pyplot()
+    fig = plt.figure(figsize=(5.5, 4.5))
+    ax = fig.add_subplot(projection="3d")
+    ax.plot(*positions.T, "b-", label="end effector")
+    ax.plot(*np.vstack([positions[0], positions[-1]]).T, "g--", label="straight segment")
+    ax.legend(fontsize=7)
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_zlabel("z [m]")
+    fig.suptitle(title)
+    return _save(fig, path)
+
+
+def simulation(log, path, names=None, title: str = "") -> Path:
+    """Simulation traces (q, q̇) and the energy against time."""
+    plt = _pyplot()
+    fig, axes = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
+    for j in range(log.q.shape[1]):
+        label = names[j] if names else f"q{j + 1}"
+        axes[0].plot(log.t, log.q[:, j], label=label)
+        axes[1].plot(log.t, log.qd[:, j], label=label)
+    axes[2].plot(log.t, log.energy, "k")
+    for ax, label in zip(axes, ("q [rad]", "q̇ [rad/s]", "energy [J]")):
+        ax.set_ylabel(label)
+        ax.grid(True, alpha=0.3)
+    axes[0].legend(fontsize=7, ncol=3)
+    axes[-1].set_xlabel("t [s]")
+    fig.suptitle(title)
+    return _save(fig, path)
+
+
+def quintic_vs_ruckig(traj, report, path, title: str = "") -> Path:
+    """The quintic against ruckig's trajectory of the same duration, per joint."""
+    plt = _pyplot()
+    fig, axes = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
+    t = report.t
+    q, qd, qdd = traj.at_time(t)
+    for ax, ours, theirs, label in zip(axes, (q, qd, qdd),
+                                       (report.ruckig_q, report.ruckig_qd, report.ruckig_qdd),
+                                       ("q", "q̇", "q̈")):
+        for j in range(q.shape[1]):
+            line, = ax.plot(t, ours[:, j], label=f"quintic q{j + 1}")
+            if theirs is not None:
+                ax.plot(t, theirs[:, j], "--", color=line.get_color(), label=f"ruckig q{j + 1}")
+        ax.set_ylabel(label)
+        ax.grid(True, alpha=0.3)
+    axes[0].legend(fontsize=6, ncol=2)
+    axes[-1].set_xlabel("t [s]")
+    fig.suptitle(title or f"quintic {report.quintic_duration:.2f} s vs ruckig optimum "
+                 f"{report.ruckig_duration:.2f} s")
+    return _save(fig, path)
