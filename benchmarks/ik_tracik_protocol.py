@@ -17,11 +17,8 @@ Run: ``python benchmarks/ik_tracik_protocol.py --robot ur5 --samples 10000``
 from __future__ import annotations
 
 import argparse
-import re
-import tempfile
 import time
 import warnings
-from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
@@ -29,6 +26,8 @@ from _common import machine, markdown_table, stats_ms
 
 import optarm
 from optarm import ik
+from optarm.errors import MissingDependency
+from optarm.peers import PEERS, make_peer
 
 DEFAULT_METHODS = ["gauss-newton", "gauss-newton-wrap", "nlp-fatrop", "nlp-ipopt", "qp-daqp",
                    "qp-proxqp", "pinocchio-dls", "tracik"]
@@ -58,53 +57,6 @@ def optarm_method(robot, name: str, budget: float, max_iter: int):
     return solve
 
 
-def pinocchio_dls(robot, eps: float, it_max: int = 1000, dt: float = 1e-1, damp: float = 1e-12):
-    """The loop of Pinocchio's IK example (examples/inverse-kinematics.py), on the ee frame."""
-    model = robot.pinocchio_model
-    data = model.createData()
-    fid = [i for i, f in enumerate(model.frames) if f.name == robot.ee_frame][0]
-
-    def solve(T_target, seed):
-        oMdes = pin.SE3(T_target[:3, :3], T_target[:3, 3])
-        q = robot.pinocchio_configuration(seed)
-        for _ in range(it_max):
-            pin.framesForwardKinematics(model, data, q)
-            iMd = data.oMf[fid].actInv(oMdes)
-            err = pin.log(iMd).vector
-            if np.linalg.norm(err) < eps:
-                break
-            J = pin.computeFrameJacobian(model, data, q, fid)
-            J = -pin.Jlog6(iMd.inverse()) @ J
-            v = -J.T @ np.linalg.solve(J @ J.T + damp * np.eye(6), err)
-            q = pin.integrate(model, q, v * dt)
-        return q[[model.joints[k + 1].idx_q for k in range(robot.nq)]]
-    return solve
-
-
-def tracik(robot, budget: float, eps: float, workdir: Path):
-    """TRAC-IK on a copy of the URDF it can read (see PEERS.md's quirks)."""
-    from trac_ik import TracIK
-
-    text = Path(robot.urdf_path).read_text()
-    text = re.sub(r"<safety_controller[^>]*/>", "", text)  # it misreads limits with these
-    root = re.search(r'<link\s+name="([^"]+)"', text).group(1)
-    if 'name="world"' not in text:  # KDL refuses a root link with inertia
-        text = text.replace("</robot>", f'<link name="world"/><joint name="world_fixed" '
-                            f'type="fixed"><parent link="world"/><child link="{root}"/>'
-                            '</joint></robot>')
-    path = workdir / f"{robot.name}_tracik.urdf"
-    path.write_text(text)
-    solver = TracIK("world", robot.ee_frame, str(path), timeout=budget, epsilon=eps)
-    lower, upper = solver.joint_limits
-    if np.abs(lower - robot.lower).max() > 1e-6 or np.abs(upper - robot.upper).max() > 1e-6:
-        raise RuntimeError(f"TRAC-IK read other joint limits: {lower}, {upper}")
-
-    def solve(T_target, seed):
-        q = solver.ik(T_target[:3, 3], T_target[:3, :3], seed_jnt_values=seed)
-        return seed if q is None else np.asarray(q, dtype=float)
-    return solve
-
-
 def run(robot_name: str, samples: int, tol: float, budget: float, seed: int,
         methods: list[str], max_iter: int) -> str:
     robot = optarm.load_robot(robot_name)
@@ -113,34 +65,31 @@ def run(robot_name: str, samples: int, tol: float, budget: float, seed: int,
     targets = [robot.fk(q) for q in qs]
     q_seed = robot.mid_limits
     rows = []
-    with tempfile.TemporaryDirectory() as workdir:
-        for name in methods:
-            if name == "pinocchio-dls":
-                solve = pinocchio_dls(robot, eps=tol)
-            elif name == "tracik":
-                try:
-                    solve = tracik(robot, budget, tol, Path(workdir))
-                except ImportError:
-                    rows.append([name, "not installed (pip install pytracik)", "", "", ""])
-                    continue
-            else:
-                solve = optarm_method(robot, name, budget, max_iter)
-            solve(targets[0], q_seed)  # warm-up: builds (and compiles) what is built once
-            times, ok = [], 0
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")
-                for T in targets:
-                    start = time.perf_counter()
-                    q = solve(T, q_seed)
-                    elapsed = time.perf_counter() - start
-                    dp, dR = pose_errors(robot, q, T)
-                    inside = (q >= robot.lower - 1e-9).all() and (q <= robot.upper + 1e-9).all()
-                    success = dp < tol and dR < tol and inside
-                    ok += success
-                    times.append(elapsed)
-            s = stats_ms(np.array(times))
-            rows.append([name, f"{100 * ok / samples:.2f} %", f"{s['mean']:.3f}",
-                         f"{s['median']:.3f}", f"{s['p95']:.3f}"])
+    for name in methods:
+        if name in PEERS:
+            try:
+                solve = make_peer(name, robot, tol, budget)
+            except MissingDependency as error:
+                rows.append([name, f"not run: {error}", "", "", ""])
+                continue
+        else:
+            solve = optarm_method(robot, name, budget, max_iter)
+        solve(targets[0], q_seed)  # warm-up: builds (and compiles) what is built once
+        times, ok = [], 0
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            for T in targets:
+                start = time.perf_counter()
+                q = solve(T, q_seed)
+                elapsed = time.perf_counter() - start
+                dp, dR = pose_errors(robot, q, T)
+                inside = (q >= robot.lower - 1e-9).all() and (q <= robot.upper + 1e-9).all()
+                success = dp < tol and dR < tol and inside
+                ok += success
+                times.append(elapsed)
+        s = stats_ms(np.array(times))
+        rows.append([name, f"{100 * ok / samples:.2f} %", f"{s['mean']:.3f}",
+                     f"{s['median']:.3f}", f"{s['p95']:.3f}"])
     return (f"robot {robot_name}, {samples} samples, seed {seed}, tolerance {tol:g} per axis, "
             f"budget {budget * 1e3:g} ms, mid-limit seed, success requires the limits\n"
             f"{machine()}\n\n"

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 from collections.abc import Sequence
 
 import numpy as np
@@ -133,6 +134,29 @@ def _cmd_view(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_compare(args: argparse.Namespace) -> int:
+    from optarm.study import load_study, run_study
+
+    study = load_study(args.study)
+    rows = run_study(study, args.out, workers=args.workers, dask=args.dask)
+    print((Path(args.out) / "summary.md").read_text().strip())
+    print(f"\n{len(rows)} results in {Path(args.out) / 'results.csv'}")
+    return 0
+
+
+def _cmd_bench(args: argparse.Namespace) -> int:
+    from optarm.benchmark import FUNCTIONS, machine, markdown_table, python_calls
+
+    functions = tuple(args.functions.split(",")) if args.functions else FUNCTIONS
+    unknown = [f for f in functions if f not in FUNCTIONS]
+    if unknown:
+        raise InputError(f"Unknown functions {unknown} for optarm bench; known: "
+                         f"{', '.join(FUNCTIONS)}.")
+    header, rows = python_calls(args.robots, functions, batch=args.batch)
+    print(machine() + "\n\n" + markdown_table(header, rows))
+    return 0
+
+
 def _cmd_codegen(args: argparse.Namespace) -> int:
     from optarm import codegen
 
@@ -164,6 +188,18 @@ def build_parser() -> argparse.ArgumentParser:
     solve.add_argument("--plot", metavar="DIR", default=None,
                        help="write one PNG per problem into DIR (named after it)")
     solve.set_defaults(run=_cmd_solve)
+    compare = sub.add_parser("compare", help="run a comparison study (solvers x robots)")
+    compare.add_argument("study", help="a study .toml file")
+    compare.add_argument("--out", required=True, help="output folder")
+    compare.add_argument("--workers", type=int, default=1, help="local worker processes")
+    compare.add_argument("--dask", default=None,
+                         help="a Dask scheduler address, or 'local' (a LocalCluster on loopback)")
+    compare.set_defaults(run=_cmd_compare)
+    bench = sub.add_parser("bench", help="per-call times against Pinocchio, from Python")
+    bench.add_argument("--robots", nargs="+", default=["ur5", "panda"])
+    bench.add_argument("--functions", default=None, help="comma-separated subset")
+    bench.add_argument("--batch", type=int, default=10_000)
+    bench.set_defaults(run=_cmd_bench)
     view = sub.add_parser("view", help="show a robot or a problem's result in meshcat")
     view.add_argument("target", help="a robot name, a URDF path, or a problem .toml")
     view.add_argument("--q", nargs="+", type=float, default=None, help="joint positions")
