@@ -89,11 +89,71 @@ def qp_function(robot, task: Task) -> ca.Function:
     return robot.cached(("ik_qp", gauss_newton._name(robot, task)), build)
 
 
+CHUNK = 8
+"""Iterations per call of the compiled inner loop (`chunk_function`)."""
+
+LINE_SEARCH_TRIALS = 6
+"""Step sizes 1, β, ..., β⁵ tried inside the compiled loop (smaller ones in Python)."""
+
+
+def chunk_function(robot, task: Task, line_search: bool) -> ca.Function:
+    """Up to `CHUNK` iterations whose Gauss-Newton step stays within the box, in one call.
+
+    While the step is inside the box it is the QP's solution, so these iterations need no QP
+    solver: the loop (with the line search over `LINE_SEARCH_TRIALS` step sizes) runs compiled.
+    It stops at the first iterate that converged (projected gradient < tol), whose step leaves
+    the box, whose trials all fail to decrease the cost, or when `budget` steps were taken;
+    Python then takes that iteration (QP backend, further backtracking) and calls it again.
+
+    Inputs ``q, target, q_posture, weight, damping, lb, ub, tol, budget, beta``; outputs
+    ``q_next``, ``taken`` and the ``error`` and ``projected`` norms at the iterates visited.
+    """
+    def build():
+        qp = qp_function(robot, task)
+        cost_of = gauss_newton.cost_function(robot, task)
+        names = ["q", "target", "q_posture", "weight", "damping", "lb", "ub"]
+        args = [ca.SX.sym(n, qp.size1_in(i)) for i, n in enumerate(names)]
+        tol, budget, beta = ca.SX.sym("tol"), ca.SX.sym("budget"), ca.SX.sym("beta")
+        x, taken, active = args[0], ca.SX(0), ca.SX(1)
+        errors, projected = [], []
+        for _ in range(CHUNK):
+            _, _, error, proj, step, inside, cost, _ = qp(x, *args[1:])
+            errors.append(error)
+            projected.append(proj)
+            can = active * (proj >= tol) * inside * (taken < budget)
+            if line_search:
+                alpha, found = ca.SX(0), ca.SX(0)
+                for j in range(LINE_SEARCH_TRIALS):
+                    trial_cost, _ = cost_of(x + beta**j * step, args[1], args[2], args[3])
+                    ok = (trial_cost < cost) * (1 - found)
+                    alpha = alpha + ok * beta**j
+                    found = found + ok
+            else:
+                alpha, found = ca.SX(1), ca.SX(1)
+            move = can * found
+            x = x + move * alpha * step
+            taken = taken + move
+            active = move
+        return ca.Function(
+            f"ik_qp_chunk_{gauss_newton._name(robot, task)}{'_ls' if line_search else ''}",
+            [*args, tol, budget, beta], [x, taken, ca.vertcat(*errors), ca.vertcat(*projected)],
+            [*names, "tol", "budget", "beta"], ["q_next", "taken", "error", "projected"])
+    return robot.cached(("ik_qp_chunk", gauss_newton._name(robot, task), line_search), build)
+
+
 def _evaluator(robot, task: Task) -> Evaluator:
     def build():
         f = qp_function(robot, task)
         return Evaluator(codegen.jit(f) if codegen.jit_enabled() else f)
     return robot.cached(("ik_qp_evaluator", gauss_newton._name(robot, task)), build)
+
+
+def _chunk_evaluator(robot, task: Task, line_search: bool) -> Evaluator:
+    def build():
+        f = chunk_function(robot, task, line_search)
+        return Evaluator(codegen.jit(f) if codegen.jit_enabled() else f)
+    return robot.cached(("ik_qp_chunk_evaluator", gauss_newton._name(robot, task), line_search),
+                        build)
 
 
 def solve(robot, task: Task, q_init: np.ndarray, *, limits, solver: str | None,
@@ -123,6 +183,13 @@ def solve(robot, task: Task, q_init: np.ndarray, *, limits, solver: str | None,
     s = gauss_newton.stepper(robot, task)
     s.bind(task, q_posture, weight, damping, tol)
     cost_in, (cost_value, error_value) = s.cost.inputs[0], s.cost.outputs
+    chunk = _chunk_evaluator(robot, task, line_search)
+    for i in range(1, 7):
+        chunk.inputs[i][...] = ev.inputs[i]
+    chunk.inputs[7][...] = tol
+    chunk.inputs[9][...] = beta
+    chunk_q, chunk_budget = chunk.inputs[0], chunk.inputs[8]
+    chunk_q_out, chunk_taken, chunk_errors, chunk_projected = chunk.outputs
     deadline = np.inf if time_budget is None else start + time_budget
 
     def qp_step(q: np.ndarray) -> np.ndarray | None:
@@ -149,7 +216,23 @@ def solve(robot, task: Task, q_init: np.ndarray, *, limits, solver: str | None,
         errors, gradients = [], []
         status = "max_iter"
         iterations = 0
+        use_chunk = True  # off while bounds are active (the chunk would stop at once)
         while True:
+            # iterations whose step stays within the box: compiled, by chunks
+            taken = 0
+            if use_chunk:
+                chunk_q[:] = q
+                chunk_budget[...] = max_iter - iterations
+                chunk.evaluate()
+                taken = int(chunk_taken[0])
+            if taken:
+                errors.extend(chunk_errors[:taken].tolist())
+                gradients.extend(chunk_projected[:taken].tolist())
+                iterations += taken
+                q = chunk_q_out.copy()
+                if taken == CHUNK and np.isfinite(q).all() and time.perf_counter() <= deadline:
+                    continue
+            # the iteration the chunk stopped at: convergence, a QP step, more backtracking
             q_in[:] = q
             ev.evaluate()
             error, projected = float(error_out[0]), float(projected_out[0])
@@ -163,7 +246,8 @@ def solve(robot, task: Task, q_init: np.ndarray, *, limits, solver: str | None,
                 break
             if iterations >= max_iter or time.perf_counter() > deadline:
                 break
-            if inside_out[0] == 1.0:  # the Gauss-Newton step is the QP's solution
+            use_chunk = inside_out[0] == 1.0
+            if use_chunk:  # the Gauss-Newton step is the QP's solution
                 dq = step_out.copy()
                 full_ok = cost_step_out[0] < cost_out[0]
             else:
