@@ -127,8 +127,8 @@ def pink(robot, tolerance: float, budget: float, dt: float = 0.5, it_max: int = 
                 break
             try:
                 velocity = pk.solve_ik(configuration, [task], dt, solver=solver, damping=1e-12)
-            except pk.exceptions.NoSolutionFound:  # infeasible step QP: stop where it is
-                break
+            except pk.exceptions.PinkError:  # infeasible step QP, or a limit left by
+                break                        # rounding: stop where it is
             configuration.integrate_inplace(velocity, dt)
         return _to_optarm(robot, configuration.q)
     return solve

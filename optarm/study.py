@@ -36,9 +36,11 @@ METHODS = (*OPTARM_METHODS, "tracik", "pinocchio-dls", "pink", "rtb-lm")
 """Method names a study may list."""
 
 COLUMNS = ("robot", "method", "sample", "success", "time_s", "charged_time_s", "iterations",
-           "position_error", "orientation_error", "within_limits")
-"""Columns of results.csv (orientation_error: the largest log-map component, or the roll
-error for position_roll tasks, 0 for position tasks)."""
+           "position_error", "orientation_error", "within_limits", "within_budget")
+"""Columns of results.csv. success: within the tolerance and the limits (deterministic for
+optarm's methods); within_budget: time_s <= time_budget (timing-dependent); charged_time_s:
+time_s for a success, at least the budget for a failure; orientation_error: the largest
+log-map component, or the roll error for position_roll tasks, 0 for position tasks."""
 
 STUDY_KEYS = ("name", "seed", "samples", "regime", "tolerance", "time_budget", "robots",
               "methods", "task", "restarts", "targets", "description")
@@ -241,6 +243,7 @@ def run_chunk(study: Study, robot_name: str, method: str, indices: list[int]) ->
                 "charged_time_s": elapsed if success else max(elapsed, study.time_budget),
                 "iterations": iterations, "position_error": position,
                 "orientation_error": orientation, "within_limits": inside,
+                "within_budget": elapsed <= study.time_budget,
             })
     return rows
 
@@ -368,6 +371,8 @@ def summarize(rows: list[dict]) -> list[dict]:
         summary.append({
             "robot": robot, "method": method, "samples": len(group),
             "success_rate": sum(r["success"] for r in group) / len(group),
+            "success_within_budget_rate": sum(r["success"] and r["within_budget"]
+                                              for r in group) / len(group),
             "mean_time_ms": 1e3 * float(np.mean(charged)),
             "mean_success_time_ms": 1e3 * float(np.mean(good)) if good else math.nan,
             "median_time_ms": 1e3 * _percentile(charged, 50),
@@ -409,12 +414,14 @@ def summary_markdown(study: Study, summary: list[dict]) -> str:
              f"task '{study.task}', tolerance {study.tolerance:g} per axis, budget "
              f"{study.time_budget * 1e3:g} ms (a failure is charged the budget), "
              f"success requires the joint limits.", "", machine(), "",
-             "| robot | method | solved | mean ms (failures charged) | mean ms (successes) | "
-             "median ms | p95 ms | p99 ms | p98 position mm | p98 orientation rad |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+             "| robot | method | solved | solved within budget | mean ms (failures charged) | "
+             "mean ms (successes) | median ms | p95 ms | p99 ms | p98 position mm | "
+             "p98 orientation rad |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
     for s in summary:
         lines.append(
             f"| {s['robot']} | {s['method']} | {100 * s['success_rate']:.2f} % | "
+            f"{100 * s['success_within_budget_rate']:.2f} % | "
             f"{s['mean_time_ms']:.3f} | {s['mean_success_time_ms']:.3f} | "
             f"{s['median_time_ms']:.3f} | {s['p95_time_ms']:.3f} | {s['p99_time_ms']:.3f} | "
             f"{s['p98_position_error_mm']:.2e} | {s['p98_orientation_error_rad']:.2e} |")
