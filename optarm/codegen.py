@@ -23,7 +23,7 @@ import numpy as np
 
 from optarm.errors import CompilerError, InputError
 
-__all__ = ["generate", "compile", "CompiledLibrary", "GeneratedCode", "EXPORTABLE", "jit",
+__all__ = ["generate", "compile", "CompiledLibrary", "GeneratedCode", "EXPORTABLE", "jit", "fast",
            "jit_enabled", "cache_dir", "compiler", "FLAGS"]
 
 FLAGS = ("-O3", "-fPIC", "-shared")
@@ -105,6 +105,11 @@ def build_library(functions: list[ca.Function], name: str, directory: Path,
         raise CompilerError(f"The C compiler '{cc}' failed on {source}:\n{proc.stderr.strip()}")
     os.replace(tmp, library)
     return library
+
+
+def fast(function: ca.Function) -> ca.Function:
+    """`jit(function)` when compiling is enabled (`jit_enabled`), else the function itself."""
+    return jit(function) if jit_enabled() else function
 
 
 def jit(function: ca.Function) -> ca.Function:

@@ -308,9 +308,7 @@ class Robot:
                 function = self.frame_functions(frame)[kind]
             else:
                 function = self.functions[kind]
-            function = with_finite_flag(function)
-            if codegen.jit_enabled():
-                function = codegen.jit(function)
+            function = codegen.fast(with_finite_flag(function))
             evaluator = self._evaluators[key] = CheckedEvaluator(function, f"Robot.{kind}")
         return evaluator
 
@@ -464,7 +462,7 @@ class Robot:
             else:
                 f = self.functions[name]
             mapped = f.map(f"{f.name()}_batch{self.BATCH}", "serial", self.BATCH, [], [], {})
-            return Evaluator(codegen.jit(mapped) if codegen.jit_enabled() else mapped)
+            return Evaluator(codegen.fast(mapped))
         return self.cached(("batch", name, frame), build)
 
     # -- Pinocchio boundary -----------------------------------------------------------------

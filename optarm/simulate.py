@@ -115,10 +115,8 @@ def _chunk_function(robot) -> ca.Function:
 
 def _evaluators(robot) -> tuple[Evaluator, Evaluator]:
     def build():
-        functions = [step_function(robot), _chunk_function(robot)]
-        if codegen.jit_enabled():
-            functions = [codegen.jit(f) for f in functions]
-        return tuple(Evaluator(f) for f in functions)
+        return tuple(Evaluator(codegen.fast(f))
+                     for f in (step_function(robot), _chunk_function(robot)))
     return robot.cached(("simulation_evaluators",), build)
 
 

@@ -124,12 +124,11 @@ class Stepper:
     """
 
     def __init__(self, robot, task: Task):
-        functions = [step_function(robot, task), cost_function(robot, task),
-                     chunk_function(robot, task)]
-        if codegen.jit_enabled():
-            functions = [codegen.jit(f) for f in functions]
         self.compiled = codegen.jit_enabled()
-        self.step, self.cost, self.chunk = (Evaluator(f) for f in functions)
+        self.step, self.cost, self.chunk = (
+            Evaluator(codegen.fast(f)) for f in (step_function(robot, task),
+                                                cost_function(robot, task),
+                                                chunk_function(robot, task)))
 
     def bind(self, task: Task, q_posture: np.ndarray, weight: float, damping: float,
              tol: float) -> None:

@@ -14,7 +14,7 @@ from optarm.errors import InputError
 from optarm.ik.result import IKWarning
 
 __all__ = ["resolve_limits", "clip_guess", "Attempt", "with_restarts", "RESTARTS",
-           "LIMIT_TOLERANCE", "Box"]
+           "LIMIT_TOLERANCE", "Box", "solve_with_restarts"]
 
 RESTARTS = 5
 """Default number of restarts from random guesses when a constrained solve fails."""
@@ -134,6 +134,21 @@ class Attempt:
     iterations: int
     errors: list
     gradients: list
+
+
+def solve_with_restarts(robot, attempt: Callable[[np.ndarray], Attempt], q_init: np.ndarray,
+                        lower: np.ndarray, upper: np.ndarray, restarts: int,
+                        time_budget: float | None, seed: int, method: str, start: float):
+    """The `IKResult` of a constrained method: its attempt from the clipped guess, then
+    restarts (`with_restarts`); `start` is the solve's perf_counter start time."""
+    from optarm.ik.result import IKResult
+
+    q0 = clip_guess(robot, q_init, lower, upper, "ik.solve")
+    best, used, total = with_restarts(attempt, q0, lower, upper, restarts, time_budget, seed)
+    return IKResult(q=best.q, converged=best.status == "converged", status=best.status,
+                    iterations=total, error=best.error, errors=np.array(best.errors),
+                    gradients=np.array(best.gradients),
+                    solve_time=time.perf_counter() - start, method=method, restarts=used)
 
 
 def with_restarts(attempt: Callable[[np.ndarray], Attempt], q0: np.ndarray,

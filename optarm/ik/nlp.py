@@ -15,7 +15,7 @@ import numpy as np
 
 from optarm.errors import SolverNotFound
 from optarm.ik import gauss_newton
-from optarm.ik.limits import Attempt, Box, clip_guess, resolve_limits, with_restarts
+from optarm.ik.limits import Attempt, Box, resolve_limits, solve_with_restarts
 from optarm.ik.result import IKResult
 from optarm.ik.tasks import Task
 
@@ -108,9 +108,5 @@ def solve(robot, task: Task, q_init: np.ndarray, *, limits, solver: str | None,
         return Attempt(q, error if np.isfinite(error) else np.inf, status,
                        int(stats.get("iter_count", 0)), [e0, error], [g0, gnorm])
 
-    q0 = clip_guess(robot, q_init, lower, upper, "ik.solve")
-    best, used, total = with_restarts(attempt, q0, lower, upper, restarts, time_budget, seed)
-    return IKResult(q=best.q, converged=best.status == "converged", status=best.status,
-                    iterations=total, error=best.error, errors=np.array(best.errors),
-                    gradients=np.array(best.gradients),
-                    solve_time=time.perf_counter() - start, method="nlp", restarts=used)
+    return solve_with_restarts(robot, attempt, q_init, lower, upper, restarts, time_budget,
+                               seed, "nlp", start)

@@ -21,7 +21,7 @@ from optarm import codegen
 from optarm._evaluate import Evaluator
 from optarm.errors import MissingDependency, SolverNotFound
 from optarm.ik import gauss_newton
-from optarm.ik.limits import Attempt, Box, clip_guess, resolve_limits, with_restarts
+from optarm.ik.limits import Attempt, Box, resolve_limits, solve_with_restarts
 from optarm.ik.result import IKResult
 from optarm.ik.tasks import Task
 from optarm.symbolic import cholesky_solve
@@ -144,14 +144,14 @@ def chunk_function(robot, task: Task, line_search: bool) -> ca.Function:
 def _evaluator(robot, task: Task) -> Evaluator:
     def build():
         f = qp_function(robot, task)
-        return Evaluator(codegen.jit(f) if codegen.jit_enabled() else f)
+        return Evaluator(codegen.fast(f))
     return robot.cached(("ik_qp_evaluator", gauss_newton._name(robot, task)), build)
 
 
 def _chunk_evaluator(robot, task: Task, line_search: bool) -> Evaluator:
     def build():
         f = chunk_function(robot, task, line_search)
-        return Evaluator(codegen.jit(f) if codegen.jit_enabled() else f)
+        return Evaluator(codegen.fast(f))
     return robot.cached(("ik_qp_chunk_evaluator", gauss_newton._name(robot, task), line_search),
                         build)
 
@@ -277,9 +277,5 @@ def solve(robot, task: Task, q_init: np.ndarray, *, limits, solver: str | None,
         return Attempt(q, error if np.isfinite(error) else np.inf, status, iterations, errors,
                        gradients)
 
-    q0 = clip_guess(robot, q_init, lower, upper, "ik.solve")
-    best, used, total = with_restarts(attempt, q0, lower, upper, restarts, time_budget, seed)
-    return IKResult(q=best.q, converged=best.status == "converged", status=best.status,
-                    iterations=total, error=best.error, errors=np.array(best.errors),
-                    gradients=np.array(best.gradients),
-                    solve_time=time.perf_counter() - start, method="qp", restarts=used)
+    return solve_with_restarts(robot, attempt, q_init, lower, upper, restarts, time_budget,
+                               seed, "qp", start)

@@ -111,7 +111,7 @@ def _position_level(robot, task, targets: np.ndarray, q0: np.ndarray, tol: float
     def build():
         chunk = chunk_function(robot, task)
         f = chunk.mapaccum(f"track_position_{task.kind}_{n_samples}", n_samples)
-        return Evaluator(codegen.jit(f) if codegen.jit_enabled() else f)
+        return Evaluator(codegen.fast(f))
     ev = robot.cached(("track_position", task.kind, task.frame, n_samples), build)
     ev.inputs[0][:] = q0
     ev.inputs[1][...] = targets.T
@@ -163,7 +163,7 @@ def _rate_level(robot, task, level: str, dt: float, targets: np.ndarray, rates: 
     def build():
         f = _rate_step(robot, task, level, dt).mapaccum(
             f"track_{level}_{task.kind}_{n_samples}", n_samples)
-        return Evaluator(codegen.jit(f) if codegen.jit_enabled() else f)
+        return Evaluator(codegen.fast(f))
     ev = robot.cached(("track_rate", level, task.kind, task.frame, dt, n_samples), build)
     n = robot.nq
     ev.inputs[0][:] = np.concatenate([q0, np.zeros(n)])
