@@ -306,10 +306,18 @@ class Robot:
         if evaluator is None:  # built once per function and frame
             if kind in ("fk", "jacobian", "analytic_jacobian", "jdot_qdot"):
                 function = self.frame_functions(frame)[kind]
+            elif kind == "rnea_default":  # the common call: default gravity, no ee wrench
+                rnea = self.functions["rnea"]
+                q, qd, qdd = (ca.SX.sym(n, self.nq) for n in ("q", "qd", "qdd"))
+                function = ca.Function(
+                    "rnea_default", [q, qd, qdd],
+                    [rnea(q, qd, qdd, ca.DM(dynamics.GRAVITY), ca.DM.zeros(6))],
+                    ["q", "qd", "qdd"], ["tau"])
             else:
                 function = self.functions[kind]
             function = codegen.fast(with_finite_flag(function))
-            evaluator = self._evaluators[key] = CheckedEvaluator(function, f"Robot.{kind}")
+            where = f"Robot.{kind.removesuffix('_default')}"
+            evaluator = self._evaluators[key] = CheckedEvaluator(function, where)
         return evaluator
 
     # -- kinematics ---------------------------------------------------------------------------
@@ -377,6 +385,8 @@ class Robot:
         Returns:
             (nv,) joint torques [N·m or N].
         """
+        if gravity is None and f_ee is None:
+            return self._call("rnea_default")(q, qd, qdd)
         return self._call("rnea")(
             q, qd, qdd, dynamics.GRAVITY if gravity is None else gravity,
             _ZERO_WRENCH if f_ee is None else f_ee)

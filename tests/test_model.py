@@ -126,3 +126,13 @@ def test_errors_are_optarm_errors():
     for cls in (optarm.URDFError, optarm.FrameNotFound, optarm.RobotNotFound, optarm.InputError,
                 optarm.UnsupportedJointError, optarm.MissingDependency):
         assert issubclass(cls, optarm.OptarmError)
+
+
+def test_rnea_errors_name_rnea_on_every_call_path():
+    robot = cached_robot("ur4")
+    z = np.zeros(4)
+    with pytest.raises(optarm.InputError, match=r"'q' argument of Robot.rnea must have shape \(4,\)"):
+        robot.rnea(np.zeros(3), z, z)
+    with pytest.raises(optarm.InputError, match=r"'qdd' argument of Robot.rnea must be finite"):
+        robot.rnea(z, z, [0, np.nan, 0, 0], gravity=[0, 0, -9.81])
+    assert np.array_equal(robot.rnea(z + 0.3, z, z), robot.rnea(z + 0.3, z, z, gravity=[0, 0, -9.81]))
