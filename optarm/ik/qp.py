@@ -23,6 +23,7 @@ from optarm.errors import MissingDependency, SolverNotFound
 from optarm.ik import gauss_newton
 from optarm.ik.limits import Attempt, Box, resolve_limits, solve_with_restarts
 from optarm.ik.result import IKResult
+from optarm.ik.boxqp import box_qp
 from optarm.ik.tasks import Task
 from optarm.symbolic import cholesky_solve
 
@@ -53,9 +54,13 @@ def _qpsolvers():
     return qpsolvers
 
 
+BOX = "box"
+"""optarm's own compiled box-QP solver (`boxqp`): no qpsolvers call in the hot loop."""
+
+
 def available_solvers() -> list[str]:
-    """The qpsolvers backends installed here."""
-    return sorted(_qpsolvers().available_solvers)
+    """The QP solvers usable here: "box" and the qpsolvers backends installed."""
+    return sorted([BOX, *_qpsolvers().available_solvers])
 
 
 def qp_function(robot, task: Task) -> ca.Function:
@@ -94,6 +99,22 @@ CHUNK = 8
 
 LINE_SEARCH_TRIALS = 6
 """Step sizes 1, β, ..., β⁵ tried inside the compiled loop (smaller ones in Python)."""
+
+
+def box_step_function(robot, task: Task) -> ca.Function:
+    """The QP step by optarm's compiled box-QP solver (`boxqp.box_qp`), cached.
+
+    Inputs as `qp_function`; outputs ``step`` and ``optimal`` (1 when solved exactly).
+    """
+    def build():
+        qp = qp_function(robot, task)
+        args = [ca.SX.sym(qp.name_in(i), qp.size1_in(i)) for i in range(qp.n_in())]
+        H, g = qp(*args)[0:2]
+        q, lb, ub = args[0], args[5], args[6]
+        step, optimal = box_qp(H, g, lb - q, ub - q)
+        return ca.Function(f"ik_box_step_{gauss_newton._name(robot, task)}", args,
+                           [step, optimal], qp.name_in(), ["step", "optimal"])
+    return robot.cached(("ik_box_step", gauss_newton._name(robot, task)), build)
 
 
 def chunk_function(robot, task: Task, line_search: bool) -> ca.Function:
@@ -150,10 +171,14 @@ def _evaluator(robot, task: Task) -> Evaluator:
 
 def _chunk_evaluator(robot, task: Task, line_search: bool) -> Evaluator:
     def build():
-        f = chunk_function(robot, task, line_search)
-        return Evaluator(codegen.fast(f))
+        return Evaluator(codegen.fast(chunk_function(robot, task, line_search)))
     return robot.cached(("ik_qp_chunk_evaluator", gauss_newton._name(robot, task), line_search),
                         build)
+
+
+def _box_evaluator(robot, task: Task) -> Evaluator:
+    return robot.cached(("ik_box_step_evaluator", gauss_newton._name(robot, task)),
+                        lambda: Evaluator(codegen.fast(box_step_function(robot, task))))
 
 
 def solve(robot, task: Task, q_init: np.ndarray, *, limits, solver: str | None,
@@ -164,9 +189,12 @@ def solve(robot, task: Task, q_init: np.ndarray, *, limits, solver: str | None,
     start = time.perf_counter()
     qpsolvers = _qpsolvers()
     solver = solver or DEFAULT_SOLVER
-    if solver not in qpsolvers.available_solvers:
+    if solver not in available_solvers():
         raise SolverNotFound("QP solver", solver, available_solvers())
-    options = _SOLVER_OPTIONS.get(solver, {})
+    box_solver = solver == BOX
+    # the backend of the rare box QPs the compiled solver leaves unsolved (degenerate cases)
+    backend = DEFAULT_SOLVER if box_solver else solver
+    options = _SOLVER_OPTIONS.get(backend, {})
     lower, upper = resolve_limits(robot, limits, "ik.solve")
     box = Box.of(robot, lower, upper)
     lb, ub = box.solver_lower, box.solver_upper
@@ -184,6 +212,10 @@ def solve(robot, task: Task, q_init: np.ndarray, *, limits, solver: str | None,
     s.bind(task, q_posture, weight, damping, tol)
     cost_in, (cost_value, error_value) = s.cost.inputs[0], s.cost.outputs
     chunk = _chunk_evaluator(robot, task, line_search)
+    box_ev = _box_evaluator(robot, task) if box_solver else None
+    if box_ev is not None:
+        for i in range(1, 7):
+            box_ev.inputs[i][...] = ev.inputs[i]
     for i in range(1, 7):
         chunk.inputs[i][...] = ev.inputs[i]
     chunk.inputs[7][...] = tol
@@ -193,14 +225,19 @@ def solve(robot, task: Task, q_init: np.ndarray, *, limits, solver: str | None,
     deadline = np.inf if time_budget is None else start + time_budget
 
     def qp_step(q: np.ndarray) -> np.ndarray | None:
-        if solver in _SPARSE:
+        if box_ev is not None:
+            box_ev.inputs[0][:] = q
+            box_ev.evaluate()
+            if box_ev.outputs[1][0] == 1.0:
+                return box_ev.outputs[0].copy()
+        if backend in _SPARSE:
             from scipy.sparse import csc_matrix
 
             H = csc_matrix(H_out)
         else:
             H = H_out.copy()
         return qpsolvers.solve_qp(H, g_out.copy(), lb=np.maximum(lb - q, -_BIG),
-                                  ub=np.minimum(ub - q, _BIG), solver=solver, **options)
+                                  ub=np.minimum(ub - q, _BIG), solver=backend, **options)
 
     def backtrack(q: np.ndarray, dq: np.ndarray, cost0: float, alpha: float) -> float | None:
         while alpha >= gauss_newton.ALPHA_MIN:
