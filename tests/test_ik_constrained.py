@@ -172,7 +172,7 @@ def test_constrained_error_paths():
         ik.solve(robot, task, Q0, method="qp", limits=3)
     with pytest.raises(optarm.SolverNotFound, match="Unknown NLP solver 'snopt'. Available: 'fatrop', 'ipopt', 'sqpmethod'"):
         ik.solve(robot, task, Q0, method="nlp", solver="snopt", limits=LAB_LIMITS)
-    with pytest.raises(optarm.SolverNotFound, match="Unknown QP solver 'gurobi'. Available: 'daqp'"):
+    with pytest.raises(optarm.SolverNotFound, match="Unknown QP solver 'gurobi'. Available: 'box', 'daqp'"):
         ik.solve(robot, task, Q0, method="qp", solver="gurobi", limits=LAB_LIMITS)
     with pytest.raises(optarm.InputError, match="'restarts' option of ik.solve must be an integer >= 0"):
         ik.solve(robot, task, Q0, method="qp", restarts=-1)
