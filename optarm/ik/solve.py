@@ -73,7 +73,8 @@ def solve(robot, task: Task, q_init: ArrayLike, method: str = "gauss-newton", *,
         limits: (lower, upper) joint limits of "nlp" and "qp" (default: the robot's; ±inf for
             continuous joints). Every q they return is within them.
         solver: "nlp": an nlpsol plugin of `nlp.SOLVERS` (default "ipopt"); "qp": a
-            qpsolvers backend (default "proxqp").
+            qpsolvers backend (default "proxqp") or "box", optarm's compiled box-QP solver
+            (the fastest here).
         error_tol: task-error norm below which a stationary point counts as converged.
         restarts: "nlp"/"qp": restarts from seeded random guesses within the limits when a
             solve fails (default `RESTARTS`).
