@@ -13,10 +13,9 @@ import re
 import shutil
 import subprocess
 import tempfile
-from pathlib import Path
-
 from collections.abc import Sequence
 from dataclasses import dataclass
+from pathlib import Path
 
 import casadi as ca
 import numpy as np
@@ -325,33 +324,42 @@ class CompiledLibrary:
         return ev(*checked)
 
     def fk(self, q):
+        """`Robot.fk`, by the compiled library."""
         return self.call("fk", q)
 
     def jacobian(self, q):
+        """`Robot.jacobian`, by the compiled library."""
         return self.call("jacobian", q)
 
     def analytic_jacobian(self, q):
+        """`Robot.analytic_jacobian`, by the compiled library."""
         return self.call("analytic_jacobian", q)
 
     def jdot_qdot(self, q, qd):
+        """`Robot.jdot_qdot`, by the compiled library."""
         return self.call("jdot_qdot", q, qd)
 
     def rnea(self, q, qd, qdd, gravity=None, f_ee=None):
+        """`Robot.rnea`, by the compiled library."""
         from optarm.dynamics import GRAVITY
 
         return self.call("rnea", q, qd, qdd, GRAVITY if gravity is None else gravity,
                          np.zeros(6) if f_ee is None else f_ee)
 
     def gravity(self, q):
+        """`Robot.gravity`, by the compiled library."""
         return self.call("gravity", q)
 
     def mass_matrix(self, q):
+        """`Robot.mass_matrix`, by the compiled library."""
         return self.call("mass_matrix", q)
 
     def coriolis(self, q, qd):
+        """`Robot.coriolis`, by the compiled library."""
         return self.call("coriolis", q, qd)
 
     def forward_dynamics(self, q, qd, tau):
+        """`Robot.forward_dynamics`, by the compiled library."""
         return self.call("forward_dynamics", q, qd, tau)
 
 

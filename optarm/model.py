@@ -16,8 +16,14 @@ from numpy.typing import ArrayLike
 from optarm import codegen, dynamics
 from optarm._evaluate import CheckedEvaluator, Evaluator, with_finite_flag
 from optarm._validate import as_vector
-from optarm.errors import FrameNotFound, InputError, MissingDependency, RobotNotFound, \
-    URDFError, UnsupportedJointError
+from optarm.errors import (
+    FrameNotFound,
+    InputError,
+    MissingDependency,
+    RobotNotFound,
+    UnsupportedJointError,
+    URDFError,
+)
 from optarm.symbolic import Body, Frame, Joint, SymbolicModel, c_name
 
 __all__ = ["Robot", "load_robot", "robot_names"]

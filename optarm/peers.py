@@ -71,7 +71,8 @@ def pinocchio_dls(robot, tolerance: float, budget: float, it_max: int = 1000, dt
 
 def tracik(robot, tolerance: float, budget: float) -> Solve:
     """TRAC-IK on a copy of the URDF it can read (PEERS.md's quirks: a massless world link
-    above the root, no <safety_controller> tags); checks the joint limits it read."""
+    above the root, no <safety_controller> tags); checks the joint limits it read.
+    """
     try:
         from trac_ik import TracIK
     except ImportError:
@@ -102,7 +103,7 @@ def tracik(robot, tolerance: float, budget: float) -> Solve:
 
 
 def pink(robot, tolerance: float, budget: float, dt: float = 0.5, it_max: int = 500) -> Solve:
-    """pink's differential IK (a QP per step, joint limits included) iterated to convergence."""
+    """Pink's differential IK (a QP per step, joint limits included) iterated to convergence."""
     try:
         import pink as pk
         import pink.exceptions

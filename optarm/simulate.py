@@ -212,16 +212,16 @@ def run(robot, q0: ArrayLike, qd0: ArrayLike, duration: float, dt: float = 1e-3,
     q_in, qd_in, tau_in = single.inputs[0], single.inputs[1], single.inputs[2]
     q_next, qd_next, qdd_out, energy_out = single.outputs
     tau_in[:] = 0.0
-    for k in range(k, steps + 1):
+    for i in range(k, steps + 1):  # the remaining steps (all of them with a torque callback)
         q_in[:], qd_in[:] = q, qd
         if torque is not None:
-            value = np.asarray(torque(k * dt, q.copy(), qd.copy()), dtype=float)
+            value = np.asarray(torque(i * dt, q.copy(), qd.copy()), dtype=float)
             if value.shape != (n,):
                 raise InputError(f"The 'torque' callback of {where} must return shape ({n},). "
                                  f"Got {value.shape}.")
             tau_in[:] = value
         single.evaluate()
-        q_log[k], qd_log[k], qdd_log[k], energy[k] = q, qd, qdd_out, energy_out[0]
+        q_log[i], qd_log[i], qdd_log[i], energy[i] = q, qd, qdd_out, energy_out[0]
         q, qd = q_next.copy(), qd_next.copy()
     return SimulationLog(t=np.arange(steps + 1) * dt, q=q_log, qd=qd_log, qdd=qdd_log,
                          energy=energy, run_time=time.perf_counter() - start)

@@ -367,10 +367,12 @@ class LiveViewer:
         self.socket.connect(self.zmq_url)
 
     def send_packed(self, kind: str, path: str, packed: bytes) -> None:
+        """Send one msgpack-packed meshcat command and wait for the server's answer."""
         self.socket.send_multipart([kind.encode(), path.encode(), packed])
         self.socket.recv()
 
     def close(self) -> None:
+        """Disconnect and stop the server."""
         self.socket.close(linger=0)
         self.process.terminate()
         try:
@@ -379,6 +381,7 @@ class LiveViewer:
             self.process.kill()
 
     def wait_forever(self) -> None:
+        """Serve until Ctrl-C (or the server exits), then close."""
         try:
             while self.process.poll() is None:
                 time.sleep(0.5)

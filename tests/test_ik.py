@@ -187,7 +187,6 @@ def test_log3_jacobian_matches_finite_differences():
     step = step_function(robot, task)
     import casadi as ca
 
-    q = ca.SX.sym("q", 6)
     frame = robot._frame(None)
     e, J = task.expressions(robot.symbolic, frame, ca.DM(task.parameters()))
     f = ca.Function("f", [robot.symbolic.q], [e, J])

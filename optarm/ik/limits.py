@@ -91,7 +91,7 @@ class Box:
                    np.where(periodic, np.inf, upper), periodic)
 
     def into_range(self, q: np.ndarray) -> np.ndarray:
-        """q with periodic joints moved by the fewest whole turns into their range."""
+        """Q with periodic joints moved by the fewest whole turns into their range."""
         turn = 2 * np.pi
         out = q.copy()
         k = self.periodic & np.isfinite(q)
@@ -140,7 +140,8 @@ def solve_with_restarts(robot, attempt: Callable[[np.ndarray], Attempt], q_init:
                         lower: np.ndarray, upper: np.ndarray, restarts: int,
                         time_budget: float | None, seed: int, method: str, start: float):
     """The `IKResult` of a constrained method: its attempt from the clipped guess, then
-    restarts (`with_restarts`); `start` is the solve's perf_counter start time."""
+    restarts (`with_restarts`); `start` is the solve's perf_counter start time.
+    """
     from optarm.ik.result import IKResult
 
     q0 = clip_guess(robot, q_init, lower, upper, "ik.solve")

@@ -21,9 +21,9 @@ from optarm import codegen
 from optarm._evaluate import Evaluator
 from optarm.errors import MissingDependency, SolverNotFound
 from optarm.ik import gauss_newton
+from optarm.ik.boxqp import box_qp
 from optarm.ik.limits import Attempt, Box, resolve_limits, solve_with_restarts
 from optarm.ik.result import IKResult
-from optarm.ik.boxqp import box_qp
 from optarm.ik.tasks import Task
 from optarm.symbolic import cholesky_solve
 

@@ -121,10 +121,12 @@ class Quintic:
 
     @property
     def start_state(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(q, qd, qdd) at t = 0."""
         return self.at_time(0.0)
 
     @property
     def end_state(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(q, qd, qdd) at t = duration."""
         return self.at_time(self.duration)
 
     def peaks(self, samples: int = 2001) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

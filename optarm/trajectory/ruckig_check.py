@@ -69,7 +69,7 @@ class RuckigComparison:
 def ruckig_trajectory(start: tuple, target: tuple, max_velocity: np.ndarray,
                       max_acceleration: np.ndarray, max_jerk: np.ndarray,
                       minimum_duration: float | None = None):
-    """ruckig's trajectory between two (position, velocity, acceleration) states."""
+    """Ruckig's trajectory between two (position, velocity, acceleration) states."""
     ruckig = _ruckig()
     n = len(start[0])
     inp = ruckig.InputParameter(n)
