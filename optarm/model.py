@@ -13,7 +13,7 @@ import casadi as ca
 import numpy as np
 from numpy.typing import ArrayLike
 
-from optarm import codegen, dynamics
+from optarm import _native, codegen, dynamics
 from optarm._evaluate import CheckedEvaluator, Evaluator, with_finite_flag
 from optarm._validate import as_vector
 from optarm.errors import (
@@ -210,6 +210,7 @@ class Robot:
         self._evaluators: dict[tuple[str, str | None], CheckedEvaluator] = {}
         self._cache: dict[tuple, object] = {}
         self._calls: dict[tuple[str, str | None], object] = {}
+        self._plain: dict[tuple[str, str | None], ca.Function] = {}
         ee = self.frames[self._frame_index[ee_frame]]
         self.functions: dict[str, ca.Function] = {
             **self.frame_functions(ee_frame),
@@ -299,10 +300,28 @@ class Robot:
         return self._cache[key]
 
     def _call(self, kind: str, frame: str | None = None):
-        """The fast call of a function's evaluator, looked up once per (function, frame)."""
+        """The fastest call of a function, looked up once per (function, frame).
+
+        A compiled Python extension (`optarm._native`) when it can be built: NumPy float64
+        vectors of the right lengths with finite entries go straight to the C code; anything
+        else falls back to the validating evaluator, which converts, or raises the error that
+        names the argument.
+        """
         call = self._calls.get((kind, frame))
         if call is None:
-            call = self._calls[kind, frame] = self._evaluator(kind, frame).fast
+            checked = self._evaluator(kind, frame).fast
+            native = _native.extension(self._plain[kind, frame])
+            if native is None:
+                call = checked
+            elif self._plain[kind, frame].n_in() == 1:
+                def call(q, _native=native, _checked=checked):
+                    out = _native(q)
+                    return _checked(q) if out is NotImplemented else out
+            else:
+                def call(*args, _native=native, _checked=checked):
+                    out = _native(*args)
+                    return _checked(*args) if out is NotImplemented else out
+            self._calls[kind, frame] = call
         return call
 
     def _evaluator(self, kind: str, frame: str | None) -> CheckedEvaluator:
@@ -321,6 +340,7 @@ class Robot:
                     ["q", "qd", "qdd"], ["tau"])
             else:
                 function = self.functions[kind]
+            self._plain[key] = function
             function = codegen.fast(with_finite_flag(function))
             where = f"Robot.{kind.removesuffix('_default')}"
             evaluator = self._evaluators[key] = CheckedEvaluator(function, where)

@@ -1,0 +1,154 @@
+"""Python extension modules around generated C: a call at C speed, its inputs checked in C.
+
+`extension(f)` compiles CasADi's C code of `f` together with a small CPython wrapper
+(``METH_FASTCALL``) that takes NumPy float64 vectors of the right lengths, checks that every
+entry is finite, calls the function, and returns new NumPy arrays. Anything else (a list, the
+wrong shape, a NaN) makes it return ``NotImplemented``, so that the caller's validating path
+answers (and raises the `InputError` that names the argument). Built once per function and
+cached on disk like `codegen.jit`; None when no compiler or Python headers are available.
+"""
+
+from __future__ import annotations
+
+import importlib.machinery
+import importlib.util
+import os
+import subprocess
+import sysconfig
+import tempfile
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from optarm import codegen
+from optarm.errors import CompilerError
+
+__all__ = ["extension"]
+
+_TEMPLATE = r"""
+#define PY_SSIZE_T_CLEAN
+#include <Python.h>
+#define NPY_NO_DEPRECATED_API NPY_1_7_API_VERSION
+#include <numpy/arrayobject.h>
+#include <math.h>
+#include "{source}"
+
+static const Py_ssize_t in_sizes[{n_in}] = {{{in_sizes}}};
+static const npy_intp out_rows[{n_out}] = {{{out_rows}}};
+static const npy_intp out_cols[{n_out}] = {{{out_cols}}};
+
+static PyObject *call(PyObject *self, PyObject *const *args, Py_ssize_t nargs) {{
+  const casadi_real *arg[{sz_arg}];
+  casadi_real *res[{sz_res}];
+  casadi_int iw[{sz_iw} + 1];
+  casadi_real w[{sz_w} + 1];
+  PyObject *outs[{n_out}];
+  if (nargs != {n_in}) Py_RETURN_NOTIMPLEMENTED;
+  for (Py_ssize_t i = 0; i < {n_in}; ++i) {{
+    PyObject *o = args[i];
+    if (!PyArray_Check(o)) Py_RETURN_NOTIMPLEMENTED;
+    PyArrayObject *a = (PyArrayObject *)o;
+    if (PyArray_TYPE(a) != NPY_DOUBLE || PyArray_NDIM(a) != 1 ||
+        PyArray_DIM(a, 0) != in_sizes[i] || !PyArray_IS_C_CONTIGUOUS(a))
+      Py_RETURN_NOTIMPLEMENTED;
+    const double *x = (const double *)PyArray_DATA(a);
+    for (Py_ssize_t k = 0; k < in_sizes[i]; ++k)
+      if (!isfinite(x[k])) Py_RETURN_NOTIMPLEMENTED;
+    arg[i] = x;
+  }}
+  for (int j = 0; j < {n_out}; ++j) {{
+    PyObject *out;
+    if (out_cols[j] == 1) {{
+      out = PyArray_SimpleNew(1, (npy_intp *)&out_rows[j], NPY_DOUBLE);
+    }} else {{
+      npy_intp dims[2] = {{out_rows[j], out_cols[j]}};
+      out = PyArray_New(&PyArray_Type, 2, dims, NPY_DOUBLE, NULL, NULL, 0,
+                        NPY_ARRAY_F_CONTIGUOUS, NULL);
+    }}
+    if (out == NULL) {{
+      for (int k = 0; k < j; ++k) Py_DECREF(outs[k]);
+      return NULL;
+    }}
+    outs[j] = out;
+    res[j] = (casadi_real *)PyArray_DATA((PyArrayObject *)out);
+  }}
+  if ({name}(arg, res, iw, w, 0)) {{
+    for (int k = 0; k < {n_out}; ++k) Py_DECREF(outs[k]);
+    Py_RETURN_NOTIMPLEMENTED;
+  }}
+  if ({n_out} == 1) return outs[0];
+  PyObject *tuple = PyTuple_New({n_out});
+  for (int k = 0; k < {n_out}; ++k) PyTuple_SET_ITEM(tuple, k, outs[k]);
+  return tuple;
+}}
+
+static PyMethodDef methods[] = {{
+  {{"call", (PyCFunction)(void (*)(void))call, METH_FASTCALL, "Evaluate {name}."}},
+  {{NULL, NULL, 0, NULL}}
+}};
+
+static struct PyModuleDef module = {{PyModuleDef_HEAD_INIT, "{module}", NULL, -1, methods}};
+
+PyMODINIT_FUNC PyInit_{module}(void) {{
+  import_array();
+  return PyModule_Create(&module);
+}}
+"""
+
+_FAILED: set[str] = set()
+
+
+def _supported(f: ca.Function) -> bool:
+    return all(f.size2_in(i) == 1 for i in range(f.n_in())) and all(
+        f.sparsity_out(i).is_dense() for i in range(f.n_out()))
+
+
+def extension(function: ca.Function):
+    """The compiled ``call(*arrays)`` of `function`, or None where it cannot be built."""
+    if not codegen.jit_enabled() or not _supported(function):
+        return None
+    name = function.name()
+    include = sysconfig.get_paths()["include"]
+    key = codegen._key(function.serialize(), ca.__version__, codegen.compiler(), *codegen.FLAGS,
+                       sysconfig.get_config_var("EXT_SUFFIX") or "", np.__version__, "native1")
+    if key in _FAILED or not os.path.exists(os.path.join(include, "Python.h")):
+        return None
+    module = f"_optarm_{name}_{key}"
+    directory = codegen.cache_dir() / module
+    library = directory / f"{module}.so"
+    try:
+        if not library.exists():
+            _build(function, module, directory, library, include)
+        spec = importlib.util.spec_from_file_location(
+            module, library, loader=importlib.machinery.ExtensionFileLoader(module, str(library)))
+        loaded = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(loaded)
+    except (CompilerError, ImportError, OSError):
+        _FAILED.add(key)
+        return None
+    return loaded.call
+
+
+def _build(f: ca.Function, module: str, directory: Path, library: Path, include: str) -> None:
+    directory.mkdir(parents=True, exist_ok=True)
+    name = f.name()
+    gen = ca.CodeGenerator(f"{name}.c", {"with_header": False})
+    gen.add(f)
+    gen.generate(str(directory) + os.sep)
+    wrapper = directory / f"{module}.c"
+    wrapper.write_text(_TEMPLATE.format(
+        source=f"{name}.c", name=name, module=module, n_in=f.n_in(), n_out=f.n_out(),
+        in_sizes=", ".join(str(f.size1_in(i)) for i in range(f.n_in())),
+        out_rows=", ".join(str(f.size1_out(i)) for i in range(f.n_out())),
+        out_cols=", ".join(str(f.size2_out(i)) for i in range(f.n_out())),
+        sz_arg=max(f.sz_arg(), 1), sz_res=max(f.sz_res(), 1), sz_iw=f.sz_iw(), sz_w=f.sz_w()))
+    fd, tmp = tempfile.mkstemp(suffix=".so", dir=directory)
+    os.close(fd)
+    proc = subprocess.run([codegen.compiler(), *codegen.FLAGS, f"-I{include}",
+                           f"-I{np.get_include()}", f"-I{directory}", str(wrapper), "-o", tmp,
+                           "-lm"], capture_output=True, text=True)
+    if proc.returncode != 0:
+        os.unlink(tmp)
+        raise CompilerError(proc.stderr.strip()[-2000:])
+    os.replace(tmp, library)
