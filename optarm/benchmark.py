@@ -12,7 +12,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-__all__ = ["machine", "per_call", "python_calls", "markdown_table", "FUNCTIONS"]
+__all__ = ["machine", "per_call", "per_call_pair", "python_calls", "markdown_table", "FUNCTIONS"]
 
 FUNCTIONS = ("fk", "jacobian", "rnea", "mass_matrix", "forward_dynamics")
 
@@ -43,6 +43,21 @@ def per_call(fn: Callable[[], object], repeat: int = 5, number: int = 2000) -> f
             fn()
         best = min(best, (time.perf_counter() - start) / number)
     return best
+
+
+def per_call_pair(a: Callable[[], object], b: Callable[[], object], repeat: int = 9,
+                  number: int = 2000) -> tuple[float, float]:
+    """Best-of-`repeat` per-call times of a and b [s], measured alternately (a, b, a, b, ...)
+    so that a noisy neighbour on a shared machine hits both alike."""
+    a(), b()
+    best = [np.inf, np.inf]
+    for _ in range(repeat):
+        for k, fn in enumerate((a, b)):
+            start = time.perf_counter()
+            for _ in range(number):
+                fn()
+            best[k] = min(best[k], (time.perf_counter() - start) / number)
+    return best[0], best[1]
 
 
 def markdown_table(header: list[str], rows: list[list[str]]) -> str:
@@ -82,7 +97,10 @@ def _cases(robot, rng: np.random.Generator):
 
 def python_calls(robot_names: list[str], functions: tuple[str, ...] = FUNCTIONS,
                  batch: int = 10_000, seed: int = 0) -> tuple[list[str], list[list[str]]]:
-    """Per-call times of optarm (single and batched) and Pinocchio; (header, rows)."""
+    """Per-call times of optarm (single and batched) and Pinocchio; (header, rows).
+
+    Single calls: best of 9 alternating runs of 2000 calls each, at one random state.
+    """
     from optarm.model import load_robot
 
     rng = np.random.default_rng(seed)
@@ -92,7 +110,7 @@ def python_calls(robot_names: list[str], functions: tuple[str, ...] = FUNCTIONS,
         cases = _cases(robot, rng)
         for fn in functions:
             ours, theirs, args = cases[fn]
-            t_ours, t_pin = per_call(ours), per_call(theirs)
+            t_ours, t_pin = per_call_pair(ours, theirs)
             batch_args = [np.tile(a, (batch, 1)) for a in args]
             robot.batch(fn, *batch_args)  # build (and compile) once
             start = time.perf_counter()
