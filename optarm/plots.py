@@ -35,6 +35,12 @@ def _save(fig, path) -> Path:
     return path
 
 
+def _label_xyz(ax) -> None:
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_zlabel("z [m]")
+
+
 def ik_convergence(result, path, title: str = "") -> Path:
     """The lab's IK plots: task-error and gradient norms per iteration (semilog)."""
     plt = _pyplot()
@@ -72,9 +78,7 @@ def line_tracking(line, path, title: str = "") -> Path:
     ax = fig.add_subplot(1, 2, 1, projection="3d")
     ax.plot(*line.desired.T, "g--", label="desired line")
     ax.plot(*line.positions.T, "b-", lw=1, label="end effector")
-    ax.set_xlabel("x [m]")
-    ax.set_ylabel("y [m]")
-    ax.set_zlabel("z [m]")
+    _label_xyz(ax)
     ax.legend(fontsize=7)
     ax2 = fig.add_subplot(1, 2, 2)
     error = np.linalg.norm(line.positions - line.desired, axis=1)
@@ -95,9 +99,7 @@ def joint_path(positions, path, title: str = "") -> Path:
     ax.plot(*positions.T, "b-", label="end effector")
     ax.plot(*np.vstack([positions[0], positions[-1]]).T, "g--", label="straight segment")
     ax.legend(fontsize=7)
-    ax.set_xlabel("x [m]")
-    ax.set_ylabel("y [m]")
-    ax.set_zlabel("z [m]")
+    _label_xyz(ax)
     fig.suptitle(title)
     return _save(fig, path)
 

@@ -130,6 +130,18 @@ class Stepper:
                                                 cost_function(robot, task),
                                                 chunk_function(robot, task)))
 
+    def backtrack(self, q: np.ndarray, dq: np.ndarray, cost0: float, alpha: float,
+                  beta: float) -> float | None:
+        """The first α of alpha, βα, β²α, ... (>= ALPHA_MIN) with cost(q + α dq) < cost0."""
+        cost_in, cost_value = self.cost.inputs[0], self.cost.outputs[0]
+        while alpha >= ALPHA_MIN:
+            cost_in[:] = q + alpha * dq
+            self.cost.evaluate()
+            if cost_value[0] < cost0:
+                return alpha
+            alpha *= beta
+        return None
+
     def bind(self, task: Task, q_posture: np.ndarray, weight: float, damping: float,
              tol: float) -> None:
         target = task.parameters()
@@ -201,7 +213,6 @@ def _line_search(s: Stepper, q: np.ndarray, max_iter: int, tol: float, beta: flo
                  errors: list, gradients: list) -> tuple[np.ndarray, int, str]:
     """Iterations with backtracking (α ← βα while ½‖ē‖² does not decrease, α >= ALPHA_MIN)."""
     step_in, (error_out, gradient_out, step_out, cost_out) = s.step.inputs[0], s.step.outputs
-    cost_in, cost_value = s.cost.inputs[0], s.cost.outputs[0]
     iterations = 0
     while True:
         step_in[:] = q
@@ -215,15 +226,8 @@ def _line_search(s: Stepper, q: np.ndarray, max_iter: int, tol: float, beta: flo
             return q, iterations, "stationary"
         if iterations >= max_iter:
             return q, iterations, "max_iter"
-        cost0 = float(cost_out[0])
-        alpha = 1.0
-        while True:
-            cost_in[:] = q + alpha * step_out
-            s.cost.evaluate()
-            if cost_value[0] < cost0:
-                break
-            alpha *= beta
-            if alpha < ALPHA_MIN:
-                return q, iterations, "line_search_failed"
+        alpha = s.backtrack(q, step_out, float(cost_out[0]), 1.0, beta)
+        if alpha is None:
+            return q, iterations, "line_search_failed"
         q = q + alpha * step_out
         iterations += 1

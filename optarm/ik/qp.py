@@ -210,7 +210,7 @@ def solve(robot, task: Task, q_init: np.ndarray, *, limits, solver: str | None,
         ev.outputs
     s = gauss_newton.stepper(robot, task)
     s.bind(task, q_posture, weight, damping, tol)
-    cost_in, (cost_value, error_value) = s.cost.inputs[0], s.cost.outputs
+    cost_in, error_value = s.cost.inputs[0], s.cost.outputs[1]
     chunk = _chunk_evaluator(robot, task, line_search)
     box_ev = _box_evaluator(robot, task) if box_solver else None
     if box_ev is not None:
@@ -238,15 +238,6 @@ def solve(robot, task: Task, q_init: np.ndarray, *, limits, solver: str | None,
             H = H_out.copy()
         return qpsolvers.solve_qp(H, g_out.copy(), lb=np.maximum(lb - q, -_BIG),
                                   ub=np.minimum(ub - q, _BIG), solver=backend, **options)
-
-    def backtrack(q: np.ndarray, dq: np.ndarray, cost0: float, alpha: float) -> float | None:
-        while alpha >= gauss_newton.ALPHA_MIN:
-            cost_in[:] = q + alpha * dq
-            s.cost.evaluate()
-            if cost_value[0] < cost0:
-                return alpha
-            alpha *= beta
-        return None
 
     def attempt(guess: np.ndarray) -> Attempt:
         q = guess.copy()
@@ -295,8 +286,8 @@ def solve(robot, task: Task, q_init: np.ndarray, *, limits, solver: str | None,
                 full_ok = False
             alpha = 1.0
             if line_search and not full_ok:
-                alpha = backtrack(q, dq, float(cost_out[0]), 1.0 if inside_out[0] != 1.0
-                                  else beta)
+                alpha = s.backtrack(q, dq, float(cost_out[0]),
+                                    1.0 if inside_out[0] != 1.0 else beta, beta)
                 if alpha is None:
                     status = "line_search_failed"
                     break
