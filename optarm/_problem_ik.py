@@ -112,7 +112,6 @@ KIND = Kind(
     tables={"task": ("type", "target", "rpy", "frame"), "solver": SOLVER_KEYS,
             "posture": ("q", "weight"), "expect": EXPECT_KEYS},
     run=run,
-    expect=EXPECT_KEYS,
     plot=plot,
     scene=scene,
 )

@@ -65,7 +65,6 @@ KIND = Kind(
     tables={"simulation": ("q0", "qd0", "duration", "dt", "damping"),
             "end_stops": ("lower", "upper", "stiffness", "damping"), "expect": EXPECT_KEYS},
     run=run,
-    expect=EXPECT_KEYS,
     plot=plot,
     scene=scene,
 )

@@ -112,4 +112,4 @@ def scene(outcome):
     return s
 
 
-KIND = Kind(tables=_tables(), run=run, expect=EXPECT_KEYS, plot=plot, scene=scene)
+KIND = Kind(tables=_tables(), run=run, plot=plot, scene=scene)

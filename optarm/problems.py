@@ -191,9 +191,8 @@ class Outcome:
 class Kind:
     """A problem kind: its tables with their allowed keys, how to run, plot and show it."""
 
-    tables: dict[str, tuple[str, ...]]
+    tables: dict[str, tuple[str, ...]]  # the "expect" table's keys are the checks it allows
     run: Callable[[Problem], tuple[Any, dict[str, Any]]]
-    expect: tuple[str, ...]
     plot: Callable[[Outcome, Path], Path] | None = None
     scene: Callable[[Outcome], Any] | None = None
 
