@@ -159,3 +159,17 @@ def test_bench_cli_prints_ratios():
     assert len(lines) == 2
     ratios = [float(line.split("|")[6]) for line in lines]
     assert all(r > 0 for r in ratios)
+
+
+def test_a_missing_peer_says_what_to_install(tmp_path, monkeypatch):
+    from optarm import peers
+    from optarm.errors import MissingDependency
+
+    def missing(robot, tolerance, budget):
+        raise MissingDependency("pytracik", "peers", "The 'tracik' peer")
+
+    monkeypatch.setitem(peers.PEERS, "tracik", missing)
+    text = STUDY.format(regime="tracik", task="pose").replace(
+        'methods = ["gauss-newton", "qp", "nlp"]', 'methods = ["qp", "tracik"]')
+    with pytest.raises(ProblemError, match=r"method 'tracik' cannot run: .*pip install 'optarm\[peers\]'"):
+        run_study(_study(tmp_path, text=text), tmp_path / "o", progress=False)
