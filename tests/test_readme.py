@@ -1,0 +1,27 @@
+"""The README's Python example runs as written."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+README = Path(__file__).parents[1] / "README.md"
+
+
+def test_readme_use_block_runs(tmp_path, monkeypatch):
+    text = README.read_text()
+    block = text[text.index("## Use"):]
+    start = block.index("```python") + len("```python")
+    code = block[start:block.index("```", start)]
+    monkeypatch.chdir(tmp_path)  # it writes out/ur4.c
+    exec(compile(code, "README.md", "exec"), {})
+    assert (tmp_path / "out" / "ur4.c").exists()
+
+
+def test_readme_quick_start_has_two_commands_and_ci_runs_the_second():
+    text = README.read_text()
+    block = text[text.index("## Quick start"):]
+    block = block[block.index("```bash") + 7:block.index("```", block.index("```bash") + 7)]
+    commands = [line for line in block.strip().splitlines() if line.strip()]
+    assert len(commands) == 2
+    ci = (README.parent / ".ci" / "run").read_text()
+    assert commands[1] in ci.splitlines()
