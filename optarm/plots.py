@@ -56,19 +56,28 @@ def ik_convergence(result, path, title: str = "") -> Path:
     return _save(fig, path)
 
 
-def joint_trajectories(t, q, qd, qdd, path, names=None, title: str = "") -> Path:
-    """Joint positions, velocities and accelerations against time."""
+def _stacked(t, series, ylabels, path, names=None, title: str = "") -> Path:
+    """One panel per series against time: (N, n) arrays get one line per joint, (N,) one line."""
     plt = _pyplot()
-    fig, axes = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
-    for ax, values, label in zip(axes, (q, qd, qdd), ("q [rad]", "q̇ [rad/s]", "q̈ [rad/s²]")):
-        for j in range(values.shape[1]):
-            ax.plot(t, values[:, j], label=names[j] if names else f"q{j + 1}")
-        ax.set_ylabel(label)
+    fig, axes = plt.subplots(len(series), 1, figsize=(8, 7), sharex=True)
+    for ax, values, ylabel in zip(axes, series, ylabels, strict=True):
+        if values.ndim == 1:
+            ax.plot(t, values, "k")
+        else:
+            for j in range(values.shape[1]):
+                ax.plot(t, values[:, j], label=names[j] if names else f"q{j + 1}")
+        ax.set_ylabel(ylabel)
         ax.grid(True, alpha=0.3)
     axes[0].legend(fontsize=7, ncol=3)
     axes[-1].set_xlabel("t [s]")
     fig.suptitle(title)
     return _save(fig, path)
+
+
+def joint_trajectories(t, q, qd, qdd, path, names=None, title: str = "") -> Path:
+    """Joint positions, velocities and accelerations against time."""
+    return _stacked(t, (q, qd, qdd), ("q [rad]", "q̇ [rad/s]", "q̈ [rad/s²]"), path, names,
+                    title)
 
 
 def line_tracking(line, path, title: str = "") -> Path:
@@ -106,20 +115,8 @@ def joint_path(positions, path, title: str = "") -> Path:
 
 def simulation(log, path, names=None, title: str = "") -> Path:
     """Simulation traces (q, q̇) and the energy against time."""
-    plt = _pyplot()
-    fig, axes = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
-    for j in range(log.q.shape[1]):
-        label = names[j] if names else f"q{j + 1}"
-        axes[0].plot(log.t, log.q[:, j], label=label)
-        axes[1].plot(log.t, log.qd[:, j], label=label)
-    axes[2].plot(log.t, log.energy, "k")
-    for ax, label in zip(axes, ("q [rad]", "q̇ [rad/s]", "energy [J]")):
-        ax.set_ylabel(label)
-        ax.grid(True, alpha=0.3)
-    axes[0].legend(fontsize=7, ncol=3)
-    axes[-1].set_xlabel("t [s]")
-    fig.suptitle(title)
-    return _save(fig, path)
+    return _stacked(log.t, (log.q, log.qd, log.energy), ("q [rad]", "q̇ [rad/s]", "energy [J]"),
+                    path, names, title)
 
 
 def quintic_vs_ruckig(traj, report, path, title: str = "") -> Path:
