@@ -24,7 +24,7 @@ from pathlib import Path
 
 import optarm
 from optarm import codegen
-from optarm.model import _EXAMPLE_ROBOT_DATA
+from optarm.robot.registry import EXAMPLE_ROBOT_DATA
 from _common import machine, markdown_table
 
 HERE = Path(__file__).parent
@@ -65,7 +65,7 @@ def run(names: list[str], calls: int, repeats: int) -> str:
         bench_obj = compile_bench(optarm.load_robot(names[0]), Path(tmp))
         for name in names:
             robot = optarm.load_robot(name)
-            locked = ",".join(_EXAMPLE_ROBOT_DATA[name][2]) if name in _EXAMPLE_ROBOT_DATA else "-"
+            locked = ",".join(EXAMPLE_ROBOT_DATA[name][2]) if name in EXAMPLE_ROBOT_DATA else "-"
             workdir = Path(tmp) / name
             exe = link(robot, bench_obj, workdir)
             out = subprocess.run([str(exe), robot.urdf_path, robot.ee_frame, locked or "-",

@@ -13,6 +13,7 @@ import numpy as np
 
 import optarm
 from optarm import codegen
+from optarm.compile import compiler
 
 PROGRAM = Path(__file__).parent / "c" / "main.c"
 
@@ -24,7 +25,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as out:
         code = codegen.generate(robot, ("fk", "rnea"), out, prefix="ur5")
         exe = Path(out) / "ur5_demo"
-        subprocess.run([codegen.compiler(), "-O3", "-I", out, str(PROGRAM), str(code.source),
+        subprocess.run([compiler(), "-O3", "-I", out, str(PROGRAM), str(code.source),
                         "-lm", "-o", str(exe)], check=True)
         output = subprocess.run([str(exe), *map(str, q)], check=True, capture_output=True,
                                 text=True).stdout

@@ -2,20 +2,27 @@
 
 One symbolic CasADi model per robot, written once from its URDF, gives forward kinematics,
 Jacobians and the RNEA with everything derived from it; every solver works on that model.
+The layers, from the bottom: `symbolic` (CasADi expressions), `compile` (C code, the cache),
+`robot` (the `Robot`), the solvers (`ik`, `trajectory`, `simulate`) and `codegen`, then
+`experiments` and `study`, and the tools (`cli`, `viz`, `plots`, `peers`, `benchmark`); see
+docs/architecture.md.
 """
 
+from optarm import codegen, ik, simulate, trajectory
 from optarm.errors import (
+    CompilerError,
     FrameNotFound,
     InputError,
     MissingDependency,
     OptarmError,
+    PeerError,
     ProblemError,
     RobotNotFound,
     SolverNotFound,
     UnsupportedJointError,
     URDFError,
 )
-from optarm.model import Robot, load_robot, robot_names
+from optarm.robot import Robot, load_robot, robot_names
 from optarm.rotations import matrix_from_rpy, rpy_from_matrix, wrap_angles
 
 __version__ = "0.1.0"
@@ -36,4 +43,10 @@ __all__ = [
     "MissingDependency",
     "ProblemError",
     "SolverNotFound",
+    "CompilerError",
+    "PeerError",
+    "ik",
+    "trajectory",
+    "simulate",
+    "codegen",
 ]

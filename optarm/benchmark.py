@@ -10,7 +10,11 @@ import platform
 import time
 from collections.abc import Callable
 
+import casadi
 import numpy as np
+import pinocchio as pin
+
+from optarm.robot import Robot, load_robot
 
 __all__ = ["machine", "per_call", "per_call_pair", "python_calls", "markdown_table", "FUNCTIONS"]
 
@@ -19,9 +23,6 @@ FUNCTIONS = ("fk", "jacobian", "rnea", "mass_matrix", "forward_dynamics")
 
 def machine() -> str:
     """One line describing the machine and the library versions."""
-    import casadi
-    import pinocchio
-
     cpu = platform.processor() or platform.machine()
     try:
         with open("/proc/cpuinfo") as f:
@@ -30,7 +31,7 @@ def machine() -> str:
     except OSError:
         pass
     return (f"{cpu}, {os.cpu_count()} cores, Python {platform.python_version()}, "
-            f"casadi {casadi.__version__}, pinocchio {pinocchio.__version__}")
+            f"casadi {casadi.__version__}, pinocchio {pin.__version__}")
 
 
 def per_call(fn: Callable[[], object], repeat: int = 5, number: int = 2000) -> float:
@@ -67,10 +68,8 @@ def markdown_table(header: list[str], rows: list[list[str]]) -> str:
     return "\n".join(lines)
 
 
-def _cases(robot, rng: np.random.Generator):
+def _cases(robot: Robot, rng: np.random.Generator):
     """(name, optarm call, optarm batch call per config, Pinocchio call) at one random state."""
-    import pinocchio as pin
-
     model = robot.pinocchio_model
     data = model.createData()
     q = rng.uniform(-1, 1, robot.nq)
@@ -101,8 +100,6 @@ def python_calls(robot_names: list[str], functions: tuple[str, ...] = FUNCTIONS,
 
     Single calls: best of 9 alternating runs of 2000 calls each, at one random state.
     """
-    from optarm.model import load_robot
-
     rng = np.random.default_rng(seed)
     rows = []
     for name in robot_names:

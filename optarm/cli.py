@@ -3,23 +3,21 @@
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 
+from optarm import codegen, viz
+from optarm.benchmark import FUNCTIONS, machine, markdown_table, python_calls
 from optarm.errors import InputError, OptarmError
-from optarm.model import Robot, load_robot
+from optarm.experiments import load_problem, load_problems, plot_outcome, run_problem, scene_of
+from optarm.robot import Robot, robot_from_spec
+from optarm.study import load_study, run_study
 
 __all__ = ["main"]
-
-
-def _robot(spec: str) -> Robot:
-    """A robot from a name (`load_robot`) or a path to a URDF file."""
-    if spec.endswith(".urdf"):
-        return Robot.from_urdf(spec)
-    return load_robot(spec)
 
 
 def _fmt(x: float) -> str:
@@ -45,7 +43,7 @@ def info_text(robot: Robot) -> str:
 
 
 def _cmd_info(args: argparse.Namespace) -> int:
-    print(info_text(_robot(args.robot)))
+    print(info_text(robot_from_spec(args.robot)))
     return 0
 
 
@@ -65,17 +63,11 @@ def _expect_text(outcome) -> str:
 
 
 def _cmd_solve(args: argparse.Namespace) -> int:
-    import json
-
-    from optarm.problems import load_problems, run_problem
-
     problems = load_problems(args.path)  # every file is checked before anything runs
     outcomes = []
     for problem in _progress(problems, "solving"):
         outcomes.append(run_problem(problem))
         if args.plot:
-            from optarm.problems import plot_outcome
-
             plot_outcome(outcomes[-1], args.plot)
     if args.json:
         doc = [{"problem": o.problem.name, "path": o.problem.path, "kind": o.problem.kind,
@@ -109,15 +101,12 @@ def _progress(items, label: str):
 
 
 def _cmd_view(args: argparse.Namespace) -> int:
-    from optarm import viz
-    from optarm.problems import load_problem, run_problem, scene_of
-
     if args.target.endswith(".toml"):
         outcome = run_problem(load_problem(args.target))
         scene = scene_of(outcome)
         what = f"problem {outcome.problem.name}"
     else:
-        robot = _robot(args.target)
+        robot = robot_from_spec(args.target)
         q = np.zeros(robot.nq) if args.q is None else np.array(args.q, dtype=float)
         if q.shape != (robot.nq,):
             raise InputError(f"--q needs {robot.nq} values for {robot.name}. Got {q.size}.")
@@ -135,8 +124,6 @@ def _cmd_view(args: argparse.Namespace) -> int:
 
 
 def _cmd_compare(args: argparse.Namespace) -> int:
-    from optarm.study import load_study, run_study
-
     study = load_study(args.study)
     rows = run_study(study, args.out, workers=args.workers, dask=args.dask)
     print((Path(args.out) / "summary.md").read_text().strip())
@@ -145,8 +132,6 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
-    from optarm.benchmark import FUNCTIONS, machine, markdown_table, python_calls
-
     functions = tuple(args.functions.split(",")) if args.functions else FUNCTIONS
     unknown = [f for f in functions if f not in FUNCTIONS]
     if unknown:
@@ -158,9 +143,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
 
 def _cmd_codegen(args: argparse.Namespace) -> int:
-    from optarm import codegen
-
-    robot = _robot(args.robot)
+    robot = robot_from_spec(args.robot)
     names = [n.strip() for n in args.functions.split(",") if n.strip()]
     generated = codegen.generate(robot, names, args.out, prefix=args.prefix, batch=args.batch)
     print(f"wrote {generated.source}, {generated.header} and {generated.readme}")

@@ -1,160 +1,43 @@
-"""C code generation of the symbolic model's functions, and compiled libraries.
+"""C code generation of a robot's functions, and compiled libraries of them.
 
 `generate` writes C sources that compile on their own (CasADi's standard C API, no CasADi
-needed); `compile` builds and loads a shared library whose methods match `Robot`'s; `jit` is
-what optarm's solvers use internally: a `casadi.Function` compiled once and cached on disk.
+needed); `compile` builds and loads a shared library whose methods match `Robot`'s. What can
+be exported is the table `EXPORTABLE` (`optarm.compile.exports`): the robot's model functions
+and the solver steps their modules register; codegen looks names up there and imports no
+solver. The JIT cache the solvers use internally is `optarm.compile`.
 """
 
 from __future__ import annotations
 
-import hashlib
 import os
 import re
-import shutil
-import subprocess
-import tempfile
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import casadi as ca
 import numpy as np
 
-from optarm.errors import CompilerError, InputError
+from optarm._validate import as_array
+from optarm.compile import (
+    EXPORTABLE,
+    FLAGS,
+    Evaluator,
+    build_library,
+    cache_dir,
+    cache_key,
+    check_identifier,
+    compiler,
+)
+from optarm.errors import InputError
+from optarm.symbolic import GRAVITY
 
-__all__ = ["generate", "compile", "CompiledLibrary", "GeneratedCode", "EXPORTABLE", "jit", "fast",
-           "jit_enabled", "cache_dir", "compiler", "FLAGS"]
+if TYPE_CHECKING:
+    from optarm.robot import Robot
 
-FLAGS = ("-O3", "-fPIC", "-shared")
-"""Flags of every shared library optarm compiles."""
-
-_IDENTIFIER = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
-
-
-def check_identifier(kind: str, name: str) -> str:
-    """Return `name` if it is a C identifier, else raise `InputError` (before any file is written)."""
-    if not isinstance(name, str) or not _IDENTIFIER.match(name):
-        raise InputError(f"The {kind} '{name}' is not a C identifier (letters, digits and '_', "
-                         "not starting with a digit).")
-    return name
-
-
-def compiler() -> str:
-    """Path of the C compiler: $CC, else cc.
-
-    Raises:
-        CompilerError: no such compiler on the PATH.
-    """
-    name = os.environ.get("CC", "cc")
-    path = shutil.which(name)
-    if path is None:
-        raise CompilerError(f"No C compiler found: '{name}' is not on the PATH. Install one "
-                            "(e.g. apt-get install gcc) or set CC to its path.")
-    return path
-
-
-def jit_enabled() -> bool:
-    """Whether solvers compile their hot functions: a C compiler exists and OPTARM_JIT != "0"."""
-    if os.environ.get("OPTARM_JIT", "1") == "0":
-        return False
-    try:
-        compiler()
-    except CompilerError:
-        return False
-    return True
-
-
-def cache_dir() -> Path:
-    """Where compiled libraries are cached: $OPTARM_CACHE_DIR, else ~/.cache/optarm."""
-    root = os.environ.get("OPTARM_CACHE_DIR") or os.path.join(
-        os.environ.get("XDG_CACHE_HOME") or os.path.expanduser("~/.cache"), "optarm")
-    return Path(root)
-
-
-def _key(*parts: str) -> str:
-    digest = hashlib.sha256()
-    for part in parts:
-        digest.update(part.encode())
-        digest.update(b"\0")
-    return digest.hexdigest()[:20]
-
-
-def build_library(functions: list[ca.Function], name: str, directory: Path,
-                  flags: tuple[str, ...] = FLAGS) -> Path:
-    """Generate C for `functions` into `directory`/`name`.c and compile `name`.so.
-
-    The compiler is called with an argument list (no shell); the library is written to a
-    temporary name and moved into place, so a concurrent reader never sees half a file.
-    """
-    check_identifier("library name", name)
-    cc = compiler()
-    directory.mkdir(parents=True, exist_ok=True)
-    gen = ca.CodeGenerator(f"{name}.c", {"with_header": True})
-    for f in functions:
-        gen.add(f)
-    gen.generate(str(directory) + os.sep)
-    source = directory / f"{name}.c"
-    library = directory / f"{name}.so"
-    fd, tmp = tempfile.mkstemp(suffix=".so", dir=directory)
-    os.close(fd)
-    proc = subprocess.run([cc, *flags, str(source), "-o", tmp, "-lm"],
-                          capture_output=True, text=True)
-    if proc.returncode != 0:
-        os.unlink(tmp)
-        raise CompilerError(f"The C compiler '{cc}' failed on {source}:\n{proc.stderr.strip()}")
-    os.replace(tmp, library)
-    return library
-
-
-def fast(function: ca.Function) -> ca.Function:
-    """`jit(function)` when compiling is enabled (`jit_enabled`), else the function itself."""
-    return jit(function) if jit_enabled() else function
-
-
-def jit(function: ca.Function) -> ca.Function:
-    """`function` compiled to C and loaded back (`casadi.external`), cached on disk.
-
-    The cache key hashes the serialized function, the CasADi version, the compiler and the
-    flags, so a changed model or toolchain never reuses a stale library.
-
-    Raises:
-        CompilerError: no compiler, or the compilation failed.
-    """
-    name = function.name()
-    key = _key(function.serialize(), ca.__version__, compiler(), *FLAGS)
-    directory = cache_dir() / f"{name}_{key}"
-    library = directory / f"{name}.so"
-    if not library.exists():
-        build_library([function], name, directory)
-    return ca.external(name, str(library))
-
-
-# -- public API: generate / compile -------------------------------------------------------------
-
-EXPORTABLE = ("fk", "jacobian", "analytic_jacobian", "jdot_qdot", "rnea", "gravity",
-              "mass_matrix", "coriolis", "forward_dynamics", "energy", "ik_step_position",
-              "ik_step_position_roll", "ik_step_pose", "simulation_step")
-"""Function names `generate` and `compile` accept (each also as ``<name>_batch``)."""
-
-
-def _function(robot, name: str) -> ca.Function:
-    """A robot's exportable function by name (building it once if it is a solver step)."""
-    if name in robot.functions:
-        return robot.functions[name]
-    if name.startswith("ik_step_"):
-        from optarm import ik
-        from optarm.ik.gauss_newton import step_function
-
-        task = {"position": ik.Position(np.zeros(3)),
-                "position_roll": ik.PositionRoll(np.zeros(4)),
-                "pose": ik.Pose(np.eye(4))}[name.removeprefix("ik_step_")]
-        return step_function(robot, task)
-    if name == "simulation_step":
-        from optarm.simulate import step_function
-
-        return step_function(robot)
-    raise InputError(f"Cannot export '{name}'. Exportable functions: {', '.join(EXPORTABLE)} "
-                     "(each also as <name>_batch).")
+__all__ = ["generate", "compile", "CompiledLibrary", "GeneratedCode", "EXPORTABLE",
+           "export_functions", "c_prefix"]
 
 
 def _renamed(f: ca.Function, name: str) -> ca.Function:
@@ -162,7 +45,7 @@ def _renamed(f: ca.Function, name: str) -> ca.Function:
     return ca.Function(name, inputs, f.call(inputs), f.name_in(), f.name_out())
 
 
-def export_functions(robot, functions: Sequence[str], prefix: str,
+def export_functions(robot: Robot, functions: Sequence[str], prefix: str,
                      batch: int) -> list[ca.Function]:
     """The functions named `<prefix>_<name>`, batched ones mapped over `batch` inputs."""
     check_identifier("prefix", prefix)
@@ -174,7 +57,7 @@ def export_functions(robot, functions: Sequence[str], prefix: str,
     for name in functions:
         check_identifier("function name", name)
         base_name = name.removesuffix("_batch")
-        f = _renamed(_function(robot, base_name), f"{prefix}_{base_name}")
+        f = _renamed(EXPORTABLE.build(robot, base_name), f"{prefix}_{base_name}")
         if name.endswith("_batch"):
             f = f.map(f"{prefix}_{name}", "serial", batch, [], [], {})
         out.append(f)
@@ -191,7 +74,7 @@ class GeneratedCode:
     symbols: list[str]
 
 
-def generate(robot, functions: Sequence[str] = ("rnea",), directory: str | os.PathLike = "out",
+def generate(robot: Robot, functions: Sequence[str] = ("rnea",), directory: str | os.PathLike = "out",
              prefix: str | None = None, batch: int = 1000) -> GeneratedCode:
     """Write C code of the robot's functions: ``<prefix>.c``, ``<prefix>.h`` and a README.
 
@@ -224,7 +107,7 @@ def generate(robot, functions: Sequence[str] = ("rnea",), directory: str | os.Pa
                          [f.name() for f in exported])
 
 
-def c_prefix(robot, prefix: str | None) -> str:
+def c_prefix(robot: Robot, prefix: str | None) -> str:
     """The C prefix: the given one (checked), else the robot's name made an identifier."""
     if prefix is None:
         return re.sub(r"\W", "_", robot.name) if re.match(r"[A-Za-z_]", robot.name) else \
@@ -232,7 +115,7 @@ def c_prefix(robot, prefix: str | None) -> str:
     return check_identifier("prefix", prefix)
 
 
-def _readme(robot, prefix: str, functions: list[ca.Function]) -> str:
+def _readme(robot: Robot, prefix: str, functions: list[ca.Function]) -> str:
     rows = []
     for f in functions:
         ins = ", ".join(f"{f.name_in(i)} ({f.size1_in(i)}×{f.size2_in(i)})" for i in range(f.n_in()))
@@ -289,9 +172,7 @@ class CompiledLibrary:
         reused: True when an existing library from the cache was loaded.
     """
 
-    def __init__(self, robot, path: Path, prefix: str, names: list[str], reused: bool):
-        from optarm._evaluate import Evaluator
-
+    def __init__(self, robot: Robot, path: Path, prefix: str, names: list[str], reused: bool):
         self.robot = robot
         self.path = path
         self.prefix = prefix
@@ -304,8 +185,6 @@ class CompiledLibrary:
 
     def call(self, name: str, *args):
         """Evaluate function `name` on NumPy arrays (validated against its input sizes)."""
-        from optarm._validate import as_array
-
         if name not in self._evaluators:
             raise InputError(f"This library has no function '{name}'. It has: "
                              f"{', '.join(self._evaluators)}.")
@@ -341,8 +220,6 @@ class CompiledLibrary:
 
     def rnea(self, q, qd, qdd, gravity=None, f_ee=None):
         """`Robot.rnea`, by the compiled library."""
-        from optarm.dynamics import GRAVITY
-
         return self.call("rnea", q, qd, qdd, GRAVITY if gravity is None else gravity,
                          np.zeros(6) if f_ee is None else f_ee)
 
@@ -363,7 +240,7 @@ class CompiledLibrary:
         return self.call("forward_dynamics", q, qd, tau)
 
 
-def compile(robot, functions: Sequence[str] = ("fk", "jacobian", "rnea"),
+def compile(robot: Robot, functions: Sequence[str] = ("fk", "jacobian", "rnea"),
             directory: str | os.PathLike | None = None, prefix: str | None = None,
             batch: int = 1000) -> CompiledLibrary:
     """Generate, compile (``$CC`` or cc, `FLAGS`) and load a library of the robot's functions.
@@ -385,7 +262,7 @@ def compile(robot, functions: Sequence[str] = ("fk", "jacobian", "rnea"),
     prefix = c_prefix(robot, prefix)
     exported = export_functions(robot, functions, prefix, batch)
     cc = compiler()
-    key = _key(*(f.serialize() for f in exported), ca.__version__, cc, *FLAGS)
+    key = cache_key(*(f.serialize() for f in exported), ca.__version__, cc, *FLAGS)
     folder = Path(directory) if directory is not None else cache_dir()
     build = folder / f"{prefix}_{key}"
     library = build / f"{prefix}.so"

@@ -15,6 +15,7 @@ __all__ = [
     "SolverNotFound",
     "CompilerError",
     "MissingDependency",
+    "PeerError",
 ]
 
 
@@ -103,3 +104,13 @@ class MissingDependency(OptarmError, ImportError):
         super().__init__(
             f"{purpose} needs the '{package}' package. Install it with: pip install 'optarm[{extra}]'"
         )
+
+
+class PeerError(OptarmError):
+    """A peer solver (TRAC-IK, rtb, ...) cannot be set up for this robot as it reads it."""
+
+    def __init__(self, peer: str, robot: str, reason: str):
+        self.peer = peer
+        self.robot = robot
+        self.reason = reason
+        super().__init__(f"The '{peer}' peer cannot solve for {robot}: {reason}.")

@@ -16,23 +16,29 @@ import re
 import tempfile
 import time
 import warnings
+import xml.etree.ElementTree as ET
 from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
+import pinocchio as pin
 
-from optarm.errors import MissingDependency
+from optarm.errors import MissingDependency, PeerError, SolverNotFound
+
+if TYPE_CHECKING:
+    from optarm.robot import Robot
 
 __all__ = ["PEERS", "make_peer"]
 
 Solve = Callable[[np.ndarray, np.ndarray], np.ndarray]
 
 
-def _frame_id(robot) -> int:
+def _frame_id(robot: Robot) -> int:
     return [i for i, f in enumerate(robot.pinocchio_model.frames) if f.name == robot.ee_frame][0]
 
 
-def _to_optarm(robot, q_pin: np.ndarray) -> np.ndarray:
+def _to_optarm(robot: Robot, q_pin: np.ndarray) -> np.ndarray:
     model = robot.pinocchio_model
     out = np.empty(robot.nq)
     for k in range(robot.nq):
@@ -42,11 +48,9 @@ def _to_optarm(robot, q_pin: np.ndarray) -> np.ndarray:
     return out
 
 
-def pinocchio_dls(robot, tolerance: float, budget: float, it_max: int = 1000, dt: float = 1e-1,
+def pinocchio_dls(robot: Robot, tolerance: float, budget: float, it_max: int = 1000, dt: float = 1e-1,
                   damp: float = 1e-12) -> Solve:
     """The loop of Pinocchio's IK example (examples/inverse-kinematics.py), on the ee frame."""
-    import pinocchio as pin
-
     model = robot.pinocchio_model
     data = model.createData()
     fid = _frame_id(robot)
@@ -69,7 +73,7 @@ def pinocchio_dls(robot, tolerance: float, budget: float, it_max: int = 1000, dt
     return solve
 
 
-def tracik(robot, tolerance: float, budget: float) -> Solve:
+def tracik(robot: Robot, tolerance: float, budget: float) -> Solve:
     """TRAC-IK on a copy of the URDF it can read (PEERS.md's quirks: a massless world link
     above the root, no <safety_controller> tags); checks the joint limits it read.
     """
@@ -93,8 +97,8 @@ def tracik(robot, tolerance: float, budget: float) -> Solve:
     lower, upper = solver.joint_limits
     if solver.dof != robot.nq or np.abs(lower - robot.lower).max() > 1e-6 \
             or np.abs(upper - robot.upper).max() > 1e-6:
-        raise MissingDependency("pytracik", "peers", f"TRAC-IK read other joints or limits for "
-                                f"{robot.name} ({lower}, {upper}); the 'tracik' peer")
+        raise PeerError("tracik", robot.name, f"TRAC-IK read other joints or limits "
+                        f"({solver.dof} joints, lower {lower}, upper {upper})")
 
     def solve(T_target, seed):
         q = solver.ik(T_target[:3, 3], T_target[:3, :3], seed_jnt_values=seed)
@@ -102,7 +106,7 @@ def tracik(robot, tolerance: float, budget: float) -> Solve:
     return solve
 
 
-def pink(robot, tolerance: float, budget: float, dt: float = 0.5, it_max: int = 500) -> Solve:
+def pink(robot: Robot, tolerance: float, budget: float, dt: float = 0.5, it_max: int = 500) -> Solve:
     """Pink's differential IK (a QP per step, joint limits included) iterated to convergence."""
     try:
         import pink as pk
@@ -110,7 +114,6 @@ def pink(robot, tolerance: float, budget: float, dt: float = 0.5, it_max: int = 
         from pink.tasks import FrameTask
     except ImportError:
         raise MissingDependency("pin-pink", "peers", "The 'pink' peer") from None
-    import pinocchio as pin
     import qpsolvers
 
     model = robot.pinocchio_model
@@ -135,13 +138,12 @@ def pink(robot, tolerance: float, budget: float, dt: float = 0.5, it_max: int = 
     return solve
 
 
-def rtb_lm(robot, tolerance: float, budget: float) -> Solve:
+def rtb_lm(robot: Robot, tolerance: float, budget: float) -> Solve:
     """roboticstoolbox-python's C++ Levenberg-Marquardt IK with joint limits."""
     try:
         import roboticstoolbox as rtb
     except ImportError:
         raise MissingDependency("roboticstoolbox-python", "peers", "The 'rtb-lm' peer") from None
-    import xml.etree.ElementTree as ET
 
     # its xacro step resolves every package:// mesh: hand it a copy without geometry
     root = ET.parse(robot.urdf_path).getroot()
@@ -156,8 +158,7 @@ def rtb_lm(robot, tolerance: float, budget: float) -> Solve:
         model = rtb.Robot.URDF(str(path))
     ets = model.ets(end=robot.ee_frame)
     if ets.n != robot.nq:
-        raise MissingDependency("roboticstoolbox-python", "peers", f"rtb found {ets.n} joints "
-                                f"instead of {robot.nq} for {robot.name}; the 'rtb-lm' peer")
+        raise PeerError("rtb-lm", robot.name, f"rtb found {ets.n} joints instead of {robot.nq}")
 
     def solve(T_target, seed):
         solution = ets.ik_LM(T_target, q0=seed, tol=tolerance**2, joint_limits=True,
@@ -172,6 +173,14 @@ PEERS: dict[str, Callable[..., Solve]] = {
 """Peer IK solvers by name."""
 
 
-def make_peer(name: str, robot, tolerance: float, budget: float) -> Solve:
-    """A peer's solve function for `robot`."""
+def make_peer(name: str, robot: Robot, tolerance: float, budget: float) -> Solve:
+    """A peer's solve function for `robot`.
+
+    Raises:
+        SolverNotFound: no such peer (lists the known ones).
+        MissingDependency: the peer's package is not installed.
+        PeerError: the peer cannot be set up for this robot.
+    """
+    if name not in PEERS:
+        raise SolverNotFound("peer", str(name), sorted(PEERS))
     return PEERS[name](robot, tolerance, budget)

@@ -12,10 +12,15 @@ import numpy as np
 from optarm.errors import MissingDependency
 
 __all__ = ["ik_convergence", "joint_trajectories", "line_tracking", "simulation",
-           "quintic_vs_ruckig", "joint_path"]
+           "quintic_vs_ruckig", "joint_path", "study_summary", "pyplot", "save"]
 
 
-def _pyplot():
+def pyplot():
+    """matplotlib's pyplot on the Agg backend.
+
+    Raises:
+        MissingDependency: matplotlib is not installed (names the 'plot' extra).
+    """
     try:
         import matplotlib
     except ImportError:
@@ -26,12 +31,13 @@ def _pyplot():
     return plt
 
 
-def _save(fig, path) -> Path:
+def save(fig, path) -> Path:
+    """Write `fig` as a PNG at `path` (folders created), close it, return the path."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
-    _pyplot().close(fig)
+    pyplot().close(fig)
     return path
 
 
@@ -43,7 +49,7 @@ def _label_xyz(ax) -> None:
 
 def ik_convergence(result, path, title: str = "") -> Path:
     """The lab's IK plots: task-error and gradient norms per iteration (semilog)."""
-    plt = _pyplot()
+    plt = pyplot()
     fig, axes = plt.subplots(1, 2, figsize=(9, 3.4))
     k = np.arange(len(result.errors))
     for ax, values, label in ((axes[0], result.errors, "‖e‖ task error"),
@@ -53,12 +59,12 @@ def ik_convergence(result, path, title: str = "") -> Path:
         ax.set_ylabel(label)
         ax.grid(True, which="both", alpha=0.3)
     fig.suptitle(title or f"{result.method}: {result.status} in {result.iterations} iterations")
-    return _save(fig, path)
+    return save(fig, path)
 
 
 def _stacked(t, series, ylabels, path, names=None, title: str = "") -> Path:
     """One panel per series against time: (N, n) arrays get one line per joint, (N,) one line."""
-    plt = _pyplot()
+    plt = pyplot()
     fig, axes = plt.subplots(len(series), 1, figsize=(8, 7), sharex=True)
     for ax, values, ylabel in zip(axes, series, ylabels, strict=True):
         if values.ndim == 1:
@@ -71,7 +77,7 @@ def _stacked(t, series, ylabels, path, names=None, title: str = "") -> Path:
     axes[0].legend(fontsize=7, ncol=3)
     axes[-1].set_xlabel("t [s]")
     fig.suptitle(title)
-    return _save(fig, path)
+    return save(fig, path)
 
 
 def joint_trajectories(t, q, qd, qdd, path, names=None, title: str = "") -> Path:
@@ -82,7 +88,7 @@ def joint_trajectories(t, q, qd, qdd, path, names=None, title: str = "") -> Path
 
 def line_tracking(line, path, title: str = "") -> Path:
     """The end-effector path against the desired line, and the tracking error over time."""
-    plt = _pyplot()
+    plt = pyplot()
     fig = plt.figure(figsize=(10, 4))
     ax = fig.add_subplot(1, 2, 1, projection="3d")
     ax.plot(*line.desired.T, "g--", label="desired line")
@@ -97,12 +103,12 @@ def line_tracking(line, path, title: str = "") -> Path:
     ax2.grid(True, which="both", alpha=0.3)
     fig.suptitle(title or f"line at {line.level} level: {line.status}, "
                  f"max deviation {line.max_deviation:.2e} m")
-    return _save(fig, path)
+    return save(fig, path)
 
 
 def joint_path(positions, path, title: str = "") -> Path:
     """An end-effector path in 3-D with the straight segment between its ends."""
-    plt = _pyplot()
+    plt = pyplot()
     fig = plt.figure(figsize=(5.5, 4.5))
     ax = fig.add_subplot(projection="3d")
     ax.plot(*positions.T, "b-", label="end effector")
@@ -110,7 +116,7 @@ def joint_path(positions, path, title: str = "") -> Path:
     ax.legend(fontsize=7)
     _label_xyz(ax)
     fig.suptitle(title)
-    return _save(fig, path)
+    return save(fig, path)
 
 
 def simulation(log, path, names=None, title: str = "") -> Path:
@@ -121,7 +127,7 @@ def simulation(log, path, names=None, title: str = "") -> Path:
 
 def quintic_vs_ruckig(traj, report, path, title: str = "") -> Path:
     """The quintic against ruckig's trajectory of the same duration, per joint."""
-    plt = _pyplot()
+    plt = pyplot()
     fig, axes = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
     t = report.t
     q, qd, qdd = traj.at_time(t)
@@ -138,4 +144,28 @@ def quintic_vs_ruckig(traj, report, path, title: str = "") -> Path:
     axes[-1].set_xlabel("t [s]")
     fig.suptitle(title or f"quintic {report.quintic_duration:.2f} s vs ruckig optimum "
                  f"{report.ruckig_duration:.2f} s")
-    return _save(fig, path)
+    return save(fig, path)
+
+
+def study_summary(summary: list[dict], rows: list[dict], out: Path) -> list[Path]:
+    """A study's success rates (bars) and times per solve (box plots) per robot × method.
+
+    Writes ``success_rates.png`` and ``times.png`` into `out`; returns their paths.
+    """
+    plt = pyplot()
+    labels = [f"{s['robot']}\n{s['method']}" for s in summary]
+    fig, ax = plt.subplots(figsize=(max(5, 0.9 * len(labels)), 3.5))
+    ax.bar(range(len(labels)), [100 * s["success_rate"] for s in summary])
+    ax.set_xticks(range(len(labels)), labels, fontsize=7)
+    ax.set_ylabel("solved [%]")
+    ax.set_ylim(0, 100)
+    paths = [save(fig, Path(out) / "success_rates.png")]
+    fig, ax = plt.subplots(figsize=(max(5, 0.9 * len(labels)), 3.5))
+    data = [[1e3 * r["charged_time_s"] for r in rows
+             if (r["robot"], r["method"]) == (s["robot"], s["method"])] for s in summary]
+    ax.boxplot(data, showfliers=False)
+    ax.set_xticks(range(1, len(labels) + 1), labels, fontsize=7)
+    ax.set_yscale("log")
+    ax.set_ylabel("time per solve [ms]")
+    paths.append(save(fig, Path(out) / "times.png"))
+    return paths

@@ -20,14 +20,14 @@ import casadi as ca
 import numpy as np
 from numpy.typing import ArrayLike
 
-from optarm import codegen
-from optarm._evaluate import Evaluator
 from optarm._validate import as_float, as_vector
+from optarm.compile import Evaluator, fast, register_exportable
 from optarm.errors import InputError
+from optarm.robot import Robot, built_once
 
-__all__ = ["EndStops", "SimulationLog", "run", "step_function"]
+__all__ = ["EndStops", "SimulationLog", "run", "step_function", "STEPS_PER_CALL"]
 
-CHUNK = 100
+STEPS_PER_CALL = 100
 """Steps per call of the chunked simulation."""
 
 
@@ -69,55 +69,51 @@ class SimulationLog:
     run_time: float = field(default=0.0)
 
 
-def step_function(robot) -> ca.Function:
+@built_once()
+def step_function(robot: Robot) -> ca.Function:
     """One simulation step as a CasADi function (built once per robot).
 
     Inputs ``q, qd, tau (external torque), dt, damping (nv), lower, upper, stiffness (nv),
     stop_damping (nv)``; outputs ``q_next, qd_next, qdd`` (at the start of the step) and
     ``energy`` (kinetic + potential at the start of the step).
     """
-    def build():
-        n = robot.nq
-        fd = robot.functions["forward_dynamics"]
-        energy = robot.functions["energy"]
-        q, qd, tau = ca.SX.sym("q", n), ca.SX.sym("qd", n), ca.SX.sym("tau", n)
-        dt, b = ca.SX.sym("dt"), ca.SX.sym("damping", n)
-        lower, upper = ca.SX.sym("lower", n), ca.SX.sym("upper", n)
-        k_stop, d_stop = ca.SX.sym("stiffness", n), ca.SX.sym("stop_damping", n)
-        above = ca.fmax(q - upper, 0)
-        below = ca.fmin(q - lower, 0)
-        beyond = ca.logic_or(above > 0, below < 0)
-        tau_stops = -k_stop * (above + below) - beyond * d_stop * qd
-        qdd = fd(q, qd, tau - b * qd + tau_stops)
-        kinetic, potential = energy(q, qd)
-        return ca.Function(
-            "simulation_step", [q, qd, tau, dt, b, lower, upper, k_stop, d_stop],
-            [q + qd * dt + 0.5 * qdd * dt**2, qd + qdd * dt, qdd, kinetic + potential],
-            ["q", "qd", "tau", "dt", "damping", "lower", "upper", "stiffness", "stop_damping"],
-            ["q_next", "qd_next", "qdd", "energy"],
-        )
-    return robot.cached(("simulation_step",), build)
+    n = robot.nq
+    fd = robot.functions["forward_dynamics"]
+    energy = robot.functions["energy"]
+    q, qd, tau = ca.SX.sym("q", n), ca.SX.sym("qd", n), ca.SX.sym("tau", n)
+    dt, b = ca.SX.sym("dt"), ca.SX.sym("damping", n)
+    lower, upper = ca.SX.sym("lower", n), ca.SX.sym("upper", n)
+    k_stop, d_stop = ca.SX.sym("stiffness", n), ca.SX.sym("stop_damping", n)
+    above = ca.fmax(q - upper, 0)
+    below = ca.fmin(q - lower, 0)
+    beyond = ca.logic_or(above > 0, below < 0)
+    tau_stops = -k_stop * (above + below) - beyond * d_stop * qd
+    qdd = fd(q, qd, tau - b * qd + tau_stops)
+    kinetic, potential = energy(q, qd)
+    return ca.Function(
+        "simulation_step", [q, qd, tau, dt, b, lower, upper, k_stop, d_stop],
+        [q + qd * dt + 0.5 * qdd * dt**2, qd + qdd * dt, qdd, kinetic + potential],
+        ["q", "qd", "tau", "dt", "damping", "lower", "upper", "stiffness", "stop_damping"],
+        ["q_next", "qd_next", "qdd", "energy"],
+    )
 
 
-def _chunk_function(robot) -> ca.Function:
-    """`CHUNK` steps in one call: states accumulated, per-step outputs stacked as columns."""
-    def build():
-        n = robot.nq
-        step = step_function(robot)
-        state = ca.SX.sym("state", 2 * n)
-        args = [ca.SX.sym(step.name_in(i), step.size1_in(i)) for i in range(2, step.n_in())]
-        q_next, qd_next, qdd, energy = step(state[:n], state[n:], *args)
-        flat = ca.Function("simulation_step_flat", [state, *args],
-                           [ca.vertcat(q_next, qd_next), ca.vertcat(state, qdd, energy)])
-        return flat.mapaccum("simulation_chunk", CHUNK)
-    return robot.cached(("simulation_chunk",), build)
+@built_once()
+def _chunk_function(robot: Robot) -> ca.Function:
+    """`STEPS_PER_CALL` steps in one call: states accumulated, per-step outputs as columns."""
+    n = robot.nq
+    step = step_function(robot)
+    state = ca.SX.sym("state", 2 * n)
+    args = [ca.SX.sym(step.name_in(i), step.size1_in(i)) for i in range(2, step.n_in())]
+    q_next, qd_next, qdd, energy = step(state[:n], state[n:], *args)
+    flat = ca.Function("simulation_step_flat", [state, *args],
+                       [ca.vertcat(q_next, qd_next), ca.vertcat(state, qdd, energy)])
+    return flat.mapaccum("simulation_chunk", STEPS_PER_CALL)
 
 
-def _evaluators(robot) -> tuple[Evaluator, Evaluator]:
-    def build():
-        return tuple(Evaluator(codegen.fast(f))
-                     for f in (step_function(robot), _chunk_function(robot)))
-    return robot.cached(("simulation_evaluators",), build)
+@built_once()
+def _evaluators(robot: Robot) -> tuple[Evaluator, Evaluator]:
+    return tuple(Evaluator(fast(f)) for f in (step_function(robot), _chunk_function(robot)))
 
 
 def _limit(name: str, value: ArrayLike, n: int, where: str) -> np.ndarray:
@@ -143,7 +139,7 @@ def _per_joint(name: str, value: ArrayLike, n: int, where: str) -> np.ndarray:
     return vector
 
 
-def run(robot, q0: ArrayLike, qd0: ArrayLike, duration: float, dt: float = 1e-3,
+def run(robot: Robot, q0: ArrayLike, qd0: ArrayLike, duration: float, dt: float = 1e-3,
         damping: ArrayLike = 0.0, end_stops: EndStops | None = None,
         torque: Callable[[float, np.ndarray, np.ndarray], ArrayLike] | None = None
         ) -> SimulationLog:
@@ -200,14 +196,14 @@ def run(robot, q0: ArrayLike, qd0: ArrayLike, duration: float, dt: float = 1e-3,
         chunk.inputs[1][...] = 0.0
         state_in, (state_out, record) = chunk.inputs[0], chunk.outputs
         state_in[:n], state_in[n:] = q, qd
-        while steps - k >= CHUNK:
+        while steps - k >= STEPS_PER_CALL:
             chunk.evaluate()
-            q_log[k:k + CHUNK] = record[:n].T
-            qd_log[k:k + CHUNK] = record[n:2 * n].T
-            qdd_log[k:k + CHUNK] = record[2 * n:3 * n].T
-            energy[k:k + CHUNK] = record[3 * n]
+            q_log[k:k + STEPS_PER_CALL] = record[:n].T
+            qd_log[k:k + STEPS_PER_CALL] = record[n:2 * n].T
+            qdd_log[k:k + STEPS_PER_CALL] = record[2 * n:3 * n].T
+            energy[k:k + STEPS_PER_CALL] = record[3 * n]
             state_in[:] = state_out[:, -1]
-            k += CHUNK
+            k += STEPS_PER_CALL
         q, qd = state_in[:n].copy(), state_in[n:].copy()
     q_in, qd_in, tau_in = single.inputs[0], single.inputs[1], single.inputs[2]
     q_next, qd_next, qdd_out, energy_out = single.outputs
@@ -225,3 +221,6 @@ def run(robot, q0: ArrayLike, qd0: ArrayLike, duration: float, dt: float = 1e-3,
         q, qd = q_next.copy(), qd_next.copy()
     return SimulationLog(t=np.arange(steps + 1) * dt, q=q_log, qd=qd_log, qdd=qdd_log,
                          energy=energy, run_time=time.perf_counter() - start)
+
+
+register_exportable("simulation_step", step_function)

@@ -12,6 +12,7 @@ from conftest import cached_robot, random_q
 
 import optarm
 from optarm import codegen
+from optarm.compile import compiler, jit_enabled
 from optarm.cli import main
 
 TOL_COMPILED = 1e-12
@@ -47,7 +48,7 @@ def test_every_exportable_function_compiled_equals_symbolic(name, tmp_path):
     worst = 0.0
     for q in random_q(robot, rng, 10):
         for fname in functions:
-            symbolic = codegen._function(robot, fname)
+            symbolic = codegen.EXPORTABLE.build(robot, fname)
             args = _inputs(symbolic, rng, q)
             ours = lib.call(fname, *args)
             ref = [np.array(v) for v in symbolic.call(args)]
@@ -102,7 +103,7 @@ def test_generated_c_builds_standalone_and_the_example_prints_the_same_numbers(t
     header = code.header.read_text()
     assert "int ur5_fk(const casadi_real** arg" in header and "ur5_rnea_work" in header
     assert "casadi.h" not in code.source.read_text()  # no CasADi needed
-    cc = codegen.compiler()
+    cc = compiler()
     subprocess.run([cc, "-O3", "-c", str(code.source), "-o", str(tmp_path / "ur5.o")],
                    check=True)
     exe = tmp_path / "demo"
@@ -147,7 +148,7 @@ def test_bad_names_are_refused_before_any_file_is_written(tmp_path, kwargs, mess
 
 def test_missing_compiler_is_a_clear_error(tmp_path, monkeypatch):
     monkeypatch.setenv("CC", "no-such-cc")
-    assert not codegen.jit_enabled()
+    assert not jit_enabled()
     with pytest.raises(optarm.errors.CompilerError, match="'no-such-cc' is not on the PATH"):
         codegen.compile(cached_robot("ur4"), ("fk",), directory=tmp_path)
     # the solvers fall back to CasADi's virtual machine

@@ -182,12 +182,12 @@ def test_log3_jacobian_matches_finite_differences():
     rng = np.random.default_rng(13)
     T_d = robot.fk(random_q(robot, rng))
     task = ik.Pose(T_d)
-    from optarm.ik.gauss_newton import step_function
+    from optarm.ik.problem import step_function
 
     step = step_function(robot, task)
     import casadi as ca
 
-    frame = robot._frame(None)
+    frame = robot.frame(None)
     e, J = task.expressions(robot.symbolic, frame, ca.DM(task.parameters()))
     f = ca.Function("f", [robot.symbolic.q], [e, J])
     q0 = random_q(robot, rng)
@@ -209,7 +209,7 @@ def test_log3_jacobian_matches_finite_differences():
 
 def test_step_function_is_built_once_per_robot_and_task_kind():
     robot = cached_robot("ur4")
-    from optarm.ik.gauss_newton import step_function
+    from optarm.ik.problem import step_function
 
     a = step_function(robot, ik.PositionRoll(TARGET))
     b = step_function(robot, ik.PositionRoll(OUTSIDE))
@@ -266,8 +266,8 @@ def test_bad_task_arguments():
 
 def test_compiled_and_interpreted_iterations_agree(monkeypatch):
     """The C-compiled step functions and CasADi's virtual machine give the same iterates."""
-    from optarm import codegen
-    from optarm.ik.gauss_newton import stepper
+    from optarm.compile import jit_enabled
+    from optarm.ik.solvers.gauss_newton import stepper
 
     task = ik.PositionRoll(TARGET)
     compiled_robot = optarm.load_robot("ur4")
@@ -276,7 +276,7 @@ def test_compiled_and_interpreted_iterations_agree(monkeypatch):
     vm = ik.solve(vm_robot, task, BAD_GUESS)
     assert not stepper(vm_robot, task).compiled
     monkeypatch.delenv("OPTARM_JIT")
-    if not codegen.jit_enabled():
+    if not jit_enabled():
         pytest.fail("no C compiler: the compiled path cannot be tested here")
     comp = ik.solve(compiled_robot, task, BAD_GUESS)
     assert stepper(compiled_robot, task).compiled

@@ -11,8 +11,8 @@ from conftest import cached_robot
 import optarm
 from optarm import ik
 from optarm.ik.limits import LIMIT_TOLERANCE, Box
-from optarm.ik.nlp import SOLVERS as NLP_SOLVERS
-from optarm.ik.qp import available_solvers
+from optarm.ik.solvers.nlp import SOLVERS as NLP_SOLVERS
+from optarm.ik.solvers.qp import available_solvers
 
 TARGET = [-0.5, -0.2, 0.5, np.pi / 3]
 OUTSIDE = [-1.0, -0.2, 0.5, np.pi / 3]

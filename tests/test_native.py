@@ -7,25 +7,25 @@ import pytest
 from conftest import cached_robot, random_q
 
 import optarm
-from optarm import _native, codegen
+from optarm.compile import extension, jit_enabled
 
 
 def test_numeric_methods_take_the_native_path_and_agree_with_the_evaluator():
-    if not codegen.jit_enabled():
+    if not jit_enabled():
         pytest.fail("no C compiler: the native path cannot be tested here")
     robot = cached_robot("panda")
     q = random_q(robot, np.random.default_rng(0))
     T = robot.fk(q)
-    call = robot._calls["fk", None]
+    call = robot.calls.call("fk", None)
     assert call.__defaults__[0] is not None and "built-in" in repr(call.__defaults__[0])
-    checked = robot._evaluator("fk", None).fast(q)
+    checked = robot.calls.checked("fk", None).fast(q)
     assert np.array_equal(T, checked)
     for method, kind, args in (("jacobian", "jacobian", (q,)), ("rnea", "rnea_default", (q, q, q)),
                                ("mass_matrix", "mass_matrix", (q,)),
                                ("forward_dynamics", "forward_dynamics", (q, q, q))):
         ours = getattr(robot, method)(*args)
-        assert np.array_equal(ours, robot._evaluator(kind, None).fast(*args)), method
-    assert np.array_equal(robot.rnea(q, q, q), robot._evaluator("rnea_default", None).fast(q, q, q))
+        assert np.array_equal(ours, robot.calls.checked(kind, None).fast(*args)), method
+    assert np.array_equal(robot.rnea(q, q, q), robot.calls.checked("rnea_default", None).fast(q, q, q))
 
 
 def test_results_are_fresh_arrays_usable_as_any_numpy_array():
@@ -42,7 +42,7 @@ def test_results_are_fresh_arrays_usable_as_any_numpy_array():
                                    np.zeros(12)[::2], np.arange(6)])
 def test_other_array_likes_fall_back_and_give_the_same_numbers(value):
     robot = cached_robot("ur5")
-    ref = robot._evaluator("fk", None).fast(np.asarray(value, dtype=float).reshape(6))
+    ref = robot.calls.checked("fk", None).fast(np.asarray(value, dtype=float).reshape(6))
     assert np.array_equal(robot.fk(value), ref)
 
 
@@ -60,4 +60,4 @@ def test_unsupported_functions_have_no_extension():
     import casadi as ca
 
     x = ca.SX.sym("x", 2, 2)
-    assert _native.extension(ca.Function("matrix_input", [x], [x + 1])) is None
+    assert extension(ca.Function("matrix_input", [x], [x + 1])) is None

@@ -17,9 +17,10 @@ import casadi as ca
 
 from optarm.symbolic import cholesky_solve
 
-__all__ = ["box_qp", "iterations_for"]
+__all__ = ["box_qp", "iterations_for", "INFINITE_BOUND"]
 
-_BIG = 1e20  # stands for an infinite bound
+INFINITE_BOUND = 1e20
+"""Stands for an infinite bound (here and in the qpsolvers backends)."""
 _STEP_TOL = 1e-13
 _MULTIPLIER_TOL = 1e-12
 
@@ -43,8 +44,8 @@ def box_qp(H: ca.SX, g: ca.SX, lb: ca.SX, ub: ca.SX,
     """The minimiser d (n,) and an ``optimal`` flag (1 when the KKT conditions hold)."""
     n = H.shape[0]
     iterations = iterations_for(n) if iterations is None else iterations
-    lb = ca.fmax(lb, -_BIG)
-    ub = ca.fmin(ub, _BIG)
+    lb = ca.fmax(lb, -INFINITE_BOUND)
+    ub = ca.fmin(ub, INFINITE_BOUND)
     d = ca.SX.zeros(n)
     fixed = ca.SX.zeros(n)      # 1 where a bound is in the working set
     at_upper = ca.SX.zeros(n)   # which one: 1 upper, 0 lower
@@ -56,14 +57,14 @@ def box_qp(H: ca.SX, g: ca.SX, lb: ca.SX, ub: ca.SX,
         p = cholesky_solve(M, -free * grad)
         zero_step = ca.mmax(ca.fabs(p)) <= _STEP_TOL * (1 + ca.mmax(ca.fabs(d)))
         # multipliers of the fixed bounds (>= 0 at an optimum): grad at lower, −grad at upper
-        lam = fixed * (grad - 2 * at_upper * grad) + free * _BIG
+        lam = fixed * (grad - 2 * at_upper * grad) + free * INFINITE_BOUND
         optimal = zero_step * (ca.mmin(lam) >= -_MULTIPLIER_TOL)
         release = (1 - done) * zero_step * (1 - optimal) * _first(lam <= ca.mmin(lam))
         # ratio test along p for the free variables
         down = free * (p < -_STEP_TOL)
         up = free * (p > _STEP_TOL)
         ratio = (down * (lb - d) / ca.if_else(down, p, -1)
-                 + up * (ub - d) / ca.if_else(up, p, 1) + (1 - down - up) * _BIG)
+                 + up * (ub - d) / ca.if_else(up, p, 1) + (1 - down - up) * INFINITE_BOUND)
         alpha = ca.fmin(1, ca.mmin(ratio))
         move = (1 - done) * (1 - zero_step)
         block = move * (ca.mmin(ratio) < 1) * _first(ratio <= ca.mmin(ratio))
@@ -73,7 +74,7 @@ def box_qp(H: ca.SX, g: ca.SX, lb: ca.SX, ub: ca.SX,
         fixed = fixed + block - release
         done = done + (1 - done) * optimal
     grad = H @ d + g
-    lam = fixed * (grad - 2 * at_upper * grad) + (1 - fixed) * _BIG
+    lam = fixed * (grad - 2 * at_upper * grad) + (1 - fixed) * INFINITE_BOUND
     free_grad = (1 - fixed) * grad
     optimal = (ca.mmax(ca.fabs(free_grad)) <= 1e-9 * (1 + ca.mmax(ca.fabs(g)))) \
         * (ca.mmin(lam) >= -1e-9)

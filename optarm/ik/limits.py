@@ -1,11 +1,10 @@
-"""What the constrained IK methods share: joint limits, the initial guess, restarts."""
+"""Joint limits as the constrained IK methods see them: validation, periodic joints, the guess."""
 
 from __future__ import annotations
 
-import time
 import warnings
-from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -13,20 +12,16 @@ from numpy.typing import ArrayLike
 from optarm.errors import InputError
 from optarm.ik.result import IKWarning
 
-__all__ = ["resolve_limits", "clip_guess", "Attempt", "with_restarts", "RESTARTS",
-           "LIMIT_TOLERANCE", "Box", "solve_with_restarts"]
+if TYPE_CHECKING:
+    from optarm.robot import Robot
 
-RESTARTS = 5
-"""Default number of restarts from random guesses when a constrained solve fails."""
+__all__ = ["resolve_limits", "clip_guess", "LIMIT_TOLERANCE", "Box", "PERIODIC_SLACK"]
 
 LIMIT_TOLERANCE = 1e-9
 """Largest violation of a limit a constrained method may return (it returns none)."""
 
-# Unbounded (continuous) joints draw their random restart guesses in [-pi, pi).
-_UNBOUNDED_RANGE = np.pi
 
-
-def resolve_limits(robot, limits: tuple[ArrayLike, ArrayLike] | None,
+def resolve_limits(robot: Robot, limits: tuple[ArrayLike, ArrayLike] | None,
                    where: str) -> tuple[np.ndarray, np.ndarray]:
     """Validated (lower, upper) joint limits; default the robot's (±inf for continuous joints).
 
@@ -84,7 +79,7 @@ class Box:
     periodic: np.ndarray
 
     @classmethod
-    def of(cls, robot, lower: np.ndarray, upper: np.ndarray) -> Box:
+    def of(cls, robot: Robot, lower: np.ndarray, upper: np.ndarray) -> Box:
         angular = np.array([kind != "prismatic" for kind in robot.joint_types])
         periodic = angular & (upper - lower >= 2 * np.pi - PERIODIC_SLACK)
         return cls(lower, upper, np.where(periodic, -np.inf, lower),
@@ -102,7 +97,7 @@ class Box:
         return np.clip(out, self.lower, self.upper)  # the sliver short of a full turn
 
 
-def clip_guess(robot, q0: np.ndarray, lower: np.ndarray, upper: np.ndarray,
+def clip_guess(robot: Robot, q0: np.ndarray, lower: np.ndarray, upper: np.ndarray,
                where: str) -> np.ndarray:
     """The guess clipped into the limits; an `IKWarning` names the joints that were outside."""
     clipped = np.clip(q0, lower, upper)
@@ -113,64 +108,3 @@ def clip_guess(robot, q0: np.ndarray, lower: np.ndarray, upper: np.ndarray,
         warnings.warn(IKWarning(f"{where}: the initial guess is outside the limits for {names}; "
                                 "it was clipped into them."), stacklevel=4)
     return clipped
-
-
-def random_guess(rng: np.random.Generator, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
-    """A uniform random configuration within the limits (±π for unbounded joints)."""
-    span = 2 * _UNBOUNDED_RANGE
-    lo = np.where(np.isfinite(lower), lower,
-                  np.where(np.isfinite(upper), upper - span, -_UNBOUNDED_RANGE))
-    hi = np.where(np.isfinite(upper), upper, lo + span)
-    return rng.uniform(lo, hi)
-
-
-@dataclass
-class Attempt:
-    """One constrained solve from one guess."""
-
-    q: np.ndarray
-    error: float
-    status: str          # "converged", "local_minimum", "max_iter", "solver_failed", ...
-    iterations: int
-    errors: list
-    gradients: list
-
-
-def solve_with_restarts(robot, attempt: Callable[[np.ndarray], Attempt], q_init: np.ndarray,
-                        lower: np.ndarray, upper: np.ndarray, restarts: int,
-                        time_budget: float | None, seed: int, method: str, start: float):
-    """The `IKResult` of a constrained method: its attempt from the clipped guess, then
-    restarts (`with_restarts`); `start` is the solve's perf_counter start time.
-    """
-    from optarm.ik.result import IKResult
-
-    q0 = clip_guess(robot, q_init, lower, upper, "ik.solve")
-    best, used, total = with_restarts(attempt, q0, lower, upper, restarts, time_budget, seed)
-    return IKResult(q=best.q, converged=best.status == "converged", status=best.status,
-                    iterations=total, error=best.error, errors=np.array(best.errors),
-                    gradients=np.array(best.gradients),
-                    solve_time=time.perf_counter() - start, method=method, restarts=used)
-
-
-def with_restarts(attempt: Callable[[np.ndarray], Attempt], q0: np.ndarray,
-                  lower: np.ndarray, upper: np.ndarray, restarts: int,
-                  time_budget: float | None, seed: int) -> tuple[Attempt, int, int]:
-    """Run `attempt` from q0, then from seeded random guesses until one converges.
-
-    Stops at the first converged attempt, after `restarts` restarts, or once `time_budget`
-    seconds have passed. Returns (the best attempt: converged, else least error; restarts used;
-    total iterations).
-    """
-    start = time.perf_counter()
-    rng = np.random.default_rng(seed)
-    best = attempt(q0)
-    total = best.iterations
-    used = 0
-    while (best.status != "converged" and used < restarts
-           and (time_budget is None or time.perf_counter() - start < time_budget)):
-        used += 1
-        trial = attempt(random_guess(rng, lower, upper))
-        total += trial.iterations
-        if trial.status == "converged" or trial.error < best.error:
-            best = trial
-    return best, used, total

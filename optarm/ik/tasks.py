@@ -7,6 +7,7 @@ CasADi expressions, so one step function per task kind serves every target.
 
 from __future__ import annotations
 
+from abc import ABC, abstractmethod
 from typing import ClassVar
 
 import casadi as ca
@@ -15,31 +16,13 @@ from numpy.typing import ArrayLike
 
 from optarm._validate import as_float, as_matrix, as_vector
 from optarm.errors import InputError
-from optarm.symbolic import Frame, SymbolicModel, rpy_rates_from_omega
+from optarm.symbolic import Frame, SymbolicModel, log3, rpy_rates_from_omega, wrap_angle
 
-__all__ = ["Task", "Position", "PositionRoll", "Pose", "Posture", "log3"]
-
-# Below this squared sine of the rotation angle, log3 uses its Taylor expansion.
-_LOG3_SMALL = 1e-10
+__all__ = ["Task", "Position", "PositionRoll", "Pose", "Posture"]
 
 
-def wrap_symbolic(angle: ca.SX) -> ca.SX:
-    """An angle wrapped into (−π, π], smooth (derivative 1) away from ±π."""
-    return ca.atan2(ca.sin(angle), ca.cos(angle))
-
-
-def log3(R: ca.SX) -> ca.SX:
-    """Rotation vector (axis · angle) of a rotation matrix, differentiable at the identity."""
-    v = 0.5 * ca.vertcat(R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1])  # sinθ·axis
-    c = 0.5 * (R[0, 0] + R[1, 1] + R[2, 2] - 1)  # cosθ
-    s2 = ca.dot(v, v)
-    s = ca.sqrt(ca.fmax(s2, _LOG3_SMALL))
-    factor = ca.if_else(s2 < _LOG3_SMALL, 1 + s2 / 6 + 3 * s2**2 / 40, ca.atan2(s, c) / s)
-    return factor * v
-
-
-class Task:
-    """Base class: an end-effector task with a numeric target.
+class Task(ABC):
+    """Abstract base: an end-effector task with a numeric target.
 
     Subclasses set `size` (rows of the error), `target_size` (length of the target
     parameter vector) and implement `expressions` and `parameters`.
@@ -55,14 +38,14 @@ class Task:
     def __init__(self, frame: str | None = None):
         self.frame = frame
 
+    @abstractmethod
     def expressions(self, model: SymbolicModel, frame: Frame,
                     target: ca.SX) -> tuple[ca.SX, ca.SX]:
         """Error e (size,) and its Jacobian (size, nq) as SX of (model.q, target)."""
-        raise NotImplementedError
 
+    @abstractmethod
     def parameters(self) -> np.ndarray:
         """The numeric target as the flat parameter vector of `expressions`."""
-        raise NotImplementedError
 
     def position(self) -> np.ndarray:
         """The target position (3,) [m]."""
@@ -121,7 +104,7 @@ class PositionRoll(Task):
         J = model.jacobian(frame)
         roll = ca.atan2(R[2, 1], R[2, 2])
         roll_rate_row = (rpy_rates_from_omega(R) @ J[3:6, :])[0, :]
-        e = ca.vertcat(p - target[0:3], wrap_symbolic(roll - target[3]))
+        e = ca.vertcat(p - target[0:3], wrap_angle(roll - target[3]))
         return e, ca.vertcat(J[0:3, :], roll_rate_row)
 
     def parameters(self):

@@ -27,13 +27,12 @@ import casadi as ca
 import numpy as np
 from numpy.typing import ArrayLike
 
-from optarm import codegen
-from optarm._evaluate import Evaluator
 from optarm._validate import as_float, as_vector
+from optarm.compile import Evaluator, fast
 from optarm.errors import InputError
-from optarm.ik import Pose, Position, PositionRoll, solve
-from optarm.ik.gauss_newton import CHUNK, chunk_function
-from optarm.ik.result import IKWarning
+from optarm.ik import IKWarning, Pose, Position, PositionRoll, Task, solve
+from optarm.ik.solvers.gauss_newton import STEPS_PER_CALL, chunk_function
+from optarm.robot import Robot, built_once
 from optarm.rotations import rpy_from_matrix
 from optarm.symbolic import cholesky_solve
 from optarm.trajectory.quintic import Quintic
@@ -104,67 +103,69 @@ def _task_targets(kind: str, positions: np.ndarray, T_start: np.ndarray) -> np.n
     return np.column_stack([positions, np.tile(R, (n, 1))])
 
 
-def _position_level(robot, task, targets: np.ndarray, q0: np.ndarray, tol: float) -> tuple:
-    """IK at every sample in one call: the chunked Gauss-Newton mapped over the samples."""
-    n_samples = len(targets)
+@built_once(key=lambda robot, task, n_samples: (task.kind, task.frame, n_samples))
+def _position_evaluator(robot: Robot, task: Task, n_samples: int) -> Evaluator:
+    chunk = chunk_function(robot, task)
+    return Evaluator(fast(chunk.mapaccum(f"track_position_{task.kind}_{n_samples}", n_samples)))
 
-    def build():
-        chunk = chunk_function(robot, task)
-        f = chunk.mapaccum(f"track_position_{task.kind}_{n_samples}", n_samples)
-        return Evaluator(codegen.fast(f))
-    ev = robot.cached(("track_position", task.kind, task.frame, n_samples), build)
+
+def _position_level(robot: Robot, task: Task, targets: np.ndarray, q0: np.ndarray,
+                    tol: float) -> np.ndarray:
+    """IK at every sample in one call: the chunked Gauss-Newton mapped over the samples."""
+    ev = _position_evaluator(robot, task, len(targets))
     ev.inputs[0][:] = q0
     ev.inputs[1][...] = targets.T
-    for i, value in ((2, q0), (3, 0.0), (4, 1e-8), (5, tol), (6, CHUNK)):
+    for i, value in ((2, q0), (3, 0.0), (4, 1e-8), (5, tol), (6, STEPS_PER_CALL)):
         ev.inputs[i][...] = np.reshape(value, (-1, 1)) if np.ndim(value) else value
     ev.evaluate()
     q = ev.outputs[0].T.copy()
     return q
 
 
-def _rate_step(robot, task, level: str, dt: float) -> ca.Function:
+@built_once(key=lambda robot, task, level, dt: (level, task.kind, task.frame, dt))
+def _rate_step(robot: Robot, task: Task, level: str, dt: float) -> ca.Function:
     """One velocity- or acceleration-level tracking step as a CasADi function (cached)."""
-    def build():
-        model, frame = robot.symbolic, robot._frame(task.frame)
-        n = robot.nq
-        q, qd = model.q, model.qd
-        target = ca.SX.sym("target", task.target_size)
-        e, J = task.expressions(model, frame, target)
-        m = task.size
-        xd_dot, xd_ddot = ca.SX.sym("xd_dot", m), ca.SX.sym("xd_ddot", m)
-        q_p = ca.SX.sym("q_posture", n)
-        gains = ca.SX.sym("gains", 6)
-        kp_v, kp, kd, k0, kd0, lam = (gains[i] for i in range(6))
-        JJt = J @ J.T + lam * ca.SX.eye(m)
+    model, frame = robot.symbolic, robot.frame(task.frame)
+    n = robot.nq
+    q, qd = model.q, model.qd
+    target = ca.SX.sym("target", task.target_size)
+    e, J = task.expressions(model, frame, target)
+    m = task.size
+    xd_dot, xd_ddot = ca.SX.sym("xd_dot", m), ca.SX.sym("xd_ddot", m)
+    q_p = ca.SX.sym("q_posture", n)
+    gains = ca.SX.sym("gains", 6)
+    kp_v, kp, kd, k0, kd0, lam = (gains[i] for i in range(6))
+    JJt = J @ J.T + lam * ca.SX.eye(m)
 
-        def pinv(v):
-            return J.T @ cholesky_solve(JJt, v)
-        N = ca.SX.eye(n) - J.T @ cholesky_solve(JJt, J)
-        if level == "velocity":
-            qd_cmd = pinv(xd_dot - kp_v * e) + N @ (k0 * (q_p - q))
-            outputs = [q + qd_cmd * dt, qd_cmd, ca.SX.zeros(n)]
-        else:
-            e_dot = J @ qd - xd_dot
-            jdot_qdot = ca.jtimes(J @ qd, q, qd)
-            qdd = pinv(xd_ddot - jdot_qdot - kd * e_dot - kp * e) + N @ (k0 * (q_p - q) - kd0 * qd)
-            outputs = [q + qd * dt + 0.5 * qdd * dt**2, qd + qdd * dt, qdd]
-        state = ca.vertcat(q, qd)
-        step = ca.Function(
-            f"track_{level}_step", [state, target, xd_dot, xd_ddot, q_p, gains],
-            [ca.vertcat(outputs[0], outputs[1]), ca.vertcat(q, qd, outputs[2], ca.norm_2(e))])
-        return step
-    return robot.cached(("track_step", level, task.kind, task.frame, dt), build)
+    def pinv(v):
+        return J.T @ cholesky_solve(JJt, v)
+    N = ca.SX.eye(n) - J.T @ cholesky_solve(JJt, J)
+    if level == "velocity":
+        qd_cmd = pinv(xd_dot - kp_v * e) + N @ (k0 * (q_p - q))
+        outputs = [q + qd_cmd * dt, qd_cmd, ca.SX.zeros(n)]
+    else:
+        e_dot = J @ qd - xd_dot
+        jdot_qdot = ca.jtimes(J @ qd, q, qd)
+        qdd = pinv(xd_ddot - jdot_qdot - kd * e_dot - kp * e) + N @ (k0 * (q_p - q) - kd0 * qd)
+        outputs = [q + qd * dt + 0.5 * qdd * dt**2, qd + qdd * dt, qdd]
+    state = ca.vertcat(q, qd)
+    return ca.Function(
+        f"track_{level}_step", [state, target, xd_dot, xd_ddot, q_p, gains],
+        [ca.vertcat(outputs[0], outputs[1]), ca.vertcat(q, qd, outputs[2], ca.norm_2(e))])
 
 
-def _rate_level(robot, task, level: str, dt: float, targets: np.ndarray, rates: np.ndarray,
-                accelerations: np.ndarray, q0: np.ndarray, gains: dict) -> tuple:
-    n_samples = len(targets)
+@built_once(key=lambda robot, task, level, dt, n_samples: (level, task.kind, task.frame, dt,
+                                                           n_samples))
+def _rate_evaluator(robot: Robot, task: Task, level: str, dt: float, n_samples: int) -> Evaluator:
+    f = _rate_step(robot, task, level, dt).mapaccum(f"track_{level}_{task.kind}_{n_samples}",
+                                                    n_samples)
+    return Evaluator(fast(f))
 
-    def build():
-        f = _rate_step(robot, task, level, dt).mapaccum(
-            f"track_{level}_{task.kind}_{n_samples}", n_samples)
-        return Evaluator(codegen.fast(f))
-    ev = robot.cached(("track_rate", level, task.kind, task.frame, dt, n_samples), build)
+
+def _rate_level(robot: Robot, task: Task, level: str, dt: float, targets: np.ndarray,
+                rates: np.ndarray, accelerations: np.ndarray, q0: np.ndarray,
+                gains: dict) -> tuple:
+    ev = _rate_evaluator(robot, task, level, dt, len(targets))
     n = robot.nq
     ev.inputs[0][:] = np.concatenate([q0, np.zeros(n)])
     ev.inputs[1][...] = targets.T

@@ -7,7 +7,7 @@ import pytest
 from conftest import ODD_URDF, cached_robot
 
 import optarm
-from optarm.model import robot_names
+from optarm.robot import robot_names
 
 
 def test_shipped_robots_properties():

@@ -5,7 +5,7 @@
 entry is finite, calls the function, and returns new NumPy arrays. Anything else (a list, the
 wrong shape, a NaN) makes it return ``NotImplemented``, so that the caller's validating path
 answers (and raises the `InputError` that names the argument). Built once per function and
-cached on disk like `codegen.jit`; None when no compiler or Python headers are available.
+cached on disk like `cache.jit`; None when no compiler or Python headers are available.
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from optarm import codegen
+from optarm.compile.cache import FLAGS, cache_dir, cache_key, compiler, jit_enabled
 from optarm.errors import CompilerError
 
 __all__ = ["extension"]
@@ -106,16 +106,16 @@ def _supported(f: ca.Function) -> bool:
 
 def extension(function: ca.Function):
     """The compiled ``call(*arrays)`` of `function`, or None where it cannot be built."""
-    if not codegen.jit_enabled() or not _supported(function):
+    if not jit_enabled() or not _supported(function):
         return None
     name = function.name()
     include = sysconfig.get_paths()["include"]
-    key = codegen._key(function.serialize(), ca.__version__, codegen.compiler(), *codegen.FLAGS,
+    key = cache_key(function.serialize(), ca.__version__, compiler(), *FLAGS,
                        sysconfig.get_config_var("EXT_SUFFIX") or "", np.__version__, "native1")
     if key in _FAILED or not os.path.exists(os.path.join(include, "Python.h")):
         return None
     module = f"_optarm_{name}_{key}"
-    directory = codegen.cache_dir() / module
+    directory = cache_dir() / module
     library = directory / f"{module}.so"
     try:
         if not library.exists():
@@ -145,7 +145,7 @@ def _build(f: ca.Function, module: str, directory: Path, library: Path, include:
         sz_arg=max(f.sz_arg(), 1), sz_res=max(f.sz_res(), 1), sz_iw=f.sz_iw(), sz_w=f.sz_w()))
     fd, tmp = tempfile.mkstemp(suffix=".so", dir=directory)
     os.close(fd)
-    proc = subprocess.run([codegen.compiler(), *codegen.FLAGS, f"-I{include}",
+    proc = subprocess.run([compiler(), *FLAGS, f"-I{include}",
                            f"-I{np.get_include()}", f"-I{directory}", str(wrapper), "-o", tmp,
                            "-lm"], capture_output=True, text=True)
     if proc.returncode != 0:

@@ -17,7 +17,9 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from optarm.symbolic import Body, Frame, SymbolicModel, cholesky_solve
+from optarm.symbolic.kinematics import SymbolicModel
+from optarm.symbolic.maths import cholesky_solve
+from optarm.symbolic.tree import Body, Frame
 
 __all__ = ["GRAVITY", "rnea_expression", "dynamics_functions"]
 

@@ -11,7 +11,7 @@ import pytest
 
 from optarm.cli import main
 from optarm.errors import ProblemError
-from optarm.problems import load_problem, load_problems, run_problem
+from optarm.experiments import load_problem, load_problems, run_problem
 
 PROBLEMS = Path(__file__).parents[1] / "problems"
 

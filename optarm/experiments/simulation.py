@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 
-from optarm import simulate
-from optarm.problems import Kind, Problem
+from optarm import plots, simulate, viz
+from optarm.experiments.schema import Kind, Outcome, Problem
 
 EXPECT_KEYS = ("max_energy_drift", "min_energy_drift", "min_energy_loss", "max_energy_loss",
                "max_final_speed", "min_final_speed", "max_penetration", "min_penetration",
@@ -43,17 +45,15 @@ def run(problem: Problem):
     return log, summary
 
 
-def plot(outcome, path):
-    from optarm import plots
-
+def plot(outcome: Outcome, path: Path) -> Path:
+    """The simulation traces and the energy."""
     robot = outcome.problem.robot()
     return plots.simulation(outcome.result, path, names=robot.joint_names,
                             title=outcome.problem.name)
 
 
-def scene(outcome):
-    from optarm import viz
-
+def scene(outcome: Outcome) -> viz.Scene:
+    """The motion, animated."""
     log = outcome.result
     s = viz.Scene()
     drawing = s.add_robot(outcome.problem.robot(), log.q[0])

@@ -10,13 +10,16 @@ to end_point at the given level.
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 
-from optarm import trajectory
-from optarm._problem_ik import make_task, solve_options
+from optarm import plots, trajectory, viz
 from optarm.errors import ProblemError
+from optarm.experiments.ik import KIND as IK
+from optarm.experiments.ik import make_task, solve_options
+from optarm.experiments.schema import Kind, Outcome, Problem
 from optarm.ik import solve
-from optarm.problems import Kind, Problem
 
 EXPECT_KEYS = ("status", "ik_converged", "within_limits", "max_deviation", "min_deviation",
                "max_error", "min_error", "max_travel", "min_travel", "max_duration_ratio",
@@ -76,17 +79,14 @@ def run(problem: Problem):
     return _line(problem, robot, table)
 
 
-def _tables():
-    from optarm._problem_ik import KIND as IK
-
+def _tables() -> dict[str, tuple[str, ...]]:
     return {"trajectory": TRAJECTORY_KEYS, "task": IK.tables["task"],
             "solver": IK.tables["solver"], "posture": IK.tables["posture"],
             "expect": EXPECT_KEYS}
 
 
-def plot(outcome, path):
-    from optarm import plots
-
+def plot(outcome: Outcome, path: Path) -> Path:
+    """The end-effector path (joint move) or the line tracking."""
     result = outcome.result
     if isinstance(result, dict):  # joint-space move
         return plots.joint_path(result["positions"], path, title=(
@@ -95,9 +95,8 @@ def plot(outcome, path):
                                f"{result.max_deviation:.1e} m off the line")
 
 
-def scene(outcome):
-    from optarm import viz
-
+def scene(outcome: Outcome) -> viz.Scene:
+    """The motion animated, with the end-effector path."""
     robot = outcome.problem.robot()
     result = outcome.result
     s = viz.Scene()

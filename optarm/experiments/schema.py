@@ -1,4 +1,4 @@
-"""Problem files: TOML descriptions of experiments, run by `optarm solve`.
+"""The schema of problem files: typed TOML tables, problems, kinds, expectations.
 
 A problem names a robot, what to do (an IK task, later trajectories and simulations), the
 solver options, and an optional ``[expect]`` table that turns the problem set into a
@@ -9,30 +9,29 @@ as expressions of ``pi`` (``"pi/3"``, ``"-pi"``, ``"2*pi"``).
 from __future__ import annotations
 
 import ast
-import functools
 import math
 import operator
-import time
-import tomllib
-import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from optarm.errors import OptarmError, ProblemError
+from optarm.errors import ProblemError
+from optarm.robot import shared_robot
 
-__all__ = ["Problem", "Outcome", "load_problem", "load_problems", "run_problem", "kinds", "Kind",
-           "Check", "plot_outcome", "scene_of"]
+if TYPE_CHECKING:
+    from optarm.robot import Robot
+
+__all__ = ["Reader", "Problem", "Outcome", "Kind", "Check", "expect_checks", "expression"]
 
 _OPERATORS = {ast.Add: operator.add, ast.Sub: operator.sub, ast.Mult: operator.mul,
               ast.Div: operator.truediv, ast.Pow: operator.pow, ast.USub: operator.neg,
               ast.UAdd: operator.pos}
 
 
-def _expression(text: str) -> float:
+def expression(text: str) -> float:
     """Evaluate a numeric expression of numbers, pi, + - * / ** and parentheses."""
     def walk(node: ast.AST) -> float:
         if isinstance(node, ast.Constant) and isinstance(node.value, (int, float)):
@@ -48,7 +47,7 @@ def _expression(text: str) -> float:
 
 
 @dataclass
-class _Reader:
+class Reader:
     """Typed access to one TOML table, with errors that name the file and the key."""
 
     path: str
@@ -74,16 +73,17 @@ class _Reader:
             if default is None:
                 raise ProblemError(f"{self._where(key)} is required (a number).")
             return default
-        return self._to_number(key, self.values[key])
+        return self.to_number(key, self.values[key])
 
-    def _to_number(self, key: str, value: Any) -> float:
+    def to_number(self, key: str, value: Any) -> float:
+        """`value` (of `key`) as a float: a number or an expression of pi."""
         if isinstance(value, bool):
             raise ProblemError(f"{self._where(key)} must be a number. Got {value!r}.")
         if isinstance(value, (int, float)):
             return float(value)
         if isinstance(value, str):
             try:
-                return _expression(value)
+                return expression(value)
             except (ValueError, SyntaxError, ZeroDivisionError):
                 pass
         raise ProblemError(f"{self._where(key)} must be a number or an expression of pi "
@@ -97,7 +97,7 @@ class _Reader:
         value = self.values[key]
         if not isinstance(value, list):
             raise ProblemError(f"{self._where(key)} must be a list of numbers. Got {value!r}.")
-        out = np.array([self._to_number(key, v) for v in value])
+        out = np.array([self.to_number(key, v) for v in value])
         if size is not None and out.size != size:
             raise ProblemError(f"{self._where(key)} must have {size} entries. Got {out.size}.")
         return out
@@ -134,25 +134,16 @@ class Problem:
     robot_name: str
     description: str
     tables: dict[str, dict[str, Any]]
+    allowed: dict[str, tuple[str, ...]] = field(default_factory=dict)
+    """The kind's tables and their allowed keys."""
 
-    def reader(self, table: str) -> _Reader:
-        kind = kinds()[self.kind]
-        return _Reader(self.path, table, self.tables.get(table, {}), kind.tables[table])
+    def reader(self, table: str) -> Reader:
+        """Typed access to one of the problem's tables (empty when the file has none)."""
+        return Reader(self.path, table, self.tables.get(table, {}), self.allowed[table])
 
-    def robot(self):
+    def robot(self) -> Robot:
         """The problem's robot (loaded once per process and shared by its problems)."""
-        return _cached_robot(self.robot_name)
-
-
-_ROBOTS: dict[str, Any] = {}
-
-
-def _cached_robot(name: str):
-    from optarm.model import Robot, load_robot
-
-    if name not in _ROBOTS:
-        _ROBOTS[name] = Robot.from_urdf(name) if name.endswith(".urdf") else load_robot(name)
-    return _ROBOTS[name]
+        return shared_robot(self.robot_name)
 
 
 @dataclass
@@ -197,7 +188,7 @@ class Kind:
     scene: Callable[[Outcome], Any] | None = None
 
 
-def _expect_checks(problem: Problem, summary: dict[str, Any]) -> list[Check]:
+def expect_checks(problem: Problem, summary: dict[str, Any]) -> list[Check]:
     """Evaluate the [expect] table against the summary row."""
     reader = problem.reader("expect")
     checks = []
@@ -208,96 +199,10 @@ def _expect_checks(problem: Problem, summary: dict[str, Any]) -> list[Check]:
             field_name = key[4:]
             actual = summary.get(field_name)
             bound = reader.number(key)
-            ok = actual is not None and (actual <= bound if key.startswith("max_") else actual >= bound)
+            ok = actual is not None and (actual <= bound if key.startswith("max_")
+                                         else actual >= bound)
             checks.append(Check(key, bound, actual, bool(ok)))
         else:
             actual = summary.get(key)
             checks.append(Check(key, expected, actual, actual == expected))
     return checks
-
-
-@functools.cache
-def kinds() -> dict[str, Kind]:
-    """Problem kinds by name ("ik", ...), each defined in its own module."""
-    from optarm import _problem_ik, _problem_simulation, _problem_trajectory
-
-    return {"ik": _problem_ik.KIND, "simulation": _problem_simulation.KIND,
-            "trajectory": _problem_trajectory.KIND}
-
-
-def load_problem(path: str | Path) -> Problem:
-    """Read and check a problem file.
-
-    Raises:
-        ProblemError: unreadable file, TOML syntax (with its line), unknown tables or keys
-            (listing the allowed ones), missing robot or kind.
-    """
-    path = Path(path)
-    try:
-        text = path.read_text()
-    except OSError as error:
-        raise ProblemError(f"{path}: cannot read: {error.strerror}") from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as error:
-        raise ProblemError(f"{path}: TOML syntax error: {error}") from None
-    head = _Reader(str(path), "problem", data.get("problem", {}),
-                   ("name", "description", "robot", "kind"))
-    if "problem" not in data:
-        raise ProblemError(f"{path}: a problem file needs a [problem] table with 'robot'.")
-    kind_name = head.string("kind", "ik", choices=sorted(kinds()))
-    kind = kinds()[kind_name]
-    allowed = ("problem", *kind.tables)
-    unknown = sorted(set(data) - set(allowed))
-    if unknown:
-        raise ProblemError(f"{path}: unknown table(s) {unknown}; allowed for kind "
-                           f"'{kind_name}': {', '.join(allowed)}.")
-    tables = {name: data[name] for name in kind.tables if name in data}
-    for name, value in tables.items():
-        if not isinstance(value, dict):
-            raise ProblemError(f"{path}: '{name}' must be a table.")
-    problem = Problem(path=str(path), name=head.string("name", path.stem),
-                      kind=kind_name, robot_name=head.string("robot"),
-                      description=head.string("description", ""), tables=tables)
-    for name in kind.tables:  # check every table's keys now, before anything runs
-        problem.reader(name)
-    return problem
-
-
-def load_problems(path: str | Path) -> list[Problem]:
-    """A problem file, or every ``*.toml`` problem of a folder (sorted by name)."""
-    path = Path(path)
-    if path.is_dir():
-        files = sorted(p for p in path.glob("*.toml"))
-        if not files:
-            raise ProblemError(f"{path}: no *.toml problem files in this folder.")
-        return [load_problem(p) for p in files]
-    if not path.exists():
-        raise ProblemError(f"{path}: no such file or folder.")
-    return [load_problem(path)]
-
-
-def plot_outcome(outcome: Outcome, directory: str | Path) -> Path:
-    """Write the outcome's plot as DIR/<problem name>.png."""
-    kind = kinds()[outcome.problem.kind]
-    return kind.plot(outcome, Path(directory) / f"{outcome.problem.name}.png")
-
-
-def scene_of(outcome: Outcome):
-    """A `viz.Scene` showing the outcome (the solution, or the motion animated)."""
-    return kinds()[outcome.problem.kind].scene(outcome)
-
-
-def run_problem(problem: Problem) -> Outcome:
-    """Run a problem and check its expectations (solver warnings are folded into the status)."""
-    start = time.perf_counter()
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        try:
-            result, summary = kinds()[problem.kind].run(problem)
-        except ProblemError:
-            raise
-        except OptarmError as error:
-            raise ProblemError(f"{problem.path}: {error}") from None
-    checks = _expect_checks(problem, summary)
-    return Outcome(problem, result, summary, checks, time.perf_counter() - start)

@@ -2,11 +2,15 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 
-from optarm import ik
+from optarm import ik, plots, viz
 from optarm.errors import ProblemError
-from optarm.problems import Kind, Problem
+from optarm.experiments.schema import Kind, Outcome, Problem
+from optarm.robot import Robot
+from optarm.rotations import matrix_from_rpy
 
 TASKS = {"position": ik.Position, "position_roll": ik.PositionRoll, "pose": ik.Pose}
 
@@ -18,7 +22,7 @@ EXPECT_KEYS = ("converged", "status", "max_iterations", "min_iterations", "max_e
                "lower", "upper")
 
 
-def make_task(problem: Problem, robot) -> ik.Task:
+def make_task(problem: Problem, robot: Robot) -> ik.Task:
     """The ik task of a problem's [task] table."""
     task = problem.reader("task")
     kind = task.string("type", choices=tuple(TASKS))
@@ -27,8 +31,6 @@ def make_task(problem: Problem, robot) -> ik.Task:
     if kind == "pose":
         position = task.vector("target", 3)
         rpy = task.vector("rpy", 3)
-        from optarm.rotations import matrix_from_rpy
-
         T = np.eye(4)
         T[0:3, 0:3] = matrix_from_rpy(rpy)
         T[0:3, 3] = position
@@ -36,7 +38,7 @@ def make_task(problem: Problem, robot) -> ik.Task:
     return cls(task.vector("target", cls.target_size), frame=frame)
 
 
-def solve_options(problem: Problem, robot) -> dict:
+def solve_options(problem: Problem, robot: Robot) -> dict:
     """Keyword arguments of `ik.solve` from the [solver] and [posture] tables."""
     solver = problem.reader("solver")
     options = {}
@@ -89,17 +91,14 @@ def run(problem: Problem):
     return res, summary
 
 
-def plot(outcome, path):
-    from optarm import plots
-
+def plot(outcome: Outcome, path: Path) -> Path:
+    """The convergence plot of the solve."""
     return plots.ik_convergence(outcome.result, path, title=f"{outcome.problem.name}: "
                                 f"{outcome.result.status} in {outcome.result.iterations} it.")
 
 
-def scene(outcome):
+def scene(outcome: Outcome) -> viz.Scene:
     """The robot at the solution, a marker at the target."""
-    from optarm import viz
-
     problem = outcome.problem
     robot = problem.robot()
     s = viz.Scene()

@@ -1,0 +1,118 @@
+"""The compile cache: a `casadi.Function` compiled to C once, loaded back, cached on disk.
+
+`jit` is what optarm's solvers and the `Robot` use internally; `fast` is `jit` when a C
+compiler is available (and ``OPTARM_JIT`` is not "0"), else the function itself, evaluated by
+CasADi's virtual machine. Libraries live in `cache_dir()`, keyed by `cache_key` of everything
+that changes the binary.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import shutil
+import subprocess
+import tempfile
+from pathlib import Path
+
+import casadi as ca
+
+from optarm.compile.names import check_identifier
+from optarm.errors import CompilerError
+
+__all__ = ["FLAGS", "compiler", "jit_enabled", "cache_dir", "cache_key", "build_library", "jit",
+           "fast"]
+
+FLAGS = ("-O3", "-fPIC", "-shared")
+"""Flags of every shared library optarm compiles."""
+
+
+def compiler() -> str:
+    """Path of the C compiler: $CC, else cc.
+
+    Raises:
+        CompilerError: no such compiler on the PATH.
+    """
+    name = os.environ.get("CC", "cc")
+    path = shutil.which(name)
+    if path is None:
+        raise CompilerError(f"No C compiler found: '{name}' is not on the PATH. Install one "
+                            "(e.g. apt-get install gcc) or set CC to its path.")
+    return path
+
+
+def jit_enabled() -> bool:
+    """Whether solvers compile their hot functions: a C compiler exists and OPTARM_JIT != "0"."""
+    if os.environ.get("OPTARM_JIT", "1") == "0":
+        return False
+    try:
+        compiler()
+    except CompilerError:
+        return False
+    return True
+
+
+def cache_dir() -> Path:
+    """Where compiled libraries are cached: $OPTARM_CACHE_DIR, else ~/.cache/optarm."""
+    root = os.environ.get("OPTARM_CACHE_DIR") or os.path.join(
+        os.environ.get("XDG_CACHE_HOME") or os.path.expanduser("~/.cache"), "optarm")
+    return Path(root)
+
+
+def cache_key(*parts: str) -> str:
+    """A short hex digest of `parts` (the serialized functions, versions, compiler, flags)."""
+    digest = hashlib.sha256()
+    for part in parts:
+        digest.update(part.encode())
+        digest.update(b"\0")
+    return digest.hexdigest()[:20]
+
+
+def build_library(functions: list[ca.Function], name: str, directory: Path,
+                  flags: tuple[str, ...] = FLAGS) -> Path:
+    """Generate C for `functions` into `directory`/`name`.c and compile `name`.so.
+
+    The compiler is called with an argument list (no shell); the library is written to a
+    temporary name and moved into place, so a concurrent reader never sees half a file.
+    """
+    check_identifier("library name", name)
+    cc = compiler()
+    directory.mkdir(parents=True, exist_ok=True)
+    gen = ca.CodeGenerator(f"{name}.c", {"with_header": True})
+    for f in functions:
+        gen.add(f)
+    gen.generate(str(directory) + os.sep)
+    source = directory / f"{name}.c"
+    library = directory / f"{name}.so"
+    fd, tmp = tempfile.mkstemp(suffix=".so", dir=directory)
+    os.close(fd)
+    proc = subprocess.run([cc, *flags, str(source), "-o", tmp, "-lm"],
+                          capture_output=True, text=True)
+    if proc.returncode != 0:
+        os.unlink(tmp)
+        raise CompilerError(f"The C compiler '{cc}' failed on {source}:\n{proc.stderr.strip()}")
+    os.replace(tmp, library)
+    return library
+
+
+def fast(function: ca.Function) -> ca.Function:
+    """`jit(function)` when compiling is enabled (`jit_enabled`), else the function itself."""
+    return jit(function) if jit_enabled() else function
+
+
+def jit(function: ca.Function) -> ca.Function:
+    """`function` compiled to C and loaded back (`casadi.external`), cached on disk.
+
+    The cache key hashes the serialized function, the CasADi version, the compiler and the
+    flags, so a changed model or toolchain never reuses a stale library.
+
+    Raises:
+        CompilerError: no compiler, or the compilation failed.
+    """
+    name = function.name()
+    key = cache_key(function.serialize(), ca.__version__, compiler(), *FLAGS)
+    directory = cache_dir() / f"{name}_{key}"
+    library = directory / f"{name}.so"
+    if not library.exists():
+        build_library([function], name, directory)
+    return ca.external(name, str(library))

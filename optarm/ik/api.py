@@ -1,0 +1,96 @@
+"""`ik.solve`: one entry point; methods are chosen by name from the registry."""
+
+from __future__ import annotations
+
+import dataclasses
+import warnings
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from optarm._validate import as_vector
+from optarm.errors import InputError
+from optarm.ik.result import STATUSES, IKResult, IKWarning
+from optarm.ik.solvers import get_method
+from optarm.ik.tasks import Posture, Task
+from optarm.robot import Robot
+from optarm.rotations import wrap_angles
+
+__all__ = ["solve", "wrap_joints"]
+
+_WHERE = "ik.solve"
+
+
+def wrap_joints(robot: Robot, q: np.ndarray) -> np.ndarray:
+    """Wrap the angles of revolute and continuous joints into [−π, π) (prismatic untouched)."""
+    angular = np.array([kind != "prismatic" for kind in robot.joint_types])
+    return np.where(angular, wrap_angles(q), q)
+
+
+def solve(robot: Robot, task: Task, q_init: ArrayLike, method: str = "gauss-newton", *,
+          line_search: bool | None = None, damping: float | None = None,
+          tol: float | None = None, max_iter: int | None = None, beta: float | None = None,
+          wrap: bool = False, posture: Posture | None = None,
+          limits: tuple[ArrayLike, ArrayLike] | None = None, solver: str | None = None,
+          error_tol: float | None = None, restarts: int | None = None,
+          time_budget: float | None = None, seed: int | None = None) -> IKResult:
+    """Solve an inverse kinematics problem.
+
+    Gauss-Newton (the lab's Fig. 3): e = x(q) − x_d, step Δq = −(J̄ᵀJ̄ + λI)⁻¹J̄ᵀē, stop when
+    ‖J̄ᵀē‖ < tol or after max_iter steps; optional backtracking line search (α ← βα while the
+    error does not decrease, failing below `ALPHA_MIN`). "nlp" and "qp" keep q within joint
+    limits. An option left at None takes the method's default (in brackets); an option the
+    method does not take raises `InputError`.
+
+    Args:
+        robot: the `optarm.Robot`.
+        task: `Position`, `PositionRoll` or `Pose`.
+        q_init: (nq,) initial guess [rad, m].
+        method: a name of `METHODS` ("gauss-newton", "nlp", "qp").
+        line_search: "gauss-newton", "qp": backtracking line search on ½‖ē‖² [False].
+        damping: "gauss-newton", "qp": λ >= 0 added to the Gauss-Newton Hessian [1e-8].
+        tol: ε > 0 on the gradient norm ‖J̄ᵀē‖ (projected for "qp") [1e-6].
+        max_iter: maximum number of steps [200].
+        beta: "gauss-newton", "qp": line-search reduction factor in (0, 1) [0.5].
+        wrap: wrap revolute joints of the result into [−π, π).
+        posture: optional `Posture` (redundancy resolution, the lab's section 2.6).
+        limits: "nlp", "qp": (lower, upper) joint limits [the robot's; ±inf for continuous
+            joints]. Every q they return is within them.
+        solver: "nlp": an nlpsol plugin of `nlp.SOLVERS` ["ipopt"]; "qp": a qpsolvers backend
+            ["proxqp"] or "box", optarm's compiled box-QP solver (the fastest here).
+        error_tol: task-error norm below which a stationary point counts as converged [1e-4].
+        restarts: "nlp", "qp": restarts from seeded random guesses within the limits when a
+            solve fails [`RESTARTS`].
+        time_budget: "nlp", "qp": stop restarting after this many seconds [None: no limit].
+        seed: "nlp", "qp": seed of the restart guesses [0].
+
+    Returns:
+        An `IKResult`. Not converging is a status and an `IKWarning`, never an exception.
+
+    Raises:
+        InputError: a malformed argument (names it and what was expected).
+        SolverNotFound: an unknown method (lists the registered ones).
+    """
+    if not isinstance(robot, Robot):
+        raise InputError(f"The 'robot' argument of {_WHERE} must be an optarm.Robot. Got {robot!r}.")
+    if not isinstance(task, Task):
+        raise InputError(f"The 'task' argument of {_WHERE} must be an ik task (Position, "
+                         f"PositionRoll, Pose). Got {task!r}.")
+    chosen = get_method(method)
+    robot.frame(task.frame)
+    q0 = as_vector("q_init", q_init, robot.nq, _WHERE)
+    given = {"line_search": line_search, "damping": damping, "tol": tol, "max_iter": max_iter,
+             "beta": beta, "posture": posture, "limits": limits, "solver": solver,
+             "error_tol": error_tol, "restarts": restarts, "time_budget": time_budget,
+             "seed": seed}
+    options = chosen.options_type.from_keywords(
+        robot, _WHERE, **{k: v for k, v in given.items() if v is not None})
+    result = chosen.solve(robot, task, q0, options)
+    if wrap:
+        result = dataclasses.replace(result, q=wrap_joints(robot, result.q))
+    if not result.converged:
+        warnings.warn(IKWarning(
+            f"ik.solve ({result.method}) did not converge: status '{result.status}' "
+            f"({STATUSES[result.status]}) after {result.iterations} iterations, task error "
+            f"{result.error:.3g}; {chosen.hint(result.status, options)}."), stacklevel=2)
+    return result

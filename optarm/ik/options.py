@@ -1,0 +1,164 @@
+"""The options of the IK methods: one frozen object per method, validated once.
+
+`ik.solve` hands the keywords its caller gave to the method's options class
+(`IKOptions.from_keywords`): each is checked once, here, by one rule per option name; an
+option the method does not take is refused by name. The solvers then receive one frozen
+object instead of a dozen loose arguments.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any, ClassVar
+
+import numpy as np
+
+from optarm._validate import as_float, as_int, as_vector
+from optarm.errors import InputError
+from optarm.ik.limits import resolve_limits
+from optarm.ik.restarts import RESTARTS
+from optarm.ik.tasks import Posture
+
+if TYPE_CHECKING:
+    from optarm.robot import Robot
+
+__all__ = ["IKOptions", "ConstrainedOptions", "OPTION_RULES"]
+
+
+def _boolean(robot: Robot, name: str, value: Any, where: str) -> dict[str, Any]:
+    if not isinstance(value, (bool, np.bool_)):
+        raise InputError(f"The '{name}' option of {where} must be True or False. Got {value!r}.")
+    return {name: bool(value)}
+
+
+def _float_rule(minimum: float, strict: bool, below_one: bool = False):
+    def rule(robot: Robot, name: str, value: Any, where: str) -> dict[str, Any]:
+        number = as_float(name, value, where, minimum=minimum, strict=strict)
+        if below_one and number >= 1:
+            raise InputError(f"The '{name}' option of {where} must be a float in (0, 1). "
+                             f"Got {value!r}.")
+        return {name: number}
+    return rule
+
+
+def _integer(robot: Robot, name: str, value: Any, where: str) -> dict[str, Any]:
+    return {name: as_int(name, value, where, minimum=0)}
+
+
+def _solver(robot: Robot, name: str, value: Any, where: str) -> dict[str, Any]:
+    if not isinstance(value, str):
+        raise InputError(f"The 'solver' option of {where} must be a string. Got {value!r}.")
+    return {name: value}
+
+
+def _posture(robot: Robot, name: str, value: Any, where: str) -> dict[str, Any]:
+    if not isinstance(value, Posture):
+        raise InputError(f"The 'posture' option of {where} must be an ik.Posture or None. "
+                         f"Got {value!r}.")
+    return {"q_posture": as_vector("posture", value.q_posture, robot.nq, where),
+            "weight": value.weight}
+
+
+def _limits(robot: Robot, name: str, value: Any, where: str) -> dict[str, Any]:
+    lower, upper = resolve_limits(robot, value, where)
+    return {"lower": lower, "upper": upper}
+
+
+OPTION_RULES: dict[str, Callable[[Robot, str, Any, str], dict[str, Any]]] = {
+    "line_search": _boolean,
+    "damping": _float_rule(0.0, strict=False),
+    "tol": _float_rule(0.0, strict=True),
+    "error_tol": _float_rule(0.0, strict=True),
+    "beta": _float_rule(0.0, strict=True, below_one=True),
+    "max_iter": _integer,
+    "restarts": _integer,
+    "seed": _integer,
+    "time_budget": _float_rule(0.0, strict=False),
+    "solver": _solver,
+    "posture": _posture,
+    "limits": _limits,
+}
+"""How each keyword of `ik.solve` is checked, and the option fields it sets."""
+
+# keywords that set fields of another name
+_FIELDS_OF = {"posture": ("q_posture", "weight"), "limits": ("lower", "upper")}
+
+
+@dataclass(frozen=True, kw_only=True)
+class IKOptions:
+    """The options every method takes.
+
+    Attributes:
+        tol: ε > 0 of the stopping test on the (projected) gradient.
+        max_iter: maximum number of iterations (of one attempt).
+        error_tol: task-error norm below which a stationary point counts as converged.
+        q_posture: (nq,) postural configuration; weight: its weight w >= 0 (0: no posture).
+    """
+
+    tol: float = 1e-6
+    max_iter: int = 200
+    error_tol: float = 1e-4
+    q_posture: np.ndarray
+    weight: float = 0.0
+
+    method: ClassVar[str] = ""
+
+    @classmethod
+    def keywords(cls) -> list[str]:
+        """The keywords of `ik.solve` these options take."""
+        names = [f.name for f in dataclasses.fields(cls)]
+        out = []
+        for name in names:
+            keyword = next((k for k, fields in _FIELDS_OF.items() if name in fields), name)
+            if keyword not in out:
+                out.append(keyword)
+        return out
+
+    @classmethod
+    def defaults(cls, robot: Robot) -> dict[str, Any]:
+        """Values of the fields without a plain default, for this robot."""
+        return {"q_posture": np.zeros(robot.nq)}
+
+    @classmethod
+    def from_keywords(cls, robot: Robot, where: str, **given: Any):
+        """Validate the keywords a caller gave (None values are omitted) into options.
+
+        Raises:
+            InputError: a keyword the method does not take, or a bad value (named).
+        """
+        accepted = cls.keywords()
+        extra = [k for k in given if k not in accepted]
+        if extra:
+            raise InputError(f"The option(s) {extra} of {where} do not apply to method "
+                             f"'{cls.method}' (it takes {', '.join(accepted)}).")
+        values = cls.defaults(robot)
+        for name, value in given.items():
+            values.update(OPTION_RULES[name](robot, name, value, where))
+        return cls(**values)
+
+
+@dataclass(frozen=True, kw_only=True)
+class ConstrainedOptions(IKOptions):
+    """The options of the methods that keep q within joint limits ("nlp", "qp").
+
+    Attributes:
+        lower, upper: (nq,) joint limits every returned q satisfies (default the robot's).
+        solver: the backend (None: the method's default).
+        restarts: restarts from seeded random guesses within the limits when a solve fails.
+        time_budget: stop restarting after this many seconds (None: no limit).
+        seed: seed of the restart guesses.
+    """
+
+    lower: np.ndarray
+    upper: np.ndarray
+    solver: str | None = None
+    restarts: int = RESTARTS
+    time_budget: float | None = None
+    seed: int = 0
+
+    @classmethod
+    def defaults(cls, robot: Robot) -> dict[str, Any]:
+        lower, upper = resolve_limits(robot, None, "")
+        return {**super().defaults(robot), "lower": lower, "upper": upper}

@@ -1,0 +1,14 @@
+"""IK methods, one module each behind the `Method` interface, and their registry.
+
+A new method joins by one module here and one entry below.
+"""
+
+from optarm.ik.solvers.base import METHODS, Method, get_method, register
+from optarm.ik.solvers.gauss_newton import GaussNewton
+from optarm.ik.solvers.nlp import NLP
+from optarm.ik.solvers.qp import SequentialQP
+
+for _method in (GaussNewton(), NLP(), SequentialQP()):
+    register(_method)
+
+__all__ = ["METHODS", "Method", "get_method", "register", "GaussNewton", "NLP", "SequentialQP"]

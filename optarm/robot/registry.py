@@ -1,0 +1,92 @@
+"""Robots by name: the ones shipped with optarm and those of example-robot-data.
+
+`load_robot(name)` resolves a name; `robot_from_spec(spec)` also takes a URDF path (what the
+CLI, problem files and study files accept); `shared_robot(spec)` is the process-wide copy that
+problems and studies share, so a robot is built once per process.
+"""
+
+from __future__ import annotations
+
+import functools
+import importlib.metadata
+from pathlib import Path
+
+from optarm.errors import MissingDependency, RobotNotFound
+from optarm.robot.robot import Robot
+
+__all__ = ["SHIPPED", "EXAMPLE_ROBOT_DATA", "URDF_DIR", "robot_names", "load_robot",
+           "example_robot_data_share", "robot_from_spec", "shared_robot"]
+
+URDF_DIR = Path(__file__).parents[1] / "urdf"
+"""The shipped URDF files."""
+
+SHIPPED = {"ur4": ("ur4.urdf", "ee_link"), "ur5": ("ur5.urdf", "ee_link")}
+"""Robots shipped with optarm: name -> (URDF file in `URDF_DIR`, end-effector frame)."""
+
+EXAMPLE_ROBOT_DATA = {
+    "panda": ("robots/panda_description/urdf/panda.urdf", "panda_hand",
+              ("panda_finger_joint1", "panda_finger_joint2")),
+    "ur3": ("robots/ur_description/urdf/ur3_robot.urdf", "tool0", ()),
+    "ur5_erd": ("robots/ur_description/urdf/ur5_robot.urdf", "tool0", ()),
+    "ur10": ("robots/ur_description/urdf/ur10_robot.urdf", "tool0", ()),
+    "z1": ("robots/z1_description/urdf/z1.urdf", "link06", ()),
+    "kinova": ("robots/kinova_description/robots/kinova.urdf", "j2s6s200_end_effector", ()),
+}
+"""Robots resolved from example-robot-data: name -> (URDF path inside its share folder,
+end-effector frame, joints locked at their neutral value (gripper fingers))."""
+
+
+def robot_names() -> list[str]:
+    """Names `load_robot` knows: the shipped ones, then those from example-robot-data."""
+    return [*SHIPPED, *EXAMPLE_ROBOT_DATA]
+
+
+def example_robot_data_share() -> Path:
+    """The ``share`` folder of example-robot-data (its URDFs and meshes live below it).
+
+    Raises:
+        MissingDependency: example-robot-data is not installed.
+    """
+    try:
+        dist = importlib.metadata.distribution("example-robot-data")
+    except importlib.metadata.PackageNotFoundError:
+        raise MissingDependency("example-robot-data", "robots", "This robot") from None
+    return Path(str(dist.locate_file("cmeel.prefix/share")))
+
+
+def load_robot(name: str) -> Robot:
+    """Load a robot by name.
+
+    Args:
+        name: "ur4" or "ur5" (shipped with optarm), or one of the example-robot-data robots
+            listed by `robot_names()` (needs ``pip install 'optarm[robots]'``).
+
+    Returns:
+        The robot, with its default end-effector frame.
+
+    Raises:
+        RobotNotFound: the name is unknown (the message lists the known names).
+        MissingDependency: the robot comes from example-robot-data, which is not installed.
+    """
+    if name in SHIPPED:
+        file, ee = SHIPPED[name]
+        return Robot.from_urdf(URDF_DIR / file, ee_frame=ee, name=name)
+    if name in EXAMPLE_ROBOT_DATA:
+        relative, ee, locked = EXAMPLE_ROBOT_DATA[name]
+        share = example_robot_data_share()
+        return Robot.from_urdf(
+            share / "example-robot-data" / relative, ee_frame=ee, package_dirs=[share],
+            locked_joints=locked, name=name,
+        )
+    raise RobotNotFound(name, robot_names(), " Or load any URDF with optarm.Robot.from_urdf(path).")
+
+
+def robot_from_spec(spec: str) -> Robot:
+    """A robot from a name (`load_robot`) or a path to a URDF file (ending in .urdf)."""
+    return Robot.from_urdf(spec) if spec.endswith(".urdf") else load_robot(spec)
+
+
+@functools.cache
+def shared_robot(spec: str) -> Robot:
+    """`robot_from_spec(spec)`, built once per process and shared by its callers."""
+    return robot_from_spec(spec)

@@ -1,0 +1,264 @@
+"""The `Robot`: a joint tree read from a URDF, its symbolic model, and numeric methods.
+
+A facade: `optarm.robot.urdf` reads the tree, `optarm.symbolic` builds the model,
+`optarm.robot.functions` holds the functions and their fast calls, `optarm.robot.cache` what
+solvers build from the model.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Sequence
+from functools import cached_property
+
+import casadi as ca
+import numpy as np
+from numpy.typing import ArrayLike
+
+from optarm._validate import as_vector
+from optarm.errors import FrameNotFound
+from optarm.robot.cache import BuildCache
+from optarm.robot.functions import RNEA_DEFAULT, FunctionTable
+from optarm.robot.urdf import read_urdf
+from optarm.symbolic import GRAVITY, Body, Frame, Joint, SymbolicModel
+
+__all__ = ["Robot"]
+
+_ZERO_WRENCH = np.zeros(6)
+
+
+class Robot:
+    """A serial arm (or tree) with its symbolic model and numeric kinematics and dynamics.
+
+    Build one with `Robot.from_urdf` or `optarm.load_robot`. The CasADi model is built once,
+    here; the numeric methods evaluate its functions through low-overhead buffers (not
+    thread-safe: give each thread its own `Robot`).
+
+    Attributes:
+        name: robot name.
+        nq, nv: number of joint coordinates and velocities (equal: one per moving joint).
+        joint_names, joint_types: per moving joint, in q order (URDF chain order).
+        frame_names: every frame (links, joints, the base "universe").
+        ee_frame: the default frame of `fk`, `jacobian`, ... and of the RNEA wrench.
+        lower, upper, velocity_limit, effort_limit: (nq,) limits from the URDF.
+        joints, bodies, frames: the joint tree as read.
+        symbolic: the `SymbolicModel`.
+        functions: {name: casadi.Function}: the ee frame's "fk", "jacobian",
+            "analytic_jacobian", "jdot_qdot", and "rnea", "gravity", "mass_matrix", "coriolis",
+            "forward_dynamics", "energy".
+        calls: the `FunctionTable` (evaluators and fast calls of every function).
+        build_cache: what solvers built from the model (`optarm.robot.cache.built_once`).
+        urdf_path: where the URDF was read from (None when built from a string).
+    """
+
+    def __init__(self, name: str, joints: Sequence[Joint], bodies: Sequence[Body],
+                 frames: Sequence[Frame], ee_frame: str | None, pinocchio_model=None,
+                 urdf_path: str | None = None, package_dirs: Sequence[str] = ()):
+        self.name = name
+        self.joints = tuple(joints)
+        self.bodies = tuple(bodies)
+        self.frames = tuple(frames)
+        self._frame_index = {f.name: i for i, f in enumerate(self.frames)}
+        self.frame_names = [f.name for f in self.frames]
+        if ee_frame is None:
+            ee_frame = "ee_link" if "ee_link" in self._frame_index else self.frames[-1].name
+        self.ee_frame = self.frame(ee_frame).name
+        self.pinocchio_model = pinocchio_model
+        self.urdf_path = urdf_path
+        self.package_dirs = tuple(str(d) for d in package_dirs)
+        self.nq = self.nv = len(self.joints)
+        self.joint_names = [j.name for j in self.joints]
+        self.joint_types = [j.kind for j in self.joints]
+        self.lower = np.array([j.lower for j in self.joints])
+        self.upper = np.array([j.upper for j in self.joints])
+        self.velocity_limit = np.array([j.velocity_limit for j in self.joints])
+        self.effort_limit = np.array([j.effort_limit for j in self.joints])
+        self.symbolic = SymbolicModel(self.joints, self.frames)
+        self.build_cache = BuildCache()
+        self.calls = FunctionTable(self.symbolic, self.bodies, self.frame)
+        self.functions: dict[str, ca.Function] = self.calls.functions
+        self._call = self.calls.call
+
+    @classmethod
+    def from_urdf(cls, path: str | os.PathLike, ee_frame: str | None = None,
+                  package_dirs: Sequence[str | os.PathLike] | None = None,
+                  locked_joints: Sequence[str] = (), name: str | None = None) -> Robot:
+        """Read a robot from a URDF file.
+
+        Args:
+            path: the URDF file.
+            ee_frame: the end-effector frame; default "ee_link" when the URDF has it, else
+                the last frame of the tree.
+            package_dirs: folders in which ``package://`` mesh paths are resolved (meshes are
+                only needed for visualization).
+            locked_joints: joint names to fix at their neutral value (e.g. gripper fingers).
+            name: robot name; default the URDF's.
+
+        Raises:
+            URDFError: the file is missing or malformed.
+            UnsupportedJointError: a joint type other than revolute, continuous, prismatic or
+                fixed (names the joint and its type).
+            FrameNotFound: `ee_frame` is not a frame of the robot.
+        """
+        tree = read_urdf(path, locked_joints)
+        return cls(name or tree.name, tree.joints, tree.bodies, tree.frames, ee_frame,
+                   pinocchio_model=tree.pinocchio_model, urdf_path=str(path),
+                   package_dirs=package_dirs or ())
+
+    def __repr__(self) -> str:
+        return f"Robot({self.name!r}, nq={self.nq}, ee_frame={self.ee_frame!r})"
+
+    # -- frames and functions ---------------------------------------------------------------
+
+    def frame(self, frame: str | None = None) -> Frame:
+        """The `Frame` of a name (None: the ee frame).
+
+        Raises:
+            FrameNotFound: the robot has no such frame (the message lists the valid ones).
+        """
+        name = self.ee_frame if frame is None else frame
+        index = self._frame_index.get(name) if isinstance(name, str) else None
+        if index is None:
+            raise FrameNotFound(str(name), self.frame_names)
+        return self.frames[index]
+
+    def frame_functions(self, frame: str | None = None) -> dict[str, ca.Function]:
+        """The kinematic CasADi functions of a frame (built once per frame, then cached).
+
+        Returns:
+            {"fk", "jacobian", "analytic_jacobian", "jdot_qdot"}; for frames other than the
+            ee frame the function names carry the frame's name (``fk_<frame>``).
+        """
+        return self.calls.frame_functions(frame)
+
+    # -- kinematics ---------------------------------------------------------------------------
+
+    def fk(self, q: ArrayLike, frame: str | None = None) -> np.ndarray:
+        """Pose of a frame in the world.
+
+        Args:
+            q: (nq,) joint positions [rad, m].
+            frame: frame name; default `ee_frame`.
+
+        Returns:
+            (4, 4) homogeneous transform T_world_frame.
+        """
+        return self._call("fk", frame)(q)
+
+    def jacobian(self, q: ArrayLike, frame: str | None = None) -> np.ndarray:
+        """Geometric Jacobian of a frame: rows [linear; angular], world axes, frame origin.
+
+        Args:
+            q: (nq,) joint positions.
+            frame: frame name; default `ee_frame`.
+
+        Returns:
+            (6, nv) Jacobian, the same numbers as Pinocchio's LOCAL_WORLD_ALIGNED frame Jacobian.
+        """
+        return self._call("jacobian", frame)(q)
+
+    def analytic_jacobian(self, q: ArrayLike, frame: str | None = None) -> np.ndarray:
+        """Analytic Jacobian: linear rows as `jacobian`, angular rows roll, pitch, yaw rates.
+
+        Args:
+            q: (nq,) joint positions.
+            frame: frame name; default `ee_frame`.
+
+        Returns:
+            (6, nv) ``blockdiag(I, T⁻¹) @ J`` (singular at pitch = ±π/2).
+        """
+        return self._call("analytic_jacobian", frame)(q)
+
+    def jdot_qdot(self, q: ArrayLike, qd: ArrayLike, frame: str | None = None) -> np.ndarray:
+        """J̇·q̇ of a frame: its classical acceleration at q̈ = 0.
+
+        Args:
+            q: (nq,) joint positions; qd: (nv,) joint velocities.
+            frame: frame name; default `ee_frame`.
+
+        Returns:
+            (6,) [linear; angular] acceleration, world axes.
+        """
+        return self._call("jdot_qdot", frame)(q, qd)
+
+    # -- dynamics -----------------------------------------------------------------------------
+
+    def rnea(self, q: ArrayLike, qd: ArrayLike, qdd: ArrayLike,
+             gravity: ArrayLike | None = None, f_ee: ArrayLike | None = None) -> np.ndarray:
+        """Inverse dynamics τ = M q̈ + c + g (+ Jᵀ f_ee) by the recursive Newton-Euler algorithm.
+
+        Args:
+            q, qd, qdd: (nv,) joint positions, velocities, accelerations.
+            gravity: (3,) gravity [m/s²], default (0, 0, −9.81).
+            f_ee: (6,) force [N]; moment [N·m] the end effector exerts on the environment, at
+                the ee frame origin, world axes; default zero.
+
+        Returns:
+            (nv,) joint torques [N·m or N].
+        """
+        if gravity is None and f_ee is None:
+            return self._call(RNEA_DEFAULT)(q, qd, qdd)
+        return self._call("rnea")(
+            q, qd, qdd, GRAVITY if gravity is None else gravity,
+            _ZERO_WRENCH if f_ee is None else f_ee)
+
+    def gravity(self, q: ArrayLike) -> np.ndarray:
+        """Gravity torques g(q) (nv,) under the default gravity."""
+        return self._call("gravity")(q)
+
+    def mass_matrix(self, q: ArrayLike) -> np.ndarray:
+        """Joint-space inertia matrix M(q) (nv, nv), symmetric positive definite."""
+        return self._call("mass_matrix")(q)
+
+    def coriolis(self, q: ArrayLike, qd: ArrayLike) -> np.ndarray:
+        """Coriolis and centrifugal torques c(q, q̇) (nv,), gravity excluded."""
+        return self._call("coriolis")(q, qd)
+
+    def forward_dynamics(self, q: ArrayLike, qd: ArrayLike, tau: ArrayLike) -> np.ndarray:
+        """Joint accelerations q̈ = M⁻¹(τ − c − g) (nv,) under the default gravity."""
+        return self._call("forward_dynamics")(q, qd, tau)
+
+    def energy(self, q: ArrayLike, qd: ArrayLike) -> tuple[float, float]:
+        """Kinetic and potential energy [J] (potential zero at the world origin's height)."""
+        kinetic, potential = self._call("energy")(q, qd)
+        return float(kinetic[0]), float(potential[0])
+
+    # -- batches ---------------------------------------------------------------------------
+
+    def batch(self, name: str, *args: ArrayLike, frame: str | None = None) -> np.ndarray:
+        """Evaluate one function over N inputs at once (a `casadi.Function.map`, compiled).
+
+        Args:
+            name: "fk", "jacobian", "analytic_jacobian", "jdot_qdot", "rnea", "gravity",
+                "mass_matrix", "coriolis", "forward_dynamics".
+            *args: one (N, size) array per input of the function, e.g. ``qs`` (N, nq) for
+                "fk", ``(qs, qds, qdds)`` for "rnea" (gravity and f_ee take their defaults).
+            frame: for kinematic functions, the frame (default the ee frame).
+
+        Returns:
+            (N, ...) stacked outputs: (N, 4, 4) for "fk", (N, 6, nv) for "jacobian", (N, nv)
+            for torques.
+        """
+        return self.calls.batch(name, args, frame)
+
+    # -- Pinocchio boundary -----------------------------------------------------------------
+
+    def pinocchio_configuration(self, q: ArrayLike) -> np.ndarray:
+        """Pinocchio's configuration vector for q (continuous joints as cos, sin)."""
+        q = as_vector("q", q, self.nq, "Robot.pinocchio_configuration")
+        model = self.pinocchio_model
+        out = np.zeros(model.nq)
+        for k in range(self.nq):
+            joint = model.joints[k + 1]
+            if self.joints[k].kind == "continuous":
+                out[joint.idx_q:joint.idx_q + 2] = np.cos(q[k]), np.sin(q[k])
+            else:
+                out[joint.idx_q] = q[k]
+        return out
+
+    @cached_property
+    def mid_limits(self) -> np.ndarray:
+        """(nq,) middle of the joint range (0 for continuous joints)."""
+        finite = np.isfinite(self.lower) & np.isfinite(self.upper)
+        return np.where(finite, 0.5 * (np.where(finite, self.lower, 0)
+                                       + np.where(finite, self.upper, 0)), 0.0)

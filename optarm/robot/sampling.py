@@ -1,0 +1,29 @@
+"""Seeded random configurations within joint limits (one sampler for the whole library)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["random_configuration", "UNBOUNDED_RANGE"]
+
+UNBOUNDED_RANGE = np.pi
+"""An unbounded joint is drawn in [−UNBOUNDED_RANGE, UNBOUNDED_RANGE) (a full turn)."""
+
+
+def random_configuration(rng: np.random.Generator, lower: np.ndarray, upper: np.ndarray,
+                         size: int | None = None) -> np.ndarray:
+    """Uniform random configuration(s) within [lower, upper].
+
+    A joint without limits is drawn over a full turn, [−π, π); one with a single finite limit
+    over the full turn next to it.
+
+    Args:
+        rng: the seeded generator.
+        lower, upper: (nq,) limits; ±inf allowed.
+        size: None for one (nq,) configuration, else N for an (N, nq) array.
+    """
+    span = 2 * UNBOUNDED_RANGE
+    lo = np.where(np.isfinite(lower), lower,
+                  np.where(np.isfinite(upper), upper - span, -UNBOUNDED_RANGE))
+    hi = np.where(np.isfinite(upper), upper, lo + span)
+    return rng.uniform(lo, hi, size=None if size is None else (size, len(lo)))

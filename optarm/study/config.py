@@ -1,0 +1,98 @@
+"""Study files: what a comparison study runs (robots, methods, targets, protocol)."""
+
+from __future__ import annotations
+
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from optarm.errors import ProblemError
+from optarm.experiments import Reader
+
+__all__ = ["Study", "load_study", "METHODS", "OPTARM_METHODS", "STUDY_KEYS", "METHOD_KEYS"]
+
+OPTARM_METHODS = ("gauss-newton", "nlp", "qp")
+METHODS = (*OPTARM_METHODS, "tracik", "pinocchio-dls", "pink", "rtb-lm")
+"""Method names a study may list."""
+
+STUDY_KEYS = ("name", "seed", "samples", "regime", "tolerance", "time_budget", "robots",
+              "methods", "task", "restarts", "targets", "description")
+METHOD_KEYS = ("solver", "line_search", "damping", "max_iter", "restarts", "wrap", "tol")
+
+
+@dataclass
+class Study:
+    """A study as read from its file."""
+
+    path: str
+    name: str
+    seed: int
+    samples: int
+    regime: str
+    tolerance: float
+    time_budget: float
+    robots: list[str]
+    methods: list[str]
+    task: str
+    restarts: int
+    targets: list[list[float]] | None
+    options: dict[str, dict[str, Any]] = field(default_factory=dict)
+
+
+def load_study(path: str | Path) -> Study:
+    """Read and check a study file (clear `ProblemError`s, as for problem files)."""
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text())
+    except OSError as error:
+        raise ProblemError(f"{path}: cannot read: {error.strerror}") from None
+    except tomllib.TOMLDecodeError as error:
+        raise ProblemError(f"{path}: TOML syntax error: {error}") from None
+    unknown = sorted(set(data) - {"study", "methods"})
+    if unknown:
+        raise ProblemError(f"{path}: unknown table(s) {unknown}; allowed: study, methods.")
+    if "study" not in data:
+        raise ProblemError(f"{path}: a study file needs a [study] table.")
+    s = Reader(str(path), "study", data["study"], STUDY_KEYS)
+    methods = s.values.get("methods", ["gauss-newton"])
+    robots = s.values.get("robots")
+    if not isinstance(robots, list) or not robots or not all(isinstance(r, str) for r in robots):
+        raise ProblemError(f"{path}: [study] robots must be a non-empty list of robot names.")
+    if not isinstance(methods, list) or not methods:
+        raise ProblemError(f"{path}: [study] methods must be a non-empty list.")
+    bad = [m for m in methods if m not in METHODS]
+    if bad:
+        raise ProblemError(f"{path}: [study] methods {bad} are unknown; available: "
+                           f"{', '.join(METHODS)}.")
+    options_table = data.get("methods", {})
+    if not isinstance(options_table, dict):
+        raise ProblemError(f"{path}: [methods] must hold one table per method.")
+    options = {}
+    for name, table in options_table.items():
+        if name not in methods:
+            raise ProblemError(f"{path}: [methods.{name}] configures a method the study does "
+                               f"not list ({', '.join(methods)}).")
+        reader = Reader(str(path), f"methods.{name}", table, METHOD_KEYS)
+        options[name] = dict(reader.values)
+    targets = s.values.get("targets")
+    task = s.string("task", "pose", choices=("pose", "position", "position_roll"))
+    if targets is not None:
+        size = {"pose": 6, "position": 3, "position_roll": 4}[task]
+        rows = [s.to_number("targets", v) for row in targets for v in row] \
+            if isinstance(targets, list) and all(isinstance(r, list) for r in targets) else None
+        if rows is None or any(len(r) != size for r in targets):
+            raise ProblemError(f"{path}: [study] targets must be a list of {size}-number lists "
+                               f"for task '{task}'.")
+        targets = np.array(rows).reshape(len(targets), size).tolist()
+    samples = len(targets) if targets is not None else s.integer("samples", 100)
+    if samples < 1:
+        raise ProblemError(f"{path}: [study] samples must be >= 1.")
+    return Study(
+        path=str(path), name=s.string("name", path.stem), seed=s.integer("seed", 0),
+        samples=samples, regime=s.string("regime", "tracik", choices=("tracik", "random")),
+        tolerance=s.number("tolerance", 1e-5), time_budget=s.number("time_budget", 0.005),
+        robots=robots, methods=methods, task=task, restarts=s.integer("restarts", 20),
+        targets=targets, options=options)

@@ -1,0 +1,227 @@
+"""Running a comparison study: every sample of every robot with every method, side by side.
+
+Outcomes are reproducible: every sample's guess and restart seed derive from the study seed
+and the sample index, optarm's methods restart a fixed number of times (no wall-clock
+cut-off), so the same study gives the same outcomes with any number of workers, or on a Dask
+cluster. (A peer with an internal timeout, such as TRAC-IK, can differ under load.)
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import sys
+import time
+import warnings
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from optarm import ik
+from optarm.errors import MissingDependency, PeerError, ProblemError
+from optarm.peers import make_peer
+from optarm.robot import Robot, random_configuration, shared_robot
+from optarm.rotations import matrix_from_rpy, rpy_from_matrix, wrap_angles
+from optarm.study.config import OPTARM_METHODS, Study
+from optarm.study.report import write_results
+
+__all__ = ["run_study", "run_chunk"]
+
+_SOLVERS: dict[tuple, Any] = {}
+
+
+def _task_and_target(study: Study, robot: Robot, index: int) -> tuple[ik.Task, np.ndarray]:
+    """The sample's task object and its target pose (4, 4), reproducible from the seed."""
+    if study.targets is not None:
+        value = np.array(study.targets[index])
+        T = np.eye(4)
+        T[:3, 3] = value[:3]
+        if study.task == "pose":
+            T[:3, :3] = matrix_from_rpy(value[3:6])
+    else:
+        rng = np.random.default_rng([study.seed, index])
+        T = robot.fk(random_configuration(rng, robot.lower, robot.upper))
+        value = None
+    if study.task == "pose":
+        return ik.Pose(T), T
+    if study.task == "position":
+        return ik.Position(T[:3, 3]), T
+    roll = value[3] if value is not None else rpy_from_matrix(T[:3, :3])[0]
+    return ik.PositionRoll(np.r_[T[:3, 3], roll]), T
+
+
+def _guess(study: Study, robot: Robot, index: int) -> np.ndarray:
+    if study.regime == "tracik":
+        return robot.mid_limits
+    return random_configuration(np.random.default_rng([study.seed, index, 1]), robot.lower,
+                                robot.upper)
+
+
+def _errors(study: Study, robot: Robot, q: np.ndarray, task: ik.Task,
+            T: np.ndarray) -> tuple[float, float]:
+    T_q = robot.fk(q)
+    position = float(np.abs(T_q[:3, 3] - T[:3, 3]).max())
+    if study.task == "pose":
+        return position, float(np.abs(pin.log3(T_q[:3, :3] @ T[:3, :3].T)).max())
+    if study.task == "position_roll":
+        roll = rpy_from_matrix(T_q[:3, :3])[0]
+        return position, float(abs(wrap_angles(roll - task.parameters()[3])))
+    return position, 0.0
+
+
+def _solver(study: Study, robot_name: str, method: str):
+    """A solve(task, T, guess, index) -> (q, iterations) for one method (cached per worker)."""
+    key = (study.path, robot_name, method)
+    if key in _SOLVERS:
+        return _SOLVERS[key]
+    robot = shared_robot(robot_name)
+    options = dict(study.options.get(method, {}))
+    if method in OPTARM_METHODS:
+        if method != "gauss-newton":
+            options.setdefault("restarts", study.restarts)
+
+        def solve(task, T, guess, index):
+            seeded = dict(options, seed=index) if method != "gauss-newton" else options
+            res = ik.solve(robot, task, guess, method=method, **seeded)
+            return res.q, res.iterations
+    else:
+        if study.task != "pose":
+            raise ProblemError(f"{study.path}: the peer '{method}' solves full poses only "
+                               f"(task = \"pose\").")
+        peer = make_peer(method, robot, study.tolerance, study.time_budget)
+
+        def solve(task, T, guess, index):
+            return peer(T, guess), -1
+    # warm-up: what is built (and compiled) once is not charged to the first sample
+    task, T = _task_and_target(study, robot, 0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        solve(task, T, _guess(study, robot, 0), 0)
+    _SOLVERS[key] = solve
+    return solve
+
+
+def run_chunk(study: Study, robot_name: str, method: str, indices: list[int]) -> list[dict]:
+    """Solve samples `indices` of one robot with one method; one result row per sample."""
+    robot = shared_robot(robot_name)
+    solve = _solver(study, robot_name, method)
+    rows = []
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        for index in indices:
+            task, T = _task_and_target(study, robot, index)
+            guess = _guess(study, robot, index)
+            start = time.perf_counter()
+            q, iterations = solve(task, T, guess, index)
+            elapsed = time.perf_counter() - start
+            position, orientation = _errors(study, robot, q, task, T)
+            inside = bool((q >= robot.lower - 1e-9).all() and (q <= robot.upper + 1e-9).all())
+            success = position < study.tolerance and orientation < study.tolerance and inside
+            rows.append({
+                "robot": robot_name, "method": method, "sample": index,
+                "success": bool(success), "time_s": elapsed,
+                "charged_time_s": elapsed if success else max(elapsed, study.time_budget),
+                "iterations": iterations, "position_error": position,
+                "orientation_error": orientation, "within_limits": inside,
+                "within_budget": elapsed <= study.time_budget,
+            })
+    return rows
+
+
+# -- running a study ---------------------------------------------------------------------------
+
+def _jobs(study: Study, chunk: int) -> list[tuple[str, str, list[int]]]:
+    jobs = []
+    for robot in study.robots:
+        for method in study.methods:
+            for start in range(0, study.samples, chunk):
+                jobs.append((robot, method, list(range(start, min(start + chunk,
+                                                                  study.samples)))))
+    return jobs
+
+
+def _check_available(study: Study) -> None:
+    """Fail early, naming what to install, when a listed peer or robot is missing."""
+    for robot in study.robots:
+        r = shared_robot(robot)
+        for method in study.methods:
+            if method not in OPTARM_METHODS:
+                try:
+                    make_peer(method, r, study.tolerance, study.time_budget)
+                except (MissingDependency, PeerError) as error:
+                    raise ProblemError(f"{study.path}: method '{method}' cannot run: {error}") \
+                        from None
+
+
+def _progress(done: int, total: int, start: float) -> None:
+    if sys.stderr.isatty():
+        rate = done / max(time.perf_counter() - start, 1e-9)
+        eta = (total - done) / rate if rate > 0 else float("inf")
+        bar = "#" * int(30 * done / total)
+        print(f"\r[{bar:<30}] {done}/{total} chunks, ETA {eta:5.0f} s", end="", file=sys.stderr,
+              flush=True)
+        if done == total:
+            print(file=sys.stderr)
+
+
+def run_study(study: Study, out: str | Path, workers: int = 1, dask: str | None = None,
+              chunk: int = 50, progress: bool = True) -> list[dict]:
+    """Run every sample with every method and write the result files into `out`.
+
+    Args:
+        study: the `Study`.
+        out: output folder (created).
+        workers: local worker processes (1: in this process).
+        dask: a Dask scheduler address, or "local" for a LocalCluster on 127.0.0.1.
+        chunk: samples per unit of work.
+        progress: show a progress bar on a terminal.
+
+    Returns:
+        The result rows, sorted by robot, method, sample.
+    """
+    _check_available(study)
+    jobs = _jobs(study, chunk)
+    start = time.perf_counter()
+    rows: list[dict] = []
+    done = 0
+    if dask is not None:
+        results = _run_dask(study, jobs, dask)
+    elif workers > 1:
+        with multiprocessing.get_context("spawn").Pool(workers) as pool:
+            results = pool.starmap(run_chunk, [(study, *job) for job in jobs])
+    else:
+        results = []
+        for job in jobs:
+            results.append(run_chunk(study, *job))
+            done += 1
+            if progress:
+                _progress(done, len(jobs), start)
+    for part in results:
+        rows.extend(part)
+    order = {(r, m): i for i, (r, m) in enumerate((r, m) for r in study.robots
+                                                   for m in study.methods)}
+    rows.sort(key=lambda row: (order[row["robot"], row["method"]], row["sample"]))
+    write_results(study, rows, Path(out))
+    return rows
+
+
+def _run_dask(study: Study, jobs, address: str) -> list[list[dict]]:
+    try:
+        from dask.distributed import Client, LocalCluster
+    except ImportError:
+        raise MissingDependency("dask[distributed]", "cluster", "Running a study on Dask") from None
+    cluster = None
+    if address == "local":
+        cluster = LocalCluster(host="127.0.0.1", n_workers=2, threads_per_worker=1,
+                               processes=True, dashboard_address=None)
+        client = Client(cluster)
+    else:
+        client = Client(address)
+    try:
+        futures = [client.submit(run_chunk, study, *job, pure=False) for job in jobs]
+        return client.gather(futures)
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()

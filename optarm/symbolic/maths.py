@@ -1,0 +1,108 @@
+"""Maths helpers written as CasADi SX expressions: rotations, a Cholesky solve, log3, wrapping.
+
+Everything here is symbolic and robot-independent; the kinematics, the dynamics and the IK
+tasks build on it.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+__all__ = ["skew", "axis_rotation", "cholesky_solve", "rpy_rates_from_omega", "log3",
+           "wrap_angle", "AXIS_TOLERANCE"]
+
+AXIS_TOLERANCE = 1e-12
+"""An axis closer than this to a coordinate axis is treated as that axis (exact sparsity)."""
+
+# Below this squared sine of the rotation angle, log3 uses its Taylor expansion.
+_LOG3_SMALL = 1e-10
+
+
+def skew(v: ca.SX) -> ca.SX:
+    """The (3, 3) cross-product matrix of a 3-vector."""
+    return ca.vertcat(
+        ca.horzcat(0, -v[2], v[1]),
+        ca.horzcat(v[2], 0, -v[0]),
+        ca.horzcat(-v[1], v[0], 0),
+    )
+
+
+def axis_rotation(axis: np.ndarray, angle: ca.SX) -> ca.SX:
+    """Rotation by `angle` about a unit `axis`; exact elementary rotations for ±x, ±y, ±z."""
+    c, s = ca.cos(angle), ca.sin(angle)
+    k = int(np.argmax(np.abs(axis)))
+    if abs(abs(axis[k]) - 1.0) < AXIS_TOLERANCE:
+        s = s if axis[k] > 0 else -s
+        i, j = (k + 1) % 3, (k + 2) % 3
+        R = ca.SX.eye(3)
+        R[i, i] = c
+        R[j, j] = c
+        R[i, j] = -s
+        R[j, i] = s
+        return R
+    K = skew(ca.DM(axis))
+    return ca.SX.eye(3) + s * K + (1 - c) * (K @ K)
+
+
+def cholesky_solve(M: ca.SX, b: ca.SX) -> ca.SX:
+    """Solve M·X = B for a symmetric positive definite M by a symbolic Cholesky factorisation.
+
+    Args:
+        M: (n, n) SX, symmetric positive definite.
+        b: (n,) or (n, k) right-hand side(s).
+    """
+    n = M.shape[0]
+    b = ca.SX(b)
+    L = ca.SX.zeros(n, n)
+    for j in range(n):
+        d = M[j, j] - sum((L[j, k] ** 2 for k in range(j)), ca.SX(0))
+        L[j, j] = ca.sqrt(d)
+        for i in range(j + 1, n):
+            s = M[i, j] - sum((L[i, k] * L[j, k] for k in range(j)), ca.SX(0))
+            L[i, j] = s / L[j, j]
+    y = ca.SX.zeros(b.shape)
+    for i in range(n):
+        acc = b[i, :]
+        for k in range(i):
+            acc = acc - L[i, k] * y[k, :]
+        y[i, :] = acc / L[i, i]
+    x = ca.SX.zeros(b.shape)
+    for i in reversed(range(n)):
+        acc = y[i, :]
+        for k in range(i + 1, n):
+            acc = acc - L[k, i] * x[k, :]
+        x[i, :] = acc / L[i, i]
+    return x
+
+
+def rpy_rates_from_omega(R: ca.SX) -> ca.SX:
+    """T⁻¹ with ω = T·(roll_dot, pitch_dot, yaw_dot), at the RPY angles of R.
+
+    The convention is the one of `optarm.rotations` (R = Rz(yaw)·Ry(pitch)·Rx(roll)), with
+    T = [[cy·cp, −sy, 0], [sy·cp, cy, 0], [−sp, 0, 1]] (README, "Conventions").
+    """
+    pitch = ca.atan2(-R[2, 0], ca.sqrt(R[2, 1] ** 2 + R[2, 2] ** 2))
+    yaw = ca.atan2(R[1, 0], R[0, 0])
+    cp, sp = ca.cos(pitch), ca.sin(pitch)
+    cy, sy = ca.cos(yaw), ca.sin(yaw)
+    return ca.vertcat(
+        ca.horzcat(cy / cp, sy / cp, 0),
+        ca.horzcat(-sy, cy, 0),
+        ca.horzcat(cy * sp / cp, sy * sp / cp, 1),
+    )
+
+
+def wrap_angle(angle: ca.SX) -> ca.SX:
+    """An angle wrapped into (−π, π], smooth (derivative 1) away from ±π."""
+    return ca.atan2(ca.sin(angle), ca.cos(angle))
+
+
+def log3(R: ca.SX) -> ca.SX:
+    """Rotation vector (axis · angle) of a rotation matrix, differentiable at the identity."""
+    v = 0.5 * ca.vertcat(R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1])  # sinθ·axis
+    c = 0.5 * (R[0, 0] + R[1, 1] + R[2, 2] - 1)  # cosθ
+    s2 = ca.dot(v, v)
+    s = ca.sqrt(ca.fmax(s2, _LOG3_SMALL))
+    factor = ca.if_else(s2 < _LOG3_SMALL, 1 + s2 / 6 + 3 * s2**2 / 40, ca.atan2(s, c) / s)
+    return factor * v
