@@ -21,11 +21,11 @@ import sys
 import tempfile
 from pathlib import Path
 
+from _common import machine, markdown_table
 
 import optarm
 from optarm import codegen
 from optarm.robot.registry import EXAMPLE_ROBOT_DATA
-from _common import machine, markdown_table
 
 HERE = Path(__file__).parent
 PREFIX = Path(str(importlib.metadata.distribution("pin").locate_file("cmeel.prefix")))

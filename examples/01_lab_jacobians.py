@@ -15,7 +15,8 @@ def main() -> None:
     robot = optarm.load_robot("ur4")
     q0 = np.array([np.pi, -np.pi / 8, -np.pi / 6, 0.0])
     with np.printoptions(precision=5, suppress=True):
-        for label, offset in (("q0", 0.0), ("q0 - 90° pan", -np.pi / 2), ("q0 - 45° pan", -np.pi / 4)):
+        pans = (("q0", 0.0), ("q0 - 90° pan", -np.pi / 2), ("q0 - 45° pan", -np.pi / 4))
+        for label, offset in pans:
             q = q0 + np.array([offset, 0, 0, 0])
             print(f"== {label}: q = {np.round(q, 5)}")
             print("Geometric Jacobian:")

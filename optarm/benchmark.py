@@ -48,8 +48,10 @@ def per_call(fn: Callable[[], object], repeat: int = 5, number: int = 2000) -> f
 
 def per_call_pair(a: Callable[[], object], b: Callable[[], object], repeat: int = 9,
                   number: int = 2000) -> tuple[float, float]:
-    """Best-of-`repeat` per-call times of a and b [s], measured alternately (a, b, a, b, ...)
-    so that a noisy neighbour on a shared machine hits both alike."""
+    """Best-of-`repeat` per-call times of a and b [s], measured alternately.
+
+    a, b, a, b, ...: a noisy neighbour on a shared machine hits both alike.
+    """
     a(), b()
     best = [np.inf, np.inf]
     for _ in range(repeat):

@@ -35,7 +35,8 @@ def info_text(robot: Robot) -> str:
                      _fmt(joint.velocity_limit), _fmt(joint.effort_limit), f"{body.mass:g}"))
     widths = [max(len(r[i]) for r in rows) for i in range(len(header))]
     for r in rows:
-        lines.append(("  " + "  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True))).rstrip())
+        cells = "  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True))
+        lines.append(("  " + cells).rstrip())
     lines.append(f"frames ({len(robot.frame_names)}): " + ", ".join(robot.frame_names))
     T = robot.fk(np.zeros(robot.nq))
     lines.append("ee position at q = 0 [m]: " + " ".join(f"{v:.5f}" for v in T[:3, 3]))

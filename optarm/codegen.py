@@ -74,7 +74,8 @@ class GeneratedCode:
     symbols: list[str]
 
 
-def generate(robot: Robot, functions: Sequence[str] = ("rnea",), directory: str | os.PathLike = "out",
+def generate(robot: Robot, functions: Sequence[str] = ("rnea",),
+             directory: str | os.PathLike = "out",
              prefix: str | None = None, batch: int = 1000) -> GeneratedCode:
     """Write C code of the robot's functions: ``<prefix>.c``, ``<prefix>.h`` and a README.
 
@@ -118,7 +119,8 @@ def c_prefix(robot: Robot, prefix: str | None) -> str:
 def _readme(robot: Robot, prefix: str, functions: list[ca.Function]) -> str:
     rows = []
     for f in functions:
-        ins = ", ".join(f"{f.name_in(i)} ({f.size1_in(i)}×{f.size2_in(i)})" for i in range(f.n_in()))
+        ins = ", ".join(f"{f.name_in(i)} ({f.size1_in(i)}×{f.size2_in(i)})"
+                        for i in range(f.n_in()))
         outs = ", ".join(f"{f.name_out(i)} ({f.size1_out(i)}×{f.size2_out(i)})"
                          for i in range(f.n_out()))
         rows.append(f"| `{f.name()}` | {ins} | {outs} |")

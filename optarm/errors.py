@@ -102,7 +102,8 @@ class MissingDependency(OptarmError, ImportError):
         self.package = package
         self.extra = extra
         super().__init__(
-            f"{purpose} needs the '{package}' package. Install it with: pip install 'optarm[{extra}]'"
+            f"{purpose} needs the '{package}' package. Install it with: "
+            f"pip install 'optarm[{extra}]'"
         )
 
 

@@ -48,8 +48,8 @@ def _to_optarm(robot: Robot, q_pin: np.ndarray) -> np.ndarray:
     return out
 
 
-def pinocchio_dls(robot: Robot, tolerance: float, budget: float, it_max: int = 1000, dt: float = 1e-1,
-                  damp: float = 1e-12) -> Solve:
+def pinocchio_dls(robot: Robot, tolerance: float, budget: float, it_max: int = 1000,
+                  dt: float = 1e-1, damp: float = 1e-12) -> Solve:
     """The loop of Pinocchio's IK example (examples/inverse-kinematics.py), on the ee frame."""
     model = robot.pinocchio_model
     data = model.createData()
@@ -74,8 +74,10 @@ def pinocchio_dls(robot: Robot, tolerance: float, budget: float, it_max: int = 1
 
 
 def tracik(robot: Robot, tolerance: float, budget: float) -> Solve:
-    """TRAC-IK on a copy of the URDF it can read (PEERS.md's quirks: a massless world link
-    above the root, no <safety_controller> tags); checks the joint limits it read.
+    """TRAC-IK on a copy of the URDF it can read; checks the joint limits it read.
+
+    The copy works around its known quirks: a massless world link above the root, and no
+    <safety_controller> tags (which make it read the limits wrongly).
     """
     try:
         from trac_ik import TracIK
@@ -106,7 +108,8 @@ def tracik(robot: Robot, tolerance: float, budget: float) -> Solve:
     return solve
 
 
-def pink(robot: Robot, tolerance: float, budget: float, dt: float = 0.5, it_max: int = 500) -> Solve:
+def pink(robot: Robot, tolerance: float, budget: float, dt: float = 0.5,
+         it_max: int = 500) -> Solve:
     """Pink's differential IK (a QP per step, joint limits included) iterated to convergence."""
     try:
         import pink as pk

@@ -16,7 +16,7 @@ __all__ = ["ik_convergence", "joint_trajectories", "line_tracking", "simulation"
 
 
 def pyplot():
-    """matplotlib's pyplot on the Agg backend.
+    """Matplotlib's pyplot on the Agg backend.
 
     Raises:
         MissingDependency: matplotlib is not installed (names the 'plot' extra).
@@ -133,7 +133,7 @@ def quintic_vs_ruckig(traj, report, path, title: str = "") -> Path:
     q, qd, qdd = traj.at_time(t)
     for ax, ours, theirs, label in zip(axes, (q, qd, qdd),
                                        (report.ruckig_q, report.ruckig_qd, report.ruckig_qdd),
-                                       ("q", "q̇", "q̈")):
+                                       ("q", "q̇", "q̈"), strict=True):
         for j in range(q.shape[1]):
             line, = ax.plot(t, ours[:, j], label=f"quintic q{j + 1}")
             if theirs is not None:

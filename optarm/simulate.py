@@ -121,7 +121,8 @@ def _limit(name: str, value: ArrayLike, n: int, where: str) -> np.ndarray:
     try:
         array = np.asarray(value, dtype=float)
     except (TypeError, ValueError):
-        raise InputError(f"The '{name}' option of {where} must be numbers. Got {value!r}.") from None
+        raise InputError(f"The '{name}' option of {where} must be numbers. "
+                         f"Got {value!r}.") from None
     if array.shape != (n,) or np.isnan(array).any():
         raise InputError(f"The '{name}' option of {where} must have shape ({n},) without NaN. "
                          f"Got {array.tolist()}.")
@@ -147,7 +148,8 @@ def run(robot: Robot, q0: ArrayLike, qd0: ArrayLike, duration: float, dt: float 
 
     Args:
         robot: the `optarm.Robot`.
-        q0, qd0: (nq,) initial joint positions [rad, m] and velocities.
+        q0: (nq,) initial joint positions [rad, m].
+        qd0: (nq,) initial joint velocities [rad/s, m/s].
         duration: simulated time [s] (> 0); the number of steps is round(duration / dt).
         dt: time step [s] (> 0).
         damping: viscous joint damping b [N·m·s/rad], scalar or (nq,): τ = −b·q̇.

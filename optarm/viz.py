@@ -181,7 +181,7 @@ class RobotDrawing:
         if ee.joint >= 0 and np.linalg.norm(ee.translation) > 1e-6:
             geom, offset = _cylinder_between(mc, np.zeros(3), ee.translation, LINK_RADIUS)
             self._attach("link_ee", robot.joints[ee.joint].name, geom, offset, material)
-        for axis, c in zip(range(3), (0xFF0000, 0x00FF00, 0x0000FF)):
+        for axis, c in zip(range(3), (0xFF0000, 0x00FF00, 0x0000FF), strict=True):
             tip = np.zeros(3)
             tip[axis] = TRIAD_LENGTH
             geom, offset = _cylinder_between(mc, np.zeros(3), tip, 0.25 * LINK_RADIUS)
@@ -206,7 +206,7 @@ class RobotDrawing:
     def set_q(self, q: ArrayLike) -> None:
         """Pose the drawing at q."""
         q = as_vector("q", q, self.robot.nq, "RobotDrawing.set_q")
-        for v, T in zip(self.visuals, self.poses(q)):
+        for v, T in zip(self.visuals, self.poses(q), strict=True):
             self.scene.vis[v.path].set_transform(T)
 
 
@@ -291,7 +291,7 @@ class Scene:
         for i, ti in enumerate(frames):
             k = min(int(np.searchsorted(t, t[0] + ti)), len(qs) - 1)
             with animation.at_frame(self.vis, i) as frame:
-                for v, T in zip(drawing.visuals, drawing.poses(qs[k])):
+                for v, T in zip(drawing.visuals, drawing.poses(qs[k]), strict=True):
                     frame[v.path].set_transform(T)
         self.vis.set_animation(animation, play=True, repetitions=1)
 

@@ -37,7 +37,7 @@ def test_box_qp_matches_quadprog_on_random_problems(n):
         ref = qpsolvers.solve_qp(H, g, lb=np.maximum(lb, -1e20), ub=np.minimum(ub, 1e20),
                                  solver="quadprog")
 
-        def objective(x):
+        def objective(x, H=H, g=g):
             return 0.5 * x @ H @ x + g @ x
         worst = max(worst, (objective(d) - objective(ref)) / (1 + abs(objective(ref))))
     assert solved >= 295  # the rest falls back to a qpsolvers backend

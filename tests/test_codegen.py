@@ -12,8 +12,8 @@ from conftest import cached_robot, random_q
 
 import optarm
 from optarm import codegen
-from optarm.compile import compiler, jit_enabled
 from optarm.cli import main
+from optarm.compile import compiler, jit_enabled
 
 TOL_COMPILED = 1e-12
 EXAMPLE_C = Path(__file__).parents[1] / "examples" / "c" / "main.c"

@@ -88,7 +88,8 @@ def test_cli_json(tmp_path, capsys):
 
 
 BAD_FILES = [
-    (GOOD.replace("line_search = true", "line_search = = true"), r"TOML syntax error: .*\(at line 10"),
+    (GOOD.replace("line_search = true", "line_search = = true"),
+     r"TOML syntax error: .*\(at line 10"),
     (GOOD.replace("line_search = true", "line_serch = true"),
      r"unknown key\(s\) \['line_serch'\] in \[solver\]; allowed: method, q_init, line_search"),
     (GOOD.replace('target = [-0.5, -0.2, 0.5, "pi/3"]', "target = [-0.5, -0.2, 0.5]"),
@@ -101,7 +102,8 @@ BAD_FILES = [
     (GOOD.replace('robot = "ur4"', 'robot = "ur9"'), "Unknown robot 'ur9'"),
     (GOOD.replace('"-pi"]', '"-tau"]'), "must be a number or an expression of pi"),
     (GOOD.replace("line_search = true", "line_search = 1"), "line_search must be true or false"),
-    (GOOD.replace("[expect]", "[expect]\nmax_speed = 3"), r"unknown key\(s\) \['max_speed'\] in \[expect\]"),
+    (GOOD.replace("[expect]", "[expect]\nmax_speed = 3"),
+     r"unknown key\(s\) \['max_speed'\] in \[expect\]"),
 ]
 
 

@@ -236,14 +236,16 @@ def test_bad_inputs_have_clear_messages():
         (dict(max_iter=-3), r"'max_iter' option of ik.solve must be an integer >= 0"),
         (dict(max_iter=2.5), r"'max_iter' option of ik.solve must be an integer"),
         (dict(posture="no"), r"'posture' option of ik.solve must be an ik.Posture"),
-        (dict(posture=ik.Posture([0, 0, 0], 0.1)), r"'posture' argument of ik.solve must have shape \(4,\)"),
+        (dict(posture=ik.Posture([0, 0, 0], 0.1)),
+         r"'posture' argument of ik.solve must have shape \(4,\)"),
         (dict(limits=(np.zeros(4), np.ones(4))), r"do not apply to method 'gauss-newton'"),
     ]
     for kwargs, message in cases:
         args = dict(q_init=Q0) | kwargs
         with pytest.raises(optarm.InputError, match=message):
             ik.solve(robot, task, **args)
-    with pytest.raises(optarm.SolverNotFound, match="Unknown IK method 'newton'. Available: 'gauss-newton'"):
+    message = "Unknown IK method 'newton'. Available: 'gauss-newton'"
+    with pytest.raises(optarm.SolverNotFound, match=message):
         ik.solve(robot, task, Q0, method="newton")
     with pytest.raises(optarm.InputError, match="must be an optarm.Robot"):
         ik.solve("ur4", task, Q0)
@@ -254,13 +256,15 @@ def test_bad_inputs_have_clear_messages():
 
 
 def test_bad_task_arguments():
-    with pytest.raises(optarm.InputError, match=r"'p_and_roll' argument of ik.PositionRoll must have shape \(4,\)"):
+    message = r"'p_and_roll' argument of ik.PositionRoll must have shape \(4,\)"
+    with pytest.raises(optarm.InputError, match=message):
         ik.PositionRoll([1, 2, 3])
     with pytest.raises(optarm.InputError, match=r"'p' argument of ik.Position"):
         ik.Position([1, 2])
     with pytest.raises(optarm.InputError, match="rotation matrix"):
         ik.Pose(np.diag([1, 1, 2, 1.0]))
-    with pytest.raises(optarm.InputError, match="'weight' option of ik.Posture must be a float >= 0"):
+    message = "'weight' option of ik.Posture must be a float >= 0"
+    with pytest.raises(optarm.InputError, match=message):
         ik.Posture([0, 0], weight=-1)
 
 

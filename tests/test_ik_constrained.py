@@ -138,7 +138,8 @@ def test_time_budget_stops_restarting():
 
 def test_guess_outside_the_limits_is_clipped_with_a_warning():
     robot = cached_robot("ur4")
-    with pytest.warns(ik.IKWarning, match=r"'shoulder_lift_joint' \(1 not in \[-0.5, 0.5\]\); it was clipped"):
+    message = r"'shoulder_lift_joint' \(1 not in \[-0.5, 0.5\]\); it was clipped"
+    with pytest.warns(ik.IKWarning, match=message):
         res = ik.solve(robot, ik.PositionRoll(TARGET), [0.0, 1.0, 0.0, 0.0], method="qp",
                        limits=LAB_LIMITS)
     assert _violation(res.q, *LAB_LIMITS) <= LIMIT_TOLERANCE
@@ -166,15 +167,19 @@ def test_constrained_error_paths():
     task = ik.PositionRoll(TARGET)
     with pytest.raises(optarm.InputError, match=r"needs lower of shape \(4,\). Got shape \(3,\)"):
         ik.solve(robot, task, Q0, method="nlp", limits=(np.zeros(3), np.ones(4)))
-    with pytest.raises(optarm.InputError, match="lower > upper for joint 'elbow_joint': lower 1, upper -1"):
+    message = "lower > upper for joint 'elbow_joint': lower 1, upper -1"
+    with pytest.raises(optarm.InputError, match=message):
         ik.solve(robot, task, Q0, method="qp", limits=([-1, -1, 1, -1], [1, 1, -1, 1]))
     with pytest.raises(optarm.InputError, match="must be a pair"):
         ik.solve(robot, task, Q0, method="qp", limits=3)
-    with pytest.raises(optarm.SolverNotFound, match="Unknown NLP solver 'snopt'. Available: 'fatrop', 'ipopt', 'sqpmethod'"):
+    message = "Unknown NLP solver 'snopt'. Available: 'fatrop', 'ipopt', 'sqpmethod'"
+    with pytest.raises(optarm.SolverNotFound, match=message):
         ik.solve(robot, task, Q0, method="nlp", solver="snopt", limits=LAB_LIMITS)
-    with pytest.raises(optarm.SolverNotFound, match="Unknown QP solver 'gurobi'. Available: 'box', 'daqp'"):
+    message = "Unknown QP solver 'gurobi'. Available: 'box', 'daqp'"
+    with pytest.raises(optarm.SolverNotFound, match=message):
         ik.solve(robot, task, Q0, method="qp", solver="gurobi", limits=LAB_LIMITS)
-    with pytest.raises(optarm.InputError, match="'restarts' option of ik.solve must be an integer >= 0"):
+    message = "'restarts' option of ik.solve must be an integer >= 0"
+    with pytest.raises(optarm.InputError, match=message):
         ik.solve(robot, task, Q0, method="qp", restarts=-1)
     with pytest.raises(optarm.InputError, match="do not apply to method 'gauss-newton'"):
         ik.solve(robot, task, Q0, restarts=3)

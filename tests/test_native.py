@@ -25,7 +25,8 @@ def test_numeric_methods_take_the_native_path_and_agree_with_the_evaluator():
                                ("forward_dynamics", "forward_dynamics", (q, q, q))):
         ours = getattr(robot, method)(*args)
         assert np.array_equal(ours, robot.calls.checked(kind, None).fast(*args)), method
-    assert np.array_equal(robot.rnea(q, q, q), robot.calls.checked("rnea_default", None).fast(q, q, q))
+    checked = robot.calls.checked("rnea_default", None)
+    assert np.array_equal(robot.rnea(q, q, q), checked.fast(q, q, q))
 
 
 def test_results_are_fresh_arrays_usable_as_any_numpy_array():

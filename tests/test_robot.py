@@ -45,7 +45,8 @@ def test_default_ee_frame_is_last_frame_without_ee_link():
 
 
 def test_unknown_robot_lists_known_names():
-    with pytest.raises(optarm.RobotNotFound, match="Unknown robot 'nope'. Known robots: 'ur4', 'ur5'"):
+    message = "Unknown robot 'nope'. Known robots: 'ur4', 'ur5'"
+    with pytest.raises(optarm.RobotNotFound, match=message):
         optarm.load_robot("nope")
 
 
@@ -70,10 +71,12 @@ def test_not_a_robot_root(tmp_path):
 
 @pytest.mark.parametrize("kind", ["floating", "planar", "spherical"])
 def test_unsupported_joint_names_joint_and_type(tmp_path, kind):
-    text = ODD_URDF.read_text().replace('name="slide" type="prismatic"', f'name="slide" type="{kind}"')
+    text = ODD_URDF.read_text().replace('name="slide" type="prismatic"',
+                                        f'name="slide" type="{kind}"')
     path = tmp_path / "unsupported.urdf"
     path.write_text(text)
-    with pytest.raises(optarm.UnsupportedJointError, match=f"joint 'slide' has type '{kind}'") as info:
+    message = f"joint 'slide' has type '{kind}'"
+    with pytest.raises(optarm.UnsupportedJointError, match=message) as info:
         optarm.Robot.from_urdf(path)
     assert info.value.joint == "slide" and info.value.joint_type == kind
 
@@ -81,24 +84,28 @@ def test_unsupported_joint_names_joint_and_type(tmp_path, kind):
 def test_robot_without_moving_joints(tmp_path):
     path = tmp_path / "static.urdf"
     path.write_text('<robot name="s"><link name="a"/><link name="b"/>'
-                    '<joint name="j" type="fixed"><parent link="a"/><child link="b"/></joint></robot>')
+                    '<joint name="j" type="fixed"><parent link="a"/><child link="b"/></joint>'
+                    '</robot>')
     with pytest.raises(optarm.URDFError, match="no moving joint"):
         optarm.Robot.from_urdf(path)
 
 
 def test_unknown_frame_lists_valid_frames():
     robot = cached_robot("ur4")
-    with pytest.raises(optarm.FrameNotFound, match="no frame 'tool0'. Valid frames: 'universe'") as info:
+    message = "no frame 'tool0'. Valid frames: 'universe'"
+    with pytest.raises(optarm.FrameNotFound, match=message) as info:
         robot.fk(np.zeros(4), frame="tool0")
     assert "ee_link" in info.value.valid
     with pytest.raises(optarm.FrameNotFound):
         optarm.Robot.from_urdf(ODD_URDF, ee_frame="nowhere")
 
 
-@pytest.mark.parametrize("method", ["fk", "jacobian", "analytic_jacobian", "gravity", "mass_matrix"])
+@pytest.mark.parametrize("method",
+                         ["fk", "jacobian", "analytic_jacobian", "gravity", "mass_matrix"])
 def test_q_of_wrong_length_says_expected_length(method):
     robot = cached_robot("ur4")
-    with pytest.raises(optarm.InputError, match=rf"'q' argument of Robot.{method} must have shape \(4,\). Got shape \(6,\)"):
+    message = rf"'q' argument of Robot.{method} must have shape \(4,\). Got shape \(6,\)"
+    with pytest.raises(optarm.InputError, match=message):
         getattr(robot, method)(np.zeros(6))
 
 
@@ -131,8 +138,10 @@ def test_errors_are_optarm_errors():
 def test_rnea_errors_name_rnea_on_every_call_path():
     robot = cached_robot("ur4")
     z = np.zeros(4)
-    with pytest.raises(optarm.InputError, match=r"'q' argument of Robot.rnea must have shape \(4,\)"):
+    message = r"'q' argument of Robot.rnea must have shape \(4,\)"
+    with pytest.raises(optarm.InputError, match=message):
         robot.rnea(np.zeros(3), z, z)
     with pytest.raises(optarm.InputError, match=r"'qdd' argument of Robot.rnea must be finite"):
         robot.rnea(z, z, [0, np.nan, 0, 0], gravity=[0, 0, -9.81])
-    assert np.array_equal(robot.rnea(z + 0.3, z, z), robot.rnea(z + 0.3, z, z, gravity=[0, 0, -9.81]))
+    assert np.array_equal(robot.rnea(z + 0.3, z, z),
+                          robot.rnea(z + 0.3, z, z, gravity=[0, 0, -9.81]))

@@ -45,7 +45,8 @@ def test_wrap_angles_range_and_equivalence():
 
 
 def test_bad_rotation_inputs():
-    with pytest.raises(optarm.OptarmError, match=r"'R' argument of rpy_from_matrix must have shape \(3, 3\)"):
+    message = r"'R' argument of rpy_from_matrix must have shape \(3, 3\)"
+    with pytest.raises(optarm.OptarmError, match=message):
         optarm.rpy_from_matrix(np.eye(4))
     with pytest.raises(optarm.OptarmError, match="'rpy' argument of matrix_from_rpy"):
         optarm.matrix_from_rpy([1, 2])

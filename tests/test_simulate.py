@@ -21,7 +21,7 @@ def _drift(dt: float) -> float:
 def test_energy_nearly_constant_without_damping_to_first_order():
     d1, d2, d4 = _drift(1e-3), _drift(5e-4), _drift(2.5e-4)
     log = simulate.run(cached_robot("ur4"), Q0, np.zeros(4), 2.0)
-    kinetic = max(cached_robot("ur4").energy(q, qd)[0] for q, qd in zip(log.q, log.qd))
+    kinetic = max(cached_robot("ur4").energy(q, qd)[0] for q, qd in zip(log.q, log.qd, strict=True))
     assert kinetic > 10.0  # the arm really falls, exchanging potential for kinetic energy
     assert d1 < 0.05 * kinetic
     # explicit Euler: halving dt roughly halves the drift
@@ -102,7 +102,8 @@ def test_log_shapes_and_energy_reference():
 def test_bad_simulation_inputs():
     robot = cached_robot("ur4")
     z = np.zeros(4)
-    with pytest.raises(optarm.InputError, match=r"'q0' argument of simulate.run must have shape \(4,\)"):
+    message = r"'q0' argument of simulate.run must have shape \(4,\)"
+    with pytest.raises(optarm.InputError, match=message):
         simulate.run(robot, np.zeros(3), z, 1.0)
     with pytest.raises(optarm.InputError, match="'dt' option of simulate.run must be a float > 0"):
         simulate.run(robot, z, z, 1.0, dt=0)
@@ -112,5 +113,6 @@ def test_bad_simulation_inputs():
         simulate.run(robot, z, z, 1.0, damping=[1, -1, 0, 0])
     with pytest.raises(optarm.InputError, match="lower <= upper"):
         simulate.run(robot, z, z, 1.0, end_stops=simulate.EndStops(Q_MAX, -Q_MAX))
-    with pytest.raises(optarm.InputError, match=r"'torque' callback of simulate.run must return shape \(4,\)"):
+    message = r"'torque' callback of simulate.run must return shape \(4,\)"
+    with pytest.raises(optarm.InputError, match=message):
         simulate.run(robot, z, z, 0.01, torque=lambda t, q, qd: np.zeros(2))

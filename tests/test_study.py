@@ -98,7 +98,8 @@ def test_dask_local_cluster_gives_the_single_process_results(tmp_path):
 
 def test_peers_run_side_by_side(tmp_path):
     text = STUDY.format(regime="tracik", task="pose").replace(
-        'methods = ["gauss-newton", "qp", "nlp"]', 'methods = ["qp", "tracik", "rtb-lm", "pinocchio-dls", "pink"]')
+        'methods = ["gauss-newton", "qp", "nlp"]',
+        'methods = ["qp", "tracik", "rtb-lm", "pinocchio-dls", "pink"]')
     text = text.replace('robots = ["ur4", "ur5"]', 'robots = ["ur5"]')
     rows = run_study(_study(tmp_path, text=text), tmp_path / "out", progress=False)
     summary = {s["method"]: s for s in summarize(rows)}
@@ -122,9 +123,11 @@ BAD = [
      r"methods \['newton'\] are unknown; available: gauss-newton, nlp, qp, tracik"),
     ('regime = "random"', 'regime = "warm"', "regime must be one of tracik, random"),
     ('seed = 7', 'seed = 7\nsampels = 3', r"unknown key\(s\) \['sampels'\] in \[study\]"),
-    ('[methods.qp]', '[methods.tracik]', r"\[methods.tracik\] configures a method the study does not list"),
+    ('[methods.qp]', '[methods.tracik]',
+     r"\[methods.tracik\] configures a method the study does not list"),
     ('solver = "daqp"', 'solvr = "daqp"', r"unknown key\(s\) \['solvr'\] in \[methods.qp\]"),
-    ('samples = 12', 'samples = 12\ntargets = [[1, 2]]', "targets must be a list of 3-number lists"),
+    ('samples = 12', 'samples = 12\ntargets = [[1, 2]]',
+     "targets must be a list of 3-number lists"),
     ('tolerance = 1e-5', 'tolerance = = 1', "TOML syntax error"),
 ]
 
@@ -171,5 +174,6 @@ def test_a_missing_peer_says_what_to_install(tmp_path, monkeypatch):
     monkeypatch.setitem(peers.PEERS, "tracik", missing)
     text = STUDY.format(regime="tracik", task="pose").replace(
         'methods = ["gauss-newton", "qp", "nlp"]', 'methods = ["qp", "tracik"]')
-    with pytest.raises(ProblemError, match=r"method 'tracik' cannot run: .*pip install 'optarm\[peers\]'"):
+    message = r"method 'tracik' cannot run: .*pip install 'optarm\[peers\]'"
+    with pytest.raises(ProblemError, match=message):
         run_study(_study(tmp_path, text=text), tmp_path / "o", progress=False)

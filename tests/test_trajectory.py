@@ -42,7 +42,7 @@ def test_derivatives_are_consistent_and_time_is_clamped():
     assert np.abs((q_plus - q_minus) / (2 * h) - qd).max() < 1e-7
     assert np.abs((qd_plus - qd_minus) / (2 * h) - qdd).max() < 1e-6
     assert np.abs((qdd_plus - qdd_minus) / (2 * h) - traj.jerk(t)).max() < 1e-5
-    for q_, qd_, qdd_ in (traj.at_time(-1.0), traj.at_time(5.0)):
+    for _, qd_, qdd_ in (traj.at_time(-1.0), traj.at_time(5.0)):
         assert np.abs(qd_).max() < 1e-12 and np.abs(qdd_).max() < 1e-12
     assert np.array_equal(traj.at_time(5.0)[0], traj.at_time(2.0)[0])
     t, q, _, _ = traj.sample(0.3)
@@ -161,7 +161,8 @@ def test_a_line_out_of_reach_says_so():
 
 def test_trajectory_error_paths():
     robot = cached_robot("ur4")
-    with pytest.raises(optarm.InputError, match="'duration' option of trajectory.quintic_coefficients must be a float > 0"):
+    message = "'duration' option of trajectory.quintic_coefficients must be a float > 0"
+    with pytest.raises(optarm.InputError, match=message):
         trajectory.Quintic(0.0, 1.0, 0.0)
     with pytest.raises(optarm.InputError, match="scalars or vectors of one length"):
         trajectory.Quintic([0.0, 1.0], [1.0, 2.0, 3.0], 1.0)
@@ -169,9 +170,12 @@ def test_trajectory_error_paths():
         trajectory.compare_with_ruckig(trajectory.Quintic(0.0, 1.0, 1.0), 0.0, 1.0, 1.0)
     with pytest.raises(optarm.InputError, match="needs a trajectory.Quintic"):
         trajectory.compare_with_ruckig("q", 1.0, 1.0, 1.0)
-    with pytest.raises(optarm.InputError, match="'level' option of trajectory.track_line must be one of position, velocity, acceleration"):
+    message = ("'level' option of trajectory.track_line must be one of position, velocity, "
+               "acceleration")
+    with pytest.raises(optarm.InputError, match=message):
         trajectory.track_line(robot, [0, 0, 0.5], [0, 0, 0.6], 1.0, level="jerk")
-    with pytest.raises(optarm.InputError, match=r"'end_point' argument of trajectory.track_line must have shape \(3,\)"):
+    message = r"'end_point' argument of trajectory.track_line must have shape \(3,\)"
+    with pytest.raises(optarm.InputError, match=message):
         trajectory.track_line(robot, [0, 0, 0.5], [0, 0], 1.0)
     with pytest.raises(optarm.InputError, match="Unknown gains"):
         trajectory.track_line(robot, [0, 0, 0.5], [0, 0, 0.6], 1.0, gains={"kx": 1})

@@ -47,6 +47,7 @@ class Evaluator:
         """Evaluate on the current `inputs`, writing into `outputs` (no copies; hot loops)."""
 
     def __call__(self, *args: np.ndarray) -> np.ndarray | tuple[np.ndarray, ...]:
+        """Copy `args` in, evaluate, return copies of the outputs."""
         for storage, value in zip(self.inputs, args, strict=True):
             storage[...] = value
         self._evaluate()
@@ -105,9 +106,11 @@ class CheckedEvaluator(Evaluator):
         return self._results[0].copy()
 
     def __call__(self, *args):
+        """Evaluate with checked arguments (the `InputError` names a bad one)."""
         if len(args) != len(self.inputs):
             raise TypeError(f"{self.where} takes {len(self.inputs)} arguments")
-        for storage, shape, name, value in zip(self.inputs, self._shapes, self.names, args):
+        for storage, shape, name, value in zip(self.inputs, self._shapes, self.names, args,
+                                                      strict=True):
             if type(value) is not np.ndarray or value.shape != shape:
                 value = as_vector(name, value, shape[0], self.where)
             storage[...] = value

@@ -18,7 +18,7 @@ def c_name(name: str) -> str:
 
 
 def check_identifier(kind: str, name: str) -> str:
-    """Return `name` if it is a C identifier, else raise `InputError` (before any file is written)."""
+    """Return `name` if it is a C identifier, else raise `InputError` (before writing files)."""
     if not isinstance(name, str) or not _IDENTIFIER.match(name):
         raise InputError(f"The {kind} '{name}' is not a C identifier (letters, digits and '_', "
                          "not starting with a digit).")

@@ -66,9 +66,11 @@ class Reader:
         return f"{self.path}: [{self.table}] {key}"
 
     def has(self, key: str) -> bool:
+        """Whether the table sets `key`."""
         return key in self.values
 
     def number(self, key: str, default: float | None = None) -> float:
+        """`key` as a float (a number or an expression of pi); `default` if absent."""
         if key not in self.values:
             if default is None:
                 raise ProblemError(f"{self._where(key)} is required (a number).")
@@ -90,6 +92,7 @@ class Reader:
                            f"such as \"pi/3\". Got {value!r}.")
 
     def vector(self, key: str, size: int | None = None, default: Any = None) -> np.ndarray:
+        """`key` as a float array (of `size` entries); `default` if absent."""
         if key not in self.values:
             if default is None:
                 raise ProblemError(f"{self._where(key)} is required (a list of numbers).")
@@ -103,18 +106,21 @@ class Reader:
         return out
 
     def integer(self, key: str, default: int | None = None) -> int:
+        """`key` as an int; `default` if absent."""
         value = self.values.get(key, default)
         if value is None or isinstance(value, bool) or not isinstance(value, int):
             raise ProblemError(f"{self._where(key)} must be an integer. Got {value!r}.")
         return value
 
     def boolean(self, key: str, default: bool = False) -> bool:
+        """`key` as a bool; `default` if absent."""
         value = self.values.get(key, default)
         if not isinstance(value, bool):
             raise ProblemError(f"{self._where(key)} must be true or false. Got {value!r}.")
         return value
 
     def string(self, key: str, default: str | None = None, choices: Any = None) -> str:
+        """`key` as a string (one of `choices`); `default` if absent."""
         value = self.values.get(key, default)
         if not isinstance(value, str):
             raise ProblemError(f"{self._where(key)} must be a string. Got {value!r}.")
@@ -175,6 +181,7 @@ class Outcome:
 
     @property
     def passed(self) -> bool:
+        """Whether every expectation held."""
         return all(c.ok for c in self.checks)
 
 

@@ -68,6 +68,7 @@ def _line(problem: Problem, robot, table):
 
 
 def run(problem: Problem):
+    """Run the joint move or the line and summarise it."""
     robot = problem.robot()
     table = problem.reader("trajectory")
     kind = table.string("type", choices=("joint", "line"))

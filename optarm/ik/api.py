@@ -72,7 +72,8 @@ def solve(robot: Robot, task: Task, q_init: ArrayLike, method: str = "gauss-newt
         SolverNotFound: an unknown method (lists the registered ones).
     """
     if not isinstance(robot, Robot):
-        raise InputError(f"The 'robot' argument of {_WHERE} must be an optarm.Robot. Got {robot!r}.")
+        raise InputError(f"The 'robot' argument of {_WHERE} must be an optarm.Robot. "
+                         f"Got {robot!r}.")
     if not isinstance(task, Task):
         raise InputError(f"The 'task' argument of {_WHERE} must be an ik task (Position, "
                          f"PositionRoll, Pose). Got {task!r}.")

@@ -80,6 +80,7 @@ class Box:
 
     @classmethod
     def of(cls, robot: Robot, lower: np.ndarray, upper: np.ndarray) -> Box:
+        """The box of limits (lower, upper), its periodic joints found from the robot's."""
         angular = np.array([kind != "prismatic" for kind in robot.joint_types])
         periodic = angular & (upper - lower >= 2 * np.pi - PERIODIC_SLACK)
         return cls(lower, upper, np.where(periodic, -np.inf, lower),

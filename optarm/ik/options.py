@@ -160,5 +160,6 @@ class ConstrainedOptions(IKOptions):
 
     @classmethod
     def defaults(cls, robot: Robot) -> dict[str, Any]:
+        """The robot's limits and no posture."""
         lower, upper = resolve_limits(robot, None, "")
         return {**super().defaults(robot), "lower": lower, "upper": upper}

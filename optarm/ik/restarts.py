@@ -63,8 +63,9 @@ def with_restarts(attempt: Callable[[np.ndarray], Attempt], q0: np.ndarray,
 def solve_with_restarts(robot: Robot, attempt: Callable[[np.ndarray], Attempt],
                         q_init: np.ndarray, options: ConstrainedOptions, method: str,
                         start: float) -> IKResult:
-    """The `IKResult` of a constrained method: its attempt from the clipped guess, then
-    restarts (`with_restarts`); `start` is the solve's perf_counter start time.
+    """The `IKResult` of a constrained method: an attempt from the clipped guess, restarts.
+
+    Restarts as `with_restarts`; `start` is the solve's perf_counter start time.
     """
     q0 = clip_guess(robot, q_init, options.lower, options.upper, "ik.solve")
     best, used, total = with_restarts(attempt, q0, options.lower, options.upper,

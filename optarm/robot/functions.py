@@ -90,8 +90,10 @@ class FunctionTable:
         return self._frame_functions[f.name]
 
     def function(self, kind: str, frame: str | None = None) -> ca.Function:
-        """The plain CasADi function behind a call: a frame's kinematics, a dynamics function,
-        or `RNEA_DEFAULT`."""
+        """The plain CasADi function behind a call.
+
+        A frame's kinematics, a dynamics function, or `RNEA_DEFAULT`.
+        """
         key = (kind, frame)
         function = self._plain.get(key)
         if function is None:
@@ -155,7 +157,7 @@ class FunctionTable:
             raise InputError(f"{where} takes {n_user} arrays "
                              f"({', '.join(ev.function.name_in()[:n_user])}). Got {len(args)}.")
         arrays = [as_batch(n, a, ev.inputs[i].shape[0], where)
-                  for i, (n, a) in enumerate(zip(ev.function.name_in(), args))]
+                  for i, (n, a) in enumerate(zip(ev.function.name_in(), args, strict=False))]
         count = len(arrays[0])
         if any(len(a) != count for a in arrays):
             raise InputError(f"The arrays of {where} must have the same number of rows.")
@@ -168,7 +170,7 @@ class FunctionTable:
         for start in range(0, count, BATCH):
             chunk = [a[start:start + BATCH] for a in arrays]
             k = len(chunk[0])
-            for storage, part in zip(ev.inputs, chunk):
+            for storage, part in zip(ev.inputs, chunk, strict=False):  # rnea: 5 inputs, 3 given
                 storage[:, :k] = part.T
                 storage[:, k:] = part[-1:].T  # padding: repeat the last row
             ev.evaluate()

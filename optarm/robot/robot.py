@@ -173,7 +173,8 @@ class Robot:
         """J̇·q̇ of a frame: its classical acceleration at q̈ = 0.
 
         Args:
-            q: (nq,) joint positions; qd: (nv,) joint velocities.
+            q: (nq,) joint positions.
+            qd: (nv,) joint velocities.
             frame: frame name; default `ee_frame`.
 
         Returns:
@@ -188,7 +189,9 @@ class Robot:
         """Inverse dynamics τ = M q̈ + c + g (+ Jᵀ f_ee) by the recursive Newton-Euler algorithm.
 
         Args:
-            q, qd, qdd: (nv,) joint positions, velocities, accelerations.
+            q: (nq,) joint positions [rad, m].
+            qd: (nv,) joint velocities.
+            qdd: (nv,) joint accelerations.
             gravity: (3,) gravity [m/s²], default (0, 0, −9.81).
             f_ee: (6,) force [N]; moment [N·m] the end effector exerts on the environment, at
                 the ee frame origin, world axes; default zero.

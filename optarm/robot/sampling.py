@@ -19,7 +19,8 @@ def random_configuration(rng: np.random.Generator, lower: np.ndarray, upper: np.
 
     Args:
         rng: the seeded generator.
-        lower, upper: (nq,) limits; ±inf allowed.
+        lower: (nq,) lower limits; ±inf allowed.
+        upper: (nq,) upper limits; ±inf allowed.
         size: None for one (nq,) configuration, else N for an (N, nq) array.
     """
     span = 2 * UNBOUNDED_RANGE

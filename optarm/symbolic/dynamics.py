@@ -42,7 +42,8 @@ def rnea_expression(
         model: the symbolic kinematic model.
         bodies: the body moved by each joint.
         ee: the frame at which the end-effector wrench acts.
-        qd, qdd: (nv,) joint velocities and accelerations (symbols or constants).
+        qd: (nv,) joint velocities (symbols or constants).
+        qdd: (nv,) joint accelerations (symbols or constants).
         gravity: (3,) gravity in the world frame [m/s²].
         f_ee: (6,) force [N]; moment [N·m] that the end effector exerts on the environment, at
             the ee frame's origin, world-aligned axes. It adds Jᵀ·f_ee to τ.

@@ -186,7 +186,8 @@ def track_line(robot, start_point: ArrayLike, end_point: ArrayLike, duration: fl
 
     Args:
         robot: the `optarm.Robot`.
-        start_point, end_point: (3,) positions in the world [m].
+        start_point: (3,) start of the segment in the world [m].
+        end_point: (3,) end of the segment in the world [m].
         duration: T > 0 [s]; the time law is a rest-to-rest quintic.
         level: "position", "velocity" or "acceleration".
         dt: sample time [s].

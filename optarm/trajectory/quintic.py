@@ -51,8 +51,12 @@ def quintic_coefficients(duration: float, start: ArrayLike, end: ArrayLike,
 
     Args:
         duration: T > 0 [s].
-        start, end: positions at t = 0 and t = T, scalars or (n,) [rad, m].
-        start_vel, end_vel: velocities; start_acc, end_acc: accelerations (default 0).
+        start: position at t = 0, scalar or (n,) [rad, m].
+        end: position at t = T, scalar or (n,).
+        start_vel: velocity at t = 0 (default 0).
+        end_vel: velocity at t = T (default 0).
+        start_acc: acceleration at t = 0 (default 0).
+        end_acc: acceleration at t = T (default 0).
 
     Returns:
         (6,) for scalar conditions, else (6, n): row k holds a_k.

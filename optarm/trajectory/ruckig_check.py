@@ -96,7 +96,9 @@ def compare_with_ruckig(traj: Quintic, max_velocity: ArrayLike, max_acceleration
 
     Args:
         traj: the `Quintic`.
-        max_velocity, max_acceleration, max_jerk: (n,) or scalar limits (> 0).
+        max_velocity: (n,) or scalar velocity limits (> 0).
+        max_acceleration: (n,) or scalar acceleration limits (> 0).
+        max_jerk: (n,) or scalar jerk limits (> 0).
         dt: sampling step of the resampled ruckig trajectory [s].
     """
     if not isinstance(traj, Quintic):
@@ -111,7 +113,8 @@ def compare_with_ruckig(traj: Quintic, max_velocity: ArrayLike, max_acceleration
     start, end = traj.start_state, traj.end_state
     optimum = ruckig_trajectory(start, end, *limits)
     pv, pa, pj = traj.peaks()
-    within = all((p <= lim * (1 + _LIMIT_MARGIN)).all() for p, lim in zip((pv, pa, pj), limits))
+    within = all((p <= lim * (1 + _LIMIT_MARGIN)).all() for p, lim in zip((pv, pa, pj), limits,
+                                                                         strict=True))
     t, *_ = traj.sample(dt)
     samples = (None, None, None)
     if traj.duration >= optimum.duration:

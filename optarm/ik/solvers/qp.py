@@ -76,7 +76,7 @@ def available_solvers() -> list[str]:
 
 @dataclass(frozen=True, kw_only=True)
 class QPOptions(ConstrainedOptions):
-    """Options of "qp": those of every constrained method, and
+    """Options of "qp": those of every constrained method, and the Gauss-Newton model's.
 
     Attributes:
         line_search: backtracking line search on ½‖ē‖² along each QP step.
@@ -145,7 +145,7 @@ def box_step_function(robot: Robot, task: Task) -> ca.Function:
 
 @built_once(key=lambda robot, task, line_search: (function_name(robot, task), line_search))
 def chunk_function(robot: Robot, task: Task, line_search: bool) -> ca.Function:
-    """Up to `INSIDE_STEPS_PER_CALL` iterations whose Gauss-Newton step stays within the box, in one call.
+    """Up to `INSIDE_STEPS_PER_CALL` iterations whose step stays within the box, in one call.
 
     While the step is inside the box it is the QP's solution, so these iterations need no QP
     solver: the loop (with the line search over `LINE_SEARCH_TRIALS` step sizes) runs compiled.
