@@ -193,10 +193,8 @@ def build_parser() -> argparse.ArgumentParser:
     gen = sub.add_parser("codegen", help="write C code of a robot's functions")
     gen.add_argument("robot", help="a robot name or a URDF path")
     gen.add_argument("--functions", default="fk,jacobian,rnea",
-                     help="comma-separated names (fk, jacobian, analytic_jacobian, jdot_qdot, "
-                          "rnea, gravity, mass_matrix, coriolis, forward_dynamics, energy, "
-                          "ik_step_position, ik_step_position_roll, ik_step_pose, "
-                          "simulation_step; <name>_batch for batched variants)")
+                     help=f"comma-separated names ({', '.join(codegen.EXPORTABLE)}; "
+                          "<name>_batch for batched variants)")
     gen.add_argument("--out", required=True, help="output folder")
     gen.add_argument("--prefix", default=None, help="C prefix (default: the robot's name)")
     gen.add_argument("--batch", type=int, default=1000, help="calls of the _batch variants")
