@@ -19,6 +19,7 @@ import time
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -26,6 +27,9 @@ from numpy.typing import ArrayLike
 from optarm._validate import as_batch, as_vector
 from optarm.errors import InputError, MissingDependency
 from optarm.rotations import matrix_from_rpy
+
+if TYPE_CHECKING:
+    from optarm.robot import Robot
 
 __all__ = ["Scene", "RobotDrawing", "resolve_mesh", "LiveViewer"]
 
@@ -47,7 +51,7 @@ def _meshcat():
     return meshcat
 
 
-def _search_dirs(robot) -> list[Path]:
+def _search_dirs(robot: Robot) -> list[Path]:
     dirs = [Path(d) for d in robot.package_dirs]
     if robot.urdf_path:
         dirs += [Path(robot.urdf_path).parent, *Path(robot.urdf_path).parents]
@@ -103,7 +107,7 @@ class _Visual:
 class RobotDrawing:
     """A robot in a `Scene`: its visuals, attached to frames, posed by the robot's own FK."""
 
-    def __init__(self, scene: Scene, robot, name: str, color: int | None = None):
+    def __init__(self, scene: Scene, robot: Robot, name: str, color: int | None = None):
         self.scene, self.robot, self.name = scene, robot, name
         self.visuals: list[_Visual] = []
         self.from_meshes = self._add_meshes(color)
@@ -243,7 +247,7 @@ class Scene:
         # meshcat's camera frame is y-up: (x, y, z) in the world is (x, z, -y) there
         self.vis["/Cameras/default/rotated/<object>"].set_property("position", [x, z, -y])
 
-    def add_robot(self, robot, q: ArrayLike | None = None, name: str = "robot",
+    def add_robot(self, robot: Robot, q: ArrayLike | None = None, name: str = "robot",
                   color: int | None = None) -> RobotDrawing:
         """Draw a robot (at q, default zeros)."""
         drawing = RobotDrawing(self, robot, name, color)

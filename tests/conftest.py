@@ -9,6 +9,7 @@ import pinocchio as pin
 import pytest
 
 import optarm
+from optarm.robot import random_configuration
 
 DATA = Path(__file__).parent / "data"
 ODD_URDF = DATA / "odd.urdf"
@@ -45,10 +46,7 @@ def robot(request) -> optarm.Robot:
 
 def random_q(robot: optarm.Robot, rng: np.random.Generator, n: int | None = None) -> np.ndarray:
     """Seeded random configurations within the limits (±π for unbounded joints)."""
-    lower = np.where(np.isfinite(robot.lower), robot.lower, -np.pi)
-    upper = np.where(np.isfinite(robot.upper), robot.upper, np.pi)
-    shape = (robot.nq,) if n is None else (n, robot.nq)
-    return rng.uniform(lower, upper, size=shape)
+    return random_configuration(rng, robot.lower, robot.upper, size=n)
 
 
 def edge_q(robot: optarm.Robot) -> list[np.ndarray]:

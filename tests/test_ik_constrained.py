@@ -13,6 +13,7 @@ from optarm import ik
 from optarm.ik.limits import LIMIT_TOLERANCE, Box
 from optarm.ik.solvers.nlp import SOLVERS as NLP_SOLVERS
 from optarm.ik.solvers.qp import available_solvers
+from optarm.robot import random_configuration
 
 TARGET = [-0.5, -0.2, 0.5, np.pi / 3]
 OUTSIDE = [-1.0, -0.2, 0.5, np.pi / 3]
@@ -33,9 +34,7 @@ def _violation(q, lower, upper):
 
 
 def _random_within(rng, lower, upper, n):
-    lo = np.where(np.isfinite(lower), lower, -np.pi)
-    hi = np.where(np.isfinite(upper), upper, np.pi)
-    return rng.uniform(lo, hi, (n, len(lo)))
+    return random_configuration(rng, lower, upper, size=n)
 
 
 def test_every_solver_is_one_of_the_qpsolvers_shipped_in_the_extra():

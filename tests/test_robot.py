@@ -145,3 +145,24 @@ def test_rnea_errors_name_rnea_on_every_call_path():
         robot.rnea(z, z, [0, np.nan, 0, 0], gravity=[0, 0, -9.81])
     assert np.array_equal(robot.rnea(z + 0.3, z, z),
                           robot.rnea(z + 0.3, z, z, gravity=[0, 0, -9.81]))
+
+
+def test_what_solvers_build_is_built_once_per_robot_builder_and_key():
+    from optarm.robot import built_once
+
+    calls = []
+
+    @built_once()
+    def first(robot, k):
+        calls.append(("first", k))
+        return object()
+
+    @built_once(key=lambda robot, k: k % 2)
+    def second(robot, k):
+        calls.append(("second", k))
+        return object()
+
+    a, b = cached_robot("ur4"), optarm.load_robot("ur4")
+    assert first(a, 1) is first(a, 1) and first(a, 1) is not first(b, 1)
+    assert second(a, 1) is second(a, 3) and second(a, 1) is not first(a, 1)
+    assert calls == [("first", 1), ("first", 1), ("second", 1)]

@@ -8,7 +8,9 @@ import sys
 
 import numpy as np
 import pytest
+from conftest import cached_robot
 
+import optarm
 from optarm.errors import ProblemError
 from optarm.study import COLUMNS, load_study, run_study, summarize
 
@@ -177,3 +179,13 @@ def test_a_missing_peer_says_what_to_install(tmp_path, monkeypatch):
     message = r"method 'tracik' cannot run: .*pip install 'optarm\[peers\]'"
     with pytest.raises(ProblemError, match=message):
         run_study(_study(tmp_path, text=text), tmp_path / "o", progress=False)
+
+
+def test_an_unknown_peer_lists_the_known_ones_and_a_mismatch_is_a_peer_error():
+    from optarm import peers
+
+    with pytest.raises(optarm.SolverNotFound, match="Unknown peer 'kdl'. Available: 'pink'"):
+        peers.make_peer("kdl", cached_robot("ur5"), 1e-5, 0.005)
+    error = optarm.PeerError("rtb-lm", "ur5", "rtb found 5 joints instead of 6")
+    assert isinstance(error, optarm.OptarmError) and not isinstance(error, ImportError)
+    assert str(error) == "The 'rtb-lm' peer cannot solve for ur5: rtb found 5 joints instead of 6."

@@ -18,8 +18,9 @@ from optarm import plots, trajectory, viz
 from optarm.errors import ProblemError
 from optarm.experiments.ik import KIND as IK
 from optarm.experiments.ik import make_task, solve_options
-from optarm.experiments.schema import Kind, Outcome, Problem
+from optarm.experiments.schema import Kind, Outcome, Problem, Reader
 from optarm.ik import solve
+from optarm.robot import Robot
 
 EXPECT_KEYS = ("status", "ik_converged", "within_limits", "max_deviation", "min_deviation",
                "max_error", "min_error", "max_travel", "min_travel", "max_duration_ratio",
@@ -28,7 +29,7 @@ TRAJECTORY_KEYS = ("type", "q_start", "duration", "dt", "max_acceleration", "max
                    "start_point", "end_point", "level", "q_init", "task")
 
 
-def _joint(problem: Problem, robot, table):
+def _joint(problem: Problem, robot: Robot, table: Reader) -> tuple[dict, dict]:
     q_start = table.vector("q_start", robot.nq)
     task = make_task(problem, robot)
     options = solve_options(problem, robot)
@@ -51,7 +52,7 @@ def _joint(problem: Problem, robot, table):
     return {"t": t, "q": q, "qd": qd, "qdd": qdd, "positions": positions, "ik": res}, summary
 
 
-def _line(problem: Problem, robot, table):
+def _line(problem: Problem, robot: Robot, table: Reader) -> tuple:
     q_init = table.vector("q_init", robot.nq, default=robot.mid_limits)
     start = table.vector("start_point", 3, default=robot.fk(q_init)[:3, 3])
     level = table.string("level", "position", choices=trajectory.cartesian.LEVELS)

@@ -179,7 +179,7 @@ def _rate_level(robot: Robot, task: Task, level: str, dt: float, targets: np.nda
     return record[:n].T.copy(), record[n:2 * n].T.copy(), record[2 * n:3 * n].T.copy()
 
 
-def track_line(robot, start_point: ArrayLike, end_point: ArrayLike, duration: float,
+def track_line(robot: Robot, start_point: ArrayLike, end_point: ArrayLike, duration: float,
                level: str = "position", dt: float = 1e-3, q_init: ArrayLike | None = None,
                task: str = "position", gains: dict | None = None) -> LineTracking:
     """Track the straight segment start_point → end_point in `duration` seconds.
