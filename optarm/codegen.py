@@ -23,12 +23,15 @@ from optarm._validate import as_array
 from optarm.compile import (
     EXPORTABLE,
     FLAGS,
+    SOURCE_EXPORTS,
     Evaluator,
+    GeneratedSource,
     build_library,
     cache_dir,
     cache_key,
     check_identifier,
     compiler,
+    write_c,
 )
 from optarm.errors import InputError
 from optarm.symbolic import GRAVITY
@@ -37,7 +40,13 @@ if TYPE_CHECKING:
     from optarm.robot import Robot
 
 __all__ = ["generate", "compile", "CompiledLibrary", "GeneratedCode", "EXPORTABLE",
-           "export_functions", "c_prefix"]
+           "SOURCE_EXPORTS", "exportable_names", "export_functions", "ExportPlan", "export_plan",
+           "c_prefix"]
+
+
+def exportable_names() -> list[str]:
+    """Every name `generate` accepts: the functions, then the whole solvers (``ik_pose``, ...)."""
+    return [*EXPORTABLE, *SOURCE_EXPORTS]
 
 
 def _renamed(f: ca.Function, name: str) -> ca.Function:
@@ -48,20 +57,60 @@ def _renamed(f: ca.Function, name: str) -> ca.Function:
 def export_functions(robot: Robot, functions: Sequence[str], prefix: str,
                      batch: int) -> list[ca.Function]:
     """The functions named `<prefix>_<name>`, batched ones mapped over `batch` inputs."""
+    return export_plan(robot, functions, prefix, batch).functions
+
+
+@dataclass(frozen=True)
+class ExportPlan:
+    """What to generate for a list of names.
+
+    The CasADi functions (the solvers' kernels included), the C sources of the whole solvers,
+    the entry points' names (`symbols`) and the solvers asked for.
+    """
+
+    functions: list[ca.Function]
+    sources: list[GeneratedSource]
+    symbols: list[str]
+    solvers: list[str]
+
+
+def export_plan(robot: Robot, names: Sequence[str], prefix: str, batch: int) -> ExportPlan:
+    """Resolve exportable `names` (functions, ``<name>_batch``, whole solvers) for `prefix`.
+
+    Raises:
+        InputError: a name that is not a C identifier or not exportable, or no name at all.
+    """
     check_identifier("prefix", prefix)
-    if isinstance(functions, str):
-        functions = [functions]
-    if not functions:
+    if isinstance(names, str):
+        names = [names]
+    if not names:
         raise InputError("Name at least one function to export.")
-    out = []
-    for name in functions:
+    functions, symbols, groups = [], [], {}
+    for name in names:
         check_identifier("function name", name)
+        if name in SOURCE_EXPORTS:
+            export = SOURCE_EXPORTS[name]
+            groups.setdefault(export.group, (export, []))[1].append(export.member)
+            symbols.append(f"{prefix}_{name}")
+            continue
         base_name = name.removesuffix("_batch")
+        if base_name not in EXPORTABLE:
+            raise InputError(f"Cannot export '{name}'. Exportable functions: "
+                             f"{', '.join(exportable_names())} (functions also as <name>_batch).")
         f = _renamed(EXPORTABLE.build(robot, base_name), f"{prefix}_{base_name}")
         if name.endswith("_batch"):
             f = f.map(f"{prefix}_{name}", "serial", batch, [], [], {})
-        out.append(f)
-    return out
+        functions.append(f)
+        symbols.append(f.name())
+    sources = [export.generate(robot, prefix, members) for export, members in groups.values()]
+    seen = {f.name() for f in functions}
+    for source in sources:
+        for f in source.functions:
+            if f.name() not in seen:
+                functions.append(f)
+                seen.add(f.name())
+    solvers = [n for n in names if n in SOURCE_EXPORTS]
+    return ExportPlan(functions, sources, symbols, solvers)
 
 
 @dataclass(frozen=True)
@@ -95,17 +144,14 @@ def generate(robot: Robot, functions: Sequence[str] = ("rnea",),
             (before any file is written).
     """
     prefix = c_prefix(robot, prefix)
-    exported = export_functions(robot, functions, prefix, batch)
+    plan = export_plan(robot, functions, prefix, batch)
     directory = Path(directory)
-    directory.mkdir(parents=True, exist_ok=True)
-    gen = ca.CodeGenerator(f"{prefix}.c", {"with_header": True})
-    for f in exported:
-        gen.add(f)
-    gen.generate(str(directory) + os.sep)
+    source, header = write_c(plan.functions, prefix, directory,
+                             "".join(s.source for s in plan.sources),
+                             "".join(s.header for s in plan.sources))
     readme = directory / "README.md"
-    readme.write_text(_readme(robot, prefix, exported))
-    return GeneratedCode(directory / f"{prefix}.c", directory / f"{prefix}.h", readme,
-                         [f.name() for f in exported])
+    readme.write_text(_readme(robot, prefix, plan))
+    return GeneratedCode(source, header, readme, plan.symbols)
 
 
 def c_prefix(robot: Robot, prefix: str | None) -> str:
@@ -116,20 +162,25 @@ def c_prefix(robot: Robot, prefix: str | None) -> str:
     return check_identifier("prefix", prefix)
 
 
-def _readme(robot: Robot, prefix: str, functions: list[ca.Function]) -> str:
-    rows = []
-    for f in functions:
-        ins = ", ".join(f"{f.name_in(i)} ({f.size1_in(i)}×{f.size2_in(i)})"
-                        for i in range(f.n_in()))
-        outs = ", ".join(f"{f.name_out(i)} ({f.size1_out(i)}×{f.size2_out(i)})"
-                         for i in range(f.n_out()))
-        rows.append(f"| `{f.name()}` | {ins} | {outs} |")
-    first = functions[0].name()
-    return f"""# {prefix}: C code of the {robot.name} model, generated by optarm
+def _readme(robot: Robot, prefix: str, plan: ExportPlan) -> str:
+    functions = [f for f in plan.functions if f.name() in plan.symbols]
+    parts = [f"""# {prefix}: C code of the {robot.name} model, generated by optarm
 
-`{prefix}.c` and `{prefix}.h` need no CasADi and no other library than libm:
-
-    cc -O3 -c {prefix}.c
+`{prefix}.c` and `{prefix}.h` need no CasADi and no other library than libm; they build with
+`cc -std=c99 -O2 -Wall -Wextra -Werror -c {prefix}.c`. Joint order:
+{", ".join(robot.joint_names)}.
+"""]
+    if functions:
+        rows = []
+        for f in functions:
+            ins = ", ".join(f"{f.name_in(i)} ({f.size1_in(i)}×{f.size2_in(i)})"
+                            for i in range(f.n_in()))
+            outs = ", ".join(f"{f.name_out(i)} ({f.size1_out(i)}×{f.size2_out(i)})"
+                             for i in range(f.n_out()))
+            rows.append(f"| `{f.name()}` | {ins} | {outs} |")
+        first = functions[0].name()
+        parts.append(f"""
+## Functions
 
 | function | inputs | outputs |
 |---|---|---|
@@ -154,12 +205,12 @@ int status = {first}(arg, res, iw, w, 0);        /* 0 on success */
 ```
 
 (`{first}_SZ_ARG`, `_SZ_RES`, `_SZ_IW`, `_SZ_W` give the same sizes at compile time.)
-```
-
-Joint order: {", ".join(robot.joint_names)}.
 A `_batch` function takes its inputs side by side (column k is call k) and returns its outputs
-the same way. See optarm's `examples/c/` for a complete program.
-"""
+the same way.
+""")
+    parts += [source.readme for source in plan.sources]
+    parts.append("\nSee optarm's `examples/c/` for complete programs.\n")
+    return "".join(parts)
 
 
 class CompiledLibrary:
@@ -167,20 +218,27 @@ class CompiledLibrary:
 
     Methods mirror `Robot`'s numeric ones (``lib.fk(q)``, ``lib.rnea(q, qd, qdd)``, ...) for
     the functions it was built with; `call(name, *args)` calls any of them, batched ones too.
+    The whole IK solvers it was built with are ``lib.ik_pose(T, q_init, **options)`` (likewise
+    `ik_position`, `ik_position_roll`), taking the options of ``ik.solve(method="qp")``.
 
     Attributes:
         path: the shared library.
         functions: {name: casadi.Function} of the loaded functions (names without prefix).
+        solvers: {name: callable} of the whole solvers it holds.
         reused: True when an existing library from the cache was loaded.
     """
 
-    def __init__(self, robot: Robot, path: Path, prefix: str, names: list[str], reused: bool):
+    def __init__(self, robot: Robot, path: Path, prefix: str, names: list[str], reused: bool,
+                 solvers: Sequence[str] = ()):
         self.robot = robot
         self.path = path
         self.prefix = prefix
         self.reused = reused
         self.functions = {name: ca.external(f"{prefix}_{name}", str(path)) for name in names}
         self._evaluators = {name: Evaluator(f) for name, f in self.functions.items()}
+        self.solvers = {name: SOURCE_EXPORTS[name].bind(robot, path, prefix,
+                                                        SOURCE_EXPORTS[name].member)
+                        for name in solvers}
 
     def __repr__(self) -> str:
         return f"CompiledLibrary({str(self.path)!r}, functions={list(self.functions)})"
@@ -203,6 +261,24 @@ class CompiledLibrary:
                                  f"shape {ev.inputs[i].shape}. Got shape {array.shape}.")
             checked.append(array.reshape(ev.inputs[i].shape))
         return ev(*checked)
+
+    def _solver(self, name: str):
+        if name not in self.solvers:
+            raise InputError(f"This library has no solver '{name}'. It has: "
+                             f"{', '.join(self.solvers) or 'none'}.")
+        return self.solvers[name]
+
+    def ik_pose(self, T_world_ee, q_init, **options):
+        """`ik.solve(robot, ik.Pose(T_world_ee), q_init, method="qp", **options)` in C."""
+        return self._solver("ik_pose")(T_world_ee, q_init, **options)
+
+    def ik_position(self, p, q_init, **options):
+        """`ik.solve(robot, ik.Position(p), q_init, method="qp", **options)` in C."""
+        return self._solver("ik_position")(p, q_init, **options)
+
+    def ik_position_roll(self, p_and_roll, q_init, **options):
+        """`ik.solve(robot, ik.PositionRoll(p_and_roll), q_init, method="qp", **options)`."""
+        return self._solver("ik_position_roll")(p_and_roll, q_init, **options)
 
     def fk(self, q):
         """`Robot.fk`, by the compiled library."""
@@ -262,14 +338,18 @@ def compile(robot: Robot, functions: Sequence[str] = ("fk", "jacobian", "rnea"),
         InputError: bad names (before any file is written). CompilerError: no or failing compiler.
     """
     prefix = c_prefix(robot, prefix)
-    exported = export_functions(robot, functions, prefix, batch)
+    plan = export_plan(robot, functions, prefix, batch)
+    source = "".join(s.source for s in plan.sources)
+    header = "".join(s.header for s in plan.sources)
     cc = compiler()
-    key = cache_key(*(f.serialize() for f in exported), ca.__version__, cc, *FLAGS)
+    key = cache_key(*(f.serialize() for f in plan.functions), source, header, ca.__version__,
+                    cc, *FLAGS)
     folder = Path(directory) if directory is not None else cache_dir()
     build = folder / f"{prefix}_{key}"
     library = build / f"{prefix}.so"
     reused = library.exists()
     if not reused:
-        build_library(exported, prefix, build)
-    names = [f.name().removeprefix(prefix + "_") for f in exported]
-    return CompiledLibrary(robot, library, prefix, names, reused)
+        build_library(plan.functions, prefix, build, source=source, header=header)
+    names = [s.removeprefix(prefix + "_") for s in plan.symbols if s.removeprefix(prefix + "_")
+             not in plan.solvers]
+    return CompiledLibrary(robot, library, prefix, names, reused, plan.solvers)

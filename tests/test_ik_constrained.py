@@ -12,7 +12,7 @@ import optarm
 from optarm import ik
 from optarm.ik.limits import LIMIT_TOLERANCE, Box
 from optarm.ik.solvers.nlp import SOLVERS as NLP_SOLVERS
-from optarm.ik.solvers.qp import available_solvers
+from optarm.ik.solvers.qp import QP_RESTARTS, available_solvers
 from optarm.robot import random_configuration
 
 TARGET = [-0.5, -0.2, 0.5, np.pi / 3]
@@ -110,7 +110,7 @@ def test_unreachable_target_returns_closest_point_inside_limits(method):
     assert not res.converged and res.status in ("local_minimum", "max_iter")
     assert _violation(res.q, *LAB_LIMITS) <= LIMIT_TOLERANCE
     assert 0.2 < res.error < 0.25  # the least error, as the damped Gauss-Newton finds it
-    assert res.restarts == 5
+    assert res.restarts == {"nlp": ik.RESTARTS, "qp": QP_RESTARTS}[method]  # all of them
 
 
 def test_restarts_are_used_and_reported():

@@ -15,7 +15,7 @@ from optarm.ik.result import IKResult
 from optarm.ik.solvers import METHODS, Method, register
 from optarm.ik.solvers.gauss_newton import GaussNewtonOptions
 from optarm.ik.solvers.nlp import NLPOptions
-from optarm.ik.solvers.qp import QPOptions
+from optarm.ik.solvers.qp import QP_RESTARTS, QPOptions
 
 TARGET = [-0.5, -0.2, 0.5, np.pi / 3]
 Q0 = np.array([np.pi, -np.pi / 8, -np.pi / 6, 0.0])
@@ -41,12 +41,14 @@ def test_options_are_frozen_validated_once_with_the_method_defaults():
     options = QPOptions.from_keywords(robot, "ik.solve", line_search=True, max_iter=7,
                                       posture=ik.Posture(np.zeros(4), 0.1))
     assert (options.line_search, options.max_iter, options.weight) == (True, 7, 0.1)
-    assert options.damping == 1e-8 and options.restarts == ik.RESTARTS and options.seed == 0
+    assert options.damping == 1e-8 and options.restarts == QP_RESTARTS and options.seed == 0
+    assert NLPOptions.from_keywords(robot, "ik.solve").restarts == ik.RESTARTS
     assert np.array_equal(options.lower, robot.lower) and np.array_equal(options.upper, robot.upper)
     with pytest.raises(dataclasses.FrozenInstanceError):
         options.max_iter = 3
     assert GaussNewtonOptions.keywords() == ["tol", "max_iter", "error_tol", "posture",
                                              "line_search", "damping", "beta"]
+    assert "error_damping" in QPOptions.keywords()
     assert "limits" in NLPOptions.keywords() and "line_search" not in NLPOptions.keywords()
 
 

@@ -7,20 +7,33 @@ builds a CPython extension around generated C, `exports` is the table of functio
 """
 
 from optarm.compile.cache import (
+    C_PRELUDE,
     FLAGS,
     build_library,
     cache_dir,
     cache_key,
+    cached_library,
     compiler,
     fast,
     jit,
     jit_enabled,
+    write_c,
 )
 from optarm.compile.evaluator import CheckedEvaluator, Evaluator, with_finite_flag
-from optarm.compile.exports import EXPORTABLE, ExportTable, register_exportable
+from optarm.compile.exports import (
+    EXPORTABLE,
+    SOURCE_EXPORTS,
+    ExportTable,
+    GeneratedSource,
+    SourceExport,
+    register_exportable,
+    register_source_export,
+)
 from optarm.compile.names import c_name, check_identifier
 from optarm.compile.native import extension
 
-__all__ = ["FLAGS", "build_library", "cache_dir", "cache_key", "compiler", "fast", "jit",
-           "jit_enabled", "Evaluator", "CheckedEvaluator", "with_finite_flag", "EXPORTABLE",
-           "ExportTable", "register_exportable", "c_name", "check_identifier", "extension"]
+__all__ = ["C_PRELUDE", "FLAGS", "build_library", "cached_library", "write_c", "cache_dir",
+           "cache_key", "compiler", "fast", "jit", "jit_enabled", "Evaluator", "CheckedEvaluator",
+           "with_finite_flag", "EXPORTABLE", "ExportTable", "register_exportable",
+           "SOURCE_EXPORTS", "SourceExport", "GeneratedSource", "register_source_export",
+           "c_name", "check_identifier", "extension"]

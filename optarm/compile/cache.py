@@ -8,6 +8,7 @@ that changes the binary.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import os
 import shutil
@@ -21,7 +22,14 @@ from optarm.compile.names import check_identifier
 from optarm.errors import CompilerError
 
 __all__ = ["FLAGS", "compiler", "jit_enabled", "cache_dir", "cache_key", "build_library", "jit",
-           "fast"]
+           "fast", "write_c", "cached_library", "C_PRELUDE"]
+
+C_PRELUDE = """#define _POSIX_C_SOURCE 199309L  /* clock_gettime */
+#if defined(__GNUC__)
+#pragma GCC diagnostic ignored "-Wunused-parameter"  /* CasADi's generated signatures */
+#endif
+"""
+"""What optarm puts before CasADi's generated C: it then builds with -std=c99 -Wall -Wextra."""
 
 FLAGS = ("-O3", "-fPIC", "-shared")
 """Flags of every shared library optarm compiles."""
@@ -34,11 +42,16 @@ def compiler() -> str:
         CompilerError: no such compiler on the PATH.
     """
     name = os.environ.get("CC", "cc")
-    path = shutil.which(name)
+    path = _which(name, os.environ.get("PATH", ""))
     if path is None:
         raise CompilerError(f"No C compiler found: '{name}' is not on the PATH. Install one "
                             "(e.g. apt-get install gcc) or set CC to its path.")
     return path
+
+
+@functools.lru_cache(maxsize=16)
+def _which(name: str, search: str) -> str | None:
+    return shutil.which(name, path=search)
 
 
 def jit_enabled() -> bool:
@@ -68,21 +81,37 @@ def cache_key(*parts: str) -> str:
     return digest.hexdigest()[:20]
 
 
-def build_library(functions: list[ca.Function], name: str, directory: Path,
-                  flags: tuple[str, ...] = FLAGS) -> Path:
-    """Generate C for `functions` into `directory`/`name`.c and compile `name`.so.
+def write_c(functions: list[ca.Function], name: str, directory: Path, source: str = "",
+            header: str = "") -> tuple[Path, Path]:
+    """Write CasADi's C code of `functions` as `directory`/`name`.c and .h, with extra code.
 
-    The compiler is called with an argument list (no shell); the library is written to a
-    temporary name and moved into place, so a concurrent reader never sees half a file.
+    `C_PRELUDE` goes first; `source` is appended to the .c file (it may call the functions)
+    and `header` to the .h file, inside its ``extern "C"`` block. Returns (source, header).
     """
     check_identifier("library name", name)
-    cc = compiler()
     directory.mkdir(parents=True, exist_ok=True)
     gen = ca.CodeGenerator(f"{name}.c", {"with_header": True})
     for f in functions:
         gen.add(f)
     gen.generate(str(directory) + os.sep)
-    source = directory / f"{name}.c"
+    c_path, h_path = directory / f"{name}.c", directory / f"{name}.h"
+    c_path.write_text(C_PRELUDE + c_path.read_text() + source)
+    if header:
+        text = h_path.read_text()
+        closing = text.rfind("#ifdef __cplusplus")
+        h_path.write_text(text[:closing] + header + "\n" + text[closing:])
+    return c_path, h_path
+
+
+def build_library(functions: list[ca.Function], name: str, directory: Path,
+                  flags: tuple[str, ...] = FLAGS, source: str = "", header: str = "") -> Path:
+    """Generate C for `functions` (and `source`, see `write_c`) and compile `name`.so.
+
+    The compiler is called with an argument list (no shell); the library is written to a
+    temporary name and moved into place, so a concurrent reader never sees half a file.
+    """
+    cc = compiler()
+    source, _ = write_c(functions, name, directory, source, header)
     library = directory / f"{name}.so"
     fd, tmp = tempfile.mkstemp(suffix=".so", dir=directory)
     os.close(fd)
@@ -116,3 +145,21 @@ def jit(function: ca.Function) -> ca.Function:
     if not library.exists():
         build_library([function], name, directory)
     return ca.external(name, str(library))
+
+
+def cached_library(functions: list[ca.Function], name: str, source: str = "",
+                   header: str = "") -> Path:
+    """The shared library of `functions` and extra C `source`, built once and cached on disk.
+
+    Keyed like `jit` (the serialized functions, the extra source, CasADi, compiler, flags).
+
+    Raises:
+        CompilerError: no compiler, or the compilation failed.
+    """
+    key = cache_key(*(f.serialize() for f in functions), source, header, ca.__version__,
+                    compiler(), *FLAGS)
+    directory = cache_dir() / f"{name}_{key}"
+    library = directory / f"{name}.so"
+    if not library.exists():
+        build_library(functions, name, directory, source=source, header=header)
+    return library

@@ -8,7 +8,9 @@ without `codegen` importing them: layers point down.
 from __future__ import annotations
 
 from collections.abc import Callable, Iterator, Mapping
-from typing import TYPE_CHECKING
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import casadi as ca
 
@@ -17,7 +19,8 @@ from optarm.errors import InputError
 if TYPE_CHECKING:
     from optarm.robot import Robot
 
-__all__ = ["ExportTable", "EXPORTABLE", "register_exportable"]
+__all__ = ["ExportTable", "EXPORTABLE", "register_exportable", "GeneratedSource", "SourceExport",
+           "SOURCE_EXPORTS", "register_source_export"]
 
 Builder = Callable[["Robot"], ca.Function]
 
@@ -65,3 +68,52 @@ EXPORTABLE = ExportTable()
 def register_exportable(name: str, builder: Builder) -> None:
     """Register `builder(robot) -> casadi.Function` as the exportable function `name`."""
     EXPORTABLE.register(name, builder)
+
+
+@dataclass(frozen=True)
+class GeneratedSource:
+    """C code around CasADi kernels: what a source export adds to a generated file.
+
+    Attributes:
+        functions: the CasADi kernels its code calls (generated like any function).
+        source: C code appended after the kernels in the .c file.
+        header: declarations added to the .h file.
+        readme: a Markdown section for the generated README.
+    """
+
+    functions: list[ca.Function]
+    source: str
+    header: str
+    readme: str
+
+
+@dataclass(frozen=True)
+class SourceExport:
+    """An exportable that is more than one CasADi function (e.g. a whole IK solver in C).
+
+    Members of one `group` are generated together, so that code they share is written once.
+
+    Attributes:
+        group: the group ("ik").
+        member: this export within it ("pose").
+        generate: ``generate(robot, prefix, members) -> GeneratedSource`` for the group's
+            members asked for.
+        bind: ``bind(robot, library, prefix, member) -> callable``: the export as a Python
+            callable on a compiled library (`codegen.CompiledLibrary`).
+    """
+
+    group: str
+    member: str
+    generate: Callable[[Robot, str, list[str]], GeneratedSource]
+    bind: Callable[[Robot, Path, str, str], Callable[..., Any]]
+
+
+SOURCE_EXPORTS: dict[str, SourceExport] = {}
+"""Source exports by name ("ik_pose", ...)."""
+
+
+def register_source_export(name: str, export: SourceExport) -> None:
+    """Register a source export under `name`."""
+    if SOURCE_EXPORTS.get(name, export) is not export:
+        raise ValueError(f"the source export '{name}' is already registered")
+    SOURCE_EXPORTS[name] = export

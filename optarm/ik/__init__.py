@@ -8,11 +8,11 @@ method), `options` the validated options, `limits` and `restarts` what the const
 share, `solvers` one module per method and the registry, `api` the `solve` entry point.
 """
 
-from optarm.ik.api import solve, wrap_joints
+from optarm.ik.api import solve, solve_batch, wrap_joints
 from optarm.ik.restarts import RESTARTS
-from optarm.ik.result import STATUSES, IKResult, IKWarning
+from optarm.ik.result import STATUSES, BatchResult, IKResult, IKWarning
 from optarm.ik.solvers import METHODS
 from optarm.ik.tasks import Pose, Position, PositionRoll, Posture, Task
 
-__all__ = ["solve", "METHODS", "Task", "Position", "PositionRoll", "Pose", "Posture", "IKResult",
-           "IKWarning", "STATUSES", "wrap_joints", "RESTARTS"]
+__all__ = ["solve", "solve_batch", "BatchResult", "METHODS", "Task", "Position", "PositionRoll",
+           "Pose", "Posture", "IKResult", "IKWarning", "STATUSES", "wrap_joints", "RESTARTS"]

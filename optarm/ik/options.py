@@ -9,6 +9,7 @@ object instead of a dozen loose arguments.
 from __future__ import annotations
 
 import dataclasses
+import functools
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, ClassVar
@@ -69,6 +70,7 @@ def _limits(robot: Robot, name: str, value: Any, where: str) -> dict[str, Any]:
 OPTION_RULES: dict[str, Callable[[Robot, str, Any, str], dict[str, Any]]] = {
     "line_search": _boolean,
     "damping": _float_rule(0.0, strict=False),
+    "error_damping": _float_rule(0.0, strict=False),
     "tol": _float_rule(0.0, strict=True),
     "error_tol": _float_rule(0.0, strict=True),
     "beta": _float_rule(0.0, strict=True, below_one=True),
@@ -84,6 +86,16 @@ OPTION_RULES: dict[str, Callable[[Robot, str, Any, str], dict[str, Any]]] = {
 
 # keywords that set fields of another name
 _FIELDS_OF = {"posture": ("q_posture", "weight"), "limits": ("lower", "upper")}
+
+
+@functools.cache
+def _keywords(cls: type) -> tuple[str, ...]:
+    out: list[str] = []
+    for f in dataclasses.fields(cls):
+        keyword = next((k for k, fields in _FIELDS_OF.items() if f.name in fields), f.name)
+        if keyword not in out:
+            out.append(keyword)
+    return tuple(out)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -108,13 +120,7 @@ class IKOptions:
     @classmethod
     def keywords(cls) -> list[str]:
         """The keywords of `ik.solve` these options take."""
-        names = [f.name for f in dataclasses.fields(cls)]
-        out = []
-        for name in names:
-            keyword = next((k for k, fields in _FIELDS_OF.items() if name in fields), name)
-            if keyword not in out:
-                out.append(keyword)
-        return out
+        return list(_keywords(cls))
 
     @classmethod
     def defaults(cls, robot: Robot) -> dict[str, Any]:
@@ -128,7 +134,7 @@ class IKOptions:
         Raises:
             InputError: a keyword the method does not take, or a bad value (named).
         """
-        accepted = cls.keywords()
+        accepted = _keywords(cls)
         extra = [k for k in given if k not in accepted]
         if extra:
             raise InputError(f"The option(s) {extra} of {where} do not apply to method "

@@ -23,7 +23,7 @@ if TYPE_CHECKING:
     from optarm.robot import Robot
 
 __all__ = ["IKExpressions", "expressions", "function_name", "step_function", "cost_function",
-           "LineSearch", "line_search", "ALPHA_MIN"]
+           "qp_function", "LineSearch", "line_search", "ALPHA_MIN"]
 
 ALPHA_MIN = 1e-8
 """Floor of the line-search step size; below it the search fails."""
@@ -118,6 +118,40 @@ def cost_function(robot: Robot, task: Task) -> ca.Function:
         f"ik_cost_{function_name(robot, task)}", [x.q, *x.parameters],
         [x.cost, ca.norm_2(x.error)], ["q", "target", "q_posture", "weight"], ["cost", "error"],
     )
+
+
+@built_once(key=function_name)
+def qp_function(robot: Robot, task: Task) -> ca.Function:
+    """One sequential-QP iteration's data, as a CasADi function (cached on the robot).
+
+    Inputs ``q, target, q_posture, weight, damping, lb, ub`` (±inf allowed) and
+    ``error_damping`` μ; outputs ``H`` (J̄ᵀJ̄ + (w² + λ + μ‖ē‖²)I: damping that grows with the
+    squared error, Sugihara's Levenberg-Marquardt rule, and vanishes at a solution),
+    ``gradient`` (J̄ᵀē), ``error`` (‖e‖), ``projected`` (the projected
+    gradient norm ‖q − clip(q − J̄ᵀē, lb, ub)‖), ``step`` (the unconstrained Gauss-Newton step
+    −H⁻¹J̄ᵀē), ``inside`` (1 when q + step is within [lb, ub]: then it is the QP's solution),
+    ``cost`` (½‖ē‖² at q) and ``cost_step`` (at q + step). One call per iteration, so the
+    Python loop only reads scalars unless a bound is active.
+    """
+    x = expressions(robot, task)
+    q = x.q
+    damping, error_damping = ca.SX.sym("damping"), ca.SX.sym("error_damping")
+    lb, ub = ca.SX.sym("lb", robot.nq), ca.SX.sym("ub", robot.nq)
+    H = x.hessian(damping + error_damping * 2 * x.cost)
+    gradient = x.gradient
+    step = -cholesky_solve(H, gradient)
+    projected = ca.norm_2(q - ca.fmin(ca.fmax(q - gradient, lb), ub))
+    trial = q + step
+    inside = ca.mmin(ca.vertcat(trial >= lb, trial <= ub))
+    cost_of = ca.Function("cost", [q, *x.parameters], [x.cost])
+    return ca.Function(
+        f"ik_qp_{function_name(robot, task)}",
+        [q, *x.parameters, damping, lb, ub, error_damping],
+        [ca.densify(H), ca.densify(gradient), ca.norm_2(x.error), projected, ca.densify(step),
+         inside, x.cost, cost_of(trial, *x.parameters)],
+        ["q", "target", "q_posture", "weight", "damping", "lb", "ub", "error_damping"],
+        ["H", "gradient", "error", "projected", "step", "inside", "cost", "cost_step"])
+
 
 
 class LineSearch:

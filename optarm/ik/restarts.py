@@ -11,16 +11,55 @@ import numpy as np
 
 from optarm.ik.limits import clip_guess
 from optarm.ik.result import IKResult
-from optarm.robot import random_configuration
 
 if TYPE_CHECKING:
     from optarm.ik.options import ConstrainedOptions
     from optarm.robot import Robot
 
-__all__ = ["Attempt", "with_restarts", "solve_with_restarts", "RESTARTS"]
+__all__ = ["Attempt", "with_restarts", "solve_with_restarts", "RESTARTS", "restart_guesses",
+           "RestartGuesses"]
 
 RESTARTS = 5
 """Default number of restarts from random guesses when a constrained solve fails."""
+
+
+_MASK = (1 << 64) - 1
+
+
+class RestartGuesses:
+    """The restart guesses of every constrained method: SplitMix64 seeded with `seed`.
+
+    Guess k is, joint by joint, ``lo + (hi − lo)·u`` with u the generator's next number (its
+    top 53 bits over 2⁵³) and [lo, hi] the limits (an unbounded side spans a full turn
+    next to the other, or [−π, π)). The C solvers (`optarm.ik.solvers.native`) draw the same
+    sequence, so a seed gives the same restarts in C and in Python.
+    """
+
+    def __init__(self, seed: int, lower: np.ndarray, upper: np.ndarray):
+        self.state = int(seed) & _MASK
+        self.lo = np.where(np.isfinite(lower), lower,
+                           np.where(np.isfinite(upper), upper - 2 * np.pi, -np.pi))
+        self.hi = np.where(np.isfinite(upper), upper, self.lo + 2 * np.pi)
+
+    def uniform(self) -> float:
+        """The next number in [0, 1)."""
+        self.state = (self.state + 0x9E3779B97F4A7C15) & _MASK
+        z = self.state
+        z = ((z ^ (z >> 30)) * 0xBF58476D1CE4E5B9) & _MASK
+        z = ((z ^ (z >> 27)) * 0x94D049BB133111EB) & _MASK
+        z ^= z >> 31
+        return (z >> 11) * 2.0**-53
+
+    def next(self) -> np.ndarray:
+        """The next guess (nq,)."""
+        return np.array([lo + (hi - lo) * self.uniform() for lo, hi in
+                         zip(self.lo, self.hi, strict=True)])
+
+
+def restart_guesses(seed: int, lower: np.ndarray, upper: np.ndarray, count: int) -> np.ndarray:
+    """The first `count` restart guesses (count, nq) for `seed` (see `RestartGuesses`)."""
+    guesses = RestartGuesses(seed, lower, upper)
+    return np.array([guesses.next() for _ in range(count)]).reshape(count, len(guesses.lo))
 
 
 @dataclass
@@ -40,20 +79,20 @@ def with_restarts(attempt: Callable[[np.ndarray], Attempt], q0: np.ndarray,
                   time_budget: float | None, seed: int) -> tuple[Attempt, int, int]:
     """Run `attempt` from q0, then from seeded random guesses until one converges.
 
-    The guesses are `random_configuration(np.random.default_rng(seed), lower, upper)` drawn in
-    turn. Stops at the first converged attempt, after `restarts` restarts, or once
-    `time_budget` seconds have passed. Returns (the best attempt: converged, else least error;
+    The guesses are those of `RestartGuesses(seed, lower, upper)`, in turn. Stops at the
+    first converged attempt, after `restarts` restarts, or once `time_budget` seconds have
+    passed. Returns (the best attempt: converged, else least error;
     restarts used; total iterations).
     """
     start = time.perf_counter()
-    rng = np.random.default_rng(seed)
+    guesses = RestartGuesses(seed, lower, upper)
     best = attempt(q0)
     total = best.iterations
     used = 0
     while (best.status != "converged" and used < restarts
            and (time_budget is None or time.perf_counter() - start < time_budget)):
         used += 1
-        trial = attempt(random_configuration(rng, lower, upper))
+        trial = attempt(guesses.next())
         total += trial.iterations
         if trial.status == "converged" or trial.error < best.error:
             best = trial

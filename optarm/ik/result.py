@@ -6,7 +6,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["IKResult", "IKWarning", "STATUSES"]
+__all__ = ["IKResult", "BatchResult", "IKWarning", "STATUSES"]
 
 STATUSES = {
     "converged": "the gradient vanished and the task error is within error_tol",
@@ -50,3 +50,45 @@ class IKResult:
     solve_time: float
     method: str = "gauss-newton"
     restarts: int = 0
+
+
+@dataclass(frozen=True)
+class BatchResult:
+    """What `ik.solve_batch` found, one row per task.
+
+    Attributes:
+        q: (N, nq) final joint positions.
+        converged: (N,) True where the status is "converged".
+        status: (N,) one of `STATUSES` each.
+        iterations: (N,) steps taken (restarts included).
+        error: (N,) final task-error norms.
+        solve_time: (N,) time of each solve [s] (measured inside C for the compiled solvers).
+        restarts: (N,) restarts used.
+        method: the method.
+        wall_time: wall time of the whole batch [s].
+    """
+
+    q: np.ndarray
+    converged: np.ndarray
+    status: np.ndarray
+    iterations: np.ndarray
+    error: np.ndarray
+    solve_time: np.ndarray
+    restarts: np.ndarray
+    method: str
+    wall_time: float
+
+    def __len__(self) -> int:
+        return len(self.q)
+
+    @classmethod
+    def of(cls, results: list[IKResult], method: str, wall_time: float) -> BatchResult:
+        """Stack single results."""
+        return cls(q=np.array([r.q for r in results]),
+                   converged=np.array([r.converged for r in results], dtype=bool),
+                   status=np.array([r.status for r in results]),
+                   iterations=np.array([r.iterations for r in results], dtype=int),
+                   error=np.array([r.error for r in results]),
+                   solve_time=np.array([r.solve_time for r in results]),
+                   restarts=np.array([r.restarts for r in results], dtype=int), method=method,
+                   wall_time=wall_time)

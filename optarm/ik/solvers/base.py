@@ -7,6 +7,8 @@ file in `optarm/ik/solvers/` and one `register` entry in its ``__init__``.
 
 from __future__ import annotations
 
+import dataclasses
+import time
 from abc import ABC, abstractmethod
 from typing import TYPE_CHECKING, ClassVar
 
@@ -14,7 +16,7 @@ import numpy as np
 
 from optarm.errors import SolverNotFound
 from optarm.ik.options import IKOptions
-from optarm.ik.result import IKResult
+from optarm.ik.result import BatchResult, IKResult
 from optarm.ik.tasks import Task
 
 if TYPE_CHECKING:
@@ -33,6 +35,21 @@ class Method(ABC):
     def solve(self, robot: Robot, task: Task, q_init: np.ndarray,
               options: IKOptions) -> IKResult:
         """Solve from `q_init` (validated, (nq,)) with validated `options`."""
+
+    def solve_batch(self, robot: Robot, tasks: list[Task], q_inits: np.ndarray,
+                    options: IKOptions, seeds: np.ndarray | None,
+                    workers: int) -> BatchResult:
+        """Solve every task (q_inits: (N, nq)); `seeds` (N,) per-task seeds or None.
+
+        The default solves one after the other in this thread; compiled methods override it.
+        """
+        start = time.perf_counter()
+        results = []
+        for k, (task, q0) in enumerate(zip(tasks, q_inits, strict=True)):
+            seeded = seeds is not None and hasattr(options, "seed")
+            o = dataclasses.replace(options, seed=int(seeds[k])) if seeded else options
+            results.append(self.solve(robot, task, q0, o))
+        return BatchResult.of(results, self.name, time.perf_counter() - start)
 
     def hint(self, status: str, options: IKOptions) -> str:
         """What to tune when a solve ends with `status` (for the warning)."""

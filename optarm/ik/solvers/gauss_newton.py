@@ -18,8 +18,10 @@ import numpy as np
 from optarm.compile import Evaluator, fast, jit_enabled, register_exportable
 from optarm.ik.options import IKOptions
 from optarm.ik.problem import function_name, line_search, step_function
-from optarm.ik.result import IKResult
+from optarm.ik.result import BatchResult, IKResult
+from optarm.ik.solvers import native
 from optarm.ik.solvers.base import Method
+from optarm.ik.solvers.qp import batch_from_c, c_solver, from_outcome
 from optarm.ik.tasks import Pose, Position, PositionRoll, Task
 from optarm.robot import built_once
 
@@ -174,8 +176,15 @@ class GaussNewton(Method):
 
     def solve(self, robot: Robot, task: Task, q_init: np.ndarray,
               options: GaussNewtonOptions) -> IKResult:
-        """Run Gauss-Newton from `q_init`."""
+        """Run Gauss-Newton from `q_init` (one compiled call when a C compiler is there)."""
         start = time.perf_counter()
+        if native.available():
+            c = c_solver(robot, task)
+            unbounded = np.full(robot.nq, np.inf)
+            out = c.solve(task.parameters(), q_init,
+                          c.options(options, -unbounded, unbounded, 0, None, 0),
+                          native.GAUSS_NEWTON)
+            return from_outcome(out, self.name, start)
         s = stepper(robot, task)
         s.bind(task, options.q_posture, options.weight, options.damping, options.tol)
         q = q_init.copy()
@@ -197,6 +206,19 @@ class GaussNewton(Method):
             error=errors[-1], errors=np.array(errors), gradients=np.array(gradients),
             solve_time=time.perf_counter() - start, method=self.name,
         )
+
+
+    def solve_batch(self, robot: Robot, tasks: list[Task], q_inits: np.ndarray,
+                    options: GaussNewtonOptions, seeds: np.ndarray | None,
+                    workers: int) -> BatchResult:
+        """All tasks in C across threads when a compiler is there, else one after the other."""
+        if not native.available():
+            return super().solve_batch(robot, tasks, q_inits, options, seeds, workers)
+        c = c_solver(robot, tasks[0])
+        unbounded = np.full(robot.nq, np.inf)
+        return batch_from_c(c, tasks, q_inits, c.options(options, -unbounded, unbounded, 0,
+                                                         None, 0),
+                            None, native.GAUSS_NEWTON, workers, self.name)
 
 
 # The Gauss-Newton step of each task kind at the ee frame is exportable as C.

@@ -14,36 +14,44 @@ robot and task kind; the iterations whose Gauss-Newton step stays within the box
 
 from __future__ import annotations
 
+import ctypes
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 from typing import TYPE_CHECKING
 
 import casadi as ca
 import numpy as np
+from numpy.typing import ArrayLike
 
-from optarm.compile import Evaluator, fast
-from optarm.errors import MissingDependency, SolverNotFound
+from optarm._validate import as_vector
+from optarm.compile import Evaluator, GeneratedSource, SourceExport, fast, register_source_export
+from optarm.errors import InputError, MissingDependency, SolverNotFound
 from optarm.ik.boxqp import INFINITE_BOUND, box_qp
-from optarm.ik.limits import Box
+from optarm.ik.limits import Box, clip_guess
 from optarm.ik.options import ConstrainedOptions
-from optarm.ik.problem import cost_function, expressions, function_name, line_search
+from optarm.ik.problem import cost_function, function_name, line_search, qp_function
 from optarm.ik.restarts import Attempt, solve_with_restarts
-from optarm.ik.result import IKResult
+from optarm.ik.result import BatchResult, IKResult
+from optarm.ik.solvers import native
 from optarm.ik.solvers.base import Method
-from optarm.ik.tasks import Task
+from optarm.ik.tasks import Pose, Position, PositionRoll, Task
 from optarm.robot import built_once
-from optarm.symbolic import cholesky_solve
 
 if TYPE_CHECKING:
     from optarm.robot import Robot
 
-__all__ = ["SequentialQP", "QPOptions", "available_solvers", "qp_function", "box_step_function",
+__all__ = ["SequentialQP", "QPOptions", "available_solvers", "box_step_function",
            "chunk_function", "BOX", "DEFAULT_SOLVER", "INSIDE_STEPS_PER_CALL"]
 
-DEFAULT_SOLVER = "proxqp"
-
 BOX = "box"
-"""optarm's own compiled box-QP solver (`boxqp`): no qpsolvers call in the hot loop."""
+"""optarm's own box-QP solver (`boxqp`): with a C compiler the whole solve runs in C."""
+
+DEFAULT_SOLVER = BOX
+
+BACKEND = "proxqp"
+"""The qpsolvers backend of the rare box QPs the Python path's box solver leaves unsolved."""
 
 # Tolerances handed to the backends: the box QP must be solved accurately, or the outer
 # iteration stalls short of the projected-gradient test.
@@ -56,6 +64,12 @@ _SPARSE = {"osqp"}  # backends that want a scipy.sparse matrix
 
 STALL = 1e-14
 """A step shorter than this (‖αΔq‖) ends the iteration: the bounded problem is stationary."""
+
+QP_MAX_ITER = 20
+"""Default iterations of one "qp" attempt: a solve that needs more is better restarted."""
+
+QP_RESTARTS = 20
+"""Default restarts of "qp" (each cheap; `time_budget` bounds them in time)."""
 
 LINE_SEARCH_TRIALS = 6
 """Step sizes 1, β, ..., β⁵ tried inside the compiled loop (smaller ones in Python)."""
@@ -71,54 +85,36 @@ def _qpsolvers():
 
 def available_solvers() -> list[str]:
     """The QP solvers usable here: "box" and the qpsolvers backends installed."""
-    return sorted([BOX, *_qpsolvers().available_solvers])
+    try:
+        backends = _qpsolvers().available_solvers
+    except MissingDependency:
+        backends = []
+    return sorted([BOX, *backends])
 
 
 @dataclass(frozen=True, kw_only=True)
 class QPOptions(ConstrainedOptions):
     """Options of "qp": those of every constrained method, and the Gauss-Newton model's.
 
+    Its defaults (tuned on the TRAC-IK protocol, see the README) differ from the other
+    methods': `QP_MAX_ITER` iterations per attempt and `QP_RESTARTS` restarts.
+
     Attributes:
         line_search: backtracking line search on ½‖ē‖² along each QP step.
         damping: λ >= 0 added to the Gauss-Newton Hessian.
+        error_damping: μ >= 0: μ‖ē‖² more damping, large far from a solution and vanishing at
+            one (Sugihara's Levenberg-Marquardt rule); fewer iterations from far guesses.
         beta: line-search reduction factor in (0, 1).
     """
 
+    max_iter: int = QP_MAX_ITER
+    restarts: int = QP_RESTARTS
     line_search: bool = False
     damping: float = 1e-8
+    error_damping: float = 0.01
     beta: float = 0.5
 
     method = "qp"
-
-
-@built_once(key=function_name)
-def qp_function(robot: Robot, task: Task) -> ca.Function:
-    """One sequential-QP iteration's data, as a CasADi function (cached on the robot).
-
-    Inputs ``q, target, q_posture, weight, damping, lb, ub`` (±inf allowed); outputs ``H``
-    (J̄ᵀJ̄ + (w² + λ)I), ``gradient`` (J̄ᵀē), ``error`` (‖e‖), ``projected`` (the projected
-    gradient norm ‖q − clip(q − J̄ᵀē, lb, ub)‖), ``step`` (the unconstrained Gauss-Newton step
-    −H⁻¹J̄ᵀē), ``inside`` (1 when q + step is within [lb, ub]: then it is the QP's solution),
-    ``cost`` (½‖ē‖² at q) and ``cost_step`` (at q + step). One call per iteration, so the
-    Python loop only reads scalars unless a bound is active.
-    """
-    x = expressions(robot, task)
-    q = x.q
-    damping = ca.SX.sym("damping")
-    lb, ub = ca.SX.sym("lb", robot.nq), ca.SX.sym("ub", robot.nq)
-    H = x.hessian(damping)
-    gradient = x.gradient
-    step = -cholesky_solve(H, gradient)
-    projected = ca.norm_2(q - ca.fmin(ca.fmax(q - gradient, lb), ub))
-    trial = q + step
-    inside = ca.mmin(ca.vertcat(trial >= lb, trial <= ub))
-    cost_of = ca.Function("cost", [q, *x.parameters], [x.cost])
-    return ca.Function(
-        f"ik_qp_{function_name(robot, task)}", [q, *x.parameters, damping, lb, ub],
-        [ca.densify(H), ca.densify(gradient), ca.norm_2(x.error), projected, ca.densify(step),
-         inside, x.cost, cost_of(trial, *x.parameters)],
-        ["q", "target", "q_posture", "weight", "damping", "lb", "ub"],
-        ["H", "gradient", "error", "projected", "step", "inside", "cost", "cost_step"])
 
 
 INSIDE_STEPS_PER_CALL = 8
@@ -153,12 +149,13 @@ def chunk_function(robot: Robot, task: Task, line_search: bool) -> ca.Function:
     the box, whose trials all fail to decrease the cost, or when `budget` steps were taken;
     Python then takes that iteration (QP backend, further backtracking) and calls it again.
 
-    Inputs ``q, target, q_posture, weight, damping, lb, ub, tol, budget, beta``; outputs
+    Inputs ``q, target, q_posture, weight, damping, lb, ub, error_damping, tol, budget,
+    beta``; outputs
     ``q_next``, ``taken`` and the ``error`` and ``projected`` norms at the iterates visited.
     """
     qp = qp_function(robot, task)
     cost_of = cost_function(robot, task)
-    names = ["q", "target", "q_posture", "weight", "damping", "lb", "ub"]
+    names = ["q", "target", "q_posture", "weight", "damping", "lb", "ub", "error_damping"]
     args = [ca.SX.sym(n, qp.size1_in(i)) for i, n in enumerate(names)]
     tol, budget, beta = ca.SX.sym("tol"), ca.SX.sym("budget"), ca.SX.sym("beta")
     x, taken, active = args[0], ca.SX(0), ca.SX(1)
@@ -209,13 +206,13 @@ class _Run:
                  deadline: float):
         self.options, self.box, self.deadline = options, box, deadline
         self.qpsolvers = _qpsolvers()
-        # the backend of the rare box QPs the compiled solver leaves unsolved (degenerate cases)
-        self.backend = DEFAULT_SOLVER if solver == BOX else solver
+        # the backend of the rare box QPs the box solver leaves unsolved (degenerate cases)
+        self.backend = BACKEND if solver == BOX else solver
         self.backend_options = _SOLVER_OPTIONS.get(self.backend, {})
         self.lb, self.ub = box.solver_lower, box.solver_upper
         self.ev = _qp_evaluator(robot, task)
         parameters = (task.parameters(), options.q_posture, options.weight, options.damping,
-                      self.lb, self.ub)
+                      self.lb, self.ub, options.error_damping)
         for i, value in enumerate(parameters):
             self.ev.inputs[1 + i][...] = value
         self.search = line_search(robot, task)
@@ -224,10 +221,10 @@ class _Run:
         self.chunk = _chunk_evaluator(robot, task, options.line_search)
         for ev in (self.box_ev, self.chunk):
             if ev is not None:
-                for i in range(1, 7):
+                for i in range(1, 8):
                     ev.inputs[i][...] = self.ev.inputs[i]
-        self.chunk.inputs[7][...] = options.tol
-        self.chunk.inputs[9][...] = options.beta
+        self.chunk.inputs[8][...] = options.tol
+        self.chunk.inputs[10][...] = options.beta
 
     def qp_step(self, q: np.ndarray) -> np.ndarray | None:
         """The box QP's solution at q: the compiled solver's, else the backend's."""
@@ -253,7 +250,7 @@ class _Run:
         """Compiled iterations while the Gauss-Newton step stays in the box: (q, taken)."""
         chunk = self.chunk
         chunk.inputs[0][:] = q
-        chunk.inputs[8][...] = budget
+        chunk.inputs[9][...] = budget
         chunk.evaluate()
         taken = int(chunk.outputs[1][0])
         if not taken:
@@ -326,8 +323,50 @@ class _Run:
                        gradients)
 
 
+_C_DEFAULTS = tuple(sorted(native.option_defaults(QPOptions).items()))
+
+
+def c_solver(robot: Robot, task: Task) -> native.NativeSolver:
+    """The compiled whole-solve C solver of a task kind and frame, with "qp"'s defaults."""
+    return native.native_solver(robot, task, _C_DEFAULTS)
+
+
+def batch_from_c(c: native.NativeSolver, tasks: list[Task], q_inits: np.ndarray,
+                 options: ctypes.Structure, seeds: np.ndarray | None, method_code: int,
+                 workers: int, method: str) -> BatchResult:
+    """Solve every task with the C solver `c`, across `workers` threads."""
+    start = time.perf_counter()
+    parameters = np.array([t.parameters() for t in tasks]).reshape(len(tasks), -1)
+    codes, q, iterations, restarts, error, solve_time = c.batch(
+        parameters, q_inits, options, method_code, workers, seeds)
+    status = np.array([native.C_STATUSES[int(k)] for k in codes])
+    if np.isin(status, ("bad_input", "bad_options")).any():
+        raise InputError(f"ik.solve_batch ({method}): the C solver refused the inputs of "
+                         f"{int(np.isin(status, ('bad_input', 'bad_options')).sum())} tasks; "
+                         "check the limits and the guesses.")
+    return BatchResult(q=q, converged=status == "converged", status=status,
+                       iterations=iterations, error=error, solve_time=solve_time,
+                       restarts=restarts, method=method, wall_time=time.perf_counter() - start)
+
+
+def from_outcome(out: native.Outcome, method: str, start: float) -> IKResult:
+    """The `IKResult` of a C solve started at perf_counter `start`."""
+    if out.status in ("bad_input", "bad_options"):
+        raise InputError(f"ik.solve ({method}): the C solver refused the inputs ({out.status}); "
+                         "check the limits (finite lower < +inf, upper > -inf) and the guess.")
+    return IKResult(q=out.q, converged=out.status == "converged", status=out.status,
+                    iterations=out.iterations, error=out.error, errors=out.errors,
+                    gradients=out.gradients, solve_time=time.perf_counter() - start,
+                    method=method, restarts=out.restarts)
+
+
 class SequentialQP(Method):
-    """Constrained IK by sequential QP within the joint limits, with restarts."""
+    """Constrained IK by sequential QP within the joint limits, with restarts.
+
+    With `solver="box"` (the default) and a C compiler, the whole solve — iterations, box QPs,
+    line search, restarts, time budget — is one call of compiled C (`native`); otherwise the
+    iteration runs in Python around compiled pieces, with a qpsolvers backend when named.
+    """
 
     name = "qp"
     options_type = QPOptions
@@ -339,7 +378,63 @@ class SequentialQP(Method):
         solver = options.solver or DEFAULT_SOLVER
         if solver not in available_solvers():
             raise SolverNotFound("QP solver", solver, available_solvers())
+        if solver == BOX and native.available():
+            clip_guess(robot, q_init, options.lower, options.upper, "ik.solve")
+            c = c_solver(robot, task)
+            out = c.solve(task.parameters(), q_init, c.options(
+                options, options.lower, options.upper, options.restarts, options.time_budget,
+                options.seed), native.SQP)
+            return from_outcome(out, self.name, start)
         box = Box.of(robot, options.lower, options.upper)
         deadline = np.inf if options.time_budget is None else start + options.time_budget
         run = _Run(robot, task, options, box, solver, deadline)
         return solve_with_restarts(robot, run.attempt, q_init, options, self.name, start)
+
+    def solve_batch(self, robot: Robot, tasks: list[Task], q_inits: np.ndarray,
+                    options: QPOptions, seeds: np.ndarray | None,
+                    workers: int) -> BatchResult:
+        """All tasks in C across threads when the solve runs in C, else one after the other."""
+        if (options.solver or DEFAULT_SOLVER) != BOX or not native.available():
+            return super().solve_batch(robot, tasks, q_inits, options, seeds, workers)
+        for q0 in q_inits:
+            clip_guess(robot, q0, options.lower, options.upper, "ik.solve_batch")
+        c = c_solver(robot, tasks[0])
+        return batch_from_c(c, tasks, q_inits, c.options(
+            options, options.lower, options.upper, options.restarts, options.time_budget,
+            options.seed), seeds, native.SQP, workers, self.name)
+
+
+def _generate_solvers(robot: Robot, prefix: str, kinds: list[str]) -> GeneratedSource:
+    functions: list[ca.Function] = []
+    for kind in kinds:
+        for f in native.kernels(robot, native.EXPORTED_TASKS[kind], prefix, kind):
+            if f.name() not in {g.name() for g in functions}:
+                functions.append(f)
+    defaults = dict(_C_DEFAULTS)
+    source, header = native.c_source(robot, kinds, prefix, functions, defaults)
+    return GeneratedSource(functions, source, header,
+                           native.readme(robot, prefix, kinds, defaults))
+
+
+_TASK_TYPES = {"position": Position, "position_roll": PositionRoll, "pose": Pose}
+
+
+def _bind_solver(robot: Robot, library: Path, prefix: str, kind: str) -> Callable[..., IKResult]:
+    solver = native.NativeSolver(robot, native.EXPORTED_TASKS[kind], library, prefix, kind)
+    where = f"CompiledLibrary.ik_{kind}"
+
+    def solve(target: ArrayLike, q_init: ArrayLike, **options: object) -> IKResult:
+        start = time.perf_counter()
+        task = _TASK_TYPES[kind](target)
+        q0 = as_vector("q_init", q_init, robot.nq, where)
+        o = QPOptions.from_keywords(robot, where,
+                                    **{k: v for k, v in options.items() if v is not None})
+        out = solver.solve(task.parameters(), q0, solver.options(
+            o, o.lower, o.upper, o.restarts, o.time_budget, o.seed), native.SQP)
+        return from_outcome(out, "qp", start)
+    return solve
+
+
+for _kind in native.EXPORTED_TASKS:
+    register_source_export(f"ik_{_kind}", SourceExport("ik", _kind, _generate_solvers,
+                                                       _bind_solver))
