@@ -26,7 +26,8 @@ def resolve_limits(robot: Robot, limits: tuple[ArrayLike, ArrayLike] | None,
     """Validated (lower, upper) joint limits; default the robot's (±inf for continuous joints).
 
     Raises:
-        InputError: not a pair, wrong lengths, NaN, or lower > upper (naming the joint).
+        InputError: not a pair, wrong lengths, NaN, lower > upper, lower = +inf or
+            upper = -inf (naming the joint).
     """
     if limits is None:
         return robot.lower.copy(), robot.upper.copy()
@@ -43,6 +44,12 @@ def resolve_limits(robot: Robot, limits: tuple[ArrayLike, ArrayLike] | None,
                              f"({robot.nq},). Got shape {value.shape}.")
         if np.isnan(value).any():
             raise InputError(f"The 'limits' option of {where} has NaN in {name}.")
+    bad = np.flatnonzero((lower == np.inf) | (upper == -np.inf))
+    if bad.size:
+        k = int(bad[0])
+        raise InputError(f"The 'limits' option of {where} has an empty range for joint "
+                         f"'{robot.joint_names[k]}': lower {lower[k]:g}, upper {upper[k]:g} "
+                         "(lower must be below +inf and upper above -inf).")
     bad = np.flatnonzero(lower > upper)
     if bad.size:
         k = int(bad[0])

@@ -110,7 +110,7 @@ def c_source(robot: Robot, kinds: list[str], prefix: str, functions: list[ca.Fun
     `defaults` (see `option_defaults`) are those of ``<prefix>_ik_default_options``.
     """
     values = {
-        "P": prefix, "ROBOT": robot.name, "NQ": robot.nq,
+        "P": prefix, "PU": prefix.upper(), "ROBOT": robot.name, "NQ": robot.nq,
         "SZ_ARG": max(f.sz_arg() for f in functions), "SZ_RES": max(f.sz_res() for f in functions),
         "SZ_IW": max(f.sz_iw() for f in functions), "SZ_W": max(f.sz_w() for f in functions),
         "ANGULAR": ", ".join("0" if k == "prismatic" else "1" for k in robot.joint_types),
@@ -130,7 +130,7 @@ def c_source(robot: Robot, kinds: list[str], prefix: str, functions: list[ca.Fun
         size = EXPORTED_TASKS[kind].target_size
         if kind == "pose":
             convert = ("  if (@P@_ik_pose_parameters(target, parameters) != 0) "
-                       "return @P@_IK_BAD_INPUT;")
+                       "return @PU@_IK_BAD_INPUT;")
         else:
             convert = f"  int k;\n  for (k = 0; k < {size}; ++k) parameters[k] = target[k];"
         task_values = {**values, "KIND": kind, "NT": size, "TARGET_INPUT": _TARGET_INPUT[kind],

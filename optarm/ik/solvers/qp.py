@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import ctypes
 import time
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -31,7 +32,7 @@ from optarm.errors import InputError, SolverNotFound
 from optarm.ik.limits import Box, clip_guess
 from optarm.ik.options import ConstrainedOptions
 from optarm.ik.restarts import solve_with_restarts
-from optarm.ik.result import BatchResult, IKResult
+from optarm.ik.result import BatchResult, IKResult, IKWarning
 from optarm.ik.solvers import native
 from optarm.ik.solvers.base import Method
 from optarm.ik.solvers.qp_loop import BOX, PythonLoop, available_solvers
@@ -149,8 +150,11 @@ class SequentialQP(Method):
         """All tasks in C across threads when the solve runs in C, else one after the other."""
         if (options.solver or DEFAULT_SOLVER) != BOX or not native.available():
             return super().solve_batch(robot, tasks, q_inits, options, seeds, workers)
-        for q0 in q_inits:
-            clip_guess(robot, q0, options.lower, options.upper, "ik.solve_batch")
+        outside = ((q_inits < options.lower) | (q_inits > options.upper)).any(axis=1)
+        if outside.any():
+            warnings.warn(IKWarning(
+                f"ik.solve_batch: {int(outside.sum())} of {len(q_inits)} initial guesses are "
+                "outside the limits; they were clipped into them."), stacklevel=3)
         c = c_solver(robot, tasks[0])
         return batch_from_c(c, tasks, q_inits, c.options(
             options, options.lower, options.upper, options.restarts, options.time_budget,
