@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import ArrayLike
 
@@ -18,6 +20,16 @@ def _as_float_array(name: str, value: ArrayLike, where: str) -> np.ndarray:
     return array
 
 
+_SMALL = 32  # below this many entries, a Python loop checks finiteness faster than NumPy
+
+
+def all_finite(array: np.ndarray) -> bool:
+    """Whether every entry of a float array is finite (fast for small arrays)."""
+    if array.size <= _SMALL:
+        return all(map(math.isfinite, array.ravel().tolist()))
+    return bool(np.isfinite(array).all())
+
+
 def as_vector(name: str, value: ArrayLike, size: int, where: str) -> np.ndarray:
     """Return `value` as a finite float (size,) array or raise `InputError` naming it."""
     array = _as_float_array(name, value, where)
@@ -29,7 +41,7 @@ def as_vector(name: str, value: ArrayLike, size: int, where: str) -> np.ndarray:
                 f"The '{name}' argument of {where} must have shape ({size},). "
                 f"Got shape {array.shape}."
             )
-    if not np.isfinite(array).all():
+    if not all_finite(array):
         raise InputError(
             f"The '{name}' argument of {where} must be finite. Got {array.tolist()}."
         )
@@ -43,7 +55,7 @@ def as_matrix(name: str, value: ArrayLike, shape: tuple[int, int], where: str) -
         raise InputError(
             f"The '{name}' argument of {where} must have shape {shape}. Got shape {array.shape}."
         )
-    if not np.isfinite(array).all():
+    if not all_finite(array):
         raise InputError(f"The '{name}' argument of {where} must be finite.")
     return array
 
@@ -51,7 +63,7 @@ def as_matrix(name: str, value: ArrayLike, shape: tuple[int, int], where: str) -
 def as_array(name: str, value: ArrayLike, where: str) -> np.ndarray:
     """Return `value` as a finite float array of any shape or raise `InputError`."""
     array = _as_float_array(name, value, where)
-    if not np.isfinite(array).all():
+    if not all_finite(array):
         raise InputError(f"The '{name}' argument of {where} must be finite.")
     return array
 
@@ -64,7 +76,7 @@ def as_batch(name: str, value: ArrayLike, size: int, where: str) -> np.ndarray:
             f"The '{name}' argument of {where} must have shape (N, {size}). "
             f"Got shape {array.shape}."
         )
-    if not np.isfinite(array).all():
+    if not all_finite(array):
         raise InputError(f"The '{name}' argument of {where} must be finite.")
     return array
 

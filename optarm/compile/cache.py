@@ -42,7 +42,7 @@ def compiler() -> str:
         CompilerError: no such compiler on the PATH.
     """
     name = os.environ.get("CC", "cc")
-    path = _which(name, os.environ.get("PATH", ""))
+    path = _which(name)
     if path is None:
         raise CompilerError(f"No C compiler found: '{name}' is not on the PATH. Install one "
                             "(e.g. apt-get install gcc) or set CC to its path.")
@@ -50,19 +50,18 @@ def compiler() -> str:
 
 
 @functools.lru_cache(maxsize=16)
-def _which(name: str, search: str) -> str | None:
-    return shutil.which(name, path=search)
+def _which(name: str) -> str | None:
+    return shutil.which(name)  # looked up once per process and name
 
 
 def jit_enabled() -> bool:
     """Whether solvers compile their hot functions: a C compiler exists and OPTARM_JIT != "0"."""
-    if os.environ.get("OPTARM_JIT", "1") == "0":
-        return False
-    try:
-        compiler()
-    except CompilerError:
-        return False
-    return True
+    return _jit_enabled(os.environ.get("OPTARM_JIT", "1"), os.environ.get("CC", "cc"))
+
+
+@functools.lru_cache(maxsize=16)
+def _jit_enabled(switch: str, cc: str) -> bool:
+    return switch != "0" and _which(cc) is not None
 
 
 def cache_dir() -> Path:

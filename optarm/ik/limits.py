@@ -108,6 +108,9 @@ class Box:
 def clip_guess(robot: Robot, q0: np.ndarray, lower: np.ndarray, upper: np.ndarray,
                where: str) -> np.ndarray:
     """The guess clipped into the limits; an `IKWarning` names the joints that were outside."""
+    if all(lo <= x <= hi for lo, x, hi in zip(lower.tolist(), q0.tolist(), upper.tolist(),
+                                               strict=True)):
+        return q0
     clipped = np.clip(q0, lower, upper)
     outside = np.flatnonzero(clipped != q0)
     if outside.size:

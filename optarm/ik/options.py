@@ -131,9 +131,20 @@ class IKOptions:
     def from_keywords(cls, robot: Robot, where: str, **given: Any):
         """Validate the keywords a caller gave (None values are omitted) into options.
 
+        Options of scalar keywords are validated once per robot and reused (their arrays are
+        read-only).
+
         Raises:
             InputError: a keyword the method does not take, or a bad value (named).
         """
+        if all(isinstance(v, (bool, int, float, str)) for v in given.values()):
+            key = (cls, where, tuple(sorted(given.items())))
+            return robot.build_cache.get(IKOptions.from_keywords, key,
+                                         lambda: cls._validate(robot, where, given))
+        return cls._validate(robot, where, given)
+
+    @classmethod
+    def _validate(cls, robot: Robot, where: str, given: dict[str, Any]):
         accepted = _keywords(cls)
         extra = [k for k in given if k not in accepted]
         if extra:
@@ -142,6 +153,9 @@ class IKOptions:
         values = cls.defaults(robot)
         for name, value in given.items():
             values.update(OPTION_RULES[name](robot, name, value, where))
+        for value in values.values():
+            if isinstance(value, np.ndarray):
+                value.setflags(write=False)
         return cls(**values)
 
 

@@ -20,6 +20,8 @@ from optarm.symbolic import Frame, SymbolicModel, log3, rpy_rates_from_omega, wr
 
 __all__ = ["Task", "Position", "PositionRoll", "Pose", "Posture"]
 
+_ROTATION_TOLERANCE = 1e-6  # largest |R Rᵀ − I| entry of a pose target
+
 
 class Task(ABC):
     """Abstract base: an end-effector task with a numeric target.
@@ -130,11 +132,16 @@ class Pose(Task):
     def __init__(self, T_world_ee: ArrayLike, frame: str | None = None):
         super().__init__(frame)
         T = as_matrix("T_world_ee", T_world_ee, (4, 4), "ik.Pose")
-        R = T[0:3, 0:3]
-        if np.abs(R @ R.T - np.eye(3)).max() > 1e-6 or np.linalg.det(R) < 0:
+        rows = T.tolist()
+        (a, b, c, x), (d, e, f, y), (g, h, i, z) = rows[:3]
+        det = a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)
+        gram = (a * a + b * b + c * c - 1, d * d + e * e + f * f - 1, g * g + h * h + i * i - 1,
+                a * d + b * e + c * f, a * g + b * h + c * i, d * g + e * h + f * i)  # R Rᵀ − I
+        if max(map(abs, gram)) > _ROTATION_TOLERANCE or det < 0:
             raise InputError("The 'T_world_ee' argument of ik.Pose must hold a rotation matrix "
                              "(orthonormal, determinant +1) in its upper-left 3x3 block.")
         self.T_world_ee = T
+        self._parameters = np.array([x, y, z, a, d, g, b, e, h, c, f, i])
 
     def expressions(self, model, frame, target):
         R, p = model.placement(frame)
@@ -143,7 +150,7 @@ class Pose(Task):
         return e, ca.jacobian(e, model.q)
 
     def parameters(self):
-        return np.concatenate([self.T_world_ee[0:3, 3], self.T_world_ee[0:3, 0:3].ravel("F")])
+        return self._parameters.copy()
 
     def __repr__(self) -> str:
         return f"Pose(p={self.T_world_ee[0:3, 3].round(6).tolist()})"

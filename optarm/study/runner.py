@@ -70,8 +70,15 @@ def _errors(study: Study, robot: Robot, q: np.ndarray, task: ik.Task,
     return position, 0.0
 
 
+Sample = tuple[int, ik.Task, np.ndarray, np.ndarray]  # index, task, target pose, guess
+
+
 def _solver(study: Study, robot_name: str, method: str):
-    """A solve(task, T, guess, index) -> (q, iterations) for one method (cached per worker)."""
+    """A solve(samples) -> [(q, iterations, time [s])] for one method (cached per worker).
+
+    optarm's methods solve the samples with `ik.solve_batch` (per-solve times measured in C
+    for the compiled solvers), each sample seeded with its index; peers one call at a time.
+    """
     key = (study.path, robot_name, method)
     if key in _SOLVERS:
         return _SOLVERS[key]
@@ -81,42 +88,61 @@ def _solver(study: Study, robot_name: str, method: str):
         if method != "gauss-newton":
             options.setdefault("restarts", study.restarts)
 
-        def solve(task, T, guess, index):
-            seeded = dict(options, seed=index) if method != "gauss-newton" else options
-            res = ik.solve(robot, task, guess, method=method, **seeded)
-            return res.q, res.iterations
+        def solve(samples: list[Sample]) -> list[tuple[np.ndarray, int, float]]:
+            seeds = None if method == "gauss-newton" else np.array([s[0] for s in samples])
+            batch = ik.solve_batch(robot, [s[1] for s in samples],
+                                   np.array([s[3] for s in samples]), method=method,
+                                   workers=1, seeds=seeds, **options)
+            return list(zip(batch.q, batch.iterations.tolist(), batch.solve_time.tolist(),
+                            strict=True))
     else:
         if study.task != "pose":
             raise ProblemError(f"{study.path}: the peer '{method}' solves full poses only "
                                f"(task = \"pose\").")
         peer = make_peer(method, robot, study.tolerance, study.time_budget)
 
-        def solve(task, T, guess, index):
-            return peer(T, guess), -1
+        def solve(samples: list[Sample]) -> list[tuple[np.ndarray, int, float]]:
+            out = []
+            for _, _, T, guess in samples:
+                start = time.perf_counter()
+                q = peer(T, guess)
+                out.append((q, -1, time.perf_counter() - start))
+            return out
     # warm-up: what is built (and compiled) once is not charged to the first sample
     task, T = _task_and_target(study, robot, 0)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        solve(task, T, _guess(study, robot, 0), 0)
+        solve([(0, task, T, _guess(study, robot, 0))])
     _SOLVERS[key] = solve
     return solve
+
+
+LIMIT_SLACK = 2.0**-23
+"""Limits are judged with a slack of this times |limit| (one float32 ulp) plus 1e-12, the same
+for every method: KDL (under TRAC-IK) keeps URDF limits as float32, and a solution on a bound
+is not charged a failure for that rounding."""
+
+
+def within_limits(robot: Robot, q: np.ndarray) -> bool:
+    """Whether q is within the robot's limits, up to `LIMIT_SLACK`."""
+    lower = robot.lower - (np.abs(robot.lower) * LIMIT_SLACK + 1e-12)
+    upper = robot.upper + (np.abs(robot.upper) * LIMIT_SLACK + 1e-12)
+    return bool((q >= lower).all() and (q <= upper).all())
 
 
 def run_chunk(study: Study, robot_name: str, method: str, indices: list[int]) -> list[dict]:
     """Solve samples `indices` of one robot with one method; one result row per sample."""
     robot = shared_robot(robot_name)
     solve = _solver(study, robot_name, method)
+    samples = [(index, *_task_and_target(study, robot, index), _guess(study, robot, index))
+               for index in indices]
     rows = []
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        for index in indices:
-            task, T = _task_and_target(study, robot, index)
-            guess = _guess(study, robot, index)
-            start = time.perf_counter()
-            q, iterations = solve(task, T, guess, index)
-            elapsed = time.perf_counter() - start
+        solved = solve(samples)
+        for (index, task, T, _), (q, iterations, elapsed) in zip(samples, solved, strict=True):
             position, orientation = _errors(study, robot, q, task, T)
-            inside = bool((q >= robot.lower - 1e-9).all() and (q <= robot.upper + 1e-9).all())
+            inside = within_limits(robot, q)
             success = position < study.tolerance and orientation < study.tolerance and inside
             rows.append({
                 "robot": robot_name, "method": method, "sample": index,

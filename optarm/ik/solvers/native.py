@@ -22,7 +22,6 @@ import dataclasses
 import sys
 import threading
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -159,20 +158,6 @@ def options_type(nq: int) -> type[ctypes.Structure]:
         ("upper", vector)]})
 
 
-@dataclass
-class Outcome:
-    """What one C solve returned."""
-
-    status: str
-    q: np.ndarray
-    iterations: int
-    restarts: int
-    error: float
-    solve_time: float
-    errors: np.ndarray
-    gradients: np.ndarray
-
-
 class NativeSolver:
     """The compiled solver of one task kind and frame, called through ctypes.
 
@@ -200,6 +185,7 @@ class NativeSolver:
         self._q_out = np.zeros(self.nq)
         self._info = _Info()
         self._count = ctypes.c_int()
+        self._recent: dict[tuple, tuple] = {}
         self._log_capacity = 0
         self._grow_log(256)
 
@@ -214,7 +200,22 @@ class NativeSolver:
 
     def options(self, o: IKOptions, lower: np.ndarray, upper: np.ndarray, restarts: int,
                 time_budget: float | None, seed: int) -> ctypes.Structure:
-        """The C options of validated `IKOptions` (and the limits and restart settings)."""
+        """The C options of validated `IKOptions` (and the limits and restart settings).
+
+        The last few are kept: the same options object gives the same structure at once.
+        """
+        key = (id(o), restarts, time_budget, seed, id(lower), id(upper))
+        hit = self._recent.get(key)
+        if hit is not None and hit[0] is o:
+            return hit[1]
+        c = self._fill(o, lower, upper, restarts, time_budget, seed)
+        if len(self._recent) > 8:
+            self._recent.clear()
+        self._recent[key] = (o, c, lower, upper)
+        return c
+
+    def _fill(self, o: IKOptions, lower: np.ndarray, upper: np.ndarray, restarts: int,
+              time_budget: float | None, seed: int) -> ctypes.Structure:
         c = self.Options()
         c.tolerance, c.error_tolerance, c.max_iter = o.tol, o.error_tol, o.max_iter
         c.restarts = restarts
@@ -229,8 +230,11 @@ class NativeSolver:
         return c
 
     def solve(self, parameters: np.ndarray, q_init: np.ndarray, options: ctypes.Structure,
-              method: int) -> Outcome:
-        """One solve, with the log of the returned attempt."""
+              method: int) -> tuple:
+        """One solve, with the log of the returned attempt.
+
+        Returns (status, q, iterations, restarts, error, solve_time, errors, gradients).
+        """
         needed = min(options.max_iter + 2, LOG_CAP)
         if needed > self._log_capacity:
             self._grow_log(needed)
@@ -241,9 +245,9 @@ class NativeSolver:
                            gradients, self._log_capacity, count)
         count = self._count.value
         info = self._info
-        return Outcome(C_STATUSES[code], self._q_out.copy(), info.iterations, info.restarts,
-                       info.error, info.solve_time, self._errors[:count].copy(),
-                       self._gradients[:count].copy())
+        return (C_STATUSES[code], self._q_out.copy(), info.iterations, info.restarts,
+                info.error, info.solve_time, self._errors[:count].copy(),
+                self._gradients[:count].copy())
 
     def batch(self, parameters: np.ndarray, q_init: np.ndarray, options: ctypes.Structure,
               method: int, workers: int,

@@ -31,12 +31,14 @@ from optarm.compile import GeneratedSource, SourceExport, register_source_export
 from optarm.errors import InputError, SolverNotFound
 from optarm.ik.limits import Box, clip_guess
 from optarm.ik.options import ConstrainedOptions
+from optarm.ik.problem import function_name
 from optarm.ik.restarts import solve_with_restarts
 from optarm.ik.result import BatchResult, IKResult, IKWarning
 from optarm.ik.solvers import native
 from optarm.ik.solvers.base import Method
 from optarm.ik.solvers.qp_loop import BOX, PythonLoop, available_solvers
 from optarm.ik.tasks import Pose, Position, PositionRoll, Task
+from optarm.robot import built_once
 
 if TYPE_CHECKING:
     from optarm.robot import Robot
@@ -80,6 +82,7 @@ class QPOptions(ConstrainedOptions):
 _C_DEFAULTS = tuple(sorted(native.option_defaults(QPOptions).items()))
 
 
+@built_once(key=function_name)
 def c_solver(robot: Robot, task: Task) -> native.NativeSolver:
     """The compiled whole-solve C solver of a task kind and frame, with "qp"'s defaults."""
     return native.native_solver(robot, task, _C_DEFAULTS)
@@ -103,15 +106,15 @@ def batch_from_c(c: native.NativeSolver, tasks: list[Task], q_inits: np.ndarray,
                        restarts=restarts, method=method, wall_time=time.perf_counter() - start)
 
 
-def from_outcome(out: native.Outcome, method: str, start: float) -> IKResult:
-    """The `IKResult` of a C solve started at perf_counter `start`."""
-    if out.status in ("bad_input", "bad_options"):
-        raise InputError(f"ik.solve ({method}): the C solver refused the inputs ({out.status}); "
+def from_outcome(out: tuple, method: str, start: float) -> IKResult:
+    """The `IKResult` of a C solve (`NativeSolver.solve`'s tuple) started at `start`."""
+    status, q, iterations, restarts, error, _, errors, gradients = out
+    if status in ("bad_input", "bad_options"):
+        raise InputError(f"ik.solve ({method}): the C solver refused the inputs ({status}); "
                          "check the limits (finite lower < +inf, upper > -inf) and the guess.")
-    return IKResult(q=out.q, converged=out.status == "converged", status=out.status,
-                    iterations=out.iterations, error=out.error, errors=out.errors,
-                    gradients=out.gradients, solve_time=time.perf_counter() - start,
-                    method=method, restarts=out.restarts)
+    return IKResult(q=q, converged=status == "converged", status=status, iterations=iterations,
+                    error=error, errors=errors, gradients=gradients,
+                    solve_time=time.perf_counter() - start, method=method, restarts=restarts)
 
 
 class SequentialQP(Method):
@@ -130,7 +133,7 @@ class SequentialQP(Method):
         """Iterate from the clipped guess, then restart while it fails."""
         start = time.perf_counter()
         solver = options.solver or DEFAULT_SOLVER
-        if solver not in available_solvers():
+        if solver != BOX and solver not in available_solvers():
             raise SolverNotFound("QP solver", solver, available_solvers())
         if solver == BOX and native.available():
             clip_guess(robot, q_init, options.lower, options.upper, "ik.solve")
