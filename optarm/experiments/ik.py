@@ -15,7 +15,8 @@ from optarm.rotations import matrix_from_rpy
 TASKS = {"position": ik.Position, "position_roll": ik.PositionRoll, "pose": ik.Pose}
 
 SOLVER_KEYS = ("method", "q_init", "line_search", "damping", "tol", "max_iter", "beta", "wrap",
-               "error_tol", "solver", "lower", "upper", "restarts", "time_budget", "seed")
+               "error_tol", "solver", "lower", "upper", "restarts", "time_budget", "seed",
+               "error_damping")
 EXPECT_KEYS = ("converged", "status", "max_iterations", "min_iterations", "max_error",
                "min_error", "max_abs_q", "min_abs_q", "max_limit_violation",
                "min_limit_violation", "max_gradient", "min_restarts", "max_restarts",
@@ -50,7 +51,7 @@ def solve_options(problem: Problem, robot: Robot) -> dict:
     for key in ("line_search", "wrap"):
         if solver.has(key):
             options[key] = solver.boolean(key)
-    for key in ("damping", "tol", "beta", "error_tol", "time_budget"):
+    for key in ("damping", "tol", "beta", "error_tol", "time_budget", "error_damping"):
         if solver.has(key):
             options[key] = solver.number(key)
     for key in ("max_iter", "restarts", "seed"):
