@@ -7,9 +7,12 @@ moment m each body transmits to its parent, starting from the end-effector wrenc
 are expressed in each joint's own frame (the same equations as the lab's world-frame ones,
 rotated), where the joint axes and inertias are constant and sparse.
 
-Then gravity g(q) = RNEA(q, 0, 0), the mass matrix M(q) = ∂RNEA/∂q̈ (RNEA is linear in q̈),
-the Coriolis and centrifugal vector c(q, q̇) = RNEA(q, q̇, 0) without gravity, forward dynamics
-q̈ = M⁻¹(τ − c − g) by a symbolic Cholesky solve, and the mechanical energy.
+Then gravity g(q) = RNEA(q, 0, 0), the Coriolis and centrifugal vector c(q, q̇) = RNEA(q, q̇, 0)
+without gravity, the mass matrix M(q) by the composite rigid body algorithm and forward dynamics
+q̈ = M⁻¹(τ − c − g) (`optarm.symbolic.articulated`), and the mechanical energy. Forward dynamics
+is whichever of two exact expressions has fewer operations for the robot: a Cholesky solve of
+the CRBA's M against τ minus one RNEA pass (c + g), the fewest for arms of up to a dozen
+joints, or the articulated body algorithm, O(n), for long chains.
 """
 
 from __future__ import annotations
@@ -17,11 +20,12 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
+from optarm.symbolic.articulated import aba_expression, crba_expression
 from optarm.symbolic.kinematics import SymbolicModel
 from optarm.symbolic.maths import cholesky_solve
 from optarm.symbolic.tree import Body, Frame
 
-__all__ = ["GRAVITY", "rnea_expression", "dynamics_functions"]
+__all__ = ["GRAVITY", "rnea_expression", "dynamics_functions", "forward_dynamics_expressions"]
 
 GRAVITY = np.array([0.0, 0.0, -9.81])
 """Default gravity vector [m/s²] in the world frame."""
@@ -100,6 +104,20 @@ def rnea_expression(
     return tau
 
 
+def forward_dynamics_expressions(model: SymbolicModel, bodies: list[Body], ee: Frame,
+                                 M: ca.SX, tau: ca.SX, gravity: ca.DM) -> dict[str, ca.SX]:
+    """Two exact expressions of q̈ = M⁻¹(τ − c − g) as SX of (model.q, model.qd, tau).
+
+    Returns:
+        {"cholesky": a Cholesky solve of M against τ minus one RNEA pass (c + g at q̈ = 0),
+        "aba": the articulated body algorithm}.
+    """
+    n = model.nq
+    bias = rnea_expression(model, bodies, ee, model.qd, ca.SX.zeros(n), gravity, ca.SX.zeros(6))
+    return {"cholesky": cholesky_solve(M, tau - bias),
+            "aba": aba_expression(model, bodies, model.qd, tau, gravity)}
+
+
 def dynamics_functions(
     model: SymbolicModel, bodies: list[Body], ee: Frame
 ) -> dict[str, ca.Function]:
@@ -124,10 +142,11 @@ def dynamics_functions(
     )
     zero, g0, f0 = ca.SX.zeros(n), ca.DM(GRAVITY), ca.SX.zeros(6)
     g = rnea(q, zero, zero, g0, f0)
-    M = ca.jacobian(rnea(q, zero, qdd, ca.SX.zeros(3), f0), qdd)
-    M = 0.5 * (M + M.T)  # exact symmetry; the two triangles are equal expressions anyway
+    M = crba_expression(model, bodies)  # symmetric: both triangles are one expression
     c = rnea(q, qd, zero, ca.SX.zeros(3), f0)
-    qdd_fd = cholesky_solve(M, tau_in - c - g)
+    candidates = forward_dynamics_expressions(model, bodies, ee, M, tau_in, g0)
+    qdd_fd = min(candidates.values(), key=lambda e: ca.Function(
+        "count", [q, qd, tau_in], [e]).n_instructions())
     kinetic = 0.5 * ca.dot(qd, M @ qd)
     potential = ca.SX(0)
     for k, body in enumerate(bodies):
