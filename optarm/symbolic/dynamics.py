@@ -30,6 +30,8 @@ __all__ = ["GRAVITY", "rnea_expression", "dynamics_functions", "forward_dynamics
 GRAVITY = np.array([0.0, 0.0, -9.81])
 """Default gravity vector [m/s²] in the world frame."""
 
+_CSE = {"cse": True}  # common subexpressions of the CRBA/ABA/Cholesky expressions computed once
+
 
 def rnea_expression(
     model: SymbolicModel,
@@ -155,11 +157,11 @@ def dynamics_functions(
     return {
         "rnea": rnea,
         "gravity": ca.Function("gravity", [q], [ca.densify(g)], ["q"], ["g"]),
-        "mass_matrix": ca.Function("mass_matrix", [q], [ca.densify(M)], ["q"], ["M"]),
+        "mass_matrix": ca.Function("mass_matrix", [q], [ca.densify(M)], ["q"], ["M"], _CSE),
         "coriolis": ca.Function("coriolis", [q, qd], [ca.densify(c)], ["q", "qd"], ["c"]),
         "forward_dynamics": ca.Function(
-            "forward_dynamics", [q, qd, tau_in], [ca.densify(qdd_fd)], ["q", "qd", "tau"], ["qdd"]
-        ),
+            "forward_dynamics", [q, qd, tau_in], [ca.densify(qdd_fd)], ["q", "qd", "tau"], ["qdd"],
+            _CSE),
         "energy": ca.Function(
             "energy", [q, qd], [kinetic, potential], ["q", "qd"], ["kinetic", "potential"]
         ),
