@@ -323,4 +323,6 @@ def test_the_wheel_finds_every_subpackage_and_data_file():
         "list packages with [tool.setuptools.packages.find], not by hand"
     assert config["packages"]["find"]["include"] == ["optarm*"]
     data = config["package-data"]["optarm"]
-    assert "py.typed" in data and "urdf/*.urdf" in data
+    assert "py.typed" in data and "urdf/*.urdf" in data and "ik/solvers/c/*.in" in data
+    templates = sorted(p.name for p in (PACKAGE / "ik" / "solvers" / "c").iterdir())
+    assert templates and all(name.endswith(".in") for name in templates)  # all in the wheel
