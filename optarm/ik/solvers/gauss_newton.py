@@ -178,7 +178,7 @@ class GaussNewton(Method):
               options: GaussNewtonOptions) -> IKResult:
         """Run Gauss-Newton from `q_init` (one compiled call when a C compiler is there)."""
         start = time.perf_counter()
-        if native.available():
+        if native.available_for(robot):
             c = c_solver(robot, task)
             unbounded = np.full(robot.nq, np.inf)
             out = c.solve(task.parameters(), q_init,
@@ -212,7 +212,7 @@ class GaussNewton(Method):
                     options: GaussNewtonOptions, seeds: np.ndarray | None,
                     workers: int) -> BatchResult:
         """All tasks in C across threads when a compiler is there, else one after the other."""
-        if not native.available():
+        if not native.available_for(robot):
             return super().solve_batch(robot, tasks, q_inits, options, seeds, workers)
         c = c_solver(robot, tasks[0])
         unbounded = np.full(robot.nq, np.inf)

@@ -292,6 +292,15 @@ def available() -> bool:
     return jit_enabled()
 
 
+@built_once(key=lambda robot: ())
+def available_for(robot: Robot) -> bool:
+    """`available()`, decided once per robot at its first solve.
+
+    As the robot's functions decide whether they compile at their first call.
+    """
+    return available()
+
+
 @built_once(key=lambda robot, task, defaults: (function_name(robot, task), defaults))
 def native_solver(robot: Robot, task: Task,
                   defaults: tuple[tuple[str, object], ...]) -> NativeSolver:

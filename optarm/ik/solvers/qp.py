@@ -135,7 +135,7 @@ class SequentialQP(Method):
         solver = options.solver or DEFAULT_SOLVER
         if solver != BOX and solver not in available_solvers():
             raise SolverNotFound("QP solver", solver, available_solvers())
-        if solver == BOX and native.available():
+        if solver == BOX and native.available_for(robot):
             clip_guess(robot, q_init, options.lower, options.upper, "ik.solve")
             c = c_solver(robot, task)
             out = c.solve(task.parameters(), q_init, c.options(
@@ -151,7 +151,7 @@ class SequentialQP(Method):
                     options: QPOptions, seeds: np.ndarray | None,
                     workers: int) -> BatchResult:
         """All tasks in C across threads when the solve runs in C, else one after the other."""
-        if (options.solver or DEFAULT_SOLVER) != BOX or not native.available():
+        if (options.solver or DEFAULT_SOLVER) != BOX or not native.available_for(robot):
             return super().solve_batch(robot, tasks, q_inits, options, seeds, workers)
         outside = ((q_inits < options.lower) | (q_inits > options.upper)).any(axis=1)
         if outside.any():
