@@ -256,10 +256,14 @@ class CompiledLibrary:
         checked = []
         for i, value in enumerate(args):
             array = as_array(ev.function.name_in(i), value, where)
-            if array.size != ev.inputs[i].size:
+            shape = ev.inputs[i].shape
+            # a vector input also takes a column or a row of its length, nothing else
+            ok = array.shape == shape or (len(shape) == 1 and array.shape in
+                                          ((shape[0], 1), (1, shape[0])))
+            if not ok:
                 raise InputError(f"The '{ev.function.name_in(i)}' argument of {where} must have "
-                                 f"shape {ev.inputs[i].shape}. Got shape {array.shape}.")
-            checked.append(array.reshape(ev.inputs[i].shape))
+                                 f"shape {shape}. Got shape {array.shape}.")
+            checked.append(array.reshape(shape))
         return ev(*checked)
 
     def _solver(self, name: str):

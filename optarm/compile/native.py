@@ -50,8 +50,9 @@ static PyObject *call(PyObject *self, PyObject *const *args, Py_ssize_t nargs) {
     if (!PyArray_Check(o)) Py_RETURN_NOTIMPLEMENTED;
     PyArrayObject *a = (PyArrayObject *)o;
     if (PyArray_TYPE(a) != NPY_DOUBLE || PyArray_NDIM(a) != 1 ||
-        PyArray_DIM(a, 0) != in_sizes[i] || !PyArray_IS_C_CONTIGUOUS(a))
-      Py_RETURN_NOTIMPLEMENTED;
+        PyArray_DIM(a, 0) != in_sizes[i] || !PyArray_IS_C_CONTIGUOUS(a) ||
+        !PyArray_ISNOTSWAPPED(a) || !PyArray_ISALIGNED(a))
+      Py_RETURN_NOTIMPLEMENTED;  /* the validating path converts (or names what is wrong) */
     const double *x = (const double *)PyArray_DATA(a);
     for (Py_ssize_t k = 0; k < in_sizes[i]; ++k)
       if (!isfinite(x[k])) Py_RETURN_NOTIMPLEMENTED;
@@ -111,7 +112,7 @@ def extension(function: ca.Function):
     name = function.name()
     include = sysconfig.get_paths()["include"]
     key = cache_key(function.serialize(), ca.__version__, compiler(), *FLAGS,
-                       sysconfig.get_config_var("EXT_SUFFIX") or "", np.__version__, "native1")
+                       sysconfig.get_config_var("EXT_SUFFIX") or "", np.__version__, _TEMPLATE)
     if key in _FAILED or not os.path.exists(os.path.join(include, "Python.h")):
         return None
     module = f"_optarm_{name}_{key}"

@@ -56,7 +56,8 @@ def solve(robot: Robot, task: Task, q_init: ArrayLike, method: str = "gauss-newt
         tol: ε > 0 on the gradient norm ‖J̄ᵀē‖ (projected for "qp") [1e-6].
         max_iter: maximum number of steps [200].
         beta: "gauss-newton", "qp": line-search reduction factor in (0, 1) [0.5].
-        wrap: wrap revolute joints of the result into [−π, π).
+        wrap: wrap revolute joints of the result into [−π, π) ("nlp", "qp": only where the
+            wrapped angle stays within the limits).
         posture: optional `Posture` (redundancy resolution, the lab's section 2.6).
         limits: "nlp", "qp": (lower, upper) joint limits [the robot's; ±inf for continuous
             joints]. Every q they return is within them.
@@ -94,7 +95,7 @@ def solve(robot: Robot, task: Task, q_init: ArrayLike, method: str = "gauss-newt
         robot, _WHERE, **{k: v for k, v in given.items() if v is not None})
     result = chosen.solve(robot, task, q0, options)
     if wrap:
-        result = dataclasses.replace(result, q=wrap_joints(robot, result.q))
+        result = dataclasses.replace(result, q=_wrapped(robot, result.q, options))
     if not result.converged:
         warnings.warn(IKWarning(
             f"ik.solve ({result.method}) did not converge: status '{result.status}' "
@@ -156,9 +157,18 @@ def solve_batch(robot: Robot, tasks: Sequence[Task], q_init: ArrayLike, method: 
         robot, where, **{k: v for k, v in options.items() if v is not None})
     result = chosen.solve_batch(robot, tasks, q_inits, validated, seeds, workers)
     if wrap:
-        result = dataclasses.replace(result, q=np.array([wrap_joints(robot, q)
+        result = dataclasses.replace(result, q=np.array([_wrapped(robot, q, validated)
                                                          for q in result.q]))
     return result
+
+
+def _wrapped(robot: Robot, q: np.ndarray, options: object) -> np.ndarray:
+    """The wrapped q (into [−π, π)), except joints that wrapping would move out of limits."""
+    wrapped = wrap_joints(robot, q)
+    lower, upper = getattr(options, "lower", None), getattr(options, "upper", None)
+    if lower is None:
+        return wrapped
+    return np.where((wrapped >= lower) & (wrapped <= upper), wrapped, q)
 
 
 def _guesses(q_init: ArrayLike, nq: int, count: int, where: str) -> np.ndarray:

@@ -79,11 +79,13 @@ def _solver(study: Study, robot_name: str, method: str):
     optarm's methods solve the samples with `ik.solve_batch` (per-solve times measured in C
     for the compiled solvers), each sample seeded with its index; peers one call at a time.
     """
-    key = (study.path, robot_name, method)
+    options = dict(study.options.get(method, {}))
+    # everything that changes the solver: another study in this process gets its own
+    key = (study.path, robot_name, method, repr(sorted(options.items())), study.restarts,
+           study.task, study.tolerance, study.time_budget)
     if key in _SOLVERS:
         return _SOLVERS[key]
     robot = shared_robot(robot_name)
-    options = dict(study.options.get(method, {}))
     if method in OPTARM_METHODS:
         if method != "gauss-newton":
             options.setdefault("restarts", study.restarts)

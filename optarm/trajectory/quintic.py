@@ -103,7 +103,7 @@ class Quintic:
         Returns:
             (q, qd, qdd), each (n,) for a scalar t or (len(t), n).
         """
-        t = np.asarray(t, dtype=float)
+        t = as_array("t", t, "Quintic.at_time")
         a = self.coefficients
         P = self._powers(t)
         q = P @ a
@@ -113,7 +113,7 @@ class Quintic:
 
     def jerk(self, t: float | ArrayLike) -> np.ndarray:
         """Jerk q⃛ at time(s) t [rad/s³]."""
-        P = self._powers(np.asarray(t, dtype=float))
+        P = self._powers(as_array("t", t, "Quintic.jerk"))
         return P[..., :3] @ (self.coefficients[3:] * np.array([6, 24, 60])[:, None])
 
     def sample(self, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
