@@ -21,6 +21,7 @@ from optarm.errors import (
     SolverNotFound,
     UnsupportedJointError,
     URDFError,
+    URDFWarning,
 )
 from optarm.robot import Robot, load_robot, robot_names
 from optarm.rotations import matrix_from_rpy, rpy_from_matrix, wrap_angles
@@ -45,6 +46,7 @@ __all__ = [
     "SolverNotFound",
     "CompilerError",
     "PeerError",
+    "URDFWarning",
     "ik",
     "trajectory",
     "simulate",

@@ -10,7 +10,6 @@ solver. The JIT cache the solvers use internally is `optarm.compile`.
 from __future__ import annotations
 
 import os
-import re
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -27,6 +26,7 @@ from optarm.compile import (
     Evaluator,
     GeneratedSource,
     build_library,
+    c_name,
     cache_dir,
     cache_key,
     check_identifier,
@@ -157,8 +157,7 @@ def generate(robot: Robot, functions: Sequence[str] = ("rnea",),
 def c_prefix(robot: Robot, prefix: str | None) -> str:
     """The C prefix: the given one (checked), else the robot's name made an identifier."""
     if prefix is None:
-        return re.sub(r"\W", "_", robot.name) if re.match(r"[A-Za-z_]", robot.name) else \
-            "robot_" + re.sub(r"\W", "_", robot.name)
+        return c_name(robot.name)
     return check_identifier("prefix", prefix)
 
 

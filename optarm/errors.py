@@ -16,6 +16,7 @@ __all__ = [
     "CompilerError",
     "MissingDependency",
     "PeerError",
+    "URDFWarning",
 ]
 
 
@@ -115,3 +116,7 @@ class PeerError(OptarmError):
         self.robot = robot
         self.reason = reason
         super().__init__(f"The '{peer}' peer cannot solve for {robot}: {reason}.")
+
+
+class URDFWarning(UserWarning):
+    """A URDF optarm can use but that looks wrong (e.g. massless moving links)."""

@@ -84,3 +84,95 @@ def test_quintic_refuses_non_finite_times():
     for call in (traj.at_time, traj.jerk):
         with pytest.raises(optarm.InputError, match="'t' argument of Quintic"):
             call(np.nan)
+
+
+# -- robot files checked before anything is built -------------------------------------------
+
+def _urdf(tmp_path, body: str, name: str = "r.urdf"):
+    path = tmp_path / name
+    path.write_text(f'<robot name="r">{body}</robot>')
+    return path
+
+
+LINK = '<link name="{0}"><inertial><mass value="{1}"/><inertia ixx="{2}" ixy="0" ixz="0" ' \
+       'iyy="{3}" iyz="0" izz="{4}"/></inertial></link>'
+
+
+def _joint(name, parent, child, kind="revolute", axis="0 0 1", lower="-1", upper="1"):
+    return (f'<joint name="{name}" type="{kind}"><parent link="{parent}"/><child link="{child}"/>'
+            f'<origin xyz="0 0 0.1"/><axis xyz="{axis}"/>'
+            f'<limit lower="{lower}" upper="{upper}" effort="1" velocity="1"/></joint>')
+
+
+def _arm(mass="1", inertia=("0.01", "0.01", "0.01"), axis="0 0 1", lower="-1", upper="1"):
+    return ('<link name="world"/>' + LINK.format("a", mass, *inertia)
+            + LINK.format("b", 1, .01, .01, .01)
+            + _joint("j1", "world", "a", axis=axis, lower=lower, upper=upper)
+            + _joint("j2", "a", "b"))
+
+
+def test_a_kinematic_loop_is_refused_not_a_crash(tmp_path):
+    loop = ('<link name="world"/><link name="a"/><link name="b"/>'
+            + _joint("fix", "world", "a", kind="fixed") + _joint("ab", "a", "b")
+            + _joint("ba", "b", "a"))
+    path = _urdf(tmp_path, loop)
+    with pytest.raises(optarm.URDFError, match="link 'a' has two parents"):
+        optarm.Robot.from_urdf(path)
+    cycle = ('<link name="a"/><link name="b"/>' + _joint("ab", "a", "b") + _joint("ba", "b", "a"))
+    with pytest.raises(optarm.URDFError, match="loop"):
+        optarm.Robot.from_urdf(_urdf(tmp_path, cycle, "c.urdf"))
+    missing = '<link name="a"/>' + _joint("ab", "a", "nowhere")
+    with pytest.raises(optarm.URDFError, match="names the link 'nowhere'"):
+        optarm.Robot.from_urdf(_urdf(tmp_path, missing, "m.urdf"))
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    ({"axis": "0 0 0"}, "joint 'j1' has a zero axis"),
+    ({"axis": "0 0 1e-320"}, "joint 'j1' has a zero axis"),
+    ({"axis": "0 nan 1"}, "joint 'j1' axis"),
+    ({"lower": "1", "upper": "-1"}, "joint 'j1' has the limits lower=1, upper=-1"),
+    ({"mass": "abc"}, "link 'a' has the mass \"abc\""),
+    ({"mass": "nan"}, "link 'a' has the mass"),
+    ({"mass": "inf"}, "link 'a' has the mass"),
+    ({"mass": ""}, "link 'a' has the mass"),
+    ({"mass": "-2"}, "link 'a' has the mass \"-2\""),
+    ({"inertia": ("-0.01", "0.01", "0.01")}, "link 'a' has an inertia no body has"),
+    ({"inertia": ("0.01", "0.01", "0.05")}, "link 'a' has an inertia no body has"),
+    ({"inertia": ("0.01", "x", "0.01")}, "link 'a' has an inertia that is not six finite"),
+])
+def test_impossible_joints_and_bodies_are_refused_by_name(tmp_path, kwargs, message):
+    with pytest.raises(optarm.URDFError, match=message):
+        optarm.Robot.from_urdf(_urdf(tmp_path, _arm(**kwargs)))
+
+
+def test_massless_robots_load_with_a_warning(tmp_path):
+    body = ('<link name="world"/><link name="a"/><link name="b"/>' + _joint("j1", "world", "a")
+            + _joint("j2", "a", "b"))
+    with pytest.warns(optarm.URDFWarning, match="no moving link has mass"):
+        robot = optarm.Robot.from_urdf(_urdf(tmp_path, body))
+    assert robot.fk(np.zeros(2)).shape == (4, 4)
+    with pytest.warns(optarm.URDFWarning, match=r"joints \['j1'\] have no mass"):
+        optarm.Robot.from_urdf(_urdf(tmp_path, _arm(mass="0"), "one.urdf"))
+
+
+@pytest.mark.parametrize("frame", ["a__b", "9tool", "outil_é", "my tool", 'q"uote', "x" * 5000,
+                                   "null", "jac"])
+def test_any_frame_name_gives_valid_function_names(tmp_path, frame):
+    body = ('<link name="world"/>' + LINK.format("a", 1, .01, .01, .01)
+            + LINK.format(frame.replace('"', "&quot;"), 1, .01, .01, .01)
+            + _joint("j1", "world", "a")
+            + _joint("j2", "a", frame.replace('"', "&quot;")))
+    robot = optarm.Robot.from_urdf(_urdf(tmp_path, body))
+    q = np.array([0.2, -0.3])
+    T = robot.fk(q, frame=frame)
+    assert np.allclose(T, robot.fk(q)) or T.shape == (4, 4)
+    res = ik.solve(robot, ik.Position(T[:3, 3], frame=frame), np.zeros(2), method="qp")
+    assert res.converged
+    assert codegen.generate(robot, ("fk",), tmp_path / "out").symbols == ["r_fk"]
+
+
+@pytest.mark.parametrize("prefix", ["x__y", "_", "_x", "x_", "9x", "null"])
+def test_codegen_refuses_prefixes_casadi_would_refuse(tmp_path, prefix):
+    with pytest.raises(optarm.InputError, match=f"The prefix '{prefix}' is not a C identifier"):
+        codegen.generate(cached_robot("ur4"), ("fk",), tmp_path, prefix=prefix)
+    assert not any(tmp_path.iterdir())

@@ -1,25 +1,48 @@
-"""C identifiers: the names CasADi functions and generated C symbols may carry."""
+"""C identifiers: the names CasADi functions and generated C symbols may carry.
+
+CasADi's rule for a function name: a letter, then letters, digits and non-consecutive
+underscores, and not one of its keywords. optarm's names join pieces with "_" (``fk_<frame>``,
+``<prefix>_<function>``), so a piece must also not start or end with an underscore.
+"""
 
 from __future__ import annotations
 
+import hashlib
 import re
 
 from optarm.errors import InputError
 
-__all__ = ["c_name", "check_identifier"]
+__all__ = ["c_name", "check_identifier", "is_identifier"]
 
-_IDENTIFIER = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
+_PIECE = re.compile(r"^[A-Za-z][A-Za-z0-9]*(?:_[A-Za-z0-9]+)*$")
+_KEYWORDS = {"null", "jac", "hess"}
+_LONGEST = 48  # longer names are cut, with a hash that keeps them apart
+
+
+def is_identifier(name: object) -> bool:
+    """Whether `name` is a name piece CasADi and C accept (see the module docstring)."""
+    return isinstance(name, str) and bool(_PIECE.match(name)) and name not in _KEYWORDS
 
 
 def c_name(name: str) -> str:
-    """A C identifier made from `name` (used for CasADi function names)."""
-    ident = re.sub(r"\W", "_", name)
-    return ident if ident[:1].isalpha() or ident[:1] == "_" else "_" + ident
+    """A valid name piece made from any `name` (a frame, a robot).
+
+    Runs of other characters become one underscore; a name that had to change, or is longer
+    than 48 characters, also gets 8 hex digits of its hash, so that two names never meet.
+    """
+    piece = re.sub(r"[^A-Za-z0-9]+", "_", name).strip("_")
+    if not piece or not piece[0].isalpha():
+        piece = "n_" + piece if piece else "n"
+    if piece == name and len(piece) <= _LONGEST and name not in _KEYWORDS:
+        return piece
+    digest = hashlib.sha256(name.encode()).hexdigest()[:8]
+    return f"{piece[:_LONGEST]}_{digest}"
 
 
 def check_identifier(kind: str, name: str) -> str:
-    """Return `name` if it is a C identifier, else raise `InputError` (before writing files)."""
-    if not isinstance(name, str) or not _IDENTIFIER.match(name):
-        raise InputError(f"The {kind} '{name}' is not a C identifier (letters, digits and '_', "
-                         "not starting with a digit).")
+    """Return `name` if it is a valid name piece, else raise `InputError` (before writing files)."""
+    if not is_identifier(name):
+        raise InputError(f"The {kind} '{name}' is not a C identifier as CasADi takes them: a "
+                         "letter, then letters, digits and single underscores, not ending in "
+                         "one (and not 'null', 'jac' or 'hess').")
     return name

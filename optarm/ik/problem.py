@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING
 import casadi as ca
 import numpy as np
 
-from optarm.compile import Evaluator, fast
+from optarm.compile import Evaluator, c_name, fast
 from optarm.ik.tasks import Task
 from optarm.robot import built_once
 from optarm.symbolic import cholesky_solve
@@ -36,7 +36,7 @@ def function_name(robot: Robot, task: Task) -> str:
     build per task kind and frame, whatever the target.
     """
     frame = robot.frame(task.frame).name
-    suffix = "" if frame == robot.ee_frame else "_" + frame
+    suffix = "" if frame == robot.ee_frame else "_" + c_name(frame)
     return f"{task.kind}{suffix}"
 
 

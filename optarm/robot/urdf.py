@@ -8,6 +8,7 @@ module returns.
 from __future__ import annotations
 
 import os
+import warnings
 import xml.etree.ElementTree as ET
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -16,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from optarm.errors import UnsupportedJointError, URDFError
+from optarm.errors import UnsupportedJointError, URDFError, URDFWarning
 from optarm.symbolic import Body, Frame, Joint
 
 __all__ = ["JointTree", "read_urdf", "check_urdf_text", "read_tree", "URDF_JOINT_TYPES"]
@@ -53,7 +54,18 @@ class JointTree:
 
 
 def check_urdf_text(path: str, text: str) -> None:
-    """Reject malformed XML and unsupported joint types with the joint's name."""
+    """Check a URDF before any parser builds from it.
+
+    Refuses, naming the link or joint: malformed XML, unsupported joint types, a link tree that
+    is not a tree (two parents, a loop, several roots, a joint naming a missing link), a zero or
+    non-finite joint axis, crossed or non-finite position limits, and masses or inertias that
+    no body has (not a number, negative, not positive semi-definite, breaking the triangle
+    inequality).
+
+    Raises:
+        URDFError: the reason, naming the link or joint.
+        UnsupportedJointError: a joint type optarm does not model.
+    """
     try:
         root = ET.fromstring(text)
     except ET.ParseError as error:
@@ -65,6 +77,110 @@ def check_urdf_text(path: str, text: str) -> None:
         kind = joint.get("type", "")
         if kind not in URDF_JOINT_TYPES:
             raise UnsupportedJointError(path, joint.get("name", "?"), kind)
+    _check_tree(path, root)
+    for joint in root.findall("joint"):
+        _check_joint(path, joint)
+    for link in root.findall("link"):
+        _check_inertial(path, link)
+
+
+def _numbers(path: str, element, attribute: str, count: int, where: str) -> np.ndarray:
+    text = element.get(attribute, "")
+    try:
+        values = np.array([float(v) for v in text.split()])
+    except ValueError:
+        values = np.array([])
+    if values.shape != (count,) or not np.isfinite(values).all():
+        raise URDFError(path, f"{where}: {attribute}=\"{text}\" must be {count} finite numbers")
+    return values
+
+
+def _check_tree(path: str, root) -> None:
+    links = [link.get("name") for link in root.findall("link")]
+    if len(set(links)) != len(links):
+        twice = sorted({n for n in links if links.count(n) > 1})
+        raise URDFError(path, f"links {twice} are defined twice")
+    parent_of: dict[str, str] = {}
+    for joint in root.findall("joint"):
+        name = joint.get("name", "?")
+        parent, child = joint.find("parent"), joint.find("child")
+        if parent is None or child is None:
+            raise URDFError(path, f"joint '{name}' needs a <parent link> and a <child link>")
+        p, c = parent.get("link"), child.get("link")
+        for link in (p, c):
+            if link not in links:
+                raise URDFError(path, f"joint '{name}' names the link '{link}', which the URDF "
+                                "does not define")
+        if c in parent_of:
+            raise URDFError(path, f"link '{c}' has two parents ('{parent_of[c]}' and '{p}'): "
+                            "a URDF is a tree, one parent per link")
+        parent_of[c] = p
+    roots = [link for link in links if link not in parent_of]
+    if len(roots) != 1:
+        where = f"roots {roots}" if roots else "no root (every link has a parent: a loop)"
+        raise URDFError(path, f"the links form {where}; a URDF has exactly one root link")
+    for link in links:  # with one parent each and one root, a loop shows as a long walk
+        seen, current = set(), link
+        while current in parent_of:
+            if current in seen:
+                raise URDFError(path, f"the link '{link}' is on a kinematic loop; a URDF is a "
+                                "tree (close loops with constraints, not joints)")
+            seen.add(current)
+            current = parent_of[current]
+
+
+def _check_joint(path: str, joint) -> None:
+    name, kind = joint.get("name", "?"), joint.get("type", "")
+    if kind == "fixed":
+        return
+    axis_element = joint.find("axis")
+    if axis_element is not None:
+        axis = _numbers(path, axis_element, "xyz", 3, f"joint '{name}' axis")
+        if np.linalg.norm(axis) < 1e-6:
+            raise URDFError(path, f"joint '{name}' has a zero axis {axis.tolist()}; give it a "
+                            "direction")
+    limit = joint.find("limit")
+    if limit is not None and kind in ("revolute", "prismatic"):
+        bounds = [float(limit.get(side, "0")) if _is_number(limit.get(side, "0")) else np.nan
+                  for side in ("lower", "upper")]
+        if not np.isfinite(bounds).all() or bounds[0] > bounds[1]:
+            raise URDFError(path, f"joint '{name}' has the limits lower={limit.get('lower')}, "
+                            f"upper={limit.get('upper')}: they must be numbers with lower <= upper")
+
+
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+    except (TypeError, ValueError):
+        return False
+    return True
+
+
+def _check_inertial(path: str, link) -> None:
+    inertial = link.find("inertial")
+    if inertial is None:
+        return
+    name = link.get("name")
+    mass = inertial.find("mass")
+    if mass is not None:
+        text = mass.get("value", "")
+        value = float(text) if _is_number(text) else np.nan
+        if not np.isfinite(value) or value < 0:
+            raise URDFError(path, f"link '{name}' has the mass \"{text}\": it must be a finite "
+                            "number >= 0")
+    tensor = inertial.find("inertia")
+    if tensor is not None:
+        keys = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
+        texts = [tensor.get(k, "0") for k in keys]
+        if not all(_is_number(t) and np.isfinite(float(t)) for t in texts):
+            raise URDFError(path, f"link '{name}' has an inertia that is not six finite numbers")
+        xx, xy, xz, yy, yz, zz = (float(t) for t in texts)
+        moments = np.linalg.eigvalsh(np.array([[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]]))
+        slack = 1e-9 * max(1.0, float(np.abs(moments).max()))
+        if moments[0] < -slack or moments[0] + moments[1] < moments[2] - slack:
+            raise URDFError(path, f"link '{name}' has an inertia no body has (principal moments "
+                            f"{np.round(moments, 9).tolist()}: they must be >= 0 and each at most "
+                            "the sum of the others)")
 
 
 def read_tree(model: pin.Model, path: str) -> tuple[list[Joint], list[Body], list[Frame]]:
@@ -143,4 +259,16 @@ def read_urdf(path: str | os.PathLike, locked_joints: Sequence[str] = ()) -> Joi
     if model.nv == 0:
         raise URDFError(path, "the robot has no moving joint")
     joints, bodies, frames = read_tree(model, path)
+    _warn_massless(path, joints, bodies)
     return JointTree(model.name, tuple(joints), tuple(bodies), tuple(frames), model)
+
+
+def _warn_massless(path: str, joints: list[Joint], bodies: list[Body]) -> None:
+    massless = [j.name for j, b in zip(joints, bodies, strict=True) if b.mass <= 0]
+    if len(massless) == len(joints):
+        warnings.warn(URDFWarning(f"{path}: no moving link has mass: the mass matrix is singular, "
+                                  "so forward dynamics and simulation are undefined (kinematics "
+                                  "and IK are fine)."), stacklevel=3)
+    elif massless:
+        warnings.warn(URDFWarning(f"{path}: the links moved by joints {massless} have no mass; "
+                                  "check their <inertial> tags."), stacklevel=3)
