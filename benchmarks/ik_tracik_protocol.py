@@ -31,15 +31,9 @@ from optarm import ik
 from optarm.errors import MissingDependency, PeerError
 from optarm.peers import PEERS, make_peer
 from optarm.robot import random_configuration
+from optarm.study.runner import within_limits
 
 DEFAULT_METHODS = ["qp", "qp-batch", "gauss-newton", "tracik", "rtb-lm"]
-
-
-def within_limits(robot, q: np.ndarray) -> bool:
-    """q within the limits, with a slack of one float32 ulp of each limit (and 1e-12)."""
-    slack_lo = np.abs(robot.lower) * 2.0**-23 + 1e-12
-    slack_hi = np.abs(robot.upper) * 2.0**-23 + 1e-12
-    return bool((q >= robot.lower - slack_lo).all() and (q <= robot.upper + slack_hi).all())
 
 
 def pose_errors(robot, q, T_target) -> tuple[float, float]:

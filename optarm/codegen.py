@@ -31,6 +31,7 @@ from optarm.compile import (
     cache_key,
     check_identifier,
     compiler,
+    renamed,
     write_c,
 )
 from optarm.errors import InputError
@@ -48,10 +49,6 @@ def exportable_names() -> list[str]:
     """Every name `generate` accepts: the functions, then the whole solvers (``ik_pose``, ...)."""
     return [*EXPORTABLE, *SOURCE_EXPORTS]
 
-
-def _renamed(f: ca.Function, name: str) -> ca.Function:
-    inputs = [ca.SX.sym(f.name_in(i), f.sparsity_in(i)) for i in range(f.n_in())]
-    return ca.Function(name, inputs, f.call(inputs), f.name_in(), f.name_out())
 
 
 def export_functions(robot: Robot, functions: Sequence[str], prefix: str,
@@ -97,7 +94,7 @@ def export_plan(robot: Robot, names: Sequence[str], prefix: str, batch: int) -> 
         if base_name not in EXPORTABLE:
             raise InputError(f"Cannot export '{name}'. Exportable functions: "
                              f"{', '.join(exportable_names())} (functions also as <name>_batch).")
-        f = _renamed(EXPORTABLE.build(robot, base_name), f"{prefix}_{base_name}")
+        f = renamed(EXPORTABLE.build(robot, base_name), f"{prefix}_{base_name}")
         if name.endswith("_batch"):
             f = f.map(f"{prefix}_{name}", "serial", batch, [], [], {})
         functions.append(f)

@@ -176,4 +176,3 @@ def test_the_robot_uses_the_expression_with_fewer_operations():
     counts = {name: f[name].n_instructions() for name in ("cholesky", "aba")}
     assert robot.functions["mass_matrix"].n_instructions() <= f["crba"].n_instructions() + 1
     assert robot.functions["forward_dynamics"].n_instructions() <= min(counts.values()) + 1
-    assert isinstance(robot.functions["forward_dynamics"], ca.Function)

@@ -5,8 +5,9 @@ from __future__ import annotations
 import warnings
 
 import numpy as np
+import pinocchio as pin
 import pytest
-from conftest import cached_robot
+from conftest import cached_robot, pin_frame_id
 
 import optarm
 from optarm import codegen, ik, trajectory
@@ -165,7 +166,10 @@ def test_any_frame_name_gives_valid_function_names(tmp_path, frame):
     robot = optarm.Robot.from_urdf(_urdf(tmp_path, body))
     q = np.array([0.2, -0.3])
     T = robot.fk(q, frame=frame)
-    assert np.allclose(T, robot.fk(q)) or T.shape == (4, 4)
+    model = robot.pinocchio_model
+    data = model.createData()
+    pin.framesForwardKinematics(model, data, robot.pinocchio_configuration(q))
+    assert np.abs(T - data.oMf[pin_frame_id(robot, frame)].homogeneous).max() < 1e-12
     res = ik.solve(robot, ik.Position(T[:3, 3], frame=frame), np.zeros(2), method="qp")
     assert res.converged
     assert codegen.generate(robot, ("fk",), tmp_path / "out").symbols == ["r_fk"]

@@ -28,6 +28,7 @@ from optarm.compile.exports import (
     SourceExport,
     register_exportable,
     register_source_export,
+    renamed,
 )
 from optarm.compile.names import c_name, check_identifier
 from optarm.compile.native import extension
@@ -36,4 +37,4 @@ __all__ = ["C_PRELUDE", "FLAGS", "build_library", "cached_library", "write_c", "
            "cache_key", "compiler", "fast", "jit", "jit_enabled", "Evaluator", "CheckedEvaluator",
            "with_finite_flag", "EXPORTABLE", "ExportTable", "register_exportable",
            "SOURCE_EXPORTS", "SourceExport", "GeneratedSource", "register_source_export",
-           "c_name", "check_identifier", "extension"]
+           "renamed", "c_name", "check_identifier", "extension"]

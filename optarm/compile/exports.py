@@ -20,7 +20,7 @@ if TYPE_CHECKING:
     from optarm.robot import Robot
 
 __all__ = ["ExportTable", "EXPORTABLE", "register_exportable", "GeneratedSource", "SourceExport",
-           "SOURCE_EXPORTS", "register_source_export"]
+           "SOURCE_EXPORTS", "register_source_export", "renamed"]
 
 Builder = Callable[["Robot"], ca.Function]
 
@@ -117,3 +117,9 @@ def register_source_export(name: str, export: SourceExport) -> None:
     if SOURCE_EXPORTS.get(name, export) is not export:
         raise ValueError(f"the source export '{name}' is already registered")
     SOURCE_EXPORTS[name] = export
+
+
+def renamed(f: ca.Function, name: str) -> ca.Function:
+    """`f` under another name (what its generated C symbol will be), same inputs and outputs."""
+    inputs = [ca.SX.sym(f.name_in(i), f.sparsity_in(i)) for i in range(f.n_in())]
+    return ca.Function(name, inputs, f.call(inputs), f.name_in(), f.name_out())

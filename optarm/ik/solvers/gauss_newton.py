@@ -22,7 +22,7 @@ from optarm.ik.result import BatchResult, IKResult
 from optarm.ik.solvers import native
 from optarm.ik.solvers.base import Method
 from optarm.ik.solvers.qp import batch_from_c, c_solver, from_outcome
-from optarm.ik.tasks import Pose, Position, PositionRoll, Task
+from optarm.ik.tasks import Task
 from optarm.robot import built_once
 
 if TYPE_CHECKING:
@@ -222,15 +222,11 @@ class GaussNewton(Method):
 
 
 # The Gauss-Newton step of each task kind at the ee frame is exportable as C.
-_EXPORTED_TASKS = {"position": Position(np.zeros(3)), "position_roll": PositionRoll(np.zeros(4)),
-                   "pose": Pose(np.eye(4))}
-
-
 def exported_step(robot: Robot, kind: str) -> ca.Function:
     """The ee frame's Gauss-Newton step function of a task kind (``ik_step_<kind>``)."""
-    return step_function(robot, _EXPORTED_TASKS[kind])
+    return step_function(robot, native.EXPORTED_TASKS[kind])
 
 
-for _kind in _EXPORTED_TASKS:
+for _kind in native.EXPORTED_TASKS:
     register_exportable(f"ik_step_{_kind}",
                         lambda robot, kind=_kind: exported_step(robot, kind))

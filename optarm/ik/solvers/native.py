@@ -28,10 +28,9 @@ from typing import TYPE_CHECKING
 import casadi as ca
 import numpy as np
 
-from optarm.compile import c_name, cached_library, jit_enabled
+from optarm.compile import c_name, cached_library, jit_enabled, renamed
 from optarm.ik.options import IKOptions
 from optarm.ik.problem import cost_function, function_name, qp_function
-from optarm.ik.restarts import restart_guesses
 from optarm.ik.tasks import Pose, Position, PositionRoll, Task
 from optarm.robot import built_once
 
@@ -39,7 +38,7 @@ if TYPE_CHECKING:
     from optarm.robot import Robot
 
 __all__ = ["NativeSolver", "native_solver", "available", "kernels", "c_source", "C_STATUSES",
-           "SQP", "GAUSS_NEWTON", "restart_guesses", "EXPORTED_TASKS", "TEMPLATES", "LOG_CAP"]
+           "SQP", "GAUSS_NEWTON", "EXPORTED_TASKS", "TEMPLATES", "LOG_CAP"]
 
 TEMPLATES = Path(__file__).parent / "c"
 """The C driver's templates."""
@@ -69,10 +68,6 @@ _TARGET_DOC = {
 }
 
 
-def _renamed(f: ca.Function, name: str) -> ca.Function:
-    inputs = [ca.SX.sym(f.name_in(i), f.sparsity_in(i)) for i in range(f.n_in())]
-    return ca.Function(name, inputs, f.call(inputs), f.name_in(), f.name_out())
-
 
 def kernels(robot: Robot, task: Task, prefix: str, kind: str) -> list[ca.Function]:
     """The C solver's CasADi kernels of the symbolic model.
@@ -82,8 +77,8 @@ def kernels(robot: Robot, task: Task, prefix: str, kind: str) -> list[ca.Functio
     The box QP is the driver's own C (``c/ik_common.c.in``), the active-set method of
     `optarm.ik.boxqp` with an early exit.
     """
-    return [_renamed(qp_function(robot, task), f"{prefix}_ik_{kind}_eval"),
-            _renamed(cost_function(robot, task), f"{prefix}_ik_{kind}_cost")]
+    return [renamed(qp_function(robot, task), f"{prefix}_ik_{kind}_eval"),
+            renamed(cost_function(robot, task), f"{prefix}_ik_{kind}_cost")]
 
 
 def _literal(x: float) -> str:

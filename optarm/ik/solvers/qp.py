@@ -37,7 +37,7 @@ from optarm.ik.result import BatchResult, IKResult, IKWarning
 from optarm.ik.solvers import native
 from optarm.ik.solvers.base import Method
 from optarm.ik.solvers.qp_loop import BOX, PythonLoop, available_solvers
-from optarm.ik.tasks import Pose, Position, PositionRoll, Task
+from optarm.ik.tasks import Task
 from optarm.robot import built_once
 
 if TYPE_CHECKING:
@@ -176,16 +176,13 @@ def _generate_solvers(robot: Robot, prefix: str, kinds: list[str]) -> GeneratedS
                            native.readme(robot, prefix, kinds, defaults))
 
 
-_TASK_TYPES = {"position": Position, "position_roll": PositionRoll, "pose": Pose}
-
-
 def _bind_solver(robot: Robot, library: Path, prefix: str, kind: str) -> Callable[..., IKResult]:
     solver = native.NativeSolver(robot, native.EXPORTED_TASKS[kind], library, prefix, kind)
     where = f"CompiledLibrary.ik_{kind}"
 
     def solve(target: ArrayLike, q_init: ArrayLike, **options: object) -> IKResult:
         start = time.perf_counter()
-        task = _TASK_TYPES[kind](target)
+        task = type(native.EXPORTED_TASKS[kind])(target)
         q0 = as_vector("q_init", q_init, robot.nq, where)
         o = QPOptions.from_keywords(robot, where,
                                     **{k: v for k, v in options.items() if v is not None})
