@@ -17,6 +17,7 @@ __all__ = [
     "MissingDependency",
     "PeerError",
     "URDFWarning",
+    "SolveWarning",
 ]
 
 
@@ -120,3 +121,7 @@ class PeerError(OptarmError):
 
 class URDFWarning(UserWarning):
     """A URDF optarm can use but that looks wrong (e.g. massless moving links)."""
+
+
+class SolveWarning(UserWarning):
+    """A solve that returned without converging (the result says why in its status)."""

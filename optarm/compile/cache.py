@@ -147,18 +147,19 @@ def jit(function: ca.Function) -> ca.Function:
 
 
 def cached_library(functions: list[ca.Function], name: str, source: str = "",
-                   header: str = "") -> Path:
+                   header: str = "", flags: tuple[str, ...] = FLAGS) -> Path:
     """The shared library of `functions` and extra C `source`, built once and cached on disk.
 
     Keyed like `jit` (the serialized functions, the extra source, CasADi, compiler, flags).
+    `flags` replace `FLAGS` (e.g. a lower optimisation level for very large derivatives).
 
     Raises:
         CompilerError: no compiler, or the compilation failed.
     """
     key = cache_key(*(f.serialize() for f in functions), source, header, ca.__version__,
-                    compiler(), *FLAGS)
+                    compiler(), *flags)
     directory = cache_dir() / f"{name}_{key}"
     library = directory / f"{name}.so"
     if not library.exists():
-        build_library(functions, name, directory, source=source, header=header)
+        build_library(functions, name, directory, flags=flags, source=source, header=header)
     return library

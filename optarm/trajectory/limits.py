@@ -1,0 +1,81 @@
+"""Kinematic and torque limits of trajectories: defaults from the URDF, checked once."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from optarm.errors import InputError
+
+if TYPE_CHECKING:
+    from optarm.robot import Robot
+
+__all__ = ["TrajectoryLimits", "limit_vector", "trajectory_limits"]
+
+
+def limit_vector(name: str, value: ArrayLike | None, default: np.ndarray, where: str) -> np.ndarray:
+    """A (nq,) limit > 0 from a scalar, a (nq,) vector or None (`default`); inf allowed.
+
+    Raises:
+        InputError: not numbers, the wrong length, NaN, or not > 0 (names the argument).
+    """
+    nq = len(default)
+    if value is None:
+        return np.array(default, dtype=float)
+    try:
+        array = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise InputError(f"The '{name}' argument of {where} must be a number > 0 or a vector "
+                         f"of {nq} numbers > 0 (inf allowed). Got {value!r}.") from None
+    if array.ndim == 0:
+        array = np.full(nq, float(array))
+    if array.shape != (nq,):
+        raise InputError(f"The '{name}' argument of {where} must be a scalar or have shape "
+                         f"({nq},). Got shape {array.shape}.")
+    if np.isnan(array).any() or (array <= 0).any():
+        raise InputError(f"The '{name}' argument of {where} must be > 0 (inf allowed). "
+                         f"Got {array.tolist()}.")
+    return array
+
+
+@dataclass(frozen=True)
+class TrajectoryLimits:
+    """Resolved (nq,) limits: joint range [rad, m], velocity, acceleration, jerk, effort."""
+
+    lower: np.ndarray
+    upper: np.ndarray
+    velocity: np.ndarray
+    acceleration: np.ndarray
+    jerk: np.ndarray
+    effort: np.ndarray
+
+    def as_dict(self) -> dict[str, list[float]]:
+        """The limits as lists (for reports; inf kept as float inf)."""
+        return {k: getattr(self, k).tolist() for k in
+                ("lower", "upper", "velocity", "acceleration", "jerk", "effort")}
+
+
+def trajectory_limits(robot: Robot, where: str, velocity_limit: ArrayLike | None = None,
+                      acceleration_limit: ArrayLike | None = None,
+                      jerk_limit: ArrayLike | None = None,
+                      effort_limit: ArrayLike | None = None) -> TrajectoryLimits:
+    """The limits of a trajectory, each checked (`limit_vector`).
+
+    None means the URDF's velocity and effort limits, and no acceleration or jerk limit; URDF
+    limits of 0 (unset) count as unlimited.
+    """
+    nq = robot.nq
+    unlimited = np.full(nq, np.inf)
+
+    def urdf(values: np.ndarray) -> np.ndarray:
+        return np.where(values > 0, values, np.inf)
+
+    return TrajectoryLimits(
+        lower=np.array(robot.lower, dtype=float), upper=np.array(robot.upper, dtype=float),
+        velocity=limit_vector("velocity_limit", velocity_limit, urdf(robot.velocity_limit), where),
+        acceleration=limit_vector("acceleration_limit", acceleration_limit, unlimited, where),
+        jerk=limit_vector("jerk_limit", jerk_limit, unlimited, where),
+        effort=limit_vector("effort_limit", effort_limit, urdf(robot.effort_limit), where))
