@@ -8,6 +8,7 @@ docs/architecture.md.
 from __future__ import annotations
 
 import ast
+import fnmatch
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
@@ -324,5 +325,7 @@ def test_the_wheel_finds_every_subpackage_and_data_file():
     assert config["packages"]["find"]["include"] == ["optarm*"]
     data = config["package-data"]["optarm"]
     assert "py.typed" in data and "urdf/*.urdf" in data and "ik/solvers/c/*.in" in data
-    templates = sorted(p.name for p in (PACKAGE / "ik" / "solvers" / "c").iterdir())
-    assert templates and all(name.endswith(".in") for name in templates)  # all in the wheel
+    files = [p.relative_to(PACKAGE).as_posix() for p in PACKAGE.rglob("*")
+             if p.is_file() and p.suffix not in (".py", ".pyc") and "__pycache__" not in p.parts]
+    missing = [f for f in files if not any(fnmatch.fnmatch(f, glob) for glob in data)]
+    assert files and missing == [], f"data files the wheel would miss: {missing}"

@@ -50,6 +50,8 @@ class Trajectory:
             is the interval's, the last knot's that of the last interval); tau: (K, nq) torques
             RNEA(q, q̇, q̈) at the knots [N·m]; controls: (K−1, nq) q̈ or jerk per interval.
         limits: the limits it was solved with; cost: the objective value.
+        attempts: (solver, status, iterations, solve time) of each solver call (a fatrop
+            failure followed by IPOPT, see `optimize`'s fallback); solve_time is their sum.
     """
 
     status: str
@@ -66,6 +68,7 @@ class Trajectory:
     controls: np.ndarray
     limits: TrajectoryLimits
     cost: float
+    attempts: list[tuple[str, str, int, float]]
 
     @property
     def converged(self) -> bool:
@@ -206,12 +209,27 @@ def _violation(values: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> float:
     return float(np.max(excess / scale, initial=0.0))
 
 
+def _run(tr, name: str, options, w0, lbx, ubx, lbg, ubg, p):
+    """One solver call: (status, w, cost, solve time, iterations)."""
+    nlpsol = tr.solver(name, options)
+    start = time.perf_counter()
+    out = nlpsol(x0=w0, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, p=p)
+    elapsed = time.perf_counter() - start
+    stats = nlpsol.stats()
+    status = _status(stats)
+    w, g = np.asarray(out["x"]).ravel(), np.asarray(out["g"]).ravel()
+    if status == "converged" and max(_violation(w, lbx, ubx),
+                                     _violation(g, lbg, ubg)) > _CONSTRAINT_TOL:
+        status = "constraint_violation"
+    return status, w, float(out["f"]), elapsed, int(stats.get("iter_count", 0))
+
+
 def optimize(robot: Robot, q_start: ArrayLike, goal: ArrayLike | Task,
              duration: float | None = None, cost: str | dict[str, float] = "time",
              knots: int = 50, velocity_limit: ArrayLike | None = None,
              acceleration_limit: ArrayLike | None = None, jerk_limit: ArrayLike | None = None,
              effort_limit: ArrayLike | None = None, solver: str = "fatrop",
-             max_iter: int = 500, tol: float = 1e-8) -> Trajectory:
+             max_iter: int = 500, tol: float = 1e-8, fallback: bool = True) -> Trajectory:
     """An optimal rest-to-rest motion within hard limits (see `optarm.trajectory.transcription`).
 
     Args:
@@ -231,6 +249,9 @@ def optimize(robot: Robot, q_start: ArrayLike, goal: ArrayLike | Task,
         solver: "fatrop" (default) or "ipopt".
         max_iter: iteration limit of the solver.
         tol: the solver's tolerance.
+        fallback: when fatrop does not converge, solve again with IPOPT from the same guess
+            (fatrop, fast on well-posed problems, fails on some with binding torque limits
+            that IPOPT solves); `Trajectory.attempts` records both.
 
     Returns:
         A `Trajectory`; a failed solve has converged=False and a status, with a `SolveWarning`.
@@ -266,21 +287,20 @@ def optimize(robot: Robot, q_start: ArrayLike, goal: ArrayLike | Task,
     target = task.parameters() if task is not None else np.zeros(0)
     w0 = np.clip(_guess(layout, q0, q_goal, guess_T), lbx, ubx)
     holding = [q0] + ([q_goal] if task is None else [])
+    attempts: list[tuple[str, str, int, float]] = []
     if torque and any((np.abs(robot.gravity(q)) > limits.effort).any() for q in holding):
         status, w, solve_time, iterations, value = "infeasible", w0, 0.0, 0, float("nan")
     else:
-        nlpsol = tr.solver(solver, (("max_iter", max_iter), ("tol", tol)))
-        start = time.perf_counter()
-        out = nlpsol(x0=w0, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg,
-                     p=np.concatenate([weights, target]))
-        solve_time = time.perf_counter() - start
-        stats = nlpsol.stats()
-        status, iterations = _status(stats), int(stats.get("iter_count", 0))
-        w, value = np.asarray(out["x"]).ravel(), float(out["f"])
-        g = np.asarray(out["g"]).ravel()
-        if status == "converged" and max(_violation(w, lbx, ubx),
-                                         _violation(g, lbg, ubg)) > _CONSTRAINT_TOL:
-            status = "constraint_violation"
+        order = [solver] + (["ipopt"] if solver == "fatrop" and fallback else [])
+        for name in order:
+            status, w, value, elapsed, iterations = _run(
+                tr, name, (("max_iter", max_iter), ("tol", tol)), w0, lbx, ubx, lbg, ubg,
+                np.concatenate([weights, target]))
+            attempts.append((name, status, iterations, elapsed))
+            if status == "converged":
+                break
+        solver = name
+        solve_time = sum(a[3] for a in attempts)
     X, U = layout.split(w)
     nq = robot.nq
     q, qd = X[:, :nq], X[:, nq:2 * nq]
@@ -288,7 +308,7 @@ def optimize(robot: Robot, q_start: ArrayLike, goal: ArrayLike | Task,
     h = X[0, -1]
     result = Trajectory(status, h * layout.intervals, solve_time, iterations, solver, model,
                         h * np.arange(knots), q, qd, qdd, robot.batch("rnea", q, qd, qdd), U,
-                        limits, value)
+                        limits, value, attempts)
     if not result.converged:
         reason = "the start or goal cannot be held at rest within the effort limit" \
             if iterations == 0 and status == "infeasible" else f"{solver}: {status}"

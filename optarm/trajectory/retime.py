@@ -14,7 +14,7 @@ segment (x_{i+1} = x_i + 2 Δs u_i). Every limit is linear in (u, x) at a grid p
 The backward pass computes each grid point's controllable set of x (the path ends at rest),
 the forward pass starts at rest and takes the largest acceleration that stays controllable
 (``c/topp.c``; a Python transcription of the same passes runs where C cannot be compiled).
-Constraints are imposed at the grid points (collocation).
+Constraints are imposed at the grid points (collocation; the last point's on the last segment).
 """
 
 from __future__ import annotations
@@ -37,8 +37,8 @@ from optarm.trajectory.limits import TrajectoryLimits, trajectory_limits
 if TYPE_CHECKING:
     from optarm.robot import Robot
 
-__all__ = ["TimedPath", "retime", "path_spline", "path_constraints", "topp_passes",
-           "TOPP_SOURCE"]
+__all__ = ["TimedPath", "retime", "path_spline", "path_constraints", "with_end_rows",
+           "topp_passes", "TOPP_SOURCE"]
 
 TOPP_SOURCE = Path(__file__).parent / "c" / "topp.c"
 """The C of the two passes."""
@@ -88,6 +88,23 @@ def path_constraints(robot: Robot, q: np.ndarray, qs: np.ndarray, qss: np.ndarra
                           for v in (alpha, beta, gamma))
     gamma[alpha == 0] = np.where(beta[alpha == 0] == 0, np.inf, gamma[alpha == 0])
     return alpha, beta, gamma, xmax
+
+
+def with_end_rows(ds: np.ndarray, alpha: np.ndarray, beta: np.ndarray,
+                  gamma: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The rows with the last grid point's rows added to the last segment's.
+
+    The passes impose a point's rows on (u_i, x_i) of the segment that starts there; the last
+    point starts none, so its rows are imposed on the last segment through x_n = x + 2 Δs u:
+    (alpha_n + 2 Δs beta_n) u + beta_n x <= gamma_n (so that arriving at rest is in the limits).
+    """
+    n = len(ds)
+    extra_a, extra_b = np.zeros_like(alpha), np.zeros_like(beta)
+    extra_c = np.full_like(gamma, np.inf)
+    extra_a[n - 1] = alpha[n] + 2 * ds[n - 1] * beta[n]
+    extra_b[n - 1] = beta[n]
+    extra_c[n - 1] = gamma[n]
+    return np.hstack([alpha, extra_a]), np.hstack([beta, extra_b]), np.hstack([gamma, extra_c])
 
 
 class _Library:
@@ -266,7 +283,7 @@ def retime(robot: Robot, waypoints: ArrayLike, velocity_limit: ArrayLike | None 
     q, qs, qss = spline(s), spline(s, 1), spline(s, 2)
     start = time.perf_counter()
     alpha, beta, gamma, xmax = path_constraints(robot, q, qs, qss, limits)
-    passes = topp_passes(np.diff(s), alpha, beta, gamma, xmax)
+    passes = topp_passes(np.diff(s), *with_end_rows(np.diff(s), alpha, beta, gamma), xmax)
     if isinstance(passes, int):
         nan = np.full(grid + 1, np.nan)
         warnings.warn(f"{where}: the path cannot be timed within the limits (grid point "

@@ -1,0 +1,250 @@
+"""trajectory.optimize and trajectory.retime, checked against ruckig, Pinocchio and toppra."""
+
+import warnings
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from optarm import InputError, SolveWarning, ik, load_robot, trajectory
+from optarm.trajectory.limits import trajectory_limits
+from optarm.trajectory.retime import path_constraints, path_spline, topp_passes
+from optarm.trajectory.transcription import transcription
+
+ruckig = pytest.importorskip("ruckig")
+
+
+@pytest.fixture(scope="module")
+def ur5():
+    return load_robot("ur5")
+
+
+@pytest.fixture(scope="module")
+def panda():
+    return load_robot("panda")
+
+
+def inner(robot, rng, margin=0.3):
+    """A random configuration well inside the limits (finite ranges only)."""
+    lo = np.where(np.isfinite(robot.lower), robot.lower, -np.pi)
+    hi = np.where(np.isfinite(robot.upper), robot.upper, np.pi)
+    return lo + (hi - lo) * (margin + (1 - 2 * margin) * rng.random(robot.nq))
+
+
+def ruckig_duration(q0, q1, v, a):
+    n = len(q0)
+    inp = ruckig.InputParameter(n)
+    inp.current_position, inp.target_position = q0, q1
+    inp.max_velocity, inp.max_acceleration = v, a
+    inp.max_jerk = [float("inf")] * n
+    out = ruckig.Trajectory(n)
+    assert ruckig.Ruckig(n).calculate(inp, out) == ruckig.Result.Working
+    return out.duration
+
+
+def pin_rnea(robot, q, qd, qdd):
+    model, data = robot.pinocchio_model, robot.pinocchio_model.createData()
+    return np.array([pin.rnea(model, data, robot.pinocchio_configuration(a), b, c)
+                     for a, b, c in zip(q, qd, qdd, strict=True)])
+
+
+def dense(traj, per_interval=20):
+    return traj.sample(np.linspace(0, traj.duration, per_interval * (len(traj.t) - 1) + 1))
+
+
+@pytest.mark.parametrize("name", ["ur5", "panda"])
+def test_minimum_time_with_kinematic_limits_matches_ruckig_and_is_never_shorter(name, request):
+    robot = request.getfixturevalue(name)
+    rng = np.random.default_rng(11)
+    for _ in range(3):
+        q0, q1 = inner(robot, rng), inner(robot, rng)
+        a = rng.uniform(2.0, 8.0, robot.nq)
+        traj = trajectory.optimize(robot, q0, q1, acceleration_limit=a, effort_limit=np.inf)
+        assert traj.converged, traj.status
+        reference = ruckig_duration(q0, q1, robot.velocity_limit, a)
+        assert 0.999 <= traj.duration / reference <= 1.03, (traj.duration, reference)
+        q, qd, qdd = dense(traj)
+        assert (np.abs(qd) <= robot.velocity_limit + 1e-3).all()
+        assert (np.abs(qdd) <= a + 1e-3).all()
+        assert (q >= robot.lower - 1e-3).all() and (q <= robot.upper + 1e-3).all()
+        np.testing.assert_allclose(traj.q[[0, -1]], [q0, q1], atol=1e-9)
+        np.testing.assert_allclose(traj.qd[[0, -1]], 0, atol=1e-9)
+
+
+def test_jerk_limits_hold_between_knots_and_the_motion_is_continuous(ur5):
+    rng = np.random.default_rng(3)
+    q0, q1 = inner(ur5, rng), inner(ur5, rng)
+    traj = trajectory.optimize(ur5, q0, q1, acceleration_limit=6.0, jerk_limit=40.0,
+                               effort_limit=np.inf)
+    assert traj.converged and traj.model == "jerk"
+    t = np.linspace(0, traj.duration, 2001)
+    q, qd, qdd = traj.sample(t)
+    assert (np.abs(qd) <= ur5.velocity_limit + 1e-3).all()
+    assert (np.abs(qdd) <= 6.0 + 1e-3).all()
+    jerk = np.diff(qdd, axis=0) / np.diff(t)[:, None]
+    assert (np.abs(jerk) <= 40.0 * (1 + 1e-3)).all()
+    # the sampled motion is the integral of itself: q̇ and q̈ are q's derivatives
+    np.testing.assert_allclose(np.gradient(q, t, axis=0)[1:-1], qd[1:-1], atol=2e-3)
+    np.testing.assert_allclose(traj.qdd[[0, -1]], 0, atol=1e-9)
+
+
+@pytest.mark.parametrize("cost, kwargs", [("time", {"acceleration_limit": 6.0}),
+                                          ("jerk", {"duration": 2.5})])
+def test_torques_are_pinocchios_and_within_the_limits(ur5, cost, kwargs):
+    rng = np.random.default_rng(5)
+    q0, q1 = inner(ur5, rng), inner(ur5, rng)
+    free = trajectory.optimize(ur5, q0, q1, cost=cost, effort_limit=np.inf, **kwargs)
+    holding = np.maximum(np.abs(ur5.gravity(q0)), np.abs(ur5.gravity(q1)))
+    share = 0.7 if cost == "time" else 0.9   # a fixed duration leaves less room
+    effort = np.maximum(share * np.abs(free.tau).max(axis=0), 1.1 * holding + 0.05)
+    traj = trajectory.optimize(ur5, q0, q1, cost=cost, effort_limit=effort, **kwargs)
+    assert traj.converged, traj.status
+    reference = pin_rnea(ur5, traj.q, traj.qd, traj.qdd)
+    np.testing.assert_allclose(traj.tau, reference, atol=1e-8)
+    assert (np.abs(reference) <= effort + 1e-6).all()
+    q, qd, qdd = dense(traj)
+    assert (np.abs(pin_rnea(ur5, q, qd, qdd)) <= 1.01 * effort).all()
+    if cost == "time":   # a binding torque limit lengthens the motion
+        assert np.abs(free.tau).max(axis=0).__gt__(effort).any()
+        assert traj.duration > free.duration * 1.01
+        assert np.isclose(np.abs(traj.tau) / effort, 1.0, atol=1e-4).any()
+
+
+def test_a_pose_goal_is_met_at_rest_in_the_fixed_duration_within_the_limits(ur5):
+    rng = np.random.default_rng(8)
+    q0 = inner(ur5, rng)
+    target = ur5.fk(inner(ur5, rng))
+    traj = trajectory.optimize(ur5, q0, ik.Pose(target), duration=3.0, cost="jerk")
+    assert traj.converged, traj.status
+    np.testing.assert_allclose(ur5.fk(traj.q[-1]), target, atol=1e-6)
+    assert traj.duration == pytest.approx(3.0)
+    np.testing.assert_allclose(traj.qd[-1], 0, atol=1e-9)
+    q, _, _ = dense(traj)
+    assert (q >= ur5.lower - 1e-9).all() and (q <= ur5.upper + 1e-9).all()
+
+
+def test_fatrop_and_ipopt_agree_and_the_nlp_is_built_once(ur5):
+    rng = np.random.default_rng(9)
+    for _ in range(2):
+        q0, q1 = inner(ur5, rng), inner(ur5, rng)
+        costs = {}
+        for solver in ("fatrop", "ipopt"):
+            traj = trajectory.optimize(ur5, q0, q1, duration=2.0, cost="acceleration",
+                                       effort_limit=np.inf, solver=solver)
+            assert traj.converged and [a[0] for a in traj.attempts] == [solver]
+            costs[solver] = traj.cost
+        assert costs["fatrop"] == pytest.approx(costs["ipopt"], rel=1e-6)
+    built = transcription(ur5, 50, "acceleration", False, None)
+    assert transcription(ur5, 50, "acceleration", False, None) is built
+    assert {key[0] for key in built.solvers} == {"fatrop", "ipopt"}
+
+
+def test_torque_limits_below_gravity_fail_with_a_status_not_an_exception(ur5):
+    q = np.zeros(6)
+    q[1] = -0.3
+    weak = 0.1 * np.abs(ur5.gravity(q)).max() * np.ones(6)
+    with pytest.warns(SolveWarning):
+        traj = trajectory.optimize(ur5, q, q + 0.2, effort_limit=weak, acceleration_limit=5.0)
+    assert not traj.converged and traj.status == "infeasible"
+
+
+def test_bad_arguments_name_themselves(ur5):
+    q = np.zeros(6)
+    cases = [dict(knots=2), dict(solver="snopt"), dict(cost="speed"), dict(cost="time",
+             duration=1.0), dict(cost="jerk"), dict(velocity_limit=-1.0),
+             dict(acceleration_limit=[1.0, 2.0]), dict(effort_limit=np.nan),
+             dict(duration=-1.0, cost="jerk"), dict(cost={"time": -1})]
+    for kwargs in cases:
+        with pytest.raises(InputError):
+            trajectory.optimize(ur5, q, q + 0.1, **kwargs)
+    with pytest.raises(InputError, match="goal"):
+        trajectory.optimize(ur5, q, np.full(6, 10.0))
+    with pytest.raises(InputError, match="q_start"):
+        trajectory.optimize(ur5, np.full(6, 10.0), q)
+
+
+# -- retime ---------------------------------------------------------------------------------
+
+def toppra_duration(robot, waypoints, v, a, effort, grid):
+    ta = pytest.importorskip("toppra")
+    constraint, algorithm = ta.constraint, ta.algorithm
+    ta.setup_logging("ERROR")
+    path = ta.SplineInterpolator(np.linspace(0, 1, len(waypoints)), waypoints)
+    scheme = constraint.DiscretizationType.Collocation
+    rows = [constraint.JointVelocityConstraint(np.vstack([-v, v]).T),
+            constraint.JointAccelerationConstraint(np.vstack([-a, a]).T, scheme)]
+    if effort is not None:
+        model, data = robot.pinocchio_model, robot.pinocchio_model.createData()
+        rows.append(constraint.JointTorqueConstraint(
+            lambda q, qd, qdd: pin.rnea(model, data, q, qd, qdd), np.vstack([-effort, effort]).T,
+            np.zeros(robot.nq), scheme))
+    instance = algorithm.TOPPRA(rows, path, gridpoints=np.linspace(0, 1, grid + 1),
+                                parametrizer="ParametrizeConstAccel")
+    return instance.compute_trajectory().duration
+
+
+@pytest.mark.parametrize("name", ["ur5", "panda"])
+def test_retime_matches_toppra_and_stays_on_the_path(name, request):
+    robot = request.getfixturevalue(name)
+    rng = np.random.default_rng(21)
+    waypoints = np.array([inner(robot, rng) for _ in range(5)])
+    a = np.full(robot.nq, 6.0)
+    loose = trajectory.retime(robot, waypoints, acceleration_limit=a)
+    assert loose.converged
+    assert loose.duration == pytest.approx(
+        toppra_duration(robot, waypoints, robot.velocity_limit, a, None, 200), rel=0.01)
+    # torque limits that bind: the motion gets longer, toppra agrees
+    holding = np.abs(robot.batch("gravity", loose.q)).max(axis=0)  # moving slowly needs this
+    effort = np.maximum(0.8 * np.abs(loose.tau).max(axis=0), 1.05 * holding + 0.01)
+    tight = trajectory.retime(robot, waypoints, acceleration_limit=a, effort_limit=effort)
+    assert tight.converged and tight.duration > loose.duration
+    assert tight.duration == pytest.approx(
+        toppra_duration(robot, waypoints, robot.velocity_limit, a, effort, 200), rel=0.01)
+    assert (np.abs(tight.tau) <= effort * (1 + 1e-9)).all()
+    np.testing.assert_allclose(tight.tau, pin_rnea(robot, tight.q, tight.qd, tight.qdd),
+                               atol=1e-8)
+    t = np.linspace(0, tight.duration, 1000)
+    q, qd, _ = tight.sample(t)
+    on_path = path_spline(waypoints)(np.linspace(0, 1, 20001))
+    spacing = np.linalg.norm(np.diff(on_path, axis=0), axis=1).max()
+    gaps = np.sqrt(((q[:, None, :] - on_path[None, :, :]) ** 2).sum(-1)).min(axis=1)
+    assert gaps.max() <= spacing  # every sample is on the path, within the points' spacing
+    assert (np.diff(tight.s) > 0).all() and (tight.sd >= 0).all()
+    np.testing.assert_allclose(tight.sample([0.0, tight.duration])[0], waypoints[[0, -1]],
+                               atol=1e-12)
+    # limits are imposed at the grid points (collocation, as toppra's default for torques)
+    assert (np.abs(tight.qd) <= robot.velocity_limit * (1 + 1e-9)).all()
+    assert (np.abs(tight.qdd) <= a * (1 + 1e-9)).all()
+    assert (np.abs(qd) <= robot.velocity_limit * 1.02).all()
+
+
+def test_the_compiled_passes_equal_the_python_transcription(ur5):
+    rng = np.random.default_rng(4)
+    waypoints = np.array([inner(ur5, rng) for _ in range(4)])
+    s = np.linspace(0, 1, 81)
+    spline = path_spline(waypoints)
+    limits = trajectory_limits(ur5, "test", acceleration_limit=5.0,
+                               effort_limit=0.5 * ur5.effort_limit)
+    rows = path_constraints(ur5, spline(s), spline(s, 1), spline(s, 2), limits)
+    native = topp_passes(np.diff(s), *rows, native=True)
+    python = topp_passes(np.diff(s), *rows, native=False)
+    for a, b in zip(native, python, strict=True):
+        np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12)
+
+
+def test_retime_reports_a_path_it_cannot_time(ur5):
+    q = np.zeros(6)
+    q[1] = -0.5
+    waypoints = np.array([q, q + 0.3])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", SolveWarning)
+        with pytest.raises(SolveWarning):
+            trajectory.retime(ur5, waypoints, acceleration_limit=5.0, effort_limit=1.0)
+    with pytest.warns(SolveWarning):
+        timed = trajectory.retime(ur5, waypoints, acceleration_limit=5.0, effort_limit=1.0)
+    assert timed.status == "infeasible" and not timed.converged
+    for bad in (dict(grid=0), dict(velocity_limit=np.inf), dict(acceleration_limit="x")):
+        with pytest.raises(InputError):
+            trajectory.retime(ur5, waypoints, **bad)
+    with pytest.raises(InputError, match="waypoints"):
+        trajectory.retime(ur5, waypoints[:1])
