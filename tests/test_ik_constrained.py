@@ -174,9 +174,10 @@ def test_constrained_error_paths():
     message = "Unknown NLP solver 'snopt'. Available: 'fatrop', 'ipopt', 'sqpmethod'"
     with pytest.raises(optarm.SolverNotFound, match=message):
         ik.solve(robot, task, Q0, method="nlp", solver="snopt", limits=LAB_LIMITS)
-    message = "Unknown QP solver 'gurobi'. Available: 'box', 'daqp'"
-    with pytest.raises(optarm.SolverNotFound, match=message):
+    message = "Unknown QP solver 'gurobi'. Available: 'box', "   # then what qpsolvers has here
+    with pytest.raises(optarm.SolverNotFound, match=message) as caught:
         ik.solve(robot, task, Q0, method="qp", solver="gurobi", limits=LAB_LIMITS)
+    assert "'daqp'" in str(caught.value)
     message = "'restarts' option of ik.solve must be an integer >= 0"
     with pytest.raises(optarm.InputError, match=message):
         ik.solve(robot, task, Q0, method="qp", restarts=-1)
