@@ -129,7 +129,8 @@ def main() -> None:
                          f"{traj.iterations} it ({used}), {traj.duration:.3f} s, "
                          f"cost {traj.cost:.4g} |")
         if "min jerk" in label and "no torque" in label:
-            t, (status, iters) = median_time(optas_run(URDF_DIR / SHIPPED["ur5"][0], 50, 2.0), args.repeats)
+            urdf = URDF_DIR / SHIPPED["ur5"][0]
+            t, (status, iters) = median_time(optas_run(urdf, 50, 2.0), args.repeats)
             lines.append(f"| {label} | OpTaS (IPOPT) | {1e3 * t:.1f} | {status}, {iters} it |")
     text = "\n".join(lines) + "\n"
     print(text)

@@ -62,16 +62,23 @@ def ik_convergence(result, path, title: str = "") -> Path:
     return save(fig, path)
 
 
-def _stacked(t, series, ylabels, path, names=None, title: str = "") -> Path:
-    """One panel per series against time: (N, n) arrays get one line per joint, (N,) one line."""
+def _stacked(t, series, ylabels, path, names=None, title: str = "", bounds=None) -> Path:
+    """One panel per series against time: (N, n) arrays get one line per joint, (N,) one line.
+
+    `bounds`: per panel None or (n,) limits drawn dashed at ±limit in the joint's colour.
+    """
     plt = pyplot()
-    fig, axes = plt.subplots(len(series), 1, figsize=(8, 7), sharex=True)
-    for ax, values, ylabel in zip(axes, series, ylabels, strict=True):
+    fig, axes = plt.subplots(len(series), 1, figsize=(8, 2 + 1.6 * len(series)), sharex=True)
+    for k, (ax, values, ylabel) in enumerate(zip(axes, series, ylabels, strict=True)):
         if values.ndim == 1:
             ax.plot(t, values, "k")
         else:
             for j in range(values.shape[1]):
-                ax.plot(t, values[:, j], label=names[j] if names else f"q{j + 1}")
+                line, = ax.plot(t, values[:, j], label=names[j] if names else f"q{j + 1}")
+                limit = None if bounds is None or bounds[k] is None else bounds[k][j]
+                if limit is not None and limit < float("inf"):
+                    for sign in (-1, 1):
+                        ax.axhline(sign * limit, color=line.get_color(), ls="--", lw=0.8)
         ax.set_ylabel(ylabel)
         ax.grid(True, alpha=0.3)
     axes[0].legend(fontsize=7, ncol=3)
@@ -84,6 +91,13 @@ def joint_trajectories(t, q, qd, qdd, path, names=None, title: str = "") -> Path
     """Joint positions, velocities and accelerations against time."""
     return _stacked(t, (q, qd, qdd), ("q [rad]", "q̇ [rad/s]", "q̈ [rad/s²]"), path, names,
                     title)
+
+
+def limited_profiles(t, q, qd, qdd, tau, limits, path, names=None, title: str = "") -> Path:
+    """q, q̇, q̈ and τ against time with their limits dashed (a `TrajectoryLimits`)."""
+    return _stacked(t, (q, qd, qdd, tau), ("q [rad]", "q̇ [rad/s]", "q̈ [rad/s²]", "τ [N·m]"),
+                    path, names, title,
+                    bounds=(None, limits.velocity, limits.acceleration, limits.effort))
 
 
 def line_tracking(line, path, title: str = "") -> Path:

@@ -11,14 +11,15 @@ import warnings
 from pathlib import Path
 
 from optarm.errors import OptarmError, ProblemError
-from optarm.experiments import ik, simulation, trajectory
+from optarm.experiments import ik, simulation, trajectory, trajopt
 from optarm.experiments.schema import Kind, Outcome, Problem, Reader, expect_checks
 from optarm.viz import Scene
 
 __all__ = ["KINDS", "load_problem", "load_problems", "run_problem", "plot_outcome", "scene_of"]
 
 KINDS: dict[str, Kind] = {"ik": ik.KIND, "simulation": simulation.KIND,
-                          "trajectory": trajectory.KIND}
+                          "trajectory": trajectory.KIND, "trajopt": trajopt.TRAJOPT,
+                          "retime": trajopt.RETIME}
 """Problem kinds by name; a new kind is one module here and one entry."""
 
 

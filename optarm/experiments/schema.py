@@ -105,6 +105,15 @@ class Reader:
             raise ProblemError(f"{self._where(key)} must have {size} entries. Got {out.size}.")
         return out
 
+    def matrix(self, key: str, columns: int, min_rows: int = 1) -> np.ndarray:
+        """`key` as a (rows, columns) float array from a list of lists of numbers."""
+        rows = self.values.get(key)
+        if not isinstance(rows, list) or len(rows) < min_rows or \
+                not all(isinstance(r, list) and len(r) == columns for r in rows):
+            raise ProblemError(f"{self._where(key)} must be a list of at least {min_rows} "
+                               f"lists of {columns} numbers.")
+        return np.array([[self.to_number(key, v) for v in r] for r in rows])
+
     def integer(self, key: str, default: int | None = None) -> int:
         """`key` as an int; `default` if absent."""
         value = self.values.get(key, default)

@@ -1,0 +1,127 @@
+"""The "trajopt" and "retime" problem kinds: optimized motions and time-optimal retiming.
+
+``kind = "trajopt"``: [trajopt] q_start, and goal (a configuration) or a [task] table (an IK
+goal); duration (absent: free), cost ("time", "effort", "acceleration", "jerk"), knots,
+velocity/acceleration/jerk/effort limits, solver. ``kind = "retime"``: [retime] waypoints (a
+list of configurations), velocity/acceleration/effort limits, grid. A limit is a number or a
+vector; "urdf" takes the URDF's (the default for velocity and, in trajopt, effort), "inf" none.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from optarm import plots, trajectory, viz
+from optarm.errors import ProblemError
+from optarm.experiments.ik import KIND as IK
+from optarm.experiments.ik import make_task
+from optarm.experiments.schema import Kind, Outcome, Problem, Reader
+from optarm.trajectory.optimize import SOLVERS
+from optarm.trajectory.transcription import COSTS
+
+EXPECT_KEYS = ("status", "converged", "max_duration", "min_duration", "max_torque_ratio",
+               "max_solve_time", "max_goal_error")
+TRAJOPT_KEYS = ("q_start", "goal", "duration", "cost", "knots", "velocity_limit",
+                "acceleration_limit", "jerk_limit", "effort_limit", "solver")
+RETIME_KEYS = ("waypoints", "velocity_limit", "acceleration_limit", "effort_limit", "grid")
+
+
+def _limit(table: Reader, key: str, nq: int, urdf: np.ndarray | None):
+    if not table.has(key):
+        return None
+    if table.values[key] == "inf":
+        return np.inf
+    if table.values[key] == "urdf":
+        if urdf is None:
+            raise ProblemError(f"{table.path}: [{table.table}] {key} has no URDF value.")
+        return urdf
+    if isinstance(table.values[key], list):
+        return table.vector(key, nq)
+    return table.number(key)
+
+
+def _summary(result, limits_effort) -> dict:
+    ratio = np.abs(result.tau) / limits_effort if np.isfinite(limits_effort).any() else None
+    return {"status": result.status, "converged": result.converged,
+            "duration": result.duration, "solve_time": result.solve_time,
+            "torque_ratio": float(np.nanmax(ratio)) if ratio is not None else 0.0}
+
+
+def run_trajopt(problem: Problem):
+    """Solve the [trajopt] motion and summarise it."""
+    robot = problem.robot()
+    table = problem.reader("trajopt")
+    nq = robot.nq
+    if ("task" in problem.tables) == table.has("goal"):
+        raise ProblemError(f"{problem.path}: give either [trajopt] goal or a [task] table.")
+    task = make_task(problem, robot) if "task" in problem.tables else None
+    goal = task if task is not None else table.vector("goal", nq)
+    result = trajectory.optimize(
+        robot, table.vector("q_start", nq), goal,
+        duration=table.number("duration") if table.has("duration") else None,
+        cost=table.string("cost", "time", choices=COSTS),
+        knots=table.integer("knots", 50),
+        velocity_limit=_limit(table, "velocity_limit", nq, robot.velocity_limit),
+        acceleration_limit=_limit(table, "acceleration_limit", nq, None),
+        jerk_limit=_limit(table, "jerk_limit", nq, None),
+        effort_limit=_limit(table, "effort_limit", nq, robot.effort_limit),
+        solver=table.string("solver", "fatrop", choices=SOLVERS))
+    summary = _summary(result, result.limits.effort)
+    summary.update(method=f"trajopt/{result.solver}", iterations=result.iterations,
+                   q=result.q[-1].tolist())
+    if task is not None:
+        summary["goal_error"] = float(np.linalg.norm(
+            robot.fk(result.q[-1])[:3, 3] - task.position()))
+    return result, summary
+
+
+def run_retime(problem: Problem):
+    """Time the [retime] path and summarise it."""
+    robot = problem.robot()
+    table = problem.reader("retime")
+    nq = robot.nq
+    waypoints = table.matrix("waypoints", nq, min_rows=2)
+    result = trajectory.retime(
+        robot, waypoints, velocity_limit=_limit(table, "velocity_limit", nq, robot.velocity_limit),
+        acceleration_limit=_limit(table, "acceleration_limit", nq, None),
+        effort_limit=_limit(table, "effort_limit", nq, robot.effort_limit),
+        grid=table.integer("grid", 200))
+    summary = _summary(result, result.limits.effort)
+    summary.update(method="retime/topp-ra", iterations=len(result.s) - 1,
+                   q=result.q[-1].tolist())
+    return result, summary
+
+
+def plot(outcome: Outcome, path: Path) -> Path:
+    """q, q̇, q̈ and τ against time, limits dashed."""
+    result = outcome.result
+    robot = outcome.problem.robot()
+    if result.converged and hasattr(result, "sample"):
+        t = np.linspace(0.0, result.duration, 400)
+        q, qd, qdd = result.sample(t)
+        tau = robot.batch("rnea", q, qd, qdd)
+    else:
+        t, q, qd, qdd, tau = result.t, result.q, result.qd, result.qdd, result.tau
+    return plots.limited_profiles(t, q, qd, qdd, tau, result.limits, path, robot.joint_names,
+                                  title=f"{outcome.problem.name}: {result.status}, "
+                                        f"{result.duration:.3f} s")
+
+
+def scene(outcome: Outcome) -> viz.Scene:
+    """The motion animated, with the end-effector path."""
+    robot = outcome.problem.robot()
+    result = outcome.result
+    t = np.linspace(0.0, result.duration, 200) if result.converged else result.t
+    q = result.sample(t)[0] if result.converged else result.q
+    s = viz.Scene()
+    s.add_path(robot.batch("fk", q)[:, :3, 3], name="end_effector")
+    s.animate(s.add_robot(robot, q[0]), t, q)
+    return s
+
+
+TRAJOPT = Kind(tables={"trajopt": TRAJOPT_KEYS, "task": IK.tables["task"],
+                       "expect": EXPECT_KEYS}, run=run_trajopt, plot=plot, scene=scene)
+RETIME = Kind(tables={"retime": RETIME_KEYS, "expect": EXPECT_KEYS}, run=run_retime, plot=plot,
+              scene=scene)
