@@ -19,7 +19,9 @@ The cost is Σ weights · (time N·h, effort ∫‖τ‖², acceleration ∫‖q
 weights and the goal as NLP parameters, so one NLP per robot, knot count, model, torque rows
 and goal kind serves every start, goal, limit set and cost. The stage function and its first
 and second derivatives are generated as C once (one interval's code, mapped over the
-intervals) and cached on disk; the solvers call them through CasADi's external functions.
+intervals) and cached on disk; the solvers call them through CasADi's external functions, and
+get the NLP's Jacobian and Hessian assembled from them block by block
+(`optarm.trajectory.derivatives`).
 """
 
 from __future__ import annotations
@@ -34,6 +36,7 @@ from optarm.compile import c_name, cached_library, jit_enabled
 from optarm.ik.problem import expressions, function_name
 from optarm.robot import built_once
 from optarm.symbolic import GRAVITY
+from optarm.trajectory.derivatives import assembled
 
 if TYPE_CHECKING:
     from optarm.ik.tasks import Task
@@ -165,6 +168,8 @@ class Transcription:
     nlp: dict
     equality: list[bool]
     expand: bool
+    stage: ca.Function
+    end: ca.Function
     solvers: dict[tuple, ca.Function] = field(default_factory=dict)
 
     def solver(self, name: str, options: tuple[tuple[str, object], ...]) -> ca.Function:
@@ -178,6 +183,10 @@ class Transcription:
             else:
                 opts = {"ipopt": {"print_level": 0, "sb": "yes", **inner}}
             opts.update({"print_time": False, "expand": self.expand, "error_on_fail": False})
+            if not self.expand:   # compiled stages: the block-structured derivatives
+                opts["cache"] = assembled(name, self.nlp["x"], self.nlp["p"], self.stage,
+                                          self.end, self.layout.intervals, self.layout.nx,
+                                          len(COSTS))
             self.solvers[key] = ca.nlpsol(f"trajopt_{name}", name, self.nlp, opts)
         return self.solvers[key]
 
@@ -212,4 +221,4 @@ def transcription(robot: Robot, knots: int, model: str, torque: bool,
     nlp = {"x": ca.vertcat(*Z, x_end), "p": ca.vertcat(weights, target), "f": ca.sum2(L),
            "g": ca.vertcat(*g)}
     return Transcription(layout, torque, task, path_rows, end_rows, nlp, equality,
-                         expand=not jit_enabled())
+                         expand=not jit_enabled(), stage=stage, end=end)

@@ -1,0 +1,92 @@
+"""The NLP's Jacobian and Lagrangian Hessian assembled from the compiled stage derivatives.
+
+CasADi would differentiate the mapped stage function as a whole (directional derivatives over
+all intervals, several times slower); here each interval's Jacobian and Hessian block comes
+from the compiled ``jac_`` and ``jac_adj1_`` functions, mapped over the intervals, and is
+placed in the NLP's block structure: the shooting rows x_{k+1} − F(z_k) give −∂F/∂z_k and an
+identity on x_{k+1}; the Hessian is block diagonal (x_{k+1} enters stage k linearly).
+The functions are handed to the solvers through nlpsol's function cache.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+__all__ = ["assembled"]
+
+
+def _blocks(matrix: ca.MX, rows: int, cols: int, count: int) -> list[ca.MX]:
+    return [matrix[:rows, k * cols:(k + 1) * cols] for k in range(count)]
+
+
+def _identity(n: int, nx: int, nz: int, stage_rows: int, shape: tuple[int, int]) -> ca.DM:
+    """The +I of x_{k+1} in the shooting rows of every interval."""
+    rows = np.concatenate([k * stage_rows + np.arange(nx) for k in range(n)])
+    cols = np.concatenate([(k + 1) * nz + np.arange(nx) for k in range(n)])
+    sp = ca.Sparsity.triplet(shape[0], shape[1], rows.tolist(), cols.tolist())
+    return ca.DM(sp, 1.0)
+
+
+def assembled(solver: str, w: ca.MX, p: ca.MX, stage: ca.Function, end: ca.Function,
+              n: int, nx: int, n_weights: int) -> dict[str, ca.Function]:
+    """nlp_jac_g and nlp_hess_l (in `solver`'s signature: "fatrop" or "ipopt") for the cache.
+
+    Args:
+        solver: "fatrop" (full Hessian and the Lagrangian's gradient) or "ipopt" (upper
+            triangle).
+        w: the decision vector (z_0, ..., z_{N-1}, x_N).
+        p: the parameters (weights, target).
+        stage: (z, weights) -> (c = [x⁺; path rows], cost), with compiled derivatives.
+        end: (x_N, target) -> rows of the last knot.
+        n: the number of intervals.
+        nx: the state size.
+        n_weights: the length of the weights.
+    """
+    nz = stage.size1_in(0)
+    rows = stage.size1_out(0)
+    end_rows = end.size1_out(0)
+    Z = ca.reshape(w[:n * nz], nz, n)
+    x_end = w[n * nz:]
+    weights, target = p[:n_weights], p[n_weights:]
+    W = ca.repmat(weights, 1, n)
+    C, L = stage.map(n)(Z, W)
+    sign = ca.DM(np.r_[-np.ones(nx), np.ones(rows - nx)])
+    # Jacobian of g = [x_{k+1} − F(z_k); P(z_k)]_k, end(x_N)
+    jac = stage.jacobian().map(n)
+    J_all = jac(Z, W, ca.MX(rows, n), ca.MX(1, n))[0]
+    blocks = [ca.diag(sign) @ b for b in _blocks(J_all, rows, nz, n)]
+    end_jac = end.jacobian()(x_end, target, ca.MX(end_rows, 1))[0]
+    J = ca.diagcat(*blocks, end_jac)
+    J = J + _identity(n, nx, nz, rows, J.shape)
+    g = ca.vertcat(ca.vec(ca.vertcat(-C[:nx, :], C[nx:, :])
+                          + ca.vertcat(ca.horzcat(Z[:nx, 1:], x_end), ca.MX(rows - nx, n))),
+                   end(x_end, target))
+    # Hessian of σ f + λᵀ g: stage blocks from the adjoint's Jacobian, seeds (−λ_F, λ_P, σ)
+    lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", n * rows + end_rows)
+    Lam = ca.reshape(lam_g[:n * rows], rows, n)
+    lam_end = lam_g[n * rows:]
+    seeds = ca.vertcat(-Lam[:nx, :], Lam[nx:, :])
+    adjoint = stage.reverse(1)
+    hess = adjoint.jacobian().map(n)
+    zero_z, zero_w = ca.MX(nz, n), ca.MX(n_weights, n)
+    H_all = hess(Z, W, ca.MX(rows, n), ca.MX(1, n), seeds, ca.repmat(lam_f, 1, n),
+                 zero_z, zero_w)[0]
+    end_adjoint = end.reverse(1)
+    H_end = end_adjoint.jacobian()(x_end, target, ca.MX(end_rows, 1), lam_end,
+                                   ca.MX(nx, 1), ca.MX(end.size1_in(1), 1))[0]
+    H = ca.diagcat(*_blocks(H_all, nz, nz, n), H_end)
+    # the Lagrangian's gradient: stage adjoints, the identities' λ_F on x_{k+1}, the end's
+    adj = adjoint.map(n)(Z, W, C, L, seeds, ca.repmat(lam_f, 1, n))[0]
+    shifted = ca.horzcat(ca.MX(nx, 1), Lam[:nx, :n - 1])
+    grad = ca.vertcat(ca.vec(adj + ca.vertcat(shifted, ca.MX(nz - nx, n))),
+                      Lam[:nx, n - 1] + end_adjoint(x_end, target, end(x_end, target),
+                                                    lam_end)[0])
+    jac_g = ca.Function("nlp_jac_g", [w, p], [g, J], ["x", "p"], ["g", "jac_g_x"])
+    if solver == "fatrop":
+        hess_l = ca.Function("nlp_hess_l", [w, p, lam_f, lam_g], [grad, H],
+                             ["x", "p", "lam_f", "lam_g"], ["grad_gamma_x", "hess_gamma_x_x"])
+    else:
+        hess_l = ca.Function("nlp_hess_l", [w, p, lam_f, lam_g], [ca.triu(H)],
+                             ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
+    return {"nlp_jac_g": jac_g, "nlp_hess_l": hess_l}
