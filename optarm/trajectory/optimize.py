@@ -21,7 +21,7 @@ from optarm._validate import as_float, as_int, as_vector
 from optarm.errors import InputError, SolveWarning
 from optarm.ik import Task, solve
 from optarm.trajectory.limits import TrajectoryLimits, trajectory_limits
-from optarm.trajectory.quintic import REST_TO_REST_PEAKS, Quintic
+from optarm.trajectory.quintic import Quintic
 from optarm.trajectory.transcription import COSTS, Layout, transcription
 
 if TYPE_CHECKING:
@@ -126,11 +126,20 @@ def _goal(robot: Robot, goal, q_start: np.ndarray, limits: TrajectoryLimits):
     return q_goal, None
 
 
-def _quintic_duration(move: np.ndarray, limits: TrajectoryLimits) -> float:
-    """The shortest rest-to-rest quintic within the kinematic limits (infinite ones ignored)."""
-    cv, ca_, cj = REST_TO_REST_PEAKS
-    T = np.maximum.reduce([cv * move / limits.velocity, np.sqrt(ca_ * move / limits.acceleration),
-                           np.cbrt(cj * move / limits.jerk)])
+def _guess_duration(move: np.ndarray, limits: TrajectoryLimits) -> float:
+    """A duration guess of a free-time motion: the slowest joint's time-optimal profile.
+
+    Per joint, the trapezoidal (bang-coast-bang) time for a move h under v and a (ruckig's
+    time-optimal duration with an infinite jerk limit), and (32 h / j)^(1/3) under a jerk
+    limit alone; infinite limits impose nothing (1 s when nothing does).
+    """
+    v, a, j = limits.velocity, limits.acceleration, limits.jerk
+    with np.errstate(divide="ignore", invalid="ignore"):
+        coast = move / v + v / a
+        triangle = 2.0 * np.sqrt(move / a)
+        trapezoid = np.where(move * a <= v**2, triangle, coast)
+        trapezoid = np.where(np.isfinite(a), trapezoid, move / v)
+        T = np.maximum(np.nan_to_num(trapezoid, nan=0.0, posinf=0.0), np.cbrt(32 * move / j))
     return float(np.max(T)) or 1.0
 
 
@@ -281,7 +290,7 @@ def optimize(robot: Robot, q_start: ArrayLike, goal: ArrayLike | Task,
     torque = bool(np.isfinite(limits.effort).any() or weights[1] > 0)
     tr = transcription(robot, knots, model, torque, task)
     layout = tr.layout
-    guess_T = duration or _quintic_duration(np.abs(q_goal - q0), limits)
+    guess_T = duration or _guess_duration(np.abs(q_goal - q0), limits)
     lbx, ubx = _bounds(layout, limits, q0, None if task is not None else q_goal, duration)
     lbg, ubg = _row_bounds(tr, limits)
     target = task.parameters() if task is not None else np.zeros(0)
