@@ -248,3 +248,35 @@ def test_retime_reports_a_path_it_cannot_time(ur5):
             trajectory.retime(ur5, waypoints, **bad)
     with pytest.raises(InputError, match="waypoints"):
         trajectory.retime(ur5, waypoints[:1])
+
+
+# -- problem kinds ----------------------------------------------------------------------------
+
+def test_trajopt_and_retime_problems_run_plot_and_animate(tmp_path):
+    from pathlib import Path
+
+    from optarm.errors import ProblemError
+    from optarm.experiments import load_problem, plot_outcome, run_problem, scene_of
+
+    folder = Path(__file__).parents[1] / "problems"
+    problems = sorted(folder.glob("trajopt_*.toml")) + sorted(folder.glob("retime_*.toml"))
+    kinds = set()
+    for path in problems:
+        problem = load_problem(path)
+        if problem.kind not in ("trajopt", "retime"):
+            continue
+        kinds.add(problem.kind)
+        outcome = run_problem(problem)
+        assert outcome.passed, (path.name, outcome.checks)
+        assert plot_outcome(outcome, tmp_path / f"{path.stem}.png").stat().st_size > 10_000
+        scene = scene_of(outcome)
+        assert len(scene.commands) > 2   # the robot, the path and the animation
+    assert kinds == {"trajopt", "retime"}
+    bad = tmp_path / "bad.toml"
+    bad.write_text('[problem]\nrobot = "ur5"\nkind = "retime"\n[retime]\nwaypoints = [[0, 1]]\n')
+    with pytest.raises(ProblemError, match="waypoints"):
+        run_problem(load_problem(bad))
+    bad.write_text('[problem]\nrobot = "ur5"\nkind = "trajopt"\n[trajopt]\n'
+                   'q_start = [0, 0, 0, 0, 0, 0]\ngoal = [0, 0, 0, 0, 0, 0.5]\ncost = "speed"\n')
+    with pytest.raises(ProblemError, match="cost"):
+        run_problem(load_problem(bad))

@@ -3,7 +3,9 @@
 ``kind = "trajopt"``: [trajopt] q_start, and goal (a configuration) or a [task] table (an IK
 goal); duration (absent: free), cost ("time", "effort", "acceleration", "jerk"), knots,
 velocity/acceleration/jerk/effort limits, solver. ``kind = "retime"``: [retime] waypoints (a
-list of configurations), velocity/acceleration/effort limits, grid. A limit is a number or a
+list of configurations) or the joint path of a Cartesian line (line_q_init, line_end_point,
+line_waypoints: `track_line` from the ee position at line_q_init, sampled at that many
+waypoints), velocity/acceleration/effort limits, grid. A limit is a number or a
 vector; "urdf" takes the URDF's (the default for velocity and, in trajopt, effort), "inf" none.
 """
 
@@ -22,10 +24,11 @@ from optarm.trajectory.optimize import SOLVERS
 from optarm.trajectory.transcription import COSTS
 
 EXPECT_KEYS = ("status", "converged", "max_duration", "min_duration", "max_torque_ratio",
-               "max_solve_time", "max_goal_error")
+               "max_solve_time", "max_goal_error", "max_line_deviation")
 TRAJOPT_KEYS = ("q_start", "goal", "duration", "cost", "knots", "velocity_limit",
                 "acceleration_limit", "jerk_limit", "effort_limit", "solver")
-RETIME_KEYS = ("waypoints", "velocity_limit", "acceleration_limit", "effort_limit", "grid")
+RETIME_KEYS = ("waypoints", "line_q_init", "line_end_point", "line_waypoints",
+               "velocity_limit", "acceleration_limit", "effort_limit", "grid")
 
 
 def _limit(table: Reader, key: str, nq: int, urdf: np.ndarray | None):
@@ -82,7 +85,15 @@ def run_retime(problem: Problem):
     robot = problem.robot()
     table = problem.reader("retime")
     nq = robot.nq
-    waypoints = table.matrix("waypoints", nq, min_rows=2)
+    line = None
+    if table.has("line_end_point"):   # the joint path of a tracked Cartesian line
+        q_init = table.vector("line_q_init", nq)
+        start, end = robot.fk(q_init)[:3, 3], table.vector("line_end_point", 3)
+        line = trajectory.track_line(robot, start, end, 1.0, q_init=q_init, dt=1e-2)
+        count = table.integer("line_waypoints", 10)
+        waypoints = line.q[np.linspace(0, len(line.q) - 1, max(count, 2)).round().astype(int)]
+    else:
+        waypoints = table.matrix("waypoints", nq, min_rows=2)
     result = trajectory.retime(
         robot, waypoints, velocity_limit=_limit(table, "velocity_limit", nq, robot.velocity_limit),
         acceleration_limit=_limit(table, "acceleration_limit", nq, None),
@@ -91,6 +102,10 @@ def run_retime(problem: Problem):
     summary = _summary(result, result.limits.effort)
     summary.update(method="retime/topp-ra", iterations=len(result.s) - 1,
                    q=result.q[-1].tolist())
+    if line is not None and result.converged:
+        positions = robot.batch("fk", result.sample(np.linspace(0, result.duration, 200))[0])
+        summary["line_deviation"] = float(trajectory.distance_to_segment(
+            positions[:, :3, 3], start, end).max())
     return result, summary
 
 
