@@ -10,6 +10,7 @@ docs/architecture.md.
 
 from optarm import codegen, ik, simulate, trajectory
 from optarm.errors import (
+    CacheWarning,
     CompilerError,
     FrameNotFound,
     InputError,
@@ -49,6 +50,7 @@ __all__ = [
     "PeerError",
     "URDFWarning",
     "SolveWarning",
+    "CacheWarning",
     "ik",
     "trajectory",
     "simulate",

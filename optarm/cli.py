@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import warnings
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -12,6 +13,7 @@ import numpy as np
 
 from optarm import codegen, viz
 from optarm.benchmark import FUNCTIONS, machine, markdown_table, python_calls
+from optarm.compile import store
 from optarm.errors import InputError, OptarmError
 from optarm.experiments import load_problem, load_problems, plot_outcome, run_problem, scene_of
 from optarm.robot import Robot, robot_from_spec
@@ -156,6 +158,25 @@ def _cmd_codegen(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_cache(args: argparse.Namespace) -> int:
+    if args.action == "clear":
+        count, freed = store.clear()
+        print(f"removed {count} compiled libraries ({freed / 1e6:.1f} MB) from {store.root()}")
+        return 0
+    items = store.entries()
+    total = sum(i["size"] for i in items)
+    print(f"{store.root()}: {len(items)} compiled libraries, {total / 1e6:.1f} MB")
+    by_function: dict[str, list[int]] = {}
+    for item in items:
+        name = item.get("function", f"{item['entry']} (no manifest: rebuilt on first use)")
+        counts = by_function.setdefault(name, [0, 0])
+        counts[0] += 1
+        counts[1] += item["size"]
+    for name, (count, size) in sorted(by_function.items()):
+        print(f"  {name:<40} {count:>4} {size / 1e3:>10.0f} kB")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the `optarm` command."""
     parser = argparse.ArgumentParser(
@@ -200,13 +221,23 @@ def build_parser() -> argparse.ArgumentParser:
     gen.add_argument("--batch", type=int, default=1000, help="calls of the _batch variants")
     gen.add_argument("--compile", action="store_true", help="also build a shared library")
     gen.set_defaults(run=_cmd_codegen)
+    cache = sub.add_parser("cache", help="the compile cache: what it holds, or clear it")
+    cache.add_argument("action", choices=("info", "clear"))
+    cache.set_defaults(run=_cmd_cache)
     return parser
+
+
+def _warning_line(message, category, filename, lineno, file=None, line=None) -> None:
+    text = str(message)
+    print(text if text.startswith("optarm") else f"optarm: warning: {text}", file=sys.stderr)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the exit status (2 on bad input)."""
+    warnings.showwarning = _warning_line   # one line per warning, without source lines
     parser = build_parser()
     args = parser.parse_args(argv)
+    store.root()   # an unusable cache is said once, here, not inside a command's own filters
     try:
         return args.run(args)
     except OptarmError as error:

@@ -18,6 +18,7 @@ __all__ = [
     "PeerError",
     "URDFWarning",
     "SolveWarning",
+    "CacheWarning",
 ]
 
 
@@ -125,3 +126,7 @@ class URDFWarning(UserWarning):
 
 class SolveWarning(UserWarning):
     """A solve that returned without converging (the result says why in its status)."""
+
+
+class CacheWarning(UserWarning):
+    """The compile cache cannot be used as configured (optarm falls back and says how)."""

@@ -275,16 +275,16 @@ def test_bad_inputs_in_python_are_named_errors():
 
 def test_a_long_first_build_says_so_once(tmp_path, monkeypatch):
     monkeypatch.setenv("OPTARM_CACHE_DIR", str(tmp_path))
-    monkeypatch.setattr(native, "SLOW_BUILD", 0.0)
-    code = ("import numpy as np, optarm\nfrom optarm import ik\nfrom optarm.ik.solvers import "
-            "native\nnative.SLOW_BUILD = 0.0\nr = optarm.load_robot('ur4')\n"
+    code = ("import numpy as np, optarm\nfrom optarm import ik\nfrom optarm.compile import "
+            "store\nstore.SLOW_BUILD = 0.0\nr = optarm.load_robot('ur4')\n"
             "ik.solve(r, ik.Position([0.3, 0.1, 0.4]), np.zeros(4), method='qp')\n"
             "ik.solve(r, ik.Position([0.3, 0.2, 0.4]), np.zeros(4), method='qp')\n")
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                           check=True)
     lines = [line for line in proc.stderr.splitlines()
              if "compiling the ik_position solver" in line]
-    assert lines == ["optarm: compiling the ik_position solver for ur4, once (it is cached)..."]
+    assert lines == [f"optarm: compiling the ik_position solver for ur4 once (cached in "
+                     f"{tmp_path})..."]
 
 
 def test_codegen_cli_exports_the_solver(tmp_path, capsys):

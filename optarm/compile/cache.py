@@ -14,12 +14,14 @@ import os
 import shutil
 import subprocess
 import tempfile
+import warnings
 from pathlib import Path
 
 import casadi as ca
 
+from optarm.compile import store
 from optarm.compile.names import check_identifier
-from optarm.errors import CompilerError
+from optarm.errors import CacheWarning, CompilerError
 
 __all__ = ["FLAGS", "compiler", "jit_enabled", "cache_dir", "cache_key", "build_library", "jit",
            "fast", "write_c", "cached_library", "C_PRELUDE"]
@@ -65,10 +67,12 @@ def _jit_enabled(switch: str, cc: str) -> bool:
 
 
 def cache_dir() -> Path:
-    """Where compiled libraries are cached: $OPTARM_CACHE_DIR, else ~/.cache/optarm."""
-    root = os.environ.get("OPTARM_CACHE_DIR") or os.path.join(
-        os.environ.get("XDG_CACHE_HOME") or os.path.expanduser("~/.cache"), "optarm")
-    return Path(root)
+    """Where compiled libraries are cached: $OPTARM_CACHE_DIR, else ~/.cache/optarm.
+
+    A directory that is unsafe or unusable is replaced by a private temporary one, with one
+    warning (`optarm.compile.store`).
+    """
+    return store.root()
 
 
 def cache_key(*parts: str) -> str:
@@ -139,27 +143,37 @@ def jit(function: ca.Function) -> ca.Function:
     """
     name = function.name()
     key = cache_key(function.serialize(), ca.__version__, compiler(), *FLAGS)
-    directory = cache_dir() / f"{name}_{key}"
+    directory = store.entry(name, key)
     library = directory / f"{name}.so"
-    if not library.exists():
-        build_library([function], name, directory)
-    return ca.external(name, str(library))
+    for _ in range(2):   # a library that verifies but does not load is rebuilt once
+        store.ensure(library, lambda: build_library([function], name, directory),
+                     function=name)
+        try:
+            return ca.external(name, str(library))
+        except RuntimeError as error:
+            (directory / store.MANIFEST).unlink(missing_ok=True)
+            reason = str(error).strip().splitlines()[-1]
+    warnings.warn(f"optarm: the compiled {library} does not load ({reason}); {name} runs in "
+                  "CasADi's virtual machine instead.", CacheWarning, stacklevel=2)
+    return function
 
 
 def cached_library(functions: list[ca.Function], name: str, source: str = "",
-                   header: str = "", flags: tuple[str, ...] = FLAGS) -> Path:
+                   header: str = "", flags: tuple[str, ...] = FLAGS,
+                   label: str | None = None) -> Path:
     """The shared library of `functions` and extra C `source`, built once and cached on disk.
 
     Keyed like `jit` (the serialized functions, the extra source, CasADi, compiler, flags).
-    `flags` replace `FLAGS` (e.g. a lower optimisation level for very large derivatives).
+    `flags` replace `FLAGS` (e.g. a lower optimisation level for very large derivatives);
+    `label` names the library in the cache's manifest and in the slow-build notice.
 
     Raises:
         CompilerError: no compiler, or the compilation failed.
     """
     key = cache_key(*(f.serialize() for f in functions), source, header, ca.__version__,
                     compiler(), *flags)
-    directory = cache_dir() / f"{name}_{key}"
+    directory = store.entry(name, key)
     library = directory / f"{name}.so"
-    if not library.exists():
-        build_library(functions, name, directory, flags=flags, source=source, header=header)
-    return library
+    return store.ensure(library, lambda: build_library(functions, name, directory, flags=flags,
+                                                       source=source, header=header),
+                        function=label or name)

@@ -21,7 +21,8 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from optarm.compile.cache import FLAGS, cache_dir, cache_key, compiler, jit_enabled
+from optarm.compile import store
+from optarm.compile.cache import FLAGS, cache_key, compiler, jit_enabled
 from optarm.errors import CompilerError
 
 __all__ = ["extension"]
@@ -116,11 +117,11 @@ def extension(function: ca.Function):
     if key in _FAILED or not os.path.exists(os.path.join(include, "Python.h")):
         return None
     module = f"_optarm_{name}_{key}"
-    directory = cache_dir() / module
-    library = directory / f"{module}.so"
     try:
-        if not library.exists():
-            _build(function, module, directory, library, include)
+        directory = store.entry(f"_optarm_{name}", key)
+        library = directory / f"{module}.so"
+        store.ensure(library, lambda: _build(function, module, directory, library, include),
+                     function=name)
         spec = importlib.util.spec_from_file_location(
             module, library, loader=importlib.machinery.ExtensionFileLoader(module, str(library)))
         loaded = importlib.util.module_from_spec(spec)

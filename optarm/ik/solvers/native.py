@@ -19,8 +19,6 @@ from __future__ import annotations
 
 import ctypes
 import dataclasses
-import sys
-import threading
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -57,8 +55,6 @@ EXPORTED_TASKS = {"position": Position(np.zeros(3)), "position_roll": PositionRo
 LOG_CAP = 100_000
 """At most this many iterates of the returned attempt are logged (errors, gradients)."""
 
-SLOW_BUILD = 2.0
-"""A first build longer than this [s] is announced on stderr."""
 
 _TARGET_INPUT = {"position": 3, "position_roll": 4, "pose": 16}
 _TARGET_DOC = {
@@ -302,22 +298,16 @@ def native_solver(robot: Robot, task: Task,
     """The robot's compiled solver of a task kind and frame (built once, cached on disk).
 
     `defaults` (the items of `option_defaults`) are written into its default options. A build
-    that takes longer than `SLOW_BUILD` seconds (a cold cache) says so on stderr.
+    that takes longer than `optarm.compile.store.SLOW_BUILD` seconds (a cold cache) says so
+    on stderr.
     """
     kind = task.kind
     prefix = "optarm"
     name = f"ik_{c_name(function_name(robot, task))}"
     functions = kernels(robot, task, prefix, kind)
     source, header = c_source(robot, [kind], prefix, functions, dict(defaults))
-    notice = threading.Timer(SLOW_BUILD, print, (
-        f"optarm: compiling the {name} solver for {robot.name}, once (it is cached)...",),
-        {"file": sys.stderr, "flush": True})
-    notice.daemon = True
-    notice.start()
-    try:
-        library = cached_library(functions, name, source, header)
-    finally:
-        notice.cancel()
+    library = cached_library(functions, name, source, header,
+                             label=f"the {name} solver for {robot.name}")
     return NativeSolver(robot, task, library, prefix, kind)
 
 

@@ -1,0 +1,175 @@
+"""The on-disk store of compiled libraries: a private directory, checked manifests, locks.
+
+Every library lives in its own entry directory under `root()` with a ``manifest.json`` that
+records its SHA-256 (and what it is); a library is loaded only when its digest matches
+(`verified`), else it is rebuilt (`ensure`). Directories are created with mode 0700; a root
+that is not owned by the user, is writable by others, or cannot be used at all (a file, /proc,
+a read-only disk) is replaced by a private temporary directory, with one `CacheWarning`.
+Builds of one entry are serialised by a lock file, so concurrent processes (study workers,
+Dask) build it once and never load a half-written file.
+"""
+
+from __future__ import annotations
+
+import atexit
+import contextlib
+import fcntl
+import functools
+import hashlib
+import json
+import os
+import shutil
+import stat
+import sys
+import tempfile
+import threading
+import time
+import warnings
+from collections.abc import Callable
+from pathlib import Path
+
+from optarm.errors import CacheWarning, CompilerError
+
+__all__ = ["root", "entry", "ensure", "verified", "record", "entries", "clear", "MANIFEST",
+           "SLOW_BUILD"]
+
+MANIFEST = "manifest.json"
+SLOW_BUILD = 2.0
+"""A build longer than this [s] is announced with one line on stderr."""
+
+
+def _configured() -> Path:
+    return Path(os.environ.get("OPTARM_CACHE_DIR") or os.path.join(
+        os.environ.get("XDG_CACHE_HOME") or os.path.expanduser("~/.cache"), "optarm"))
+
+
+def _problem(path: Path) -> str | None:
+    """Why `path` cannot be the cache root, or None."""
+    try:
+        path.mkdir(mode=0o700, parents=True, exist_ok=True)
+        info = path.stat()
+    except OSError as error:
+        return f"it cannot be created ({error.strerror or error})"
+    if not stat.S_ISDIR(info.st_mode):
+        return "it is not a directory"
+    if info.st_uid != os.getuid():
+        return "it belongs to another user"
+    if info.st_mode & (stat.S_IWGRP | stat.S_IWOTH):
+        return "others can write to it"
+    if not os.access(path, os.W_OK | os.X_OK):
+        return "it is not writable"
+    return None
+
+
+@functools.lru_cache(maxsize=8)
+def _root(configured: str) -> Path:
+    path = Path(configured)
+    reason = _problem(path)
+    if reason is None:
+        return path
+    private = Path(tempfile.mkdtemp(prefix="optarm-cache-"))
+    atexit.register(shutil.rmtree, private, ignore_errors=True)
+    warnings.warn(f"optarm: not using the compile cache {path}: {reason}; using the private "
+                  f"directory {private} for this process (set OPTARM_CACHE_DIR).", CacheWarning,
+                  stacklevel=3)
+    return private
+
+
+def root() -> Path:
+    """The cache root: $OPTARM_CACHE_DIR, else ~/.cache/optarm (or a private temporary one)."""
+    return _root(str(_configured()))
+
+
+def entry(name: str, key: str) -> Path:
+    """The directory of one library (created 0700)."""
+    directory = root() / f"{name}_{key}"
+    directory.mkdir(mode=0o700, exist_ok=True)
+    return directory
+
+
+def _digest(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def record(library: Path, **about: str) -> None:
+    """Write the manifest of a freshly built `library` (atomically)."""
+    manifest = {"library": library.name, "sha256": _digest(library), "built": time.time(),
+                **about}
+    fd, tmp = tempfile.mkstemp(dir=library.parent, suffix=".json")
+    with os.fdopen(fd, "w") as out:
+        json.dump(manifest, out)
+    os.replace(tmp, library.parent / MANIFEST)
+
+
+def verified(library: Path) -> bool:
+    """Whether `library` exists, is the user's, and matches its manifest's SHA-256."""
+    try:
+        manifest = json.loads((library.parent / MANIFEST).read_text())
+        info = library.stat()
+        return (manifest.get("library") == library.name and info.st_uid == os.getuid()
+                and not info.st_mode & (stat.S_IWGRP | stat.S_IWOTH)
+                and manifest.get("sha256") == _digest(library))
+    except (OSError, ValueError):
+        return False
+
+
+@contextlib.contextmanager
+def _locked(directory: Path):
+    with open(directory / ".lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(lock, fcntl.LOCK_UN)
+
+
+def ensure(library: Path, build: Callable[[], None], **about: str) -> Path:
+    """`library`, verified; built (once, under a lock) when missing, tampered or corrupt.
+
+    Raises:
+        CompilerError: the build failed, or its result does not verify.
+    """
+    if verified(library):
+        return library
+    with _locked(library.parent):
+        if not verified(library):   # another process may have built it meanwhile
+            library.unlink(missing_ok=True)
+            notice = threading.Timer(SLOW_BUILD, print, (
+                f"optarm: compiling {about.get('function', library.stem)} once (cached in "
+                f"{library.parent.parent})...",), {"file": sys.stderr, "flush": True})
+            notice.daemon = True
+            notice.start()
+            try:
+                build()
+            finally:
+                notice.cancel()
+            if not library.exists():
+                raise CompilerError(f"Building {library} produced no library.")
+            library.chmod(0o700)   # whatever the umask gave the linker's output
+            record(library, **about)
+    if not verified(library):
+        raise CompilerError(f"The library {library} does not match its manifest after a build.")
+    return library
+
+
+def entries() -> list[dict]:
+    """The cached libraries: directory, size [bytes] and what the manifest says."""
+    out = []
+    for directory in sorted(p for p in root().iterdir() if p.is_dir()):
+        try:
+            manifest = json.loads((directory / MANIFEST).read_text())
+        except (OSError, ValueError):
+            manifest = {}
+        size = sum(f.stat().st_size for f in directory.rglob("*") if f.is_file())
+        out.append({"entry": directory.name, "size": size, **manifest})
+    return out
+
+
+def clear() -> tuple[int, int]:
+    """Remove every cached library: (entries removed, bytes freed)."""
+    count = freed = 0
+    for item in entries():
+        freed += item["size"]
+        shutil.rmtree(root() / item["entry"], ignore_errors=True)
+        count += 1
+    return count, freed

@@ -1,0 +1,139 @@
+"""The compile cache: checked before loading, rebuilt when tampered, never in the way."""
+
+import hashlib
+import json
+import os
+import subprocess
+import sys
+import warnings
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from optarm import CacheWarning
+from optarm.compile import cached_library, jit, jit_enabled, store
+
+pytestmark = pytest.mark.skipif(not jit_enabled(), reason="needs a C compiler")
+
+
+def square_function(name):
+    x = ca.SX.sym("x", 3)
+    return ca.Function(name, [x], [x * x + 1.0])
+
+
+def library_of(root, name):
+    (entry,) = [p for p in root.iterdir() if p.name.startswith(f"{name}_")]
+    return entry / f"{name}.so"
+
+
+@pytest.mark.parametrize("damage", ["tampered", "truncated", "empty"])
+def test_a_damaged_library_is_detected_and_rebuilt(tmp_path, monkeypatch, damage):
+    # built but not loaded by this process (a process that loaded a library keeps its copy)
+    monkeypatch.setenv("OPTARM_CACHE_DIR", str(tmp_path))
+    name = f"square_{damage}"
+    library = cached_library([square_function(name)], name)
+    good = library.read_bytes()
+    manifest = json.loads((library.parent / store.MANIFEST).read_text())
+    assert manifest["sha256"] == hashlib.sha256(good).hexdigest()
+    if damage == "tampered":   # another library's code under this name
+        other = cached_library([square_function("square_other")], "square_other")
+        library.write_bytes(other.read_bytes())
+    elif damage == "truncated":
+        library.write_bytes(good[: len(good) // 2])
+    else:
+        library.write_bytes(b"")
+    assert not store.verified(library)
+    assert cached_library([square_function(name)], name) == library   # rebuilt in place
+    assert store.verified(library)
+    f = ca.external(name, str(library))
+    np.testing.assert_allclose(np.asarray(f([1, 2, 3])).ravel(), [2, 5, 10])
+
+
+def test_a_library_that_does_not_load_falls_back_with_one_warning(tmp_path, monkeypatch):
+    monkeypatch.setenv("OPTARM_CACHE_DIR", str(tmp_path))
+    monkeypatch.setattr(ca, "external", _refuse)
+    with pytest.warns(CacheWarning, match="does not load"):
+        f = jit(square_function("square_refused"))
+    np.testing.assert_allclose(np.asarray(f([1, 2, 3])).ravel(), [2, 5, 10])  # interpreted
+
+
+def _refuse(name, path):
+    raise RuntimeError(f"cannot load {path}")
+
+
+@pytest.mark.parametrize("problem", ["world_writable", "foreign_owner"])
+def test_an_unsafe_cache_directory_is_refused_with_a_warning(tmp_path, monkeypatch, problem):
+    shared = tmp_path / f"shared_{problem}"
+    shared.mkdir()
+    if problem == "world_writable":
+        shared.chmod(0o777)
+    else:
+        if os.getuid() != 0:
+            pytest.skip("only root can give a directory to another user")
+        os.chown(shared, 12345, 12345)
+    monkeypatch.setenv("OPTARM_CACHE_DIR", str(shared))
+    with pytest.warns(CacheWarning, match="not using the compile cache"):
+        f = jit(square_function(f"square_{problem}"))
+    np.testing.assert_allclose(np.asarray(f([0, 1, 2])).ravel(), [1, 2, 5])
+    assert list(shared.iterdir()) == []      # nothing was written there
+    assert store.root() != shared
+
+
+def test_new_cache_directories_are_private(tmp_path, monkeypatch):
+    os.umask(0o000)
+    try:
+        monkeypatch.setenv("OPTARM_CACHE_DIR", str(tmp_path / "fresh"))
+        jit(square_function("square_private"))
+    finally:
+        os.umask(0o022)
+    assert (tmp_path / "fresh").stat().st_mode & 0o777 == 0o700
+    assert library_of(tmp_path / "fresh", "square_private").parent.stat().st_mode & 0o777 == 0o700
+
+
+@pytest.mark.parametrize("where", ["file", "proc"])
+def test_every_cli_command_works_with_an_unusable_cache(tmp_path, where):
+    path = tmp_path / "a_file" if where == "file" else "/proc/optarm_cache"
+    if where == "file":
+        path.write_text("not a directory")
+    env = {**os.environ, "OPTARM_CACHE_DIR": str(path)}
+    for command in (["info", "ur4"], ["cache", "info"],
+                    ["solve", "problems/lab_2_4_elbow_down.toml"]):
+        proc = subprocess.run([sys.executable, "-m", "optarm", *command], capture_output=True,
+                              text=True, env=env, cwd=os.path.dirname(os.path.dirname(__file__)))
+        assert proc.returncode == 0, (command, proc.stderr)
+        warnings_seen = [line for line in proc.stderr.splitlines()
+                         if "not using the compile cache" in line]
+        assert len(warnings_seen) == 1, proc.stderr
+
+
+def test_two_processes_building_one_library_at_once(tmp_path):
+    code = ("import casadi as ca, numpy as np\nfrom optarm.compile import jit\n"
+            "x = ca.SX.sym('x', 3)\nf = jit(ca.Function('square_race', [x], [x * x + 1.0]))\n"
+            "print(np.asarray(f([1, 2, 3])).ravel().tolist())\n")
+    env = {**os.environ, "OPTARM_CACHE_DIR": str(tmp_path)}
+    procs = [subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE,
+                              stderr=subprocess.PIPE, text=True, env=env) for _ in range(2)]
+    outputs = [p.communicate(timeout=300) for p in procs]
+    assert [p.returncode for p in procs] == [0, 0], outputs
+    assert [o[0].strip() for o in outputs] == ["[2.0, 5.0, 10.0]"] * 2
+    library = library_of(tmp_path, "square_race")
+    assert store.verified(library)
+    assert [p.name for p in library.parent.glob("*.so")] == ["square_race.so"]  # one file
+
+
+def test_cache_info_and_clear(tmp_path, monkeypatch, capsys):
+    from optarm.cli import main
+
+    monkeypatch.setenv("OPTARM_CACHE_DIR", str(tmp_path))
+    jit(square_function("square_listed"))
+    assert main(["cache", "info"]) == 0
+    out = capsys.readouterr().out
+    assert "1 compiled libraries" in out and "square_listed" in out
+    assert main(["cache", "clear"]) == 0
+    assert "removed 1 compiled libraries" in capsys.readouterr().out
+    assert list(tmp_path.iterdir()) == []
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        f = jit(square_function("square_listed"))   # and it builds again, quietly
+    np.testing.assert_allclose(np.asarray(f([1, 1, 1])).ravel(), [2, 2, 2])
