@@ -125,7 +125,7 @@ class URDFWarning(UserWarning):
 
 
 class SolveWarning(UserWarning):
-    """A solve that returned without converging (the result says why in its status)."""
+    """A solve or a simulation that did not finish as asked (its result says why, in a status)."""
 
 
 class CacheWarning(UserWarning):

@@ -13,6 +13,7 @@ simulation is a handful of calls, not one Python iteration per step.
 from __future__ import annotations
 
 import time
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -20,9 +21,9 @@ import casadi as ca
 import numpy as np
 from numpy.typing import ArrayLike
 
-from optarm._validate import as_float, as_vector
+from optarm._validate import all_finite, as_float, as_vector
 from optarm.compile import Evaluator, fast, register_exportable
-from optarm.errors import InputError
+from optarm.errors import InputError, SolveWarning
 from optarm.robot import Robot, built_once
 
 __all__ = ["EndStops", "SimulationLog", "run", "step_function", "STEPS_PER_CALL"]
@@ -59,6 +60,8 @@ class SimulationLog:
         q, qd, qdd: (N+1, nq) joint positions, velocities, accelerations.
         energy: (N+1,) kinetic + potential energy [J] (end-stop springs excluded).
         run_time: wall time of the simulation [s].
+        status: "ok", or "diverged" when a state stopped being finite (the log then ends at
+            the last finite sample); diverged_at: the time of the first non-finite sample [s].
     """
 
     t: np.ndarray
@@ -67,6 +70,8 @@ class SimulationLog:
     qdd: np.ndarray
     energy: np.ndarray
     run_time: float = field(default=0.0)
+    status: str = "ok"
+    diverged_at: float | None = None
 
 
 @built_once()
@@ -206,11 +211,17 @@ def run(robot: Robot, q0: ArrayLike, qd0: ArrayLike, duration: float, dt: float 
             energy[k:k + STEPS_PER_CALL] = record[3 * n]
             state_in[:] = state_out[:, -1]
             k += STEPS_PER_CALL
+            if not np.isfinite(record).all() or not np.isfinite(state_in).all():
+                break   # diverged: the log is cut below
         q, qd = state_in[:n].copy(), state_in[n:].copy()
     q_in, qd_in, tau_in = single.inputs[0], single.inputs[1], single.inputs[2]
     q_next, qd_next, qdd_out, energy_out = single.outputs
     tau_in[:] = 0.0
+    filled = steps + 1
     for i in range(k, steps + 1):  # the remaining steps (all of them with a torque callback)
+        if not (all_finite(q) and all_finite(qd)):
+            filled = i
+            break
         q_in[:], qd_in[:] = q, qd
         if torque is not None:
             value = np.asarray(torque(i * dt, q.copy(), qd.copy()), dtype=float)
@@ -221,8 +232,30 @@ def run(robot: Robot, q0: ArrayLike, qd0: ArrayLike, duration: float, dt: float 
         single.evaluate()
         q_log[i], qd_log[i], qdd_log[i], energy[i] = q, qd, qdd_out, energy_out[0]
         q, qd = q_next.copy(), qd_next.copy()
-    return SimulationLog(t=np.arange(steps + 1) * dt, q=q_log, qd=qd_log, qdd=qdd_log,
-                         energy=energy, run_time=time.perf_counter() - start)
+    return _finite_part(SimulationLog(t=np.arange(filled) * dt, q=q_log[:filled],
+                                      qd=qd_log[:filled], qdd=qdd_log[:filled],
+                                      energy=energy[:filled],
+                                      run_time=time.perf_counter() - start),
+                        dt, filled < steps + 1, where)
+
+
+def _finite_part(log: SimulationLog, dt: float, cut: bool, where: str) -> SimulationLog:
+    """The log up to its first non-finite sample, marked "diverged" (with a warning).
+
+    `cut`: the run stopped early because the next state was not finite.
+    """
+    finite = (np.isfinite(log.q).all(axis=1) & np.isfinite(log.qd).all(axis=1)
+              & np.isfinite(log.qdd).all(axis=1) & np.isfinite(log.energy))
+    if finite.all() and not cut:
+        return log
+    m = len(finite) if finite.all() else int(np.argmin(finite))
+    at = m * dt
+    warnings.warn(f"{where} diverged at t = {at:.6g} s (a state stopped being finite; a "
+                  f"smaller dt, less damping or softer end-stops may help); the log ends there.",
+                  SolveWarning, stacklevel=3)
+    return SimulationLog(t=log.t[:m], q=log.q[:m], qd=log.qd[:m], qdd=log.qdd[:m],
+                         energy=log.energy[:m], run_time=log.run_time, status="diverged",
+                         diverged_at=at)
 
 
 register_exportable("simulation_step", step_function)

@@ -116,3 +116,22 @@ def test_bad_simulation_inputs():
     message = r"'torque' callback of simulate.run must return shape \(4,\)"
     with pytest.raises(optarm.InputError, match=message):
         simulate.run(robot, z, z, 0.01, torque=lambda t, q, qd: np.zeros(2))
+
+
+def test_a_simulation_that_blows_up_stops_with_a_status_and_a_warning():
+    robot = optarm.load_robot("ur4")
+    q0 = np.zeros(robot.nq)
+    with pytest.warns(optarm.SolveWarning, match="diverged at t = 7 s"):
+        log = simulate.run(robot, q0, q0, 2000.0, dt=1.0, damping=1e6)   # explicit Euler blows up
+    assert log.status == "diverged" and log.diverged_at == 7.0
+    assert len(log.t) == 7 and np.isfinite(log.q).all() and np.isfinite(log.energy).all()
+
+    def nan_after(t, q, qd):
+        return np.full(robot.nq, np.nan) if t > 0.2 else np.zeros(robot.nq)
+
+    with pytest.warns(optarm.SolveWarning, match="diverged"):
+        log = simulate.run(robot, q0, q0, 0.5, torque=nan_after)
+    assert log.status == "diverged" and log.diverged_at == pytest.approx(0.201)
+    assert np.isfinite(log.qd).all() and len(log.t) == 201
+    calm = simulate.run(robot, q0, q0, 0.5, damping=0.5)
+    assert calm.status == "ok" and calm.diverged_at is None and len(calm.t) == 501

@@ -35,7 +35,8 @@ def run(problem: Problem):
         lower, upper = np.asarray(end_stops.lower), np.asarray(end_stops.upper)
         penetration = float(np.max(np.maximum(log.q - upper, 0) + np.maximum(lower - log.q, 0)))
     summary = {
-        "method": "euler", "status": "simulated", "iterations": len(log.t) - 1,
+        "method": "euler", "status": "simulated" if log.status == "ok" else log.status,
+        "iterations": len(log.t) - 1,
         "energy_drift": float(np.abs(log.energy - log.energy[0]).max()),
         "energy_loss": float(log.energy[0] - log.energy[-1]),
         "final_speed": float(np.abs(log.qd[-1]).max()), "penetration": penetration,
