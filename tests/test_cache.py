@@ -68,12 +68,12 @@ def test_an_unsafe_cache_directory_is_refused_with_a_warning(tmp_path, monkeypat
     shared.mkdir()
     if problem == "world_writable":
         shared.chmod(0o777)
-    else:
-        if os.getuid() != 0:
-            pytest.skip("only root can give a directory to another user")
-        os.chown(shared, 12345, 12345)
     monkeypatch.setenv("OPTARM_CACHE_DIR", str(shared))
     with pytest.warns(CacheWarning, match="not using the compile cache"):
+        if problem == "foreign_owner":   # seen as another user's: the check compares uids
+            with monkeypatch.context() as as_someone_else:
+                as_someone_else.setattr(os, "getuid", lambda: shared.stat().st_uid + 1)
+                store.root()
         f = jit(square_function(f"square_{problem}"))
     np.testing.assert_allclose(np.asarray(f([0, 1, 2])).ravel(), [1, 2, 5])
     assert list(shared.iterdir()) == []      # nothing was written there

@@ -1,17 +1,14 @@
 """trajectory.optimize and trajectory.retime, checked against ruckig, Pinocchio and toppra."""
 
-import warnings
-
 import numpy as np
 import pinocchio as pin
 import pytest
+import ruckig
 
 from optarm import InputError, SolveWarning, ik, load_robot, trajectory
 from optarm.trajectory.limits import trajectory_limits
 from optarm.trajectory.retime import path_constraints, path_spline, topp_passes
 from optarm.trajectory.transcription import transcription
-
-ruckig = pytest.importorskip("ruckig")
 
 
 @pytest.fixture(scope="module")
@@ -105,7 +102,7 @@ def test_torques_are_pinocchios_and_within_the_limits(ur5, cost, kwargs):
     q, qd, qdd = dense(traj)
     assert (np.abs(pin_rnea(ur5, q, qd, qdd)) <= 1.01 * effort).all()
     if cost == "time":   # a binding torque limit lengthens the motion
-        assert np.abs(free.tau).max(axis=0).__gt__(effort).any()
+        assert (np.abs(free.tau).max(axis=0) > effort).any()
         assert traj.duration > free.duration * 1.01
         assert np.isclose(np.abs(traj.tau) / effort, 1.0, atol=1e-4).any()
 
@@ -166,7 +163,7 @@ def test_bad_arguments_name_themselves(ur5):
 # -- retime ---------------------------------------------------------------------------------
 
 def toppra_duration(robot, waypoints, v, a, effort, grid):
-    ta = pytest.importorskip("toppra")
+    import toppra as ta  # the test extra
     constraint, algorithm = ta.constraint, ta.algorithm
     ta.setup_logging("ERROR")
     path = ta.SplineInterpolator(np.linspace(0, 1, len(waypoints)), waypoints)
@@ -236,10 +233,6 @@ def test_retime_reports_a_path_it_cannot_time(ur5):
     q = np.zeros(6)
     q[1] = -0.5
     waypoints = np.array([q, q + 0.3])
-    with warnings.catch_warnings():
-        warnings.simplefilter("error", SolveWarning)
-        with pytest.raises(SolveWarning):
-            trajectory.retime(ur5, waypoints, acceleration_limit=5.0, effort_limit=1.0)
     with pytest.warns(SolveWarning):
         timed = trajectory.retime(ur5, waypoints, acceleration_limit=5.0, effort_limit=1.0)
     assert timed.status == "infeasible" and not timed.converged
@@ -248,6 +241,14 @@ def test_retime_reports_a_path_it_cannot_time(ur5):
             trajectory.retime(ur5, waypoints, **bad)
     with pytest.raises(InputError, match="waypoints"):
         trajectory.retime(ur5, waypoints[:1])
+    with pytest.raises(InputError, match="do not move"):
+        trajectory.retime(ur5, np.array([q, q, q]))
+    # a point where the path stands still (q' = q'' = 0) still needs its holding torque
+    rows = path_constraints(ur5, q[None], 0 * q[None], 0 * q[None],
+                            trajectory_limits(ur5, "test", effort_limit=1.0))
+    two_points = [np.repeat(r, 2, axis=0) for r in rows]
+    for native in (True, False):
+        assert topp_passes(np.ones(1), *two_points, native=native) == 0   # infeasible at 0
 
 
 # -- problem kinds ----------------------------------------------------------------------------

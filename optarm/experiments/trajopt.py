@@ -45,8 +45,9 @@ def _limit(table: Reader, key: str, nq: int, urdf: np.ndarray | None):
     return table.number(key)
 
 
-def _summary(result, limits_effort) -> dict:
-    ratio = np.abs(result.tau) / limits_effort if np.isfinite(limits_effort).any() else None
+def _summary(result) -> dict:
+    effort = result.limits.effort
+    ratio = np.abs(result.tau) / effort if np.isfinite(effort).any() else None
     return {"status": result.status, "converged": result.converged,
             "duration": result.duration, "solve_time": result.solve_time,
             "torque_ratio": float(np.nanmax(ratio)) if ratio is not None else 0.0}
@@ -71,7 +72,7 @@ def run_trajopt(problem: Problem):
         jerk_limit=_limit(table, "jerk_limit", nq, None),
         effort_limit=_limit(table, "effort_limit", nq, robot.effort_limit),
         solver=table.string("solver", "fatrop", choices=SOLVERS))
-    summary = _summary(result, result.limits.effort)
+    summary = _summary(result)
     summary.update(method=f"trajopt/{result.solver}", iterations=result.iterations,
                    q=result.q[-1].tolist())
     if task is not None:
@@ -99,7 +100,7 @@ def run_retime(problem: Problem):
         acceleration_limit=_limit(table, "acceleration_limit", nq, None),
         effort_limit=_limit(table, "effort_limit", nq, robot.effort_limit),
         grid=table.integer("grid", 200))
-    summary = _summary(result, result.limits.effort)
+    summary = _summary(result)
     summary.update(method="retime/topp-ra", iterations=len(result.s) - 1,
                    q=result.q[-1].tolist())
     if line is not None and result.converged:
@@ -113,7 +114,7 @@ def plot(outcome: Outcome, path: Path) -> Path:
     """q, q̇, q̈ and τ against time, limits dashed."""
     result = outcome.result
     robot = outcome.problem.robot()
-    if result.converged and hasattr(result, "sample"):
+    if result.converged:
         t = np.linspace(0.0, result.duration, 400)
         q, qd, qdd = result.sample(t)
         tau = robot.batch("rnea", q, qd, qdd)

@@ -28,21 +28,21 @@ def _identity(n: int, nx: int, nz: int, stage_rows: int, shape: tuple[int, int])
     return ca.DM(sp, 1.0)
 
 
-def assembled(solver: str, w: ca.MX, p: ca.MX, stage: ca.Function, end: ca.Function,
+def assembled(solver: str, nlp: dict, stage: ca.Function, end: ca.Function,
               n: int, nx: int, n_weights: int) -> dict[str, ca.Function]:
     """nlp_jac_g and nlp_hess_l (in `solver`'s signature: "fatrop" or "ipopt") for the cache.
 
     Args:
         solver: "fatrop" (full Hessian and the Lagrangian's gradient) or "ipopt" (upper
             triangle).
-        w: the decision vector (z_0, ..., z_{N-1}, x_N).
-        p: the parameters (weights, target).
+        nlp: the NLP {x: w = (z_0, ..., z_{N-1}, x_N), p: (weights, target), f, g}.
         stage: (z, weights) -> (c = [x⁺; path rows], cost), with compiled derivatives.
         end: (x_N, target) -> rows of the last knot.
         n: the number of intervals.
         nx: the state size.
         n_weights: the length of the weights.
     """
+    w, p = nlp["x"], nlp["p"]
     nz = stage.size1_in(0)
     rows = stage.size1_out(0)
     end_rows = end.size1_out(0)
@@ -59,9 +59,6 @@ def assembled(solver: str, w: ca.MX, p: ca.MX, stage: ca.Function, end: ca.Funct
     end_jac = end.jacobian()(x_end, target, ca.MX(end_rows, 1))[0]
     J = ca.diagcat(*blocks, end_jac)
     J = J + _identity(n, nx, nz, rows, J.shape)
-    g = ca.vertcat(ca.vec(ca.vertcat(-C[:nx, :], C[nx:, :])
-                          + ca.vertcat(ca.horzcat(Z[:nx, 1:], x_end), ca.MX(rows - nx, n))),
-                   end(x_end, target))
     # Hessian of σ f + λᵀ g: stage blocks from the adjoint's Jacobian, seeds (−λ_F, λ_P, σ)
     lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", n * rows + end_rows)
     Lam = ca.reshape(lam_g[:n * rows], rows, n)
@@ -82,7 +79,7 @@ def assembled(solver: str, w: ca.MX, p: ca.MX, stage: ca.Function, end: ca.Funct
     grad = ca.vertcat(ca.vec(adj + ca.vertcat(shifted, ca.MX(nz - nx, n))),
                       Lam[:nx, n - 1] + end_adjoint(x_end, target, end(x_end, target),
                                                     lam_end)[0])
-    jac_g = ca.Function("nlp_jac_g", [w, p], [g, J], ["x", "p"], ["g", "jac_g_x"])
+    jac_g = ca.Function("nlp_jac_g", [w, p], [nlp["g"], J], ["x", "p"], ["g", "jac_g_x"])
     if solver == "fatrop":
         hess_l = ca.Function("nlp_hess_l", [w, p, lam_f, lam_g], [grad, H],
                              ["x", "p", "lam_f", "lam_g"], ["grad_gamma_x", "hess_gamma_x_x"])

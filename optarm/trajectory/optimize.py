@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import ArrayLike
 
-from optarm._validate import as_float, as_int, as_vector
+from optarm._validate import as_array, as_float, as_int, as_vector
 from optarm.errors import InputError, SolveWarning
 from optarm.ik import Task, solve
 from optarm.trajectory.limits import TrajectoryLimits, trajectory_limits
@@ -77,9 +77,8 @@ class Trajectory:
 
     def sample(self, times: ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """q, q̇, q̈ (len(times), nq) of the represented motion at `times` (clamped to [0, T])."""
-        t = np.clip(np.atleast_1d(np.asarray(times, dtype=float)), 0.0, self.duration)
-        if not np.isfinite(t).all():
-            raise InputError("The times of Trajectory.sample must be finite.")
+        t = np.clip(np.atleast_1d(as_array("times", times, "Trajectory.sample")), 0.0,
+                    self.duration)
         h = self.t[1] - self.t[0]
         k = np.minimum((t / h).astype(int), len(self.t) - 2)
         s = (t - self.t[k])[:, None]

@@ -20,6 +20,7 @@ Constraints are imposed at the grid points (collocation; the last point's on the
 from __future__ import annotations
 
 import ctypes
+import functools
 import time
 import warnings
 from dataclasses import dataclass, field
@@ -81,12 +82,9 @@ def path_constraints(robot: Robot, q: np.ndarray, qs: np.ndarray, qss: np.ndarra
         c, a, b = tau[:n], tau[n:2 * n] - tau[:n], tau[2 * n:] - tau[:n]
         alpha += [a, -a]
         beta += [b, -b]
-        gamma += [limits.effort - c, limits.effort + c]
-        gamma[-2] = np.where(np.isfinite(limits.effort), gamma[-2], np.inf)
-        gamma[-1] = np.where(np.isfinite(limits.effort), gamma[-1], np.inf)
+        gamma += [limits.effort - c, limits.effort + c]   # inf where there is no limit
     alpha, beta, gamma = (np.ascontiguousarray(np.hstack(v), dtype=float)
                           for v in (alpha, beta, gamma))
-    gamma[alpha == 0] = np.where(beta[alpha == 0] == 0, np.inf, gamma[alpha == 0])
     return alpha, beta, gamma, xmax
 
 
@@ -107,21 +105,14 @@ def with_end_rows(ds: np.ndarray, alpha: np.ndarray, beta: np.ndarray,
     return np.hstack([alpha, extra_a]), np.hstack([beta, extra_b]), np.hstack([gamma, extra_c])
 
 
-class _Library:
+@functools.cache
+def _compiled_passes():
     """The compiled passes (built once per process, cached on disk)."""
-
-    function = None
-
-    @classmethod
-    def get(cls):
-        if cls.function is None:
-            lib = ctypes.CDLL(str(cached_library([], "optarm_topp",
-                                                 source=TOPP_SOURCE.read_text())))
-            f = lib.optarm_topp
-            f.restype = ctypes.c_int
-            f.argtypes = [ctypes.c_int, ctypes.c_int] + [ctypes.c_void_p] * 10
-            cls.function = f
-        return cls.function
+    lib = ctypes.CDLL(str(cached_library([], "optarm_topp", source=TOPP_SOURCE.read_text())))
+    f = lib.optarm_topp
+    f.restype = ctypes.c_int
+    f.argtypes = [ctypes.c_int, ctypes.c_int] + [ctypes.c_void_p] * 10
+    return f
 
 
 def topp_passes(ds: np.ndarray, alpha: np.ndarray, beta: np.ndarray, gamma: np.ndarray,
@@ -144,7 +135,7 @@ def topp_passes(ds: np.ndarray, alpha: np.ndarray, beta: np.ndarray, gamma: np.n
     lo, hi, x, u = (np.zeros(n + 1) for _ in range(4))
     where = ctypes.c_int(-1)
     arrays = [np.ascontiguousarray(a, dtype=float) for a in (ds, alpha, beta, gamma, xmax)]
-    status = _Library.get()(n, m, *(a.ctypes.data for a in arrays),
+    status = _compiled_passes()(n, m, *(a.ctypes.data for a in arrays),
                             *(a.ctypes.data for a in (lo, hi, x, u)), ctypes.addressof(where))
     if status != 0:
         return where.value
@@ -233,7 +224,7 @@ class TimedPath:
         """q, q̇, q̈ (len(times), nq) at `times` (clamped to [0, duration])."""
         if not self.converged:
             raise InputError(f"This path could not be timed ({self.status}); nothing to sample.")
-        t = np.clip(as_array("times", np.atleast_1d(times), "TimedPath.sample"), 0, self.duration)
+        t = np.clip(np.atleast_1d(as_array("times", times, "TimedPath.sample")), 0, self.duration)
         k = np.clip(np.searchsorted(self.t, t, side="right") - 1, 0, len(self.t) - 2)
         dt = t - self.t[k]
         sdd = self.sdd[k]
@@ -270,6 +261,8 @@ def retime(robot: Robot, waypoints: ArrayLike, velocity_limit: ArrayLike | None 
     if wp.ndim != 2 or wp.shape[1] != robot.nq or len(wp) < 2:
         raise InputError(f"The 'waypoints' of {where} must have shape (M, {robot.nq}) with "
                          f"M >= 2. Got shape {wp.shape}.")
+    if np.ptp(wp, axis=0).max() == 0:
+        raise InputError(f"The 'waypoints' of {where} do not move: there is no path to time.")
     grid = as_int("grid", grid, where, 1)
     if grid > _MAX_GRID:
         raise InputError(f"The 'grid' of {where} must be <= {_MAX_GRID}. Got {grid}.")

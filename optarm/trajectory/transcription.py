@@ -184,9 +184,8 @@ class Transcription:
                 opts = {"ipopt": {"print_level": 0, "sb": "yes", **inner}}
             opts.update({"print_time": False, "expand": self.expand, "error_on_fail": False})
             if not self.expand:   # compiled stages: the block-structured derivatives
-                opts["cache"] = assembled(name, self.nlp["x"], self.nlp["p"], self.stage,
-                                          self.end, self.layout.intervals, self.layout.nx,
-                                          len(COSTS))
+                opts["cache"] = assembled(name, self.nlp, self.stage, self.end,
+                                          self.layout.intervals, self.layout.nx, len(COSTS))
             self.solvers[key] = ca.nlpsol(f"trajopt_{name}", name, self.nlp, opts)
         return self.solvers[key]
 
