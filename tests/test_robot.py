@@ -166,3 +166,27 @@ def test_what_solvers_build_is_built_once_per_robot_builder_and_key():
     assert first(a, 1) is first(a, 1) and first(a, 1) is not first(b, 1)
     assert second(a, 1) is second(a, 3) and second(a, 1) is not first(a, 1)
     assert calls == [("first", 1), ("first", 1), ("second", 1)]
+
+
+def test_a_generated_chain_against_pinocchio():
+    """``chain<N>`` robots: N joints, limits as documented, kinematics and dynamics exact."""
+    import pinocchio as pin
+
+    robot = optarm.load_robot("chain9")
+    assert (robot.nq, robot.ee_frame) == (9, "ee_link")
+    assert np.allclose(robot.upper, 3.14159) and np.allclose(robot.effort_limit, 100)
+    model = robot.pinocchio_model
+    data = model.createData()
+    ee = model.getFrameId("ee_link")
+    rng = np.random.default_rng(9)
+    for _ in range(5):
+        q, qd, qdd = rng.uniform(-3, 3, 9), rng.uniform(-1, 1, 9), rng.uniform(-1, 1, 9)
+        pin.framesForwardKinematics(model, data, q)
+        assert np.abs(robot.fk(q) - data.oMf[ee].homogeneous).max() < 1e-12
+        assert np.abs(robot.rnea(q, qd, qdd) - pin.rnea(model, data, q, qd, qdd)).max() < 1e-9
+        M = pin.crba(model, data, q)
+        assert np.abs(robot.mass_matrix(q) - (np.triu(M) + np.triu(M, 1).T)).max() < 1e-9
+    with pytest.raises(optarm.InputError, match="1 to 500 joints"):
+        optarm.load_robot("chain0")
+    with pytest.raises(optarm.RobotNotFound, match="chain<N>"):
+        optarm.load_robot("chains")

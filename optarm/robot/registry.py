@@ -11,7 +11,9 @@ import functools
 import importlib.metadata
 from pathlib import Path
 
+from optarm.compile import store
 from optarm.errors import MissingDependency, RobotNotFound
+from optarm.robot.generated import chain_size, chain_urdf
 from optarm.robot.robot import Robot
 
 __all__ = ["SHIPPED", "EXAMPLE_ROBOT_DATA", "URDF_DIR", "robot_names", "load_robot",
@@ -58,8 +60,9 @@ def load_robot(name: str) -> Robot:
     """Load a robot by name.
 
     Args:
-        name: "ur4" or "ur5" (shipped with optarm), or one of the example-robot-data robots
-            listed by `robot_names()` (needs ``pip install 'optarm[robots]'``).
+        name: "ur4" or "ur5" (shipped with optarm), one of the example-robot-data robots
+            listed by `robot_names()` (needs ``pip install 'optarm[robots]'``), or
+            ``chain<N>``, a generated chain of N revolute joints (`optarm.robot.generated`).
 
     Returns:
         The robot, with its default end-effector frame.
@@ -78,7 +81,12 @@ def load_robot(name: str) -> Robot:
             share / "example-robot-data" / relative, ee_frame=ee, package_dirs=[share],
             locked_joints=locked, name=name,
         )
-    raise RobotNotFound(name, robot_names(), " Or load any URDF with optarm.Robot.from_urdf(path).")
+    n = chain_size(name)
+    if n is not None:
+        path = chain_urdf(n, store.root() / "robots")
+        return Robot.from_urdf(path, ee_frame="ee_link", name=name)
+    raise RobotNotFound(name, [*robot_names(), "chain<N>"],
+                        " Or load any URDF with optarm.Robot.from_urdf(path).")
 
 
 def robot_from_spec(spec: str) -> Robot:

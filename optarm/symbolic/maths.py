@@ -48,31 +48,33 @@ def axis_rotation(axis: np.ndarray, angle: ca.SX) -> ca.SX:
 def cholesky_solve(M: ca.SX, b: ca.SX) -> ca.SX:
     """Solve M·X = B for a symmetric positive definite M by a symbolic Cholesky factorisation.
 
+    Written column by column with one matrix product per column and per substitution row, so
+    building it costs O(n) CasADi calls (not O(n³) scalar ones: a 60-joint chain's Gauss-Newton
+    step is built in well under a second); structural zeros of M are kept.
+
     Args:
         M: (n, n) SX, symmetric positive definite.
         b: (n,) or (n, k) right-hand side(s).
     """
     n = M.shape[0]
-    b = ca.SX(b)
-    L = ca.SX.zeros(n, n)
+    M, b = ca.SX(M), ca.SX(b)
+    columns: list[ca.SX] = []   # of L, each (n, 1) with structural zeros above the diagonal
     for j in range(n):
-        d = M[j, j] - sum((L[j, k] ** 2 for k in range(j)), ca.SX(0))
-        L[j, j] = ca.sqrt(d)
-        for i in range(j + 1, n):
-            s = M[i, j] - sum((L[i, k] * L[j, k] for k in range(j)), ca.SX(0))
-            L[i, j] = s / L[j, j]
-    y = ca.SX.zeros(b.shape)
+        column = M[j:, j]
+        if j:
+            done = ca.horzcat(*columns)
+            column = column - done[j:, :] @ done[j, :].T
+        d = ca.sqrt(column[0, 0])
+        columns.append(ca.vertcat(ca.SX(j, 1), d, column[1:, :] / d))
+    L = ca.horzcat(*columns)
+    y = ca.SX(*b.shape)
     for i in range(n):
-        acc = b[i, :]
-        for k in range(i):
-            acc = acc - L[i, k] * y[k, :]
-        y[i, :] = acc / L[i, i]
-    x = ca.SX.zeros(b.shape)
+        row = b[i, :] - L[i, :i] @ y[:i, :] if i else b[i, :]
+        y[i, :] = row / L[i, i]
+    x = ca.SX(*b.shape)
     for i in reversed(range(n)):
-        acc = y[i, :]
-        for k in range(i + 1, n):
-            acc = acc - L[k, i] * x[k, :]
-        x[i, :] = acc / L[i, i]
+        row = y[i, :] - L[i + 1:, i].T @ x[i + 1:, :] if i < n - 1 else y[i, :]
+        x[i, :] = row / L[i, i]
     return x
 
 
