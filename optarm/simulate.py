@@ -22,7 +22,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from optarm._validate import all_finite, as_float, as_vector
-from optarm.compile import Evaluator, fast, register_exportable
+from optarm.compile import Evaluator, fast_evaluator, register_exportable
 from optarm.errors import InputError, SolveWarning
 from optarm.robot import Robot, built_once
 
@@ -118,7 +118,7 @@ def _chunk_function(robot: Robot) -> ca.Function:
 
 @built_once()
 def _evaluators(robot: Robot) -> tuple[Evaluator, Evaluator]:
-    return tuple(Evaluator(fast(f)) for f in (step_function(robot), _chunk_function(robot)))
+    return tuple(fast_evaluator(f) for f in (step_function(robot), _chunk_function(robot)))
 
 
 def _limit(name: str, value: ArrayLike, n: int, where: str) -> np.ndarray:

@@ -137,3 +137,112 @@ def test_cache_info_and_clear(tmp_path, monkeypatch, capsys):
         warnings.simplefilter("error")
         f = jit(square_function("square_listed"))   # and it builds again, quietly
     np.testing.assert_allclose(np.asarray(f([1, 1, 1])).ravel(), [2, 2, 2])
+
+
+# -- builds in the background (optarm.compile.background) ---------------------------------
+
+
+@pytest.fixture
+def everything_in_background(tmp_path, monkeypatch):
+    """A fresh cache in which every function is large enough to build in the background."""
+    from optarm.compile import background
+
+    monkeypatch.setenv("OPTARM_CACHE_DIR", str(tmp_path))
+    monkeypatch.setattr(background, "SYNC_LIMIT", 0)
+    yield background
+    background.wait_for_builds()
+
+
+def test_a_large_function_answers_at_once_and_switches_to_compiled(everything_in_background):
+    from optarm.compile import fast_evaluator, wait_for_builds
+
+    f = square_function("square_later")
+    ev = fast_evaluator(f)
+    assert not ev.compiled
+    np.testing.assert_allclose(ev(np.array([1.0, 2, 3])), [2, 5, 10])  # virtual machine
+    assert wait_for_builds(timeout=120)
+    np.testing.assert_allclose(ev(np.array([1.0, 2, 3])), [2, 5, 10])  # this call switched
+    assert ev.compiled
+    np.testing.assert_allclose(ev(np.array([2.0, 0, 1])), [5, 1, 2])
+
+
+def test_a_failed_background_build_warns_once_and_stays_interpreted(
+        everything_in_background, tmp_path, monkeypatch):
+    from optarm.compile import fast_evaluator, wait_for_builds
+
+    broken = tmp_path / "broken-cc"
+    broken.write_text("#!/bin/sh\necho 'no such compiler' >&2\nexit 1\n")
+    broken.chmod(0o755)
+    monkeypatch.setenv("CC", str(broken))
+    ev = fast_evaluator(square_function("square_broken_cc"))
+    assert wait_for_builds(timeout=60)
+    with pytest.warns(CacheWarning, match="background build of square_broken_cc failed"):
+        np.testing.assert_allclose(ev(np.array([1.0, 2, 3])), [2, 5, 10])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        np.testing.assert_allclose(ev(np.array([1.0, 2, 3])), [2, 5, 10])   # warned once
+    assert not ev.compiled
+
+
+def test_robot_calls_and_ik_answer_while_building_then_run_compiled(everything_in_background):
+    import optarm
+    from optarm import ik
+    from optarm.compile import wait_for_builds
+    from optarm.ik.solvers.qp import c_solver
+
+    robot = optarm.Robot.from_urdf(optarm.robot.registry.URDF_DIR / "ur5.urdf",
+                                   ee_frame="ee_link", name="ur5_background")
+    rng = np.random.default_rng(3)
+    q = rng.uniform(-2, 2, 6)
+    reference = np.asarray(robot.functions["mass_matrix"](q))
+    first = robot.mass_matrix(q)
+    np.testing.assert_allclose(first, reference, rtol=0, atol=1e-12)
+    target = ik.Pose(robot.fk(q))
+    guess = q + 0.3
+    before = ik.solve(robot, target, guess, method="qp")
+    assert before.converged
+    assert wait_for_builds(timeout=600)
+    assert c_solver(robot, target, wait=False) is not None
+    after = ik.solve(robot, target, guess, method="qp")   # now one call of the C solver
+    assert after.converged
+    np.testing.assert_allclose(after.q, before.q, rtol=0, atol=1e-6)
+    np.testing.assert_allclose(robot.mass_matrix(q), reference, rtol=0, atol=1e-12)
+    entries = store.entries()
+    assert any(e["entry"].startswith("_optarm_mass_matrix_") for e in entries)  # extension
+    assert any("ik_pose solver for ur5_background" in e.get("function", "") for e in entries)
+
+
+def test_a_build_running_at_exit_does_not_hold_the_process(tmp_path):
+    """The compiler child of an unfinished background build is stopped when Python exits."""
+    slow = tmp_path / "slow-cc"
+    pid_file = tmp_path / "cc.pid"
+    slow.write_text(f"#!/bin/sh\necho $$ > {pid_file}\nexec sleep 120\n")
+    slow.chmod(0o755)
+    script = (
+        "import time, numpy as np, casadi as ca\n"
+        "from optarm.compile import background, fast_evaluator\n"
+        "background.SYNC_LIMIT = 0\n"
+        "x = ca.SX.sym('x', 3)\n"
+        "ev = fast_evaluator(ca.Function('square_at_exit', [x], [x * x]))\n"
+        f"while not __import__('os').path.exists({str(pid_file)!r}): time.sleep(0.05)\n"
+        "print(ev(np.array([1.0, 2, 3])))\n")
+    env = {**os.environ, "OPTARM_CACHE_DIR": str(tmp_path / "cache"), "CC": str(slow)}
+    proc = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True,
+                          text=True, timeout=60)
+    assert proc.returncode == 0, proc.stderr
+    assert "[1. 4. 9.]" in proc.stdout
+    pid = int(pid_file.read_text())
+    assert not _running(pid), "the compiler child outlived its process"
+
+
+def _running(pid: int) -> bool:
+    """Whether a process runs (a zombie waiting for its reaper does not)."""
+    for _ in range(50):
+        try:
+            state = open(f"/proc/{pid}/stat").read().rsplit(")", 1)[1].split()[0]
+        except OSError:
+            return False
+        if state in ("Z", "X"):
+            return False
+        __import__("time").sleep(0.1)
+    return True

@@ -269,21 +269,22 @@ def test_bad_task_arguments():
 
 
 def test_compiled_and_interpreted_iterations_agree(monkeypatch):
-    """The C-compiled step functions and CasADi's virtual machine give the same iterates."""
+    """The C solver and the Python path in CasADi's virtual machine give the same iterates."""
     from optarm.compile import jit_enabled
     from optarm.ik.solvers.gauss_newton import stepper
+    from optarm.ik.solvers.qp import c_solver
 
     task = ik.PositionRoll(TARGET)
     compiled_robot = optarm.load_robot("ur4")
     monkeypatch.setenv("OPTARM_JIT", "0")
     vm_robot = optarm.load_robot("ur4")
     vm = ik.solve(vm_robot, task, BAD_GUESS)
-    assert not stepper(vm_robot, task).compiled
+    assert not stepper(vm_robot, task).step.compiled
     monkeypatch.delenv("OPTARM_JIT")
     if not jit_enabled():
         pytest.fail("no C compiler: the compiled path cannot be tested here")
     comp = ik.solve(compiled_robot, task, BAD_GUESS)
-    assert stepper(compiled_robot, task).compiled
+    assert c_solver(compiled_robot, task, wait=False) is not None   # the solve ran in C
     assert comp.iterations == vm.iterations
     assert np.abs(comp.q - vm.q).max() < 1e-9
     assert np.abs(comp.errors - vm.errors).max() < 1e-9

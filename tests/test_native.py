@@ -17,7 +17,8 @@ def test_numeric_methods_take_the_native_path_and_agree_with_the_evaluator():
     q = random_q(robot, np.random.default_rng(0))
     T = robot.fk(q)
     call = robot.calls.call("fk", None)
-    assert call.__defaults__[0] is not None and "built-in" in repr(call.__defaults__[0])
+    closed = [cell.cell_contents for cell in call.__closure__ or ()]
+    assert any("built-in" in repr(c) for c in closed), closed   # the extension's call
     checked = robot.calls.checked("fk", None).fast(q)
     assert np.array_equal(T, checked)
     for method, kind, args in (("jacobian", "jacobian", (q,)), ("rnea", "rnea_default", (q, q, q)),

@@ -1,11 +1,13 @@
 """Compile machinery: CasADi functions to C, cached on disk, called with little overhead.
 
 Depends on CasADi and NumPy only (and optarm's errors and validation). `cache` compiles and
-caches shared libraries, `evaluator` calls a function through preallocated buffers, `native`
+caches shared libraries (`store` keeps them, `background` builds the large ones while the
+caller goes on), `evaluator` calls a function through preallocated buffers, `native`
 builds a CPython extension around generated C, `exports` is the table of functions
 `optarm.codegen` can export, and `names` makes C identifiers.
 """
 
+from optarm.compile.background import wait_for_builds
 from optarm.compile.cache import (
     C_PRELUDE,
     FLAGS,
@@ -15,6 +17,8 @@ from optarm.compile.cache import (
     cached_library,
     compiler,
     fast,
+    fast_checked,
+    fast_evaluator,
     jit,
     jit_enabled,
     write_c,
@@ -34,7 +38,8 @@ from optarm.compile.names import c_name, check_identifier
 from optarm.compile.native import extension
 
 __all__ = ["C_PRELUDE", "FLAGS", "build_library", "cached_library", "write_c", "cache_dir",
-           "cache_key", "compiler", "fast", "jit", "jit_enabled", "Evaluator", "CheckedEvaluator",
-           "with_finite_flag", "EXPORTABLE", "ExportTable", "register_exportable",
-           "SOURCE_EXPORTS", "SourceExport", "GeneratedSource", "register_source_export",
-           "renamed", "c_name", "check_identifier", "extension"]
+           "cache_key", "compiler", "fast", "fast_evaluator", "fast_checked", "wait_for_builds",
+           "jit", "jit_enabled", "Evaluator", "CheckedEvaluator", "with_finite_flag",
+           "EXPORTABLE", "ExportTable", "register_exportable", "SOURCE_EXPORTS", "SourceExport",
+           "GeneratedSource", "register_source_export", "renamed", "c_name", "check_identifier",
+           "extension"]

@@ -12,7 +12,6 @@ import functools
 import hashlib
 import os
 import shutil
-import subprocess
 import tempfile
 import warnings
 from pathlib import Path
@@ -20,11 +19,13 @@ from pathlib import Path
 import casadi as ca
 
 from optarm.compile import store
+from optarm.compile.background import in_background, run_compiler, submit
+from optarm.compile.evaluator import CheckedEvaluator, Evaluator
 from optarm.compile.names import check_identifier
 from optarm.errors import CacheWarning, CompilerError
 
 __all__ = ["FLAGS", "compiler", "jit_enabled", "cache_dir", "cache_key", "build_library", "jit",
-           "fast", "write_c", "cached_library", "C_PRELUDE"]
+           "fast", "fast_evaluator", "fast_checked", "write_c", "cached_library", "C_PRELUDE"]
 
 C_PRELUDE = """#define _POSIX_C_SOURCE 199309L  /* clock_gettime */
 #if defined(__GNUC__)
@@ -118,8 +119,7 @@ def build_library(functions: list[ca.Function], name: str, directory: Path,
     library = directory / f"{name}.so"
     fd, tmp = tempfile.mkstemp(suffix=".so", dir=directory)
     os.close(fd)
-    proc = subprocess.run([cc, *flags, str(source), "-o", tmp, "-lm"],
-                          capture_output=True, text=True)
+    proc = run_compiler([cc, *flags, str(source), "-o", tmp, "-lm"])
     if proc.returncode != 0:
         os.unlink(tmp)
         raise CompilerError(f"The C compiler '{cc}' failed on {source}:\n{proc.stderr.strip()}")
@@ -128,8 +128,39 @@ def build_library(functions: list[ca.Function], name: str, directory: Path,
 
 
 def fast(function: ca.Function) -> ca.Function:
-    """`jit(function)` when compiling is enabled (`jit_enabled`), else the function itself."""
+    """`jit(function)` when compiling is enabled (`jit_enabled`), else the function itself.
+
+    It compiles before returning, whatever the size; `fast_evaluator` follows the background
+    policy (`optarm.compile.background`).
+    """
     return jit(function) if jit_enabled() else function
+
+
+def fast_evaluator(function: ca.Function, compiled: bool = True) -> Evaluator:
+    """An `Evaluator` of `function`, compiled under the policy of `optarm.compile.background`.
+
+    A small function is compiled first (`jit`); a large one is evaluated by CasADi's virtual
+    machine at once and switches to its compiled library when the background build is done.
+    `compiled=False` never compiles (what runs only while another build is under way).
+    """
+    if not compiled or not jit_enabled():
+        return Evaluator(function)
+    if not in_background([function]):
+        return Evaluator(jit(function))
+    return Evaluator(function, upgrade=_jit_later(function))
+
+
+def fast_checked(function: ca.Function, where: str, compiled: bool = True) -> CheckedEvaluator:
+    """`fast_evaluator` of a `with_finite_flag` function, as a `CheckedEvaluator`."""
+    if not compiled or not jit_enabled():
+        return CheckedEvaluator(function, where)
+    if not in_background([function]):
+        return CheckedEvaluator(jit(function), where)
+    return CheckedEvaluator(function, where, upgrade=_jit_later(function))
+
+
+def _jit_later(function: ca.Function):
+    return submit(("jit", id(function)), function.name(), lambda: jit(function))
 
 
 def jit(function: ca.Function) -> ca.Function:

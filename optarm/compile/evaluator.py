@@ -3,6 +3,8 @@
 A plain ``f(numpy_array)`` call costs ~15 µs of conversion overhead, more than most robot
 functions take to compute. `Evaluator` binds preallocated NumPy arrays to the function's
 buffer once (`casadi.Function.buffer`), so one call is a copy in, an evaluation and a copy out.
+An evaluator given an `upgrade` (a background build of the same function compiled) switches to
+the compiled function at the first call after the build is done, keeping its arrays.
 An `Evaluator` is not thread-safe: give each thread (or process) its own.
 """
 
@@ -20,19 +22,22 @@ class Evaluator:
 
     Args:
         function: the CasADi function; every output must be dense.
+        upgrade: a background build (`optarm.compile.background.Build`) whose result is the
+            same function compiled (or None when it failed: the evaluator keeps `function`).
 
     Calling it with one array per input returns one array per output (a single array when the
     function has one output). Column vectors come back as 1-D arrays, matrices as 2-D arrays.
     """
 
-    def __init__(self, function: ca.Function):
+    def __init__(self, function: ca.Function, upgrade=None):
         self.function = function
-        self._buffer, self._evaluate = function.buffer()
+        self._in_storage: list[np.ndarray] = []
+        self._out_storage: list[np.ndarray] = []
         self.inputs: list[np.ndarray] = []
         for i in range(function.n_in()):
             rows, cols = function.size_in(i)
             storage = np.zeros((cols, rows))
-            self._buffer.set_arg(i, memoryview(storage))
+            self._in_storage.append(storage)
             self.inputs.append(storage.reshape(rows) if cols == 1 else storage.T)
         self.outputs: list[np.ndarray] = []
         for i in range(function.n_out()):
@@ -40,17 +45,43 @@ class Evaluator:
                 raise ValueError(f"output {i} of {function.name()} must be dense")
             rows, cols = function.size_out(i)
             storage = np.zeros((cols, rows))
-            self._buffer.set_res(i, memoryview(storage))
+            self._out_storage.append(storage)
             self.outputs.append(storage.reshape(rows) if cols == 1 else storage.T)
+        self._bind(function)
         self._single = function.n_out() == 1
-        self.evaluate = self._evaluate
+        self._upgrade = upgrade
+        self.evaluate = self._evaluate if upgrade is None else self._evaluate_until_upgraded
         """Evaluate on the current `inputs`, writing into `outputs` (no copies; hot loops)."""
+
+    def _bind(self, function: ca.Function) -> None:
+        buffer, evaluate = function.buffer()
+        for i, storage in enumerate(self._in_storage):
+            buffer.set_arg(i, memoryview(storage))
+        for i, storage in enumerate(self._out_storage):
+            buffer.set_res(i, memoryview(storage))
+        self._buffer, self._evaluate = buffer, evaluate
+
+    @property
+    def compiled(self) -> bool:
+        """Whether it evaluates compiled code (not CasADi's virtual machine)."""
+        return self.function.class_name() == "External"
+
+    def _evaluate_until_upgraded(self) -> None:
+        upgrade = self._upgrade
+        if upgrade is not None and upgrade.done():
+            self._upgrade = None
+            compiled = upgrade.result()
+            if compiled is not None and compiled is not self.function:
+                self._bind(compiled)
+                self.function = compiled
+            self.evaluate = self._evaluate
+        self._evaluate()
 
     def __call__(self, *args: np.ndarray) -> np.ndarray | tuple[np.ndarray, ...]:
         """Copy `args` in, evaluate, return copies of the outputs."""
         for storage, value in zip(self.inputs, args, strict=True):
             storage[...] = value
-        self._evaluate()
+        self.evaluate()
         if self._single:
             return self.outputs[0].copy()
         return tuple(out.copy() for out in self.outputs)
@@ -78,8 +109,8 @@ class CheckedEvaluator(Evaluator):
     `as_vector`, which raises the `InputError` that names the argument.
     """
 
-    def __init__(self, function: ca.Function, where: str):
-        super().__init__(function)
+    def __init__(self, function: ca.Function, where: str, upgrade=None):
+        super().__init__(function, upgrade)
         self.where = where
         self.names = function.name_in()
         self._sizes = [function.size1_in(i) for i in range(function.n_in())]
@@ -100,7 +131,7 @@ class CheckedEvaluator(Evaluator):
         if type(value) is not np.ndarray or value.shape != self._shapes[0]:
             value = as_vector(self.names[0], value, self._sizes[0], self.where)
         self.inputs[0][...] = value
-        self._evaluate()
+        self.evaluate()
         if self._flag[0] != 1.0:
             raise self._invalid((value,))
         return self._results[0].copy()
@@ -114,7 +145,7 @@ class CheckedEvaluator(Evaluator):
             if type(value) is not np.ndarray or value.shape != shape:
                 value = as_vector(name, value, shape[0], self.where)
             storage[...] = value
-        self._evaluate()
+        self.evaluate()
         if self._flag[0] != 1.0:
             raise self._invalid(args)
         if self._single:

@@ -13,7 +13,6 @@ from __future__ import annotations
 import importlib.machinery
 import importlib.util
 import os
-import subprocess
 import sysconfig
 import tempfile
 from pathlib import Path
@@ -22,10 +21,11 @@ import casadi as ca
 import numpy as np
 
 from optarm.compile import store
+from optarm.compile.background import run_compiler
 from optarm.compile.cache import FLAGS, cache_key, compiler, jit_enabled
 from optarm.errors import CompilerError
 
-__all__ = ["extension"]
+__all__ = ["extension", "extension_possible"]
 
 _TEMPLATE = r"""
 #define PY_SSIZE_T_CLEAN
@@ -106,15 +106,22 @@ def _supported(f: ca.Function) -> bool:
         f.sparsity_out(i).is_dense() for i in range(f.n_out()))
 
 
+def extension_possible(function: ca.Function) -> bool:
+    """Whether `extension` can try to build `function` here (compiler, Python headers)."""
+    include = sysconfig.get_paths()["include"]
+    return (jit_enabled() and _supported(function)
+            and os.path.exists(os.path.join(include, "Python.h")))
+
+
 def extension(function: ca.Function):
     """The compiled ``call(*arrays)`` of `function`, or None where it cannot be built."""
-    if not jit_enabled() or not _supported(function):
+    if not extension_possible(function):
         return None
     name = function.name()
     include = sysconfig.get_paths()["include"]
     key = cache_key(function.serialize(), ca.__version__, compiler(), *FLAGS,
                        sysconfig.get_config_var("EXT_SUFFIX") or "", np.__version__, _TEMPLATE)
-    if key in _FAILED or not os.path.exists(os.path.join(include, "Python.h")):
+    if key in _FAILED:
         return None
     module = f"_optarm_{name}_{key}"
     try:
@@ -147,9 +154,8 @@ def _build(f: ca.Function, module: str, directory: Path, library: Path, include:
         sz_arg=max(f.sz_arg(), 1), sz_res=max(f.sz_res(), 1), sz_iw=f.sz_iw(), sz_w=f.sz_w()))
     fd, tmp = tempfile.mkstemp(suffix=".so", dir=directory)
     os.close(fd)
-    proc = subprocess.run([compiler(), *FLAGS, f"-I{include}",
-                           f"-I{np.get_include()}", f"-I{directory}", str(wrapper), "-o", tmp,
-                           "-lm"], capture_output=True, text=True)
+    proc = run_compiler([compiler(), *FLAGS, f"-I{include}", f"-I{np.get_include()}",
+                         f"-I{directory}", str(wrapper), "-o", tmp, "-lm"])
     if proc.returncode != 0:
         os.unlink(tmp)
         raise CompilerError(proc.stderr.strip()[-2000:])

@@ -36,6 +36,8 @@ __all__ = ["root", "entry", "ensure", "verified", "record", "entries", "clear", 
 MANIFEST = "manifest.json"
 SLOW_BUILD = 2.0
 """A build longer than this [s] is announced with one line on stderr."""
+BUILD_THREAD = "optarm-build"
+"""The name of the thread of background builds (`optarm.compile.background`)."""
 
 
 def _configured() -> Path:
@@ -134,9 +136,13 @@ def ensure(library: Path, build: Callable[[], None], **about: str) -> Path:
     with _locked(library.parent):
         if not verified(library):   # another process may have built it meanwhile
             library.unlink(missing_ok=True)
-            notice = threading.Timer(SLOW_BUILD, print, (
-                f"optarm: compiling {about.get('function', library.stem)} once (cached in "
-                f"{library.parent.parent})...",), {"file": sys.stderr, "flush": True})
+            what = about.get("function", library.stem)
+            where = library.parent.parent
+            text = (f"optarm: compiling {what} in the background (cached in {where}); "
+                    "interpreted until then" if threading.current_thread().name == BUILD_THREAD
+                    else f"optarm: compiling {what} once (cached in {where})...")
+            notice = threading.Timer(SLOW_BUILD, print, (text,),
+                                     {"file": sys.stderr, "flush": True})
             notice.daemon = True
             notice.start()
             try:

@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING
 import casadi as ca
 import numpy as np
 
-from optarm.compile import Evaluator, c_name, fast
+from optarm.compile import c_name, fast_evaluator
 from optarm.ik.tasks import Task
 from optarm.robot import built_once
 from optarm.symbolic import cholesky_solve
@@ -161,8 +161,8 @@ class LineSearch:
     Not thread-safe (one per robot and task kind, like the robot).
     """
 
-    def __init__(self, robot: Robot, task: Task):
-        self.cost = Evaluator(fast(cost_function(robot, task)))
+    def __init__(self, robot: Robot, task: Task, compiled: bool = True):
+        self.cost = fast_evaluator(cost_function(robot, task), compiled)
 
     def bind(self, task: Task, q_posture: np.ndarray, weight: float) -> None:
         """Set the target, posture and weight of the next evaluations."""
@@ -189,7 +189,10 @@ class LineSearch:
         return None
 
 
-@built_once(key=function_name)
-def line_search(robot: Robot, task: Task) -> LineSearch:
-    """The robot's `LineSearch` for a task kind and frame (built once)."""
-    return LineSearch(robot, task)
+@built_once(key=lambda robot, task, compiled=True: (function_name(robot, task), compiled))
+def line_search(robot: Robot, task: Task, compiled: bool = True) -> LineSearch:
+    """The robot's `LineSearch` for a task kind and frame (built once).
+
+    `compiled=False`: evaluated by CasADi's virtual machine (`compile.fast_evaluator`).
+    """
+    return LineSearch(robot, task, compiled)

@@ -23,10 +23,13 @@ from optarm.compile import (
     Evaluator,
     c_name,
     extension,
-    fast,
+    fast_checked,
+    fast_evaluator,
     register_exportable,
     with_finite_flag,
 )
+from optarm.compile.background import in_background, submit
+from optarm.compile.native import extension_possible
 from optarm.errors import InputError
 from optarm.symbolic import GRAVITY, Body, Frame, SymbolicModel, dynamics_functions
 
@@ -112,14 +115,26 @@ class FunctionTable:
             self._plain[key] = function
         return function
 
+    def _deferred(self, kind: str, frame: str | None) -> bool:
+        """Whether the function's extension is built in the background (a large function)."""
+        function = self.function(kind, frame)
+        return in_background([function]) and extension_possible(function)
+
     def checked(self, kind: str, frame: str | None = None) -> CheckedEvaluator:
-        """The validating evaluator of a function (compiled to C when a compiler is there)."""
+        """The validating evaluator of a function.
+
+        It is compiled only where no extension can be built (no Python headers): otherwise it
+        serves only the calls the extension declines (lists, other dtypes, bad input), whose
+        conversion costs more than CasADi's virtual machine does, so the robot's functions
+        are compiled once each, not twice.
+        """
         key = (kind, frame)
         evaluator = self._checked.get(key)
         if evaluator is None:
-            function = fast(with_finite_flag(self.function(kind, frame)))
+            plain = self.function(kind, frame)
             where = f"Robot.{kind.removesuffix('_default')}"
-            evaluator = self._checked[key] = CheckedEvaluator(function, where)
+            evaluator = self._checked[key] = fast_checked(
+                with_finite_flag(plain), where, compiled=not extension_possible(plain))
         return evaluator
 
     def native(self, kind: str, frame: str | None = None):
@@ -127,22 +142,30 @@ class FunctionTable:
         return extension(self.function(kind, frame))
 
     def call(self, kind: str, frame: str | None = None) -> Callable:
-        """The fastest call of a function, looked up once per (function, frame)."""
-        call = self._calls.get((kind, frame))
+        """The fastest call of a function, looked up once per (function, frame).
+
+        A large function's extension is built in the background; until it is ready, calls go
+        to the validating evaluator (CasADi's virtual machine).
+        """
+        key = (kind, frame)
+        call = self._calls.get(key)
         if call is None:
             checked = self.checked(kind, frame).fast
-            native = self.native(kind, frame)
-            if native is None:
-                call = checked
-            elif self.function(kind, frame).n_in() == 1:
-                def call(q, _native=native, _checked=checked):
-                    out = _native(q)
-                    return _checked(q) if out is NotImplemented else out
+            if self._deferred(kind, frame):
+                function = self.function(kind, frame)
+                build = submit(("extension", id(function)), f"{function.name()} (Python call)",
+                               lambda: extension(function))
+
+                def call(*args, _build=build, _checked=checked):
+                    if _build.done():
+                        self._calls[key] = ready = _with_native(_build.result(), _checked,
+                                                                len(args))
+                        return ready(*args)
+                    return _checked(*args)
             else:
-                def call(*args, _native=native, _checked=checked):
-                    out = _native(*args)
-                    return _checked(*args) if out is NotImplemented else out
-            self._calls[kind, frame] = call
+                call = _with_native(self.native(kind, frame), checked,
+                                    self.function(kind, frame).n_in())
+            self._calls[key] = call
         return call
 
     def batch(self, name: str, args: Sequence[ArrayLike], frame: str | None = None) -> np.ndarray:
@@ -183,8 +206,24 @@ class FunctionTable:
         if key not in self._batch:
             f = self.frame_functions(frame)[name] if name in KINEMATIC else self.functions[name]
             mapped = f.map(f"{f.name()}_batch{BATCH}", "serial", BATCH, [], [], {})
-            self._batch[key] = Evaluator(fast(mapped))
+            self._batch[key] = fast_evaluator(mapped)
         return self._batch[key]
+
+
+def _with_native(native: Callable | None, checked: Callable, n_in: int) -> Callable:
+    """The extension call, falling back to the validating one where it declines."""
+    if native is None:
+        return checked
+    if n_in == 1:   # no argument tuple on the hot path of fk, jacobian, mass_matrix, ...
+        def call1(q):
+            out = native(q)
+            return checked(q) if out is NotImplemented else out
+        return call1
+
+    def call(*args):
+        out = native(*args)
+        return checked(*args) if out is NotImplemented else out
+    return call
 
 
 def model_function(robot: Robot, name: str) -> ca.Function:

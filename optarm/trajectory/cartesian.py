@@ -28,7 +28,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from optarm._validate import as_float, as_vector
-from optarm.compile import Evaluator, fast
+from optarm.compile import Evaluator, fast_evaluator
 from optarm.errors import InputError
 from optarm.ik import IKWarning, Pose, Position, PositionRoll, Task, solve
 from optarm.ik.solvers.gauss_newton import STEPS_PER_CALL, chunk_function
@@ -106,7 +106,7 @@ def _task_targets(kind: str, positions: np.ndarray, T_start: np.ndarray) -> np.n
 @built_once(key=lambda robot, task, n_samples: (task.kind, task.frame, n_samples))
 def _position_evaluator(robot: Robot, task: Task, n_samples: int) -> Evaluator:
     chunk = chunk_function(robot, task)
-    return Evaluator(fast(chunk.mapaccum(f"track_position_{task.kind}_{n_samples}", n_samples)))
+    return fast_evaluator(chunk.mapaccum(f"track_position_{task.kind}_{n_samples}", n_samples))
 
 
 def _position_level(robot: Robot, task: Task, targets: np.ndarray, q0: np.ndarray,
@@ -159,7 +159,7 @@ def _rate_step(robot: Robot, task: Task, level: str, dt: float) -> ca.Function:
 def _rate_evaluator(robot: Robot, task: Task, level: str, dt: float, n_samples: int) -> Evaluator:
     f = _rate_step(robot, task, level, dt).mapaccum(f"track_{level}_{task.kind}_{n_samples}",
                                                     n_samples)
-    return Evaluator(fast(f))
+    return fast_evaluator(f)
 
 
 def _rate_level(robot: Robot, task: Task, level: str, dt: float, targets: np.ndarray,

@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING
 import casadi as ca
 import numpy as np
 
-from optarm.compile import Evaluator, fast, jit_enabled, register_exportable
+from optarm.compile import fast_evaluator, register_exportable
 from optarm.ik.options import IKOptions
 from optarm.ik.problem import function_name, line_search, step_function
 from optarm.ik.result import BatchResult, IKResult
@@ -90,15 +90,14 @@ def chunk_function(robot: Robot, task: Task, steps: int = STEPS_PER_CALL) -> ca.
 class Stepper:
     """Evaluators of the step and chunk functions and the line search; `bind` sets the task.
 
-    The functions are compiled to C (`optarm.compile.jit`, cached on disk) when a C compiler
-    is available and OPTARM_JIT is not "0"; otherwise CasADi's virtual machine evaluates them.
+    CasADi's virtual machine evaluates them: this path only runs where the whole solve cannot
+    run in C (no compiler, OPTARM_JIT=0), or while the C solver is compiled in the background.
     """
 
     def __init__(self, robot: Robot, task: Task):
-        self.compiled = jit_enabled()
-        self.step = Evaluator(fast(step_function(robot, task)))
-        self.chunk = Evaluator(fast(chunk_function(robot, task)))
-        self.search = line_search(robot, task)
+        self.step = fast_evaluator(step_function(robot, task), compiled=False)
+        self.chunk = fast_evaluator(chunk_function(robot, task), compiled=False)
+        self.search = line_search(robot, task, False)
 
     def bind(self, task: Task, q_posture: np.ndarray, weight: float, damping: float,
              tol: float) -> None:
@@ -178,8 +177,8 @@ class GaussNewton(Method):
               options: GaussNewtonOptions) -> IKResult:
         """Run Gauss-Newton from `q_init` (one compiled call when a C compiler is there)."""
         start = time.perf_counter()
-        if native.available_for(robot):
-            c = c_solver(robot, task)
+        c = c_solver(robot, task, wait=False) if native.available_for(robot) else None
+        if c is not None:
             unbounded = np.full(robot.nq, np.inf)
             out = c.solve(task.parameters(), q_init,
                           c.options(options, -unbounded, unbounded, 0, None, 0),
@@ -212,9 +211,9 @@ class GaussNewton(Method):
                     options: GaussNewtonOptions, seeds: np.ndarray | None,
                     workers: int) -> BatchResult:
         """All tasks in C across threads when a compiler is there, else one after the other."""
-        if not native.available_for(robot):
+        c = c_solver(robot, tasks[0], wait=False) if native.available_for(robot) else None
+        if c is None:
             return super().solve_batch(robot, tasks, q_inits, options, seeds, workers)
-        c = c_solver(robot, tasks[0])
         unbounded = np.full(robot.nq, np.inf)
         return batch_from_c(c, tasks, q_inits, c.options(options, -unbounded, unbounded, 0,
                                                          None, 0),

@@ -27,6 +27,7 @@ import casadi as ca
 import numpy as np
 
 from optarm.compile import c_name, cached_library, jit_enabled, renamed
+from optarm.compile.background import Build, in_background, submit
 from optarm.ik.options import IKOptions
 from optarm.ik.problem import cost_function, function_name, qp_function
 from optarm.ik.tasks import Pose, Position, PositionRoll, Task
@@ -292,23 +293,55 @@ def available_for(robot: Robot) -> bool:
     return available()
 
 
-@built_once(key=lambda robot, task, defaults: (function_name(robot, task), defaults))
-def native_solver(robot: Robot, task: Task,
-                  defaults: tuple[tuple[str, object], ...]) -> NativeSolver:
-    """The robot's compiled solver of a task kind and frame (built once, cached on disk).
+class _Slot:
+    """A solver that is built, or being built in the background (`optarm.compile.background`)."""
 
-    `defaults` (the items of `option_defaults`) are written into its default options. A build
-    that takes longer than `optarm.compile.store.SLOW_BUILD` seconds (a cold cache) says so
-    on stderr.
-    """
+    def __init__(self, robot: Robot, task: Task, library: Path | None, build: Build | None,
+                 prefix: str):
+        self.robot, self.task, self.prefix = robot, task, prefix
+        self.build = build
+        self.solver = None if library is None else NativeSolver(robot, task, library, prefix,
+                                                                 task.kind)
+
+    def get(self, wait: bool) -> NativeSolver | None:
+        if self.solver is None and self.build is not None and (wait or self.build.done()):
+            build, self.build = self.build, None
+            library = build.result()   # None when it failed (it warned)
+            if library is not None:
+                self.solver = NativeSolver(self.robot, self.task, library, self.prefix,
+                                           self.task.kind)
+        return self.solver
+
+
+@built_once(key=lambda robot, task, defaults: (function_name(robot, task), defaults))
+def _slot(robot: Robot, task: Task, defaults: tuple[tuple[str, object], ...]) -> _Slot:
     kind = task.kind
     prefix = "optarm"
     name = f"ik_{c_name(function_name(robot, task))}"
     functions = kernels(robot, task, prefix, kind)
     source, header = c_source(robot, [kind], prefix, functions, dict(defaults))
-    library = cached_library(functions, name, source, header,
-                             label=f"the {name} solver for {robot.name}")
-    return NativeSolver(robot, task, library, prefix, kind)
+    label = f"the {name} solver for {robot.name}"
+
+    def build() -> Path:
+        return cached_library(functions, name, source, header, label=label)
+
+    if in_background(functions):
+        return _Slot(robot, task, None, submit(("ik", id(robot), name, defaults), label, build),
+                     prefix)
+    return _Slot(robot, task, build(), None, prefix)
+
+
+def native_solver(robot: Robot, task: Task, defaults: tuple[tuple[str, object], ...],
+                  wait: bool = True) -> NativeSolver | None:
+    """The robot's compiled solver of a task kind and frame (built once, cached on disk).
+
+    `defaults` (the items of `option_defaults`) are written into its default options. A small
+    solver is compiled at the first call; a large one (`optarm.compile.background`) in the
+    background: with ``wait=False`` this returns None until that build is done (and for good
+    if it failed), so the caller can run its Python path meanwhile. A build that takes longer
+    than `optarm.compile.store.SLOW_BUILD` seconds says so on stderr.
+    """
+    return _slot(robot, task, defaults).get(wait)
 
 
 def readme(robot: Robot, prefix: str, kinds: list[str], defaults: dict[str, object]) -> str:

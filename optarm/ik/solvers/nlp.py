@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING
 import casadi as ca
 import numpy as np
 
-from optarm.compile import Evaluator, fast
+from optarm.compile import Evaluator, fast_evaluator
 from optarm.errors import SolverNotFound
 from optarm.ik.limits import Box
 from optarm.ik.options import ConstrainedOptions
@@ -94,7 +94,7 @@ def _nlp(robot: Robot, task: Task, solver: str, tol: float, max_iter: int) -> ca
 @built_once(key=function_name)
 def _measure(robot: Robot, task: Task) -> Evaluator:
     """The error and gradient of the Gauss-Newton model, to judge an NLP's answer."""
-    return Evaluator(fast(step_function(robot, task)))
+    return fast_evaluator(step_function(robot, task))
 
 
 class NLP(Method):

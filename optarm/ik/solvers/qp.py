@@ -31,14 +31,12 @@ from optarm.compile import GeneratedSource, SourceExport, register_source_export
 from optarm.errors import InputError, SolverNotFound
 from optarm.ik.limits import Box, clip_guess
 from optarm.ik.options import ConstrainedOptions
-from optarm.ik.problem import function_name
 from optarm.ik.restarts import solve_with_restarts
 from optarm.ik.result import BatchResult, IKResult, IKWarning
 from optarm.ik.solvers import native
 from optarm.ik.solvers.base import Method
 from optarm.ik.solvers.qp_loop import BOX, PythonLoop, available_solvers
 from optarm.ik.tasks import Task
-from optarm.robot import built_once
 
 if TYPE_CHECKING:
     from optarm.robot import Robot
@@ -82,10 +80,13 @@ class QPOptions(ConstrainedOptions):
 _C_DEFAULTS = tuple(sorted(native.option_defaults(QPOptions).items()))
 
 
-@built_once(key=function_name)
-def c_solver(robot: Robot, task: Task) -> native.NativeSolver:
-    """The compiled whole-solve C solver of a task kind and frame, with "qp"'s defaults."""
-    return native.native_solver(robot, task, _C_DEFAULTS)
+def c_solver(robot: Robot, task: Task, wait: bool = True) -> native.NativeSolver | None:
+    """The compiled whole-solve C solver of a task kind and frame, with "qp"'s defaults.
+
+    With ``wait=False``: None while it is compiled in the background (a large robot) or if
+    that build failed; the solve then runs the Python path.
+    """
+    return native.native_solver(robot, task, _C_DEFAULTS, wait)
 
 
 def batch_from_c(c: native.NativeSolver, tasks: list[Task], q_inits: np.ndarray,
@@ -135,30 +136,34 @@ class SequentialQP(Method):
         solver = options.solver or DEFAULT_SOLVER
         if solver != BOX and solver not in available_solvers():
             raise SolverNotFound("QP solver", solver, available_solvers())
-        if solver == BOX and native.available_for(robot):
+        c = c_solver(robot, task, wait=False) if solver == BOX and native.available_for(
+            robot) else None
+        if c is not None:
             clip_guess(robot, q_init, options.lower, options.upper, "ik.solve")
-            c = c_solver(robot, task)
             out = c.solve(task.parameters(), q_init, c.options(
                 options, options.lower, options.upper, options.restarts, options.time_budget,
                 options.seed), native.SQP)
             return from_outcome(out, self.name, start)
         box = Box.of(robot, options.lower, options.upper)
         deadline = np.inf if options.time_budget is None else start + options.time_budget
-        run = PythonLoop(robot, task, options, box, solver, deadline)
+        # the box solver's Python path only stands in for the C solver (no compiler, or it is
+        # compiled in the background): it is not worth compiling itself
+        run = PythonLoop(robot, task, options, box, solver, deadline, compiled=solver != BOX)
         return solve_with_restarts(robot, run.attempt, q_init, options, self.name, start)
 
     def solve_batch(self, robot: Robot, tasks: list[Task], q_inits: np.ndarray,
                     options: QPOptions, seeds: np.ndarray | None,
                     workers: int) -> BatchResult:
         """All tasks in C across threads when the solve runs in C, else one after the other."""
-        if (options.solver or DEFAULT_SOLVER) != BOX or not native.available_for(robot):
+        c = c_solver(robot, tasks[0], wait=False) if (
+            (options.solver or DEFAULT_SOLVER) == BOX and native.available_for(robot)) else None
+        if c is None:
             return super().solve_batch(robot, tasks, q_inits, options, seeds, workers)
         outside = ((q_inits < options.lower) | (q_inits > options.upper)).any(axis=1)
         if outside.any():
             warnings.warn(IKWarning(
                 f"ik.solve_batch: {int(outside.sum())} of {len(q_inits)} initial guesses are "
                 "outside the limits; they were clipped into them."), stacklevel=3)
-        c = c_solver(robot, tasks[0])
         return batch_from_c(c, tasks, q_inits, c.options(
             options, options.lower, options.upper, options.restarts, options.time_budget,
             options.seed), seeds, native.SQP, workers, self.name)

@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING
 import casadi as ca
 import numpy as np
 
-from optarm.compile import Evaluator, fast
+from optarm.compile import Evaluator, fast_evaluator
 from optarm.errors import MissingDependency
 from optarm.ik.boxqp import INFINITE_BOUND, box_qp
 from optarm.ik.limits import Box
@@ -132,41 +132,51 @@ def chunk_function(robot: Robot, task: Task, line_search: bool) -> ca.Function:
         [*names, "tol", "budget", "beta"], ["q_next", "taken", "error", "projected"])
 
 
-@built_once(key=function_name)
-def _qp_evaluator(robot: Robot, task: Task) -> Evaluator:
-    return Evaluator(fast(qp_function(robot, task)))
+BOX_UNROLLED_MAX = 20
+"""Robots with more joints than this use the backend, not the unrolled box QP, in Python (the
+unrolled solver grows as n⁴: 11.7 million instructions at 60 joints)."""
 
 
-@built_once(key=lambda robot, task, line_search: (function_name(robot, task), line_search))
-def _chunk_evaluator(robot: Robot, task: Task, line_search: bool) -> Evaluator:
-    return Evaluator(fast(chunk_function(robot, task, line_search)))
+@built_once(key=lambda robot, task, compiled: (function_name(robot, task), compiled))
+def _qp_evaluator(robot: Robot, task: Task, compiled: bool) -> Evaluator:
+    return fast_evaluator(qp_function(robot, task), compiled)
 
 
-@built_once(key=function_name)
-def _box_evaluator(robot: Robot, task: Task) -> Evaluator:
-    return Evaluator(fast(box_step_function(robot, task)))
+@built_once(key=lambda robot, task, line_search, compiled: (function_name(robot, task),
+                                                            line_search, compiled))
+def _chunk_evaluator(robot: Robot, task: Task, line_search: bool, compiled: bool) -> Evaluator:
+    return fast_evaluator(chunk_function(robot, task, line_search), compiled)
+
+
+@built_once(key=lambda robot, task, compiled: (function_name(robot, task), compiled))
+def _box_evaluator(robot: Robot, task: Task, compiled: bool) -> Evaluator:
+    return fast_evaluator(box_step_function(robot, task), compiled)
 
 
 class PythonLoop:
-    """One solve: the evaluators bound to the task and options, and the attempt loop."""
+    """One solve: the evaluators bound to the task and options, and the attempt loop.
+
+    `compiled=False` evaluates in CasADi's virtual machine (a stand-in for the C solver).
+    """
 
     def __init__(self, robot: Robot, task: Task, options: QPOptions, box: Box, solver: str,
-                 deadline: float):
+                 deadline: float, compiled: bool = True):
         self.options, self.box, self.deadline = options, box, deadline
         self.qpsolvers = _qpsolvers()
         # the backend of the rare box QPs the box solver leaves unsolved (degenerate cases)
         self.backend = BACKEND if solver == BOX else solver
         self.backend_options = _SOLVER_OPTIONS.get(self.backend, {})
         self.lb, self.ub = box.solver_lower, box.solver_upper
-        self.ev = _qp_evaluator(robot, task)
+        self.ev = _qp_evaluator(robot, task, compiled)
         parameters = (task.parameters(), options.q_posture, options.weight, options.damping,
                       self.lb, self.ub, options.error_damping)
         for i, value in enumerate(parameters):
             self.ev.inputs[1 + i][...] = value
-        self.search = line_search(robot, task)
+        self.search = line_search(robot, task, compiled)
         self.search.bind(task, options.q_posture, options.weight)
-        self.box_ev = _box_evaluator(robot, task) if solver == BOX else None
-        self.chunk = _chunk_evaluator(robot, task, options.line_search)
+        unrolled = solver == BOX and robot.nq <= BOX_UNROLLED_MAX
+        self.box_ev = _box_evaluator(robot, task, compiled) if unrolled else None
+        self.chunk = _chunk_evaluator(robot, task, options.line_search, compiled)
         for ev in (self.box_ev, self.chunk):
             if ev is not None:
                 for i in range(1, 8):

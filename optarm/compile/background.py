@@ -1,0 +1,176 @@
+"""Builds that never keep a first call waiting: large functions compile in the background.
+
+Compiling a function to C takes about a millisecond per scalar instruction at -O3 (a 60-joint
+chain's mass matrix, 33 000 instructions: 31 s). The policy (``OPTARM_JIT``):
+
+- unset or "1": a function with at most `SYNC_LIMIT` instructions is compiled before its first
+  call (a fraction of a second, cached on disk); a larger one is served by CasADi's virtual
+  machine at once while one background thread compiles it, and its evaluator switches to the
+  compiled library as soon as the build is done (`Evaluator` checks at each call);
+- "sync": every function is compiled before its first call (benchmarks that want the
+  compiled speed from the first call);
+- "0": nothing is compiled.
+
+Builds run one at a time, in order, in a daemon thread (the compiler is a child process, so the
+interpreter keeps running); a build still running when the process exits is stopped and
+started again by the next process that needs it. `wait_for_builds` waits for them.
+"""
+
+from __future__ import annotations
+
+import atexit
+import os
+import queue
+import subprocess
+import threading
+import time
+import warnings
+from collections.abc import Callable
+from typing import Any
+
+import casadi as ca
+
+from optarm.compile.store import BUILD_THREAD
+from optarm.errors import CacheWarning, CompilerError
+
+__all__ = ["SYNC_LIMIT", "Build", "build_cost", "in_background", "submit", "wait_for_builds",
+           "run_compiler", "mode"]
+
+SYNC_LIMIT = 4000
+"""Functions with more scalar instructions than this compile in the background (default
+mode): ~4 s at -O3 for one function in the worst case measured, usually much less."""
+
+
+def mode() -> str:
+    """The compile policy: "0" (off), "sync" or "1" (background for large functions)."""
+    value = os.environ.get("OPTARM_JIT", "1")
+    return value if value in ("0", "sync") else "1"
+
+
+def build_cost(functions: list[ca.Function]) -> int:
+    """Scalar instructions of `functions` and of the functions they call (a build's size)."""
+    total = 0
+    seen: set[str] = set()
+    stack = list(functions)
+    while stack:
+        f = stack.pop()
+        if f.name() in seen:
+            continue
+        seen.add(f.name())
+        if f.is_a("SXFunction"):
+            total += f.n_instructions()
+        else:
+            try:
+                stack.extend(f.find_functions())
+            except RuntimeError:   # a function CasADi cannot look into: count it as small
+                pass
+    return total
+
+
+def in_background(functions: list[ca.Function]) -> bool:
+    """Whether building `functions` goes to the background under the current policy."""
+    return mode() == "1" and build_cost(functions) > SYNC_LIMIT
+
+
+class Build:
+    """One build in the background: `done()`, then `result()` (its value, or None if it failed).
+
+    A failed build has warned once (`CacheWarning`, naming it and the reason); callers then go
+    on with what they had (the interpreted path).
+    """
+
+    def __init__(self, label: str, work: Callable[[], Any]):
+        self.label = label
+        self._work = work
+        self._event = threading.Event()
+        self._value: Any = None
+        self._error: str | None = None
+
+    def run(self) -> None:
+        """Do the work (in the build thread)."""
+        try:
+            self._value = self._work()
+        except (CompilerError, OSError, RuntimeError) as error:
+            self._error = str(error).strip().splitlines()[-1] if str(error).strip() else \
+                type(error).__name__
+        finally:
+            self._event.set()
+
+    def done(self) -> bool:
+        """Whether the build has finished (successfully or not)."""
+        return self._event.is_set()
+
+    def wait(self, timeout: float | None = None) -> bool:
+        """Wait until it has finished; False on timeout."""
+        return self._event.wait(timeout)
+
+    def result(self) -> Any:
+        """The build's value once done (None when it failed; it then warned once)."""
+        self._event.wait()
+        if self._error is not None:
+            error, self._error = self._error, None
+            warnings.warn(f"optarm: the background build of {self.label} failed ({error}); "
+                          "it keeps running in CasADi's virtual machine.", CacheWarning,
+                          stacklevel=3)
+        return self._value
+
+
+_queue: queue.Queue[Build] = queue.Queue()
+_builds: dict[object, Build] = {}
+_lock = threading.Lock()
+_worker: threading.Thread | None = None
+_children: set[subprocess.Popen] = set()
+
+
+def _serve() -> None:
+    while True:
+        build = _queue.get()
+        build.run()
+        _queue.task_done()
+
+
+def submit(key: object, label: str, work: Callable[[], Any]) -> Build:
+    """The background build of `key` (submitted once per process; later calls share it)."""
+    global _worker
+    with _lock:
+        build = _builds.get(key)
+        if build is None:
+            build = _builds[key] = Build(label, work)
+            if _worker is None:
+                _worker = threading.Thread(target=_serve, name=BUILD_THREAD, daemon=True)
+                _worker.start()
+            _queue.put(build)
+    return build
+
+
+def wait_for_builds(timeout: float | None = None) -> bool:
+    """Wait for every background build submitted so far; False if `timeout` [s] ran out."""
+    with _lock:
+        pending = list(_builds.values())
+    deadline = None if timeout is None else time.monotonic() + timeout
+    for build in pending:
+        left = None if deadline is None else max(0.0, deadline - time.monotonic())
+        if not build.wait(left):
+            return False
+    return True
+
+
+def run_compiler(args: list[str]) -> subprocess.CompletedProcess:
+    """Run the C compiler (no shell); stopped if the process exits while it runs."""
+    proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    with _lock:
+        _children.add(proc)
+    try:
+        stdout, stderr = proc.communicate()
+    finally:
+        with _lock:
+            _children.discard(proc)
+    return subprocess.CompletedProcess(args, proc.returncode, stdout, stderr)
+
+
+@atexit.register
+def _stop_children() -> None:
+    with _lock:
+        children = list(_children)
+    for proc in children:
+        proc.kill()
