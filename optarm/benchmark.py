@@ -14,6 +14,8 @@ import casadi
 import numpy as np
 import pinocchio as pin
 
+from optarm.compile import wait_for_builds
+from optarm.compile.background import HOT_CALLS
 from optarm.robot import Robot, load_robot
 
 __all__ = ["machine", "per_call", "per_call_pair", "python_calls", "markdown_table", "FUNCTIONS"]
@@ -34,9 +36,20 @@ def machine() -> str:
             f"casadi {casadi.__version__}, pinocchio {pin.__version__}")
 
 
-def per_call(fn: Callable[[], object], repeat: int = 5, number: int = 2000) -> float:
-    """Best-of-`repeat` mean time of one call [s] (the minimum is the least noisy estimate)."""
+def warm_up(fn: Callable[[], object]) -> None:
+    """Call `fn` until whatever it compiles is compiled (`optarm.compile.background`)."""
+    for _ in range(HOT_CALLS):
+        fn()
+    wait_for_builds()
     fn()
+
+
+def per_call(fn: Callable[[], object], repeat: int = 5, number: int = 2000) -> float:
+    """Best-of-`repeat` mean time of one call [s] (the minimum is the least noisy estimate).
+
+    After a `warm_up`: compilation is not timed.
+    """
+    warm_up(fn)
     best = np.inf
     for _ in range(repeat):
         start = time.perf_counter()
@@ -50,9 +63,11 @@ def per_call_pair(a: Callable[[], object], b: Callable[[], object], repeat: int 
                   number: int = 2000) -> tuple[float, float]:
     """Best-of-`repeat` per-call times of a and b [s], measured alternately.
 
-    a, b, a, b, ...: a noisy neighbour on a shared machine hits both alike.
+    a, b, a, b, ...: a noisy neighbour on a shared machine hits both alike. After a `warm_up`
+    of each.
     """
-    a(), b()
+    warm_up(a)
+    warm_up(b)
     best = [np.inf, np.inf]
     for _ in range(repeat):
         for k, fn in enumerate((a, b)):

@@ -169,6 +169,8 @@ def _cmd_cache(args: argparse.Namespace) -> int:
     by_function: dict[str, list[int]] = {}
     for item in items:
         name = item.get("function", f"{item['entry']} (no manifest: rebuilt on first use)")
+        if item.get("robot"):
+            name += f" [{item['robot']}]"
         counts = by_function.setdefault(name, [0, 0])
         counts[0] += 1
         counts[1] += item["size"]

@@ -126,10 +126,10 @@ def test_cache_info_and_clear(tmp_path, monkeypatch, capsys):
     from optarm.cli import main
 
     monkeypatch.setenv("OPTARM_CACHE_DIR", str(tmp_path))
-    jit(square_function("square_listed"))
+    jit(square_function("square_listed"), robot="ur5")
     assert main(["cache", "info"]) == 0
     out = capsys.readouterr().out
-    assert "1 compiled libraries" in out and "square_listed" in out
+    assert "1 compiled libraries" in out and "square_listed [ur5]" in out  # function, robot
     assert main(["cache", "clear"]) == 0
     assert "removed 1 compiled libraries" in capsys.readouterr().out
     assert list(tmp_path.iterdir()) == []

@@ -7,7 +7,8 @@ import pytest
 from conftest import cached_robot, random_q
 
 import optarm
-from optarm.compile import extension, jit_enabled
+from optarm.compile import extension, jit_enabled, wait_for_builds
+from optarm.compile.background import HOT_CALLS
 
 
 def test_numeric_methods_take_the_native_path_and_agree_with_the_evaluator():
@@ -15,16 +16,23 @@ def test_numeric_methods_take_the_native_path_and_agree_with_the_evaluator():
         pytest.fail("no C compiler: the native path cannot be tested here")
     robot = cached_robot("panda")
     q = random_q(robot, np.random.default_rng(0))
-    T = robot.fk(q)
+    calls = (("jacobian", "jacobian", (q,)), ("rnea", "rnea_default", (q, q, q)),
+             ("mass_matrix", "mass_matrix", (q,)),
+             ("forward_dynamics", "forward_dynamics", (q, q, q)))
+    for _ in range(HOT_CALLS):   # compiled from the HOT_CALLS-th call on, in the background
+        T = robot.fk(q)
+        for method, _, args in calls:
+            getattr(robot, method)(*args)
+    wait_for_builds()
+    assert np.array_equal(T, robot.fk(q))
     call = robot.calls.call("fk", None)
     closed = [cell.cell_contents for cell in call.__closure__ or ()]
     assert any("built-in" in repr(c) for c in closed), closed   # the extension's call
     checked = robot.calls.checked("fk", None).fast(q)
     assert np.array_equal(T, checked)
-    for method, kind, args in (("jacobian", "jacobian", (q,)), ("rnea", "rnea_default", (q, q, q)),
-                               ("mass_matrix", "mass_matrix", (q,)),
-                               ("forward_dynamics", "forward_dynamics", (q, q, q))):
+    for method, kind, args in calls:
         ours = getattr(robot, method)(*args)
+        assert robot.calls.call(kind, None) is not robot.calls.checked(kind, None).fast
         assert np.array_equal(ours, robot.calls.checked(kind, None).fast(*args)), method
     checked = robot.calls.checked("rnea_default", None)
     assert np.array_equal(robot.rnea(q, q, q), checked.fast(q, q, q))

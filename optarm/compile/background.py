@@ -41,6 +41,11 @@ SYNC_LIMIT = 4000
 mode): ~4 s at -O3 for one function in the worst case measured, usually much less."""
 
 
+HOT_CALLS = 8
+"""A small `Robot` call is compiled (in the background) from its this-many-th call on: one
+that is called a few times only (a frame looked at once, a check) is never compiled."""
+
+
 def mode() -> str:
     """The compile policy: "0" (off), "sync" or "1" (background for large functions)."""
     value = os.environ.get("OPTARM_JIT", "1")

@@ -136,18 +136,20 @@ def fast(function: ca.Function) -> ca.Function:
     return jit(function) if jit_enabled() else function
 
 
-def fast_evaluator(function: ca.Function, compiled: bool = True) -> Evaluator:
+def fast_evaluator(function: ca.Function, compiled: bool = True,
+                   robot: str | None = None) -> Evaluator:
     """An `Evaluator` of `function`, compiled under the policy of `optarm.compile.background`.
 
     A small function is compiled first (`jit`); a large one is evaluated by CasADi's virtual
     machine at once and switches to its compiled library when the background build is done.
-    `compiled=False` never compiles (what runs only while another build is under way).
+    `compiled=False` never compiles (what runs only while another build is under way);
+    `robot` names the robot in the cache's manifest.
     """
     if not compiled or not jit_enabled():
         return Evaluator(function)
     if not in_background([function]):
-        return Evaluator(jit(function))
-    return Evaluator(function, upgrade=_jit_later(function))
+        return Evaluator(jit(function, robot))
+    return Evaluator(function, upgrade=_jit_later(function, robot))
 
 
 def fast_checked(function: ca.Function, where: str, compiled: bool = True) -> CheckedEvaluator:
@@ -159,15 +161,16 @@ def fast_checked(function: ca.Function, where: str, compiled: bool = True) -> Ch
     return CheckedEvaluator(function, where, upgrade=_jit_later(function))
 
 
-def _jit_later(function: ca.Function):
-    return submit(("jit", id(function)), function.name(), lambda: jit(function))
+def _jit_later(function: ca.Function, robot: str | None = None):
+    return submit(("jit", id(function)), function.name(), lambda: jit(function, robot))
 
 
-def jit(function: ca.Function) -> ca.Function:
+def jit(function: ca.Function, robot: str | None = None) -> ca.Function:
     """`function` compiled to C and loaded back (`casadi.external`), cached on disk.
 
     The cache key hashes the serialized function, the CasADi version, the compiler and the
-    flags, so a changed model or toolchain never reuses a stale library.
+    flags, so a changed model or toolchain never reuses a stale library. `robot` names the
+    robot in the cache's manifest (`optarm cache info`).
 
     Raises:
         CompilerError: no compiler, or the compilation failed.
@@ -178,7 +181,7 @@ def jit(function: ca.Function) -> ca.Function:
     library = directory / f"{name}.so"
     for _ in range(2):   # a library that verifies but does not load is rebuilt once
         store.ensure(library, lambda: build_library([function], name, directory),
-                     function=name)
+                     function=name, **({"robot": robot} if robot else {}))
         try:
             return ca.external(name, str(library))
         except RuntimeError as error:

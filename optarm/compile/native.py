@@ -25,7 +25,7 @@ from optarm.compile.background import run_compiler
 from optarm.compile.cache import FLAGS, cache_key, compiler, jit_enabled
 from optarm.errors import CompilerError
 
-__all__ = ["extension", "extension_possible"]
+__all__ = ["extension", "extension_possible", "extension_cached"]
 
 _TEMPLATE = r"""
 #define PY_SSIZE_T_CLEAN
@@ -113,22 +113,35 @@ def extension_possible(function: ca.Function) -> bool:
             and os.path.exists(os.path.join(include, "Python.h")))
 
 
-def extension(function: ca.Function):
-    """The compiled ``call(*arrays)`` of `function`, or None where it cannot be built."""
+def _location(function: ca.Function) -> tuple[str, str, Path]:
+    """The cache key, module name and library path of `function`'s extension."""
+    key = cache_key(function.serialize(), ca.__version__, compiler(), *FLAGS,
+                    sysconfig.get_config_var("EXT_SUFFIX") or "", np.__version__, _TEMPLATE)
+    module = f"_optarm_{function.name()}_{key}"
+    return key, module, store.root() / f"_optarm_{function.name()}_{key}" / f"{module}.so"
+
+
+def extension_cached(function: ca.Function) -> bool:
+    """Whether `function`'s extension is in the cache already (loading it costs no build)."""
+    return extension_possible(function) and store.verified(_location(function)[2])
+
+
+def extension(function: ca.Function, robot: str | None = None):
+    """The compiled ``call(*arrays)`` of `function`, or None where it cannot be built.
+
+    `robot` names the robot in the cache's manifest (`optarm cache info`).
+    """
     if not extension_possible(function):
         return None
     name = function.name()
     include = sysconfig.get_paths()["include"]
-    key = cache_key(function.serialize(), ca.__version__, compiler(), *FLAGS,
-                       sysconfig.get_config_var("EXT_SUFFIX") or "", np.__version__, _TEMPLATE)
+    key, module, library = _location(function)
     if key in _FAILED:
         return None
-    module = f"_optarm_{name}_{key}"
     try:
         directory = store.entry(f"_optarm_{name}", key)
-        library = directory / f"{module}.so"
         store.ensure(library, lambda: _build(function, module, directory, library, include),
-                     function=name)
+                     function=f"{name} (Python call)", **({"robot": robot} if robot else {}))
         spec = importlib.util.spec_from_file_location(
             module, library, loader=importlib.machinery.ExtensionFileLoader(module, str(library)))
         loaded = importlib.util.module_from_spec(spec)

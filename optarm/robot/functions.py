@@ -28,8 +28,8 @@ from optarm.compile import (
     register_exportable,
     with_finite_flag,
 )
-from optarm.compile.background import in_background, submit
-from optarm.compile.native import extension_possible
+from optarm.compile.background import HOT_CALLS, in_background, mode, submit
+from optarm.compile.native import extension_cached, extension_possible
 from optarm.errors import InputError
 from optarm.symbolic import GRAVITY, Body, Frame, SymbolicModel, dynamics_functions
 
@@ -59,14 +59,16 @@ class FunctionTable:
         bodies: the body of each joint.
         frame_of: resolves a frame name (None: the ee frame) to its `Frame`, raising
             `FrameNotFound` for unknown names.
+        robot: the robot's name (recorded with its compiled libraries).
 
     Attributes:
         functions: {name: casadi.Function} of the ee frame's kinematics and of the dynamics.
     """
 
     def __init__(self, model: SymbolicModel, bodies: Sequence[Body],
-                 frame_of: Callable[[str | None], Frame]):
+                 frame_of: Callable[[str | None], Frame], robot: str | None = None):
         self.model = model
+        self.robot = robot
         self.frame_of = frame_of
         self.ee = frame_of(None)
         self._frame_functions: dict[str, dict[str, ca.Function]] = {}
@@ -115,11 +117,6 @@ class FunctionTable:
             self._plain[key] = function
         return function
 
-    def _deferred(self, kind: str, frame: str | None) -> bool:
-        """Whether the function's extension is built in the background (a large function)."""
-        function = self.function(kind, frame)
-        return in_background([function]) and extension_possible(function)
-
     def checked(self, kind: str, frame: str | None = None) -> CheckedEvaluator:
         """The validating evaluator of a function.
 
@@ -139,33 +136,47 @@ class FunctionTable:
 
     def native(self, kind: str, frame: str | None = None):
         """The compiled extension call of a function, or None where it cannot be built."""
-        return extension(self.function(kind, frame))
+        return extension(self.function(kind, frame), self.robot)
 
     def call(self, kind: str, frame: str | None = None) -> Callable:
         """The fastest call of a function, looked up once per (function, frame).
 
-        A large function's extension is built in the background; until it is ready, calls go
-        to the validating evaluator (CasADi's virtual machine).
+        With the extension cached (or ``OPTARM_JIT=sync``), that extension from the first
+        call. Otherwise calls go to the validating evaluator (CasADi's virtual machine) while
+        the extension is built in the background, from the first call of a large function
+        and from the `HOT_CALLS`-th call of a small one, and switch to it when it is ready.
         """
         key = (kind, frame)
         call = self._calls.get(key)
         if call is None:
             checked = self.checked(kind, frame).fast
-            if self._deferred(kind, frame):
-                function = self.function(kind, frame)
-                build = submit(("extension", id(function)), f"{function.name()} (Python call)",
-                               lambda: extension(function))
-
-                def call(*args, _build=build, _checked=checked):
-                    if _build.done():
-                        self._calls[key] = ready = _with_native(_build.result(), _checked,
-                                                                len(args))
-                        return ready(*args)
-                    return _checked(*args)
+            function = self.function(kind, frame)
+            if not extension_possible(function):
+                call = checked
+            elif mode() == "sync" or extension_cached(function):
+                call = _with_native(self.native(kind, frame), checked, function.n_in())
             else:
-                call = _with_native(self.native(kind, frame), checked,
-                                    self.function(kind, frame).n_in())
+                call = self._warming(key, function, checked)
             self._calls[key] = call
+        return call
+
+    def _warming(self, key: tuple, function: ca.Function, checked: Callable) -> Callable:
+        """The validating call until the background-built extension takes over."""
+        start_at = 1 if in_background([function]) else HOT_CALLS
+        calls, build = 0, None
+
+        def call(*args):
+            nonlocal calls, build
+            if build is None:
+                calls += 1
+                if calls >= start_at:
+                    build = submit(("extension", id(function)),
+                                   f"{function.name()} (Python call)",
+                                   lambda: extension(function, self.robot))
+            elif build.done():
+                self._calls[key] = ready = _with_native(build.result(), checked, len(args))
+                return ready(*args)
+            return checked(*args)
         return call
 
     def batch(self, name: str, args: Sequence[ArrayLike], frame: str | None = None) -> np.ndarray:
@@ -206,7 +217,7 @@ class FunctionTable:
         if key not in self._batch:
             f = self.frame_functions(frame)[name] if name in KINEMATIC else self.functions[name]
             mapped = f.map(f"{f.name()}_batch{BATCH}", "serial", BATCH, [], [], {})
-            self._batch[key] = fast_evaluator(mapped)
+            self._batch[key] = fast_evaluator(mapped, robot=self.robot)
         return self._batch[key]
 
 

@@ -75,7 +75,7 @@ class Robot:
         self.effort_limit = np.array([j.effort_limit for j in self.joints])
         self.symbolic = SymbolicModel(self.joints, self.frames)
         self.build_cache = BuildCache()
-        self.calls = FunctionTable(self.symbolic, self.bodies, self.frame)
+        self.calls = FunctionTable(self.symbolic, self.bodies, self.frame, name)
         self.functions: dict[str, ca.Function] = self.calls.functions
         self._call = self.calls.call
 
