@@ -12,7 +12,6 @@ between joint origins and a frame triad at the end effector, so any URDF shows s
 from __future__ import annotations
 
 import base64
-import importlib.metadata
 import subprocess
 import sys
 import time
@@ -26,6 +25,7 @@ from numpy.typing import ArrayLike
 
 from optarm._validate import as_batch, as_vector
 from optarm.errors import InputError, MissingDependency
+from optarm.robot.registry import mesh_dirs
 from optarm.rotations import matrix_from_rpy
 
 if TYPE_CHECKING:
@@ -49,18 +49,6 @@ def _meshcat():
     except ImportError:
         raise MissingDependency("meshcat", "viz", "Visualization") from None
     return meshcat
-
-
-def _search_dirs(robot: Robot) -> list[Path]:
-    dirs = [Path(d) for d in robot.package_dirs]
-    if robot.urdf_path:
-        dirs += [Path(robot.urdf_path).parent, *Path(robot.urdf_path).parents]
-    try:
-        dist = importlib.metadata.distribution("example-robot-data")
-        dirs.append(Path(str(dist.locate_file("cmeel.prefix/share"))))
-    except importlib.metadata.PackageNotFoundError:
-        pass
-    return dirs
 
 
 def resolve_mesh(filename: str, search: list[Path]) -> Path | None:
@@ -119,7 +107,7 @@ class RobotDrawing:
         if not self.robot.urdf_path:
             return False
         root = ET.parse(self.robot.urdf_path).getroot()
-        search = _search_dirs(self.robot)
+        search = mesh_dirs(self.robot)
         frames = set(self.robot.frame_names)
         visuals = []
         for link in root.findall("link"):

@@ -27,6 +27,7 @@ LAYERS = [
     ["optarm.symbolic"],
     ["optarm.compile"],
     ["optarm.robot"],
+    ["optarm.collision"],
     ["optarm.ik", "optarm.simulate", "optarm.codegen"],
     ["optarm.trajectory"],
     ["optarm.plots", "optarm.viz", "optarm._meshcat_server"],

@@ -17,7 +17,7 @@ from optarm.robot.generated import chain_size, chain_urdf
 from optarm.robot.robot import Robot
 
 __all__ = ["SHIPPED", "EXAMPLE_ROBOT_DATA", "URDF_DIR", "robot_names", "load_robot",
-           "example_robot_data_share", "robot_from_spec", "shared_robot"]
+           "example_robot_data_share", "robot_from_spec", "shared_robot", "mesh_dirs"]
 
 URDF_DIR = Path(__file__).parents[1] / "urdf"
 """The shipped URDF files."""
@@ -54,6 +54,22 @@ def example_robot_data_share() -> Path:
     except importlib.metadata.PackageNotFoundError:
         raise MissingDependency("example-robot-data", "robots", "This robot") from None
     return Path(str(dist.locate_file("cmeel.prefix/share")))
+
+
+def mesh_dirs(robot: Robot) -> list[Path]:
+    """Folders in which the robot's mesh paths resolve (``package://`` included).
+
+    Its package_dirs, its URDF's folder and their parents, and example-robot-data's share
+    folder when installed (the shipped URDFs point at its meshes).
+    """
+    dirs = [Path(d) for d in robot.package_dirs]
+    if robot.urdf_path:
+        dirs += [Path(robot.urdf_path).parent, *Path(robot.urdf_path).parents]
+    try:
+        dirs.append(example_robot_data_share())
+    except MissingDependency:
+        pass
+    return dirs
 
 
 def load_robot(name: str) -> Robot:

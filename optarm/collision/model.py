@@ -1,0 +1,261 @@
+"""Collision models: one capsule per link, obstacles, and their signed distances in CasADi.
+
+    cm = CollisionModel(robot, obstacles=[Sphere(c, r), Capsule(a, b, r), Plane(n, o)])
+    cm.distances(q)                 # (len(cm.pairs),) signed distances [m]
+    cm.with_obstacles(new_scene)    # same kinds of obstacles, new numbers: no rebuild
+
+**Capsules.** Each link that moves with a joint (and the fixed base) gets one capsule that
+contains its collision geometry, or its visual geometry when the URDF has no collision tags
+(`optarm.collision.geometry`); links fixed to it are merged into it. `capsules` overrides them
+per link; a link without geometry gets none (listed in `uncovered`).
+Capsules are given in the frame of the joint that moves the link (the link's URDF frame).
+
+**Pairs.** Self pairs are every two links except parent and child, pairs that already touch at
+the neutral configuration (q = 0), and the pairs an SRDF file's ``<disable_collisions>`` lists;
+obstacle pairs are every moving link with every obstacle (the fixed base is not: its distance
+to a fixed obstacle cannot change). `ignore` removes more.
+
+**Distances** are one CasADi function of (q, the obstacles' parameters), written with
+`optarm.symbolic.collision` on the robot's symbolic kinematics, so the solvers use its exact
+derivatives, it compiles, and C exports take the obstacles as an input.
+"""
+
+from __future__ import annotations
+
+import copy
+import os
+import xml.etree.ElementTree as ET
+from collections.abc import Sequence
+from typing import TYPE_CHECKING
+
+import casadi as ca
+import numpy as np
+from numpy.typing import ArrayLike
+
+from optarm._validate import as_float, as_vector
+from optarm.collision.geometry import body_names, fit_capsule, link_points
+from optarm.collision.shapes import SIZES, Capsule, Obstacle, Sphere, checked_obstacles
+from optarm.compile import fast_evaluator
+from optarm.errors import InputError
+from optarm.symbolic.collision import segment_plane, segment_point, segment_segment
+
+if TYPE_CHECKING:
+    from optarm.robot import Robot
+
+__all__ = ["CollisionModel"]
+
+
+class CollisionModel:
+    """The capsules of a robot's links, obstacles, the pairs checked and their distances.
+
+    Args:
+        robot: the robot.
+        obstacles: spheres, capsules and planes in the world frame.
+        self_collision: check pairs of links (see the module docstring for which).
+        capsules: {link name: (a (3,), b (3,), radius)} replacing fitted capsules (link frame).
+        srdf: an SRDF file whose ``<disable_collisions link1= link2=>`` pairs are not checked.
+        ignore: more pairs not to check: (link, link) or (link, obstacle index).
+
+    Attributes:
+        capsules: {link name: (a, b, radius)} in the frame of the joint moving the link.
+        pairs: [(link, link) self pairs, then (link, obstacle index) pairs].
+        obstacles: the obstacles (a tuple).
+        geometry: "collision", "visual" or "none": what the capsules were fitted to.
+        uncovered: links without geometry (and so without a capsule).
+        parameters: the obstacles' parameter vector (read-only), the function's second input.
+        function: the CasADi function (q, obstacle parameters) -> (P,) distances.
+
+    Raises:
+        InputError: an unknown link, a bad capsule, obstacle or pair.
+    """
+
+    def __init__(self, robot: Robot, obstacles: Sequence[Obstacle] = (),
+                 self_collision: bool = True,
+                 capsules: dict[str, tuple[ArrayLike, ArrayLike, float]] | None = None,
+                 srdf: str | os.PathLike | None = None,
+                 ignore: Sequence[tuple[str, str | int]] = ()):
+        self.robot = robot
+        self.obstacles = checked_obstacles(obstacles)
+        bodies = body_names(robot)
+        self._body = {name: k for k, name in bodies.items()}
+        points, self.geometry = link_points(robot)
+        fitted = {bodies[k]: fit_capsule(p) for k, p in points.items() if k in bodies}
+        for link, capsule in (capsules or {}).items():
+            fitted[self.resolve_link(link, "capsules")] = _checked_capsule(link, capsule)
+        order = [bodies[k] for k in sorted(bodies)]
+        self.capsules = {name: fitted[name] for name in order if name in fitted}
+        self.uncovered = [name for name in order if name not in fitted]
+        skipped = {frozenset(self._pair_names(p)) for p in ignore}
+        if srdf is not None:
+            skipped |= _srdf_pairs(srdf, self)
+        self.pairs: list[tuple[str, str | int]] = []
+        if self_collision:
+            self.pairs += self._self_pairs(skipped)
+        self.pairs += [(link, i) for link in self.capsules if self._body[link] >= 0
+                       for i in range(len(self.obstacles))
+                       if frozenset((link, i)) not in skipped]
+        self.kinds = tuple(type(o) for o in self.obstacles)
+        self.function = self._function()
+        self._evaluator = None
+        self.parameters = self.parameters_of(self.obstacles)
+
+    # -- construction -------------------------------------------------------------------------
+
+    def resolve_link(self, name: str, where: str = "links") -> str:
+        """The link of a link or frame name (a frame names the link it is fixed to).
+
+        Raises:
+            InputError: neither a link nor a frame of the robot.
+        """
+        if name in self._body:
+            return name
+        try:
+            joint = self.robot.frame(name).joint
+        except Exception:
+            raise InputError(f"'{name}' in the {where} of collision.CollisionModel is not a "
+                             f"link of {self.robot.name}; its links are "
+                             f"{sorted(self._body)}.") from None
+        return {k: n for n, k in self._body.items()}[joint]
+
+    def _pair_names(self, pair) -> tuple[str, str | int]:
+        if not (isinstance(pair, tuple | list) and len(pair) == 2):
+            raise InputError(f"An 'ignore' pair of collision.CollisionModel must be (link, link) "
+                             f"or (link, obstacle index). Got {pair!r}.")
+        first, second = pair
+        first = self.resolve_link(first, "ignore pairs")
+        if isinstance(second, int) and not isinstance(second, bool):
+            if not 0 <= second < len(self.obstacles):
+                raise InputError(f"Obstacle index {second} in 'ignore' is not in "
+                                 f"[0, {len(self.obstacles)}).")
+            return first, second
+        return first, self.resolve_link(second, "ignore pairs")
+
+    def _self_pairs(self, skipped: set) -> list[tuple[str, str]]:
+        parents = {k: j.parent for k, j in enumerate(self.robot.joints)}
+        names = list(self.capsules)
+        candidates = []
+        for i, first in enumerate(names):
+            for second in names[i + 1:]:
+                a, b = self._body[first], self._body[second]
+                if parents.get(a) == b or parents.get(b) == a or frozenset((first, second)) \
+                        in skipped:
+                    continue
+                candidates.append((first, second))
+        # pairs touching at the neutral configuration are not checked
+        probe = ca.Function("probe", [self.robot.symbolic.q],
+                            [ca.vertcat(*[self._distance(p, None) for p in candidates])]) \
+            if candidates else None
+        if probe is None:
+            return []
+        at_zero = np.asarray(probe(np.zeros(self.robot.nq))).ravel()
+        return [pair for pair, d in zip(candidates, at_zero, strict=True) if d > 0]
+
+    def _world(self, link: str) -> tuple[ca.SX, ca.SX, float]:
+        a, b, r = self.capsules[link]
+        k = self._body[link]
+        if k < 0:
+            return ca.SX(ca.DM(a)), ca.SX(ca.DM(b)), r
+        model = self.robot.symbolic
+        R, p = model.rotations[k], model.positions[k]
+        return p + R @ ca.DM(a), p + R @ ca.DM(b), r
+
+    def _distance(self, pair: tuple[str, str | int], params: ca.SX | None) -> ca.SX:
+        first, second = pair
+        a1, b1, r1 = self._world(first)
+        if isinstance(second, str):
+            a2, b2, r2 = self._world(second)
+            return segment_segment(a1, b1, a2, b2) - r1 - r2
+        kind, x = self.kinds[second], params[self._offsets[second]:][:SIZES[self.kinds[second]]]
+        if kind is Sphere:
+            return segment_point(a1, b1, x[0:3]) - r1 - x[3]
+        if kind is Capsule:
+            return segment_segment(a1, b1, x[0:3], x[3:6]) - r1 - x[6]
+        return segment_plane(a1, b1, x[0:3], x[3]) - r1
+
+    def _function(self) -> ca.Function:
+        sizes = [SIZES[k] for k in self.kinds]
+        self._offsets = np.r_[0, np.cumsum(sizes)].astype(int).tolist()
+        params = ca.SX.sym("obstacles", int(sum(sizes)))
+        d = ca.vertcat(*[self._distance(p, params) for p in self.pairs]) if self.pairs else \
+            ca.SX(0, 1)
+        name = f"collision_distances_{len(self.pairs)}"
+        return ca.Function(name, [self.robot.symbolic.q, params], [ca.densify(d)],
+                           ["q", "obstacles"], ["d"], {"cse": True})
+
+    # -- use ----------------------------------------------------------------------------------
+
+    def joint_of(self, link: str) -> int:
+        """The index of the joint that moves `link` (-1: the fixed base)."""
+        return self._body[self.resolve_link(link, "joint_of")]
+
+    @staticmethod
+    def parameters_of(obstacles: Sequence[Obstacle]) -> np.ndarray:
+        """The parameter vector of obstacles (each one's `parameters()`, concatenated)."""
+        vector = np.concatenate([o.parameters() for o in obstacles]) if obstacles else \
+            np.zeros(0)
+        vector.setflags(write=False)
+        return vector
+
+    def distances(self, q: ArrayLike) -> np.ndarray:
+        """(len(pairs),) signed distances [m] at q (nq,): negative where shapes overlap."""
+        q = as_vector("q", q, self.robot.nq, "CollisionModel.distances")
+        if self._evaluator is None:
+            self._evaluator = fast_evaluator(self.function, robot=self.robot.name)
+        ev = self._evaluator
+        ev.inputs[0][:] = q
+        ev.inputs[1][:] = self.parameters
+        ev.evaluate()
+        return ev.outputs[0].copy()
+
+    def with_obstacles(self, obstacles: Sequence[Obstacle]) -> CollisionModel:
+        """The same model with other obstacles of the same kinds, in the same order.
+
+        Numbers change, code does not: the distance function (and its compiled code) is
+        shared.
+
+        Raises:
+            InputError: the kinds or their order differ (that needs a new model).
+        """
+        new = checked_obstacles(obstacles)
+        kinds = tuple(type(o) for o in new)
+        if kinds != self.kinds:
+            raise InputError(
+                "CollisionModel.with_obstacles takes obstacles of the same kinds in the same "
+                f"order ({[k.__name__ for k in self.kinds]}); got {[k.__name__ for k in kinds]}. "
+                "Build a new CollisionModel for another scene.")
+        moved = copy.copy(self)   # shares the pairs, the function and its evaluator
+        moved.obstacles = new
+        moved.parameters = self.parameters_of(new)
+        return moved
+
+    def __repr__(self) -> str:
+        return (f"CollisionModel({self.robot.name!r}, {len(self.capsules)} capsules, "
+                f"{len(self.pairs)} pairs, {len(self.obstacles)} obstacles)")
+
+
+def _checked_capsule(link: str, capsule) -> tuple[np.ndarray, np.ndarray, float]:
+    where = f"collision.CollisionModel capsule of '{link}'"
+    try:
+        a, b, r = capsule
+    except (TypeError, ValueError):
+        raise InputError(f"The {where} must be (a (3,), b (3,), radius).") from None
+    return as_vector("a", a, 3, where), as_vector("b", b, 3, where), as_float("radius", r, where,
+                                                                              0)
+
+
+def _srdf_pairs(path: str | os.PathLike, cm: CollisionModel) -> set[frozenset]:
+    try:
+        root = ET.parse(path).getroot()
+    except (OSError, ET.ParseError) as error:
+        raise InputError(f"Cannot read the SRDF '{path}': {error}") from None
+    pairs = set()
+    for item in root.iter("disable_collisions"):
+        names = item.get("link1"), item.get("link2")
+        if None in names:
+            raise InputError(f"The SRDF '{path}' has a <disable_collisions> without link1 and "
+                             "link2.")
+        try:
+            pairs.add(frozenset(cm.resolve_link(n, "SRDF") for n in names))
+        except InputError:
+            continue   # a link the (reduced) robot does not have
+    return pairs

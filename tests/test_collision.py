@@ -1,0 +1,177 @@
+"""Collision models: capsules that contain the geometry, distances equal to coal's."""
+
+from __future__ import annotations
+
+import coal
+import numpy as np
+import pinocchio as pin
+import pytest
+from conftest import cached_robot
+
+import optarm
+from optarm import collision
+from optarm.collision import Capsule, CollisionModel, Plane, Sphere
+
+SCENE = [Sphere([0.35, 0.15, 0.4], 0.1), Capsule([0.4, -0.3, 0.2], [0.2, -0.2, 0.6], 0.05),
+         Plane([0, 0, 1], -0.05)]
+
+
+def _odd_capsules(robot: optarm.Robot) -> dict:
+    """Random capsules for a robot without geometry (the odd test tree)."""
+    rng = np.random.default_rng(4)
+    names = collision.CollisionModel(robot, self_collision=False).uncovered
+    return {name: (rng.uniform(-0.1, 0.1, 3), rng.uniform(-0.1, 0.1, 3) + [0, 0, 0.2],
+                   rng.uniform(0.02, 0.05)) for name in names}
+
+
+def _model(name: str, **options) -> CollisionModel:
+    robot = optarm.load_robot("chain9") if name == "chain9" else cached_robot(name)
+    capsules = _odd_capsules(robot) if name == "odd" else None
+    return CollisionModel(robot, obstacles=SCENE, capsules=capsules, **options)
+
+
+def _coal_capsule(a, b, radius, placement: pin.SE3):
+    """The coal capsule of segment [a, b] in a frame placed at `placement`, and its pose."""
+    a, b = np.asarray(a), np.asarray(b)
+    axis = b - a
+    length = float(np.linalg.norm(axis))
+    z = axis / length if length > 1e-12 else np.array([0.0, 0.0, 1.0])
+    x = np.cross(z, [1.0, 0, 0]) if abs(z[0]) < 0.9 else np.cross(z, [0, 1.0, 0])
+    x /= np.linalg.norm(x)
+    R = np.c_[x, np.cross(z, x), z]
+    local = pin.SE3(R, 0.5 * (a + b))
+    return coal.Capsule(radius, length), placement * local   # coal takes the full length
+
+
+def _coal_obstacle(o):
+    if isinstance(o, Sphere):
+        return coal.Sphere(o.radius), pin.SE3(np.eye(3), o.center)
+    if isinstance(o, Capsule):
+        return _coal_capsule(o.a, o.b, o.radius, pin.SE3.Identity())
+    return coal.Halfspace(o.normal, o.offset), pin.SE3.Identity()   # solid: n·x <= offset
+
+
+def _coal_distances(cm: CollisionModel, q: np.ndarray) -> np.ndarray:
+    robot = cm.robot
+    model = robot.pinocchio_model
+    data = model.createData()
+    pin.forwardKinematics(model, data, robot.pinocchio_configuration(q))
+    placements = {}
+    for link, (a, b, r) in cm.capsules.items():
+        joint = cm.joint_of(link)
+        placements[link] = _coal_capsule(a, b, r, data.oMi[joint + 1])
+    out = []
+    for first, second in cm.pairs:
+        s1, T1 = placements[first]
+        s2, T2 = placements[second] if isinstance(second, str) else \
+            _coal_obstacle(cm.obstacles[second])
+        request, result = coal.DistanceRequest(), coal.DistanceResult()
+        out.append(coal.distance(s1, coal.Transform3s(T1.rotation, T1.translation), s2,
+                                 coal.Transform3s(T2.rotation, T2.translation), request, result))
+    return np.array(out)
+
+
+@pytest.mark.parametrize("name", ["ur5", "panda", "odd", "chain9"])
+def test_distances_equal_coals(name):
+    cm = _model(name)
+    assert cm.pairs and len(cm.capsules) >= 2
+    rng = np.random.default_rng(1)
+    lower, upper = np.maximum(cm.robot.lower, -np.pi), np.minimum(cm.robot.upper, np.pi)
+    separated = contact = 0
+    worst = 0.0
+    for _ in range(120):
+        q = rng.uniform(lower, upper)
+        ours, theirs = cm.distances(q), _coal_distances(cm, q)
+        apart = theirs > 1e-6
+        worst = max(worst, float(np.abs(ours[apart] - theirs[apart]).max(initial=0)))
+        assert (ours[~apart] <= 1e-6).all(), (ours[~apart], theirs[~apart])
+        separated += int(apart.sum())
+        contact += int((~apart).sum())
+    assert worst < 1e-9, f"{name}: {worst:.3e}"
+    assert separated > 100 and contact > 0   # both cases were exercised
+
+
+def test_every_panda_mesh_vertex_is_inside_its_capsule():
+    robot = cached_robot("panda")
+    cm = CollisionModel(robot)
+    assert cm.geometry == "collision"
+    points, kind = collision.link_points(robot)
+    assert kind == "collision" and len(points) == len(cm.capsules)
+    for joint, cloud in points.items():
+        link = next(name for name in cm.capsules if cm.joint_of(name) == joint)
+        a, b, r = cm.capsules[link]
+        d = b - a
+        s = np.clip((cloud - a) @ d / max(d @ d, 1e-24), 0, 1)
+        outside = np.linalg.norm(a + s[:, None] * d - cloud, axis=1) - r
+        assert outside.max() <= 1e-12, (link, outside.max())
+        assert len(cloud) > 100   # the meshes' vertices, not a handful of points
+
+
+def test_capsules_contain_cylinders_exactly_sampled():
+    """The chain's links are URDF cylinders: points on the true surface lie inside."""
+    cm = CollisionModel(optarm.load_robot("chain9"))
+    rng = np.random.default_rng(2)
+    angle, z = rng.uniform(0, 2 * np.pi, 2000), rng.uniform(0, 0.1, 2000)
+    surface = np.c_[0.02 * np.cos(angle), 0.02 * np.sin(angle), z]   # radius 0.02, length 0.1
+    for link, (a, b, r) in cm.capsules.items():
+        if link == "base":
+            continue
+        d = b - a
+        s = np.clip((surface - a) @ d / (d @ d), 0, 1)
+        assert (np.linalg.norm(a + s[:, None] * d - surface, axis=1) <= r + 1e-12).all(), link
+        assert r < 0.021   # and hardly bigger: the circumscribed polygon's 0.5 %
+
+
+def test_with_obstacles_changes_numbers_not_code():
+    cm = _model("panda")
+    q = np.zeros(cm.robot.nq)
+    before = cm.distances(q)
+    moved = cm.with_obstacles([Sphere([0.0, 0.0, 0.7], 0.1), SCENE[1], SCENE[2]])
+    assert moved.function is cm.function and moved.pairs == cm.pairs
+    after = moved.distances(q)
+    sphere = [i for i, (_, o) in enumerate(cm.pairs) if o == 0]
+    assert np.abs(after[sphere] - before[sphere]).min() > 1e-3
+    others = [i for i in range(len(cm.pairs)) if i not in sphere]
+    assert np.array_equal(after[others], before[others])
+    np.testing.assert_allclose(after, _coal_distances(moved, q), atol=1e-9)
+    np.testing.assert_array_equal(cm.distances(q), before)   # the original is unchanged
+    with pytest.raises(optarm.InputError, match="same kinds in the same order"):
+        cm.with_obstacles([SCENE[2], SCENE[0], SCENE[1]])
+
+
+def test_pairs_leave_out_neighbours_neutral_contacts_srdf_and_ignored(tmp_path):
+    robot = cached_robot("panda")
+    cm = CollisionModel(robot)
+    parents = {cm.joint_of(link) for link in cm.capsules}
+    assert ("panda_link1", "panda_link2") not in cm.pairs       # parent and child
+    assert all(d > 0 for d in cm.distances(np.zeros(robot.nq)))  # none touches at q = 0
+    assert len(parents) == len(cm.capsules)
+    srdf = tmp_path / "panda.srdf"
+    srdf.write_text('<robot name="panda"><disable_collisions link1="panda_link0" '
+                    'link2="panda_link5" reason="Never"/></robot>')
+    fewer = CollisionModel(robot, srdf=srdf, ignore=[("panda_link1", "panda_link4")])
+    assert set(cm.pairs) - set(fewer.pairs) == {("panda_link0", "panda_link5"),
+                                                ("panda_link1", "panda_link4")}
+
+
+@pytest.mark.parametrize("bad, message", [
+    ({"obstacles": ["sphere"]}, "must be a collision.Sphere, Capsule or Plane"),
+    ({"capsules": {"nowhere": ([0, 0, 0], [0, 0, 1], 0.1)}}, "'nowhere' in the capsules"),
+    ({"capsules": {"panda_link3": ([0, 0, 0], 0.1)}}, r"must be \(a \(3,\), b \(3,\), radius\)"),
+    ({"ignore": [("panda_link1", 3)]}, r"Obstacle index 3 in 'ignore' is not in \[0, 0\)"),
+    ({"srdf": "/nonexistent.srdf"}, "Cannot read the SRDF"),
+])
+def test_bad_arguments_name_what_is_wrong(bad, message):
+    with pytest.raises(optarm.InputError, match=message):
+        CollisionModel(cached_robot("panda"), **bad)
+
+
+@pytest.mark.parametrize("make, message", [
+    (lambda: Sphere([0, 0], 0.1), r"'center' argument of collision.Sphere must have shape"),
+    (lambda: Sphere([0, 0, 0], -1), "'radius'"),
+    (lambda: Capsule([0, 0, 0], [0, 0, np.nan], 0.1), "'b' argument of collision.Capsule"),
+    (lambda: Plane([0, 0, 0]), "must not be zero"),
+])
+def test_bad_obstacles_are_refused(make, message):
+    with pytest.raises(optarm.InputError, match=message):
+        make()
