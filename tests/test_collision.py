@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import warnings
+
 import coal
 import numpy as np
 import pinocchio as pin
@@ -144,7 +146,7 @@ def test_pairs_leave_out_neighbours_neutral_contacts_srdf_and_ignored(tmp_path):
     cm = CollisionModel(robot)
     parents = {cm.joint_of(link) for link in cm.capsules}
     assert ("panda_link1", "panda_link2") not in cm.pairs       # parent and child
-    assert all(d > 0 for d in cm.distances(np.zeros(robot.nq)))  # none touches at q = 0
+    assert cm.distances(np.zeros(robot.nq)).min() > 0.01     # none touches (1 cm) at q = 0
     assert len(parents) == len(cm.capsules)
     srdf = tmp_path / "panda.srdf"
     srdf.write_text('<robot name="panda"><disable_collisions link1="panda_link0" '
@@ -175,3 +177,80 @@ def test_bad_arguments_name_what_is_wrong(bad, message):
 def test_bad_obstacles_are_refused(make, message):
     with pytest.raises(optarm.InputError, match=message):
         make()
+
+
+# -- IK clear of collisions ---------------------------------------------------------------
+
+OBSTACLE = Sphere([0.45, 0.0, 0.45], 0.1)
+MIN_DISTANCE = 0.01
+
+
+def _clear_targets(cm: CollisionModel, count: int, seed: int):
+    """Poses of random configurations clear of every collision, and random guesses."""
+    robot = cm.robot
+    rng = np.random.default_rng(seed)
+    lower, upper = np.maximum(robot.lower, -np.pi), np.minimum(robot.upper, np.pi)
+    out = []
+    while len(out) < count:
+        q = rng.uniform(lower, upper)
+        if cm.distances(q).min() > MIN_DISTANCE:
+            out.append((robot.fk(q), rng.uniform(lower, upper)))
+    return out
+
+
+@pytest.mark.parametrize("name, method", [("panda", "qp"), ("panda", "nlp"), ("ur5", "qp"),
+                                          ("ur5", "nlp")])
+def test_ik_solutions_stay_clear_of_obstacles_and_of_the_robot_itself(name, method):
+    from optarm import ik
+
+    cm = CollisionModel(cached_robot(name), obstacles=[OBSTACLE])
+    assert any(isinstance(other, str) for _, other in cm.pairs)    # self pairs are checked
+    targets = _clear_targets(cm, 20, seed=5)
+    converged = 0
+    for T, guess in targets:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", ik.IKWarning)   # the few misses are counted
+            result = ik.solve(cm.robot, ik.Pose(T), guess, method=method, collision=cm,
+                              min_distance=MIN_DISTANCE)
+        if result.converged:
+            converged += 1
+            assert cm.distances(result.q).min() >= MIN_DISTANCE - 1e-6
+            reached = cm.robot.fk(result.q)
+            assert np.abs(reached[:3, 3] - T[:3, 3]).max() < 1e-4
+            assert np.all(result.q >= cm.robot.lower - 1e-9)
+            assert np.all(result.q <= cm.robot.upper + 1e-9)
+        else:
+            assert result.status in ("in_collision", "local_minimum", "max_iter",
+                                     "line_search_failed")
+    assert converged >= 19, f"{name} {method}: {converged}/20"
+
+
+def test_a_target_inside_an_obstacle_is_not_reached_and_says_so():
+    from optarm import ik
+
+    robot = cached_robot("panda")
+    q = np.array([0.0, 0.3, 0.0, -1.8, 0.0, 2.0, 0.8])
+    T = robot.fk(q)
+    cm = CollisionModel(robot, obstacles=[Sphere(T[:3, 3], 0.08)])   # around the hand
+    for method in ("qp", "nlp"):
+        with pytest.warns(optarm.ik.IKWarning, match="did not converge"):
+            result = ik.solve(robot, ik.Pose(T), q, method=method, collision=cm,
+                              min_distance=MIN_DISTANCE, restarts=2)
+        assert not result.converged
+
+
+def test_collision_options_are_checked():
+    from optarm import ik
+
+    panda, ur5 = cached_robot("panda"), cached_robot("ur5")
+    cm = CollisionModel(panda, obstacles=[OBSTACLE])
+    T = panda.fk(np.zeros(7))
+    with pytest.raises(optarm.InputError, match="do not apply to method 'gauss-newton'"):
+        ik.solve(panda, ik.Pose(T), np.zeros(7), collision=cm)
+    with pytest.raises(optarm.InputError, match="model of 'panda', not of 'ur5'"):
+        ik.solve(ur5, ik.Pose(ur5.fk(np.zeros(6))), np.zeros(6), method="qp", collision=cm)
+    with pytest.raises(optarm.InputError, match="must be an optarm.collision.CollisionModel"):
+        ik.solve(panda, ik.Pose(T), np.zeros(7), method="nlp", collision=[OBSTACLE])
+    with pytest.raises(optarm.InputError, match="'min_distance'"):
+        ik.solve(panda, ik.Pose(T), np.zeros(7), method="qp", collision=cm, min_distance=-1)
+

@@ -11,7 +11,9 @@ per link; a link without geometry gets none (listed in `uncovered`).
 Capsules are given in the frame of the joint that moves the link (the link's URDF frame).
 
 **Pairs.** Self pairs are every two links except parent and child, pairs that already touch at
-the neutral configuration (q = 0), and the pairs an SRDF file's ``<disable_collisions>`` lists;
+the neutral configuration (q = 0: closer than `touching`, 1 cm by default, since capsules are
+conservative envelopes: a UR5's wrist capsules are 2 mm apart there, though its links never
+collide), and the pairs an SRDF file's ``<disable_collisions>`` lists;
 obstacle pairs are every moving link with every obstacle (the fixed base is not: its distance
 to a fixed obstacle cannot change). `ignore` removes more.
 
@@ -55,6 +57,7 @@ class CollisionModel:
         capsules: {link name: (a (3,), b (3,), radius)} replacing fitted capsules (link frame).
         srdf: an SRDF file whose ``<disable_collisions link1= link2=>`` pairs are not checked.
         ignore: more pairs not to check: (link, link) or (link, obstacle index).
+        touching: self pairs closer than this at q = 0 [m] are not checked.
 
     Attributes:
         capsules: {link name: (a, b, radius)} in the frame of the joint moving the link.
@@ -64,6 +67,7 @@ class CollisionModel:
         uncovered: links without geometry (and so without a capsule).
         parameters: the obstacles' parameter vector (read-only), the function's second input.
         function: the CasADi function (q, obstacle parameters) -> (P,) distances.
+        with_jacobian: (q, obstacle parameters) -> (distances, their (P, nq) Jacobian).
 
     Raises:
         InputError: an unknown link, a bad capsule, obstacle or pair.
@@ -73,7 +77,7 @@ class CollisionModel:
                  self_collision: bool = True,
                  capsules: dict[str, tuple[ArrayLike, ArrayLike, float]] | None = None,
                  srdf: str | os.PathLike | None = None,
-                 ignore: Sequence[tuple[str, str | int]] = ()):
+                 ignore: Sequence[tuple[str, str | int]] = (), touching: float = 0.01):
         self.robot = robot
         self.obstacles = checked_obstacles(obstacles)
         bodies = body_names(robot)
@@ -90,13 +94,19 @@ class CollisionModel:
             skipped |= _srdf_pairs(srdf, self)
         self.pairs: list[tuple[str, str | int]] = []
         if self_collision:
-            self.pairs += self._self_pairs(skipped)
+            self.pairs += self._self_pairs(
+                skipped, as_float("touching", touching, "collision.CollisionModel", 0))
         self.pairs += [(link, i) for link in self.capsules if self._body[link] >= 0
                        for i in range(len(self.obstacles))
                        if frozenset((link, i)) not in skipped]
         self.kinds = tuple(type(o) for o in self.obstacles)
         self.function = self._function()
-        self._evaluator = None
+        q, params = self.function.mx_in()
+        d = self.function(q, params)
+        self.with_jacobian = ca.Function(f"{self.function.name()}_jacobian", [q, params],
+                                         [d, ca.densify(ca.jacobian(d, q))], ["q", "obstacles"],
+                                         ["d", "J"]).expand()
+        self._evaluator = self._jacobian_evaluator = None
         self.parameters = self.parameters_of(self.obstacles)
 
     # -- construction -------------------------------------------------------------------------
@@ -130,7 +140,7 @@ class CollisionModel:
             return first, second
         return first, self.resolve_link(second, "ignore pairs")
 
-    def _self_pairs(self, skipped: set) -> list[tuple[str, str]]:
+    def _self_pairs(self, skipped: set, touching: float) -> list[tuple[str, str]]:
         parents = {k: j.parent for k, j in enumerate(self.robot.joints)}
         names = list(self.capsules)
         candidates = []
@@ -148,7 +158,7 @@ class CollisionModel:
         if probe is None:
             return []
         at_zero = np.asarray(probe(np.zeros(self.robot.nq))).ravel()
-        return [pair for pair, d in zip(candidates, at_zero, strict=True) if d > 0]
+        return [pair for pair, d in zip(candidates, at_zero, strict=True) if d > touching]
 
     def _world(self, link: str) -> tuple[ca.SX, ca.SX, float]:
         a, b, r = self.capsules[link]
@@ -206,6 +216,17 @@ class CollisionModel:
         ev.inputs[1][:] = self.parameters
         ev.evaluate()
         return ev.outputs[0].copy()
+
+    def distances_and_jacobian(self, q: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
+        """The distances (P,) [m] and their Jacobian ∂d/∂q (P, nq) at q."""
+        q = as_vector("q", q, self.robot.nq, "CollisionModel.distances_and_jacobian")
+        if self._jacobian_evaluator is None:
+            self._jacobian_evaluator = fast_evaluator(self.with_jacobian, robot=self.robot.name)
+        ev = self._jacobian_evaluator
+        ev.inputs[0][:] = q
+        ev.inputs[1][:] = self.parameters
+        ev.evaluate()
+        return ev.outputs[0].copy(), ev.outputs[1].copy()
 
     def with_obstacles(self, obstacles: Sequence[Obstacle]) -> CollisionModel:
         """The same model with other obstacles of the same kinds, in the same order.

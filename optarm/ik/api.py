@@ -12,6 +12,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from optarm._validate import as_array, as_int, as_vector
+from optarm.collision import CollisionModel
 from optarm.errors import InputError
 from optarm.ik.result import STATUSES, BatchResult, IKResult, IKWarning
 from optarm.ik.solvers import get_method
@@ -37,7 +38,8 @@ def solve(robot: Robot, task: Task, q_init: ArrayLike, method: str = "gauss-newt
           limits: tuple[ArrayLike, ArrayLike] | None = None, solver: str | None = None,
           error_tol: float | None = None, restarts: int | None = None,
           time_budget: float | None = None, seed: int | None = None,
-          error_damping: float | None = None) -> IKResult:
+          error_damping: float | None = None, collision: CollisionModel | None = None,
+          min_distance: float | None = None) -> IKResult:
     """Solve an inverse kinematics problem.
 
     Gauss-Newton (the lab's Fig. 3): e = x(q) − x_d, step Δq = −(J̄ᵀJ̄ + λI)⁻¹J̄ᵀē, stop when
@@ -70,6 +72,11 @@ def solve(robot: Robot, task: Task, q_init: ArrayLike, method: str = "gauss-newt
         seed: "nlp", "qp": seed of the restart guesses [0].
         error_damping: "qp": μ >= 0, damping μ‖ē‖² that grows with the squared task error and
             vanishes at a solution (Sugihara's Levenberg-Marquardt rule) [0.01].
+        collision: "nlp", "qp": an `optarm.collision.CollisionModel`; every converged q keeps
+            all its distances >= min_distance ("nlp": hard constraints; "qp": linearised
+            rows of the pairs near contact, in the velocity-damper form, with a line search
+            on the true distances) [None].
+        min_distance: "nlp", "qp": the clearance kept from collisions [m] [0].
 
     Returns:
         An `IKResult`. Not converging is a status and an `IKWarning`, never an exception.
@@ -90,7 +97,8 @@ def solve(robot: Robot, task: Task, q_init: ArrayLike, method: str = "gauss-newt
     given = {"line_search": line_search, "damping": damping, "tol": tol, "max_iter": max_iter,
              "beta": beta, "posture": posture, "limits": limits, "solver": solver,
              "error_tol": error_tol, "restarts": restarts, "time_budget": time_budget,
-             "seed": seed, "error_damping": error_damping}
+             "seed": seed, "error_damping": error_damping, "collision": collision,
+             "min_distance": min_distance}
     options = chosen.options_type.from_keywords(
         robot, _WHERE, **{k: v for k, v in given.items() if v is not None})
     result = chosen.solve(robot, task, q0, options)

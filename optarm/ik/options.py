@@ -17,6 +17,7 @@ from typing import TYPE_CHECKING, Any, ClassVar
 import numpy as np
 
 from optarm._validate import as_float, as_int, as_vector
+from optarm.collision import CollisionModel
 from optarm.errors import InputError
 from optarm.ik.limits import resolve_limits
 from optarm.ik.restarts import RESTARTS
@@ -62,6 +63,17 @@ def _posture(robot: Robot, name: str, value: Any, where: str) -> dict[str, Any]:
             "weight": value.weight}
 
 
+def _collision(robot: Robot, name: str, value: Any, where: str) -> dict[str, Any]:
+    if not isinstance(value, CollisionModel):
+        raise InputError(f"The 'collision' option of {where} must be an "
+                         f"optarm.collision.CollisionModel or None. Got {value!r}.")
+    if value.robot is not robot and (value.robot.name, value.robot.nq) != (robot.name,
+                                                                           robot.nq):
+        raise InputError(f"The 'collision' option of {where} is a model of "
+                         f"{value.robot.name!r}, not of {robot.name!r}.")
+    return {name: value}
+
+
 def _limits(robot: Robot, name: str, value: Any, where: str) -> dict[str, Any]:
     lower, upper = resolve_limits(robot, value, where)
     return {"lower": lower, "upper": upper}
@@ -81,6 +93,8 @@ OPTION_RULES: dict[str, Callable[[Robot, str, Any, str], dict[str, Any]]] = {
     "solver": _solver,
     "posture": _posture,
     "limits": _limits,
+    "collision": _collision,
+    "min_distance": _float_rule(0.0, strict=False),
 }
 """How each keyword of `ik.solve` is checked, and the option fields it sets."""
 
@@ -169,6 +183,8 @@ class ConstrainedOptions(IKOptions):
         restarts: restarts from seeded random guesses within the limits when a solve fails.
         time_budget: stop restarting after this many seconds (None: no limit).
         seed: seed of the restart guesses.
+        collision: a `CollisionModel` whose distances every converged q keeps >= min_distance
+            (None: no collision avoidance); min_distance: that clearance [m].
     """
 
     lower: np.ndarray
@@ -177,6 +193,8 @@ class ConstrainedOptions(IKOptions):
     restarts: int = RESTARTS
     time_budget: float | None = None
     seed: int = 0
+    collision: CollisionModel | None = None
+    min_distance: float = 0.0
 
     @classmethod
     def defaults(cls, robot: Robot) -> dict[str, Any]:

@@ -16,8 +16,8 @@ if TYPE_CHECKING:
     from optarm.ik.options import ConstrainedOptions
     from optarm.robot import Robot
 
-__all__ = ["Attempt", "with_restarts", "solve_with_restarts", "RESTARTS", "restart_guesses",
-           "RestartGuesses"]
+__all__ = ["clear", "CLEARANCE_TOL", "Attempt", "with_restarts", "solve_with_restarts",
+           "RESTARTS", "restart_guesses", "RestartGuesses"]
 
 RESTARTS = 5
 """Default number of restarts from random guesses when a constrained solve fails."""
@@ -97,6 +97,16 @@ def with_restarts(attempt: Callable[[np.ndarray], Attempt], q0: np.ndarray,
         if trial.status == "converged" or trial.error < best.error:
             best = trial
     return best, used, total
+
+
+CLEARANCE_TOL = 1e-6
+"""How far inside min_distance a converged q may be [m] (the solvers' constraint tolerance)."""
+
+
+def clear(collision, q: np.ndarray, min_distance: float) -> bool:
+    """Whether every distance of the collision model at q is >= min_distance − CLEARANCE_TOL."""
+    distances = collision.distances(q)
+    return bool(distances.size == 0 or distances.min() >= min_distance - CLEARANCE_TOL)
 
 
 def solve_with_restarts(robot: Robot, attempt: Callable[[np.ndarray], Attempt],

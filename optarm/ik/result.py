@@ -16,6 +16,8 @@ STATUSES = {
     "line_search_failed": "no step along the search direction decreased the error",
     "diverged": "the iterate became non-finite",
     "solver_failed": "the underlying NLP or QP solver reported a failure",
+    "in_collision": "the best q found is closer than min_distance to a collision (with a "
+                    "collision model: no collision-free solution found from these guesses)",
 }
 
 

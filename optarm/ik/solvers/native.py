@@ -88,10 +88,13 @@ def _fill(template: str, values: dict[str, object]) -> str:
     return template
 
 
+_NOT_IN_C = {"collision", "min_distance"}   # the C solvers have no collision rows (yet)
+
+
 def option_defaults(options_type: type[IKOptions]) -> dict[str, object]:
     """The plain defaults of an options class (e.g. `QPOptions`): those of the C options."""
     return {f.name: f.default for f in dataclasses.fields(options_type)
-            if f.default is not dataclasses.MISSING}
+            if f.default is not dataclasses.MISSING and f.name not in _NOT_IN_C}
 
 
 def c_source(robot: Robot, kinds: list[str], prefix: str, functions: list[ca.Function],

@@ -35,6 +35,7 @@ from optarm.ik.restarts import solve_with_restarts
 from optarm.ik.result import BatchResult, IKResult, IKWarning
 from optarm.ik.solvers import native
 from optarm.ik.solvers.base import Method
+from optarm.ik.solvers.qp_collision import CollisionLoop
 from optarm.ik.solvers.qp_loop import BOX, PythonLoop, available_solvers
 from optarm.ik.tasks import Task
 
@@ -136,6 +137,11 @@ class SequentialQP(Method):
         solver = options.solver or DEFAULT_SOLVER
         if solver != BOX and solver not in available_solvers():
             raise SolverNotFound("QP solver", solver, available_solvers())
+        if options.collision is not None:   # collision rows: the Python loop with a backend
+            box = Box.of(robot, options.lower, options.upper)
+            deadline = np.inf if options.time_budget is None else start + options.time_budget
+            loop = CollisionLoop(robot, task, options, box, solver, deadline)
+            return solve_with_restarts(robot, loop.attempt, q_init, options, self.name, start)
         c = c_solver(robot, task, wait=False) if solver == BOX and native.available_for(
             robot) else None
         if c is not None:
@@ -156,7 +162,8 @@ class SequentialQP(Method):
                     workers: int) -> BatchResult:
         """All tasks in C across threads when the solve runs in C, else one after the other."""
         c = c_solver(robot, tasks[0], wait=False) if (
-            (options.solver or DEFAULT_SOLVER) == BOX and native.available_for(robot)) else None
+            (options.solver or DEFAULT_SOLVER) == BOX and native.available_for(robot)
+            and options.collision is None) else None
         if c is None:
             return super().solve_batch(robot, tasks, q_inits, options, seeds, workers)
         outside = ((q_inits < options.lower) | (q_inits > options.upper)).any(axis=1)

@@ -27,7 +27,8 @@ if TYPE_CHECKING:
     from optarm.ik.solvers.qp import QPOptions
     from optarm.robot import Robot
 
-__all__ = ["PythonLoop", "available_solvers", "box_step_function", "chunk_function", "BOX",
+__all__ = ["PythonLoop", "available_solvers", "qpsolvers_module", "backend_options",
+           "qp_evaluator", "box_step_function", "chunk_function", "BOX",
            "BACKEND", "STALL", "INSIDE_STEPS_PER_CALL", "LINE_SEARCH_TRIALS"]
 
 BOX = "box"
@@ -52,7 +53,8 @@ LINE_SEARCH_TRIALS = 6
 """Step sizes 1, β, ..., β⁵ tried inside the compiled loop (smaller ones in Python)."""
 
 
-def _qpsolvers():
+def qpsolvers_module():
+    """The qpsolvers package (or `MissingDependency` naming the extra to install)."""
     try:
         import qpsolvers
     except ImportError:
@@ -63,7 +65,7 @@ def _qpsolvers():
 def available_solvers() -> list[str]:
     """The QP solvers usable here: "box" and the qpsolvers backends installed."""
     try:
-        backends = _qpsolvers().available_solvers
+        backends = qpsolvers_module().available_solvers
     except MissingDependency:
         backends = []
     return sorted([BOX, *backends])
@@ -137,8 +139,14 @@ BOX_UNROLLED_MAX = 20
 unrolled solver grows as n⁴: 11.7 million instructions at 60 joints)."""
 
 
+def backend_options(backend: str) -> dict:
+    """The options a qpsolvers backend is called with (tight tolerances, silent)."""
+    return _SOLVER_OPTIONS.get(backend, {})
+
+
 @built_once(key=lambda robot, task, compiled: (function_name(robot, task), compiled))
-def _qp_evaluator(robot: Robot, task: Task, compiled: bool) -> Evaluator:
+def qp_evaluator(robot: Robot, task: Task, compiled: bool) -> Evaluator:
+    """The evaluator of `problem.qp_function` (compiled unless `compiled` is False)."""
     return fast_evaluator(qp_function(robot, task), compiled)
 
 
@@ -162,12 +170,12 @@ class PythonLoop:
     def __init__(self, robot: Robot, task: Task, options: QPOptions, box: Box, solver: str,
                  deadline: float, compiled: bool = True):
         self.options, self.box, self.deadline = options, box, deadline
-        self.qpsolvers = _qpsolvers()
+        self.qpsolvers = qpsolvers_module()
         # the backend of the rare box QPs the box solver leaves unsolved (degenerate cases)
         self.backend = BACKEND if solver == BOX else solver
-        self.backend_options = _SOLVER_OPTIONS.get(self.backend, {})
+        self.backend_options = backend_options(self.backend)
         self.lb, self.ub = box.solver_lower, box.solver_upper
-        self.ev = _qp_evaluator(robot, task, compiled)
+        self.ev = qp_evaluator(robot, task, compiled)
         parameters = (task.parameters(), options.q_posture, options.weight, options.damping,
                       self.lb, self.ub, options.error_damping)
         for i, value in enumerate(parameters):

@@ -1,0 +1,145 @@
+"""The sequential QP within the joint limits and clear of collisions (a `CollisionModel`).
+
+Each iteration solves, with a qpsolvers backend (proxqp unless another is named),
+
+    min_Δq ½ΔqᵀHΔq + gᵀΔq   s.t.  lb − q ≤ Δq ≤ ub − q,
+                                  ∇d_i(q)·Δq ≥ −ξ (d_i(q) − d_min)   for d_i(q) < d_min + DETECTION
+
+H and g those of "qp" (`problem.qp_function`): the collision rows are in the velocity-damper
+form of mink's ``CollisionAvoidanceLimit`` and the NEO controller of the Robotics Toolbox: a
+pair may close the gap to its clearance by the fraction ξ = `GAIN` per step, and a pair inside
+it is pushed out. The step is then shortened (α ← βα) until the true distances, not their
+linearisation, stay >= d_min (while q is inside the clearance: until the smallest distance
+grows), and, with ``line_search``, until the cost decreases. It stops when the step is shorter
+than `tol`; the result counts as converged only if the task error is within error_tol and every
+distance is >= d_min − `restarts.CLEARANCE_TOL`.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from optarm.ik.limits import Box
+from optarm.ik.problem import ALPHA_MIN
+from optarm.ik.restarts import CLEARANCE_TOL, Attempt
+from optarm.ik.solvers.qp_loop import (
+    BACKEND,
+    BOX,
+    INFINITE_BOUND,
+    backend_options,
+    qp_evaluator,
+    qpsolvers_module,
+)
+from optarm.ik.tasks import Task
+
+if TYPE_CHECKING:
+    from optarm.ik.solvers.qp import QPOptions
+    from optarm.robot import Robot
+
+__all__ = ["CollisionLoop", "GAIN", "DETECTION"]
+
+GAIN = 0.5
+"""ξ: the fraction of the gap to the clearance a pair may close in one step."""
+DETECTION = 0.1
+"""Pairs closer than min_distance + this [m] get a row in the QP."""
+
+
+class CollisionLoop:
+    """One collision-aware solve: the evaluators bound to the task and options, the attempts."""
+
+    def __init__(self, robot: Robot, task: Task, options: QPOptions, box: Box, solver: str,
+                 deadline: float):
+        self.options, self.box, self.deadline = options, box, deadline
+        self.cm = options.collision
+        self.qpsolvers = qpsolvers_module()
+        self.backend = BACKEND if solver == BOX else solver
+        self.backend_options = backend_options(self.backend)
+        self.lb, self.ub = box.solver_lower, box.solver_upper
+        self.ev = qp_evaluator(robot, task, True)
+        parameters = (task.parameters(), options.q_posture, options.weight, options.damping,
+                      self.lb, self.ub, options.error_damping)
+        for i, value in enumerate(parameters):
+            self.ev.inputs[1 + i][...] = value
+
+    def _at(self, q: np.ndarray) -> tuple[float, float, float]:
+        """Evaluate the iteration's data at q: (error, projected gradient, cost)."""
+        self.ev.inputs[0][:] = q
+        self.ev.evaluate()
+        out = self.ev.outputs
+        return float(out[2][0]), float(out[3][0]), float(out[6][0])
+
+    def _step(self, q: np.ndarray, d: np.ndarray, J: np.ndarray) -> np.ndarray | None:
+        o = self.options
+        near = d < o.min_distance + DETECTION
+        G = -J[near] if near.any() else None
+        h = GAIN * (d[near] - o.min_distance) if near.any() else None
+        H, g = self.ev.outputs[0].copy(), self.ev.outputs[1].copy()
+        return self.qpsolvers.solve_qp(
+            H, g, G=G, h=h, lb=np.maximum(self.lb - q, -INFINITE_BOUND),
+            ub=np.minimum(self.ub - q, INFINITE_BOUND), solver=self.backend,
+            **self.backend_options)
+
+    def _backtrack(self, q: np.ndarray, dq: np.ndarray, smallest: float,
+                   cost: float) -> np.ndarray | None:
+        o = self.options
+        inside = smallest < o.min_distance - CLEARANCE_TOL
+        alpha = 1.0
+        while alpha >= ALPHA_MIN:
+            trial = np.clip(q + alpha * dq, self.lb, self.ub)
+            d = self.cm.distances(trial)
+            reached = d.min() if d.size else np.inf
+            if inside:
+                ok = reached > smallest
+            else:
+                ok = reached >= o.min_distance - CLEARANCE_TOL and (
+                    not o.line_search or self._at(trial)[2] < cost)
+            if ok:
+                return trial
+            alpha *= o.beta
+        return None
+
+    def attempt(self, guess: np.ndarray) -> Attempt:
+        """Iterate from `guess` until the step vanishes or a stopping test holds."""
+        o = self.options
+        q = guess.copy()
+        errors: list[float] = []
+        gradients: list[float] = []
+        iterations, status = 0, None
+        while status is None:
+            error, projected, cost = self._at(q)
+            errors.append(error)
+            gradients.append(projected)
+            d, J = self.cm.distances_and_jacobian(q)
+            smallest = d.min() if d.size else np.inf
+            if not np.isfinite(error):
+                status = "diverged"
+                break
+            if iterations >= o.max_iter or time.perf_counter() > self.deadline:
+                status = "max_iter"
+                break
+            dq = self._step(q, d, J)
+            if dq is None or not np.isfinite(dq).all():
+                status = "solver_failed"
+                break
+            if np.linalg.norm(dq) < o.tol:
+                status = "stationary"
+                break
+            q_next = self._backtrack(q, dq, smallest, cost)
+            if q_next is None:
+                status = "line_search_failed"
+                break
+            q = q_next
+            iterations += 1
+        q = self.box.into_range(q)
+        error = self._at(q)[0]
+        if status == "stationary":
+            d = self.cm.distances(q)
+            if d.size and d.min() < o.min_distance - CLEARANCE_TOL:
+                status = "in_collision"
+            else:
+                status = "converged" if error <= o.error_tol else "local_minimum"
+        return Attempt(q, error if np.isfinite(error) else np.inf, status, iterations, errors,
+                       gradients)
