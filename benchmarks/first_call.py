@@ -8,8 +8,8 @@ set to a new temporary folder): it loads the robot, then times the first `Robot.
 `Robot.mass_matrix`, the first Gauss-Newton IK and the first ``qp`` IK (a reachable pose from
 a seeded configuration, the guess another seeded configuration). It then waits for the
 compiled builds still running in the background (`optarm.compile.wait_for_builds`, when the
-version has it) and times the same calls again (median of repeats): "later" is the speed once
-every build is done. A process that does not finish within `--timeout` seconds is reported as
+version has it; the `Robot` calls are first warmed up, as they compile once hot) and times the
+same calls again (median of repeats): "later" is the speed once every build is done. A process that does not finish within `--timeout` seconds is reported as
 such, with what it had measured so far.
 """
 
@@ -58,7 +58,10 @@ for name, solve in solves.items():
     report(name + "_status", result.status)
 wait = getattr(oc, "wait_for_builds", None)
 t = time.perf_counter()
-if wait is not None:
+if wait is not None:   # what compiles once hot (optarm.benchmark.warm_up), and every build
+    from optarm.benchmark import warm_up
+    for call in calls.values():
+        warm_up(call)
     wait()
 report("builds_done_after", time.perf_counter() - t)
 for name, call in {**calls, **solves}.items():

@@ -125,6 +125,14 @@ def _locked(directory: Path):
             fcntl.flock(lock, fcntl.LOCK_UN)
 
 
+def _notice(text: str) -> None:
+    """One line on stderr (the stream of the moment; a closed one is skipped)."""
+    try:
+        print(text, file=sys.stderr, flush=True)
+    except (ValueError, OSError):
+        pass
+
+
 def ensure(library: Path, build: Callable[[], None], **about: str) -> Path:
     """`library`, verified; built (once, under a lock) when missing, tampered or corrupt.
 
@@ -141,8 +149,7 @@ def ensure(library: Path, build: Callable[[], None], **about: str) -> Path:
             text = (f"optarm: compiling {what} in the background (cached in {where}); "
                     "interpreted until then" if threading.current_thread().name == BUILD_THREAD
                     else f"optarm: compiling {what} once (cached in {where})...")
-            notice = threading.Timer(SLOW_BUILD, print, (text,),
-                                     {"file": sys.stderr, "flush": True})
+            notice = threading.Timer(SLOW_BUILD, _notice, (text,))
             notice.daemon = True
             notice.start()
             try:
