@@ -37,7 +37,8 @@ from numpy.typing import ArrayLike
 from optarm._validate import as_float, as_vector
 from optarm.collision.geometry import body_names, fit_capsule, link_points
 from optarm.collision.shapes import SIZES, Capsule, Obstacle, Sphere, checked_obstacles
-from optarm.compile import fast_evaluator
+from optarm.compile import fast_checked, fast_evaluator, with_finite_flag
+from optarm.compile.native import fast_call
 from optarm.errors import InputError
 from optarm.symbolic.collision import segment_plane, segment_point, segment_segment
 
@@ -106,7 +107,7 @@ class CollisionModel:
         self.with_jacobian = ca.Function(f"{self.function.name()}_jacobian", [q, params],
                                          [d, ca.densify(ca.jacobian(d, q))], ["q", "obstacles"],
                                          ["d", "J"]).expand()
-        self._evaluator = self._jacobian_evaluator = None
+        self._call = self._jacobian_evaluator = None
         self.parameters = self.parameters_of(self.obstacles)
 
     # -- construction -------------------------------------------------------------------------
@@ -174,7 +175,9 @@ class CollisionModel:
         a1, b1, r1 = self._world(first)
         if isinstance(second, str):
             a2, b2, r2 = self._world(second)
-            return segment_segment(a1, b1, a2, b2) - r1 - r2
+            lengths = tuple(float(np.sum((c[1] - c[0]) ** 2))
+                            for c in (self.capsules[first], self.capsules[second]))
+            return segment_segment(a1, b1, a2, b2, lengths) - r1 - r2
         kind, x = self.kinds[second], params[self._offsets[second]:][:SIZES[self.kinds[second]]]
         if kind is Sphere:
             return segment_point(a1, b1, x[0:3]) - r1 - x[3]
@@ -207,15 +210,19 @@ class CollisionModel:
         return vector
 
     def distances(self, q: ArrayLike) -> np.ndarray:
-        """(len(pairs),) signed distances [m] at q (nq,): negative where shapes overlap."""
-        q = as_vector("q", q, self.robot.nq, "CollisionModel.distances")
-        if self._evaluator is None:
-            self._evaluator = fast_evaluator(self.function, robot=self.robot.name)
-        ev = self._evaluator
-        ev.inputs[0][:] = q
-        ev.inputs[1][:] = self.parameters
-        ev.evaluate()
-        return ev.outputs[0].copy()
+        """(len(pairs),) signed distances [m] at q (nq,): negative where shapes overlap.
+
+        Called through the function's compiled extension once it is built (as `Robot` calls:
+        `optarm.compile.native.fast_call`).
+        """
+        if self._call is None:
+            checked = fast_checked(with_finite_flag(self.function), "CollisionModel.distances",
+                                   compiled=False)
+            self._call = fast_call(self.function, checked.fast, self._install, self.robot.name)
+        return self._call(q, self.parameters)
+
+    def _install(self, call) -> None:
+        self._call = call
 
     def distances_and_jacobian(self, q: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         """The distances (P,) [m] and their Jacobian ∂d/∂q (P, nq) at q."""

@@ -15,17 +15,18 @@ import importlib.util
 import os
 import sysconfig
 import tempfile
+from collections.abc import Callable
 from pathlib import Path
 
 import casadi as ca
 import numpy as np
 
 from optarm.compile import store
-from optarm.compile.background import run_compiler
+from optarm.compile.background import HOT_CALLS, in_background, mode, run_compiler, submit
 from optarm.compile.cache import FLAGS, cache_key, compiler, jit_enabled
 from optarm.errors import CompilerError
 
-__all__ = ["extension", "extension_possible", "extension_cached"]
+__all__ = ["extension", "extension_possible", "extension_cached", "fast_call", "with_native"]
 
 _TEMPLATE = r"""
 #define PY_SSIZE_T_CLEAN
@@ -173,3 +174,55 @@ def _build(f: ca.Function, module: str, directory: Path, library: Path, include:
         os.unlink(tmp)
         raise CompilerError(proc.stderr.strip()[-2000:])
     os.replace(tmp, library)
+
+
+def with_native(native: Callable | None, checked: Callable, n_in: int) -> Callable:
+    """The extension call `native`, falling back to `checked` where it declines."""
+    if native is None:
+        return checked
+    if n_in == 1:   # no argument tuple on the hot path of fk, jacobian, mass_matrix, ...
+        def call1(q):
+            out = native(q)
+            return checked(q) if out is NotImplemented else out
+        return call1
+    if n_in == 2:
+        def call2(x, y):
+            out = native(x, y)
+            return checked(x, y) if out is NotImplemented else out
+        return call2
+
+    def call(*args):
+        out = native(*args)
+        return checked(*args) if out is NotImplemented else out
+    return call
+
+
+def fast_call(function: ca.Function, checked: Callable, install: Callable[[Callable], None],
+              robot: str | None = None) -> Callable:
+    """The fastest call of `function`, with `checked` (validating) where the extension declines.
+
+    With the extension cached (or ``OPTARM_JIT=sync``): that extension from the first call.
+    Otherwise `checked` answers while the extension is built in the background, from the first
+    call of a large function and from the `HOT_CALLS`-th call of a small one; when it is
+    ready, the final call is handed to `install` (the caller's table) and used from then on.
+    """
+    if not extension_possible(function):
+        return checked
+    if mode() == "sync" or extension_cached(function):
+        return with_native(extension(function, robot), checked, function.n_in())
+    start_at = 1 if in_background([function]) else HOT_CALLS
+    calls, build = 0, None
+
+    def warming(*args):
+        nonlocal calls, build
+        if build is None:
+            calls += 1
+            if calls >= start_at:
+                build = submit(("extension", id(function)), f"{function.name()} (Python call)",
+                               lambda: extension(function, robot))
+        elif build.done():
+            ready = with_native(build.result(), checked, function.n_in())
+            install(ready)
+            return ready(*args)
+        return checked(*args)
+    return warming

@@ -28,8 +28,7 @@ from optarm.compile import (
     register_exportable,
     with_finite_flag,
 )
-from optarm.compile.background import HOT_CALLS, in_background, mode, submit
-from optarm.compile.native import extension_cached, extension_possible
+from optarm.compile.native import extension_possible, fast_call
 from optarm.errors import InputError
 from optarm.symbolic import GRAVITY, Body, Frame, SymbolicModel, dynamics_functions
 
@@ -141,42 +140,16 @@ class FunctionTable:
     def call(self, kind: str, frame: str | None = None) -> Callable:
         """The fastest call of a function, looked up once per (function, frame).
 
-        With the extension cached (or ``OPTARM_JIT=sync``), that extension from the first
-        call. Otherwise calls go to the validating evaluator (CasADi's virtual machine) while
-        the extension is built in the background, from the first call of a large function
-        and from the `HOT_CALLS`-th call of a small one, and switch to it when it is ready.
+        `optarm.compile.native.fast_call`: the extension from the first call when it is
+        cached, else the validating evaluator until the extension, built in the background
+        once the function is hot (or at once when large), takes over.
         """
         key = (kind, frame)
         call = self._calls.get(key)
         if call is None:
-            checked = self.checked(kind, frame).fast
-            function = self.function(kind, frame)
-            if not extension_possible(function):
-                call = checked
-            elif mode() == "sync" or extension_cached(function):
-                call = _with_native(self.native(kind, frame), checked, function.n_in())
-            else:
-                call = self._warming(key, function, checked)
-            self._calls[key] = call
-        return call
-
-    def _warming(self, key: tuple, function: ca.Function, checked: Callable) -> Callable:
-        """The validating call until the background-built extension takes over."""
-        start_at = 1 if in_background([function]) else HOT_CALLS
-        calls, build = 0, None
-
-        def call(*args):
-            nonlocal calls, build
-            if build is None:
-                calls += 1
-                if calls >= start_at:
-                    build = submit(("extension", id(function)),
-                                   f"{function.name()} (Python call)",
-                                   lambda: extension(function, self.robot))
-            elif build.done():
-                self._calls[key] = ready = _with_native(build.result(), checked, len(args))
-                return ready(*args)
-            return checked(*args)
+            call = self._calls[key] = fast_call(
+                self.function(kind, frame), self.checked(kind, frame).fast,
+                lambda ready: self._calls.__setitem__(key, ready), self.robot)
         return call
 
     def batch(self, name: str, args: Sequence[ArrayLike], frame: str | None = None) -> np.ndarray:
@@ -219,22 +192,6 @@ class FunctionTable:
             mapped = f.map(f"{f.name()}_batch{BATCH}", "serial", BATCH, [], [], {})
             self._batch[key] = fast_evaluator(mapped, robot=self.robot)
         return self._batch[key]
-
-
-def _with_native(native: Callable | None, checked: Callable, n_in: int) -> Callable:
-    """The extension call, falling back to the validating one where it declines."""
-    if native is None:
-        return checked
-    if n_in == 1:   # no argument tuple on the hot path of fk, jacobian, mass_matrix, ...
-        def call1(q):
-            out = native(q)
-            return checked(q) if out is NotImplemented else out
-        return call1
-
-    def call(*args):
-        out = native(*args)
-        return checked(*args) if out is NotImplemented else out
-    return call
 
 
 def model_function(robot: Robot, name: str) -> ca.Function:

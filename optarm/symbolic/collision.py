@@ -9,10 +9,12 @@ stay apart (for capsules that is exact as long as their segments do not cross).
 How the non-smooth parts are handled (the solvers need gradients):
 
 - the closest points of two segments are Ericson's clamped parameters (Real-Time Collision
-  Detection, 5.1.9): s and t are clamped to [0, 1] with fmin/fmax, which makes the distance
+  Detection, 5.1.9): s and t are clamped to [0, 1], which makes the distance
   piecewise smooth, with continuous gradient where the closest points move from an end to the
   interior; parallel segments (a vanishing determinant) take s = 0, where any s is optimal, so
   the distance stays continuous;
+- min and max are selections (if_else), not fmin/fmax: the same values and derivatives, and
+  the generated C inlines them;
 - the Euclidean norm is sqrt(max(‖v‖², 1e-24)): exact above 1e-12 m and without the NaN
   gradient of ‖v‖ at v = 0 (crossing cores);
 - a segment of zero length (a sphere) divides by max(‖b − a‖², 1e-24), so its parameter is 0.
@@ -27,38 +29,62 @@ __all__ = ["segment_segment", "segment_point", "segment_plane", "point_plane"]
 _TINY = 1e-24
 
 
+def _min(x: ca.SX, y: ca.SX) -> ca.SX:
+    """min(x, y) as a selection: generated C inlines it (fmin is a libm call, ~5 ns)."""
+    return ca.if_else(x < y, x, y)
+
+
+def _max(x: ca.SX, y: ca.SX) -> ca.SX:
+    return ca.if_else(x > y, x, y)
+
+
 def _clamp(x: ca.SX) -> ca.SX:
-    return ca.fmin(ca.fmax(x, 0), 1)
+    return _min(_max(x, 0), 1)
 
 
 def _norm(v: ca.SX) -> ca.SX:
-    return ca.sqrt(ca.fmax(ca.dot(v, v), _TINY))
+    return ca.sqrt(_max(ca.dot(v, v), _TINY))
 
 
-def segment_segment(a1: ca.SX, b1: ca.SX, a2: ca.SX, b2: ca.SX) -> ca.SX:
-    """Distance between the segments [a1, b1] and [a2, b2] (3-vectors) [m]."""
+def segment_segment(a1: ca.SX, b1: ca.SX, a2: ca.SX, b2: ca.SX,
+                    lengths: tuple[float, float] | None = None) -> ca.SX:
+    """Distance between the segments [a1, b1] and [a2, b2] (3-vectors) [m].
+
+    `lengths`: the squared lengths ‖b1 − a1‖², ‖b2 − a2‖² when they are known numbers (a rigid
+    link's capsule): the expression then divides by constants and, where one is 0, is the
+    segment–point distance, with fewer operations.
+    """
+    if lengths is not None:
+        if lengths[1] <= _TINY:
+            return segment_point(a1, b1, a2) if lengths[0] > _TINY else _norm(a1 - a2)
+        if lengths[0] <= _TINY:
+            return segment_point(a2, b2, a1)
     d1, d2, r = b1 - a1, b2 - a2, a1 - a2
-    a, e, f = ca.dot(d1, d1), ca.dot(d2, d2), ca.dot(d2, r)
-    c, b = ca.dot(d1, r), ca.dot(d1, d2)
-    a_safe, e_safe = ca.fmax(a, _TINY), ca.fmax(e, _TINY)
+    a, e = (ca.dot(d1, d1), ca.dot(d2, d2)) if lengths is None else (ca.SX(lengths[0]),
+                                                                        ca.SX(lengths[1]))
+    f, c, b = ca.dot(d2, r), ca.dot(d1, r), ca.dot(d1, d2)
+    if lengths is None:
+        inv_a, inv_e = 1 / _max(a, _TINY), 1 / _max(e, _TINY)
+    else:   # constants: multiplications instead of divisions
+        inv_a, inv_e = ca.SX(1 / lengths[0]), ca.SX(1 / lengths[1])
     denom = a * e - b * b
-    s = ca.if_else(denom > 1e-12 * a_safe * e_safe,
-                   _clamp((b * f - c * e) / ca.fmax(denom, _TINY)), 0)
-    t = (b * s + f) / e_safe
+    s = ca.if_else(denom > 1e-12 * _max(a, _TINY) * _max(e, _TINY),
+                   _clamp((b * f - c * e) / _max(denom, _TINY)), 0)
+    t = (b * s + f) * inv_e
     # t outside [0, 1]: clamp it and recompute s for that end of the second segment
-    s = ca.if_else(t < 0, _clamp(-c / a_safe), ca.if_else(t > 1, _clamp((b - c) / a_safe), s))
+    s = ca.if_else(t < 0, _clamp(-c * inv_a), ca.if_else(t > 1, _clamp((b - c) * inv_a), s))
     t = _clamp(t)
-    # the second segment a point: its parameter is 0, the first's the projection of it
-    point = e <= _TINY
-    s = ca.if_else(point, _clamp(-c / a_safe), s)
-    t = ca.if_else(point, 0, t)
+    if lengths is None:   # the second segment a point: t = 0, s the projection of it
+        point = e <= _TINY
+        s = ca.if_else(point, _clamp(-c * inv_a), s)
+        t = ca.if_else(point, 0, t)
     return _norm(a1 + s * d1 - (a2 + t * d2))
 
 
 def segment_point(a: ca.SX, b: ca.SX, p: ca.SX) -> ca.SX:
     """Distance between the segment [a, b] and the point p [m]."""
     d = b - a
-    s = _clamp(ca.dot(p - a, d) / ca.fmax(ca.dot(d, d), _TINY))
+    s = _clamp(ca.dot(p - a, d) / _max(ca.dot(d, d), _TINY))
     return _norm(a + s * d - p)
 
 
@@ -69,4 +95,4 @@ def point_plane(p: ca.SX, normal: ca.SX, offset: ca.SX) -> ca.SX:
 
 def segment_plane(a: ca.SX, b: ca.SX, normal: ca.SX, offset: ca.SX) -> ca.SX:
     """Signed distance of the segment [a, b] to the plane: its lower end's (fmin)."""
-    return ca.fmin(point_plane(a, normal, offset), point_plane(b, normal, offset))
+    return _min(point_plane(a, normal, offset), point_plane(b, normal, offset))

@@ -29,18 +29,19 @@ def _identity(n: int, nx: int, nz: int, stage_rows: int, shape: tuple[int, int])
 
 
 def assembled(solver: str, nlp: dict, stage: ca.Function, end: ca.Function,
-              n: int, nx: int, n_weights: int) -> dict[str, ca.Function]:
+              n: int, nx: int, n_weights: int, end_from: int) -> dict[str, ca.Function]:
     """nlp_jac_g and nlp_hess_l (in `solver`'s signature: "fatrop" or "ipopt") for the cache.
 
     Args:
         solver: "fatrop" (full Hessian and the Lagrangian's gradient) or "ipopt" (upper
             triangle).
-        nlp: the NLP {x: w = (z_0, ..., z_{N-1}, x_N), p: (weights, target), f, g}.
-        stage: (z, weights) -> (c = [x⁺; path rows], cost), with compiled derivatives.
-        end: (x_N, target) -> rows of the last knot.
+        nlp: the NLP {x: w = (z_0, ..., z_{N-1}, x_N), p, f, g}.
+        stage: (z, p[:n_weights]) -> (c = [x⁺; path rows], cost), with compiled derivatives.
+        end: (x_N, p[end_from:]) -> rows of the last knot.
         n: the number of intervals.
         nx: the state size.
-        n_weights: the length of the weights.
+        n_weights: how many parameters the stage takes (the first ones).
+        end_from: where the last knot's parameters start in p.
     """
     w, p = nlp["x"], nlp["p"]
     nz = stage.size1_in(0)
@@ -48,7 +49,7 @@ def assembled(solver: str, nlp: dict, stage: ca.Function, end: ca.Function,
     end_rows = end.size1_out(0)
     Z = ca.reshape(w[:n * nz], nz, n)
     x_end = w[n * nz:]
-    weights, target = p[:n_weights], p[n_weights:]
+    weights, target = p[:n_weights], p[end_from:]
     W = ca.repmat(weights, 1, n)
     C, L = stage.map(n)(Z, W)
     sign = ca.DM(np.r_[-np.ones(nx), np.ones(rows - nx)])

@@ -18,6 +18,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from optarm._validate import as_array, as_float, as_int, as_vector
+from optarm.collision import CollisionModel
 from optarm.errors import InputError, SolveWarning
 from optarm.ik import Task, solve
 from optarm.trajectory.limits import TrajectoryLimits, trajectory_limits
@@ -110,14 +111,24 @@ def _weights(cost: str | dict[str, float], duration: float | None) -> np.ndarray
     return weights
 
 
-def _goal(robot: Robot, goal, q_start: np.ndarray, limits: TrajectoryLimits):
-    """(q_goal guess, task or None). A task goal's guess comes from constrained IK."""
+def _goal(robot: Robot, goal, q_start: np.ndarray, limits: TrajectoryLimits,
+          collision: CollisionModel | None = None, min_distance: float = 0.0):
+    """(q_goal guess, task or None).
+
+    A task goal's guess comes from constrained IK (clear of the collision model's obstacles
+    when there is one).
+    """
     where = "trajectory.optimize"
     if isinstance(goal, Task):
         if goal.kind not in ("position", "position_roll", "pose"):
             raise InputError(f"The goal task of {where} must be a Position, PositionRoll or "
                              f"Pose. Got {goal!r}.")
-        result = solve(robot, goal, q_start, method="qp", limits=(limits.lower, limits.upper))
+        clear = {} if collision is None else {"collision": collision,
+                                              "min_distance": min_distance}
+        with warnings.catch_warnings():   # a guess: the NLP decides
+            warnings.simplefilter("ignore")
+            result = solve(robot, goal, q_start, method="qp",
+                           limits=(limits.lower, limits.upper), **clear)
         return result.q, goal
     q_goal = as_vector("goal", goal, robot.nq, where)
     if (q_goal < limits.lower).any() or (q_goal > limits.upper).any():
@@ -178,8 +189,12 @@ def _bounds(layout: Layout, limits: TrajectoryLimits, q0, q_goal, duration: floa
     return layout.join(X_lo, U_lo), layout.join(X_hi, U_hi)
 
 
-def _row_bounds(tr, limits: TrajectoryLimits):
-    """(lbg, ubg): shooting rows = 0, hull points and torques within the limits, goal = 0."""
+def _row_bounds(tr, limits: TrajectoryLimits, min_distance: float = 0.0):
+    """(lbg, ubg) of the rows.
+
+    Shooting rows = 0, hull points and torques within the limits, goal = 0, distances >=
+    min_distance.
+    """
     nx = tr.layout.nx
     jerk = tr.layout.model == "jerk"
     lo = [limits.lower] * (2 if jerk else 1) + ([-limits.velocity] if jerk else [])
@@ -187,12 +202,14 @@ def _row_bounds(tr, limits: TrajectoryLimits):
     taus = (1 if jerk else 2) if tr.torque else 0
     lo += [-limits.effort] * taus
     hi += [limits.effort] * taus
-    stage_lo = np.concatenate([np.zeros(nx), *lo])
-    stage_hi = np.concatenate([np.zeros(nx), *hi])
+    clear_lo = np.full(tr.clearance_rows, min_distance)
+    clear_hi = np.full(tr.clearance_rows, np.inf)
+    stage_lo = np.concatenate([np.zeros(nx), *lo, clear_lo])
+    stage_hi = np.concatenate([np.zeros(nx), *hi, clear_hi])
     goal = tr.task.size if tr.task is not None else 0
-    end_tau = tr.end_rows - goal
-    end_lo = np.concatenate([np.zeros(goal), -limits.effort[:end_tau]])
-    end_hi = np.concatenate([np.zeros(goal), limits.effort[:end_tau]])
+    end_tau = tr.end_rows - goal - tr.clearance_rows
+    end_lo = np.concatenate([np.zeros(goal), -limits.effort[:end_tau], clear_lo])
+    end_hi = np.concatenate([np.zeros(goal), limits.effort[:end_tau], clear_hi])
     n = tr.layout.intervals
     return (np.concatenate([np.tile(stage_lo, n), end_lo]),
             np.concatenate([np.tile(stage_hi, n), end_hi]))
@@ -237,7 +254,9 @@ def optimize(robot: Robot, q_start: ArrayLike, goal: ArrayLike | Task,
              knots: int = 50, velocity_limit: ArrayLike | None = None,
              acceleration_limit: ArrayLike | None = None, jerk_limit: ArrayLike | None = None,
              effort_limit: ArrayLike | None = None, solver: str = "fatrop",
-             max_iter: int = 500, tol: float = 1e-8, fallback: bool = True) -> Trajectory:
+             max_iter: int = 500, tol: float = 1e-8, fallback: bool = True,
+             collision: CollisionModel | None = None,
+             min_distance: float = 0.0) -> Trajectory:
     """An optimal rest-to-rest motion within hard limits (see `optarm.trajectory.transcription`).
 
     Args:
@@ -260,6 +279,9 @@ def optimize(robot: Robot, q_start: ArrayLike, goal: ArrayLike | Task,
         fallback: when fatrop does not converge, solve again with IPOPT from the same guess
             (fatrop, fast on well-posed problems, fails on some with binding torque limits
             that IPOPT solves); `Trajectory.attempts` records both.
+        collision: an `optarm.collision.CollisionModel`: its distances are kept >=
+            `min_distance` [m] at every knot (not between knots: use enough knots).
+        min_distance: the clearance [m].
 
     Returns:
         A `Trajectory`; a failed solve has converged=False and a status, with a `SolveWarning`.
@@ -284,26 +306,38 @@ def optimize(robot: Robot, q_start: ArrayLike, goal: ArrayLike | Task,
     q0 = as_vector("q_start", q_start, robot.nq, where)
     if (q0 < limits.lower).any() or (q0 > limits.upper).any():
         raise InputError(f"The 'q_start' of {where} is outside the joint limits.")
-    q_goal, task = _goal(robot, goal, q0, limits)
+    if collision is not None and not isinstance(collision, CollisionModel):
+        raise InputError(f"The 'collision' argument of {where} must be an "
+                         f"optarm.collision.CollisionModel or None. Got {collision!r}.")
+    if collision is not None and collision.robot.nq != robot.nq:
+        raise InputError(f"The 'collision' model of {where} is of {collision.robot.name!r}, "
+                         f"not of {robot.name!r}.")
+    min_distance = as_float("min_distance", min_distance, where, 0.0)
+    q_goal, task = _goal(robot, goal, q0, limits, collision, min_distance)
     model = "jerk" if weights[3] > 0 or np.isfinite(limits.jerk).any() else "acceleration"
     torque = bool(np.isfinite(limits.effort).any() or weights[1] > 0)
-    tr = transcription(robot, knots, model, torque, task)
+    tr = transcription(robot, knots, model, torque, task,
+                       None if collision is None else collision.function)
+    obstacles = np.zeros(0) if collision is None else collision.parameters
     layout = tr.layout
     guess_T = duration or _guess_duration(np.abs(q_goal - q0), limits)
     lbx, ubx = _bounds(layout, limits, q0, None if task is not None else q_goal, duration)
-    lbg, ubg = _row_bounds(tr, limits)
+    lbg, ubg = _row_bounds(tr, limits, min_distance)
     target = task.parameters() if task is not None else np.zeros(0)
     w0 = np.clip(_guess(layout, q0, q_goal, guess_T), lbx, ubx)
     holding = [q0] + ([q_goal] if task is None else [])
     attempts: list[tuple[str, str, int, float]] = []
-    if torque and any((np.abs(robot.gravity(q)) > limits.effort).any() for q in holding):
+    blocked = collision is not None and any(
+        collision.distances(q).min(initial=np.inf) < min_distance for q in holding)
+    if blocked or torque and any((np.abs(robot.gravity(q)) > limits.effort).any()
+                                 for q in holding):
         status, w, solve_time, iterations, value = "infeasible", w0, 0.0, 0, float("nan")
     else:
         order = [solver] + (["ipopt"] if solver == "fatrop" and fallback else [])
         for name in order:
             status, w, value, elapsed, iterations = _run(
                 tr, name, (("max_iter", max_iter), ("tol", tol)), w0, lbx, ubx, lbg, ubg,
-                np.concatenate([weights, target]))
+                np.concatenate([weights, obstacles, target]))
             attempts.append((name, status, iterations, elapsed))
             if status == "converged":
                 break
@@ -318,8 +352,10 @@ def optimize(robot: Robot, q_start: ArrayLike, goal: ArrayLike | Task,
                         h * np.arange(knots), q, qd, qdd, robot.batch("rnea", q, qd, qdd), U,
                         limits, value, attempts)
     if not result.converged:
-        reason = "the start or goal cannot be held at rest within the effort limit" \
-            if iterations == 0 and status == "infeasible" else f"{solver}: {status}"
+        reason = f"{solver}: {status}"
+        if iterations == 0 and status == "infeasible":
+            reason = "the start or goal is closer than min_distance to a collision" if blocked \
+                else "the start or goal cannot be held at rest within the effort limit"
         warnings.warn(f"{where} did not converge ({reason}); see the result's status.",
                       SolveWarning, stacklevel=2)
     return result

@@ -90,10 +90,12 @@ class Layout:
         return np.concatenate([np.hstack([X[:-1], U]).ravel(), X[-1]])
 
 
-def _stage(robot: Robot, layout: Layout, torque: bool) -> ca.Function:
-    """One interval: (z, weights) -> ([x⁺; path rows], cost)."""
+def _stage(robot: Robot, layout: Layout, torque: bool,
+           distances: ca.Function | None) -> ca.Function:
+    """One interval: (z, [weights; obstacles]) -> ([x⁺; path rows; distances at q], cost)."""
     nq, nx = layout.nq, layout.nx
     z, wts = ca.SX.sym("z", layout.nz), ca.SX.sym("weights", len(COSTS))
+    obstacles = ca.SX.sym("obstacles", 0 if distances is None else distances.size1_in(1))
     q, qd, h, u = z[:nq], z[nq:2 * nq], z[nx - 1], z[nx:]
     rnea = robot.functions["rnea"]
     zero = np.zeros(6)
@@ -113,15 +115,20 @@ def _stage(robot: Robot, layout: Layout, torque: bool) -> ca.Function:
         effort = sum(ca.sumsqr(t) for t in taus)
         acc = ca.sumsqr(qdd) + h * ca.dot(qdd, u) + h**2 * ca.sumsqr(u) / 3
         jerk = ca.sumsqr(u)
+    clear = [] if distances is None else [distances(q, obstacles)]
     cost = h * (wts[0] + wts[1] * effort + wts[2] * acc + wts[3] * jerk)
-    name = f"trajopt_{c_name(robot.name)}_{layout.model}{'_tau' if torque else ''}"
-    return ca.Function(name, [z, wts], [ca.vertcat(nxt, *rows, *taus), cost],
-                       ["z", "weights"], ["c", "cost"], {"cse": True})
+    name = f"trajopt_{c_name(robot.name)}_{layout.model}{'_tau' if torque else ''}" + (
+        "" if distances is None else f"_{distances.name()}")
+    return ca.Function(name, [z, ca.vertcat(wts, obstacles)],
+                       [ca.vertcat(nxt, *rows, *taus, *clear), cost],
+                       ["z", "parameters"], ["c", "cost"], {"cse": True})
 
 
-def _terminal(robot: Robot, layout: Layout, torque: bool, task: Task | None) -> ca.Function:
-    """The last knot: (x_N, target) -> [goal error; torque holding the end at rest]."""
+def _terminal(robot: Robot, layout: Layout, torque: bool, task: Task | None,
+              distances: ca.Function | None) -> ca.Function:
+    """The last knot: (x_N, [obstacles; target]) -> [goal error; holding torque; distances]."""
     x = ca.SX.sym("x", layout.nx)
+    obstacles = ca.SX.sym("obstacles", 0 if distances is None else distances.size1_in(1))
     q = x[:layout.nq]
     rows, target = [], ca.SX.sym("target", 0)
     if task is not None:
@@ -131,10 +138,14 @@ def _terminal(robot: Robot, layout: Layout, torque: bool, task: Task | None) -> 
     if torque:
         rows.append(robot.functions["rnea"](q, np.zeros(layout.nq), np.zeros(layout.nq),
                                             GRAVITY, np.zeros(6)))
+    if distances is not None:
+        rows.append(distances(q, obstacles))
     goal = "" if task is None else "_" + function_name(robot, task)
-    name = f"trajopt_{c_name(robot.name)}_{layout.model}{'_tau' if torque else ''}_end{goal}"
-    return ca.Function(name, [x, target], [ca.vertcat(*rows) if rows else ca.SX(0, 1)],
-                       ["x", "target"], ["c"], {"cse": True})
+    name = f"trajopt_{c_name(robot.name)}_{layout.model}{'_tau' if torque else ''}_end{goal}" + (
+        "" if distances is None else f"_{distances.name()}")
+    return ca.Function(name, [x, ca.vertcat(obstacles, target)],
+                       [ca.vertcat(*rows) if rows else ca.SX(0, 1)],
+                       ["x", "parameters"], ["c"], {"cse": True})
 
 
 def _compiled(function: ca.Function) -> ca.Function:
@@ -154,6 +165,7 @@ class Transcription:
     Attributes:
         layout: the decision vector's layout.
         torque: whether torque rows (and the effort cost) are present.
+        clearance_rows: distance rows per knot (the collision model's pairs; 0 without).
         task: the goal task kind (None: a joint goal, held by bounds).
         path_rows: rows of the path constraints per interval (hull points, then torques).
         end_rows: rows of the last knot's constraints (goal error, then torque at rest).
@@ -162,6 +174,7 @@ class Transcription:
 
     layout: Layout
     torque: bool
+    clearance_rows: int
     task: Task | None
     path_rows: int
     end_rows: int
@@ -185,28 +198,38 @@ class Transcription:
             opts.update({"print_time": False, "expand": self.expand, "error_on_fail": False})
             if not self.expand:   # compiled stages: the block-structured derivatives
                 opts["cache"] = assembled(name, self.nlp, self.stage, self.end,
-                                          self.layout.intervals, self.layout.nx, len(COSTS))
+                                          self.layout.intervals, self.layout.nx,
+                                          self.stage.size1_in(1), len(COSTS))
             self.solvers[key] = ca.nlpsol(f"trajopt_{name}", name, self.nlp, opts)
         return self.solvers[key]
 
 
-def _key(robot: Robot, knots: int, model: str, torque: bool, task: Task | None):
-    return knots, model, torque, None if task is None else function_name(robot, task)
+def _key(robot: Robot, knots: int, model: str, torque: bool, task: Task | None,
+         distances: ca.Function | None = None):
+    return (knots, model, torque, None if task is None else function_name(robot, task),
+            None if distances is None else id(distances))   # the cache keeps it alive
 
 
 @built_once(key=_key)
 def transcription(robot: Robot, knots: int, model: str, torque: bool,
-                  task: Task | None) -> Transcription:
-    """The robot's NLP for a knot count, model, torque rows and goal kind (built once)."""
+                  task: Task | None, distances: ca.Function | None = None) -> Transcription:
+    """The robot's NLP for a knot count, model, torque rows, goal kind and collision model.
+
+    `distances` is a `CollisionModel.function` (q, obstacles) -> d, whose rows are imposed at
+    every knot; the NLP's parameters are then (weights, obstacles, target).
+    """
     layout = Layout(robot.nq, knots, model)
     n, nx, nz = layout.intervals, layout.nx, layout.nz
-    stage_sx, end_sx = _stage(robot, layout, torque), _terminal(robot, layout, torque, task)
+    stage_sx = _stage(robot, layout, torque, distances)
+    end_sx = _terminal(robot, layout, torque, task, distances)
     stage, end = _compiled(stage_sx), _compiled(end_sx)
     Z = [ca.MX.sym(f"z{k}", nz) for k in range(n)]
     x_end = ca.MX.sym("x_end", nx)
-    target = ca.MX.sym("target", end_sx.size1_in(1))
+    n_obstacles = 0 if distances is None else distances.size1_in(1)
     weights = ca.MX.sym("weights", len(COSTS))
-    C, L = stage.map(n)(ca.horzcat(*Z), ca.repmat(weights, 1, n))
+    obstacles = ca.MX.sym("obstacles", n_obstacles)
+    target = ca.MX.sym("target", end_sx.size1_in(1) - n_obstacles)
+    C, L = stage.map(n)(ca.horzcat(*Z), ca.repmat(ca.vertcat(weights, obstacles), 1, n))
     path_rows = stage_sx.size1_out(0) - nx
     end_rows = end_sx.size1_out(0)
     g, equality = [], []
@@ -215,9 +238,10 @@ def transcription(robot: Robot, knots: int, model: str, torque: bool,
         g += [following - C[:nx, k], C[nx:, k]]
         equality += [True] * nx + [False] * path_rows
     goal_rows = task.size if task is not None else 0
-    g.append(end(x_end, target))
+    g.append(end(x_end, ca.vertcat(obstacles, target)))
     equality += [True] * goal_rows + [False] * (end_rows - goal_rows)
-    nlp = {"x": ca.vertcat(*Z, x_end), "p": ca.vertcat(weights, target), "f": ca.sum2(L),
-           "g": ca.vertcat(*g)}
-    return Transcription(layout, torque, task, path_rows, end_rows, nlp, equality,
+    nlp = {"x": ca.vertcat(*Z, x_end), "p": ca.vertcat(weights, obstacles, target),
+           "f": ca.sum2(L), "g": ca.vertcat(*g)}
+    clearance = 0 if distances is None else distances.size1_out(0)
+    return Transcription(layout, torque, clearance, task, path_rows, end_rows, nlp, equality,
                          expand=not jit_enabled(), stage=stage, end=end)
