@@ -254,3 +254,37 @@ def test_collision_options_are_checked():
     with pytest.raises(optarm.InputError, match="'min_distance'"):
         ik.solve(panda, ik.Pose(T), np.zeros(7), method="qp", collision=cm, min_distance=-1)
 
+
+
+# -- trajectories clear of collisions ------------------------------------------------------
+
+
+def test_an_optimized_motion_goes_around_an_obstacle_on_its_straight_path():
+    from optarm import trajectory
+    from optarm.errors import SolveWarning
+
+    robot = cached_robot("ur5")
+    q0 = np.array([0.0, -1.2, 1.5, -1.9, -1.57, 0.0])
+    q1 = np.array([1.6, -1.2, 1.5, -1.9, -1.57, 0.0])
+    free = trajectory.optimize(robot, q0, q1, duration=2.0, cost="jerk")
+    middle = robot.fk(free.q[len(free.q) // 2])[:3, 3]
+    cm = CollisionModel(robot, obstacles=[Sphere(middle, 0.08)])
+    assert min(cm.distances(q).min() for q in free.q) < -0.05   # the plain motion hits it
+    clear = trajectory.optimize(robot, q0, q1, duration=2.0, cost="jerk", collision=cm,
+                                min_distance=0.005)
+    assert clear.converged, clear.attempts
+    assert min(cm.distances(q).min() for q in clear.q) >= 0.005 - 1e-6   # at every knot
+    assert np.allclose(clear.q[0], q0) and np.allclose(clear.q[-1], q1)
+    assert (np.abs(clear.qd) <= robot.velocity_limit + 1e-6).all()
+    # another placement of the same obstacle: the same NLP, new numbers
+    entries = len(robot.build_cache)
+    moved = cm.with_obstacles([Sphere(middle + [0, 0, 0.05], 0.08)])
+    again = trajectory.optimize(robot, q0, q1, duration=2.0, cost="jerk", collision=moved,
+                                min_distance=0.005)
+    assert again.converged and len(robot.build_cache) == entries
+    assert min(moved.distances(q).min() for q in again.q) >= 0.005 - 1e-6
+    # a start inside the clearance: infeasible at once, with a warning that says why
+    with pytest.warns(SolveWarning, match="closer than min_distance"):
+        blocked = trajectory.optimize(robot, q0, q1, duration=2.0, cost="jerk", collision=cm,
+                                      min_distance=0.5)
+    assert blocked.status == "infeasible" and blocked.iterations == 0
