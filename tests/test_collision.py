@@ -288,3 +288,16 @@ def test_an_optimized_motion_goes_around_an_obstacle_on_its_straight_path():
         blocked = trajectory.optimize(robot, q0, q1, duration=2.0, cost="jerk", collision=cm,
                                       min_distance=0.5)
     assert blocked.status == "infeasible" and blocked.iterations == 0
+
+
+def test_obstacle_problems_run_and_draw_the_obstacles_and_capsules():
+    from pathlib import Path
+
+    from optarm.experiments import load_problem, run_problem, scene_of
+
+    folder = Path(__file__).parents[1] / "problems"
+    for name in ("constrained_qp_ur5_around_an_obstacle", "constrained_nlp_ur5_around_an_obstacle"):
+        outcome = run_problem(load_problem(folder / f"{name}.toml"))
+        assert outcome.result.converged and outcome.summary["clearance"] >= 0.01 - 1e-6
+        packed = b"".join(scene_of(outcome).commands)
+        assert b"/obstacles/0" in packed and b"/capsules/wrist_3_link" in packed

@@ -104,6 +104,13 @@ BAD_FILES = [
     (GOOD.replace("line_search = true", "line_search = 1"), "line_search must be true or false"),
     (GOOD.replace("[expect]", "[expect]\nmax_speed = 3"),
      r"unknown key\(s\) \['max_speed'\] in \[expect\]"),
+    (GOOD.replace("[expect]", "[collision]\nspheres = [[0.4, 0, 0.3]]\n[expect]"),
+     r"\[collision\] spheres must be a list of at least 1 lists of 4 numbers"),
+    (GOOD.replace("[expect]", "[collision]\nspheres = [[0.4, 0, 0.3, -1]]\n[expect]"),
+     r"\[collision\] spheres: The 'radius' option of collision.Sphere must be a float >= 0. "
+     r"Got -1.0"),
+    (GOOD.replace("[expect]", "[collision]\nboxes = [[0.4, 0, 0.3, 1]]\n[expect]"),
+     r"unknown key\(s\) \['boxes'\] in \[collision\]"),
 ]
 
 

@@ -6,8 +6,8 @@ from pathlib import Path
 
 import numpy as np
 
-from optarm import ik, plots, viz
-from optarm.errors import ProblemError
+from optarm import collision, ik, plots, viz
+from optarm.errors import InputError, ProblemError
 from optarm.experiments.schema import Kind, Outcome, Problem
 from optarm.robot import Robot
 from optarm.rotations import matrix_from_rpy
@@ -20,7 +20,34 @@ SOLVER_KEYS = ("method", "q_init", "line_search", "damping", "tol", "max_iter", 
 EXPECT_KEYS = ("converged", "status", "max_iterations", "min_iterations", "max_error",
                "min_error", "max_abs_q", "min_abs_q", "max_limit_violation",
                "min_limit_violation", "max_gradient", "min_restarts", "max_restarts",
-               "lower", "upper")
+               "lower", "upper", "min_clearance", "max_clearance")
+COLLISION_KEYS = ("spheres", "capsules", "planes", "self_collision", "min_distance")
+"""The [collision] table: obstacles as rows [x, y, z, r], [ax, ay, az, bx, by, bz, r],
+[nx, ny, nz, offset] (world frame, m), whether self pairs count, and the clearance."""
+
+
+def collision_options(problem: Problem, robot: Robot) -> dict:
+    """`collision` and `min_distance` keywords from the [collision] table (empty without)."""
+    if "collision" not in problem.allowed:   # a kind without obstacles
+        return {}
+    table = problem.reader("collision")
+    if not table.values:
+        return {}
+    obstacles = []
+    for key, columns, make in (
+            ("spheres", 4, lambda r: collision.Sphere(r[:3], r[3])),
+            ("capsules", 7, lambda r: collision.Capsule(r[:3], r[3:6], r[6])),
+            ("planes", 4, lambda r: collision.Plane(r[:3], r[3]))):
+        if table.has(key):
+            for row in table.matrix(key, columns):
+                try:
+                    obstacles.append(make([float(x) for x in row]))
+                except InputError as error:
+                    raise ProblemError(f"{problem.path}: [collision] {key}: {error}") from None
+    cm = collision.CollisionModel(robot, obstacles=obstacles,
+                                  self_collision=table.boolean("self_collision", True))
+    return {"collision": cm, "min_distance": table.number("min_distance", 0.0)}
+
 
 
 def make_task(problem: Problem, robot: Robot) -> ik.Task:
@@ -66,7 +93,7 @@ def solve_options(problem: Problem, robot: Robot) -> dict:
     if posture.values:
         options["posture"] = ik.Posture(posture.vector("q", robot.nq),
                                         posture.number("weight"))
-    return options
+    return {**options, **collision_options(problem, robot)}
 
 
 def run(problem: Problem):
@@ -89,6 +116,9 @@ def run(problem: Problem):
         "restarts": res.restarts,
         "solve_time": res.solve_time, "q": res.q.tolist(),
     }
+    if "collision" in options:   # the smallest distance of the result [m]
+        distances = options["collision"].distances(res.q)
+        summary["clearance"] = float(distances.min(initial=np.inf))
     return res, summary
 
 
@@ -105,12 +135,16 @@ def scene(outcome: Outcome) -> viz.Scene:
     s = viz.Scene()
     s.add_robot(robot, outcome.result.q)
     s.add_marker(make_task(problem, robot).position())
+    cm = collision_options(problem, robot).get("collision")
+    if cm is not None:
+        s.add_obstacles(cm.obstacles)
+        s.add_capsules(cm, outcome.result.q)
     return s
 
 
 KIND = Kind(
     tables={"task": ("type", "target", "rpy", "frame"), "solver": SOLVER_KEYS,
-            "posture": ("q", "weight"), "expect": EXPECT_KEYS},
+            "posture": ("q", "weight"), "collision": COLLISION_KEYS, "expect": EXPECT_KEYS},
     run=run,
     plot=plot,
     scene=scene,
