@@ -19,6 +19,7 @@ import casadi as ca
 import numpy as np
 
 from optarm._validate import as_array
+from optarm.collision import CollisionModel
 from optarm.compile import (
     EXPORTABLE,
     FLAGS,
@@ -57,6 +58,17 @@ def export_functions(robot: Robot, functions: Sequence[str], prefix: str,
     return export_plan(robot, functions, prefix, batch).functions
 
 
+def _checked_collision(robot: Robot, collision) -> CollisionModel | None:
+    if collision is None:
+        return None
+    if not isinstance(collision, CollisionModel) or collision.robot.nq != robot.nq:
+        raise InputError(f"The 'collision' argument of optarm.codegen must be a "
+                         f"CollisionModel of {robot.name!r}. Got {collision!r}.")
+    if not collision.pairs:
+        raise InputError("The collision model given to optarm.codegen checks no pair.")
+    return collision
+
+
 @dataclass(frozen=True)
 class ExportPlan:
     """What to generate for a list of names.
@@ -71,8 +83,12 @@ class ExportPlan:
     solvers: list[str]
 
 
-def export_plan(robot: Robot, names: Sequence[str], prefix: str, batch: int) -> ExportPlan:
+def export_plan(robot: Robot, names: Sequence[str], prefix: str, batch: int,
+                collision: CollisionModel | None = None) -> ExportPlan:
     """Resolve exportable `names` (functions, ``<name>_batch``, whole solvers) for `prefix`.
+
+    With a collision model, the whole IK solvers also solve clear of its collisions
+    (``<prefix>_ik_<kind>_solve_clear``, the obstacles an input).
 
     Raises:
         InputError: a name that is not a C identifier or not exportable, or no name at all.
@@ -99,7 +115,8 @@ def export_plan(robot: Robot, names: Sequence[str], prefix: str, batch: int) -> 
             f = f.map(f"{prefix}_{name}", "serial", batch, [], [], {})
         functions.append(f)
         symbols.append(f.name())
-    sources = [export.generate(robot, prefix, members) for export, members in groups.values()]
+    sources = [export.generate(robot, prefix, members, collision)
+               for export, members in groups.values()]
     seen = {f.name() for f in functions}
     for source in sources:
         for f in source.functions:
@@ -122,7 +139,8 @@ class GeneratedCode:
 
 def generate(robot: Robot, functions: Sequence[str] = ("rnea",),
              directory: str | os.PathLike = "out",
-             prefix: str | None = None, batch: int = 1000) -> GeneratedCode:
+             prefix: str | None = None, batch: int = 1000,
+             collision: CollisionModel | None = None) -> GeneratedCode:
     """Write C code of the robot's functions: ``<prefix>.c``, ``<prefix>.h`` and a README.
 
     The code is CasADi's standard C API (``<prefix>_<function>``, ``..._work``,
@@ -135,13 +153,15 @@ def generate(robot: Robot, functions: Sequence[str] = ("rnea",),
         directory: where to write (created).
         prefix: C prefix; default the robot's name. Must be a C identifier.
         batch: number of calls of the batched variants.
+        collision: a `CollisionModel`: the whole IK solvers (``ik_pose``, ...) also solve clear
+            of its collisions, its obstacles' parameters an input of the C function.
 
     Raises:
         InputError: a prefix or function name that is not a C identifier or not exportable
             (before any file is written).
     """
     prefix = c_prefix(robot, prefix)
-    plan = export_plan(robot, functions, prefix, batch)
+    plan = export_plan(robot, functions, prefix, batch, _checked_collision(robot, collision))
     directory = Path(directory)
     source, header = write_c(plan.functions, prefix, directory,
                              "".join(s.source for s in plan.sources),
@@ -225,7 +245,7 @@ class CompiledLibrary:
     """
 
     def __init__(self, robot: Robot, path: Path, prefix: str, names: list[str], reused: bool,
-                 solvers: Sequence[str] = ()):
+                 solvers: Sequence[str] = (), collision: CollisionModel | None = None):
         self.robot = robot
         self.path = path
         self.prefix = prefix
@@ -233,7 +253,7 @@ class CompiledLibrary:
         self.functions = {name: ca.external(f"{prefix}_{name}", str(path)) for name in names}
         self._evaluators = {name: Evaluator(f) for name, f in self.functions.items()}
         self.solvers = {name: SOURCE_EXPORTS[name].bind(robot, path, prefix,
-                                                        SOURCE_EXPORTS[name].member)
+                                                        SOURCE_EXPORTS[name].member, collision)
                         for name in solvers}
 
     def __repr__(self) -> str:
@@ -320,7 +340,7 @@ class CompiledLibrary:
 
 def compile(robot: Robot, functions: Sequence[str] = ("fk", "jacobian", "rnea"),
             directory: str | os.PathLike | None = None, prefix: str | None = None,
-            batch: int = 1000) -> CompiledLibrary:
+            batch: int = 1000, collision: CollisionModel | None = None) -> CompiledLibrary:
     """Generate, compile (``$CC`` or cc, `FLAGS`) and load a library of the robot's functions.
 
     Libraries are cached by a hash of the functions (the model they come from), the flags, the
@@ -333,12 +353,15 @@ def compile(robot: Robot, functions: Sequence[str] = ("fk", "jacobian", "rnea"),
         directory: where libraries are built and cached; default `cache_dir()`.
         prefix: C prefix (a C identifier); default the robot's name.
         batch: number of calls of the batched variants.
+        collision: a `CollisionModel` for the whole IK solvers (see `generate`); their Python
+            calls then take ``obstacles=`` (default the model's) and ``min_distance=``.
 
     Raises:
         InputError: bad names (before any file is written). CompilerError: no or failing compiler.
     """
     prefix = c_prefix(robot, prefix)
-    plan = export_plan(robot, functions, prefix, batch)
+    collision = _checked_collision(robot, collision)
+    plan = export_plan(robot, functions, prefix, batch, collision)
     source = "".join(s.source for s in plan.sources)
     header = "".join(s.header for s in plan.sources)
     cc = compiler()
@@ -352,4 +375,4 @@ def compile(robot: Robot, functions: Sequence[str] = ("fk", "jacobian", "rnea"),
         build_library(plan.functions, prefix, build, source=source, header=header)
     names = [s.removeprefix(prefix + "_") for s in plan.symbols if s.removeprefix(prefix + "_")
              not in plan.solvers]
-    return CompiledLibrary(robot, library, prefix, names, reused, plan.solvers)
+    return CompiledLibrary(robot, library, prefix, names, reused, plan.solvers, collision)

@@ -301,3 +301,85 @@ def test_obstacle_problems_run_and_draw_the_obstacles_and_capsules():
         assert outcome.result.converged and outcome.summary["clearance"] >= 0.01 - 1e-6
         packed = b"".join(scene_of(outcome).commands)
         assert b"/obstacles/0" in packed and b"/capsules/wrist_3_link" in packed
+
+
+def test_the_c_solver_clear_of_collisions_follows_the_python_loop():
+    """The whole solve in C (``*_solve_clear``) takes the Python loop's iterates."""
+    from optarm import ik
+    from optarm.compile import wait_for_builds
+    from optarm.ik.solvers.qp import c_solver
+
+    robot = cached_robot("panda")
+    cm = CollisionModel(robot, obstacles=[OBSTACLE])
+    targets = _clear_targets(cm, 8, seed=11)
+    task = ik.Pose(targets[0][0])
+    c_solver(robot, task, wait=True, collision=cm)   # built now, not in the background
+    wait_for_builds()
+    assert c_solver(robot, task, wait=False, collision=cm) is not None
+    for T, guess in targets:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", ik.IKWarning)
+            in_c = ik.solve(robot, ik.Pose(T), guess, method="qp", collision=cm,
+                            min_distance=MIN_DISTANCE, restarts=0, max_iter=60)
+            in_python = ik.solve(robot, ik.Pose(T), guess, method="qp", collision=cm,
+                                 min_distance=MIN_DISTANCE, restarts=0, max_iter=60,
+                                 solver="proxqp")
+        assert in_c.status == in_python.status
+        # the same iterates, to the accuracy of proxqp's steps (its KKT residual 1e-12 over
+        # the damped Hessian's smallest eigenvalue, ~1e-8 on the redundant Panda): the task
+        # errors agree to the stopping tolerance 1e-6
+        n = min(len(in_c.errors), len(in_python.errors), 10)
+        np.testing.assert_allclose(in_c.errors[:n], in_python.errors[:n], rtol=1e-6, atol=1e-6)
+        if in_c.converged:   # q may drift along the redundant Panda's self-motion: compare poses
+            assert cm.distances(in_c.q).min() >= MIN_DISTANCE - 1e-6
+            np.testing.assert_allclose(robot.fk(in_c.q), robot.fk(in_python.q), atol=1e-5)
+    # the obstacles are an input: moved, the same library answers for the new placement
+    moved = cm.with_obstacles([Sphere([0.3, 0.3, 0.5], 0.1)])
+    assert c_solver(robot, task, wait=False, collision=moved) is c_solver(
+        robot, task, wait=False, collision=cm)
+    T, guess = _clear_targets(moved, 1, seed=12)[0]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ik.IKWarning)
+        result = ik.solve(robot, ik.Pose(T), guess, method="qp", collision=moved,
+                          min_distance=MIN_DISTANCE)
+    assert not result.converged or moved.distances(result.q).min() >= MIN_DISTANCE - 1e-6
+
+
+def test_an_exported_c_solver_takes_the_obstacles_as_an_input(tmp_path):
+    import shutil
+    import subprocess
+
+    from optarm import codegen
+    from optarm.rotations import matrix_from_rpy
+
+    robot = cached_robot("ur5")
+    cm = CollisionModel(robot, obstacles=[Sphere([0.45, 0.0, 0.35], 0.1)])
+    generated = codegen.generate(robot, ["ik_pose"], tmp_path / "c", collision=cm)
+    text = generated.header.read_text()
+    assert "ur5_ik_pose_solve_clear" in text and "UR5_IK_IN_COLLISION = 6" in text
+    assert "4 numbers" in generated.readme.read_text()   # the obstacles' layout documented
+    cc = shutil.which("cc")
+    proc = subprocess.run([cc, "-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-c",
+                           str(generated.source), "-o", str(tmp_path / "ur5.o")],
+                          capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    lib = codegen.compile(robot, ["ik_pose"], directory=tmp_path / "lib", collision=cm)
+    T = np.eye(4)
+    T[:3, :3] = matrix_from_rpy([np.pi, 0, 0])
+    T[:3, 3] = [0.35, 0.35, 0.25]
+    q0 = np.array([0.0, -1.2, 1.5, -1.9, -1.57, 0.0])   # inside the ball
+    assert cm.distances(q0).min() < 0
+    result = lib.ik_pose(T, q0, min_distance=MIN_DISTANCE)
+    assert result.converged and cm.distances(result.q).min() >= MIN_DISTANCE - 1e-6
+    target = Sphere(T[:3, 3], 0.05)   # a ball around the target: no clear solution
+    blocked = cm.with_obstacles([target])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", optarm.ik.IKWarning)
+        result = lib.ik_pose(T, q0, obstacles=blocked.parameters, min_distance=MIN_DISTANCE,
+                             restarts=2)
+    assert not result.converged
+    with pytest.raises(optarm.InputError, match="'obstacles' argument of CompiledLibrary"):
+        lib.ik_pose(T, q0, obstacles=[0.0, 0.0])
+    plain = codegen.compile(robot, ["ik_pose"], directory=tmp_path / "plain")
+    with pytest.raises(optarm.InputError, match="generated without a collision model"):
+        plain.ik_pose(T, q0, obstacles=cm.parameters)

@@ -96,16 +96,16 @@ class SourceExport:
     Attributes:
         group: the group ("ik").
         member: this export within it ("pose").
-        generate: ``generate(robot, prefix, members) -> GeneratedSource`` for the group's
-            members asked for.
-        bind: ``bind(robot, library, prefix, member) -> callable``: the export as a Python
-            callable on a compiled library (`codegen.CompiledLibrary`).
+        generate: ``generate(robot, prefix, members, collision) -> GeneratedSource`` for the
+            group's members asked for (`collision`: a collision model, or None).
+        bind: ``bind(robot, library, prefix, member, collision) -> callable``: the export as a
+            Python callable on a compiled library (`codegen.CompiledLibrary`).
     """
 
     group: str
     member: str
-    generate: Callable[[Robot, str, list[str]], GeneratedSource]
-    bind: Callable[[Robot, Path, str, str], Callable[..., Any]]
+    generate: Callable[[Robot, str, list[str], Any], GeneratedSource]
+    bind: Callable[[Robot, Path, str, str, Any], Callable[..., Any]]
 
 
 SOURCE_EXPORTS: dict[str, SourceExport] = {}

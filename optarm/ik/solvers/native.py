@@ -1,8 +1,9 @@
 """Whole IK solves in C: the iterations, line search, box QP, restarts and time budget in one call.
 
 For a robot and a task kind (and frame), two CasADi kernels of the symbolic model — the
-iteration's data (`problem.qp_function`) and the cost (`problem.cost_function`) — are
-generated as C, and a C driver written once for every robot (``c/ik_common.c.in``,
+iteration's data (`problem.qp_function`) and the cost (`problem.cost_function`), and with a
+collision model its distances and their Jacobian — are generated as C (`c_source`), and a C
+driver written once for every robot (``c/ik_common.c.in``,
 ``c/ik_task.c.in``: the iteration, optarm's box QP (the active-set method of
 `optarm.ik.boxqp`), the line search, restarts, time budget) runs the sequential QP within the
 joint limits (or the unconstrained Gauss-Newton iteration) around them. It uses only the C
@@ -18,121 +19,45 @@ sequence in Python, used by the methods that restart in Python.
 from __future__ import annotations
 
 import ctypes
-import dataclasses
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-import casadi as ca
 import numpy as np
 
-from optarm.compile import c_name, cached_library, jit_enabled, renamed
+from optarm.collision import CollisionModel
+from optarm.compile import c_name, cached_library, jit_enabled
 from optarm.compile.background import Build, in_background, submit
 from optarm.ik.options import IKOptions
-from optarm.ik.problem import cost_function, function_name, qp_function
-from optarm.ik.tasks import Pose, Position, PositionRoll, Task
+from optarm.ik.problem import function_name
+from optarm.ik.solvers.c_source import (
+    EXPORTED_TASKS,
+    TEMPLATES,
+    c_source,
+    kernels,
+    option_defaults,
+    readme,
+)
+from optarm.ik.tasks import Task
 from optarm.robot import built_once
 
 if TYPE_CHECKING:
     from optarm.robot import Robot
 
-__all__ = ["NativeSolver", "native_solver", "available", "kernels", "c_source", "C_STATUSES",
-           "SQP", "GAUSS_NEWTON", "EXPORTED_TASKS", "TEMPLATES", "LOG_CAP"]
-
-TEMPLATES = Path(__file__).parent / "c"
-"""The C driver's templates."""
+__all__ = ["NativeSolver", "native_solver", "available", "kernels", "c_source", "readme",
+           "option_defaults", "C_STATUSES", "SQP", "GAUSS_NEWTON", "EXPORTED_TASKS",
+           "TEMPLATES", "LOG_CAP"]
 
 SQP, GAUSS_NEWTON = 0, 1
 """The `method` argument of the C solve: sequential QP in the limits, or Gauss-Newton."""
 
 C_STATUSES = {0: "converged", 1: "local_minimum", 2: "max_iter", 3: "line_search_failed",
-              4: "diverged", 5: "solver_failed", -1: "bad_input", -2: "bad_options"}
+              4: "diverged", 5: "solver_failed", 6: "in_collision", -1: "bad_input",
+              -2: "bad_options"}
 """The C status codes and the `IKResult` statuses they stand for."""
-
-EXPORTED_TASKS = {"position": Position(np.zeros(3)), "position_roll": PositionRoll(np.zeros(4)),
-                  "pose": Pose(np.eye(4))}
-"""The task kinds with an exported C solver, at the ee frame."""
 
 LOG_CAP = 100_000
 """At most this many iterates of the returned attempt are logged (errors, gradients)."""
-
-
-_TARGET_INPUT = {"position": 3, "position_roll": 4, "pose": 16}
-_TARGET_DOC = {
-    "position": "Reach a position: target = (x, y, z) of the frame in the world [m].",
-    "position_roll": "Reach a position and a roll angle: target = (x, y, z [m], roll [rad]).",
-    "pose": "Reach a pose: target = the 4x4 homogeneous transform, column-major (16 numbers).",
-}
-
-
-
-def kernels(robot: Robot, task: Task, prefix: str, kind: str) -> list[ca.Function]:
-    """The C solver's CasADi kernels of the symbolic model.
-
-    ``<prefix>_ik_<kind>_eval`` (`problem.qp_function`: the iteration's QP data, step and
-    costs) and ``<prefix>_ik_<kind>_cost`` (`problem.cost_function`, for the line search).
-    The box QP is the driver's own C (``c/ik_common.c.in``), the active-set method of
-    `optarm.ik.boxqp` with an early exit.
-    """
-    return [renamed(qp_function(robot, task), f"{prefix}_ik_{kind}_eval"),
-            renamed(cost_function(robot, task), f"{prefix}_ik_{kind}_cost")]
-
-
-def _literal(x: float) -> str:
-    return "HUGE_VAL" if x == np.inf else "-HUGE_VAL" if x == -np.inf else repr(float(x))
-
-
-def _fill(template: str, values: dict[str, object]) -> str:
-    for key, value in values.items():
-        template = template.replace(f"@{key}@", str(value))
-    return template
-
-
-_NOT_IN_C = {"collision", "min_distance"}   # the C solvers have no collision rows (yet)
-
-
-def option_defaults(options_type: type[IKOptions]) -> dict[str, object]:
-    """The plain defaults of an options class (e.g. `QPOptions`): those of the C options."""
-    return {f.name: f.default for f in dataclasses.fields(options_type)
-            if f.default is not dataclasses.MISSING and f.name not in _NOT_IN_C}
-
-
-def c_source(robot: Robot, kinds: list[str], prefix: str, functions: list[ca.Function],
-             defaults: dict[str, object]) -> tuple[str, str]:
-    """The C driver for `kinds` (after the kernels in `functions`) and its header block.
-
-    `defaults` (see `option_defaults`) are those of ``<prefix>_ik_default_options``.
-    """
-    values = {
-        "P": prefix, "PU": prefix.upper(), "ROBOT": robot.name, "NQ": robot.nq,
-        "SZ_ARG": max(f.sz_arg() for f in functions), "SZ_RES": max(f.sz_res() for f in functions),
-        "SZ_IW": max(f.sz_iw() for f in functions), "SZ_W": max(f.sz_w() for f in functions),
-        "ANGULAR": ", ".join("0" if k == "prismatic" else "1" for k in robot.joint_types),
-        "LOWER": ", ".join(_literal(x) for x in robot.lower),
-        "UPPER": ", ".join(_literal(x) for x in robot.upper),
-        "TOLERANCE": repr(float(defaults["tol"])),
-        "ERROR_TOLERANCE": repr(float(defaults["error_tol"])),
-        "MAX_ITER": int(defaults["max_iter"]), "RESTARTS": int(defaults.get("restarts", 0)),
-        "LINE_SEARCH": int(bool(defaults.get("line_search", False))),
-        "DAMPING": repr(float(defaults.get("damping", 1e-8))),
-        "ERROR_DAMPING": repr(float(defaults.get("error_damping", 0.0))),
-        "BETA": repr(float(defaults.get("beta", 0.5))),
-    }
-    source = _fill((TEMPLATES / "ik_common.c.in").read_text(), values)
-    header = _fill((TEMPLATES / "ik_header.h.in").read_text(), values)
-    for kind in kinds:
-        size = EXPORTED_TASKS[kind].target_size
-        if kind == "pose":
-            convert = ("  if (@P@_ik_pose_parameters(target, parameters) != 0) "
-                       "return @PU@_IK_BAD_INPUT;")
-        else:
-            convert = f"  int k;\n  for (k = 0; k < {size}; ++k) parameters[k] = target[k];"
-        task_values = {**values, "KIND": kind, "NT": size, "TARGET_INPUT": _TARGET_INPUT[kind],
-                       "TASK_DOC": _TARGET_DOC[kind]}
-        source += _fill(_fill((TEMPLATES / "ik_task.c.in").read_text(),
-                              {"TARGET_TO_PARAMETERS": convert}), task_values)
-        header += _fill((TEMPLATES / "ik_task_header.h.in").read_text(), task_values)
-    return header + source, header  # the .c file declares what it defines, as the .h
 
 
 class _Info(ctypes.Structure):
@@ -169,6 +94,13 @@ class NativeSolver:
         self._solve.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int,
                                 ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p,
                                 ctypes.c_void_p, ctypes.c_int, ctypes.c_void_p]
+        self._solve_clear = getattr(self._lib, f"{prefix}_ik_{kind}_solve_clear", None)
+        if self._solve_clear is not None:
+            self._solve_clear.restype = ctypes.c_int
+            self._solve_clear.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_double,
+                                          ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p,
+                                          ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p,
+                                          ctypes.c_int, ctypes.c_void_p]
         self._batch = getattr(self._lib, f"{prefix}_ik_{kind}_batch")
         self._batch.restype = None
         self._batch.argtypes = [ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int,
@@ -225,8 +157,12 @@ class NativeSolver:
         return c
 
     def solve(self, parameters: np.ndarray, q_init: np.ndarray, options: ctypes.Structure,
-              method: int) -> tuple:
+              method: int, obstacles: np.ndarray | None = None,
+              min_distance: float = 0.0) -> tuple:
         """One solve, with the log of the returned attempt.
+
+        With `obstacles` (the collision model's parameters; a library built with one), the
+        sequential QP clear of collisions (``_solve_clear``).
 
         Returns (status, q, iterations, restarts, error, solve_time, errors, gradients).
         """
@@ -236,8 +172,14 @@ class NativeSolver:
         self._parameters[:] = parameters
         self._q_init[:] = q_init
         p, q0, q_out, info, errors, gradients, count = self._pointers
-        code = self._solve(p, q0, ctypes.addressof(options), method, q_out, info, errors,
-                           gradients, self._log_capacity, count)
+        if obstacles is not None:
+            obstacles = np.ascontiguousarray(obstacles, dtype=float)
+            code = self._solve_clear(p, obstacles.ctypes.data, float(min_distance), q0,
+                                     ctypes.addressof(options), q_out, info, errors, gradients,
+                                     self._log_capacity, count)
+        else:
+            code = self._solve(p, q0, ctypes.addressof(options), method, q_out, info, errors,
+                               gradients, self._log_capacity, count)
         count = self._count.value
         info = self._info
         return (C_STATUSES[code], self._q_out.copy(), info.iterations, info.restarts,
@@ -316,13 +258,20 @@ class _Slot:
         return self.solver
 
 
-@built_once(key=lambda robot, task, defaults: (function_name(robot, task), defaults))
-def _slot(robot: Robot, task: Task, defaults: tuple[tuple[str, object], ...]) -> _Slot:
+def _slot_key(robot, task, defaults, collision):
+    return (function_name(robot, task), defaults,
+            None if collision is None else id(collision.function))   # shared by its moves
+
+
+@built_once(key=_slot_key)
+def _slot(robot: Robot, task: Task, defaults: tuple[tuple[str, object], ...],
+          collision: CollisionModel | None) -> _Slot:
     kind = task.kind
     prefix = "optarm"
-    name = f"ik_{c_name(function_name(robot, task))}"
-    functions = kernels(robot, task, prefix, kind)
-    source, header = c_source(robot, [kind], prefix, functions, dict(defaults))
+    name = f"ik_{c_name(function_name(robot, task))}" + (
+        "" if collision is None else f"_{collision.function.name()}")
+    functions = kernels(robot, task, prefix, kind, collision)
+    source, header = c_source(robot, [kind], prefix, functions, dict(defaults), collision)
     label = f"the {name} solver for {robot.name}"
 
     def build() -> Path:
@@ -335,66 +284,15 @@ def _slot(robot: Robot, task: Task, defaults: tuple[tuple[str, object], ...]) ->
 
 
 def native_solver(robot: Robot, task: Task, defaults: tuple[tuple[str, object], ...],
-                  wait: bool = True) -> NativeSolver | None:
+                  wait: bool = True,
+                  collision: CollisionModel | None = None) -> NativeSolver | None:
     """The robot's compiled solver of a task kind and frame (built once, cached on disk).
 
     `defaults` (the items of `option_defaults`) are written into its default options. A small
     solver is compiled at the first call; a large one (`optarm.compile.background`) in the
     background: with ``wait=False`` this returns None until that build is done (and for good
     if it failed), so the caller can run its Python path meanwhile. A build that takes longer
-    than `optarm.compile.store.SLOW_BUILD` seconds says so on stderr.
+    than `optarm.compile.store.SLOW_BUILD` seconds says so on stderr. With a collision model
+    the solver also solves clear of its collisions (`NativeSolver.solve` with obstacles).
     """
-    return _slot(robot, task, defaults).get(wait)
-
-
-def readme(robot: Robot, prefix: str, kinds: list[str], defaults: dict[str, object]) -> str:
-    """The generated README's section on the whole IK solvers."""
-    calls = "\n".join(f"int {prefix}_ik_{k}(const double target[{_TARGET_INPUT[k]}], "
-                      f"const double q_init[{robot.nq}], const {prefix}_ik_options *options, "
-                      f"double q_out[{robot.nq}], {prefix}_ik_info *info);" for k in kinds)
-    first = kinds[0]
-    return f"""
-## Whole IK solvers
-
-{", ".join(f"`{prefix}_ik_{k}`" for k in kinds)}: constrained inverse kinematics of the
-{robot.name} in one call — sequential QP within the joint limits (optarm's box QP), backtracking
-line search, restarts from seeded random guesses and a time budget — exactly the solver behind
-`ik.solve(robot, task, q_init, method="qp")`. C99, the C standard library and libm only, no
-mutable global state (two threads may solve at once), and a q_out within [lower, upper].
-
-```c
-{calls}
-```
-
-```c
-#include "{prefix}.h"
-
-{prefix}_ik_options opt = {prefix}_ik_default_options();  /* tuned defaults, the URDF's limits */
-opt.time_budget = 0.005;                                   /* seconds */
-double q[{robot.nq}];
-{prefix}_ik_info info;              /* iterations, restarts, error, solve_time */
-/* {prefix.upper()}_IK_SOLVED (0): solved */
-int status = {prefix}_ik_{first}(target, q_init, &opt, q, &info);
-```
-
-Build: `cc -std=c99 -O2 -Wall -Wextra -Werror my_program.c {prefix}.c -lm` (add
-`-D_POSIX_C_SOURCE=199309L` only if your own file needs it; `{prefix}.c` defines it itself).
-
-- `target`: {"; ".join(f"`{k}`: {_TARGET_DOC[k]}" for k in kinds)}
-- `options` NULL means `{prefix}_ik_default_options()`: tolerance {defaults["tol"]}, error_tolerance
-  {defaults["error_tol"]}, max_iter {defaults["max_iter"]}, restarts {defaults.get("restarts", 0)},
-  line_search {int(bool(defaults.get("line_search")))}, damping {defaults.get("damping")},
-  error_damping {defaults.get("error_damping")},
-  beta {defaults.get("beta")}, no time budget (`HUGE_VAL`), seed 0, no posture, the URDF's limits.
-- Returns an `enum {prefix}_ik_status`: `{prefix.upper()}_IK_SOLVED` (0), `_LOCAL_MINIMUM`,
-  `_MAX_ITER` (iterations or time budget used up), `_LINE_SEARCH_FAILED`, `_DIVERGED`,
-  `_SOLVER_FAILED`; `_BAD_INPUT` (-1: a NaN/inf target or guess, a pose that is not a
-  rotation) and `_BAD_OPTIONS` (-2: NaN or crossed limits, a negative budget, ...) leave q_out
-  untouched. `info` may be NULL.
-- Restarts: guess k is, joint by joint, `lo + (hi - lo) * u` with u the next number of
-  SplitMix64 seeded with `seed` (the top 53 bits of its output over 2^53) and [lo, hi] the
-  limits (an unbounded joint: [-pi, pi)). A revolute joint whose range spans a full turn is
-  treated as periodic: its result is moved by whole turns into the range.
-- `{prefix}_ik_{first}_solve` takes the task's parameter vector and can log the error and gradient
-  norms per iteration; `{prefix}_ik_{first}_batch` solves many targets in a loop.
-"""
+    return _slot(robot, task, defaults, collision).get(wait)

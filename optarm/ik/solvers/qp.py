@@ -26,7 +26,8 @@ import casadi as ca
 import numpy as np
 from numpy.typing import ArrayLike
 
-from optarm._validate import as_vector
+from optarm._validate import as_float, as_vector
+from optarm.collision import CollisionModel
 from optarm.compile import GeneratedSource, SourceExport, register_source_export
 from optarm.errors import InputError, SolverNotFound
 from optarm.ik.limits import Box, clip_guess
@@ -81,13 +82,15 @@ class QPOptions(ConstrainedOptions):
 _C_DEFAULTS = tuple(sorted(native.option_defaults(QPOptions).items()))
 
 
-def c_solver(robot: Robot, task: Task, wait: bool = True) -> native.NativeSolver | None:
+def c_solver(robot: Robot, task: Task, wait: bool = True,
+             collision: CollisionModel | None = None) -> native.NativeSolver | None:
     """The compiled whole-solve C solver of a task kind and frame, with "qp"'s defaults.
 
     With ``wait=False``: None while it is compiled in the background (a large robot) or if
-    that build failed; the solve then runs the Python path.
+    that build failed; the solve then runs the Python path. With a collision model: the
+    solver that also solves clear of its collisions.
     """
-    return native.native_solver(robot, task, _C_DEFAULTS, wait)
+    return native.native_solver(robot, task, _C_DEFAULTS, wait, collision)
 
 
 def batch_from_c(c: native.NativeSolver, tasks: list[Task], q_inits: np.ndarray,
@@ -137,7 +140,17 @@ class SequentialQP(Method):
         solver = options.solver or DEFAULT_SOLVER
         if solver != BOX and solver not in available_solvers():
             raise SolverNotFound("QP solver", solver, available_solvers())
-        if options.collision is not None:   # collision rows: the Python loop with a backend
+        cm = options.collision
+        if cm is not None and cm.pairs and solver == BOX and native.available_for(robot):
+            c = c_solver(robot, task, wait=False, collision=cm)
+            if c is not None:   # the whole solve clear of collisions, in C
+                clip_guess(robot, q_init, options.lower, options.upper, "ik.solve")
+                out = c.solve(task.parameters(), q_init, c.options(
+                    options, options.lower, options.upper, options.restarts,
+                    options.time_budget, options.seed), native.SQP, cm.parameters,
+                    options.min_distance)
+                return from_outcome(out, self.name, start)
+        if cm is not None:   # collision rows in Python, with a qpsolvers backend
             box = Box.of(robot, options.lower, options.upper)
             deadline = np.inf if options.time_budget is None else start + options.time_budget
             loop = CollisionLoop(robot, task, options, box, solver, deadline)
@@ -176,30 +189,42 @@ class SequentialQP(Method):
             options.seed), seeds, native.SQP, workers, self.name)
 
 
-def _generate_solvers(robot: Robot, prefix: str, kinds: list[str]) -> GeneratedSource:
+def _generate_solvers(robot: Robot, prefix: str, kinds: list[str],
+                      collision: CollisionModel | None = None) -> GeneratedSource:
     functions: list[ca.Function] = []
     for kind in kinds:
-        for f in native.kernels(robot, native.EXPORTED_TASKS[kind], prefix, kind):
+        for f in native.kernels(robot, native.EXPORTED_TASKS[kind], prefix, kind, collision):
             if f.name() not in {g.name() for g in functions}:
                 functions.append(f)
     defaults = dict(_C_DEFAULTS)
-    source, header = native.c_source(robot, kinds, prefix, functions, defaults)
+    source, header = native.c_source(robot, kinds, prefix, functions, defaults, collision)
     return GeneratedSource(functions, source, header,
-                           native.readme(robot, prefix, kinds, defaults))
+                           native.readme(robot, prefix, kinds, defaults, collision))
 
 
-def _bind_solver(robot: Robot, library: Path, prefix: str, kind: str) -> Callable[..., IKResult]:
+def _bind_solver(robot: Robot, library: Path, prefix: str, kind: str,
+                 collision: CollisionModel | None = None) -> Callable[..., IKResult]:
     solver = native.NativeSolver(robot, native.EXPORTED_TASKS[kind], library, prefix, kind)
     where = f"CompiledLibrary.ik_{kind}"
 
-    def solve(target: ArrayLike, q_init: ArrayLike, **options: object) -> IKResult:
+    def solve(target: ArrayLike, q_init: ArrayLike, obstacles: ArrayLike | None = None,
+              min_distance: float | None = None, **options: object) -> IKResult:
         start = time.perf_counter()
         task = type(native.EXPORTED_TASKS[kind])(target)
         q0 = as_vector("q_init", q_init, robot.nq, where)
         o = QPOptions.from_keywords(robot, where,
                                     **{k: v for k, v in options.items() if v is not None})
+        clear: tuple = ()
+        if collision is not None:   # the library's collision model; obstacles an input
+            params = collision.parameters if obstacles is None else as_vector(
+                "obstacles", obstacles, len(collision.parameters), where)
+            clear = (params, as_float("min_distance", 0.0 if min_distance is None
+                                      else min_distance, where, 0.0))
+        elif obstacles is not None or min_distance is not None:
+            raise InputError(f"{where}: this library was generated without a collision model; "
+                             "pass collision= to codegen.compile to take obstacles.")
         out = solver.solve(task.parameters(), q0, solver.options(
-            o, o.lower, o.upper, o.restarts, o.time_budget, o.seed), native.SQP)
+            o, o.lower, o.upper, o.restarts, o.time_budget, o.seed), native.SQP, *clear)
         return from_outcome(out, "qp", start)
     return solve
 

@@ -7,12 +7,16 @@ Each iteration solves, with a qpsolvers backend (proxqp unless another is named)
 
 H and g those of "qp" (`problem.qp_function`): the collision rows are in the velocity-damper
 form of mink's ``CollisionAvoidanceLimit`` and the NEO controller of the Robotics Toolbox: a
-pair may close the gap to its clearance by the fraction ξ = `GAIN` per step, and a pair inside
-it is pushed out. The step is then shortened (α ← βα) until the true distances, not their
-linearisation, stay >= d_min (while q is inside the clearance: until the smallest distance
-grows), and, with ``line_search``, until the cost decreases. It stops when the step is shorter
-than `tol`; the result counts as converged only if the task error is within error_tol and every
-distance is >= d_min − `restarts.CLEARANCE_TOL`.
+pair may close the gap to its clearance by the fraction ξ = `GAIN` per step. While q is inside
+the clearance (a guess in collision), the step is instead the damped least-squares one that
+opens the violated pairs by ξ of their deficit, Δq = J_vᵀ(J_v J_vᵀ + εI)⁻¹ ξ(d_min − d_v). The
+step is then shortened (α ← βα) until the true distances, not their linearisation, stay
+>= d_min (inside the clearance: until the smallest distance grows), and, with
+``line_search``, until the cost decreases. It stops when the step is shorter than `tol`; the
+result counts as converged only if the task error is within error_tol and every distance is
+>= d_min − `restarts.CLEARANCE_TOL`. The C solver (``*_solve_clear``, used by "qp" with its
+default solver "box") is this loop; this one runs with a qpsolvers backend, or while the C
+solver is compiled.
 """
 
 from __future__ import annotations
@@ -45,6 +49,8 @@ GAIN = 0.5
 """ξ: the fraction of the gap to the clearance a pair may close in one step."""
 DETECTION = 0.1
 """Pairs closer than min_distance + this [m] get a row in the QP."""
+ESCAPE_DAMPING = 1e-6
+"""ε of the damped least-squares step that opens the violated pairs (q inside the clearance)."""
 
 
 class CollisionLoop:
@@ -71,8 +77,14 @@ class CollisionLoop:
         out = self.ev.outputs
         return float(out[2][0]), float(out[3][0]), float(out[6][0])
 
-    def _step(self, q: np.ndarray, d: np.ndarray, J: np.ndarray) -> np.ndarray | None:
+    def _step(self, q: np.ndarray, d: np.ndarray, J: np.ndarray,
+              inside: bool) -> np.ndarray | None:
         o = self.options
+        if inside:   # open the violated pairs: Δq = J_vᵀ(J_v J_vᵀ + εI)⁻¹ ξ(d_min − d_v)
+            v = d < o.min_distance
+            Jv = J[v]
+            gap = GAIN * (o.min_distance - d[v])
+            return Jv.T @ np.linalg.solve(Jv @ Jv.T + ESCAPE_DAMPING * np.eye(len(gap)), gap)
         near = d < o.min_distance + DETECTION
         G = -J[near] if near.any() else None
         h = GAIN * (d[near] - o.min_distance) if near.any() else None
@@ -120,11 +132,12 @@ class CollisionLoop:
             if iterations >= o.max_iter or time.perf_counter() > self.deadline:
                 status = "max_iter"
                 break
-            dq = self._step(q, d, J)
+            inside = smallest < o.min_distance - CLEARANCE_TOL
+            dq = self._step(q, d, J, inside)
             if dq is None or not np.isfinite(dq).all():
                 status = "solver_failed"
                 break
-            if np.linalg.norm(dq) < o.tol:
+            if not inside and np.linalg.norm(dq) < o.tol:
                 status = "stationary"
                 break
             q_next = self._backtrack(q, dq, smallest, cost)
