@@ -54,8 +54,9 @@ def kernels(robot: Robot, task: Task, prefix: str, kind: str,
     """
     out = [renamed(qp_function(robot, task), f"{prefix}_ik_{kind}_eval"),
            renamed(cost_function(robot, task), f"{prefix}_ik_{kind}_cost")]
-    if collision is not None:   # the distances and their Jacobian: (q, obstacles) -> (d, J)
+    if collision is not None:   # (q, obstacles) -> (d, J), and -> d for the line search
         out.append(renamed(collision.with_jacobian, f"{prefix}_ik_clear"))
+        out.append(renamed(collision.function, f"{prefix}_ik_clear_d"))
     return out
 
 

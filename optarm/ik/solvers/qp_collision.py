@@ -45,8 +45,10 @@ if TYPE_CHECKING:
 
 __all__ = ["CollisionLoop", "GAIN", "DETECTION"]
 
-GAIN = 0.5
-"""ξ: the fraction of the gap to the clearance a pair may close in one step."""
+GAIN = 1.0
+"""ξ: the fraction of the gap to the clearance a pair may close in one (linearised) step; 1,
+the linearised constraint itself, took the fewest iterations on the TRAC-IK protocol (0.5:
+2.7x as many on the Panda); the line search on the true distances keeps every step clear."""
 DETECTION = 0.1
 """Pairs closer than min_distance + this [m] get a row in the QP."""
 ESCAPE_DAMPING = 1e-6
