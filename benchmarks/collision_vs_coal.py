@@ -7,7 +7,7 @@
   ``computeDistances`` (forward kinematics, geometry placements and coal's distances) on a
   GeometryModel of the same capsules (``coal.Capsule`` on the same joints) and the same pairs;
   best-of-5 mean per call, both from Python, alternately. The distances are checked equal
-  (separated pairs) first.
+  (separated pairs) first. `with_obstacles` (new placements, no rebuild) is timed too.
 - IK, TRAC-IK protocol with one obstacle: random configurations within the limits whose
   distances all exceed `--min-distance` (a 10 cm sphere in the workspace, self pairs too) →
   FK → IK from the mid-limit seed, `qp` and `nlp` with the collision model, against `qp`
@@ -29,7 +29,7 @@ from _common import machine, markdown_table
 
 import optarm
 from optarm import ik
-from optarm.benchmark import per_call_pair
+from optarm.benchmark import per_call, per_call_pair
 from optarm.collision import CollisionModel, Sphere
 
 OBSTACLE = Sphere([0.45, 0.0, 0.45], 0.1)
@@ -70,11 +70,13 @@ def distances_row(name: str, samples: int) -> list[str]:
         apart = theirs > 1e-6
         worst = max(worst, float(np.abs(ours[apart] - theirs[apart]).max(initial=0)))
     q = qs[0]
+    scene, moved = CollisionModel(robot, obstacles=[OBSTACLE]), [Sphere([0.3, 0.3, 0.5], 0.1)]
+    t_move = per_call(lambda: scene.with_obstacles(moved), number=200)
     t_ours, t_pin = per_call_pair(lambda: cm.distances(q),
                                   lambda: pin.computeDistances(model, data, geometry,
                                                                geometry_data, q))
     return [name, str(len(cm.pairs)), f"{t_ours * 1e6:.2f}", f"{t_pin * 1e6:.2f}",
-            f"{t_ours / t_pin:.2f}", f"{worst:.1e}"]
+            f"{t_ours / t_pin:.2f}", f"{worst:.1e}", f"{t_move * 1e6:.0f}"]
 
 
 def ik_rows(name: str, samples: int, min_distance: float) -> list[list[str]]:
@@ -128,7 +130,7 @@ def main() -> None:
         f"{' '.join(args.robots)} --samples {args.samples}`.", "",
         "## Distances, self pairs (per call, from Python)", "",
         markdown_table(["robot", "pairs", "optarm [µs]", "Pinocchio + coal [µs]", "ratio",
-                        "largest difference [m]"], distance_rows), "",
+                        "largest difference [m]", "with_obstacles [µs]"], distance_rows), "",
         f"## IK, TRAC-IK protocol, one sphere obstacle, min_distance {args.min_distance} m", "",
         markdown_table(["robot", "method", "solved [%]", "mean [ms]", "median [ms]"], ik_table),
         ""])

@@ -9,8 +9,9 @@ set to a new temporary folder): it loads the robot, then times the first `Robot.
 a seeded configuration, the guess another seeded configuration). It then waits for the
 compiled builds still running in the background (`optarm.compile.wait_for_builds`, when the
 version has it; the `Robot` calls are first warmed up, as they compile once hot) and times the
-same calls again (median of repeats): "later" is the speed once every build is done. A process that does not finish within `--timeout` seconds is reported as
-such, with what it had measured so far.
+same calls again (median of repeats): "later" is the speed once every build is done. A process
+that does not finish within `--timeout` seconds is reported as such, with what it had
+measured so far.
 """
 
 from __future__ import annotations
