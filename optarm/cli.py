@@ -16,6 +16,7 @@ from optarm.benchmark import FUNCTIONS, machine, markdown_table, python_calls
 from optarm.compile import store
 from optarm.errors import InputError, OptarmError
 from optarm.experiments import load_problem, load_problems, plot_outcome, run_problem, scene_of
+from optarm.experiments.ik import collision_file
 from optarm.robot import Robot, robot_from_spec
 from optarm.study import load_study, run_study
 
@@ -148,12 +149,14 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 def _cmd_codegen(args: argparse.Namespace) -> int:
     robot = robot_from_spec(args.robot)
     names = [n.strip() for n in args.functions.split(",") if n.strip()]
-    generated = codegen.generate(robot, names, args.out, prefix=args.prefix, batch=args.batch)
+    cm = None if args.collision is None else collision_file(args.collision, robot)
+    generated = codegen.generate(robot, names, args.out, prefix=args.prefix, batch=args.batch,
+                                 collision=cm)
     print(f"wrote {generated.source}, {generated.header} and {generated.readme}")
     print("functions: " + ", ".join(generated.symbols))
     if args.compile:
         lib = codegen.compile(robot, names, directory=args.out, prefix=args.prefix,
-                              batch=args.batch)
+                              batch=args.batch, collision=cm)
         print(f"compiled {lib.path}" + (" (reused from the cache)" if lib.reused else ""))
     return 0
 
@@ -222,6 +225,9 @@ def build_parser() -> argparse.ArgumentParser:
     gen.add_argument("--prefix", default=None, help="C prefix (default: the robot's name)")
     gen.add_argument("--batch", type=int, default=1000, help="calls of the _batch variants")
     gen.add_argument("--compile", action="store_true", help="also build a shared library")
+    gen.add_argument("--collision", default=None, metavar="FILE.toml",
+                     help="a [collision] table (problem-file format): the IK solvers also "
+                          "solve clear of those obstacles (*_solve_clear, obstacles an input)")
     gen.set_defaults(run=_cmd_codegen)
     cache = sub.add_parser("cache", help="the compile cache: what it holds, or clear it")
     cache.add_argument("action", choices=("info", "clear"))

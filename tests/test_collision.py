@@ -383,3 +383,25 @@ def test_an_exported_c_solver_takes_the_obstacles_as_an_input(tmp_path):
     plain = codegen.compile(robot, ["ik_pose"], directory=tmp_path / "plain")
     with pytest.raises(optarm.InputError, match="generated without a collision model"):
         plain.ik_pose(T, q0, obstacles=cm.parameters)
+
+
+def test_optarm_codegen_takes_a_collision_file(tmp_path):
+    import subprocess
+    import sys
+
+    scene = tmp_path / "scene.toml"
+    scene.write_text("[collision]\nspheres = [[0.45, 0.0, 0.35, 0.1]]\n")
+    proc = subprocess.run([sys.executable, "-m", "optarm", "codegen", "ur5", "--functions",
+                           "ik_pose", "--out", str(tmp_path / "c"), "--collision", str(scene)],
+                          capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    assert "ur5_ik_pose_solve_clear" in (tmp_path / "c" / "ur5.h").read_text()
+    for text, message in (("[collision]\nboxes = 1\n", "unknown key(s) ['boxes']"),
+                          ("[solver]\nx = 1\n", "a collision file has one [collision] table"),
+                          ("[collision\n", "TOML syntax error")):
+        scene.write_text(text)
+        proc = subprocess.run([sys.executable, "-m", "optarm", "codegen", "ur5", "--functions",
+                               "ik_pose", "--out", str(tmp_path / "d"), "--collision",
+                               str(scene)], capture_output=True, text=True)
+        lines = proc.stderr.strip().splitlines()
+        assert proc.returncode == 2 and len(lines) == 1 and message in lines[0], proc.stderr

@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
+import tomllib
 from pathlib import Path
 
 import numpy as np
 
 from optarm import collision, ik, plots, viz
 from optarm.errors import InputError, ProblemError
-from optarm.experiments.schema import Kind, Outcome, Problem
+from optarm.experiments.schema import Kind, Outcome, Problem, Reader
 from optarm.robot import Robot
 from optarm.rotations import matrix_from_rpy
 
@@ -33,6 +34,30 @@ def collision_options(problem: Problem, robot: Robot) -> dict:
     table = problem.reader("collision")
     if not table.values:
         return {}
+    return {"collision": _collision_model(table, robot),
+            "min_distance": table.number("min_distance", 0.0)}
+
+
+def collision_file(path: str | Path, robot: Robot) -> collision.CollisionModel:
+    """The collision model of a TOML file's [collision] table (the problem files' format).
+
+    Raises:
+        ProblemError: unreadable file, TOML syntax, other tables, bad keys or obstacles.
+    """
+    try:
+        data = tomllib.loads(Path(path).read_text())
+    except OSError as error:
+        raise ProblemError(f"{path}: cannot read: {error.strerror}") from None
+    except tomllib.TOMLDecodeError as error:
+        raise ProblemError(f"{path}: TOML syntax error: {error}") from None
+    if set(data) != {"collision"}:
+        raise ProblemError(f"{path}: a collision file has one [collision] table (keys "
+                           f"{', '.join(COLLISION_KEYS)}). Got {sorted(data)}.")
+    return _collision_model(Reader(str(path), "collision", data["collision"], COLLISION_KEYS),
+                            robot)
+
+
+def _collision_model(table: Reader, robot: Robot) -> collision.CollisionModel:
     obstacles = []
     for key, columns, make in (
             ("spheres", 4, lambda r: collision.Sphere(r[:3], r[3])),
@@ -43,11 +68,9 @@ def collision_options(problem: Problem, robot: Robot) -> dict:
                 try:
                     obstacles.append(make([float(x) for x in row]))
                 except InputError as error:
-                    raise ProblemError(f"{problem.path}: [collision] {key}: {error}") from None
-    cm = collision.CollisionModel(robot, obstacles=obstacles,
-                                  self_collision=table.boolean("self_collision", True))
-    return {"collision": cm, "min_distance": table.number("min_distance", 0.0)}
-
+                    raise ProblemError(f"{table.path}: [collision] {key}: {error}") from None
+    return collision.CollisionModel(robot, obstacles=obstacles,
+                                    self_collision=table.boolean("self_collision", True))
 
 
 def make_task(problem: Problem, robot: Robot) -> ik.Task:
