@@ -39,7 +39,7 @@ from optarm.collision.geometry import body_names, fit_capsule, link_points
 from optarm.collision.shapes import SIZES, Capsule, Obstacle, Sphere, checked_obstacles
 from optarm.compile import fast_checked, fast_evaluator, with_finite_flag
 from optarm.compile.native import fast_call
-from optarm.errors import InputError
+from optarm.errors import FrameNotFound, InputError
 from optarm.symbolic.collision import segment_plane, segment_point, segment_segment
 
 if TYPE_CHECKING:
@@ -122,7 +122,7 @@ class CollisionModel:
             return name
         try:
             joint = self.robot.frame(name).joint
-        except Exception:
+        except FrameNotFound:
             raise InputError(f"'{name}' in the {where} of collision.CollisionModel is not a "
                              f"link of {self.robot.name}; its links are "
                              f"{sorted(self._body)}.") from None

@@ -31,7 +31,7 @@ from typing import Any
 import casadi as ca
 
 from optarm.compile.store import BUILD_THREAD
-from optarm.errors import CacheWarning, CompilerError
+from optarm.errors import CacheWarning
 
 __all__ = ["SYNC_LIMIT", "Build", "build_cost", "in_background", "submit", "wait_for_builds",
            "run_compiler", "mode"]
@@ -95,7 +95,7 @@ class Build:
         """Do the work (in the build thread)."""
         try:
             self._value = self._work()
-        except (CompilerError, OSError, RuntimeError) as error:
+        except Exception as error:   # recorded and warned: the build thread must not die
             self._error = str(error).strip().splitlines()[-1] if str(error).strip() else \
                 type(error).__name__
         finally:
