@@ -106,3 +106,20 @@ def as_int(name: str, value: object, where: str, minimum: int = 0) -> int:
             f"The '{name}' option of {where} must be an integer >= {minimum}. Got {value!r}."
         )
     return int(value)
+
+
+MAX_SAMPLES = 10_000_000
+"""The most samples (time steps) a duration and a sample time may ask for."""
+
+
+def sample_count(duration: float, dt: float, where: str) -> int:
+    """round(duration / dt) steps (at least 1), or `InputError` beyond `MAX_SAMPLES`.
+
+    The message says how many samples were asked for, so that a dt that is too small for the
+    duration is refused at once instead of exhausting the memory.
+    """
+    ratio = duration / dt
+    if not np.isfinite(ratio) or ratio > MAX_SAMPLES:
+        raise InputError(f"{where}: a duration of {duration:g} s at dt = {dt:g} s asks for "
+                         f"{ratio:.3g} samples; at most {MAX_SAMPLES:,} are allowed (raise dt).")
+    return max(1, int(round(ratio)))

@@ -21,7 +21,7 @@ import casadi as ca
 import numpy as np
 from numpy.typing import ArrayLike
 
-from optarm._validate import all_finite, as_float, as_vector
+from optarm._validate import all_finite, as_float, as_vector, sample_count
 from optarm.compile import Evaluator, fast_evaluator, register_exportable
 from optarm.errors import InputError, SolveWarning
 from optarm.robot import Robot, built_once
@@ -187,7 +187,7 @@ def run(robot: Robot, q0: ArrayLike, qd0: ArrayLike, duration: float, dt: float 
         d_stop = _per_joint("end_stops.damping", end_stops.damping, n, where)
     else:
         raise InputError(f"The 'end_stops' option of {where} must be a simulate.EndStops or None.")
-    steps = max(1, int(round(duration / dt)))
+    steps = sample_count(duration, dt, where)
     start = time.perf_counter()
     single, chunk = _evaluators(robot)
     # Parameters: inputs 3.. of the step, 2.. of the chunk (whose columns are the steps).

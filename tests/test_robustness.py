@@ -180,3 +180,26 @@ def test_codegen_refuses_prefixes_casadi_would_refuse(tmp_path, prefix):
     with pytest.raises(optarm.InputError, match=f"The prefix '{prefix}' is not a C identifier"):
         codegen.generate(cached_robot("ur4"), ("fk",), tmp_path, prefix=prefix)
     assert not any(tmp_path.iterdir())
+
+
+def test_sample_counts_are_bounded_with_a_message_that_says_how_many():
+    from optarm import simulate
+
+    robot = cached_robot("ur4")
+    with pytest.raises(optarm.InputError, match=r"asks for 3e\+12 samples; at most 10,000,000"):
+        trajectory.Quintic(np.zeros(4), np.ones(4), 3.0).sample(1e-12)
+    with pytest.raises(optarm.InputError, match="simulate.run: a duration of 10 s at dt = 1e-09"):
+        simulate.run(robot, np.zeros(4), np.zeros(4), duration=10.0, dt=1e-9)
+    with pytest.raises(optarm.InputError, match="trajectory.track_line: .* asks for"):
+        trajectory.track_line(robot, [0.3, 0.1, 0.4], [0.3, -0.1, 0.4], 2.0, dt=1e-300)
+
+
+@pytest.mark.parametrize("gains, message", [
+    ({"kp": float("nan")}, r"'gains\['kp'\]' option of trajectory.track_line must be a float >= 0"),
+    ({"kd": -1.0}, r"'gains\['kd'\]'"),
+    ([1, 2], "must be a dict of kp_velocity"),
+])
+def test_track_line_refuses_bad_gains(gains, message):
+    with pytest.raises(optarm.InputError, match=message):
+        trajectory.track_line(cached_robot("ur5"), [0.4, 0.1, 0.4], [0.4, -0.1, 0.4], 2.0,
+                              level="acceleration", gains=gains)

@@ -46,6 +46,15 @@ def expression(text: str) -> float:
     return walk(ast.parse(text, mode="eval").body)
 
 
+_EXPRESSION_LIMIT = 200
+"""The longest expression a number may be written as [characters]."""
+
+
+def _shown(value: Any) -> str:
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
 @dataclass
 class Reader:
     """Typed access to one TOML table, with errors that name the file and the key."""
@@ -81,15 +90,25 @@ class Reader:
         """`value` (of `key`) as a float: a number or an expression of pi."""
         if isinstance(value, bool):
             raise ProblemError(f"{self._where(key)} must be a number. Got {value!r}.")
+        number = None
         if isinstance(value, (int, float)):
-            return float(value)
-        if isinstance(value, str):
             try:
-                return expression(value)
-            except (ValueError, SyntaxError, ZeroDivisionError):
+                number = float(value)
+            except OverflowError:   # an integer beyond the float range
+                raise ProblemError(f"{self._where(key)} is beyond the float range. "
+                                   f"Got {str(value)[:20]}...") from None
+        elif isinstance(value, str) and len(value) <= _EXPRESSION_LIMIT:
+            try:
+                number = expression(value)
+            except (ValueError, SyntaxError, ZeroDivisionError, OverflowError, RecursionError,
+                    MemoryError):
                 pass
-        raise ProblemError(f"{self._where(key)} must be a number or an expression of pi "
-                           f"such as \"pi/3\". Got {value!r}.")
+        if number is None:
+            raise ProblemError(f"{self._where(key)} must be a number or an expression of pi "
+                               f"such as \"pi/3\". Got {_shown(value)}.")
+        if math.isnan(number):
+            raise ProblemError(f"{self._where(key)} must be a number, not nan.")
+        return number
 
     def vector(self, key: str, size: int | None = None, default: Any = None) -> np.ndarray:
         """`key` as a float array (of `size` entries); `default` if absent."""

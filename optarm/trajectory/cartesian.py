@@ -27,7 +27,7 @@ import casadi as ca
 import numpy as np
 from numpy.typing import ArrayLike
 
-from optarm._validate import as_float, as_vector
+from optarm._validate import as_float, as_vector, sample_count
 from optarm.compile import Evaluator, fast_evaluator
 from optarm.errors import InputError
 from optarm.ik import IKWarning, Pose, Position, PositionRoll, Task, solve
@@ -214,10 +214,15 @@ def track_line(robot: Robot, start_point: ArrayLike, end_point: ArrayLike, durat
     if task not in TASKS:
         raise InputError(f"The 'task' option of {where} must be one of {', '.join(TASKS)}. "
                          f"Got {task!r}.")
+    if gains is not None and not isinstance(gains, dict):
+        raise InputError(f"The 'gains' of {where} must be a dict of {', '.join(DEFAULT_GAINS)}. "
+                         f"Got {gains!r}.")
     gains = {**DEFAULT_GAINS, **(gains or {})}
     unknown = sorted(set(gains) - set(DEFAULT_GAINS))
     if unknown:
         raise InputError(f"Unknown gains {unknown} for {where}; known: {', '.join(DEFAULT_GAINS)}.")
+    gains = {k: as_float(f"gains['{k}']", v, where, minimum=0.0) for k, v in gains.items()}
+    sample_count(duration, dt, where)   # refuse a dt too small for the duration at once
     guess = robot.mid_limits if q_init is None else as_vector("q_init", q_init, robot.nq, where)
     start = time.perf_counter()
     with warnings.catch_warnings():

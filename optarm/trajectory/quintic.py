@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike
 
-from optarm._validate import as_array, as_float
+from optarm._validate import as_array, as_float, sample_count
 from optarm.errors import InputError
 
 __all__ = ["quintic_coefficients", "Quintic", "minimum_quintic_duration",
@@ -119,7 +119,7 @@ class Quintic:
     def sample(self, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(t, q, qd, qdd) at t = 0, dt, ..., duration (the last sample exactly at the end)."""
         dt = as_float("dt", dt, "Quintic.sample", minimum=0.0, strict=True)
-        steps = max(1, int(round(self.duration / dt)))
+        steps = sample_count(self.duration, dt, "Quintic.sample")
         t = np.linspace(0.0, self.duration, steps + 1)
         return (t, *self.at_time(t))
 
