@@ -203,3 +203,9 @@ def test_track_line_refuses_bad_gains(gains, message):
     with pytest.raises(optarm.InputError, match=message):
         trajectory.track_line(cached_robot("ur5"), [0.4, 0.1, 0.4], [0.4, -0.1, 0.4], 2.0,
                               level="acceleration", gains=gains)
+
+
+@pytest.mark.parametrize("duration", [1e-320, 1e-6, 1e62, 1e308])
+def test_quintic_durations_outside_the_exact_range_are_refused(duration):
+    with pytest.raises(optarm.InputError, match=r"'duration' of a quintic must be in \[0.0001"):
+        trajectory.Quintic(np.zeros(3), np.ones(3), duration)

@@ -44,6 +44,10 @@ def _broadcast(where: str, **values: ArrayLike) -> tuple[np.ndarray, ...]:
     return tuple(np.array(a, dtype=float) for a in out)
 
 
+MIN_DURATION, MAX_DURATION = 1e-4, 1e5
+"""The durations a quintic takes [s]: within them its coefficients are exact to ~1e-14."""
+
+
 def quintic_coefficients(duration: float, start: ArrayLike, end: ArrayLike,
                          start_vel: ArrayLike = 0.0, end_vel: ArrayLike = 0.0,
                          start_acc: ArrayLike = 0.0, end_acc: ArrayLike = 0.0) -> np.ndarray:
@@ -63,6 +67,9 @@ def quintic_coefficients(duration: float, start: ArrayLike, end: ArrayLike,
     """
     where = "trajectory.quintic_coefficients"
     T = as_float("duration", duration, where, minimum=0.0, strict=True)
+    if not MIN_DURATION <= T <= MAX_DURATION:
+        raise InputError(f"The 'duration' of a quintic must be in [{MIN_DURATION:g}, "
+                         f"{MAX_DURATION:g}] s (its boundary matrix holds T⁵). Got {T:g}.")
     q0, qf, v0, vf, a0, af = _broadcast(where, start=start, end=end, start_vel=start_vel,
                                         end_vel=end_vel, start_acc=start_acc, end_acc=end_acc)
     rhs = np.stack([q0, v0, a0, qf, vf, af])
