@@ -14,6 +14,7 @@ import casadi
 import numpy as np
 import pinocchio as pin
 
+from optarm._validate import as_int
 from optarm.compile import wait_for_builds
 from optarm.compile.background import HOT_CALLS
 from optarm.robot import Robot, load_robot
@@ -117,6 +118,7 @@ def python_calls(robot_names: list[str], functions: tuple[str, ...] = FUNCTIONS,
 
     Single calls: best of 9 alternating runs of 2000 calls each, at one random state.
     """
+    batch = as_int("batch", batch, "optarm bench", minimum=1)
     rng = np.random.default_rng(seed)
     rows = []
     for name in robot_names:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 import warnings
 from collections.abc import Sequence
@@ -20,7 +21,7 @@ from optarm.experiments.ik import collision_file
 from optarm.robot import Robot, robot_from_spec
 from optarm.study import load_study, run_study
 
-__all__ = ["main"]
+__all__ = ["main", "json_safe"]
 
 
 def _fmt(x: float) -> str:
@@ -66,6 +67,21 @@ def _expect_text(outcome) -> str:
     return "FAIL " + "; ".join(f"{c.key}: expected {c.expected}, got {c.actual}" for c in failed)
 
 
+def json_safe(value):
+    """`value` as valid JSON data: arrays as lists, NumPy scalars as numbers, NaN/±inf as null."""
+    if hasattr(value, "tolist") and not isinstance(value, str):   # arrays and NumPy scalars
+        value = value.tolist()
+    if isinstance(value, dict):
+        return {k: json_safe(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [json_safe(v) for v in value]
+    if isinstance(value, bool | str | int) or value is None:
+        return value
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    return str(value)
+
+
 def _cmd_solve(args: argparse.Namespace) -> int:
     problems = load_problems(args.path)  # every file is checked before anything runs
     outcomes = []
@@ -78,7 +94,7 @@ def _cmd_solve(args: argparse.Namespace) -> int:
                 "robot": o.problem.robot_name, **o.summary, "passed": o.passed,
                 "checks": [{"key": c.key, "expected": c.expected, "actual": c.actual,
                             "ok": c.ok} for c in o.checks]} for o in outcomes]
-        print(json.dumps(doc, indent=2, default=float))
+        print(json.dumps(json_safe(doc), indent=2, allow_nan=False))
     else:
         rows = [("problem", "robot", "method", "status", "iter", "error", "expect")]
         for o in outcomes:

@@ -209,3 +209,42 @@ def test_track_line_refuses_bad_gains(gains, message):
 def test_quintic_durations_outside_the_exact_range_are_refused(duration):
     with pytest.raises(optarm.InputError, match=r"'duration' of a quintic must be in \[0.0001"):
         trajectory.Quintic(np.zeros(3), np.ones(3), duration)
+
+
+def test_codegen_and_bench_refuse_a_zero_batch_and_foreign_files(tmp_path):
+    import subprocess
+    import sys
+
+    robot = cached_robot("ur5")
+    with pytest.raises(optarm.InputError, match="'batch' option of optarm.codegen"):
+        codegen.generate(robot, ["fk_batch"], tmp_path / "a", batch=0)
+    with pytest.raises(optarm.InputError, match="must not be empty"):
+        codegen.generate(robot, ["fk"], "")
+    (tmp_path / "file").write_text("x")
+    with pytest.raises(optarm.InputError, match="is a file"):
+        codegen.generate(robot, ["fk"], tmp_path / "file")
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "README.md").write_text("# my own notes\n")
+    with pytest.raises(optarm.InputError, match="will not overwrite .*README.md"):
+        codegen.generate(robot, ["fk"], mine)
+    assert (mine / "README.md").read_text() == "# my own notes\n"
+    first = codegen.generate(robot, ["fk"], tmp_path / "out")
+    again = codegen.generate(robot, ["fk", "rnea"], tmp_path / "out")   # its own files: replaced
+    assert again.source == first.source and "ur5_rnea" in again.header.read_text()
+    proc = subprocess.run([sys.executable, "-m", "optarm", "bench", "--robots", "ur5",
+                           "--batch", "0"], capture_output=True, text=True)
+    lines = proc.stderr.strip().splitlines()
+    assert proc.returncode == 2 and len(lines) == 1 and "'batch' option of optarm bench" in lines[0]
+
+
+def test_json_output_has_no_nan():
+    import json
+
+    from optarm.cli import json_safe
+
+    doc = json_safe([{"error": float("nan"), "drift": np.float64(np.inf), "q": np.array([1.0]),
+                      "n": np.int64(3), "ok": True, "name": "x", "nested": [np.nan, 2.5]}])
+    text = json.dumps(doc, allow_nan=False)
+    assert json.loads(text) == [{"error": None, "drift": None, "q": [1.0], "n": 3, "ok": True,
+                                 "name": "x", "nested": [None, 2.5]}]
