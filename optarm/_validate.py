@@ -1,8 +1,10 @@
-"""Validation of public numeric inputs: clear `InputError`s instead of NumPy tracebacks."""
+"""Validation of public inputs (numbers, arrays, sample counts, output folders)."""
 
 from __future__ import annotations
 
 import math
+import os
+from pathlib import Path
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -123,3 +125,41 @@ def sample_count(duration: float, dt: float, where: str) -> int:
         raise InputError(f"{where}: a duration of {duration:g} s at dt = {dt:g} s asks for "
                          f"{ratio:.3g} samples; at most {MAX_SAMPLES:,} are allowed (raise dt).")
     return max(1, int(round(ratio)))
+
+
+def output_directory(directory: str | os.PathLike, where: str,
+                     own: dict[str, str]) -> Path:
+    """A folder to write into, created and checked; files of `own`'s names are ours to replace.
+
+    Args:
+        directory: the folder.
+        where: who asks (for the messages).
+        own: {file name: a text its first 400 characters hold when we wrote it}; a file of such
+            a name without it is someone else's and is never overwritten.
+
+    Raises:
+        InputError: an empty name, a path that is a file or cannot be created, or a file of
+            those names that we did not write.
+    """
+    if not str(directory).strip():
+        raise InputError(f"The output directory of {where} must not be empty (use '.' for the "
+                         "current one).")
+    path = Path(directory)
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except (FileExistsError, NotADirectoryError):
+        raise InputError(f"The output directory {path} of {where} is a file.") from None
+    except OSError as error:
+        raise InputError(f"Cannot create the output directory {path} of {where}: "
+                         f"{error.strerror or error}.") from None
+    for name, mark in own.items():
+        target = path / name
+        if target.exists():
+            try:
+                head = target.read_text(errors="replace")[:400]
+            except OSError:
+                head = ""
+            if mark not in head:
+                raise InputError(f"{where} will not overwrite {target}: optarm did not write "
+                                 "it. Choose another directory or remove it.")
+    return path
