@@ -145,24 +145,23 @@ def fast_evaluator(function: ca.Function, compiled: bool = True,
     `compiled=False` never compiles (what runs only while another build is under way);
     `robot` names the robot in the cache's manifest.
     """
-    if not compiled or not jit_enabled():
-        return Evaluator(function)
-    if not in_background([function]):
-        return Evaluator(jit(function, robot))
-    return Evaluator(function, upgrade=_jit_later(function, robot))
+    return Evaluator(*_under_policy(function, compiled, robot))
 
 
 def fast_checked(function: ca.Function, where: str, compiled: bool = True) -> CheckedEvaluator:
     """`fast_evaluator` of a `with_finite_flag` function, as a `CheckedEvaluator`."""
+    evaluated, upgrade = _under_policy(function, compiled, None)
+    return CheckedEvaluator(evaluated, where, upgrade)
+
+
+def _under_policy(function: ca.Function, compiled: bool, robot: str | None):
+    """(the function to evaluate now, the background build that replaces it, or None)."""
     if not compiled or not jit_enabled():
-        return CheckedEvaluator(function, where)
+        return function, None
     if not in_background([function]):
-        return CheckedEvaluator(jit(function), where)
-    return CheckedEvaluator(function, where, upgrade=_jit_later(function))
-
-
-def _jit_later(function: ca.Function, robot: str | None = None):
-    return submit(("jit", id(function)), function.name(), lambda: jit(function, robot))
+        return jit(function, robot), None
+    return function, submit(("jit", id(function)), function.name(),
+                            lambda: jit(function, robot))
 
 
 def jit(function: ca.Function, robot: str | None = None) -> ca.Function:

@@ -22,7 +22,6 @@ from optarm.compile import (
     CheckedEvaluator,
     Evaluator,
     c_name,
-    extension,
     fast_checked,
     fast_evaluator,
     register_exportable,
@@ -132,10 +131,6 @@ class FunctionTable:
             evaluator = self._checked[key] = fast_checked(
                 with_finite_flag(plain), where, compiled=not extension_possible(plain))
         return evaluator
-
-    def native(self, kind: str, frame: str | None = None):
-        """The compiled extension call of a function, or None where it cannot be built."""
-        return extension(self.function(kind, frame), self.robot)
 
     def call(self, kind: str, frame: str | None = None) -> Callable:
         """The fastest call of a function, looked up once per (function, frame).

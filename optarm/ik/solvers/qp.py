@@ -140,34 +140,25 @@ class SequentialQP(Method):
         solver = options.solver or DEFAULT_SOLVER
         if solver != BOX and solver not in available_solvers():
             raise SolverNotFound("QP solver", solver, available_solvers())
-        cm = options.collision
-        if cm is not None and cm.pairs and solver == BOX and native.available_for(robot):
-            c = c_solver(robot, task, wait=False, collision=cm)
-            if c is not None:   # the whole solve clear of collisions, in C
-                clip_guess(robot, q_init, options.lower, options.upper, "ik.solve")
-                out = c.solve(task.parameters(), q_init, c.options(
-                    options, options.lower, options.upper, options.restarts,
-                    options.time_budget, options.seed), native.SQP, cm.parameters,
-                    options.min_distance)
-                return from_outcome(out, self.name, start)
-        if cm is not None:   # collision rows in Python, with a qpsolvers backend
-            box = Box.of(robot, options.lower, options.upper)
-            deadline = np.inf if options.time_budget is None else start + options.time_budget
-            loop = CollisionLoop(robot, task, options, box, solver, deadline)
-            return solve_with_restarts(robot, loop.attempt, q_init, options, self.name, start)
-        c = c_solver(robot, task, wait=False) if solver == BOX and native.available_for(
-            robot) else None
-        if c is not None:
+        cm = options.collision if options.collision is not None and options.collision.pairs \
+            else None   # a model without pairs constrains nothing
+        c = c_solver(robot, task, wait=False, collision=cm) if (
+            solver == BOX and native.available_for(robot)) else None
+        if c is not None:   # the whole solve in C (clear of the collisions with a model)
             clip_guess(robot, q_init, options.lower, options.upper, "ik.solve")
+            clear = () if cm is None else (cm.parameters, options.min_distance)
             out = c.solve(task.parameters(), q_init, c.options(
                 options, options.lower, options.upper, options.restarts, options.time_budget,
-                options.seed), native.SQP)
+                options.seed), native.SQP, *clear)
             return from_outcome(out, self.name, start)
         box = Box.of(robot, options.lower, options.upper)
         deadline = np.inf if options.time_budget is None else start + options.time_budget
-        # the box solver's Python path only stands in for the C solver (no compiler, or it is
-        # compiled in the background): it is not worth compiling itself
-        run = PythonLoop(robot, task, options, box, solver, deadline, compiled=solver != BOX)
+        if cm is not None:   # collision rows in Python, with a qpsolvers backend
+            run = CollisionLoop(robot, task, options, box, solver, deadline)
+        else:   # the box solver's Python path stands in for the C solver (no compiler, or
+            # it is compiled in the background): it is not worth compiling itself
+            run = PythonLoop(robot, task, options, box, solver, deadline,
+                             compiled=solver != BOX)
         return solve_with_restarts(robot, run.attempt, q_init, options, self.name, start)
 
     def solve_batch(self, robot: Robot, tasks: list[Task], q_inits: np.ndarray,

@@ -29,14 +29,7 @@ import numpy as np
 from optarm.ik.limits import Box
 from optarm.ik.problem import ALPHA_MIN
 from optarm.ik.restarts import CLEARANCE_TOL, Attempt
-from optarm.ik.solvers.qp_loop import (
-    BACKEND,
-    BOX,
-    INFINITE_BOUND,
-    backend_options,
-    qp_evaluator,
-    qpsolvers_module,
-)
+from optarm.ik.solvers.qp_loop import INFINITE_BOUND, QPIteration
 from optarm.ik.tasks import Task
 
 if TYPE_CHECKING:
@@ -55,22 +48,14 @@ ESCAPE_DAMPING = 1e-6
 """ε of the damped least-squares step that opens the violated pairs (q inside the clearance)."""
 
 
-class CollisionLoop:
+class CollisionLoop(QPIteration):
     """One collision-aware solve: the evaluators bound to the task and options, the attempts."""
 
     def __init__(self, robot: Robot, task: Task, options: QPOptions, box: Box, solver: str,
                  deadline: float):
+        super().__init__(robot, task, options, box, solver, compiled=True)
         self.options, self.box, self.deadline = options, box, deadline
         self.cm = options.collision
-        self.qpsolvers = qpsolvers_module()
-        self.backend = BACKEND if solver == BOX else solver
-        self.backend_options = backend_options(self.backend)
-        self.lb, self.ub = box.solver_lower, box.solver_upper
-        self.ev = qp_evaluator(robot, task, True)
-        parameters = (task.parameters(), options.q_posture, options.weight, options.damping,
-                      self.lb, self.ub, options.error_damping)
-        for i, value in enumerate(parameters):
-            self.ev.inputs[1 + i][...] = value
 
     def _at(self, q: np.ndarray) -> tuple[float, float, float]:
         """Evaluate the iteration's data at q: (error, projected gradient, cost)."""

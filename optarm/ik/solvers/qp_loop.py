@@ -27,8 +27,8 @@ if TYPE_CHECKING:
     from optarm.ik.solvers.qp import QPOptions
     from optarm.robot import Robot
 
-__all__ = ["PythonLoop", "available_solvers", "qpsolvers_module", "backend_options",
-           "qp_evaluator", "box_step_function", "chunk_function", "BOX",
+__all__ = ["PythonLoop", "QPIteration", "available_solvers", "qpsolvers_module",
+           "backend_options", "qp_evaluator", "box_step_function", "chunk_function", "BOX",
            "BACKEND", "STALL", "INSIDE_STEPS_PER_CALL", "LINE_SEARCH_TRIALS"]
 
 BOX = "box"
@@ -150,6 +150,28 @@ def qp_evaluator(robot: Robot, task: Task, compiled: bool) -> Evaluator:
     return fast_evaluator(qp_function(robot, task), compiled)
 
 
+class QPIteration:
+    """What every Python loop of "qp" shares: the backend, the bounds, the bound evaluator.
+
+    Attributes:
+        qpsolvers: the qpsolvers module; backend, backend_options: the backend of the QPs the
+            box solver leaves unsolved (or the one named) and its options.
+        lb, ub: the solver's bounds; ev: `qp_evaluator` with the task's and options' inputs set.
+    """
+
+    def __init__(self, robot: Robot, task: Task, options: QPOptions, box: Box, solver: str,
+                 compiled: bool):
+        self.qpsolvers = qpsolvers_module()
+        self.backend = BACKEND if solver == BOX else solver
+        self.backend_options = backend_options(self.backend)
+        self.lb, self.ub = box.solver_lower, box.solver_upper
+        self.ev = qp_evaluator(robot, task, compiled)
+        parameters = (task.parameters(), options.q_posture, options.weight, options.damping,
+                      self.lb, self.ub, options.error_damping)
+        for i, value in enumerate(parameters):
+            self.ev.inputs[1 + i][...] = value
+
+
 @built_once(key=lambda robot, task, line_search, compiled: (function_name(robot, task),
                                                             line_search, compiled))
 def _chunk_evaluator(robot: Robot, task: Task, line_search: bool, compiled: bool) -> Evaluator:
@@ -161,7 +183,7 @@ def _box_evaluator(robot: Robot, task: Task, compiled: bool) -> Evaluator:
     return fast_evaluator(box_step_function(robot, task), compiled)
 
 
-class PythonLoop:
+class PythonLoop(QPIteration):
     """One solve: the evaluators bound to the task and options, and the attempt loop.
 
     `compiled=False` evaluates in CasADi's virtual machine (a stand-in for the C solver).
@@ -169,17 +191,8 @@ class PythonLoop:
 
     def __init__(self, robot: Robot, task: Task, options: QPOptions, box: Box, solver: str,
                  deadline: float, compiled: bool = True):
+        super().__init__(robot, task, options, box, solver, compiled)
         self.options, self.box, self.deadline = options, box, deadline
-        self.qpsolvers = qpsolvers_module()
-        # the backend of the rare box QPs the box solver leaves unsolved (degenerate cases)
-        self.backend = BACKEND if solver == BOX else solver
-        self.backend_options = backend_options(self.backend)
-        self.lb, self.ub = box.solver_lower, box.solver_upper
-        self.ev = qp_evaluator(robot, task, compiled)
-        parameters = (task.parameters(), options.q_posture, options.weight, options.damping,
-                      self.lb, self.ub, options.error_damping)
-        for i, value in enumerate(parameters):
-            self.ev.inputs[1 + i][...] = value
         self.search = line_search(robot, task, compiled)
         self.search.bind(task, options.q_posture, options.weight)
         unrolled = solver == BOX and robot.nq <= BOX_UNROLLED_MAX
