@@ -101,13 +101,54 @@ def as_float(name: str, value: object, where: str, minimum: float | None = None,
     return number
 
 
-def as_int(name: str, value: object, where: str, minimum: int = 0) -> int:
-    """Return `value` as an int >= `minimum` or raise `InputError`."""
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
+def as_int(name: str, value: object, where: str, minimum: int = 0,
+           maximum: int | None = None) -> int:
+    """Return `value` as an int >= `minimum` (and <= `maximum`) or raise `InputError`."""
+    if (isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum
+            or (maximum is not None and value > maximum)):
+        bound = f">= {minimum}" if maximum is None else f"in [{minimum}, {maximum}]"
         raise InputError(
-            f"The '{name}' option of {where} must be an integer >= {minimum}. Got {value!r}."
+            f"The '{name}' option of {where} must be an integer {bound}. Got {value!r}."
         )
     return int(value)
+
+
+def per_joint(name: str, value: ArrayLike, n: int, where: str, *, positive: bool = False,
+              infinite: bool = False) -> np.ndarray:
+    """A (n,) vector from a scalar or (n,) numbers: >= 0 (> 0 if `positive`), never NaN.
+
+    Args:
+        name: the argument's name (for the message).
+        value: a number or n numbers.
+        n: the number of joints.
+        where: who asks (for the message).
+        positive: refuse 0 too.
+        infinite: allow +inf (no limit).
+
+    Raises:
+        InputError: not numbers, the wrong shape, NaN, negative (or 0 when `positive`), or inf
+            unless `infinite`; the message names the argument and what was expected.
+    """
+    bound = "> 0" if positive else ">= 0"
+    expected = (f"a number {bound}" + ("" if n == 1 else f" or {n} numbers {bound}")
+                + (" (inf allowed)" if infinite else ""))
+    try:
+        array = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise InputError(f"The '{name}' argument of {where} must be {expected}. "
+                         f"Got {value!r}.") from None
+    if array.ndim == 0:
+        array = np.full(n, float(array))
+    if array.shape != (n,):
+        raise InputError(f"The '{name}' argument of {where} must be {expected}. "
+                         f"Got shape {array.shape}.")
+    bad = np.isnan(array) | (array <= 0 if positive else array < 0)
+    if not infinite:
+        bad |= np.isinf(array)
+    if bad.any():
+        raise InputError(f"The '{name}' argument of {where} must be {expected}. "
+                         f"Got {array.tolist()}.")
+    return array
 
 
 MAX_SAMPLES = 10_000_000

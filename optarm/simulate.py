@@ -21,10 +21,10 @@ import casadi as ca
 import numpy as np
 from numpy.typing import ArrayLike
 
-from optarm._validate import all_finite, as_float, as_vector, sample_count
+from optarm._validate import all_finite, as_float, as_vector, per_joint, sample_count
 from optarm.compile import Evaluator, fast_evaluator, register_exportable
 from optarm.errors import InputError, SolveWarning
-from optarm.robot import Robot, built_once
+from optarm.robot import Robot, as_robot, built_once
 
 __all__ = ["EndStops", "SimulationLog", "run", "step_function", "STEPS_PER_CALL"]
 
@@ -134,17 +134,6 @@ def _limit(name: str, value: ArrayLike, n: int, where: str) -> np.ndarray:
     return array
 
 
-def _per_joint(name: str, value: ArrayLike, n: int, where: str) -> np.ndarray:
-    array = np.asarray(value, dtype=float) if not isinstance(value, str) else value
-    if isinstance(array, np.ndarray) and array.ndim == 0:
-        return np.full(n, as_float(name, float(array), where, minimum=0.0))
-    vector = as_vector(name, value, n, where)
-    if (vector < 0).any():
-        raise InputError(f"The '{name}' option of {where} must be >= 0 per joint. "
-                         f"Got {vector.tolist()}.")
-    return vector
-
-
 def run(robot: Robot, q0: ArrayLike, qd0: ArrayLike, duration: float, dt: float = 1e-3,
         damping: ArrayLike = 0.0, end_stops: EndStops | None = None,
         torque: Callable[[float, np.ndarray, np.ndarray], ArrayLike] | None = None
@@ -168,12 +157,13 @@ def run(robot: Robot, q0: ArrayLike, qd0: ArrayLike, duration: float, dt: float 
         InputError: a malformed argument, or a torque callback returning the wrong shape.
     """
     where = "simulate.run"
+    robot = as_robot(robot, where)
     n = robot.nq
     q = as_vector("q0", q0, n, where)
     qd = as_vector("qd0", qd0, n, where)
     duration = as_float("duration", duration, where, minimum=0.0, strict=True)
     dt = as_float("dt", dt, where, minimum=0.0, strict=True)
-    b = _per_joint("damping", damping, n, where)
+    b = per_joint("damping", damping, n, where)
     if end_stops is None:
         lower, upper = np.full(n, -np.inf), np.full(n, np.inf)
         k_stop = d_stop = np.zeros(n)
@@ -183,10 +173,13 @@ def run(robot: Robot, q0: ArrayLike, qd0: ArrayLike, duration: float, dt: float 
         if (lower > upper).any():
             raise InputError(f"The end_stops of {where} need lower <= upper for every joint. "
                              f"Got lower {lower.tolist()}, upper {upper.tolist()}.")
-        k_stop = _per_joint("end_stops.stiffness", end_stops.stiffness, n, where)
-        d_stop = _per_joint("end_stops.damping", end_stops.damping, n, where)
+        k_stop = per_joint("end_stops.stiffness", end_stops.stiffness, n, where)
+        d_stop = per_joint("end_stops.damping", end_stops.damping, n, where)
     else:
         raise InputError(f"The 'end_stops' option of {where} must be a simulate.EndStops or None.")
+    if torque is not None and not callable(torque):
+        raise InputError(f"The 'torque' option of {where} must be a callable tau(t, q, qd) -> "
+                         f"({n},) or None. Got {torque!r}.")
     steps = sample_count(duration, dt, where)
     start = time.perf_counter()
     single, chunk = _evaluators(robot)
@@ -224,7 +217,12 @@ def run(robot: Robot, q0: ArrayLike, qd0: ArrayLike, duration: float, dt: float 
             break
         q_in[:], qd_in[:] = q, qd
         if torque is not None:
-            value = np.asarray(torque(i * dt, q.copy(), qd.copy()), dtype=float)
+            returned = torque(i * dt, q.copy(), qd.copy())
+            try:
+                value = np.asarray(returned, dtype=float)
+            except (TypeError, ValueError):
+                raise InputError(f"The 'torque' callback of {where} must return {n} numbers. "
+                                 f"Got {returned!r}.") from None
             if value.shape != (n,):
                 raise InputError(f"The 'torque' callback of {where} must return shape ({n},). "
                                  f"Got {value.shape}.")

@@ -233,7 +233,7 @@ def test_bad_inputs_have_clear_messages():
         (dict(damping=-1), r"The 'damping' option of ik.solve must be a float >= 0. Got -1."),
         (dict(tol=0), r"'tol' option of ik.solve must be a float > 0"),
         (dict(beta=1.5), r"'beta' option of ik.solve must be a float in \(0, 1\)"),
-        (dict(max_iter=-3), r"'max_iter' option of ik.solve must be an integer >= 0"),
+        (dict(max_iter=-3), r"'max_iter' option of ik.solve must be an integer in \[0, "),
         (dict(max_iter=2.5), r"'max_iter' option of ik.solve must be an integer"),
         (dict(posture="no"), r"'posture' option of ik.solve must be an ik.Posture"),
         (dict(posture=ik.Posture([0, 0, 0], 0.1)),

@@ -178,7 +178,7 @@ def test_constrained_error_paths():
     with pytest.raises(optarm.SolverNotFound, match=message) as caught:
         ik.solve(robot, task, Q0, method="qp", solver="gurobi", limits=LAB_LIMITS)
     assert "'daqp'" in str(caught.value)
-    message = "'restarts' option of ik.solve must be an integer >= 0"
+    message = r"'restarts' option of ik.solve must be an integer in \[0, "
     with pytest.raises(optarm.InputError, match=message):
         ik.solve(robot, task, Q0, method="qp", restarts=-1)
     with pytest.raises(optarm.InputError, match="do not apply to method 'gauss-newton'"):

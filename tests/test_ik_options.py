@@ -55,9 +55,14 @@ def test_options_are_frozen_validated_once_with_the_method_defaults():
 @pytest.mark.parametrize("option, value, message", [
     ("line_search", "yes", "'line_search' option of ik.solve must be True or False. Got 'yes'"),
     ("time_budget", -1.0, "'time_budget' option of ik.solve must be a float >= 0"),
-    ("seed", -1, "'seed' option of ik.solve must be an integer >= 0"),
+    ("seed", -1, r"'seed' option of ik.solve must be an integer in \[0, "),
     ("solver", 3, "'solver' option of ik.solve must be a string"),
     ("error_tol", 0.0, "'error_tol' option of ik.solve must be a float > 0"),
+    # Beyond the C solvers' integer types (a C int wrapped to a negative budget; a seed
+    # beyond uint64 was silently truncated).
+    ("max_iter", 10**18, r"'max_iter' option of ik.solve must be an integer in \[0, 2147483647\]"),
+    ("restarts", 2**31, r"'restarts' option of ik.solve must be an integer in \[0, 2147483647\]"),
+    ("seed", 2**64, r"'seed' option of ik.solve must be an integer in \[0, 18446744073709551615\]"),
 ])
 def test_bad_option_values_are_named(option, value, message):
     with pytest.raises(optarm.InputError, match=message):

@@ -248,3 +248,28 @@ def test_json_output_has_no_nan():
     text = json.dumps(doc, allow_nan=False)
     assert json.loads(text) == [{"error": None, "drift": None, "q": [1.0], "n": 3, "ok": True,
                                  "name": "x", "nested": [None, 2.5]}]
+
+
+@pytest.mark.parametrize("entry", ["simulate.run", "codegen.generate", "codegen.compile",
+                                   "trajectory.optimize", "trajectory.retime",
+                                   "trajectory.track_line", "collision.CollisionModel",
+                                   "ik.solve", "ik.solve_batch"])
+def test_every_entry_point_refuses_a_missing_robot_by_name(tmp_path, entry):
+    from optarm import collision, simulate
+    z = np.zeros(6)
+    calls = {
+        "simulate.run": lambda: simulate.run(None, z, z, 1.0),
+        "codegen.generate": lambda: codegen.generate(None, ["fk"], tmp_path),
+        "codegen.compile": lambda: codegen.compile(None, ["fk"]),
+        "trajectory.optimize": lambda: trajectory.optimize(None, z, z + 0.1),
+        "trajectory.retime": lambda: trajectory.retime(None, np.zeros((3, 6))),
+        "trajectory.track_line": lambda: trajectory.track_line(None, [0.3, 0, 0.4],
+                                                               [0.4, 0, 0.4], 1.0),
+        "collision.CollisionModel": lambda: collision.CollisionModel(None),
+        "ik.solve": lambda: ik.solve(None, ik.Position([0.3, 0, 0.4]), z),
+        "ik.solve_batch": lambda: ik.solve_batch(None, [ik.Position([0.3, 0, 0.4])], z),
+    }
+    with pytest.raises(optarm.InputError, match=f"'robot' argument of {entry} must be an "
+                                                "optarm.Robot"):
+        calls[entry]()
+    assert not any(tmp_path.iterdir())

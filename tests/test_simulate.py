@@ -109,8 +109,18 @@ def test_bad_simulation_inputs():
         simulate.run(robot, z, z, 1.0, dt=0)
     with pytest.raises(optarm.InputError, match="'duration' option of simulate.run"):
         simulate.run(robot, z, z, -1.0)
-    with pytest.raises(optarm.InputError, match="'damping' option of simulate.run must be >= 0"):
-        simulate.run(robot, z, z, 1.0, damping=[1, -1, 0, 0])
+    message = "'damping' argument of simulate.run must be a number >= 0 or 4 numbers >= 0"
+    for damping in ([1, -1, 0, 0], {"a": 1}, "abc", [1, 2], np.inf):
+        with pytest.raises(optarm.InputError, match=message):
+            simulate.run(robot, z, z, 1.0, damping=damping)
+    with pytest.raises(optarm.InputError, match="'torque' option of simulate.run must be a call"):
+        simulate.run(robot, z, z, 1.0, torque=5)
+    with pytest.raises(optarm.InputError, match="'torque' callback of simulate.run must return 4 "
+                                                "numbers. Got 'abc'"):
+        simulate.run(robot, z, z, 0.01, torque=lambda t, q, qd: "abc")
+    with pytest.raises(optarm.InputError, match="'robot' argument of simulate.run must be an "
+                                                "optarm.Robot"):
+        simulate.run(None, z, z, 1.0)
     with pytest.raises(optarm.InputError, match="lower <= upper"):
         simulate.run(robot, z, z, 1.0, end_stops=simulate.EndStops(Q_MAX, -Q_MAX))
     message = r"'torque' callback of simulate.run must return shape \(4,\)"

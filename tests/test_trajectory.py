@@ -166,8 +166,18 @@ def test_trajectory_error_paths():
         trajectory.Quintic(0.0, 1.0, 0.0)
     with pytest.raises(optarm.InputError, match="scalars or vectors of one length"):
         trajectory.Quintic([0.0, 1.0], [1.0, 2.0, 3.0], 1.0)
-    with pytest.raises(optarm.InputError, match="must be > 0"):
+    with pytest.raises(optarm.InputError, match="'max_velocity' argument of trajectory.compare"
+                                                "_with_ruckig must be a number > 0. Got"):
         trajectory.compare_with_ruckig(trajectory.Quintic(0.0, 1.0, 1.0), 0.0, 1.0, 1.0)
+    three = trajectory.Quintic(np.zeros(3), np.ones(3), 1.0)
+    message = ("'max_jerk' argument of trajectory.compare_with_ruckig must be a number > 0 or 3 "
+               "numbers > 0")
+    for jerk in ([1.0, 2.0], np.ones((2, 3)), "abc", [1.0, np.nan, 1.0], np.inf):
+        with pytest.raises(optarm.InputError, match=message):
+            trajectory.compare_with_ruckig(three, 1.0, 1.0, jerk)
+    for tiny_or_huge in (1e-300, 1e300):   # RuckigError, or a bad Result enum, before
+        with pytest.raises(optarm.InputError, match="ruckig refused the trajectory"):
+            trajectory.compare_with_ruckig(three, tiny_or_huge, tiny_or_huge, tiny_or_huge)
     with pytest.raises(optarm.InputError, match="needs a trajectory.Quintic"):
         trajectory.compare_with_ruckig("q", 1.0, 1.0, 1.0)
     message = ("'level' option of trajectory.track_line must be one of position, velocity, "

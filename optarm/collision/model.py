@@ -40,6 +40,7 @@ from optarm.collision.shapes import SIZES, Capsule, Obstacle, Sphere, checked_ob
 from optarm.compile import fast_checked, fast_evaluator, with_finite_flag
 from optarm.compile.native import fast_call
 from optarm.errors import FrameNotFound, InputError
+from optarm.robot import as_robot
 from optarm.symbolic.collision import segment_plane, segment_point, segment_segment
 
 if TYPE_CHECKING:
@@ -79,7 +80,7 @@ class CollisionModel:
                  capsules: dict[str, tuple[ArrayLike, ArrayLike, float]] | None = None,
                  srdf: str | os.PathLike | None = None,
                  ignore: Sequence[tuple[str, str | int]] = (), touching: float = 0.01):
-        self.robot = robot
+        self.robot = as_robot(robot, "collision.CollisionModel")
         self.obstacles = checked_obstacles(obstacles)
         bodies = body_names(robot)
         self._body = {name: k for k, name in bodies.items()}

@@ -17,7 +17,7 @@ from optarm.errors import InputError
 from optarm.ik.result import STATUSES, BatchResult, IKResult, IKWarning
 from optarm.ik.solvers import get_method
 from optarm.ik.tasks import Posture, Task
-from optarm.robot import Robot
+from optarm.robot import Robot, as_robot
 from optarm.rotations import wrap_angles
 
 __all__ = ["solve", "solve_batch", "wrap_joints"]
@@ -85,9 +85,7 @@ def solve(robot: Robot, task: Task, q_init: ArrayLike, method: str = "gauss-newt
         InputError: a malformed argument (names it and what was expected).
         SolverNotFound: an unknown method (lists the registered ones).
     """
-    if not isinstance(robot, Robot):
-        raise InputError(f"The 'robot' argument of {_WHERE} must be an optarm.Robot. "
-                         f"Got {robot!r}.")
+    robot = as_robot(robot, _WHERE)
     if not isinstance(task, Task):
         raise InputError(f"The 'task' argument of {_WHERE} must be an ik task (Position, "
                          f"PositionRoll, Pose). Got {task!r}.")
@@ -139,9 +137,7 @@ def solve_batch(robot: Robot, tasks: Sequence[Task], q_init: ArrayLike, method: 
         SolverNotFound: an unknown method.
     """
     where = "ik.solve_batch"
-    if not isinstance(robot, Robot):
-        raise InputError(f"The 'robot' argument of {where} must be an optarm.Robot. "
-                         f"Got {robot!r}.")
+    robot = as_robot(robot, where)
     tasks = list(tasks) if not isinstance(tasks, Task) else [tasks]
     if not tasks or not all(isinstance(t, Task) for t in tasks):
         raise InputError(f"The 'tasks' argument of {where} must be a non-empty list of ik tasks.")

@@ -45,8 +45,14 @@ def _float_rule(minimum: float, strict: bool, below_one: bool = False):
     return rule
 
 
-def _integer(robot: Robot, name: str, value: Any, where: str) -> dict[str, Any]:
-    return {name: as_int(name, value, where, minimum=0)}
+def _integer_rule(maximum: int):
+    def rule(robot: Robot, name: str, value: Any, where: str) -> dict[str, Any]:
+        return {name: as_int(name, value, where, minimum=0, maximum=maximum)}
+    return rule
+
+
+C_INT_MAX = 2**31 - 1
+"""The largest iteration or restart count (a C int in the compiled solvers)."""
 
 
 def _solver(robot: Robot, name: str, value: Any, where: str) -> dict[str, Any]:
@@ -86,9 +92,9 @@ OPTION_RULES: dict[str, Callable[[Robot, str, Any, str], dict[str, Any]]] = {
     "tol": _float_rule(0.0, strict=True),
     "error_tol": _float_rule(0.0, strict=True),
     "beta": _float_rule(0.0, strict=True, below_one=True),
-    "max_iter": _integer,
-    "restarts": _integer,
-    "seed": _integer,
+    "max_iter": _integer_rule(C_INT_MAX),
+    "restarts": _integer_rule(C_INT_MAX),
+    "seed": _integer_rule(2**64 - 1),  # a uint64 in C
     "time_budget": _float_rule(0.0, strict=False),
     "solver": _solver,
     "posture": _posture,

@@ -12,8 +12,8 @@ from optarm.robot.registry import (
     robot_names,
     shared_robot,
 )
-from optarm.robot.robot import Robot
+from optarm.robot.robot import Robot, as_robot
 from optarm.robot.sampling import random_configuration
 
-__all__ = ["Robot", "load_robot", "robot_names", "robot_from_spec", "shared_robot",
+__all__ = ["Robot", "as_robot", "load_robot", "robot_names", "robot_from_spec", "shared_robot",
            "random_configuration", "BuildCache", "built_once"]

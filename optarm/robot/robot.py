@@ -16,7 +16,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from optarm._validate import as_vector
-from optarm.errors import FrameNotFound
+from optarm.errors import FrameNotFound, InputError
 from optarm.robot.cache import BuildCache
 from optarm.robot.functions import RNEA_DEFAULT, FunctionTable
 from optarm.robot.urdf import read_urdf
@@ -265,3 +265,11 @@ class Robot:
         finite = np.isfinite(self.lower) & np.isfinite(self.upper)
         return np.where(finite, 0.5 * (np.where(finite, self.lower, 0)
                                        + np.where(finite, self.upper, 0)), 0.0)
+
+
+def as_robot(value: object, where: str) -> Robot:
+    """`value` if it is an `optarm.Robot`, else an `InputError` naming `where`."""
+    if not isinstance(value, Robot):
+        raise InputError(f"The 'robot' argument of {where} must be an optarm.Robot "
+                         f"(optarm.load_robot or Robot.from_urdf). Got {value!r}.")
+    return value

@@ -32,7 +32,7 @@ from optarm.compile import Evaluator, fast_evaluator
 from optarm.errors import InputError
 from optarm.ik import IKWarning, Pose, Position, PositionRoll, Task, solve
 from optarm.ik.solvers.gauss_newton import STEPS_PER_CALL, chunk_function
-from optarm.robot import Robot, built_once
+from optarm.robot import Robot, as_robot, built_once
 from optarm.rotations import rpy_from_matrix
 from optarm.symbolic import cholesky_solve
 from optarm.trajectory.quintic import Quintic
@@ -204,6 +204,7 @@ def track_line(robot: Robot, start_point: ArrayLike, end_point: ArrayLike, durat
         InputError: malformed arguments, or a start point the arm cannot reach.
     """
     where = "trajectory.track_line"
+    robot = as_robot(robot, where)
     p0 = as_vector("start_point", start_point, 3, where)
     p1 = as_vector("end_point", end_point, 3, where)
     duration = as_float("duration", duration, where, minimum=0.0, strict=True)

@@ -8,7 +8,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import ArrayLike
 
-from optarm.errors import InputError
+from optarm._validate import per_joint
 
 if TYPE_CHECKING:
     from optarm.robot import Robot
@@ -22,23 +22,9 @@ def limit_vector(name: str, value: ArrayLike | None, default: np.ndarray, where:
     Raises:
         InputError: not numbers, the wrong length, NaN, or not > 0 (names the argument).
     """
-    nq = len(default)
     if value is None:
         return np.array(default, dtype=float)
-    try:
-        array = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise InputError(f"The '{name}' argument of {where} must be a number > 0 or a vector "
-                         f"of {nq} numbers > 0 (inf allowed). Got {value!r}.") from None
-    if array.ndim == 0:
-        array = np.full(nq, float(array))
-    if array.shape != (nq,):
-        raise InputError(f"The '{name}' argument of {where} must be a scalar or have shape "
-                         f"({nq},). Got shape {array.shape}.")
-    if np.isnan(array).any() or (array <= 0).any():
-        raise InputError(f"The '{name}' argument of {where} must be > 0 (inf allowed). "
-                         f"Got {array.tolist()}.")
-    return array
+    return per_joint(name, value, len(default), where, positive=True, infinite=True)
 
 
 @dataclass(frozen=True)

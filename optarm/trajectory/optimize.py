@@ -21,6 +21,7 @@ from optarm._validate import as_array, as_float, as_int, as_vector
 from optarm.collision import CollisionModel
 from optarm.errors import InputError, SolveWarning
 from optarm.ik import Task, solve
+from optarm.robot import as_robot
 from optarm.trajectory.limits import TrajectoryLimits, trajectory_limits
 from optarm.trajectory.quintic import Quintic
 from optarm.trajectory.transcription import COSTS, Layout, transcription
@@ -290,6 +291,7 @@ def optimize(robot: Robot, q_start: ArrayLike, goal: ArrayLike | Task,
         InputError: bad arguments (named); the start or goal outside the limits.
     """
     where = "trajectory.optimize"
+    robot = as_robot(robot, where)
     knots = as_int("knots", knots, where, 3)
     if knots > MAX_KNOTS:
         raise InputError(f"The 'knots' argument of {where} must be <= {MAX_KNOTS}. Got {knots}.")

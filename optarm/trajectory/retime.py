@@ -33,6 +33,7 @@ from numpy.typing import ArrayLike
 from optarm._validate import as_array, as_int
 from optarm.compile import cached_library, jit_enabled
 from optarm.errors import InputError, MissingDependency, SolveWarning
+from optarm.robot import as_robot
 from optarm.trajectory.limits import TrajectoryLimits, trajectory_limits
 
 if TYPE_CHECKING:
@@ -257,6 +258,7 @@ def retime(robot: Robot, waypoints: ArrayLike, velocity_limit: ArrayLike | None 
         InputError: bad waypoints or limits (named); all limits infinite (no finite time).
     """
     where = "trajectory.retime"
+    robot = as_robot(robot, where)
     wp = as_array("waypoints", waypoints, where)
     if wp.ndim != 2 or wp.shape[1] != robot.nq or len(wp) < 2:
         raise InputError(f"The 'waypoints' of {where} must have shape (M, {robot.nq}) with "

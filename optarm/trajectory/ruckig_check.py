@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike
 
-from optarm._validate import as_vector
+from optarm._validate import per_joint
 from optarm.errors import InputError, MissingDependency
 from optarm.trajectory.quintic import Quintic
 
@@ -83,7 +83,13 @@ def ruckig_trajectory(start: tuple, target: tuple, max_velocity: np.ndarray,
     if minimum_duration is not None:
         inp.minimum_duration = float(minimum_duration)
     trajectory = ruckig.Trajectory(n)
-    result = ruckig.Ruckig(n).calculate(inp, trajectory)
+    try:
+        result = ruckig.Ruckig(n).calculate(inp, trajectory)
+    except ruckig.RuckigError as error:  # limits ruckig's numerics cannot handle
+        lines = [line.strip() for line in str(error).replace("[ruckig]", "").splitlines()]
+        first = next((line for line in lines if line), "no message")
+        raise InputError(f"ruckig refused the trajectory ({first}); are the limits too small or "
+                         "too large for its numerics?") from None
     if result not in (ruckig.Result.Working, ruckig.Result.Finished):
         raise InputError(f"ruckig could not compute a trajectory ({result}); check that the "
                          "boundary states are within the limits.")
@@ -105,11 +111,9 @@ def compare_with_ruckig(traj: Quintic, max_velocity: ArrayLike, max_acceleration
         raise InputError(f"compare_with_ruckig needs a trajectory.Quintic. Got {traj!r}.")
     n = traj.dofs
     where = "trajectory.compare_with_ruckig"
-    limits = [as_vector(name, np.broadcast_to(np.asarray(v, float), (n,)), n, where)
+    limits = [per_joint(name, v, n, where, positive=True)
               for name, v in (("max_velocity", max_velocity),
                               ("max_acceleration", max_acceleration), ("max_jerk", max_jerk))]
-    if any((v <= 0).any() for v in limits):
-        raise InputError(f"The limits of {where} must be > 0.")
     start, end = traj.start_state, traj.end_state
     optimum = ruckig_trajectory(start, end, *limits)
     pv, pa, pj = traj.peaks()
