@@ -23,7 +23,6 @@ import time
 import warnings
 
 import numpy as np
-import pinocchio as pin
 from _common import machine, markdown_table
 
 import optarm
@@ -31,17 +30,9 @@ from optarm import ik
 from optarm.errors import MissingDependency, PeerError
 from optarm.peers import PEERS, make_peer
 from optarm.robot import random_configuration
-from optarm.study.runner import within_limits
+from optarm.study.runner import pose_errors, within_limits
 
 DEFAULT_METHODS = ["qp", "qp-batch", "gauss-newton", "tracik", "rtb-lm"]
-
-
-def pose_errors(robot, q, T_target) -> tuple[float, float]:
-    """Largest position-axis error [m] and orientation-component error [rad]."""
-    T = robot.fk(q)
-    dp = np.abs(T[:3, 3] - T_target[:3, 3]).max()
-    dR = np.abs(pin.log3(T[:3, :3] @ T_target[:3, :3].T)).max()
-    return float(dp), float(dR)
 
 
 def optarm_method(robot, name: str, budget: float):
@@ -62,8 +53,8 @@ def optarm_method(robot, name: str, budget: float):
 
 
 def judge(robot, qs, targets, times, tol, budget) -> dict:
-    ok = np.array([pose_errors(robot, q, T)[0] < tol and pose_errors(robot, q, T)[1] < tol
-                   and within_limits(robot, q) for q, T in zip(qs, targets, strict=True)])
+    ok = np.array([max(pose_errors(robot.fk(q), T)) < tol and within_limits(robot, q)
+                   for q, T in zip(qs, targets, strict=True)])
     times = np.asarray(times)
     charged = np.where(ok, times, np.maximum(times, budget))
     return {"solved": ok.mean(), "mean": charged.mean(), "median": np.median(charged),
@@ -80,7 +71,10 @@ def run_method(robot, name, targets, tol, budget):
         wall = time.perf_counter() - start
         return judge(robot, batch.q, targets, batch.solve_time, tol, budget), wall
     if name in PEERS:
-        solve = make_peer(name, robot, tol, budget)
+        peer = make_peer(name, robot, tol, budget)
+
+        def solve(T, seed):
+            return peer(T, seed)[0]   # q (its own verdict is not the protocol's test)
     else:
         solve = optarm_method(robot, name, budget)
     solve(targets[0], q_seed)  # warm-up: builds (and compiles) what is built once

@@ -1,7 +1,10 @@
 """Peer IK solvers, run side by side with optarm's methods in studies and benchmarks.
 
-Each peer is a factory ``make(robot, tolerance, budget) -> solve(T_target, seed) -> q`` that
-returns a configuration (the seed itself when the peer gives up). Peers are optional
+Each peer is a factory ``make(robot, tolerance, budget) -> Peer``: a `Peer` solves
+``peer(T_target, seed) -> (q, claimed)``, a configuration (the seed itself when the peer gives
+up) and the peer's own verdict of success, and records its package version and the settings it
+runs with (for the study's summary). Every peer runs with its authors' settings (the defaults of
+its API, or its example's constants), the study's tolerance and time budget. Peers are optional
 extras; a missing one raises `MissingDependency` naming what to install.
 
 - ``tracik``: TRAC-IK (the ``pytracik`` wheel), the field's reference;
@@ -12,14 +15,16 @@ extras; a missing one raises `MissingDependency` naming what to install.
 
 from __future__ import annotations
 
+import importlib.metadata
 import re
 import tempfile
 import time
 import warnings
 import xml.etree.ElementTree as ET
 from collections.abc import Callable
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pinocchio as pin
@@ -29,9 +34,45 @@ from optarm.errors import MissingDependency, PeerError, SolverNotFound
 if TYPE_CHECKING:
     from optarm.robot import Robot
 
-__all__ = ["PEERS", "make_peer"]
+__all__ = ["PEERS", "Peer", "make_peer", "package_version"]
 
-Solve = Callable[[np.ndarray, np.ndarray], np.ndarray]
+Solve = Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, bool]]
+
+
+@dataclass(frozen=True)
+class Peer:
+    """A peer IK solver set up for one robot.
+
+    Attributes:
+        name: its name in `PEERS`.
+        package: the distribution it comes from (``pip install <package>``).
+        version: that distribution's installed version.
+        settings: what it runs with, as its API names them (for reports).
+        solve: (T_target (4, 4), seed (nq,)) -> (q (nq,), its own verdict of success).
+    """
+
+    name: str
+    package: str
+    settings: dict[str, Any]
+    solve: Solve = field(repr=False)
+    version: str = ""
+
+    def __post_init__(self) -> None:
+        if not self.version:
+            object.__setattr__(self, "version", package_version(self.package))
+
+    def __call__(self, T_target: np.ndarray, seed: np.ndarray) -> tuple[np.ndarray, bool]:
+        """Solve for `T_target` (4, 4) from `seed` (nq,): (q (nq,), its own verdict)."""
+        """Solve for `T_target` (4, 4) from `seed` (nq,): (q (nq,), its own verdict)."""
+        return self.solve(T_target, seed)
+
+
+def package_version(package: str) -> str:
+    """The installed version of a distribution, or "unknown"."""
+    try:
+        return importlib.metadata.version(package)
+    except importlib.metadata.PackageNotFoundError:
+        return "unknown"
 
 
 def _frame_id(robot: Robot) -> int:
@@ -48,9 +89,16 @@ def _to_optarm(robot: Robot, q_pin: np.ndarray) -> np.ndarray:
     return out
 
 
-def pinocchio_dls(robot: Robot, tolerance: float, budget: float, it_max: int = 1000,
-                  dt: float = 1e-1, damp: float = 1e-12) -> Solve:
-    """The loop of Pinocchio's IK example (examples/inverse-kinematics.py), on the ee frame."""
+IT_MAX, DT, DAMP = 1000, 1e-1, 1e-12
+"""The constants of Pinocchio's IK example (examples/inverse-kinematics.py)."""
+
+
+def pinocchio_dls(robot: Robot, tolerance: float, budget: float) -> Peer:
+    """The loop of Pinocchio's IK example, on the ee frame: its constants, our tolerance.
+
+    The example stops when ‖log6(ᵢM_d)‖ < eps; its own verdict here is that test with eps the
+    study's per-axis tolerance (a stricter test than per axis). It knows no joint limits.
+    """
     model = robot.pinocchio_model
     data = model.createData()
     fid = _frame_id(robot)
@@ -59,22 +107,34 @@ def pinocchio_dls(robot: Robot, tolerance: float, budget: float, it_max: int = 1
         oMdes = pin.SE3(T_target[:3, :3], T_target[:3, 3])
         q = robot.pinocchio_configuration(seed)
         deadline = time.perf_counter() + budget
-        for _ in range(it_max):
+        success = False
+        for _ in range(IT_MAX):
             pin.framesForwardKinematics(model, data, q)
             iMd = data.oMf[fid].actInv(oMdes)
             err = pin.log(iMd).vector
-            if np.linalg.norm(err) < tolerance or time.perf_counter() > deadline:
+            if np.linalg.norm(err) < tolerance:
+                success = True
+                break
+            if time.perf_counter() > deadline:
                 break
             J = pin.computeFrameJacobian(model, data, q, fid)
             J = -pin.Jlog6(iMd.inverse()) @ J
-            v = -J.T @ np.linalg.solve(J @ J.T + damp * np.eye(6), err)
-            q = pin.integrate(model, q, v * dt)
-        return _to_optarm(robot, q)
-    return solve
+            v = -J.T @ np.linalg.solve(J @ J.T + DAMP * np.eye(6), err)
+            q = pin.integrate(model, q, v * DT)
+        return _to_optarm(robot, q), success
+    return Peer("pinocchio-dls", "pin", {"IT_MAX": IT_MAX, "DT": DT, "damp": DAMP,
+                                         "eps": tolerance, "budget_s": budget}, solve)
 
 
-def tracik(robot: Robot, tolerance: float, budget: float) -> Solve:
+TRACIK_SOLVE_TYPE = "Speed"
+"""TRAC-IK's default solve type (return the first solution found)."""
+
+
+def tracik(robot: Robot, tolerance: float, budget: float) -> Peer:
     """TRAC-IK on a copy of the URDF it can read; checks the joint limits it read.
+
+    Its defaults: solve type "Speed"; timeout = the study's budget (TRAC-IK's default 5 ms on
+    the TRAC-IK protocol), epsilon = the study's tolerance. Its own verdict: a solution returned.
 
     The copy works around its known quirks: a massless world link above the root, and no
     <safety_controller> tags (which make it read the limits wrongly).
@@ -95,7 +155,8 @@ def tracik(robot: Robot, tolerance: float, budget: float) -> Solve:
     folder = Path(tempfile.mkdtemp(prefix="optarm_tracik_"))
     path = folder / f"{robot.name}.urdf"
     path.write_text(text)
-    solver = TracIK(base, robot.ee_frame, str(path), timeout=budget, epsilon=tolerance)
+    solver = TracIK(base, robot.ee_frame, str(path), timeout=budget, epsilon=tolerance,
+                    solver_type=TRACIK_SOLVE_TYPE)
     lower, upper = solver.joint_limits
     if solver.dof != robot.nq or np.abs(lower - robot.lower).max() > 1e-6 \
             or np.abs(upper - robot.upper).max() > 1e-6:
@@ -104,13 +165,23 @@ def tracik(robot: Robot, tolerance: float, budget: float) -> Solve:
 
     def solve(T_target, seed):
         q = solver.ik(T_target[:3, 3], T_target[:3, :3], seed_jnt_values=seed)
-        return seed.copy() if q is None else np.asarray(q, dtype=float)
-    return solve
+        return (seed.copy(), False) if q is None else (np.asarray(q, dtype=float), True)
+    return Peer("tracik", "pytracik", {"solve_type": TRACIK_SOLVE_TYPE, "timeout_s": budget,
+                                       "epsilon": tolerance}, solve)
 
 
-def pink(robot: Robot, tolerance: float, budget: float, dt: float = 0.5,
-         it_max: int = 500) -> Solve:
-    """Pink's differential IK (a QP per step, joint limits included) iterated to convergence."""
+PINK_DT, PINK_IT_MAX = 0.5, 500
+"""Pink's step (s) and iteration cap when iterated to convergence."""
+
+
+def pink(robot: Robot, tolerance: float, budget: float) -> Peer:
+    """Pink's differential IK (a QP per step, joint limits included) iterated to convergence.
+
+    Pink is a differential IK (one velocity per control step); here its steps are integrated
+    until the task error is below the tolerance on every axis (its own verdict), the budget
+    runs out or a step QP fails. The step QP: daqp when installed (else proxqp).
+    """
+    dt, it_max = PINK_DT, PINK_IT_MAX
     try:
         import pink as pk
         import pink.exceptions
@@ -128,21 +199,34 @@ def pink(robot: Robot, tolerance: float, budget: float, dt: float = 0.5,
         configuration = pk.Configuration(model, data, robot.pinocchio_configuration(seed))
         task.set_target(pin.SE3(T_target[:3, :3], T_target[:3, 3]))
         deadline = time.perf_counter() + budget
+        success = False
         for _ in range(it_max):
-            if np.abs(task.compute_error(configuration)).max() < tolerance \
-                    or time.perf_counter() > deadline:
+            if np.abs(task.compute_error(configuration)).max() < tolerance:
+                success = True
+                break
+            if time.perf_counter() > deadline:
                 break
             try:
                 velocity = pk.solve_ik(configuration, [task], dt, solver=solver, damping=1e-12)
             except pk.exceptions.PinkError:  # infeasible step QP, or a limit left by
                 break                        # rounding: stop where it is
             configuration.integrate_inplace(velocity, dt)
-        return _to_optarm(robot, configuration.q)
-    return solve
+        return _to_optarm(robot, configuration.q), success
+    return Peer("pink", "pin-pink", {"dt": dt, "it_max": it_max, "qp_solver": solver,
+                                     "damping": 1e-12, "budget_s": budget}, solve)
 
 
-def rtb_lm(robot: Robot, tolerance: float, budget: float) -> Solve:
-    """roboticstoolbox-python's C++ Levenberg-Marquardt IK with joint limits."""
+RTB_ILIMIT, RTB_SLIMIT = 30, 100
+"""``ik_LM``'s defaults: iterations per search, searches (random restarts)."""
+
+
+def rtb_lm(robot: Robot, tolerance: float, budget: float) -> Peer:
+    """roboticstoolbox-python's C++ Levenberg-Marquardt IK (``ets.ik_LM``) with joint limits.
+
+    Its defaults (method "chan", k = 1, ilimit 30, slimit 100); ``tol`` is on its error
+    E = ½eᵀe, so tolerance² (a pose error about the tolerance per axis). It has no time budget.
+    Its own verdict: ``solution.success``.
+    """
     try:
         import roboticstoolbox as rtb
     except ImportError:
@@ -165,19 +249,23 @@ def rtb_lm(robot: Robot, tolerance: float, budget: float) -> Solve:
 
     def solve(T_target, seed):
         solution = ets.ik_LM(T_target, q0=seed, tol=tolerance**2, joint_limits=True,
-                             ilimit=100, slimit=50)
-        return np.asarray(solution.q, dtype=float) if solution.success else seed.copy()
-    return solve
+                             ilimit=RTB_ILIMIT, slimit=RTB_SLIMIT)
+        if solution.success:
+            return np.asarray(solution.q, dtype=float), True
+        return seed.copy(), False
+    return Peer("rtb-lm", "roboticstoolbox-python",
+                {"method": "chan", "ilimit": RTB_ILIMIT, "slimit": RTB_SLIMIT,
+                 "tol": tolerance**2, "joint_limits": True}, solve)
 
 
-PEERS: dict[str, Callable[..., Solve]] = {
+PEERS: dict[str, Callable[[Robot, float, float], Peer]] = {
     "tracik": tracik, "pinocchio-dls": pinocchio_dls, "pink": pink, "rtb-lm": rtb_lm,
 }
 """Peer IK solvers by name."""
 
 
-def make_peer(name: str, robot: Robot, tolerance: float, budget: float) -> Solve:
-    """A peer's solve function for `robot`.
+def make_peer(name: str, robot: Robot, tolerance: float, budget: float) -> Peer:
+    """A peer set up for `robot`, with the study's per-axis tolerance and budget [s].
 
     Raises:
         SolverNotFound: no such peer (lists the known ones).

@@ -5,12 +5,15 @@ from __future__ import annotations
 import csv
 import subprocess
 import sys
+import time
 
 import numpy as np
+import pinocchio as pin
 import pytest
 from conftest import cached_robot
 
 import optarm
+from optarm import ik
 from optarm.errors import ProblemError
 from optarm.study import COLUMNS, load_study, run_study, summarize
 
@@ -66,14 +69,26 @@ def test_small_study_end_to_end(tmp_path):
         assert float(s["p95_time_ms"]) == pytest.approx(1e3 * np.percentile(charged, 95))
         position = [float(r["position_error"]) for r in group]
         assert float(s["p98_position_error_mm"]) == pytest.approx(1e3 * np.percentile(position, 98))
-        for r in group:  # the success criterion, recomputed
-            ok = (float(r["position_error"]) < 1e-5 and float(r["orientation_error"]) < 1e-5
-                  and r["within_limits"] == "True")
+        for r in group:  # the success criterion and the failure reason, recomputed
+            reached = (float(r["position_error"]) < 1e-5
+                       and float(r["orientation_error"]) < 1e-5)
+            ok = reached and r["within_limits"] == "True"
             assert (r["success"] == "True") == ok
-            if not ok:
+            if ok:
+                assert r["failure"] == "" and r["message"] == ""
+            else:
                 assert float(r["charged_time_s"]) >= 0.05
+                late = float(r["time_s"]) >= 0.05
+                assert r["failure"] == ("limits" if reached else "budget" if late
+                                        else "tolerance")
+            for reason in ("tolerance", "limits", "budget", "error"):
+                assert int(s[f"failures_{reason}"]) == sum(r["failure"] == reason
+                                                           for r in group)
     md = (out / "summary.md").read_text()
     assert "| ur5 | qp |" in md and "failures charged" in md
+    assert "| robot | method | tolerance | limits | budget | error |" in md
+    assert f"- qp: optarm {optarm.__version__}; " in md and "solver daqp" in md
+    assert "line_search True" in md and "restarts 5" in md
     assert (out / "success_rates.png").stat().st_size > 0 and (out / "times.png").exists()
     # the constrained methods solve these reachable targets
     assert all(float(s["success_rate"]) >= 0.9 for s in summary if s["method"] != "gauss-newton")
@@ -107,6 +122,71 @@ def test_peers_run_side_by_side(tmp_path):
     summary = {s["method"]: s for s in summarize(rows)}
     assert set(summary) == {"qp", "tracik", "rtb-lm", "pinocchio-dls", "pink"}
     assert summary["tracik"]["success_rate"] >= 0.75 and summary["qp"]["success_rate"] >= 0.9
+
+
+def test_tracik_is_judged_as_its_own_check_judges_it(tmp_path):
+    """On the TRAC-IK protocol (Panda, whose solutions often lie on a float32 limit), every
+    solution TRAC-IK returns is a success of the study and every one it does not return is not:
+    the study charges it no failure it did not make."""
+    pytest.importorskip("trac_ik")
+    text = STUDY.format(regime="tracik", task="pose").replace(
+        'methods = ["gauss-newton", "qp", "nlp"]', 'methods = ["tracik"]').replace(
+        'robots = ["ur4", "ur5"]', 'robots = ["panda"]').replace(
+        "samples = 12", "samples = 300").replace("time_budget = 0.05", "time_budget = 0.005")
+    text = text.split("[methods.qp]")[0]
+    rows = run_study(_study(tmp_path, text=text), tmp_path / "out", progress=False)
+    assert len(rows) == 300 and sum(r["claimed"] for r in rows) >= 270
+    for r in rows:
+        assert r["success"] == r["claimed"], r
+    s = summarize(rows)[0]
+    assert s["claimed_not_solved"] == 0 and s["solved_not_claimed"] == 0
+    summary = (tmp_path / "out" / "summary.md").read_text()
+    assert "- tracik: pytracik " in summary and "solve_type Speed, timeout_s 0.005" in summary
+
+
+def test_every_failure_has_its_reason(tmp_path, monkeypatch):
+    """A peer that raises is "error" (with its message), one that gives up late is "budget", one
+    that returns a q outside the limits at the target is "limits": the study goes on."""
+    from optarm import peers
+
+    def raising(robot, tolerance, budget):
+        def solve(T, seed):
+            raise RuntimeError("the peer broke\non two lines")
+        return peers.Peer("tracik", "pytracik", {}, solve)
+
+    def slow(robot, tolerance, budget):
+        def solve(T, seed):
+            time.sleep(budget * 1.2)
+            return seed.copy(), False
+        return peers.Peer("pink", "pin-pink", {}, solve)
+
+    def outside(robot, tolerance, budget):
+        def solve(T, seed):   # the target's own q, but one joint a full turn away
+            q = ik.solve(robot, ik.Pose(T), seed, method="qp").q
+            q[0] += 2 * np.pi if q[0] < 0 else -2 * np.pi
+            return q, True
+        return peers.Peer("rtb-lm", "roboticstoolbox-python", {}, solve)
+
+    for name, make in (("tracik", raising), ("pink", slow), ("rtb-lm", outside)):
+        monkeypatch.setitem(peers.PEERS, name, make)
+    text = STUDY.format(regime="tracik", task="pose").replace(
+        'methods = ["gauss-newton", "qp", "nlp"]', 'methods = ["tracik", "pink", "rtb-lm"]')
+    text = text.replace('robots = ["ur4", "ur5"]', 'robots = ["panda"]').replace(
+        "samples = 12", "samples = 4").replace("time_budget = 0.05", "time_budget = 0.01")
+    text = text.split("[methods.qp]")[0]
+    rows = run_study(_study(tmp_path, text=text), tmp_path / "out", progress=False)
+    by = {m: [r for r in rows if r["method"] == m] for m in ("tracik", "pink", "rtb-lm")}
+    assert {r["failure"] for r in by["tracik"]} == {"error"}
+    assert by["tracik"][0]["message"] == "RuntimeError: the peer broke on two lines"
+    assert {r["failure"] for r in by["pink"]} == {"budget"}
+    assert {r["failure"] for r in by["rtb-lm"]} == {"limits"}
+    assert all(r["claimed"] and not r["success"] for r in by["rtb-lm"])
+    results = _read(tmp_path / "out" / "results.csv")
+    assert [r["failure"] for r in results] == [r["failure"] for r in rows]
+    md = (tmp_path / "out" / "summary.md").read_text()
+    assert "| panda | tracik | 0 | 0 | 0 | 4 | 0 | 0 |" in md
+    assert "| panda | pink | 0 | 0 | 4 | 0 | 0 | 0 |" in md
+    assert "| panda | rtb-lm | 0 | 4 | 0 | 0 | 4 | 0 |" in md
 
 
 def test_cli_compare(tmp_path):
@@ -189,3 +269,31 @@ def test_an_unknown_peer_lists_the_known_ones_and_a_mismatch_is_a_peer_error():
     error = optarm.PeerError("rtb-lm", "ur5", "rtb found 5 joints instead of 6")
     assert isinstance(error, optarm.OptarmError) and not isinstance(error, ImportError)
     assert str(error) == "The 'rtb-lm' peer cannot solve for ur5: rtb found 5 joints instead of 6."
+
+
+def test_pose_errors_are_components_in_the_target_frame():
+    """KDL's diffRelative: a 2e-5 m error along world y is along the target's x when the target
+    is turned 90° about z; a rotation about world x is about the target's -y then."""
+    from optarm.study.runner import pose_errors
+    target = np.eye(4)
+    target[:3, :3] = pin.utils.rotate("z", np.pi / 2)
+    reached = target.copy()
+    reached[:3, 3] += [0.0, 2e-5, 0.0]
+    reached[:3, :3] = pin.utils.rotate("x", 3e-5) @ target[:3, :3]
+    position, rotation = pose_errors(reached, target)
+    relative = pin.SE3(target[:3, :3], target[:3, 3]).actInv(
+        pin.SE3(reached[:3, :3], reached[:3, 3]))
+    assert np.allclose(relative.translation, [2e-5, 0, 0], atol=1e-15)
+    assert position == pytest.approx(2e-5, abs=1e-15)
+    assert np.allclose(pin.log3(relative.rotation), [0, -3e-5, 0], atol=1e-15)
+    assert rotation == pytest.approx(3e-5, abs=1e-15)
+
+
+def test_an_unreachable_dask_scheduler_is_one_clear_error(tmp_path, monkeypatch):
+    from optarm.study import runner
+    monkeypatch.setattr(runner, "DASK_TIMEOUT", 1)
+    start = time.perf_counter()
+    with pytest.raises(optarm.InputError, match="Cannot reach the Dask scheduler at "
+                                                "'tcp://127.0.0.1:1' within 1 s"):
+        run_study(_study(tmp_path), tmp_path / "out", dask="tcp://127.0.0.1:1", progress=False)
+    assert time.perf_counter() - start < 15

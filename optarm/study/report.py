@@ -16,12 +16,23 @@ from optarm.study.config import Study
 
 __all__ = ["COLUMNS", "summarize", "write_results", "summary_markdown"]
 
-COLUMNS = ("robot", "method", "sample", "success", "time_s", "charged_time_s", "iterations",
-           "position_error", "orientation_error", "within_limits", "within_budget")
+COLUMNS = ("robot", "method", "sample", "success", "failure", "time_s", "charged_time_s",
+           "iterations", "position_error", "orientation_error", "within_limits", "within_budget",
+           "claimed", "message")
 """Columns of results.csv. success: within the tolerance and the limits (deterministic for
-optarm's methods); within_budget: time_s <= time_budget (timing-dependent); charged_time_s:
-time_s for a success, at least the budget for a failure; orientation_error: the largest
-log-map component, or the roll error for position_roll tasks, 0 for position tasks."""
+optarm's methods); failure: empty on success, else why (`FAILURES`: tolerance, limits, budget,
+error); within_budget: time_s <= time_budget (timing-dependent); charged_time_s: time_s for a
+success, at least the budget for a failure; position_error, orientation_error: for pose tasks
+the largest component of the error twist in the target's frame (`runner.pose_errors`, TRAC-IK's
+own test), else the largest world-axis position error and the roll error (position_roll) or 0;
+claimed: the solver's own verdict of success (optarm: status converged; TRAC-IK: a solution
+returned; rtb: solution.success; the loops: their stopping test); message: what a solver
+raised, if it did."""
+
+FAILURES = ("tolerance", "limits", "budget", "error")
+"""Why a sample failed, in this order of precedence: the solver raised ("error"); its q misses
+the target by the tolerance, after at least the time budget ("budget") or sooner
+("tolerance"); it reaches the target outside the joint limits ("limits")."""
 
 
 def _percentile(values: Iterable[float], q: float) -> float:
@@ -50,12 +61,24 @@ def summarize(rows: list[dict]) -> list[dict]:
             "p99_time_ms": 1e3 * _percentile(charged, 99),
             "p98_position_error_mm": 1e3 * _percentile((r["position_error"] for r in group), 98),
             "p98_orientation_error_rad": _percentile((r["orientation_error"] for r in group), 98),
+            **{f"failures_{reason}": sum(r["failure"] == reason for r in group)
+               for reason in FAILURES},
+            "claimed_not_solved": sum(r["claimed"] and not r["success"] for r in group),
+            "solved_not_claimed": sum(r["success"] and not r["claimed"] for r in group),
         })
     return summary
 
 
-def write_results(study: Study, rows: list[dict], out: Path) -> None:
-    """results.csv, summary.csv, summary.md and (with matplotlib) the plots."""
+def write_results(study: Study, rows: list[dict], out: Path,
+                  solvers: dict[str, str] | None = None) -> None:
+    """results.csv, summary.csv, summary.md and (with matplotlib) the plots.
+
+    Args:
+        study: the `Study`.
+        rows: its result rows (`COLUMNS`).
+        out: the output folder (created).
+        solvers: {method: its package version and settings} for the summary.
+    """
     out.mkdir(parents=True, exist_ok=True)
     with open(out / "results.csv", "w", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=COLUMNS)
@@ -68,20 +91,22 @@ def write_results(study: Study, rows: list[dict], out: Path) -> None:
         writer.writeheader()
         for row in summary:
             writer.writerow({k: (repr(v) if isinstance(v, float) else v) for k, v in row.items()})
-    (out / "summary.md").write_text(summary_markdown(study, summary))
+    (out / "summary.md").write_text(summary_markdown(study, summary, solvers))
     try:
         plots.study_summary(summary, rows, out)
     except MissingDependency:
         pass
 
 
-def summary_markdown(study: Study, summary: list[dict]) -> str:
-    """The summary as a Markdown table, with the protocol."""
+def summary_markdown(study: Study, summary: list[dict],
+                     solvers: dict[str, str] | None = None) -> str:
+    """The summary as Markdown: the protocol, the table, failures by reason, the solvers."""
     lines = [f"# Study {study.name}", "",
              f"{study.samples} samples per robot, seed {study.seed}, regime '{study.regime}', "
              f"task '{study.task}', tolerance {study.tolerance:g} per axis, budget "
              f"{study.time_budget * 1e3:g} ms (a failure is charged the budget), "
-             f"success requires the joint limits.", "", machine(), "",
+             f"success requires the joint limits (judged with one float32 ulp of slack, the "
+             f"same for every method).", "", machine(), "",
              "| robot | method | solved | solved within budget | mean ms (failures charged) | "
              "mean ms (successes) | median ms | p95 ms | p99 ms | p98 position mm | "
              "p98 orientation rad |",
@@ -93,4 +118,18 @@ def summary_markdown(study: Study, summary: list[dict]) -> str:
             f"{s['mean_time_ms']:.3f} | {s['mean_success_time_ms']:.3f} | "
             f"{s['median_time_ms']:.3f} | {s['p95_time_ms']:.3f} | {s['p99_time_ms']:.3f} | "
             f"{s['p98_position_error_mm']:.2e} | {s['p98_orientation_error_rad']:.2e} |")
+    lines += ["", "Failures by reason (tolerance: missed the target before the budget; budget: "
+              "missed it after at least the budget; limits: reached it outside the joint "
+              "limits; error: the solver raised), and where this study's test and the solver's "
+              "own verdict differ:", "",
+              "| robot | method | " + " | ".join(FAILURES)
+              + " | claimed, not solved | solved, not claimed |",
+              "|---|---|" + "---|" * (len(FAILURES) + 2)]
+    for s in summary:
+        counts = " | ".join(str(s[f"failures_{reason}"]) for reason in FAILURES)
+        lines.append(f"| {s['robot']} | {s['method']} | {counts} | {s['claimed_not_solved']} | "
+                     f"{s['solved_not_claimed']} |")
+    if solvers:
+        lines += ["", "Solvers (package version; settings):", ""]
+        lines += [f"- {method}: {text}" for method, text in solvers.items()]
     return "\n".join(lines) + "\n"

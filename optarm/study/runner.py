@@ -8,6 +8,7 @@ cluster. (A peer with an internal timeout, such as TRAC-IK, can differ under loa
 
 from __future__ import annotations
 
+import dataclasses
 import multiprocessing
 import sys
 import time
@@ -19,14 +20,15 @@ import numpy as np
 import pinocchio as pin
 
 from optarm import ik
-from optarm.errors import MissingDependency, PeerError, ProblemError
-from optarm.peers import make_peer
+from optarm._validate import output_directory
+from optarm.errors import InputError, MissingDependency, PeerError, ProblemError
+from optarm.peers import make_peer, package_version
 from optarm.robot import Robot, random_configuration, shared_robot
 from optarm.rotations import matrix_from_rpy, rpy_from_matrix, wrap_angles
 from optarm.study.config import OPTARM_METHODS, Study
 from optarm.study.report import write_results
 
-__all__ = ["run_study", "run_chunk"]
+__all__ = ["run_study", "run_chunk", "pose_errors", "within_limits", "failure"]
 
 _SOLVERS: dict[tuple, Any] = {}
 
@@ -58,12 +60,31 @@ def _guess(study: Study, robot: Robot, index: int) -> np.ndarray:
                                 robot.upper)
 
 
+def pose_errors(T_reached: np.ndarray, T_target: np.ndarray) -> tuple[float, float]:
+    """The largest position [m] and rotation [rad] component of the pose error, target frame.
+
+    The error twist expressed in the target's frame, (R_dᵀ(p − p_d), log3(R_dᵀR)): KDL's
+    ``diffRelative(target, reached)``, the test TRAC-IK's solvers stop on (each component
+    below epsilon). Its rotation part has the norm of the world-frame log3(R R_dᵀ), not its
+    components, so a per-axis test must pick a frame: this one judges every solver as TRAC-IK
+    judges itself.
+
+    Args:
+        T_reached: (4, 4) the pose reached.
+        T_target: (4, 4) the target pose.
+    """
+    R_d = T_target[:3, :3]
+    position = R_d.T @ (T_reached[:3, 3] - T_target[:3, 3])
+    rotation = pin.log3(R_d.T @ T_reached[:3, :3])
+    return float(np.abs(position).max()), float(np.abs(rotation).max())
+
+
 def _errors(study: Study, robot: Robot, q: np.ndarray, task: ik.Task,
             T: np.ndarray) -> tuple[float, float]:
     T_q = robot.fk(q)
-    position = float(np.abs(T_q[:3, 3] - T[:3, 3]).max())
     if study.task == "pose":
-        return position, float(np.abs(pin.log3(T_q[:3, :3] @ T[:3, :3].T)).max())
+        return pose_errors(T_q, T)
+    position = float(np.abs(T_q[:3, 3] - T[:3, 3]).max())
     if study.task == "position_roll":
         roll = rpy_from_matrix(T_q[:3, :3])[0]
         return position, float(abs(wrap_angles(roll - task.parameters()[3])))
@@ -73,11 +94,17 @@ def _errors(study: Study, robot: Robot, q: np.ndarray, task: ik.Task,
 Sample = tuple[int, ik.Task, np.ndarray, np.ndarray]  # index, task, target pose, guess
 
 
+Solved = tuple[np.ndarray, int, float, bool, str]
+"""One sample's outcome: q, iterations (-1 for peers), time [s], the solver's own verdict of
+success, and the error message when it raised (else "")."""
+
+
 def _solver(study: Study, robot_name: str, method: str):
-    """A solve(samples) -> [(q, iterations, time [s])] for one method (cached per worker).
+    """A solve(samples) -> [Solved] for one method (cached per worker).
 
     optarm's methods solve the samples with `ik.solve_batch` (per-solve times measured in C
-    for the compiled solvers), each sample seeded with its index; peers one call at a time.
+    for the compiled solvers), each sample seeded with its index; peers one call at a time. A
+    solver that raises is recorded (failure "error", its message), never the end of the study.
     """
     options = dict(study.options.get(method, {}))
     # everything that changes the solver: another study in this process gets its own
@@ -90,25 +117,29 @@ def _solver(study: Study, robot_name: str, method: str):
         if method != "gauss-newton":
             options.setdefault("restarts", study.restarts)
 
-        def solve(samples: list[Sample]) -> list[tuple[np.ndarray, int, float]]:
+        def solve(samples: list[Sample]) -> list[Solved]:
             seeds = None if method == "gauss-newton" else np.array([s[0] for s in samples])
-            batch = ik.solve_batch(robot, [s[1] for s in samples],
-                                   np.array([s[3] for s in samples]), method=method,
-                                   workers=1, seeds=seeds, **options)
+            try:
+                batch = ik.solve_batch(robot, [s[1] for s in samples],
+                                       np.array([s[3] for s in samples]), method=method,
+                                       workers=1, seeds=seeds, **options)
+            except Exception as error:  # noqa: BLE001 - recorded per sample, reported
+                return [(s[3].copy(), 0, 0.0, False, _message(error)) for s in samples]
             return list(zip(batch.q, batch.iterations.tolist(), batch.solve_time.tolist(),
-                            strict=True))
+                            batch.converged.tolist(), [""] * len(samples), strict=True))
     else:
-        if study.task != "pose":
-            raise ProblemError(f"{study.path}: the peer '{method}' solves full poses only "
-                               f"(task = \"pose\").")
         peer = make_peer(method, robot, study.tolerance, study.time_budget)
 
-        def solve(samples: list[Sample]) -> list[tuple[np.ndarray, int, float]]:
+        def solve(samples: list[Sample]) -> list[Solved]:
             out = []
             for _, _, T, guess in samples:
                 start = time.perf_counter()
-                q = peer(T, guess)
-                out.append((q, -1, time.perf_counter() - start))
+                try:
+                    q, claimed = peer(T, guess)
+                    message = ""
+                except Exception as error:  # noqa: BLE001 - a peer's own failure, recorded
+                    q, claimed, message = guess.copy(), False, _message(error)
+                out.append((q, -1, time.perf_counter() - start, bool(claimed), message))
             return out
     # warm-up: what is built (and compiled) once is not charged to the first sample
     task, T = _task_and_target(study, robot, 0)
@@ -117,6 +148,21 @@ def _solver(study: Study, robot_name: str, method: str):
         solve([(0, task, T, _guess(study, robot, 0))])
     _SOLVERS[key] = solve
     return solve
+
+
+def _message(error: BaseException) -> str:
+    """`error` in one line (for results.csv)."""
+    return f"{type(error).__name__}: {' '.join(str(error).split())}"[:300]
+
+
+def failure(position: float, orientation: float, inside: bool, elapsed: float, study: Study,
+            message: str = "") -> str:
+    """The failure reason of one sample (one of `report.FAILURES`), or "" for a success."""
+    if message:
+        return "error"
+    if not (position < study.tolerance and orientation < study.tolerance):
+        return "budget" if elapsed >= study.time_budget else "tolerance"
+    return "" if inside else "limits"
 
 
 LIMIT_SLACK = 2.0**-23
@@ -142,17 +188,19 @@ def run_chunk(study: Study, robot_name: str, method: str, indices: list[int]) ->
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         solved = solve(samples)
-        for (index, task, T, _), (q, iterations, elapsed) in zip(samples, solved, strict=True):
+        for (index, task, T, _), (q, iterations, elapsed, claimed, message) in zip(
+                samples, solved, strict=True):
             position, orientation = _errors(study, robot, q, task, T)
             inside = within_limits(robot, q)
-            success = position < study.tolerance and orientation < study.tolerance and inside
+            reason = failure(position, orientation, inside, elapsed, study, message)
             rows.append({
                 "robot": robot_name, "method": method, "sample": index,
-                "success": bool(success), "time_s": elapsed,
-                "charged_time_s": elapsed if success else max(elapsed, study.time_budget),
+                "success": not reason, "failure": reason, "time_s": elapsed,
+                "charged_time_s": elapsed if not reason else max(elapsed, study.time_budget),
                 "iterations": iterations, "position_error": position,
                 "orientation_error": orientation, "within_limits": inside,
-                "within_budget": elapsed <= study.time_budget,
+                "within_budget": elapsed <= study.time_budget, "claimed": claimed,
+                "message": message,
             })
     return rows
 
@@ -169,17 +217,54 @@ def _jobs(study: Study, chunk: int) -> list[tuple[str, str, list[int]]]:
     return jobs
 
 
-def _check_available(study: Study) -> None:
-    """Fail early, naming what to install, when a listed peer or robot is missing."""
+def _check_available(study: Study) -> dict[str, str]:
+    """Each method's package version and settings.
+
+    Fails early, naming what to install, when a listed peer or robot is missing or a peer
+    cannot solve the study's task.
+    """
+    described = {method: _optarm_settings(study, method) for method in study.methods
+                 if method in OPTARM_METHODS}
     for robot in study.robots:
         r = shared_robot(robot)
         for method in study.methods:
-            if method not in OPTARM_METHODS:
-                try:
-                    make_peer(method, r, study.tolerance, study.time_budget)
-                except (MissingDependency, PeerError) as error:
-                    raise ProblemError(f"{study.path}: method '{method}' cannot run: {error}") \
-                        from None
+            if method in OPTARM_METHODS:
+                continue
+            if study.task != "pose":
+                raise ProblemError(f"{study.path}: the peer '{method}' solves full poses only "
+                                   f"(task = \"pose\").")
+            try:
+                peer = make_peer(method, r, study.tolerance, study.time_budget)
+            except (MissingDependency, PeerError) as error:
+                raise ProblemError(f"{study.path}: method '{method}' cannot run: {error}") \
+                    from None
+            described.setdefault(method, f"{peer.package} {peer.version}; "
+                                 + _settings_text(peer.settings))
+    return described
+
+
+def _optarm_settings(study: Study, method: str) -> str:
+    """The optarm version and the options a method runs with (the study's, else defaults)."""
+    options_type = ik.METHODS[method].options_type
+    values = {f.name: f.default for f in dataclasses.fields(options_type)
+              if (isinstance(f.default, (bool, int, float, str)) or f.default is None)
+              and f.name not in _NOT_SETTINGS}
+    if "restarts" in values:
+        values["restarts"] = study.restarts
+    values.update(study.options.get(method, {}))
+    return f"optarm {package_version('optarm')}; " + _settings_text(values)
+
+
+_NOT_SETTINGS = ("weight", "seed", "time_budget", "collision", "min_distance")
+"""Options a study does not set (no posture or obstacles; seeds are the sample indices)."""
+
+
+def _settings_text(settings: dict[str, Any]) -> str:
+    def text(value: Any) -> str:
+        if value is None:
+            return "default"
+        return format(value, "g") if isinstance(value, float) else str(value)
+    return ", ".join(f"{k} {text(v)}" for k, v in settings.items())
 
 
 def _progress(done: int, total: int, start: float) -> None:
@@ -208,7 +293,8 @@ def run_study(study: Study, out: str | Path, workers: int = 1, dask: str | None 
     Returns:
         The result rows, sorted by robot, method, sample.
     """
-    _check_available(study)
+    out = output_directory(out, "run_study", own={})
+    solvers = _check_available(study)
     jobs = _jobs(study, chunk)
     start = time.perf_counter()
     rows: list[dict] = []
@@ -230,8 +316,12 @@ def run_study(study: Study, out: str | Path, workers: int = 1, dask: str | None 
     order = {(r, m): i for i, (r, m) in enumerate((r, m) for r in study.robots
                                                    for m in study.methods)}
     rows.sort(key=lambda row: (order[row["robot"], row["method"]], row["sample"]))
-    write_results(study, rows, Path(out))
+    write_results(study, rows, out, solvers)
     return rows
+
+
+DASK_TIMEOUT = 10
+"""Seconds to wait for a Dask scheduler before giving up with a clear error."""
 
 
 def _run_dask(study: Study, jobs, address: str) -> list[list[dict]]:
@@ -245,7 +335,12 @@ def _run_dask(study: Study, jobs, address: str) -> list[list[dict]]:
                                processes=True, dashboard_address=None)
         client = Client(cluster)
     else:
-        client = Client(address)
+        try:
+            client = Client(address, timeout=DASK_TIMEOUT)
+        except (OSError, TimeoutError) as error:
+            raise InputError(f"Cannot reach the Dask scheduler at {address!r} within "
+                             f"{DASK_TIMEOUT} s ({type(error).__name__}); is it running? "
+                             "(dask='local' starts a local cluster)") from None
     try:
         futures = [client.submit(run_chunk, study, *job, pure=False) for job in jobs]
         return client.gather(futures)
