@@ -204,3 +204,18 @@ def output_directory(directory: str | os.PathLike, where: str,
                 raise InputError(f"{where} will not overwrite {target}: optarm did not write "
                                  "it. Choose another directory or remove it.")
     return path
+
+
+def output_file(path: str | os.PathLike, where: str) -> Path:
+    """A file to write: not empty, not a folder, its folder created (`output_directory`).
+
+    Raises:
+        InputError: an empty name, a folder, or a folder that is a file or cannot be created.
+    """
+    if not str(path).strip():
+        raise InputError(f"The output file of {where} must not be empty.")
+    target = Path(path)
+    if target.is_dir():
+        raise InputError(f"The output file {target} of {where} is a folder; name a file in it.")
+    output_directory(target.parent, where, own={})
+    return target

@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from optarm import codegen, viz
+from optarm._validate import output_directory, output_file
 from optarm.benchmark import FUNCTIONS, machine, markdown_table, python_calls
 from optarm.compile import store
 from optarm.errors import InputError, OptarmError
@@ -84,6 +85,8 @@ def json_safe(value):
 
 def _cmd_solve(args: argparse.Namespace) -> int:
     problems = load_problems(args.path)  # every file is checked before anything runs
+    if args.plot:
+        output_directory(args.plot, "optarm solve --plot", own={})
     outcomes = []
     for problem in _progress(problems, "solving"):
         outcomes.append(run_problem(problem))
@@ -121,6 +124,8 @@ def _progress(items, label: str):
 
 
 def _cmd_view(args: argparse.Namespace) -> int:
+    if args.html is not None:
+        output_file(args.html, "optarm view --html")
     if args.target.endswith(".toml"):
         outcome = run_problem(load_problem(args.target))
         scene = scene_of(outcome)
@@ -133,7 +138,7 @@ def _cmd_view(args: argparse.Namespace) -> int:
         scene = viz.Scene()
         scene.add_robot(robot, q)
         what = f"{robot.name} at q = {q.round(4).tolist()}"
-    if args.html:
+    if args.html is not None:
         path = scene.save_html(args.html)
         print(f"wrote {path} ({what}); open it in a browser, offline")
         return 0

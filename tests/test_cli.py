@@ -2,8 +2,14 @@
 
 from __future__ import annotations
 
+import signal
+import socket
 import subprocess
 import sys
+import time
+
+import pytest
+from conftest import PROBLEMS_DIR
 
 from optarm.cli import main
 
@@ -24,3 +30,79 @@ def test_info_unknown_robot_is_one_line_and_exit_2():
     assert proc.stdout == ""
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and "Unknown robot 'nope'" in lines[0]
+
+
+def _one_error_line(*args: str, timeout: float = 60) -> str:
+    proc = subprocess.run([sys.executable, "-m", "optarm", *args], capture_output=True,
+                          text=True, timeout=timeout)
+    assert proc.returncode == 2, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in proc.stderr, proc.stderr
+    return lines[0]
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_view_ports_out_of_range_or_in_use_are_one_line():
+    for port in ("99999", "-5", "65536"):
+        line = _one_error_line("view", "ur4", "--port", port)
+        assert f"'port' option of viz.LiveViewer must be an integer in [1, 65535]. Got {port}" \
+            in line
+    with socket.socket() as busy:
+        busy.bind(("127.0.0.1", 0))
+        busy.listen()
+        port = busy.getsockname()[1]
+        line = _one_error_line("view", "ur4", "--port", str(port))
+    assert f"cannot listen on 127.0.0.1:{port}: Address already in use" in line
+
+
+def _listening(port: int) -> bool:
+    with socket.socket() as s:
+        return s.connect_ex(("127.0.0.1", port)) == 0
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGKILL])
+def test_the_meshcat_server_ends_with_the_viewer(sig):
+    port = _free_port()
+    proc = subprocess.Popen([sys.executable, "-m", "optarm", "view", "ur4", "--port", str(port)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        line = proc.stdout.readline()
+        assert f"http://127.0.0.1:{port}/static/" in line, proc.stderr.read()
+        assert _listening(port)
+        proc.send_signal(sig)
+        proc.wait(timeout=10)
+        deadline = time.monotonic() + 10
+        while _listening(port) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert not _listening(port), f"the server outlived the viewer ({sig.name})"
+    finally:
+        proc.kill()
+
+
+def test_output_paths_that_cannot_be_written_are_one_line(tmp_path):
+    a_file = tmp_path / "a_file"
+    a_file.write_text("x")
+    problem = str(PROBLEMS_DIR / "constrained_qp_box_elbow_down.toml")
+    study = tmp_path / "study.toml"
+    study.write_text('[study]\nname = "s"\nseed = 1\nsamples = 2\nregime = "random"\n'
+                     'tolerance = 1e-5\ntime_budget = 0.005\nrobots = ["ur4"]\n'
+                     'task = "position"\nrestarts = 0\nmethods = ["qp"]\n')
+    cases = [
+        (("solve", problem, "--plot", str(a_file)), "of optarm solve --plot is a file"),
+        (("solve", problem, "--plot", "/proc/optarm/x"), "Cannot create the output directory"),
+        (("compare", str(study), "--out", str(a_file)), "of run_study is a file"),
+        (("compare", str(study), "--out", "/dev/null"), "of run_study is a file"),
+        (("view", "ur4", "--html", str(a_file / "x.html")), "of optarm view --html is a file"),
+        (("view", "ur4", "--html", str(tmp_path)), "is a folder; name a file in it"),
+        (("view", "ur4", "--html", ""), "must not be empty"),
+        (("view", "ur4", "--html", "/proc/x.html"), "Cannot write /proc/x.html"),
+        (("codegen", "ur4", "--out", "/dev/null"), "is a file"),
+    ]
+    for args, message in cases:
+        assert message in _one_error_line(*args), args
+    assert a_file.read_text() == "x"

@@ -10,6 +10,7 @@ import tomllib
 import warnings
 from pathlib import Path
 
+from optarm._validate import output_directory
 from optarm.errors import OptarmError, ProblemError
 from optarm.experiments import ik, simulation, trajectory, trajopt
 from optarm.experiments.schema import Kind, Outcome, Problem, Reader, expect_checks
@@ -79,7 +80,8 @@ def load_problems(path: str | Path) -> list[Problem]:
 def plot_outcome(outcome: Outcome, directory: str | Path) -> Path:
     """Write the outcome's plot as DIR/<problem name>.png."""
     kind = KINDS[outcome.problem.kind]
-    return kind.plot(outcome, Path(directory) / f"{outcome.problem.name}.png")
+    folder = output_directory(directory, "plot_outcome", own={})
+    return kind.plot(outcome, folder / f"{outcome.problem.name}.png")
 
 
 def scene_of(outcome: Outcome) -> Scene:

@@ -2,16 +2,15 @@
 
 from __future__ import annotations
 
+import os
+import signal
 import subprocess
 import sys
 import time
 from pathlib import Path
-from typing import TYPE_CHECKING
 
+from optarm._validate import as_int
 from optarm.errors import InputError
-
-if TYPE_CHECKING:
-    pass
 
 __all__ = ["LiveViewer", "viewer_js"]
 
@@ -26,18 +25,28 @@ class LiveViewer:
     """A meshcat server process bound to 127.0.0.1, and a ZeroMQ connection to it."""
 
     def __init__(self, port: int | None = None):
+        """Start the server.
+
+        Args:
+            port: the web server's port, 1 to 65535 (None or 0: the first free one from 7000).
+
+        Raises:
+            InputError: a port out of range, or one the server cannot listen on (in use).
+        """
         import zmq
 
-        args = [sys.executable, "-m", "optarm._meshcat_server"]
-        if port is not None:
-            args += ["--port", str(port)]
+        args = [sys.executable, "-m", "optarm._meshcat_server", "--parent", str(os.getpid())]
+        if port is not None and port != 0:
+            args += ["--port", str(as_int("port", port, "viz.LiveViewer", 1, 65535))]
         self.process = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                                         text=True)
         line = self.process.stdout.readline().split()
         if len(line) != 2:
             self.process.kill()
-            raise InputError("The meshcat server did not start: "
-                             + self.process.stderr.read().strip()[-500:])
+            errors = self.process.stderr.read().strip().splitlines()
+            reason = next((e.removeprefix("error: ") for e in errors if e.startswith("error:")),
+                          errors[-1] if errors else "no message")
+            raise InputError(f"The meshcat server did not start: {reason}.")
         self.zmq_url, self.url = line
         self.socket = zmq.Context.instance().socket(zmq.REQ)
         self.socket.connect(self.zmq_url)
@@ -57,11 +66,15 @@ class LiveViewer:
             self.process.kill()
 
     def wait_forever(self) -> None:
-        """Serve until Ctrl-C (or the server exits), then close."""
+        """Serve until Ctrl-C, SIGTERM (or the server exits), then close."""
+        def stop(signum, frame):
+            raise KeyboardInterrupt
+        previous = signal.signal(signal.SIGTERM, stop)
         try:
             while self.process.poll() is None:
                 time.sleep(0.5)
         except KeyboardInterrupt:
             pass
         finally:
+            signal.signal(signal.SIGTERM, previous)
             self.close()

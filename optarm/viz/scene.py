@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import ArrayLike
 
-from optarm._validate import as_batch, as_vector
+from optarm._validate import as_batch, as_vector, output_file
 from optarm.errors import InputError
 from optarm.viz.drawing import CAMERA, RobotDrawing, cylinder_between, meshcat_module
 from optarm.viz.live import LiveViewer, viewer_js
@@ -189,9 +189,12 @@ var v = new MeshCat.Viewer(document.getElementById("meshcat-pane"));
 
     def save_html(self, path: str | Path, title: str = "optarm") -> Path:
         """Write `static_html` to a file; returns its path."""
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(self.static_html(title))
+        path = output_file(path, "Scene.save_html")
+        try:
+            path.write_text(self.static_html(title))
+        except OSError as error:
+            raise InputError(f"Cannot write {path} (Scene.save_html): "
+                             f"{error.strerror or error}.") from None
         return path
 
     def serve(self, port: int | None = None) -> LiveViewer:
