@@ -27,12 +27,14 @@ class OptarmError(Exception):
 
 
 class URDFError(OptarmError):
-    """A URDF file is missing, unreadable or malformed."""
+    """A robot file (URDF, xacro, MJCF) is missing, unreadable or malformed."""
 
     def __init__(self, path: str, reason: str):
         self.path = path
         self.reason = reason
-        super().__init__(f"Cannot read the URDF '{path}': {reason}")
+        kind = "MJCF file" if path.endswith((".xml", ".mjcf")) else (
+            "xacro file" if path.endswith(".xacro") else "URDF")
+        super().__init__(f"Cannot read the {kind} '{path}': {reason}")
 
 
 class UnsupportedJointError(URDFError):

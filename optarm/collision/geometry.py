@@ -16,6 +16,7 @@ import numpy as np
 import pinocchio as pin
 
 from optarm.robot.registry import mesh_dirs
+from optarm.robot.urdf import parser_console
 
 if TYPE_CHECKING:
     from optarm.robot import Robot
@@ -75,15 +76,22 @@ def link_points(robot: Robot) -> tuple[dict[int, np.ndarray], str]:
     """Geometry points per body (joint index, -1 the base) in that joint's frame, and the kind.
 
     The collision geometry, else the visual geometry (Pinocchio's URDF geometry loading);
-    ({}, "none") when neither loads (no URDF file, meshes that do not resolve).
+    ({}, "none") when neither loads (no robot file, meshes that do not resolve). MJCF models
+    through Pinocchio's MJCF geometry loading.
     """
-    if robot.urdf_path is None or robot.pinocchio_model is None:
+    if robot.pinocchio_model is None or (robot.urdf is None and robot.mjcf_path is None):
         return {}, "none"
     for kind, flag in (("collision", pin.GeometryType.COLLISION),
                        ("visual", pin.GeometryType.VISUAL)):
         try:
-            geometry = pin.buildGeomFromUrdf(robot.pinocchio_model, robot.urdf_path, flag,
-                                             package_dirs=[str(d) for d in mesh_dirs(robot)])
+            with parser_console():
+                if robot.urdf is not None:
+                    geometry = pin.buildGeomFromUrdfString(
+                        robot.pinocchio_model, robot.urdf, flag,
+                        package_dirs=[str(d) for d in mesh_dirs(robot)])
+                else:
+                    geometry = pin.buildGeomFromMJCF(robot.pinocchio_model, robot.mjcf_path,
+                                                     flag)
         except (RuntimeError, ValueError, OSError):
             continue
         out: dict[int, list[np.ndarray]] = {}

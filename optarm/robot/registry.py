@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import functools
 import importlib.metadata
+import os
 from pathlib import Path
 
 from optarm.compile import store
@@ -63,7 +64,7 @@ def mesh_dirs(robot: Robot) -> list[Path]:
     folder when installed (the shipped URDFs point at its meshes).
     """
     dirs = [Path(d) for d in robot.package_dirs]
-    if robot.urdf_path:
+    if robot.urdf_path:   # the robot file's folder (URDF, xacro or MJCF)
         dirs += [Path(robot.urdf_path).parent, *Path(robot.urdf_path).parents]
     try:
         dirs.append(example_robot_data_share())
@@ -73,12 +74,14 @@ def mesh_dirs(robot: Robot) -> list[Path]:
 
 
 def load_robot(name: str) -> Robot:
-    """Load a robot by name.
+    """Load a robot by name, or from a robot file.
 
     Args:
         name: "ur4" or "ur5" (shipped with optarm), one of the example-robot-data robots
-            listed by `robot_names()` (needs ``pip install 'optarm[robots]'``), or
-            ``chain<N>``, a generated chain of N revolute joints (`optarm.robot.generated`).
+            listed by `robot_names()` (needs ``pip install 'optarm[robots]'``),
+            ``chain<N>``, a generated chain of N revolute joints (`optarm.robot.generated`),
+            or a path ending in ``.urdf``, ``.xacro`` (`Robot.from_urdf`) or ``.xml`` /
+            ``.mjcf`` (`Robot.from_mjcf`), with the file's default end-effector frame.
 
     Returns:
         The robot, with its default end-effector frame.
@@ -87,6 +90,8 @@ def load_robot(name: str) -> Robot:
         RobotNotFound: the name is unknown (the message lists the known names).
         MissingDependency: the robot comes from example-robot-data, which is not installed.
     """
+    if isinstance(name, (str, os.PathLike)) and str(name).endswith(ROBOT_FILES):
+        return _from_file(str(name))
     if name in SHIPPED:
         file, ee = SHIPPED[name]
         return Robot.from_urdf(URDF_DIR / file, ee_frame=ee, name=name)
@@ -105,9 +110,19 @@ def load_robot(name: str) -> Robot:
                         " Or load any URDF with optarm.Robot.from_urdf(path).")
 
 
+ROBOT_FILES = (".urdf", ".xacro", ".xml", ".mjcf")
+"""Endings of the robot files `load_robot` reads: URDF, xacro, MJCF (.xml, .mjcf)."""
+
+
+def _from_file(path: str) -> Robot:
+    if path.endswith((".xml", ".mjcf")):
+        return Robot.from_mjcf(path)
+    return Robot.from_urdf(path)
+
+
 def robot_from_spec(spec: str) -> Robot:
-    """A robot from a name (`load_robot`) or a path to a URDF file (ending in .urdf)."""
-    return Robot.from_urdf(spec) if spec.endswith(".urdf") else load_robot(spec)
+    """A robot from a name or a robot file (`load_robot`)."""
+    return load_robot(spec)
 
 
 @functools.cache

@@ -8,7 +8,7 @@ solvers build from the model.
 from __future__ import annotations
 
 import os
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from functools import cached_property
 
 import casadi as ca
@@ -19,7 +19,7 @@ from optarm._validate import as_vector
 from optarm.errors import FrameNotFound, InputError
 from optarm.robot.cache import BuildCache
 from optarm.robot.functions import RNEA_DEFAULT, FunctionTable
-from optarm.robot.urdf import read_urdf
+from optarm.robot.urdf import is_urdf_text, read_mjcf, read_urdf
 from optarm.symbolic import GRAVITY, Body, Frame, Joint, SymbolicModel
 
 __all__ = ["Robot"]
@@ -48,12 +48,15 @@ class Robot:
             "forward_dynamics", "energy".
         calls: the `FunctionTable` (evaluators and fast calls of every function).
         build_cache: what solvers built from the model (`optarm.robot.cache.built_once`).
-        urdf_path: where the URDF was read from (None when built from a string).
+        urdf_path: the robot file it was read from (URDF, xacro or MJCF; None for a string).
+        urdf: the URDF text of the robot (a xacro expanded; None for MJCF and hand-built ones).
+        mjcf_path: the MJCF file of a robot read by `from_mjcf` (else None).
     """
 
     def __init__(self, name: str, joints: Sequence[Joint], bodies: Sequence[Body],
                  frames: Sequence[Frame], ee_frame: str | None, pinocchio_model=None,
-                 urdf_path: str | None = None, package_dirs: Sequence[str] = ()):
+                 urdf_path: str | None = None, package_dirs: Sequence[str] = (),
+                 urdf: str | None = None, mjcf_path: str | None = None):
         self.name = name
         self.joints = tuple(joints)
         self.bodies = tuple(bodies)
@@ -65,6 +68,8 @@ class Robot:
         self.ee_frame = self.frame(ee_frame).name
         self.pinocchio_model = pinocchio_model
         self.urdf_path = urdf_path
+        self.urdf = urdf
+        self.mjcf_path = mjcf_path
         self.package_dirs = tuple(str(d) for d in package_dirs)
         self.nq = self.nv = len(self.joints)
         self.joint_names = [j.name for j in self.joints]
@@ -82,28 +87,57 @@ class Robot:
     @classmethod
     def from_urdf(cls, path: str | os.PathLike, ee_frame: str | None = None,
                   package_dirs: Sequence[str | os.PathLike] | None = None,
-                  locked_joints: Sequence[str] = (), name: str | None = None) -> Robot:
-        """Read a robot from a URDF file.
+                  locked_joints: Sequence[str] = (), name: str | None = None,
+                  xacro_args: Mapping[str, str] | None = None) -> Robot:
+        """Read a robot from a URDF file, URDF text or a xacro file.
 
         Args:
-            path: the URDF file.
+            path: a ``.urdf`` file, URDF text (starting with "<"), or a ``.xacro`` file
+                (expanded by the ``xacro`` package: ``pip install 'optarm[robots]'``).
             ee_frame: the end-effector frame; default "ee_link" when the URDF has it, else
                 the last frame of the tree.
             package_dirs: folders in which ``package://`` mesh paths are resolved (meshes are
-                only needed for visualization).
+                only needed for visualization and collision models).
             locked_joints: joint names to fix at their neutral value (e.g. gripper fingers).
             name: robot name; default the URDF's.
+            xacro_args: arguments of a ``.xacro`` file, {name: value} (``name:=value``).
 
         Raises:
-            URDFError: the file is missing or malformed.
+            URDFError: the file is missing or malformed (the parser's reason in one line).
             UnsupportedJointError: a joint type other than revolute, continuous, prismatic or
                 fixed (names the joint and its type).
             FrameNotFound: `ee_frame` is not a frame of the robot.
+            MissingDependency: a ``.xacro`` file without the ``xacro`` package.
         """
-        tree = read_urdf(path, locked_joints)
+        tree = read_urdf(path, locked_joints, xacro_args)
+        source = None if is_urdf_text(path) else str(path)
+        return cls(name or tree.name, tree.joints, tree.bodies, tree.frames, ee_frame,
+                   pinocchio_model=tree.pinocchio_model, urdf_path=source,
+                   package_dirs=package_dirs or (), urdf=tree.urdf)
+
+    @classmethod
+    def from_mjcf(cls, path: str | os.PathLike, ee_frame: str | None = None,
+                  locked_joints: Sequence[str] = (), name: str | None = None) -> Robot:
+        """Read a robot from a MuJoCo MJCF file (through Pinocchio's MJCF parser).
+
+        Hinge and slide joints are the robot's revolute and prismatic joints, bodies and sites
+        its frames (a site is a natural end-effector frame).
+
+        Args:
+            path: the MJCF (``.xml``) file.
+            ee_frame: the end-effector frame (a body or site); default the last frame.
+            locked_joints: joint names to fix at their neutral value.
+            name: robot name; default the model's.
+
+        Raises:
+            URDFError: the file is missing or malformed (the parser's reason).
+            UnsupportedJointError: a free, ball or other joint (names it).
+            FrameNotFound: `ee_frame` is not a body or site of the model.
+        """
+        tree = read_mjcf(path, locked_joints)
         return cls(name or tree.name, tree.joints, tree.bodies, tree.frames, ee_frame,
                    pinocchio_model=tree.pinocchio_model, urdf_path=str(path),
-                   package_dirs=package_dirs or ())
+                   mjcf_path=str(path))
 
     def __repr__(self) -> str:
         return f"Robot({self.name!r}, nq={self.nq}, ee_frame={self.ee_frame!r})"

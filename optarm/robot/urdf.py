@@ -1,26 +1,32 @@
-"""Reading a URDF: Pinocchio's parser reads the file, optarm takes the joint tree from it.
+"""Reading a robot file: Pinocchio's parsers read it, optarm takes the joint tree from it.
 
-Pinocchio is used only as a parser here (a well-kept one); the kinematics and dynamics are
-optarm's own symbolic expressions, built from the `Joint`, `Body` and `Frame` records this
-module returns.
+A URDF (a file or a string), a xacro file (expanded by the ``xacro`` package, arguments
+passable) or a MuJoCo MJCF file. Pinocchio is used only as a parser here (a well-kept one);
+the kinematics and dynamics are optarm's own symbolic expressions, built from the `Joint`,
+`Body` and `Frame` records this module returns. What the parsers print on the console (urdfdom
+writes its errors to the process's stderr) is captured and becomes part of optarm's message.
 """
 
 from __future__ import annotations
 
+import contextlib
 import os
+import sys
+import tempfile
 import warnings
 import xml.etree.ElementTree as ET
-from collections.abc import Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
 
-from optarm.errors import UnsupportedJointError, URDFError, URDFWarning
+from optarm.errors import MissingDependency, UnsupportedJointError, URDFError, URDFWarning
 from optarm.symbolic import Body, Frame, Joint
 
-__all__ = ["JointTree", "read_urdf", "check_urdf_text", "read_tree", "URDF_JOINT_TYPES"]
+__all__ = ["JointTree", "read_urdf", "read_mjcf", "check_urdf_text", "read_tree",
+           "parser_console", "URDF_JOINT_TYPES", "is_urdf_text"]
 
 URDF_JOINT_TYPES = ("revolute", "continuous", "prismatic", "fixed")
 """The URDF joint types optarm models."""
@@ -51,6 +57,47 @@ class JointTree:
     bodies: tuple[Body, ...]
     frames: tuple[Frame, ...]
     pinocchio_model: pin.Model
+    urdf: str | None = None
+    """The URDF text it was read from (expanded for xacro; None for MJCF)."""
+
+
+@contextlib.contextmanager
+def parser_console() -> Iterator[list[str]]:
+    """Capture what native parsers write to the process's stderr (file descriptor 2).
+
+    urdfdom prints its errors there (several lines each) before Pinocchio raises; the lines are
+    collected into the yielded list instead, so that the user sees one message of optarm's.
+    """
+    lines: list[str] = []
+    try:
+        sys.stderr.flush()
+        saved = os.dup(2)
+    except (OSError, ValueError):   # no usable descriptor 2: nothing to capture
+        yield lines
+        return
+    with tempfile.TemporaryFile() as sink:
+        os.dup2(sink.fileno(), 2)
+        try:
+            yield lines
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            sink.seek(0)
+            lines.extend(line.strip() for line in sink.read().decode(errors="replace")
+                         .splitlines() if line.strip())
+
+
+def _parser_reason(error: BaseException, console: list[str]) -> str:
+    """The parser's own first error line (urdfdom's), else its exception, in one line."""
+    first = next((line.removeprefix("Error:").strip() for line in console
+                  if line.startswith("Error:")), "")
+    message = " ".join(str(error).split())
+    return f"{first} ({message})" if first else message
+
+
+def is_urdf_text(source: object) -> bool:
+    """Whether `source` is URDF text rather than a path (it starts with "<")."""
+    return isinstance(source, str) and source.lstrip().startswith("<")
 
 
 def check_urdf_text(path: str, text: str) -> None:
@@ -202,6 +249,7 @@ def read_tree(model: pin.Model, path: str) -> tuple[list[Joint], list[Body], lis
         else:
             lower = float(model.lowerPositionLimit[iq])
             upper = float(model.upperPositionLimit[iq])
+        _check_parsed(path, model, i, axis, lower, upper)
         joints.append(Joint(
             name=model.names[i], kind=kind, parent=model.parents[i] - 1,
             rotation=np.array(placement.rotation), translation=np.array(placement.translation),
@@ -227,29 +275,119 @@ def read_tree(model: pin.Model, path: str) -> tuple[list[Joint], list[Body], lis
     return joints, bodies, frames
 
 
-def read_urdf(path: str | os.PathLike, locked_joints: Sequence[str] = ()) -> JointTree:
-    """Read a URDF file into a `JointTree`.
+def _check_parsed(path: str, model: pin.Model, i: int, axis: np.ndarray, lower: float,
+                  upper: float) -> None:
+    """What every format's parsed joint and body must satisfy (URDF text is checked before)."""
+    name = model.names[i]
+    if not np.isfinite(axis).all() or np.linalg.norm(axis) < 1e-9:
+        raise URDFError(path, f"joint '{name}' has a zero or non-finite axis {axis.tolist()}")
+    if np.isnan([lower, upper]).any() or lower > upper:
+        raise URDFError(path, f"joint '{name}' has limits lower {lower} > upper {upper}")
+    inertia = model.inertias[i]
+    values = np.r_[inertia.mass, np.ravel(inertia.lever), np.ravel(inertia.inertia)]
+    if not np.isfinite(values).all() or inertia.mass < 0:
+        raise URDFError(path, f"the body moved by joint '{name}' has a negative or non-finite "
+                        f"mass or inertia (mass {inertia.mass})")
+    if np.linalg.eigvalsh(np.asarray(inertia.inertia)).min() < -1e-9 * max(1.0, inertia.mass):
+        raise URDFError(path, f"the body moved by joint '{name}' has an inertia that is not "
+                        "positive semi-definite")
+
+
+def read_urdf(source: str | os.PathLike, locked_joints: Sequence[str] = (),
+              xacro_args: Mapping[str, str] | None = None) -> JointTree:
+    """Read a URDF file, URDF text or a xacro file into a `JointTree`.
 
     Args:
-        path: the URDF file.
+        source: a ``.urdf`` path, URDF text (starting with "<"), or a ``.xacro`` path (expanded
+            with the ``xacro`` package).
         locked_joints: joint names to fix at their neutral value (e.g. gripper fingers).
+        xacro_args: xacro arguments (``name:=value``) for a ``.xacro`` file.
 
     Raises:
-        URDFError: the file is missing, malformed, locks unknown joints or has no moving joint.
+        URDFError: the file is missing, malformed (with the parser's own reason), locks
+            unknown joints or has no moving joint; xacro refused the file or its arguments.
         UnsupportedJointError: a joint type other than revolute, continuous, prismatic or fixed.
+        MissingDependency: a ``.xacro`` file without the ``xacro`` package.
+    """
+    if is_urdf_text(source):
+        path, text = "<string>", str(source)
+    else:
+        path = str(source)
+        if not os.path.isfile(path):
+            raise URDFError(path, "no such file")
+        if path.endswith(".xacro"):
+            text = _expand_xacro(path, xacro_args or {})
+        else:
+            if xacro_args:
+                raise URDFError(path, "xacro arguments apply to .xacro files only")
+            try:
+                text = Path(path).read_text()
+            except (OSError, UnicodeDecodeError) as error:
+                raise URDFError(path, str(error)) from None
+    check_urdf_text(path, text)
+    with parser_console() as console:
+        try:
+            model = pin.buildModelFromXML(text)
+        except Exception as error:  # Pinocchio raises bare RuntimeError/ValueError
+            failure = error
+        else:
+            failure = None
+    if failure is not None:
+        raise URDFError(path, "the URDF parser refused it: "
+                        + _parser_reason(failure, console)) from None
+    return _tree(path, model, locked_joints, text)
+
+
+def _expand_xacro(path: str, arguments: Mapping[str, str]) -> str:
+    """The URDF text of a xacro file (its includes and $(find ...) resolved by xacro)."""
+    try:
+        import xacro
+    except ImportError:
+        raise MissingDependency("xacro", "robots", "Reading a .xacro file") from None
+    mappings = {str(k): str(v) for k, v in arguments.items()}
+    with parser_console() as console:
+        try:
+            document = xacro.process_file(path, mappings=mappings)
+        except Exception as error:  # xacro raises XacroException, IOError, NameError, ...
+            failure = error
+        else:
+            failure = None
+    if failure is not None:
+        details = " ".join(console[:2])
+        raise URDFError(path, f"xacro could not expand it: {' '.join(str(failure).split())}"
+                        + (f" ({details})" if details else "")) from None
+    return document.toxml()
+
+
+def read_mjcf(path: str | os.PathLike, locked_joints: Sequence[str] = ()) -> JointTree:
+    """Read a MuJoCo MJCF file (Pinocchio's MJCF parser) into a `JointTree`.
+
+    Hinge and slide joints become revolute and prismatic joints (their ``range`` the limits),
+    bodies and sites become frames. Free, ball and other joints are refused by name.
+
+    Raises:
+        URDFError: the file is missing or malformed, or its model has no moving joint, a zero
+            axis or impossible inertias (naming the joint).
+        UnsupportedJointError: a joint other than hinge or slide.
     """
     path = str(path)
     if not os.path.isfile(path):
         raise URDFError(path, "no such file")
-    try:
-        text = Path(path).read_text()
-    except (OSError, UnicodeDecodeError) as error:
-        raise URDFError(path, str(error)) from None
-    check_urdf_text(path, text)
-    try:
-        model = pin.buildModelFromXML(text)
-    except Exception as error:  # Pinocchio raises bare RuntimeError/ValueError
-        raise URDFError(path, f"the URDF parser refused it: {error}") from None
+    with parser_console() as console:
+        try:
+            model = pin.buildModelFromMJCF(path)
+        except Exception as error:  # Pinocchio raises bare RuntimeError/ValueError
+            failure = error
+        else:
+            failure = None
+    if failure is not None:
+        raise URDFError(path, "the MJCF parser refused it: "
+                        + _parser_reason(failure, console)) from None
+    return _tree(path, model, locked_joints, None)
+
+
+def _tree(path: str, model: pin.Model, locked_joints: Sequence[str],
+          urdf: str | None) -> JointTree:
     if locked_joints:
         unknown = [j for j in locked_joints if not model.existJointName(j)]
         if unknown:
@@ -260,7 +398,7 @@ def read_urdf(path: str | os.PathLike, locked_joints: Sequence[str] = ()) -> Joi
         raise URDFError(path, "the robot has no moving joint")
     joints, bodies, frames = read_tree(model, path)
     _warn_massless(path, joints, bodies)
-    return JointTree(model.name, tuple(joints), tuple(bodies), tuple(frames), model)
+    return JointTree(model.name, tuple(joints), tuple(bodies), tuple(frames), model, urdf)
 
 
 def _warn_massless(path: str, joints: list[Joint], bodies: list[Body]) -> None:

@@ -99,9 +99,9 @@ class RobotDrawing:
 
     def _add_meshes(self, color: int | None) -> bool:
         mc = meshcat_module()
-        if not self.robot.urdf_path:
+        if self.robot.urdf is None:
             return False
-        root = ET.parse(self.robot.urdf_path).getroot()
+        root = ET.fromstring(self.robot.urdf)
         search = mesh_dirs(self.robot)
         frames = set(self.robot.frame_names)
         visuals = []

@@ -1,0 +1,153 @@
+"""Robots from xacro, URDF text and MJCF, checked against Pinocchio; parser output captured."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import numpy as np
+import pinocchio as pin
+import pytest
+from conftest import DATA, TOL_DYNAMICS, TOL_KINEMATICS
+
+import optarm
+from optarm.cli import main
+from optarm.robot.registry import URDF_DIR
+
+XACRO = DATA / "ur5.urdf.xacro"
+MJCF = DATA / "arm5.mjcf.xml"
+
+
+def _against_pinocchio(robot: optarm.Robot, model: pin.Model, frame: str, seed: int) -> None:
+    """FK, the frame Jacobian (world-aligned), RNEA and the mass matrix at seeded states."""
+    data = model.createData()
+    fid = model.getFrameId(frame)
+    rng = np.random.default_rng(seed)
+    for _ in range(10):
+        q = rng.uniform(robot.lower, robot.upper)
+        qd, qdd = rng.uniform(-1, 1, robot.nq), rng.uniform(-1, 1, robot.nq)
+        pin.framesForwardKinematics(model, data, q)
+        assert np.abs(robot.fk(q, frame) - data.oMf[fid].homogeneous).max() < TOL_KINEMATICS
+        J = pin.computeFrameJacobian(model, data, q, fid, pin.LOCAL_WORLD_ALIGNED)
+        assert np.abs(robot.jacobian(q, frame) - J).max() < TOL_KINEMATICS
+        assert np.abs(robot.rnea(q, qd, qdd) - pin.rnea(model, data, q, qd, qdd)).max() \
+            < TOL_DYNAMICS
+        M = pin.crba(model, data, q)
+        assert np.abs(robot.mass_matrix(q) - (np.triu(M) + np.triu(M, 1).T)).max() \
+            < TOL_DYNAMICS
+
+
+def test_a_xacro_of_the_shipped_ur5_is_the_ur5():
+    pytest.importorskip("xacro")
+    robot = optarm.Robot.from_urdf(XACRO)
+    shipped = optarm.load_robot("ur5")
+    assert robot.joint_names == shipped.joint_names and robot.ee_frame == "ee_link"
+    assert np.array_equal(robot.lower, shipped.lower)
+    assert np.array_equal(robot.effort_limit, shipped.effort_limit)
+    # the reference: Pinocchio's own model of the shipped URDF file (not of the expansion)
+    _against_pinocchio(robot, pin.buildModelFromUrdf(str(URDF_DIR / "ur5.urdf")), "ee_link", 5)
+    assert robot.urdf_path == str(XACRO) and "<robot" in robot.urdf
+    assert "<xacro:" not in robot.urdf and "${" not in robot.urdf
+
+
+def test_xacro_arguments_are_passed():
+    pytest.importorskip("xacro")
+    robot = optarm.Robot.from_urdf(XACRO, xacro_args={"prefix": "left_", "tool_length": "0.2"},
+                                   ee_frame="left_ee_link")
+    assert robot.joint_names[0] == "left_shoulder_pan_joint"
+    shipped = optarm.load_robot("ur5")
+    q = np.random.default_rng(2).uniform(-3, 3, 6)
+    T, T0 = robot.fk(q), shipped.fk(q)
+    # the flange runs along wrist_3's y: 0.2 m instead of 0.0823 m
+    offset = shipped.fk(q, "wrist_3_link")[:3, :3] @ np.array([0.0, 0.2 - 0.0823, 0.0])
+    assert np.abs(T[:3, 3] - (T0[:3, 3] + offset)).max() < 1e-12
+    assert np.abs(T[:3, :3] - T0[:3, :3]).max() < 1e-12
+
+
+def test_urdf_text_reads_as_the_file():
+    text = (URDF_DIR / "ur5.urdf").read_text()
+    robot = optarm.Robot.from_urdf(text)
+    assert robot.urdf_path is None and robot.urdf == text and robot.name == "ur5"
+    _against_pinocchio(robot, pin.buildModelFromUrdf(str(URDF_DIR / "ur5.urdf")), "ee_link", 6)
+
+
+def test_an_mjcf_arm_against_pinocchio():
+    robot = optarm.Robot.from_mjcf(MJCF, ee_frame="tool")
+    assert robot.nq == 5 and robot.joint_types == ["revolute"] * 4 + ["prismatic"]
+    assert np.allclose(robot.lower, [-2.9, -1.8, -2.5, -3.0, 0.0])
+    assert np.allclose(robot.upper, [2.9, 1.8, 2.5, 3.0, 0.1])
+    assert robot.urdf is None and robot.mjcf_path == str(MJCF)
+    model = pin.buildModelFromMJCF(str(MJCF))
+    for frame in ("tool", "link2", "slider"):
+        _against_pinocchio(robot, model, frame, 7)
+    # and IK on it, within its limits
+    target = robot.fk(np.array([0.5, -0.4, 0.9, 0.3, 0.05]), "tool")
+    result = optarm.ik.solve(robot, optarm.ik.Position(target[:3, 3]), np.zeros(5), method="qp")
+    assert result.converged and (result.q >= robot.lower).all() and (result.q <= robot.upper).all()
+
+
+def test_an_mjcf_arm_has_capsules_from_its_geoms():
+    from optarm.collision import CollisionModel
+
+    model = CollisionModel(optarm.Robot.from_mjcf(MJCF, ee_frame="tool"))
+    assert {"link1", "link2", "link3", "link4"} <= set(model.capsules)
+    d = model.distances(np.zeros(5))
+    assert d.shape == (len(model.pairs),) and np.isfinite(d).all()
+
+
+def test_load_robot_and_info_take_robot_files(capsys):
+    pytest.importorskip("xacro")
+    assert optarm.load_robot(str(MJCF)).ee_frame == "tool"
+    assert optarm.load_robot(str(XACRO)).nq == 6
+    assert main(["info", str(MJCF)]) == 0
+    out = capsys.readouterr().out
+    assert "optarm_test_arm: 5 moving joints, end-effector frame 'tool'" in out
+    assert "j5     prismatic  (1 0 0)  0      0.1" in out
+    assert main(["info", str(XACRO)]) == 0
+    assert "ur5: 6 moving joints" in capsys.readouterr().out
+
+
+def test_bad_robot_files_are_one_clear_error(tmp_path):
+    pytest.importorskip("xacro")
+    broken = tmp_path / "broken.urdf.xacro"
+    broken.write_text(XACRO.read_text().replace("${half_pi}", "${no_such_property}", 1))
+    with pytest.raises(optarm.URDFError, match="Cannot read the xacro file .*xacro could not "
+                                               "expand it: .*no_such_property"):
+        optarm.Robot.from_urdf(broken)
+    free = tmp_path / "free.xml"
+    free.write_text(MJCF.read_text().replace('<joint name="j1" type="hinge" axis="0 0 1" '
+                                             'range="-2.9 2.9" limited="true"/>',
+                                             '<freejoint name="j1"/>'))
+    with pytest.raises(optarm.UnsupportedJointError, match="'j1'"):
+        optarm.Robot.from_mjcf(free)
+    malformed = tmp_path / "malformed.xml"
+    malformed.write_text("<mujoco><worldbody><body></mujoco>")
+    with pytest.raises(optarm.URDFError, match="Cannot read the MJCF file .*the MJCF parser "
+                                               "refused it"):
+        optarm.Robot.from_mjcf(malformed)
+    with pytest.raises(optarm.URDFError, match="xacro arguments apply to .xacro files only"):
+        optarm.Robot.from_urdf(URDF_DIR / "ur5.urdf", xacro_args={"a": "1"})
+    with pytest.raises(optarm.URDFError, match="no such file"):
+        optarm.Robot.from_mjcf(tmp_path / "missing.xml")
+
+
+def test_a_missing_xacro_package_says_what_to_install(monkeypatch):
+    monkeypatch.setitem(sys.modules, "xacro", None)
+    with pytest.raises(optarm.MissingDependency, match=r"pip install 'optarm\[robots\]'"):
+        optarm.Robot.from_urdf(XACRO)
+
+
+def test_the_urdf_parsers_console_output_becomes_one_line(tmp_path):
+    """urdfdom prints several lines per error on the process's stderr; the user sees one."""
+    bad = tmp_path / "bad.urdf"
+    bad.write_text('<robot name="r"><link name="a"/><link name="b"><inertial><mass value="1"/>'
+                   '<inertia ixx="1" iyy="1" izz="1" ixy="0" ixz="0" iyz="0"/></inertial>'
+                   '</link><joint name="j" type="revolute"><parent link="a"/><child link="b"/>'
+                   '<origin xyz="0 0 q"/><axis xyz="0 0 1"/><limit lower="-1" upper="1"/>'
+                   '</joint></robot>')
+    proc = subprocess.run([sys.executable, "-m", "optarm", "info", str(bad)],
+                          capture_output=True, text=True)
+    assert proc.returncode == 2 and proc.stdout == ""
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1, proc.stderr
+    assert "Unable to parse component [q] to a double" in lines[0]
