@@ -79,6 +79,14 @@ def _frame_id(robot: Robot) -> int:
     return [i for i, f in enumerate(robot.pinocchio_model.frames) if f.name == robot.ee_frame][0]
 
 
+def _urdf_of(robot: Robot, peer: str) -> str:
+    """The robot's URDF text (peers that read URDF only refuse MJCF robots by name)."""
+    if robot.urdf is None:
+        raise PeerError(peer, robot.name, "it reads URDF only, and this robot has no URDF "
+                        "(read from MJCF or built by hand)")
+    return robot.urdf
+
+
 def _to_optarm(robot: Robot, q_pin: np.ndarray) -> np.ndarray:
     model = robot.pinocchio_model
     out = np.empty(robot.nq)
@@ -143,8 +151,7 @@ def tracik(robot: Robot, tolerance: float, budget: float) -> Peer:
         from trac_ik import TracIK
     except ImportError:
         raise MissingDependency("pytracik", "peers", "The 'tracik' peer") from None
-    text = Path(robot.urdf_path).read_text()
-    text = re.sub(r"<safety_controller[^>]*/>", "", text)
+    text = re.sub(r"<safety_controller[^>]*/>", "", _urdf_of(robot, "tracik"))
     root = re.search(r'<link\s+name="([^"]+)"', text).group(1)
     base = root
     if root != "world":
@@ -223,9 +230,10 @@ RTB_ILIMIT, RTB_SLIMIT = 30, 100
 def rtb_lm(robot: Robot, tolerance: float, budget: float) -> Peer:
     """roboticstoolbox-python's C++ Levenberg-Marquardt IK (``ets.ik_LM``) with joint limits.
 
-    Its defaults (method "chan", k = 1, ilimit 30, slimit 100); ``tol`` is on its error
-    E = ½eᵀe, so tolerance² (a pose error about the tolerance per axis). It has no time budget.
-    Its own verdict: ``solution.success``.
+    Its defaults (method "chan", k = 1, ilimit 30, slimit 100); ``tol`` bounds its residual
+    E = ½eᵀe, so ½·tolerance²: ‖e‖ below the tolerance, hence every component (in any frame)
+    too, and its own verdict (``solution.success``) never claims what the study's test refuses.
+    It has no time budget.
     """
     try:
         import roboticstoolbox as rtb
@@ -233,7 +241,7 @@ def rtb_lm(robot: Robot, tolerance: float, budget: float) -> Peer:
         raise MissingDependency("roboticstoolbox-python", "peers", "The 'rtb-lm' peer") from None
 
     # its xacro step resolves every package:// mesh: hand it a copy without geometry
-    root = ET.parse(robot.urdf_path).getroot()
+    root = ET.fromstring(_urdf_of(robot, "rtb-lm"))
     for link in root.findall("link"):
         for tag in ("visual", "collision"):
             for element in link.findall(tag):
@@ -248,14 +256,14 @@ def rtb_lm(robot: Robot, tolerance: float, budget: float) -> Peer:
         raise PeerError("rtb-lm", robot.name, f"rtb found {ets.n} joints instead of {robot.nq}")
 
     def solve(T_target, seed):
-        solution = ets.ik_LM(T_target, q0=seed, tol=tolerance**2, joint_limits=True,
+        solution = ets.ik_LM(T_target, q0=seed, tol=0.5 * tolerance**2, joint_limits=True,
                              ilimit=RTB_ILIMIT, slimit=RTB_SLIMIT)
         if solution.success:
             return np.asarray(solution.q, dtype=float), True
         return seed.copy(), False
     return Peer("rtb-lm", "roboticstoolbox-python",
                 {"method": "chan", "ilimit": RTB_ILIMIT, "slimit": RTB_SLIMIT,
-                 "tol": tolerance**2, "joint_limits": True}, solve)
+                 "tol": 0.5 * tolerance**2, "joint_limits": True}, solve)
 
 
 PEERS: dict[str, Callable[[Robot, float, float], Peer]] = {

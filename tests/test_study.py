@@ -122,6 +122,9 @@ def test_peers_run_side_by_side(tmp_path):
     summary = {s["method"]: s for s in summarize(rows)}
     assert set(summary) == {"qp", "tracik", "rtb-lm", "pinocchio-dls", "pink"}
     assert summary["tracik"]["success_rate"] >= 0.75 and summary["qp"]["success_rate"] >= 0.9
+    # told the study's tolerance, a solver that claims success has it (own verdict sound)
+    for method in ("qp", "tracik", "rtb-lm"):
+        assert summary[method]["claimed_not_solved"] == 0, method
 
 
 def test_tracik_is_judged_as_its_own_check_judges_it(tmp_path):

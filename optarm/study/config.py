@@ -21,7 +21,7 @@ METHODS = (*OPTARM_METHODS, "tracik", "pinocchio-dls", "pink", "rtb-lm")
 STUDY_KEYS = ("name", "seed", "samples", "regime", "tolerance", "time_budget", "robots",
               "methods", "task", "restarts", "targets", "description")
 METHOD_KEYS = ("solver", "line_search", "damping", "max_iter", "restarts", "wrap", "tol",
-               "error_damping")
+               "error_damping", "error_tol")
 
 
 @dataclass

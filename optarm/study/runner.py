@@ -114,8 +114,7 @@ def _solver(study: Study, robot_name: str, method: str):
         return _SOLVERS[key]
     robot = shared_robot(robot_name)
     if method in OPTARM_METHODS:
-        if method != "gauss-newton":
-            options.setdefault("restarts", study.restarts)
+        _study_defaults(study, method, options)
 
         def solve(samples: list[Sample]) -> list[Solved]:
             seeds = None if method == "gauss-newton" else np.array([s[0] for s in samples])
@@ -148,6 +147,17 @@ def _solver(study: Study, robot_name: str, method: str):
         solve([(0, task, T, _guess(study, robot, 0))])
     _SOLVERS[key] = solve
     return solve
+
+
+def _study_defaults(study: Study, method: str, options: dict[str, Any]) -> None:
+    """Set what a study tells optarm's methods unless their table says otherwise.
+
+    Its restarts, and its tolerance as the task-error norm a converged solve reaches (as
+    TRAC-IK gets its epsilon and rtb its tol): a solve claims success only within it.
+    """
+    if method != "gauss-newton":
+        options.setdefault("restarts", study.restarts)
+    options.setdefault("error_tol", study.tolerance)
 
 
 def _message(error: BaseException) -> str:
@@ -249,9 +259,9 @@ def _optarm_settings(study: Study, method: str) -> str:
     values = {f.name: f.default for f in dataclasses.fields(options_type)
               if (isinstance(f.default, (bool, int, float, str)) or f.default is None)
               and f.name not in _NOT_SETTINGS}
-    if "restarts" in values:
-        values["restarts"] = study.restarts
-    values.update(study.options.get(method, {}))
+    given = dict(study.options.get(method, {}))
+    _study_defaults(study, method, given)
+    values.update(given)
     return f"optarm {package_version('optarm')}; " + _settings_text(values)
 
 
