@@ -66,6 +66,9 @@ class Reader:
     used: set[str] = field(default_factory=set)
 
     def __post_init__(self):
+        if not isinstance(self.values, dict):
+            raise ProblemError(f"{self.path}: [{self.table}] must be a table (keys = values). "
+                               f"Got {_shown(self.values)}.")
         unknown = sorted(set(self.values) - set(self.allowed))
         if unknown:
             raise ProblemError(f"{self.path}: unknown key(s) {unknown} in [{self.table}]; "

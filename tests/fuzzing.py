@@ -1,0 +1,275 @@
+"""Mutated inputs, as a careless or hostile user writes them, for the property tests and the fuzz
+benchmark (`benchmarks/fuzz_inputs.py`).
+
+Each target takes ``draw(options, label)``, a function that picks one of `options`: hypothesis
+(``data.draw(st.sampled_from(options))``) in the tests, a seeded random generator in the
+benchmark. A target runs its input and returns normally or raises; the only exception a user
+may see is an `OptarmError`. Targets also check properties of what they return (a robot that
+loads has finite kinematics and dynamics; a converged constrained IK result is within its
+limits; a simulation log is finite).
+"""
+
+from __future__ import annotations
+
+import math
+import re
+import tomllib
+import warnings
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+ROOT = Path(__file__).parents[1]
+PROBLEM_FILES = sorted(p for p in (ROOT / "problems").glob("*.toml")
+                       if not p.name.startswith(("trajopt", "retime")))  # the solver kinds: slower
+STUDY_FILES = sorted((ROOT / "problems" / "studies").glob("*.toml"))
+UR4_URDF = ROOT / "optarm" / "urdf" / "ur4.urdf"
+
+Draw = Callable[[Sequence[Any], str], Any]
+
+
+def mostly(valid: Sequence[Any], hostile: Sequence[Any]) -> list[Any]:
+    """Options where the valid ones come up about four times as often as the hostile ones
+    (several hostile arguments in one call would otherwise almost never leave a valid call)."""
+    return [*valid] * max(1, 4 * len(hostile) // max(1, len(valid))) + [*hostile]
+
+HOSTILE_NUMBERS = [0, -1, 1, 3, 10**18, -10**18, 2**63 - 1, 10**100, 1e308, -1e308, 1e-320,
+                   1e-12, 0.0, -0.0, math.nan, math.inf, -math.inf]
+HOSTILE_TEXT = ["abc", "", "pi/0", "-" * 500 + "1", "1e999", "2**2**2**2**2", "é", "x" * 5000]
+HOSTILE = [*HOSTILE_NUMBERS, *HOSTILE_TEXT, True, False, None, [], [0, 1, 1e308, math.nan, "x"],
+           [[1, 2], [3]], [1.0] * 7, {"a": 1}]
+"""Values where numbers, names, flags and vectors go."""
+
+
+# -- files ----------------------------------------------------------------------------------------
+
+def _toml_value(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        if math.isnan(v):
+            return "nan"
+        return ("inf" if v > 0 else "-inf") if math.isinf(v) else repr(v)
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(v, dict):
+        return "{" + ", ".join(f"{k} = {_toml_value(x)}" for k, x in v.items()) + "}"
+    return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+
+
+def _toml(data: dict) -> str:
+    out = []
+    for table, values in data.items():
+        if isinstance(values, dict):
+            nested = {k: v for k, v in values.items() if isinstance(v, dict)}
+            out.append(f"[{table}]\n" + "".join(f"{k} = {_toml_value(v)}\n"
+                                                for k, v in values.items() if k not in nested))
+            out += [f"[{table}.{k}]\n" + "".join(f"{kk} = {_toml_value(vv)}\n"
+                                                 for kk, vv in v.items())
+                    for k, v in nested.items()]
+    return "".join(out)
+
+
+def _mutated_toml(draw: Draw, files: Sequence[Path]) -> str:
+    """A shipped file with one value replaced (None: the key removed) or a table emptied."""
+    path = draw(files, "file")
+    data = tomllib.loads(path.read_text())
+    table = draw(sorted(t for t in data if isinstance(data[t], dict) and data[t]), "table")
+    values = data[table]
+    nested = [k for k, v in values.items() if isinstance(v, dict) and v]
+    if nested and draw([False, True], "nested"):
+        values = values[draw(sorted(nested), "subtable")]
+    key = draw(sorted(values), "key")
+    value = draw(HOSTILE, "value")
+    if value is None:
+        del values[key]
+    else:
+        values[key] = value
+    return _toml(data)
+
+
+def problem_file(draw: Draw, folder: Path) -> None:
+    """Load and run a mutated problem file."""
+    from optarm.experiments import load_problem, run_problem
+
+    path = folder / "mutated.toml"
+    path.write_text(_mutated_toml(draw, PROBLEM_FILES))
+    run_problem(load_problem(path))
+
+
+def study_file(draw: Draw, folder: Path) -> None:
+    """Load a mutated study file (running it is the study tests' job)."""
+    from optarm.study import load_study
+
+    path = folder / "mutated.toml"
+    path.write_text(_mutated_toml(draw, STUDY_FILES))
+    load_study(path)
+
+
+# -- URDF ------------------------------------------------------------------------------------------
+
+_ATTRIBUTE = re.compile(r'(\w+)="([^"]*)"')
+
+
+def mutated_urdf(draw: Draw) -> str:
+    """The shipped ur4 with one attribute value replaced, one element removed, or one joint's
+    parent or child renamed (loops, two parents, missing links)."""
+    text = UR4_URDF.read_text()
+    kind = draw(["attribute", "element", "link"], "mutation")
+    if kind == "attribute":
+        spots = [m for m in _ATTRIBUTE.finditer(text) if m.group(1) != "filename"]
+        spot = draw(spots, "attribute")
+        value = draw([*map(str, HOSTILE_NUMBERS), *HOSTILE_TEXT, "0 0 0", "1e-320 0 0",
+                      "nan 0 1", "1 2", "1 2 3 4", "-1", "0"], "value")
+        return text[:spot.start(2)] + value.replace('"', "") + text[spot.end(2):]
+    if kind == "element":
+        tags = ["<inertial>", "<limit ", "<axis ", "<origin ", "<mass ", "<inertia ",
+                "<parent ", "<child "]
+        tag = draw(tags, "tag")
+        starts = [m.start() for m in re.finditer(re.escape(tag), text)]
+        start = draw(starts, "which")
+        end = text.index("</inertial>", start) + 11 if tag == "<inertial>" else \
+            text.index(">", start) + 1
+        return text[:start] + text[end:]
+    links = re.findall(r'<link name="([^"]+)"', text) + ["no_such_link"]
+    spots = list(re.finditer(r'<(parent|child) link="([^"]+)"', text))
+    spot = draw(spots, "joint end")
+    return text[:spot.start(2)] + draw(links, "link") + text[spot.end(2):]
+
+
+def urdf_text(draw: Draw, folder: Path) -> None:
+    """Load a mutated URDF; what loads must have finite kinematics and dynamics."""
+    import optarm
+
+    path = folder / "mutated.urdf"
+    path.write_text(mutated_urdf(draw))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        robot = optarm.Robot.from_urdf(path)
+    q = np.linspace(-0.5, 0.5, robot.nq)
+    assert np.isfinite(robot.fk(q)).all() and np.isfinite(robot.jacobian(q)).all()
+    assert np.isfinite(robot.mass_matrix(q)).all() and np.isfinite(robot.gravity(q)).all()
+
+
+# -- ik.solve --------------------------------------------------------------------------------------
+
+IK_KEYWORDS = ["line_search", "damping", "tol", "max_iter", "beta", "wrap", "limits", "solver",
+               "error_tol", "restarts", "time_budget", "seed", "error_damping", "posture",
+               "min_distance", "collision"]
+
+
+def ik_call(draw: Draw, folder: Path) -> None:
+    """ik.solve with hostile methods, tasks, guesses and options on the ur4; a converged result
+    of a constrained method is within its limits."""
+    import optarm
+    from optarm import ik
+
+    robot = _robot("ur4")
+    method = draw(mostly(["gauss-newton", "qp", "nlp", "qp"], [*HOSTILE[:4], "newton", None]),
+                  "method")
+    reachable = robot.fk(np.array([0.3, -0.5, 0.8, 0.2]))
+    task = draw(mostly([ik.Position(reachable[:3, 3]), ik.Pose(reachable),
+                        ik.PositionRoll(np.r_[reachable[:3, 3], 0.3]), ik.Position([3.0, 0, 0])],
+                       ["position", None, reachable]), "task")
+    q_init = draw(mostly([np.zeros(4), np.full(4, 10.0), np.zeros(4).astype(">f8"),
+                          [0, 0, 0, 0]], [np.zeros(3), np.full(4, np.nan), "abc",
+                                          np.zeros((1, 4))]), "q_init")
+    options = {}
+    for _ in range(draw([0, 1, 2, 3], "option count")):
+        key = draw(IK_KEYWORDS, "option")
+        options[key] = draw(mostly(_ik_values(robot, key), HOSTILE), key)
+    if method in ("qp", "nlp"):
+        options.setdefault("time_budget", 0.5)   # restarts from an unreachable target
+    result = ik.solve(robot, task, q_init, method=method, **options)
+    if result.converged and method in ("qp", "nlp"):
+        lower, upper = options.get("limits", (robot.lower, robot.upper))
+        assert (result.q >= np.asarray(lower) - 1e-9).all()
+        assert (result.q <= np.asarray(upper) + 1e-9).all()
+    assert isinstance(result, optarm.ik.IKResult)
+
+
+def _ik_values(robot, key: str) -> list:
+    from optarm import ik
+
+    z = np.zeros(robot.nq)
+    return {
+        "limits": [(z - 1, z + 1), (z + 10, z + 16.28), (z + np.inf, z + 1), (z + 1, z - 1),
+                   (z - np.inf, z + 2), (z, z)],
+        "posture": [ik.Posture(z, 0.1), ik.Posture(z[:2], 1.0)],
+        "solver": ["ipopt", "daqp", "fatrop", "nope"],
+        "collision": [object()],
+        "line_search": [True, False], "wrap": [True, False], "max_iter": [1, 5, 50],
+        "restarts": [0, 2], "seed": [0, 7], "beta": [0.5, 0.9], "time_budget": [0.01, 0.0],
+    }.get(key, [1e-6, 1e-3, 0.1])
+
+
+# -- trajectories and simulation ------------------------------------------------------------------
+
+SMALL = [0.0, 0.01, 0.05, 1, 3, -1, 1e-320, 1e308, math.nan, math.inf, "a", None, [0.1] * 4]
+
+
+def trajectory_call(draw: Draw, folder: Path) -> None:
+    """Quintic, its sampling and ruckig check, simulate.run and track_line with hostile values
+    (bounded costs); a simulation log is finite."""
+    from optarm import simulate, trajectory
+
+    robot = _robot("ur4")
+    entry = draw(["quintic", "ruckig", "simulate", "track_line"], "entry")
+    if entry in ("quintic", "ruckig"):
+        traj = trajectory.Quintic(draw(mostly([np.zeros(4), 0.0], ["a", [np.nan] * 4, [0, 1]]),
+                                       "start"),
+                                  draw(mostly([np.ones(4), 1.0], [[1e308] * 4, None]), "end"),
+                                  draw(mostly([0.5, 2.0], SMALL), "duration"))
+        if entry == "quintic":
+            traj.sample(draw(mostly([1e-3, 0.01], [1e-12, 0.0, -1, math.nan, "x", 10.0]), "dt"))
+            traj.at_time(draw(mostly([0.0, 0.3], [-1, math.nan, math.inf, "t", [0.1, 0.2]]),
+                              "t"))
+        else:
+            limits = mostly([1.0, [1.0] * 4, [2.0, 3.0, 1.0, 5.0]],
+                            [[1.0, 2.0], 1e-300, 1e300, "abc", -1, math.nan, np.ones((2, 4))])
+            trajectory.compare_with_ruckig(traj, draw(limits, "v"), draw(limits, "a"),
+                                           draw(limits, "j"))
+    elif entry == "simulate":
+        log = simulate.run(robot, draw(mostly([np.zeros(4)], [np.zeros(3), "q", [np.inf] * 4]),
+                                       "q0"),
+                           draw([np.zeros(4), np.ones(4) * 100], "qd0"),
+                           draw(mostly([0.05, 0.2], SMALL), "duration"),
+                           dt=draw(mostly([1e-3, 1.0], [1e-12, 0, "x"]), "dt"),
+                           damping=draw(mostly([0.0, 1.0, 1e6], [-1, "abc", {"a": 1}, [1, 2]]),
+                                        "damping"),
+                           torque=draw(mostly([None, lambda t, q, qd: np.ones(4)],
+                                              [5, lambda t, q, qd: np.full(4, np.nan),
+                                               lambda t, q, qd: "abc",
+                                               lambda t, q, qd: np.zeros(2)]), "torque"))
+        assert np.isfinite(log.q).all() and np.isfinite(log.energy).all()
+    else:
+        start = robot.fk(np.array([0.3, -0.5, 0.8, 0.2]))[:3, 3]
+        trajectory.track_line(robot, draw(mostly([start], [[3.0, 0, 0], "p", [0, 0]]), "p0"),
+                              draw(mostly([start + 0.02], [[np.nan, 0, 0]]), "p1"),
+                              draw(mostly([0.05, 0.2], SMALL), "duration"),
+                              level=draw(mostly(["position", "velocity", "acceleration"],
+                                                ["jerk", 3]), "level"),
+                              dt=draw(mostly([1e-3, 0.01], [1e-12, -1, math.nan]), "dt"),
+                              gains=draw(mostly([None], [{"kp": 10.0}, {"kp": math.nan},
+                                                         {"kp": -1}, {"zz": 1}, "g"]), "gains"))
+
+
+_ROBOTS: dict[str, Any] = {}
+
+
+def _robot(name: str):
+    if name not in _ROBOTS:
+        import optarm
+        _ROBOTS[name] = optarm.load_robot(name)
+    return _ROBOTS[name]
+
+
+TARGETS: dict[str, Callable[[Draw, Path], None]] = {
+    "problem files": problem_file, "study files": study_file, "URDF text": urdf_text,
+    "ik.solve": ik_call, "trajectories and simulation": trajectory_call,
+}
+"""Every fuzz target by name."""
