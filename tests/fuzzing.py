@@ -102,12 +102,18 @@ def problem_file(draw: Draw, folder: Path) -> None:
 
 
 def study_file(draw: Draw, folder: Path) -> None:
-    """Load a mutated study file (running it is the study tests' job)."""
-    from optarm.study import load_study
+    """Load a mutated study file and run what loads on its first two samples."""
+    import dataclasses
+
+    from optarm.study import load_study, run_study
 
     path = folder / "mutated.toml"
     path.write_text(_mutated_toml(draw, STUDY_FILES))
-    load_study(path)
+    study = load_study(path)
+    targets = None if study.targets is None else study.targets[:2]
+    small = dataclasses.replace(study, samples=min(study.samples, 2), targets=targets)
+    rows = run_study(small, folder / "study", chunk=2, progress=False)
+    assert len(rows) == small.samples * len(small.robots) * len(small.methods)
 
 
 # -- URDF ------------------------------------------------------------------------------------------

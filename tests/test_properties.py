@@ -22,7 +22,7 @@ from hypothesis import strategies as st
 
 from optarm.errors import OptarmError
 
-EXAMPLES = {"problem files": 80, "study files": 60, "URDF text": 80, "ik.solve": 100,
+EXAMPLES = {"problem files": 80, "study files": 40, "URDF text": 80, "ik.solve": 100,
             "trajectories and simulation": 100}
 
 

@@ -214,6 +214,18 @@ BAD = [
     ('samples = 12', 'samples = 12\ntargets = [[1, 2]]',
      "targets must be a list of 3-number lists"),
     ('tolerance = 1e-5', 'tolerance = = 1', "TOML syntax error"),
+    # fields checked for sense, not only type (a study that never ends, a traceback at run time)
+    ('seed = 7', 'seed = -1', r"seed must be an integer in \[0, "),
+    ('samples = 12', 'samples = 1000000000000000000',
+     r"samples must be an integer in \[1, 10,000,000\]"),
+    ('samples = 12', 'samples = 0', r"samples must be an integer in \[1, 10,000,000\]"),
+    ('restarts = 5', 'restarts = 1000000000000000000',
+     r"restarts must be an integer in \[0, 10,000\]"),
+    ('time_budget = 0.05', 'time_budget = -1', "time_budget must be a number > 0. Got -1.0"),
+    ('tolerance = 1e-5', 'tolerance = -1', "tolerance must be a number > 0"),
+    ('tolerance = 1e-5', 'tolerance = nan', "tolerance must be a number, not nan"),
+    ('[methods.qp]\nsolver = "daqp"\nline_search = true\n', '[methods]\nqp = 0\n',
+     r"\[methods.qp\] must be a table \(keys = values\). Got 0"),
 ]
 
 
@@ -228,6 +240,18 @@ def test_bad_study_files(tmp_path, old, new, message):
     proc = subprocess.run([sys.executable, "-m", "optarm", "compare", str(path), "--out",
                            str(tmp_path / "o")], capture_output=True, text=True)
     assert proc.returncode == 2 and len(proc.stderr.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize("option, message", [
+    ("tol = -1", r"\[methods.qp\] The 'tol' option of ik.solve must be a float > 0"),
+    ("restarts = 100000000", r"\[methods.qp\] restarts must be <= 10,000"),
+    ('solver = "nope"', r"\[methods.qp\] Unknown .*'nope'"),
+])
+def test_method_options_are_checked_before_any_sample(tmp_path, option, message):
+    text = STUDY.format(regime="random", task="position").replace('solver = "daqp"', option)
+    with pytest.raises(ProblemError, match=message):
+        run_study(_study(tmp_path, text=text), tmp_path / "out", progress=False)
+    assert not (tmp_path / "out" / "results.csv").exists()
 
 
 def test_peers_need_pose_tasks(tmp_path):

@@ -14,6 +14,7 @@ from conftest import PROBLEMS_DIR, cached_robot
 
 from optarm import viz
 from optarm.cli import main
+from optarm.robot.registry import URDF_DIR
 
 CHROMIUM_FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
                   "--disable-component-update", "--disable-sync", "--no-first-run"]
@@ -118,6 +119,25 @@ def test_live_server_listens_on_loopback_only():
         assert listening and set(listening) == {"127.0.0.1"}, listening
     finally:
         live.close()
+
+
+def test_urdf_colors_without_rgba_draw_in_the_default_color(tmp_path):
+    """urdfdom accepts <color/> without rgba (or with junk): the page is drawn, not a traceback."""
+    import xml.etree.ElementTree as ET
+
+    from optarm.viz.drawing import DEFAULT_COLOR, _urdf_color
+    text = (URDF_DIR / "ur4.urdf").read_text()
+    for name, color in {"none": "<color/>", "junk": '<color rgba="x y"/>'}.items():
+        path = tmp_path / f"{name}.urdf"
+        path.write_text(text.replace("<visual>", f'<visual><material name="m">{color}</material>'))
+        assert main(["view", str(path), "--html", str(tmp_path / f"{name}.html")]) == 0
+        assert (tmp_path / f"{name}.html").stat().st_size > 0
+    cases = {'<color rgba="1 0 0 1"/>': 0xFF0000, '<color rgba="0 0.5 1 1"/>': 0x0080FF,
+             "<color/>": DEFAULT_COLOR, '<color rgba="x y"/>': DEFAULT_COLOR,
+             '<color rgba="0.5 0.5"/>': DEFAULT_COLOR, '<color rgba="2 -1 0 1"/>': 0xFF0000}
+    for element, expected in cases.items():
+        assert _urdf_color(ET.fromstring(element)) == expected, element
+    assert _urdf_color(None) == DEFAULT_COLOR
 
 
 def test_cli_view_writes_pages(tmp_path, capsys):

@@ -81,13 +81,20 @@ class Reader:
         """Whether the table sets `key`."""
         return key in self.values
 
-    def number(self, key: str, default: float | None = None) -> float:
-        """`key` as a float (a number or an expression of pi); `default` if absent."""
+    def number(self, key: str, default: float | None = None,
+               positive: bool = False) -> float:
+        """`key` as a float (a number or an expression of pi); `default` if absent.
+
+        With `positive`, a value that is not > 0 is refused.
+        """
         if key not in self.values:
             if default is None:
                 raise ProblemError(f"{self._where(key)} is required (a number).")
             return default
-        return self.to_number(key, self.values[key])
+        number = self.to_number(key, self.values[key])
+        if positive and not number > 0:
+            raise ProblemError(f"{self._where(key)} must be a number > 0. Got {number!r}.")
+        return number
 
     def to_number(self, key: str, value: Any) -> float:
         """`value` (of `key`) as a float: a number or an expression of pi."""
@@ -136,11 +143,17 @@ class Reader:
                                f"lists of {columns} numbers.")
         return np.array([[self.to_number(key, v) for v in r] for r in rows])
 
-    def integer(self, key: str, default: int | None = None) -> int:
-        """`key` as an int; `default` if absent."""
+    def integer(self, key: str, default: int | None = None, minimum: int | None = None,
+                maximum: int | None = None) -> int:
+        """`key` as an int within [minimum, maximum] (either optional); `default` if absent."""
         value = self.values.get(key, default)
         if value is None or isinstance(value, bool) or not isinstance(value, int):
-            raise ProblemError(f"{self._where(key)} must be an integer. Got {value!r}.")
+            raise ProblemError(f"{self._where(key)} must be an integer. Got {_shown(value)}.")
+        if (minimum is not None and value < minimum) or (maximum is not None and value > maximum):
+            bound = (f"in [{minimum}, {maximum:,}]" if minimum is not None and maximum is not None
+                     else f">= {minimum}" if minimum is not None else f"<= {maximum:,}")
+            raise ProblemError(f"{self._where(key)} must be an integer {bound}. "
+                               f"Got {_shown(value)}.")
         return value
 
     def boolean(self, key: str, default: bool = False) -> bool:

@@ -20,6 +20,11 @@ METHODS = (*OPTARM_METHODS, "tracik", "pinocchio-dls", "pink", "rtb-lm")
 
 STUDY_KEYS = ("name", "seed", "samples", "regime", "tolerance", "time_budget", "robots",
               "methods", "task", "restarts", "targets", "description")
+MAX_STUDY_SAMPLES = 10_000_000
+"""The most samples per robot a study may ask for (the result rows stay in memory)."""
+MAX_STUDY_RESTARTS = 10_000
+"""The most restarts of optarm's methods per sample (restarts are not cut off by time)."""
+
 METHOD_KEYS = ("solver", "line_search", "damping", "max_iter", "restarts", "wrap", "tol",
                "error_damping", "error_tol")
 
@@ -44,7 +49,7 @@ class Study:
 
 
 def load_study(path: str | Path) -> Study:
-    """Read and check a study file (clear `ProblemError`s, as for problem files)."""
+    """Read and check a study file (clear `ProblemError` messages, as for problem files)."""
     path = Path(path)
     try:
         data = tomllib.loads(path.read_text())
@@ -88,12 +93,14 @@ def load_study(path: str | Path) -> Study:
             raise ProblemError(f"{path}: [study] targets must be a list of {size}-number lists "
                                f"for task '{task}'.")
         targets = np.array(rows).reshape(len(targets), size).tolist()
-    samples = len(targets) if targets is not None else s.integer("samples", 100)
-    if samples < 1:
-        raise ProblemError(f"{path}: [study] samples must be >= 1.")
+    samples = len(targets) if targets is not None else s.integer("samples", 100, 1,
+                                                                   MAX_STUDY_SAMPLES)
     return Study(
-        path=str(path), name=s.string("name", path.stem), seed=s.integer("seed", 0),
-        samples=samples, regime=s.string("regime", "tracik", choices=("tracik", "random")),
-        tolerance=s.number("tolerance", 1e-5), time_budget=s.number("time_budget", 0.005),
-        robots=robots, methods=methods, task=task, restarts=s.integer("restarts", 20),
+        path=str(path), name=s.string("name", path.stem),
+        seed=s.integer("seed", 0, 0, 2**63 - 1), samples=samples,
+        regime=s.string("regime", "tracik", choices=("tracik", "random")),
+        tolerance=s.number("tolerance", 1e-5, positive=True),
+        time_budget=s.number("time_budget", 0.005, positive=True),
+        robots=robots, methods=methods, task=task,
+        restarts=s.integer("restarts", 20, 0, MAX_STUDY_RESTARTS),
         targets=targets, options=options)

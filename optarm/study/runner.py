@@ -21,11 +21,11 @@ import pinocchio as pin
 
 from optarm import ik
 from optarm._validate import output_directory
-from optarm.errors import InputError, MissingDependency, PeerError, ProblemError
+from optarm.errors import InputError, MissingDependency, OptarmError, PeerError, ProblemError
 from optarm.peers import make_peer, package_version
 from optarm.robot import Robot, random_configuration, shared_robot
 from optarm.rotations import matrix_from_rpy, rpy_from_matrix, wrap_angles
-from optarm.study.config import OPTARM_METHODS, Study
+from optarm.study.config import MAX_STUDY_RESTARTS, OPTARM_METHODS, Study
 from optarm.study.report import write_results
 
 __all__ = ["run_study", "run_chunk", "pose_errors", "within_limits", "failure"]
@@ -122,6 +122,8 @@ def _solver(study: Study, robot_name: str, method: str):
                 batch = ik.solve_batch(robot, [s[1] for s in samples],
                                        np.array([s[3] for s in samples]), method=method,
                                        workers=1, seeds=seeds, **options)
+            except OptarmError as error:   # a configuration the option check cannot see
+                raise ProblemError(f"{study.path}: [methods.{method}] {error}") from None
             except Exception as error:  # noqa: BLE001 - recorded per sample, reported
                 return [(s[3].copy(), 0, 0.0, False, _message(error)) for s in samples]
             return list(zip(batch.q, batch.iterations.tolist(), batch.solve_time.tolist(),
@@ -176,7 +178,7 @@ def failure(position: float, orientation: float, inside: bool, elapsed: float, s
 
 
 LIMIT_SLACK = 2.0**-23
-"""Limits are judged with a slack of this times |limit| (one float32 ulp) plus 1e-12, the same
+"""Limits are judged with a slack of this times ``|limit|`` (one float32 ulp) plus 1e-12, the same
 for every method: KDL (under TRAC-IK) keeps URDF limits as float32, and a solution on a bound
 is not charged a failure for that rounding."""
 
@@ -239,6 +241,7 @@ def _check_available(study: Study) -> dict[str, str]:
         r = shared_robot(robot)
         for method in study.methods:
             if method in OPTARM_METHODS:
+                _check_options(study, r, method)
                 continue
             if study.task != "pose":
                 raise ProblemError(f"{study.path}: the peer '{method}' solves full poses only "
@@ -251,6 +254,22 @@ def _check_available(study: Study) -> dict[str, str]:
             described.setdefault(method, f"{peer.package} {peer.version}; "
                                  + _settings_text(peer.settings))
     return described
+
+
+def _check_options(study: Study, robot: Robot, method: str) -> None:
+    """Validate a method's options (its table, the study's defaults) before any sample runs."""
+    options = dict(study.options.get(method, {}))
+    _study_defaults(study, method, options)
+    options.pop("wrap", None)   # a solve_batch option, not one of the method's
+    try:
+        ik.METHODS[method].options_type.from_keywords(robot, "ik.solve", **options)
+    except InputError as error:
+        raise ProblemError(f"{study.path}: [methods.{method}] {error}") from None
+    restarts = options.get("restarts", 0)
+    if isinstance(restarts, int) and restarts > MAX_STUDY_RESTARTS:
+        raise ProblemError(f"{study.path}: [methods.{method}] restarts must be <= "
+                           f"{MAX_STUDY_RESTARTS:,} (restarts are not cut off by time). "
+                           f"Got {restarts}.")
 
 
 def _optarm_settings(study: Study, method: str) -> str:

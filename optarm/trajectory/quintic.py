@@ -17,7 +17,8 @@ __all__ = ["quintic_coefficients", "Quintic", "minimum_quintic_duration",
            "REST_TO_REST_PEAKS"]
 
 REST_TO_REST_PEAKS = (1.875, 10.0 / np.sqrt(3.0), 60.0)
-"""Peak |q̇|, |q̈|, |q⃛| of a rest-to-rest quintic over a move h in time T: c·h/T, c·h/T², c·h/T³."""
+"""Peak ``|q̇|``, ``|q̈|``, ``|q⃛|`` of a rest-to-rest quintic over a move h in time T:
+c·h/T, c·h/T², c·h/T³."""
 
 
 def _boundary_matrix(T: float) -> np.ndarray:
@@ -141,7 +142,7 @@ class Quintic:
         return self.at_time(self.duration)
 
     def peaks(self, samples: int = 2001) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Per-joint peak |q̇|, |q̈|, |q⃛| over the trajectory.
+        """Per-joint peak ``|q̇|``, ``|q̈|``, ``|q⃛|`` over the trajectory.
 
         Found exactly: the extrema of a polynomial are at its ends or at the real roots of its
         derivative, which are evaluated too (`samples` only adds a dense check).
@@ -166,7 +167,7 @@ def minimum_quintic_duration(start: ArrayLike, end: ArrayLike, max_velocity: Arr
                              max_acceleration: ArrayLike, max_jerk: ArrayLike) -> float:
     """The shortest rest-to-rest quintic from start to end within the limits [s].
 
-    With h = |end − start|, the peaks are 1.875 h/T, 5.7735 h/T² and 60 h/T³, so
+    With ``h = |end − start|``, the peaks are 1.875 h/T, 5.7735 h/T² and 60 h/T³, so
     T = max over joints of max(1.875 h/v, sqrt(5.7735 h/a), cbrt(60 h/j)).
     """
     where = "trajectory.minimum_quintic_duration"

@@ -87,6 +87,22 @@ class _Visual:
     offset: np.ndarray        # (4, 4) pose in that frame (scale included)
 
 
+def _urdf_color(element) -> int:
+    """The 0xRRGGBB of a URDF ``<color rgba="r g b a"/>`` (channels clipped to [0, 1]).
+
+    `DEFAULT_COLOR` when it is missing or not three numbers: urdfdom accepts a ``<color/>``
+    without rgba.
+    """
+    try:
+        rgb = np.array((element.get("rgba") or "").split()[:3], dtype=float)
+    except (AttributeError, ValueError):
+        return DEFAULT_COLOR
+    if rgb.shape != (3,) or not np.isfinite(rgb).all():
+        return DEFAULT_COLOR
+    channels = np.round(np.clip(rgb, 0.0, 1.0) * 255).astype(int)
+    return int(channels @ [65536, 256, 1])
+
+
 class RobotDrawing:
     """A robot in a `Scene`: its visuals, attached to frames, posed by the robot's own FK."""
 
@@ -117,10 +133,7 @@ class RobotDrawing:
                     return False  # one mesh missing: draw simple shapes instead
                 geom, scale = shape
                 offset = offset @ np.diag([*scale, 1.0])
-                rgba = visual.find("material/color")
-                c = color if color is not None else (
-                    int(np.dot((np.array(rgba.get("rgba").split(), float)[:3] * 255).astype(int),
-                               [65536, 256, 1])) if rgba is not None else DEFAULT_COLOR)
+                c = color if color is not None else _urdf_color(visual.find("material/color"))
                 visuals.append((name, i, geom, offset, c))
         if not visuals:
             return False
