@@ -63,7 +63,6 @@ class Peer:
 
     def __call__(self, T_target: np.ndarray, seed: np.ndarray) -> tuple[np.ndarray, bool]:
         """Solve for `T_target` (4, 4) from `seed` (nq,): (q (nq,), its own verdict)."""
-        """Solve for `T_target` (4, 4) from `seed` (nq,): (q (nq,), its own verdict)."""
         return self.solve(T_target, seed)
 
 

@@ -111,6 +111,24 @@ BAD_FILES = [
      r"Got -1.0"),
     (GOOD.replace("[expect]", "[collision]\nboxes = [[0.4, 0, 0.3, 1]]\n[expect]"),
      r"unknown key\(s\) \['boxes'\] in \[collision\]"),
+    # fields validated for sense, not only type (issue 16's examples)
+    (GOOD.replace("line_search = true", "line_search = true\ntol = nan"),
+     r"\[solver\] tol must be a number, not nan"),
+    (GOOD.replace("line_search = true", "line_search = true\ntol = -1"),
+     "The 'tol' option of ik.solve must be a float > 0. Got -1.0"),
+    (GOOD.replace("line_search = true", 'line_search = "abc"'),
+     r"\[solver\] line_search must be true or false. Got 'abc'"),
+    (GOOD.replace("line_search = true", "line_search = []"),
+     r"\[solver\] line_search must be true or false. Got \[\]"),
+    (GOOD.replace("line_search = true", 'method = "qp"\nrestarts = 1000000000000000000'),
+     r"'restarts' option of ik.solve must be an integer in \[0, 2147483647\]"),
+    (GOOD.replace("line_search = true", 'method = "qp"\ntime_budget = -1'),
+     "'time_budget' option of ik.solve must be a float >= 0. Got -1.0"),
+    (GOOD.replace('"pi/3"]', '"' + "-" * 5000 + '1"]'),
+     r"\[task\] target must be a number or an expression of pi"),
+    (GOOD.replace('"pi/3"]', str(10**400) + "]"), r"\[task\] target is beyond the float range"),
+    (GOOD.replace('[problem]\nrobot = "ur4"', "problem = 5"),
+     r"\[problem\] must be a table \(keys = values\). Got 5"),
 ]
 
 
@@ -125,6 +143,17 @@ def test_bad_files_give_one_clear_line_and_exit_2(tmp_path, text, message):
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("optarm solve: error:"), proc.stderr
     assert "Traceback" not in proc.stderr
+
+
+def test_a_file_that_is_not_utf8_is_one_clear_line(tmp_path):
+    path = tmp_path / "latin1.toml"
+    path.write_bytes(GOOD.replace('robot = "ur4"', 'robot = "ur4"\nname = "r\xe9sum\xe9"')
+                     .encode("latin-1"))
+    with pytest.raises(ProblemError, match=r"not UTF-8 text \(byte \d+\); TOML files are UTF-8"):
+        load_problem(path)
+    proc = subprocess.run([sys.executable, "-m", "optarm", "solve", str(path)],
+                          capture_output=True, text=True)
+    assert proc.returncode == 2 and len(proc.stderr.strip().splitlines()) == 1, proc.stderr
 
 
 def test_missing_path_and_empty_folder(tmp_path):

@@ -15,7 +15,7 @@ from optarm.experiments.runner import (
     run_problem,
     scene_of,
 )
-from optarm.experiments.schema import Check, Kind, Outcome, Problem, Reader
+from optarm.experiments.schema import Check, Kind, Outcome, Problem, Reader, read_toml
 
 __all__ = ["KINDS", "load_problem", "load_problems", "run_problem", "plot_outcome", "scene_of",
-           "Problem", "Outcome", "Kind", "Check", "Reader"]
+           "Problem", "Outcome", "Kind", "Check", "Reader", "read_toml"]

@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
-import tomllib
 from pathlib import Path
 
 import numpy as np
 
 from optarm import collision, ik, plots, viz
 from optarm.errors import InputError, ProblemError
-from optarm.experiments.schema import Kind, Outcome, Problem, Reader
+from optarm.experiments.schema import Kind, Outcome, Problem, Reader, read_toml
 from optarm.robot import Robot
 from optarm.rotations import matrix_from_rpy
 
@@ -44,12 +43,7 @@ def collision_file(path: str | Path, robot: Robot) -> collision.CollisionModel:
     Raises:
         ProblemError: unreadable file, TOML syntax, other tables, bad keys or obstacles.
     """
-    try:
-        data = tomllib.loads(Path(path).read_text())
-    except OSError as error:
-        raise ProblemError(f"{path}: cannot read: {error.strerror}") from None
-    except tomllib.TOMLDecodeError as error:
-        raise ProblemError(f"{path}: TOML syntax error: {error}") from None
+    data = read_toml(path)
     if set(data) != {"collision"}:
         raise ProblemError(f"{path}: a collision file has one [collision] table (keys "
                            f"{', '.join(COLLISION_KEYS)}). Got {sorted(data)}.")

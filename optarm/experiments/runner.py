@@ -6,14 +6,13 @@
 from __future__ import annotations
 
 import time
-import tomllib
 import warnings
 from pathlib import Path
 
 from optarm._validate import output_directory
 from optarm.errors import OptarmError, ProblemError
 from optarm.experiments import ik, simulation, trajectory, trajopt
-from optarm.experiments.schema import Kind, Outcome, Problem, Reader, expect_checks
+from optarm.experiments.schema import Kind, Outcome, Problem, Reader, expect_checks, read_toml
 from optarm.viz import Scene
 
 __all__ = ["KINDS", "load_problem", "load_problems", "run_problem", "plot_outcome", "scene_of"]
@@ -32,14 +31,7 @@ def load_problem(path: str | Path) -> Problem:
             (listing the allowed ones), missing robot or kind.
     """
     path = Path(path)
-    try:
-        text = path.read_text()
-    except OSError as error:
-        raise ProblemError(f"{path}: cannot read: {error.strerror}") from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as error:
-        raise ProblemError(f"{path}: TOML syntax error: {error}") from None
+    data = read_toml(path)
     head = Reader(str(path), "problem", data.get("problem", {}),
                    ("name", "description", "robot", "kind"))
     if "problem" not in data:

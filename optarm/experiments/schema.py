@@ -11,6 +11,7 @@ from __future__ import annotations
 import ast
 import math
 import operator
+import tomllib
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -44,6 +45,26 @@ def expression(text: str) -> float:
             return _OPERATORS[type(node.op)](walk(node.operand))
         raise ValueError(text)
     return walk(ast.parse(text, mode="eval").body)
+
+
+def read_toml(path: str | Path) -> dict[str, Any]:
+    """The tables of a TOML file (problem, study or collision file).
+
+    Raises:
+        ProblemError: an unreadable file, one that is not UTF-8 text, or a TOML syntax error
+            (with its line), naming the file.
+    """
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except OSError as error:
+        raise ProblemError(f"{path}: cannot read: {error.strerror}") from None
+    except UnicodeDecodeError as error:
+        raise ProblemError(f"{path}: not UTF-8 text (byte {error.start}); TOML files are "
+                           "UTF-8.") from None
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as error:
+        raise ProblemError(f"{path}: TOML syntax error: {error}") from None
 
 
 _EXPRESSION_LIMIT = 200

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -10,7 +9,7 @@ from typing import Any
 import numpy as np
 
 from optarm.errors import ProblemError
-from optarm.experiments import Reader
+from optarm.experiments import Reader, read_toml
 
 __all__ = ["Study", "load_study", "METHODS", "OPTARM_METHODS", "STUDY_KEYS", "METHOD_KEYS"]
 
@@ -51,12 +50,7 @@ class Study:
 def load_study(path: str | Path) -> Study:
     """Read and check a study file (clear `ProblemError` messages, as for problem files)."""
     path = Path(path)
-    try:
-        data = tomllib.loads(path.read_text())
-    except OSError as error:
-        raise ProblemError(f"{path}: cannot read: {error.strerror}") from None
-    except tomllib.TOMLDecodeError as error:
-        raise ProblemError(f"{path}: TOML syntax error: {error}") from None
+    data = read_toml(path)
     unknown = sorted(set(data) - {"study", "methods"})
     if unknown:
         raise ProblemError(f"{path}: unknown table(s) {unknown}; allowed: study, methods.")
