@@ -17,8 +17,7 @@ from __future__ import annotations
 
 import argparse
 import collections
-import json
-import os
+import multiprocessing
 import random
 import signal
 import sys
@@ -61,37 +60,38 @@ def run_one(target: str, seed: int, folder: Path) -> dict:
     return {"outcome": "ok"}
 
 
+def _child(connection, target: str, seed: int, folder: Path) -> None:
+    try:
+        report = run_one(target, seed, folder)
+    except BaseException as error:  # noqa: BLE001
+        report = {"outcome": "escaped", "kind": type(error).__name__}
+    connection.send(report)
+
+
 def run_forked(target: str, seed: int, folder: Path, timeout: float) -> dict:
     """`run_one` in a forked child; a signal death is a crash, a timeout a hang."""
-    read, write = os.pipe()
-    pid = os.fork()
-    if pid == 0:   # the child
-        os.close(read)
+    context = multiprocessing.get_context("fork")
+    receive, send = context.Pipe(duplex=False)
+    child = context.Process(target=_child, args=(send, target, seed, folder))
+    child.start()
+    send.close()
+    report = None
+    if receive.poll(timeout):
         try:
-            report = run_one(target, seed, folder)
-        except BaseException as error:  # noqa: BLE001
-            report = {"outcome": "escaped", "kind": type(error).__name__}
-        os.write(write, json.dumps(report).encode())
-        os._exit(0)
-    os.close(write)
-    deadline = time.monotonic() + timeout
-    while True:
-        done, status = os.waitpid(pid, os.WNOHANG)
-        if done:
-            break
-        if time.monotonic() > deadline:
-            os.kill(pid, signal.SIGKILL)
-            os.waitpid(pid, 0)
-            os.close(read)
+            report = receive.recv()
+        except EOFError:   # the child died without a report: a crash
+            pass
+    child.join(1.0 if report is not None else 0.0)
+    if child.is_alive():
+        child.kill()
+        child.join()
+        if report is None:
             return {"outcome": "hang", "kind": f">{timeout:g} s"}
-        time.sleep(0.002)
-    data = b""
-    while chunk := os.read(read, 65536):
-        data += chunk
-    os.close(read)
-    if os.WIFSIGNALED(status):
-        return {"outcome": "crash", "kind": signal.Signals(os.WTERMSIG(status)).name}
-    return json.loads(data) if data else {"outcome": "crash", "kind": "no report"}
+    if report is None:
+        code = child.exitcode
+        kind = signal.Signals(-code).name if code is not None and code < 0 else f"exit {code}"
+        return {"outcome": "crash", "kind": kind}
+    return report
 
 
 def main() -> None:

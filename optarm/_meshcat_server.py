@@ -44,7 +44,7 @@ def main() -> None:
     if args.parent is not None:
         def watch() -> None:
             if os.getppid() != args.parent:   # the parent is gone (re-parented to init)
-                os._exit(0)
+                tornado.ioloop.IOLoop.current().stop()   # bridge.run() returns: exit
         tornado.ioloop.PeriodicCallback(watch, PARENT_POLL_MS).start()
     print(bridge.zmq_url, bridge.web_url, flush=True)
     sys.stdout.flush()

@@ -15,8 +15,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 import pinocchio as pin
 
+from optarm.robot.console import parser_console
 from optarm.robot.registry import mesh_dirs
-from optarm.robot.urdf import parser_console
 
 if TYPE_CHECKING:
     from optarm.robot import Robot

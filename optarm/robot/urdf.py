@@ -9,13 +9,10 @@ writes its errors to the process's stderr) is captured and becomes part of optar
 
 from __future__ import annotations
 
-import contextlib
 import os
-import sys
-import tempfile
 import warnings
 import xml.etree.ElementTree as ET
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -23,10 +20,11 @@ import numpy as np
 import pinocchio as pin
 
 from optarm.errors import MissingDependency, UnsupportedJointError, URDFError, URDFWarning
+from optarm.robot.console import parser_console, parser_reason
 from optarm.symbolic import Body, Frame, Joint
 
 __all__ = ["JointTree", "read_urdf", "read_mjcf", "check_urdf_text", "read_tree",
-           "parser_console", "URDF_JOINT_TYPES", "is_urdf_text"]
+           "URDF_JOINT_TYPES", "is_urdf_text"]
 
 URDF_JOINT_TYPES = ("revolute", "continuous", "prismatic", "fixed")
 """The URDF joint types optarm models."""
@@ -59,40 +57,6 @@ class JointTree:
     pinocchio_model: pin.Model
     urdf: str | None = None
     """The URDF text it was read from (expanded for xacro; None for MJCF)."""
-
-
-@contextlib.contextmanager
-def parser_console() -> Iterator[list[str]]:
-    """Capture what native parsers write to the process's stderr (file descriptor 2).
-
-    urdfdom prints its errors there (several lines each) before Pinocchio raises; the lines are
-    collected into the yielded list instead, so that the user sees one message of optarm's.
-    """
-    lines: list[str] = []
-    try:
-        sys.stderr.flush()
-        saved = os.dup(2)
-    except (OSError, ValueError):   # no usable descriptor 2: nothing to capture
-        yield lines
-        return
-    with tempfile.TemporaryFile() as sink:
-        os.dup2(sink.fileno(), 2)
-        try:
-            yield lines
-        finally:
-            os.dup2(saved, 2)
-            os.close(saved)
-            sink.seek(0)
-            lines.extend(line.strip() for line in sink.read().decode(errors="replace")
-                         .splitlines() if line.strip())
-
-
-def _parser_reason(error: BaseException, console: list[str]) -> str:
-    """The parser's own first error line (urdfdom's), else its exception, in one line."""
-    first = next((line.removeprefix("Error:").strip() for line in console
-                  if line.startswith("Error:")), "")
-    message = " ".join(str(error).split())
-    return f"{first} ({message})" if first else message
 
 
 def is_urdf_text(source: object) -> bool:
@@ -334,7 +298,7 @@ def read_urdf(source: str | os.PathLike, locked_joints: Sequence[str] = (),
             failure = None
     if failure is not None:
         raise URDFError(path, "the URDF parser refused it: "
-                        + _parser_reason(failure, console)) from None
+                        + parser_reason(failure, console)) from None
     return _tree(path, model, locked_joints, text)
 
 
@@ -382,7 +346,7 @@ def read_mjcf(path: str | os.PathLike, locked_joints: Sequence[str] = ()) -> Joi
             failure = None
     if failure is not None:
         raise URDFError(path, "the MJCF parser refused it: "
-                        + _parser_reason(failure, console)) from None
+                        + parser_reason(failure, console)) from None
     return _tree(path, model, locked_joints, None)
 
 
