@@ -69,12 +69,16 @@ class LiveViewer:
         """Serve until Ctrl-C, SIGTERM (or the server exits), then close."""
         def stop(signum, frame):
             raise KeyboardInterrupt
-        previous = signal.signal(signal.SIGTERM, stop)
+        try:
+            previous = signal.signal(signal.SIGTERM, stop)
+        except ValueError:   # not the main thread: SIGTERM stays as it is
+            previous = None
         try:
             while self.process.poll() is None:
                 time.sleep(0.5)
         except KeyboardInterrupt:
             pass
         finally:
-            signal.signal(signal.SIGTERM, previous)
+            if previous is not None:
+                signal.signal(signal.SIGTERM, previous)
             self.close()
