@@ -162,19 +162,30 @@ def quintic_vs_ruckig(traj, report, path, title: str = "") -> Path:
 
 
 def study_summary(summary: list[dict], rows: list[dict], out: Path) -> list[Path]:
-    """A study's success rates (bars) and times per solve (box plots) per robot × method.
+    """A study's outcomes (stacked bars) and times per solve (box plots) per robot × method.
 
-    Writes ``success_rates.png`` and ``times.png`` into `out`; returns their paths.
+    The bars stack the solved share and each failure reason (the summary's ``failures_<reason>``
+    counts), so that a picture says why a method fails. Writes ``success_rates.png`` and
+    ``times.png`` into `out`; returns their paths.
     """
     plt = pyplot()
     labels = [f"{s['robot']}\n{s['method']}" for s in summary]
-    fig, ax = plt.subplots(figsize=(max(5, 0.9 * len(labels)), 3.5))
-    ax.bar(range(len(labels)), [100 * s["success_rate"] for s in summary])
-    ax.set_xticks(range(len(labels)), labels, fontsize=7)
-    ax.set_ylabel("solved [%]")
+    fig, ax = plt.subplots(figsize=(max(5, 1.05 * len(labels)), 3.5))
+    x = np.arange(len(labels))
+    bottom = np.array([100 * s["success_rate"] for s in summary])
+    ax.bar(x, bottom, label="solved", color="tab:green")
+    reasons = [k.removeprefix("failures_") for k in summary[0] if k.startswith("failures_")]
+    for reason, color in zip(reasons, ["tab:orange", "tab:red", "tab:purple", "tab:gray"],
+                             strict=False):
+        share = np.array([100 * s[f"failures_{reason}"] / s["samples"] for s in summary])
+        ax.bar(x, share, bottom=bottom, label=f"failed: {reason}", color=color)
+        bottom = bottom + share
+    ax.set_xticks(x, labels, fontsize=7)
+    ax.set_ylabel("samples [%]")
     ax.set_ylim(0, 100)
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.0, 1.0))
     paths = [save(fig, Path(out) / "success_rates.png")]
-    fig, ax = plt.subplots(figsize=(max(5, 0.9 * len(labels)), 3.5))
+    fig, ax = plt.subplots(figsize=(max(5, 1.05 * len(labels)), 3.5))
     data = [[1e3 * r["charged_time_s"] for r in rows
              if (r["robot"], r["method"]) == (s["robot"], s["method"])] for s in summary]
     ax.boxplot(data, showfliers=False)
