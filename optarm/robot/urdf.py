@@ -12,9 +12,10 @@ from __future__ import annotations
 import os
 import warnings
 import xml.etree.ElementTree as ET
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -289,17 +290,22 @@ def read_urdf(source: str | os.PathLike, locked_joints: Sequence[str] = (),
             except (OSError, UnicodeDecodeError) as error:
                 raise URDFError(path, str(error)) from None
     check_urdf_text(path, text)
+    model = _parsed(path, "the URDF parser refused it", lambda: pin.buildModelFromXML(text))
+    return _tree(path, model, locked_joints, text)
+
+
+def _parsed(path: str, refused: str, parse: Callable[[], Any]) -> Any:
+    """`parse()` with its console captured; any failure one `URDFError` with its reason.
+
+    Parsers raise bare RuntimeError, ValueError, XacroException, NameError, ...: all of them
+    are the file's fault here.
+    """
     with parser_console() as console:
         try:
-            model = pin.buildModelFromXML(text)
-        except Exception as error:  # Pinocchio raises bare RuntimeError/ValueError
+            return parse()
+        except Exception as error:  # noqa: BLE001 - see above
             failure = error
-        else:
-            failure = None
-    if failure is not None:
-        raise URDFError(path, "the URDF parser refused it: "
-                        + parser_reason(failure, console)) from None
-    return _tree(path, model, locked_joints, text)
+    raise URDFError(path, f"{refused}: {parser_reason(failure, console)}") from None
 
 
 def _expand_xacro(path: str, arguments: Mapping[str, str]) -> str:
@@ -309,18 +315,8 @@ def _expand_xacro(path: str, arguments: Mapping[str, str]) -> str:
     except ImportError:
         raise MissingDependency("xacro", "robots", "Reading a .xacro file") from None
     mappings = {str(k): str(v) for k, v in arguments.items()}
-    with parser_console() as console:
-        try:
-            document = xacro.process_file(path, mappings=mappings)
-        except Exception as error:  # xacro raises XacroException, IOError, NameError, ...
-            failure = error
-        else:
-            failure = None
-    if failure is not None:
-        details = " ".join(console[:2])
-        raise URDFError(path, f"xacro could not expand it: {' '.join(str(failure).split())}"
-                        + (f" ({details})" if details else "")) from None
-    return document.toxml()
+    return _parsed(path, "xacro could not expand it",
+                   lambda: xacro.process_file(path, mappings=mappings)).toxml()
 
 
 def read_mjcf(path: str | os.PathLike, locked_joints: Sequence[str] = ()) -> JointTree:
@@ -337,16 +333,7 @@ def read_mjcf(path: str | os.PathLike, locked_joints: Sequence[str] = ()) -> Joi
     path = str(path)
     if not os.path.isfile(path):
         raise URDFError(path, "no such file")
-    with parser_console() as console:
-        try:
-            model = pin.buildModelFromMJCF(path)
-        except Exception as error:  # Pinocchio raises bare RuntimeError/ValueError
-            failure = error
-        else:
-            failure = None
-    if failure is not None:
-        raise URDFError(path, "the MJCF parser refused it: "
-                        + parser_reason(failure, console)) from None
+    model = _parsed(path, "the MJCF parser refused it", lambda: pin.buildModelFromMJCF(path))
     return _tree(path, model, locked_joints, None)
 
 
