@@ -15,14 +15,17 @@ import numpy as np
 from optarm import codegen, viz
 from optarm._validate import output_directory, output_file
 from optarm.benchmark import FUNCTIONS, machine, markdown_table, python_calls
-from optarm.compile import store
+from optarm.compile import c_name, store
 from optarm.errors import InputError, OptarmError
 from optarm.experiments import load_problem, load_problems, plot_outcome, run_problem, scene_of
-from optarm.experiments.ik import collision_file
+from optarm.experiments.ik import collision_file, problem_of
 from optarm.robot import Robot, robot_from_spec
 from optarm.study import load_study, run_study
 
 __all__ = ["main", "json_safe"]
+
+FUNCTIONS_DEFAULT = "fk,jacobian,rnea"
+"""What `optarm codegen` exports without --functions or --problem."""
 
 
 def _fmt(x: float) -> str:
@@ -171,12 +174,18 @@ def _cmd_codegen(args: argparse.Namespace) -> int:
     robot = robot_from_spec(args.robot)
     names = [n.strip() for n in args.functions.split(",") if n.strip()]
     cm = None if args.collision is None else collision_file(args.collision, robot)
-    generated = codegen.generate(robot, names, args.out, prefix=args.prefix, batch=args.batch,
+    prefix = args.prefix
+    if args.problem is not None:   # a composed problem's whole solver
+        if args.functions != FUNCTIONS_DEFAULT:
+            raise InputError("optarm codegen takes --functions or --problem, not both.")
+        names = problem_of(load_problem(args.problem), robot)
+        prefix = prefix or c_name(Path(args.problem).stem)
+    generated = codegen.generate(robot, names, args.out, prefix=prefix, batch=args.batch,
                                  collision=cm)
     print(f"wrote {generated.source}, {generated.header} and {generated.readme}")
     print("functions: " + ", ".join(generated.symbols))
     if args.compile:
-        lib = codegen.compile(robot, names, directory=args.out, prefix=args.prefix,
+        lib = codegen.compile(robot, names, directory=args.out, prefix=prefix,
                               batch=args.batch, collision=cm)
         print(f"compiled {lib.path}" + (" (reused from the cache)" if lib.reused else ""))
     return 0
@@ -239,13 +248,16 @@ def build_parser() -> argparse.ArgumentParser:
     view.set_defaults(run=_cmd_view)
     gen = sub.add_parser("codegen", help="write C code of a robot's functions")
     gen.add_argument("robot", help="a robot name or a URDF path")
-    gen.add_argument("--functions", default="fk,jacobian,rnea",
+    gen.add_argument("--functions", default=FUNCTIONS_DEFAULT,
                      help=f"comma-separated names ({', '.join(codegen.EXPORTABLE)}; "
                           "<name>_batch for batched variants)")
     gen.add_argument("--out", required=True, help="output folder")
     gen.add_argument("--prefix", default=None, help="C prefix (default: the robot's name)")
     gen.add_argument("--batch", type=int, default=1000, help="calls of the _batch variants")
     gen.add_argument("--compile", action="store_true", help="also build a shared library")
+    gen.add_argument("--problem", default=None, metavar="FILE.toml",
+                     help="an ik problem file ([[tasks]], [[constraints]]): its whole solver, "
+                          "<prefix>_solve on <prefix>_params (prefix: the file's name)")
     gen.add_argument("--collision", default=None, metavar="FILE.toml",
                      help="a [collision] table (problem-file format): the IK solvers also "
                           "solve clear of those obstacles (*_solve_clear, obstacles an input)")

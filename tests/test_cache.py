@@ -188,6 +188,7 @@ def test_robot_calls_and_ik_answer_while_building_then_run_compiled(everything_i
     import optarm
     from optarm import ik
     from optarm.compile import wait_for_builds
+    from optarm.ik.problem import lower
     from optarm.ik.solvers.qp import c_solver
 
     robot = optarm.Robot.from_urdf(optarm.robot.registry.URDF_DIR / "ur5.urdf",
@@ -202,14 +203,15 @@ def test_robot_calls_and_ik_answer_while_building_then_run_compiled(everything_i
     before = ik.solve(robot, target, guess, method="qp")
     assert before.converged
     assert wait_for_builds(timeout=600)
-    assert c_solver(robot, target, wait=False) is not None
+    assert c_solver(robot, lower(robot, (target,)), wait=False) is not None
     after = ik.solve(robot, target, guess, method="qp")   # now one call of the C solver
     assert after.converged
     np.testing.assert_allclose(after.q, before.q, rtol=0, atol=1e-6)
     np.testing.assert_allclose(robot.mass_matrix(q), reference, rtol=0, atol=1e-12)
     entries = store.entries()
     assert any(e["entry"].startswith("_optarm_mass_matrix_") for e in entries)  # extension
-    assert any("ik_pose solver for ur5_background" in e.get("function", "") for e in entries)
+    assert any("IK solver of ee_link_pose for ur5_background" in e.get("function", "")
+               for e in entries)
 
 
 def test_a_build_running_at_exit_does_not_hold_the_process(tmp_path):

@@ -307,15 +307,17 @@ def test_the_c_solver_clear_of_collisions_follows_the_python_loop():
     """The whole solve in C (``*_solve_clear``) takes the Python loop's iterates."""
     from optarm import ik
     from optarm.compile import wait_for_builds
+    from optarm.ik.problem import lower
     from optarm.ik.solvers.qp import c_solver
 
     robot = cached_robot("panda")
     cm = CollisionModel(robot, obstacles=[OBSTACLE])
     targets = _clear_targets(cm, 8, seed=11)
     task = ik.Pose(targets[0][0])
-    c_solver(robot, task, wait=True, collision=cm)   # built now, not in the background
+    problem = lower(robot, (task,))
+    c_solver(robot, problem, wait=True, collision=cm)   # built now, not in the background
     wait_for_builds()
-    assert c_solver(robot, task, wait=False, collision=cm) is not None
+    assert c_solver(robot, problem, wait=False, collision=cm) is not None
     for T, guess in targets:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", ik.IKWarning)
@@ -335,8 +337,8 @@ def test_the_c_solver_clear_of_collisions_follows_the_python_loop():
             np.testing.assert_allclose(robot.fk(in_c.q), robot.fk(in_python.q), atol=1e-5)
     # the obstacles are an input: moved, the same library answers for the new placement
     moved = cm.with_obstacles([Sphere([0.3, 0.3, 0.5], 0.1)])
-    assert c_solver(robot, task, wait=False, collision=moved) is c_solver(
-        robot, task, wait=False, collision=cm)
+    assert c_solver(robot, problem, wait=False, collision=moved) is c_solver(
+        robot, problem, wait=False, collision=cm)
     T, guess = _clear_targets(moved, 1, seed=12)[0]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ik.IKWarning)

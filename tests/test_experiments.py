@@ -96,8 +96,11 @@ BAD_FILES = [
      r"\[task\] target must have 4 entries. Got 3."),
     (GOOD.replace("[solver]", '[solver]\nmethod = "newton"'),
      r"\[solver\] method must be one of gauss-newton"),
+    (GOOD.replace('type = "position_roll"', 'type = "spin"'),
+     r"\[task\] type must be one of position, orientation, pose, position_roll"),
     (GOOD.replace('type = "position_roll"', 'type = "orientation"'),
-     r"\[task\] type must be one of position, position_roll, pose"),
+     r"\[task\] a 'orientation' task takes type, frame, weight, tolerance, name, rpy; not "
+     r"\['target'\]"),
     (GOOD + "\n[extra]\nx = 1\n", r"unknown table\(s\) \['extra'\]"),
     (GOOD.replace('robot = "ur4"', 'robot = "ur9"'), "Unknown robot 'ur9'"),
     (GOOD.replace('"-pi"]', '"-tau"]'), "must be a number or an expression of pi"),

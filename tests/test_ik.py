@@ -182,13 +182,20 @@ def test_log3_jacobian_matches_finite_differences():
     rng = np.random.default_rng(13)
     T_d = robot.fk(random_q(robot, rng))
     task = ik.Pose(T_d)
-    from optarm.ik.problem import step_function
-
-    step = step_function(robot, task)
     import casadi as ca
 
-    frame = robot.frame(None)
-    e, J = task.expressions(robot.symbolic, frame, ca.DM(task.parameters()))
+    from optarm.ik.kernels import step_function
+    from optarm.ik.problem import lower
+    from optarm.ik.tasks import symbolic_robot
+
+    step = step_function(robot, lower(robot, (task,)))
+    model = symbolic_robot(robot)
+
+    def expressions(t):
+        e = t.error(model, ca.DM(t.target))
+        return e, t.jacobian(model, ca.DM(t.target), e)
+
+    e, J = expressions(task)
     f = ca.Function("f", [robot.symbolic.q], [e, J])
     q0 = random_q(robot, rng)
     e0, J0 = (np.array(v) for v in f(q0))
@@ -198,22 +205,25 @@ def test_log3_jacobian_matches_finite_differences():
         dq[k] = h
         fd = (np.array(f(q0 + dq)[0]) - np.array(f(q0 - dq)[0])).ravel() / (2 * h)
         assert np.abs(J0[:, k] - fd).max() < 1e-6
-    assert step.name_in() == ["q", "target", "q_posture", "weight", "damping"]
+    assert step.name_in() == ["x", "p", "q_posture", "weight", "damping"]
     # At the target the error is exactly zero and its Jacobian finite (no NaN at identity).
     q_star = np.array([0.3, -1.0, 1.2, 0.1, 0.4, -0.2])
     task2 = ik.Pose(robot.fk(q_star))
-    e2, J2 = task2.expressions(robot.symbolic, frame, ca.DM(task2.parameters()))
+    e2, J2 = expressions(task2)
     values = ca.Function("g", [robot.symbolic.q], [e2, J2])(q_star)
     assert np.abs(np.array(values[0])).max() < 1e-12 and np.isfinite(np.array(values[1])).all()
 
 
-def test_step_function_is_built_once_per_robot_and_task_kind():
+def test_step_function_is_built_once_per_robot_and_problem_structure():
     robot = cached_robot("ur4")
-    from optarm.ik.problem import step_function
+    from optarm.ik.kernels import step_function
+    from optarm.ik.problem import lower
 
-    a = step_function(robot, ik.PositionRoll(TARGET))
-    b = step_function(robot, ik.PositionRoll(OUTSIDE))
-    assert a is b
+    a = step_function(robot, lower(robot, (ik.PositionRoll(TARGET),)))
+    b = step_function(robot, lower(robot, (ik.PositionRoll(OUTSIDE),)))
+    assert a is b   # new numbers, the same structure
+    c = step_function(robot, lower(robot, (ik.PositionRoll(TARGET, frame="wrist_1_link"),)))
+    assert c is not a
 
 
 def test_result_is_frozen():
@@ -237,7 +247,7 @@ def test_bad_inputs_have_clear_messages():
         (dict(max_iter=2.5), r"'max_iter' option of ik.solve must be an integer"),
         (dict(posture="no"), r"'posture' option of ik.solve must be an ik.Posture"),
         (dict(posture=ik.Posture([0, 0, 0], 0.1)),
-         r"'posture' argument of ik.solve must have shape \(4,\)"),
+         r"'q_posture' argument of ik.Posture must have shape \(4,\) for ur4"),
         (dict(limits=(np.zeros(4), np.ones(4))), r"do not apply to method 'gauss-newton'"),
     ]
     for kwargs, message in cases:
@@ -249,8 +259,10 @@ def test_bad_inputs_have_clear_messages():
         ik.solve(robot, task, Q0, method="newton")
     with pytest.raises(optarm.InputError, match="must be an optarm.Robot"):
         ik.solve("ur4", task, Q0)
-    with pytest.raises(optarm.InputError, match="must be an ik task"):
+    with pytest.raises(optarm.InputError, match="'task' argument of ik.solve must hold ik tasks"):
         ik.solve(robot, [1, 2, 3], Q0)
+    with pytest.raises(optarm.InputError, match="must be an ik task or a list of them"):
+        ik.solve(robot, 5, Q0)
     with pytest.raises(optarm.FrameNotFound):
         ik.solve(robot, ik.Position([0, 0, 0], frame="hand"), Q0)
 
@@ -263,7 +275,7 @@ def test_bad_task_arguments():
         ik.Position([1, 2])
     with pytest.raises(optarm.InputError, match="rotation matrix"):
         ik.Pose(np.diag([1, 1, 2, 1.0]))
-    message = "'weight' option of ik.Posture must be a float >= 0"
+    message = "'weight' argument of ik.Posture must be one or one per error row of finite"
     with pytest.raises(optarm.InputError, match=message):
         ik.Posture([0, 0], weight=-1)
 
@@ -271,6 +283,7 @@ def test_bad_task_arguments():
 def test_compiled_and_interpreted_iterations_agree(monkeypatch):
     """The C solver and the Python path in CasADi's virtual machine give the same iterates."""
     from optarm.compile import jit_enabled
+    from optarm.ik.problem import lower
     from optarm.ik.solvers.gauss_newton import stepper
     from optarm.ik.solvers.qp import c_solver
 
@@ -279,12 +292,13 @@ def test_compiled_and_interpreted_iterations_agree(monkeypatch):
     monkeypatch.setenv("OPTARM_JIT", "0")
     vm_robot = optarm.load_robot("ur4")
     vm = ik.solve(vm_robot, task, BAD_GUESS)
-    assert not stepper(vm_robot, task).step.compiled
+    assert not stepper(vm_robot, lower(vm_robot, (task,))).step.compiled
     monkeypatch.delenv("OPTARM_JIT")
     if not jit_enabled():
         pytest.fail("no C compiler: the compiled path cannot be tested here")
     comp = ik.solve(compiled_robot, task, BAD_GUESS)
-    assert c_solver(compiled_robot, task, wait=False) is not None   # the solve ran in C
+    assert c_solver(compiled_robot, lower(compiled_robot, (task,)),
+                    wait=False) is not None   # the solve ran in C
     assert comp.iterations == vm.iterations
     assert np.abs(comp.q - vm.q).max() < 1e-9
     assert np.abs(comp.errors - vm.errors).max() < 1e-9

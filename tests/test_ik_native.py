@@ -17,9 +17,10 @@ from conftest import cached_robot, pin_frame_id, random_q
 import optarm
 from optarm import codegen, ik
 from optarm.compile import compiler, jit_enabled
+from optarm.ik.problem import lower
 from optarm.ik.restarts import restart_guesses
 from optarm.ik.solvers import native
-from optarm.ik.solvers.qp import QP_MAX_ITER, QP_RESTARTS
+from optarm.ik.solvers.qp import QP_MAX_ITER, QP_RESTARTS, c_solver
 
 C_FLAGS = ("-std=c99", "-O2", "-Wall", "-Wextra", "-Werror")
 TOL_SAME = 1e-12  # the exported C and the Python-facing call: the same code
@@ -54,6 +55,7 @@ def test_the_exported_solver_gives_the_q_of_ik_solve(name, kind, tmp_path):
     rng = np.random.default_rng(3)
     tasks = _tasks(robot, kind, random_q(robot, rng, 12))
     guesses = random_q(robot, rng, 12)
+    c_solver(robot, lower(robot, tasks[:1]), wait=True)   # not the Python path of its build
     for k, (task, guess) in enumerate(zip(tasks, guesses, strict=True)):
         ours = _quiet_solve(robot, task, guess, method="qp", seed=k)
         with warnings.catch_warnings():
@@ -108,8 +110,8 @@ def test_the_standalone_build_and_the_c_example_solve_poses_pinocchio_agrees_wit
 
 def test_defaults_of_the_c_options_are_the_qp_methods(tmp_path):
     robot = cached_robot("panda")
-    c = native.NativeSolver(robot, ik.Pose(np.eye(4)), codegen.compile(
-        robot, ("ik_pose",), directory=tmp_path, prefix="d").path, "d", "pose")
+    c = native.NativeSolver(robot, lower(robot, (ik.Pose(np.eye(4)),)), codegen.compile(
+        robot, ("ik_pose",), directory=tmp_path, prefix="d").path, "d_ik_pose")
     make = c._lib.d_ik_default_options
     make.restype = c.Options
     o = make()
@@ -182,8 +184,10 @@ def test_restart_guesses_are_the_documented_splitmix64_sequence():
     far = ik.Position([3.0, 0.0, 0.0])
     res = _quiet_solve(robot, far, robot.mid_limits, method="qp", max_iter=0, restarts=6,
                        seed=42)
-    candidates = np.vstack([robot.mid_limits,
-                            restart_guesses(42, robot.lower, robot.upper, 6)])
+    active = list(lower(robot, (far,)).active)   # the joints that move the hand's position
+    assert len(active) < robot.nq
+    candidates = np.tile(robot.mid_limits, (7, 1))
+    candidates[1:, active] = restart_guesses(42, robot.lower[active], robot.upper[active], 6)
     errors = [np.linalg.norm(robot.fk(q)[:3, 3] - far.p) for q in candidates]
     assert res.restarts == 6 and np.abs(res.q - candidates[int(np.argmin(errors))]).max() == 0
     assert restart_guesses(42, robot.lower, robot.upper, 2)[0].tolist() == \
@@ -260,7 +264,7 @@ def test_bad_inputs_in_python_are_named_errors():
         ik.solve(robot, task, np.zeros(6), method="qp", time_budget=-1)
     with pytest.raises(optarm.InputError, match=r"'q_init' argument of ik.solve_batch"):
         ik.solve_batch(robot, [task, task], np.zeros((3, 6)))
-    with pytest.raises(optarm.InputError, match="one kind and frame"):
+    with pytest.raises(optarm.InputError, match="must share one structure"):
         ik.solve_batch(robot, [task, ik.Position(np.zeros(3))], np.zeros(6))
     with pytest.raises(optarm.InputError, match="non-empty list of ik tasks"):
         ik.solve_batch(robot, [], np.zeros(6))
@@ -282,9 +286,9 @@ def test_a_long_first_build_says_so_once(tmp_path, monkeypatch):
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                           check=True)
     lines = [line for line in proc.stderr.splitlines()
-             if "compiling the ik_position solver" in line]
-    assert lines == [f"optarm: compiling the ik_position solver for ur4 once (cached in "
-                     f"{tmp_path})..."]
+             if "compiling the IK solver" in line]
+    assert lines == [f"optarm: compiling the IK solver of ee_link_position for ur4 once "
+                     f"(cached in {tmp_path})..."]
 
 
 def test_codegen_cli_exports_the_solver(tmp_path, capsys):

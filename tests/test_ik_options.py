@@ -38,16 +38,15 @@ def test_each_method_takes_its_own_options_and_refuses_the_others():
 
 def test_options_are_frozen_validated_once_with_the_method_defaults():
     robot = cached_robot("ur4")
-    options = QPOptions.from_keywords(robot, "ik.solve", line_search=True, max_iter=7,
-                                      posture=ik.Posture(np.zeros(4), 0.1))
-    assert (options.line_search, options.max_iter, options.weight) == (True, 7, 0.1)
+    options = QPOptions.from_keywords(robot, "ik.solve", line_search=True, max_iter=7)
+    assert (options.line_search, options.max_iter) == (True, 7)
     assert options.damping == 1e-8 and options.restarts == QP_RESTARTS and options.seed == 0
     assert NLPOptions.from_keywords(robot, "ik.solve").restarts == ik.RESTARTS
     assert np.array_equal(options.lower, robot.lower) and np.array_equal(options.upper, robot.upper)
     with pytest.raises(dataclasses.FrozenInstanceError):
         options.max_iter = 3
-    assert GaussNewtonOptions.keywords() == ["tol", "max_iter", "error_tol", "posture",
-                                             "line_search", "damping", "beta"]
+    assert GaussNewtonOptions.keywords() == ["tol", "max_iter", "error_tol", "line_search",
+                                             "damping", "beta", "posture"]
     assert "error_damping" in QPOptions.keywords()
     assert "limits" in NLPOptions.keywords() and "line_search" not in NLPOptions.keywords()
 
@@ -81,7 +80,7 @@ def test_a_new_method_joins_by_one_registration():
         name = "stay"
         options_type = StayOptions
 
-        def solve(self, robot, task, q_init, options):
+        def solve(self, robot, problem, parameters, q_init, options):
             return IKResult(q=q_init.copy(), converged=True, status="converged", iterations=0,
                             error=0.0, errors=np.zeros(1), gradients=np.zeros(1),
                             solve_time=0.0, method=self.name)
@@ -102,11 +101,11 @@ def test_a_new_method_joins_by_one_registration():
 
 def test_task_is_an_abstract_base():
     with pytest.raises(TypeError, match="abstract"):
-        ik.Task()
+        ik.Task(np.zeros(3))
 
     class Half(ik.Task):
-        def parameters(self):
-            return np.zeros(3)
+        def jacobian(self, model, target, error):
+            return error
 
-    with pytest.raises(TypeError, match="expressions"):
-        Half()
+    with pytest.raises(TypeError, match="error"):
+        Half(np.zeros(3))

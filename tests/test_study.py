@@ -324,3 +324,48 @@ def test_an_unreachable_dask_scheduler_is_one_clear_error(tmp_path, monkeypatch)
                                                 "'tcp://127.0.0.1:1' within 1 s"):
         run_study(_study(tmp_path), tmp_path / "out", dask="tcp://127.0.0.1:1", progress=False)
     assert time.perf_counter() - start < 15
+
+
+COMPOSED = """\
+[study]
+name = "composed"
+seed = 3
+samples = 30
+regime = "tracik"
+tolerance = 1e-5
+time_budget = 0.05
+robots = ["ur5"]
+task = "pose"
+task_tolerance = [0, 0, 0, 0, 0, inf]
+methods = ["qp", "nlp", "tracik"]
+
+[[tasks]]
+type = "posture"
+q = [0, -1.57, 1.57, 0, 0, 0]
+weight = 1e-3
+secondary = true
+"""
+
+
+def test_studies_take_composed_problems(tmp_path):
+    """A free-yaw pose and a posture for optarm's methods; the judge ignores the free row."""
+    pytest.importorskip("trac_ik")
+    study = _study(tmp_path, text=COMPOSED)
+    assert study.task_tolerance[5] == np.inf and study.tasks[0]["type"] == "posture"
+    rows = run_study(study, tmp_path / "out", progress=False)
+    for method in ("qp", "nlp"):
+        solved = [r for r in rows if r["method"] == method and r["success"]]
+        assert len(solved) >= 28
+    from optarm.study.judge import pose_errors
+
+    T = np.eye(4)
+    yawed = np.eye(4)
+    yawed[:3, :3] = np.array([[0.0, -1, 0], [1, 0, 0], [0, 0, 1]])   # 90° about the target z
+    assert pose_errors(yawed, T)[1] > 1.5
+    assert pose_errors(yawed, T, np.array([0, 0, 0, 0, 0, np.inf])) == (0.0, 0.0)
+    bad = COMPOSED.replace("task_tolerance = [0, 0, 0, 0, 0, inf]", "task_tolerance = [0, 1]")
+    with pytest.raises(optarm.ProblemError, match=r"task_tolerance must be 6 numbers"):
+        _study(tmp_path, text=bad)
+    bad = COMPOSED.replace('type = "posture"', 'type = "spin"')
+    with pytest.raises(optarm.ProblemError, match=r"\[tasks\[0\]\] type must be one of"):
+        run_study(_study(tmp_path, text=bad), tmp_path / "bad", progress=False)

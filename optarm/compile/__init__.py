@@ -26,11 +26,16 @@ from optarm.compile.cache import (
 from optarm.compile.evaluator import CheckedEvaluator, Evaluator, with_finite_flag
 from optarm.compile.exports import (
     EXPORTABLE,
+    PROBLEM_EXPORTS,
     SOURCE_EXPORTS,
     ExportTable,
     GeneratedSource,
+    ProblemExport,
     SourceExport,
+    functions_readme,
+    problem_export,
     register_exportable,
+    register_problem_export,
     register_source_export,
     renamed,
 )
@@ -41,5 +46,6 @@ __all__ = ["C_PRELUDE", "FLAGS", "build_library", "cached_library", "write_c", "
            "cache_key", "compiler", "fast", "fast_evaluator", "fast_checked", "wait_for_builds",
            "jit", "jit_enabled", "Evaluator", "CheckedEvaluator", "with_finite_flag",
            "EXPORTABLE", "ExportTable", "register_exportable", "SOURCE_EXPORTS", "SourceExport",
-           "GeneratedSource", "register_source_export", "renamed", "c_name", "check_identifier",
-           "extension"]
+           "GeneratedSource", "register_source_export", "ProblemExport", "PROBLEM_EXPORTS",
+           "register_problem_export", "problem_export", "functions_readme", "renamed", "c_name",
+           "check_identifier", "extension"]

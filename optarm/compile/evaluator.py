@@ -27,6 +27,8 @@ class Evaluator:
 
     Calling it with one array per input returns one array per output (a single array when the
     function has one output). Column vectors come back as 1-D arrays, matrices as 2-D arrays.
+    `input` and `output` hold the same arrays by the function's input and output names
+    (``ev.input["q"][:] = q``), so that callers never read them by position.
     """
 
     def __init__(self, function: ca.Function, upgrade=None):
@@ -47,6 +49,8 @@ class Evaluator:
             storage = np.zeros((cols, rows))
             self._out_storage.append(storage)
             self.outputs.append(storage.reshape(rows) if cols == 1 else storage.T)
+        self.input = dict(zip(function.name_in(), self.inputs, strict=True))
+        self.output = dict(zip(function.name_out(), self.outputs, strict=True))
         self._bind(function)
         self._single = function.n_out() == 1
         self._upgrade = upgrade

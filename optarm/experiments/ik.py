@@ -1,4 +1,4 @@
-"""The "ik" problem kind: a task, a guess and solver options, run by `ik.solve`."""
+"""The "ik" problem kind: tasks, constraints, a guess and solver options, run by `ik.solve`."""
 
 from __future__ import annotations
 
@@ -9,10 +9,8 @@ import numpy as np
 from optarm import collision, ik, plots, viz
 from optarm.errors import InputError, ProblemError
 from optarm.experiments.schema import Kind, Outcome, Problem, Reader, read_toml
+from optarm.experiments.tasks import TASK_KEYS, problem_tasks
 from optarm.robot import Robot
-from optarm.rotations import matrix_from_rpy
-
-TASKS = {"position": ik.Position, "position_roll": ik.PositionRoll, "pose": ik.Pose}
 
 SOLVER_KEYS = ("method", "q_init", "line_search", "damping", "tol", "max_iter", "beta", "wrap",
                "error_tol", "solver", "lower", "upper", "restarts", "time_budget", "seed",
@@ -20,7 +18,7 @@ SOLVER_KEYS = ("method", "q_init", "line_search", "damping", "tol", "max_iter", 
 EXPECT_KEYS = ("converged", "status", "max_iterations", "min_iterations", "max_error",
                "min_error", "max_abs_q", "min_abs_q", "max_limit_violation",
                "min_limit_violation", "max_gradient", "min_restarts", "max_restarts",
-               "lower", "upper", "min_clearance", "max_clearance")
+               "lower", "upper", "min_clearance", "max_clearance", "max_violation")
 COLLISION_KEYS = ("spheres", "capsules", "planes", "self_collision", "min_distance")
 """The [collision] table: obstacles as rows [x, y, z, r], [ax, ay, az, bx, by, bz, r],
 [nx, ny, nz, offset] (world frame, m), whether self pairs count, and the clearance."""
@@ -68,19 +66,9 @@ def _collision_model(table: Reader, robot: Robot) -> collision.CollisionModel:
 
 
 def make_task(problem: Problem, robot: Robot) -> ik.Task:
-    """The ik task of a problem's [task] table."""
-    task = problem.reader("task")
-    kind = task.string("type", choices=tuple(TASKS))
-    cls = TASKS[kind]
-    frame = task.values.get("frame")
-    if kind == "pose":
-        position = task.vector("target", 3)
-        rpy = task.vector("rpy", 3)
-        T = np.eye(4)
-        T[0:3, 0:3] = matrix_from_rpy(rpy)
-        T[0:3, 3] = position
-        return cls(T, frame=frame)
-    return cls(task.vector("target", cls.target_size), frame=frame)
+    """The first ik task of a problem (its [task] table, else its first [[tasks]] entry)."""
+    tasks, constraints = problem_tasks(problem, robot)
+    return (tasks or constraints)[0]
 
 
 def solve_options(problem: Problem, robot: Robot) -> dict:
@@ -116,10 +104,10 @@ def solve_options(problem: Problem, robot: Robot) -> dict:
 def run(problem: Problem):
     """Solve the problem's IK and summarise the result."""
     robot = problem.robot()
-    task = make_task(problem, robot)
+    tasks, constraints = problem_tasks(problem, robot)
     options = solve_options(problem, robot)
     q_init = problem.reader("solver").vector("q_init", robot.nq, default=np.zeros(robot.nq))
-    res = ik.solve(robot, task, q_init, **options)
+    res = ik.solve(robot, tasks, q_init, constraints=constraints, **options)
     expect = problem.reader("expect")
     limits = options.get("limits", (robot.lower, robot.upper))
     if expect.has("lower") or expect.has("upper"):  # the limits the result is checked against
@@ -130,13 +118,26 @@ def run(problem: Problem):
         "method": res.method, "status": res.status, "converged": res.converged,
         "iterations": res.iterations, "error": res.error, "gradient": float(res.gradients[-1]),
         "abs_q": float(np.abs(res.q).max()), "limit_violation": violation,
-        "restarts": res.restarts,
+        "restarts": res.restarts, "violation": _violation(res, constraints),
         "solve_time": res.solve_time, "q": res.q.tolist(),
     }
     if "collision" in options:   # the smallest distance of the result [m]
         distances = options["collision"].distances(res.q)
         summary["clearance"] = float(distances.min(initial=np.inf))
     return res, summary
+
+
+def _violation(res: ik.IKResult, constraints: list[ik.Task]) -> float:
+    """The largest excess of a constraint row over its tolerance (0 when all hold)."""
+    worst = 0.0
+    for e, c in zip(res.constraint_errors, constraints, strict=True):
+        worst = max(worst, float((np.abs(e) - c.row_numbers("tolerance", e.size)).max()))
+    return worst
+
+
+def problem_of(problem: Problem, robot: Robot) -> ik.Problem:
+    """The `ik.Problem` of a problem file (its tasks and constraints), e.g. to export as C."""
+    return ik.Problem(*problem_tasks(problem, robot))
 
 
 def plot(outcome: Outcome, path: Path) -> Path:
@@ -146,12 +147,15 @@ def plot(outcome: Outcome, path: Path) -> Path:
 
 
 def scene(outcome: Outcome) -> viz.Scene:
-    """The robot at the solution, a marker at the target."""
+    """The robot at the solution, each task's frame and its target."""
     problem = outcome.problem
     robot = problem.robot()
     s = viz.Scene()
-    s.add_robot(robot, outcome.result.q)
-    s.add_marker(make_task(problem, robot).position())
+    q = outcome.result.q
+    s.add_robot(robot, q)
+    tasks, constraints = problem_tasks(problem, robot)
+    for k, task in enumerate([*tasks, *constraints]):
+        draw_task(s, robot, q, task, f"task{k}")
     cm = collision_options(problem, robot).get("collision")
     if cm is not None:
         s.add_obstacles(cm.obstacles)
@@ -159,10 +163,37 @@ def scene(outcome: Outcome) -> viz.Scene:
     return s
 
 
+def draw_task(s: viz.Scene, robot: Robot, q: np.ndarray, task: ik.Task, name: str) -> None:
+    """A task's frame at q (axes) and its target.
+
+    A ball at a position, axes at a pose, a line along a direction or to a point.
+    """
+    frame = task.frames()[0] if task.frames() else None
+    T = robot.fk(q, frame) if task.frames() else None
+    if T is not None:
+        s.add_frame(T, f"{name}/frame", length=0.08)
+    target = task.target
+    if isinstance(task, (ik.Pose,)):
+        s.add_frame(target, f"{name}/target", length=0.12)
+    elif isinstance(task, ik.Orientation) and T is not None:
+        placed = np.eye(4)
+        placed[:3, :3], placed[:3, 3] = target, T[:3, 3]
+        s.add_frame(placed, f"{name}/target", length=0.12)
+    elif isinstance(task, (ik.Position, ik.PositionRoll, ik.Com)):
+        s.add_marker(target[:3], f"{name}/target")
+    elif isinstance(task, ik.LookAt) and T is not None:
+        s.add_marker(target, f"{name}/target")
+        s.add_line(T[:3, 3], target, f"{name}/sight")
+    elif isinstance(task, ik.Axis) and T is not None:
+        s.add_line(T[:3, 3], T[:3, 3] + 0.2 * target, f"{name}/direction")
+
+
 KIND = Kind(
-    tables={"task": ("type", "target", "rpy", "frame"), "solver": SOLVER_KEYS,
-            "posture": ("q", "weight"), "collision": COLLISION_KEYS, "expect": EXPECT_KEYS},
+    tables={"task": TASK_KEYS, "tasks": TASK_KEYS, "constraints": TASK_KEYS,
+            "solver": SOLVER_KEYS, "posture": ("q", "weight"), "collision": COLLISION_KEYS,
+            "expect": EXPECT_KEYS},
     run=run,
     plot=plot,
     scene=scene,
+    arrays=("tasks", "constraints"),
 )

@@ -45,14 +45,20 @@ def load_problem(path: str | Path) -> Problem:
                            f"'{kind_name}': {', '.join(allowed)}.")
     tables = {name: data[name] for name in kind.tables if name in data}
     for name, value in tables.items():
-        if not isinstance(value, dict):
+        if name in kind.arrays:
+            if not isinstance(value, list):
+                raise ProblemError(f"{path}: '{name}' must be an array of tables ([[{name}]]).")
+        elif not isinstance(value, dict):
             raise ProblemError(f"{path}: '{name}' must be a table.")
     problem = Problem(path=str(path), name=head.string("name", path.stem),
                       kind=kind_name, robot_name=head.string("robot"),
                       description=head.string("description", ""), tables=tables,
                       allowed=kind.tables)
     for name in kind.tables:  # check every table's keys now, before anything runs
-        problem.reader(name)
+        if name in kind.arrays:
+            problem.readers(name)
+        else:
+            problem.reader(name)
     return problem
 
 

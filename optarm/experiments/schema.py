@@ -212,6 +212,15 @@ class Problem:
         """Typed access to one of the problem's tables (empty when the file has none)."""
         return Reader(self.path, table, self.tables.get(table, {}), self.allowed[table])
 
+    def readers(self, table: str) -> list[Reader]:
+        """Typed access to each entry of an array of tables (``[[tasks]]``), in order."""
+        entries = self.tables.get(table, [])
+        if not isinstance(entries, list):
+            raise ProblemError(f"{self.path}: '{table}' must be an array of tables "
+                               f"([[{table}]]).")
+        return [Reader(self.path, f"{table}[{k}]", entry, self.allowed[table])
+                for k, entry in enumerate(entries)]
+
     def robot(self) -> Robot:
         """The problem's robot (loaded once per process and shared by its problems)."""
         return shared_robot(self.robot_name)
@@ -258,6 +267,7 @@ class Kind:
     run: Callable[[Problem], tuple[Any, dict[str, Any]]]
     plot: Callable[[Outcome, Path], Path] | None = None
     scene: Callable[[Outcome], Any] | None = None
+    arrays: tuple[str, ...] = ()  # tables written as arrays of tables ([[tasks]])
 
 
 def expect_checks(problem: Problem, summary: dict[str, Any]) -> list[Check]:

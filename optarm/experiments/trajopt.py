@@ -76,8 +76,8 @@ def run_trajopt(problem: Problem):
     summary.update(method=f"trajopt/{result.solver}", iterations=result.iterations,
                    q=result.q[-1].tolist())
     if task is not None:
-        summary["goal_error"] = float(np.linalg.norm(
-            robot.fk(result.q[-1])[:3, 3] - task.position()))
+        target = task.target[:3, 3] if task.target.ndim == 2 else task.target[:3]
+        summary["goal_error"] = float(np.linalg.norm(robot.fk(result.q[-1])[:3, 3] - target))
     return result, summary
 
 

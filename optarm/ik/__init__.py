@@ -1,18 +1,39 @@
-"""Inverse kinematics on the symbolic model: tasks, a posture, and `solve`.
+"""Inverse kinematics on the symbolic model: tasks and constraints you compose, and `solve`.
 
 >>> from optarm import ik
 >>> res = ik.solve(robot, ik.PositionRoll([-0.5, -0.2, 0.5, np.pi / 3]), q_init, line_search=True)
+>>> res = ik.solve(robot, [ik.Pose(T_l, frame="left_tool"), ik.Pose(T_r, frame="right_tool")],
+...                q_init, method="qp",
+...                constraints=[ik.Axis("tool0", [0, 0, 1], [0, 0, -1], tolerance=0.05)])
 
-`tasks` defines what to reach, `problem` the IK problem on the symbolic model (shared by every
-method), `options` the validated options, `limits` and `restarts` what the constrained methods
-share, `solvers` one module per method and the registry, `api` the `solve` entry point.
+`tasks` defines what to reach (one module per family, and the `Task` base to write your own),
+`problem` lowers tasks and constraints onto the symbolic model (shared by every method),
+`layout` names its parameter vector, `kernels` are the CasADi functions the solvers evaluate,
+`options` the validated options, `limits` and `restarts` what the constrained methods share,
+`solvers` one module per method and the registry, `api` the `solve` entry points.
 """
 
 from optarm.ik.api import solve, solve_batch, wrap_joints
+from optarm.ik.problem import CONSTRAINT_TOLERANCE, Problem
 from optarm.ik.restarts import RESTARTS
 from optarm.ik.result import STATUSES, BatchResult, IKResult, IKWarning
 from optarm.ik.solvers import METHODS
-from optarm.ik.tasks import Pose, Position, PositionRoll, Posture, Task
+from optarm.ik.tasks import (
+    Axis,
+    Com,
+    JointCentering,
+    LookAt,
+    Orientation,
+    Pose,
+    Position,
+    PositionRoll,
+    Posture,
+    RelativePose,
+    SymbolicRobot,
+    Task,
+)
 
-__all__ = ["solve", "solve_batch", "BatchResult", "METHODS", "Task", "Position", "PositionRoll",
-           "Pose", "Posture", "IKResult", "IKWarning", "STATUSES", "wrap_joints", "RESTARTS"]
+__all__ = ["solve", "solve_batch", "BatchResult", "METHODS", "Task", "SymbolicRobot",
+           "Position", "Orientation", "Pose", "PositionRoll", "RelativePose", "Axis", "LookAt",
+           "Com", "Posture", "JointCentering", "Problem", "IKResult", "IKWarning", "STATUSES",
+           "wrap_joints", "RESTARTS", "CONSTRAINT_TOLERANCE"]

@@ -1,9 +1,10 @@
-"""`ik.solve`: one entry point; methods are chosen by name from the registry."""
+"""`ik.solve` and `ik.solve_batch`: the entry points; methods are chosen by name."""
 
 from __future__ import annotations
 
 import dataclasses
 import os
+import time
 import warnings
 from collections.abc import Sequence
 from typing import Any
@@ -11,9 +12,12 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from optarm._validate import as_array, as_int, as_vector
+from optarm._validate import all_finite, as_array, as_int, as_vector
 from optarm.collision import CollisionModel
 from optarm.errors import InputError
+from optarm.ik.line_search import line_search
+from optarm.ik.options import IKOptions, posture_task
+from optarm.ik.problem import CONSTRAINT_TOLERANCE, Lowered, Problem, as_problem, lower
 from optarm.ik.result import STATUSES, BatchResult, IKResult, IKWarning
 from optarm.ik.solvers import get_method
 from optarm.ik.tasks import Posture, Task
@@ -31,7 +35,8 @@ def wrap_joints(robot: Robot, q: np.ndarray) -> np.ndarray:
     return np.where(angular, wrap_angles(q), q)
 
 
-def solve(robot: Robot, task: Task, q_init: ArrayLike, method: str = "gauss-newton", *,
+def solve(robot: Robot, task: Task | Sequence[Task] | Problem, q_init: ArrayLike,
+          method: str = "gauss-newton", *, constraints: Sequence[Task] = (),
           line_search: bool | None = None, damping: float | None = None,
           tol: float | None = None, max_iter: int | None = None, beta: float | None = None,
           wrap: bool = False, posture: Posture | None = None,
@@ -40,66 +45,90 @@ def solve(robot: Robot, task: Task, q_init: ArrayLike, method: str = "gauss-newt
           time_budget: float | None = None, seed: int | None = None,
           error_damping: float | None = None, collision: CollisionModel | None = None,
           min_distance: float | None = None) -> IKResult:
-    """Solve an inverse kinematics problem.
+    """Solve an inverse kinematics problem: tasks to reach, constraints to hold.
 
-    Gauss-Newton (the lab's Fig. 3): e = x(q) − x_d, step Δq = −(J̄ᵀJ̄ + λI)⁻¹J̄ᵀē, stop when
-    ‖J̄ᵀē‖ < tol or after max_iter steps; optional backtracking line search (α ← βα while the
-    error does not decrease, failing below `ALPHA_MIN`). "nlp" and "qp" keep q within joint
-    limits. An option left at None takes the method's default (in brackets); an option the
-    method does not take raises `InputError`.
+    The tasks are a weighted least-squares problem, ½Σ‖w ⊙ dz(e)‖² (dz: each row's dead zone
+    of ±tolerance); each constraint row must stay within ±its tolerance. Gauss-Newton (the
+    lab's Fig. 3): Δq = −(J̄ᵀJ̄ + λI)⁻¹J̄ᵀē, stop when ‖J̄ᵀē‖ < tol or after max_iter steps;
+    optional backtracking line search (α ← βα while the error does not decrease, failing below
+    `ALPHA_MIN`). "nlp" and "qp" keep q within joint limits and the constraints. Only the
+    joints that move a task's frames (or that a joint task names) take part; the others keep
+    their `q_init` values. An option left at None takes the method's default (the method's
+    options class, e.g. `QPOptions`, holds them); an option the method does not take raises
+    `InputError`.
 
     Args:
         robot: the `optarm.Robot`.
-        task: `Position`, `PositionRoll` or `Pose`.
+        task: one task (`Position`, `Pose`, `Axis`, ... or an `ik.Task` subclass), a list of
+            them, or an `ik.Problem`.
         q_init: (nq,) initial guess [rad, m].
         method: a name of `METHODS` ("gauss-newton", "nlp", "qp").
-        line_search: "gauss-newton", "qp": backtracking line search on ½‖ē‖² [False].
-        damping: "gauss-newton", "qp": λ >= 0 added to the Gauss-Newton Hessian [1e-8].
-        tol: ε > 0 on the gradient norm ‖J̄ᵀē‖ (projected for "qp") [1e-6].
-        max_iter: maximum number of steps [200].
-        beta: "gauss-newton", "qp": line-search reduction factor in (0, 1) [0.5].
+        constraints: tasks that must hold, each row within ±its tolerance ("nlp", "qp").
+        line_search: "gauss-newton", "qp": backtracking line search on ½‖ē‖².
+        damping: "gauss-newton", "qp": λ >= 0 added to the Gauss-Newton Hessian.
+        tol: ε > 0 on the gradient norm ‖J̄ᵀē‖ (projected for "qp"; the step with rows).
+        max_iter: maximum number of steps (of one attempt).
+        beta: "gauss-newton", "qp": line-search reduction factor in (0, 1).
         wrap: wrap revolute joints of the result into [−π, π) ("nlp", "qp": only where the
             wrapped angle stays within the limits).
-        posture: optional `Posture` (redundancy resolution, the lab's section 2.6).
-        limits: "nlp", "qp": (lower, upper) joint limits [the robot's; ±inf for continuous
-            joints]. Every q they return is within them.
-        solver: "nlp": an nlpsol plugin of `nlp.SOLVERS` ["ipopt"]; "qp": a qpsolvers backend
-            ["proxqp"] or "box", optarm's compiled box-QP solver (the fastest here).
-        error_tol: task-error norm below which a stationary point counts as converged [1e-4].
+        posture: an `ik.Posture`, appended to the tasks: redundancy resolution (the lab's
+            section 2.6; every joint it names takes part).
+        limits: "nlp", "qp": (lower, upper) joint limits (default the robot's; ±inf for
+            continuous joints). Every q they return is within them.
+        solver: "nlp": an nlpsol plugin of `nlp.SOLVERS`; "qp": "box" (optarm's own QP
+            solvers, in C) or a qpsolvers backend.
+        error_tol: goal-error norm below which a stationary point counts as converged.
         restarts: "nlp", "qp": restarts from seeded random guesses within the limits when a
-            solve fails [`RESTARTS`].
-        time_budget: "nlp", "qp": stop restarting after this many seconds [None: no limit].
-        seed: "nlp", "qp": seed of the restart guesses [0].
-        error_damping: "qp": μ >= 0, damping μ‖ē‖² that grows with the squared task error and
-            vanishes at a solution (Sugihara's Levenberg-Marquardt rule) [0.01].
+            solve fails.
+        time_budget: "nlp", "qp": stop restarting after this many seconds (None: no limit).
+        seed: "nlp", "qp": seed of the restart guesses.
+        error_damping: "qp": μ >= 0, damping μ‖ē‖² that grows with the squared error and
+            vanishes at a solution (Sugihara's Levenberg-Marquardt rule).
         collision: "nlp", "qp": an `optarm.collision.CollisionModel`; every converged q keeps
             all its distances >= min_distance ("nlp": hard constraints; "qp": linearised
             rows of the pairs near contact, in the velocity-damper form, with a line search
-            on the true distances) [None].
-        min_distance: "nlp", "qp": the clearance kept from collisions [m] [0].
+            on the true distances).
+        min_distance: "nlp", "qp": the clearance kept from collisions [m].
 
     Returns:
-        An `IKResult`. Not converging is a status and an `IKWarning`, never an exception.
+        An `IKResult` (``res.task_errors``: each task's error rows). Converged means every
+        constraint within its tolerance (`CONSTRAINT_TOLERANCE`), the goal tasks' error beyond
+        their tolerances within `error_tol` and q within the limits; not converging is a
+        status and an `IKWarning`, never an exception.
 
     Raises:
         InputError: a malformed argument (names it and what was expected).
+        FrameNotFound: a task names a frame the robot does not have.
         SolverNotFound: an unknown method (lists the registered ones).
     """
-    robot = as_robot(robot, _WHERE)
-    if not isinstance(task, Task):
-        raise InputError(f"The 'task' argument of {_WHERE} must be an ik task (Position, "
-                         f"PositionRoll, Pose). Got {task!r}.")
+    if type(robot) is not Robot:
+        robot = as_robot(robot, _WHERE)
+    if isinstance(task, Task) and not constraints:
+        tasks, hard = (task,), ()
+    else:
+        tasks, hard = as_problem(task, constraints, _WHERE)
+    if posture is not None:
+        tasks = (*tasks, posture_task(posture, _WHERE))
+    lowered = lower(robot, tasks, hard)
     chosen = get_method(method)
-    robot.frame(task.frame)
-    q0 = as_vector("q_init", q_init, robot.nq, _WHERE)
+    if type(q_init) is not np.ndarray or q_init.shape != (robot.nq,) or q_init.dtype != float:
+        q_init = as_vector("q_init", q_init, robot.nq, _WHERE)
+    elif not all_finite(q_init):
+        raise InputError(f"The 'q_init' argument of {_WHERE} must be finite. "
+                         f"Got {q_init.tolist()}.")
     given = {"line_search": line_search, "damping": damping, "tol": tol, "max_iter": max_iter,
-             "beta": beta, "posture": posture, "limits": limits, "solver": solver,
+             "beta": beta, "limits": limits, "solver": solver,
              "error_tol": error_tol, "restarts": restarts, "time_budget": time_budget,
              "seed": seed, "error_damping": error_damping, "collision": collision,
              "min_distance": min_distance}
     options = chosen.options_type.from_keywords(
         robot, _WHERE, **{k: v for k, v in given.items() if v is not None})
-    result = chosen.solve(robot, task, q0, options)
+    chosen.check(lowered, tasks, options)
+    if lowered.n:
+        result = chosen.solve(robot, lowered, lowered.parameters(tasks, hard), q_init, options)
+    else:   # no joint moves the problem's frames: q_init is the answer, good or not
+        result = _unmoved(robot, lowered, lowered.parameters(tasks, hard), q_init, options,
+                          chosen.name)
     if wrap:
         result = dataclasses.replace(result, q=_wrapped(robot, result.q, options))
     if not result.converged:
@@ -110,60 +139,113 @@ def solve(robot: Robot, task: Task, q_init: ArrayLike, method: str = "gauss-newt
     return result
 
 
-def solve_batch(robot: Robot, tasks: Sequence[Task], q_init: ArrayLike, method: str = "qp", *,
+def _problems(tasks, constraints, where: str) -> list[tuple[tuple[Task, ...], tuple[Task, ...]]]:
+    if isinstance(tasks, (Task, Problem)):
+        tasks = [tasks]
+    if tasks is None or isinstance(tasks, (str, bytes)):
+        raise InputError(f"The 'tasks' argument of {where} must be a non-empty list of ik "
+                         f"tasks or problems. Got {tasks!r}.")
+    try:
+        items = list(tasks)
+    except TypeError:
+        raise InputError(f"The 'tasks' argument of {where} must be a non-empty list of ik "
+                         f"tasks or problems. Got {tasks!r}.") from None
+    if not items:
+        raise InputError(f"The 'tasks' argument of {where} must be a non-empty list of ik "
+                         "tasks or problems.")
+    return [as_problem(item, constraints, where) for item in items]
+
+
+def solve_batch(robot: Robot, tasks: Sequence[Task | Sequence[Task] | Problem],
+                q_init: ArrayLike, method: str = "qp", *, constraints: Sequence[Task] = (),
                 workers: int | None = None, wrap: bool = False,
                 seeds: ArrayLike | None = None, **options: Any) -> BatchResult:
-    """Solve N tasks of one kind and frame, with the options of `solve`.
+    """Solve N problems of one structure, with the options of `solve`.
 
-    With a C compiler, "gauss-newton" and "qp" (solver "box") run the C solver over all tasks
-    across threads; other methods solve one after the other. Each task gets the same result
-    as a single `solve` with the same options (and seed), whatever the number of workers.
+    With a C compiler, "gauss-newton" and "qp" (solver "box") run the C solver over all of
+    them across threads; other methods solve one after the other. Each problem gets the same
+    result as a single `solve` with the same options (and seed), whatever the number of
+    workers.
 
     Args:
         robot: the `optarm.Robot`.
-        tasks: N tasks of one kind and frame (e.g. ``[ik.Pose(T) for T in targets]``).
-        q_init: (nq,) guess for all, or (N, nq), one per task.
+        tasks: N problems of one structure: tasks (``[ik.Pose(T) for T in targets]``), lists
+            of tasks (``[[ik.Pose(Ta, frame="left"), ik.Pose(Tb, frame="right")], ...]``) or
+            `ik.Problem` s.
+        q_init: (nq,) guess for all, or (N, nq), one per problem.
         method: a name of `METHODS` (default "qp").
+        constraints: constraints shared by every problem (with tasks or lists of tasks).
         workers: threads (default: all cores).
         wrap: wrap revolute joints of the results into [−π, π).
-        seeds: optional (N,) restart seeds, one per task (default: the `seed` option for all).
+        seeds: optional (N,) restart seeds, one per problem (default: the `seed` option).
         **options: the options of `solve` (`line_search`, `max_iter`, `limits`, ...).
 
     Returns:
         A `BatchResult` of arrays (N, ...), with each solve's time.
 
     Raises:
-        InputError: malformed arguments, or tasks of different kinds or frames.
+        InputError: malformed arguments, or problems of different structures (kinds, frames,
+            numbers of rows).
         SolverNotFound: an unknown method.
     """
     where = "ik.solve_batch"
     robot = as_robot(robot, where)
-    tasks = list(tasks) if not isinstance(tasks, Task) else [tasks]
-    if not tasks or not all(isinstance(t, Task) for t in tasks):
-        raise InputError(f"The 'tasks' argument of {where} must be a non-empty list of ik tasks.")
-    kinds = {(type(t), t.frame) for t in tasks}
-    if len(kinds) > 1:
-        raise InputError(f"The tasks of {where} must be of one kind and frame. Got "
-                         f"{sorted(f'{k.__name__}@{f}' for k, f in kinds)}.")
+    problems = _problems(tasks, constraints, where)
+    posture = options.pop("posture", None)
+    if posture is not None:
+        extra = posture_task(posture, where)
+        problems = [((*soft, extra), hard) for soft, hard in problems]
+    lowered = {id(p): lower(robot, *p) for p in problems}
+    digests = {low.digest for low in lowered.values()}
+    if len(digests) > 1:
+        raise InputError(f"The problems of {where} must share one structure (the same task "
+                         f"kinds, frames and rows); got {len(digests)} structures.")
+    problem = lowered[id(problems[0])]
     chosen = get_method(method)
-    robot.frame(tasks[0].frame)
-    q_inits = _guesses(q_init, robot.nq, len(tasks), where)
+    q_inits = _guesses(q_init, robot.nq, len(problems), where)
     if workers is None:
         workers = os.cpu_count() or 1
     workers = as_int("workers", workers, where, minimum=1)
     if seeds is not None:
         seeds = np.asarray(seeds)
-        if seeds.shape != (len(tasks),) or not np.issubdtype(seeds.dtype, np.integer) \
+        if seeds.shape != (len(problems),) or not np.issubdtype(seeds.dtype, np.integer) \
                 or (seeds < 0).any():
-            raise InputError(f"The 'seeds' option of {where} must be {len(tasks)} integers "
+            raise InputError(f"The 'seeds' option of {where} must be {len(problems)} integers "
                              ">= 0.")
     validated = chosen.options_type.from_keywords(
         robot, where, **{k: v for k, v in options.items() if v is not None})
-    result = chosen.solve_batch(robot, tasks, q_inits, validated, seeds, workers)
+    for soft, _ in problems:
+        chosen.check(problem, soft, validated)
+    parameters = np.array([problem.parameters(*p) for p in problems]).reshape(
+        len(problems), problem.layout.size)
+    if problem.n:
+        result = chosen.solve_batch(robot, problem, parameters, q_inits, validated, seeds,
+                                    workers)
+    else:   # nothing moves: each guess is its answer
+        start = time.perf_counter()
+        result = BatchResult.of([_unmoved(robot, problem, p, q, validated, chosen.name)
+                                 for p, q in zip(parameters, q_inits, strict=True)],
+                                chosen.name, time.perf_counter() - start)
     if wrap:
         result = dataclasses.replace(result, q=np.array([_wrapped(robot, q, validated)
                                                          for q in result.q]))
     return result
+
+
+def _unmoved(robot: Robot, lowered: Lowered, parameters: np.ndarray, q_init: np.ndarray,
+             options: IKOptions, method: str) -> IKResult:
+    """The result of a problem no joint can change: its errors at q_init (clipped)."""
+    start = time.perf_counter()
+    q = np.clip(q_init, options.lower, options.upper) if hasattr(options, "lower") else q_init
+    search = line_search(robot, lowered)
+    search.bind(parameters, np.zeros(0), 0.0)
+    out = search.evaluate(np.zeros(0))
+    error, violation = float(out["error"][0]), float(out["violation"][0])
+    status = ("infeasible" if violation > CONSTRAINT_TOLERANCE else
+              "converged" if error <= options.error_tol else "local_minimum")
+    return IKResult(q.copy(), status == "converged", status, 0, error, np.array([error]),
+                    np.zeros(1), time.perf_counter() - start, method, 0, out["rows"].copy(),
+                    lowered)
 
 
 def _wrapped(robot: Robot, q: np.ndarray, options: object) -> np.ndarray:

@@ -93,6 +93,11 @@ class Box:
         return cls(lower, upper, np.where(periodic, -np.inf, lower),
                    np.where(periodic, np.inf, upper), periodic)
 
+    def subset(self, joints: list[int]) -> Box:
+        """The box of some joints (e.g. a problem's active joints), in their order."""
+        return Box(self.lower[joints], self.upper[joints], self.solver_lower[joints],
+                   self.solver_upper[joints], self.periodic[joints])
+
     def into_range(self, q: np.ndarray) -> np.ndarray:
         """Q with periodic joints moved by the fewest whole turns into their range."""
         turn = 2 * np.pi

@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
-from optarm._validate import as_float, as_int, as_vector
+from optarm._validate import as_float, as_int
 from optarm.collision import CollisionModel
 from optarm.errors import InputError
 from optarm.ik.limits import resolve_limits
@@ -61,12 +61,12 @@ def _solver(robot: Robot, name: str, value: Any, where: str) -> dict[str, Any]:
     return {name: value}
 
 
-def _posture(robot: Robot, name: str, value: Any, where: str) -> dict[str, Any]:
+def posture_task(value: Any, where: str) -> Posture:
+    """The `posture` keyword of `ik.solve`: an `ik.Posture`, appended to the tasks."""
     if not isinstance(value, Posture):
         raise InputError(f"The 'posture' option of {where} must be an ik.Posture or None. "
                          f"Got {value!r}.")
-    return {"q_posture": as_vector("posture", value.q_posture, robot.nq, where),
-            "weight": value.weight}
+    return value
 
 
 def _collision(robot: Robot, name: str, value: Any, where: str) -> dict[str, Any]:
@@ -97,7 +97,6 @@ OPTION_RULES: dict[str, Callable[[Robot, str, Any, str], dict[str, Any]]] = {
     "seed": _integer_rule(2**64 - 1),  # a uint64 in C
     "time_budget": _float_rule(0.0, strict=False),
     "solver": _solver,
-    "posture": _posture,
     "limits": _limits,
     "collision": _collision,
     "min_distance": _float_rule(0.0, strict=False),
@@ -105,7 +104,7 @@ OPTION_RULES: dict[str, Callable[[Robot, str, Any, str], dict[str, Any]]] = {
 """How each keyword of `ik.solve` is checked, and the option fields it sets."""
 
 # keywords that set fields of another name
-_FIELDS_OF = {"posture": ("q_posture", "weight"), "limits": ("lower", "upper")}
+_FIELDS_OF = {"limits": ("lower", "upper")}
 
 
 @functools.cache
@@ -126,26 +125,26 @@ class IKOptions:
         tol: ε > 0 of the stopping test on the (projected) gradient.
         max_iter: maximum number of iterations (of one attempt).
         error_tol: task-error norm below which a stationary point counts as converged.
-        q_posture: (nq,) postural configuration; weight: its weight w >= 0 (0: no posture).
+
+    ``posture`` is a keyword of every method too: `ik.solve` appends it to the tasks
+    (`posture_task`).
     """
 
     tol: float = 1e-6
     max_iter: int = 200
     error_tol: float = 1e-4
-    q_posture: np.ndarray
-    weight: float = 0.0
 
     method: ClassVar[str] = ""
 
     @classmethod
     def keywords(cls) -> list[str]:
-        """The keywords of `ik.solve` these options take."""
-        return list(_keywords(cls))
+        """The keywords of `ik.solve` these options take (and "posture", a task)."""
+        return [*_keywords(cls), "posture"]
 
     @classmethod
     def defaults(cls, robot: Robot) -> dict[str, Any]:
         """Values of the fields without a plain default, for this robot."""
-        return {"q_posture": np.zeros(robot.nq)}
+        return {}
 
     @classmethod
     def from_keywords(cls, robot: Robot, where: str, **given: Any):
@@ -204,6 +203,6 @@ class ConstrainedOptions(IKOptions):
 
     @classmethod
     def defaults(cls, robot: Robot) -> dict[str, Any]:
-        """The robot's limits and no posture."""
+        """The robot's limits."""
         lower, upper = resolve_limits(robot, None, "")
         return {**super().defaults(robot), "lower": lower, "upper": upper}

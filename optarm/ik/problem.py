@@ -1,198 +1,326 @@
-"""The IK problem on the symbolic model, shared by every method.
+"""An IK problem — tasks (soft), constraints (hard) — lowered onto the robot's symbolic model.
 
-For a robot and a task: the error e(q, target), its Jacobian, the postural error and the cost
-½‖ē‖² = ½(‖e‖² + w²‖q − q_p‖²) as CasADi expressions (`expressions`), the Gauss-Newton step
-and the cost as CasADi functions (`step_function`, `cost_function`), and the backtracking line
-search on that cost (`LineSearch`). Each is built once per robot, task kind and frame.
+`Problem` is what the user composes. `lower` turns it, once per robot and structure, into a
+`Lowered` problem: the stacked residual r = w ⊙ dz(e) of the tasks (dz the dead zone of their
+tolerances) and its Jacobian, the goal error, the constraint rows with their tolerances, the
+joints that matter, and the `Layout` of the parameter vector (targets, weights, tolerances).
+Every solver consumes a `Lowered` problem; none knows a task class.
+
+Keys: a problem is looked up by the fingerprints of its tasks (their classes and structural
+attributes, `Task.fingerprint`); what is compiled from it is keyed by `Lowered.digest`, a hash
+of its serialised expressions, so two problems share compiled code exactly when their
+expressions are the same.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import hashlib
+from collections.abc import Sequence
 from typing import TYPE_CHECKING
 
 import casadi as ca
 import numpy as np
 
-from optarm.compile import c_name, fast_evaluator
-from optarm.ik.tasks import Task
-from optarm.robot import built_once
+from optarm.compile import c_name
+from optarm.errors import InputError, OptarmError
+from optarm.ik.layout import Field, Layout
+from optarm.ik.lowered import Item, Lowered, Part
+from optarm.ik.tasks import Task, symbolic_robot
+from optarm.ik.tasks.directions import Axis
+from optarm.ik.tasks.frames import Orientation, Pose, RelativePose
 from optarm.symbolic import cholesky_solve
 
 if TYPE_CHECKING:
     from optarm.robot import Robot
 
-__all__ = ["IKExpressions", "expressions", "function_name", "step_function", "cost_function",
-           "qp_function", "LineSearch", "line_search", "ALPHA_MIN"]
+__all__ = ["Problem", "Lowered", "Item", "lower", "as_problem", "CONSTRAINT_TOLERANCE",
+           "NULLSPACE_DAMPING"]
 
-ALPHA_MIN = 1e-8
-"""Floor of the line-search step size; below it the search fails."""
+CONSTRAINT_TOLERANCE = 1e-9
+"""How far beyond its tolerance a converged result may leave a constraint row."""
 
+_TINY = 1e-24   # keeps |e| / |e| defined at e = 0 in a residual vector's dead zone
 
-def function_name(robot: Robot, task: Task) -> str:
-    """The task's part of CasADi function names: its kind, and its frame unless the ee frame.
+NULLSPACE_DAMPING = 1e-6
+"""ε of the null-space projector N = ε(J_PᵀJ_P + εI)⁻¹ of secondary tasks: directions the
+primary tasks move with singular value σ leak ε/(σ² + ε) into it (none for σ² ≫ ε); near a
+singularity of the primary tasks, a secondary posture damps it."""
 
-    It is also the key under which what is built for a task is cached on the robot: one
-    build per task kind and frame, whatever the target.
-    """
-    frame = robot.frame(task.frame).name
-    suffix = "" if frame == robot.ee_frame else "_" + c_name(frame)
-    return f"{task.kind}{suffix}"
+_CHECK_OF = {Pose: "pose", RelativePose: "pose", Orientation: "rotation", Axis: "direction"}
 
 
-@dataclass(frozen=True)
-class IKExpressions:
-    """The IK problem's symbols and expressions (CasADi SX).
+class Problem:
+    """An IK problem: tasks to minimise (weighted least squares) and constraints to hold.
 
-    Attributes:
-        q: (nq,) joint positions; target: the task's parameters; q_posture: (nq,) posture;
-            weight: the posture weight w (scalar).
-        error: (m,) task error e; jacobian: (m, nq) ∂e/∂q; posture_error: (nq,) q − q_p.
-        cost: ½(‖e‖² + w²‖q − q_p‖²).
+    Args:
+        tasks: one `ik.Task` or a list (soft: ½Σ‖w ⊙ dz(e)‖²).
+        constraints: tasks that must hold, each row within ±its tolerance (hard).
+
+    `ik.solve` and `ik.solve_batch` take the same two arguments; a `Problem` is also what
+    `codegen.generate` exports as one C solver.
     """
 
-    q: ca.SX
-    target: ca.SX
-    q_posture: ca.SX
-    weight: ca.SX
-    error: ca.SX
-    jacobian: ca.SX
-    posture_error: ca.SX
-    cost: ca.SX
+    def __init__(self, tasks: Task | Sequence[Task] = (), constraints: Sequence[Task] = ()):
+        self.tasks = _task_tuple(tasks, "tasks", "ik.Problem")
+        self.constraints = _task_tuple(constraints, "constraints", "ik.Problem")
+        if not self.tasks and not self.constraints:
+            raise InputError("An ik.Problem needs at least one task or constraint.")
 
-    @property
-    def parameters(self) -> list[ca.SX]:
-        """The inputs after q: target, q_posture, weight."""
-        return [self.target, self.q_posture, self.weight]
+    def __repr__(self) -> str:
+        return f"Problem(tasks={list(self.tasks)}, constraints={list(self.constraints)})"
 
-    @property
-    def gradient(self) -> ca.SX:
-        """J̄ᵀē = Jᵀe + w²(q − q_p), the cost's gradient in the Gauss-Newton model."""
-        return self.jacobian.T @ self.error + self.weight**2 * self.posture_error
-
-    def hessian(self, damping: ca.SX) -> ca.SX:
-        """J̄ᵀJ̄ + λI = JᵀJ + (w² + λ)I, the damped Gauss-Newton Hessian."""
-        n = self.q.shape[0]
-        return self.jacobian.T @ self.jacobian + (self.weight**2 + damping) * ca.SX.eye(n)
+    def lowered(self, robot: Robot) -> Lowered:
+        """The problem on a robot's symbolic model (built once per structure)."""
+        return lower(robot, self.tasks, self.constraints)
 
 
-@built_once(key=function_name)
-def expressions(robot: Robot, task: Task) -> IKExpressions:
-    """The IK expressions of a task kind and frame on the robot's symbolic model."""
-    model = robot.symbolic
-    q = model.q
-    target = ca.SX.sym("target", task.target_size)
-    q_posture = ca.SX.sym("q_posture", robot.nq)
-    weight = ca.SX.sym("weight")
-    e, J = task.expressions(model, robot.frame(task.frame), target)
-    e_q = q - q_posture
-    cost = 0.5 * (ca.dot(e, e) + weight**2 * ca.dot(e_q, e_q))
-    return IKExpressions(q, target, q_posture, weight, e, J, e_q, cost)
+def _task_tuple(value, name: str, where: str) -> tuple[Task, ...]:
+    if isinstance(value, Task):
+        return (value,)
+    if isinstance(value, (str, bytes)) or value is None:
+        raise InputError(f"The '{name}' argument of {where} must be an ik task or a list of "
+                         f"them. Got {value!r}.")
+    try:
+        items = tuple(value)
+    except TypeError:
+        raise InputError(f"The '{name}' argument of {where} must be an ik task or a list of "
+                         f"them. Got {value!r}.") from None
+    bad = [x for x in items if not isinstance(x, Task)]
+    if bad:
+        raise InputError(f"The '{name}' argument of {where} must hold ik tasks (Position, Pose, "
+                         f"Axis, ... or an ik.Task subclass). Got {bad[0]!r}.")
+    return items
 
 
-@built_once(key=function_name)
-def step_function(robot: Robot, task: Task) -> ca.Function:
-    """One Gauss-Newton iteration as a CasADi function.
+def as_problem(tasks, constraints, where: str) -> tuple[tuple[Task, ...], tuple[Task, ...]]:
+    """(tasks, constraints) as tuples of tasks (`InputError` naming what is wrong)."""
+    if isinstance(tasks, Problem):
+        if constraints:
+            raise InputError(f"{where}: give the constraints inside the ik.Problem, not both.")
+        return tasks.tasks, tasks.constraints
+    out = _task_tuple(tasks, "task", where), _task_tuple(constraints, "constraints", where)
+    if not out[0] and not out[1]:
+        raise InputError(f"{where} needs at least one task or constraint.")
+    return out
 
-    Inputs ``q (nq), target, q_posture (nq), weight, damping``; outputs ``error`` (‖e‖),
-    ``gradient`` (J̄ᵀē = Jᵀe + w²(q − q_p)), ``step`` (−(JᵀJ + (w² + λ)I)⁻¹ J̄ᵀē) and ``cost``
-    (½‖ē‖²). Built once per robot, task kind and frame.
+
+def _key(robot: Robot, tasks: Sequence[Task], constraints: Sequence[Task]) -> tuple:
+    return (tuple(t.fingerprint() for t in tasks), tuple(c.fingerprint() for c in constraints))
+
+
+def lower(robot: Robot, tasks: Sequence[Task], constraints: Sequence[Task] = ()) -> Lowered:
+    """The `Lowered` problem of tasks and constraints on a robot (built once per structure).
+
+    Raises:
+        FrameNotFound: a task names a frame the robot does not have.
+        InputError: a task whose error or Jacobian cannot be built (names it and why), weights
+            or tolerances that do not match its rows, or a problem no joint can move.
     """
-    x = expressions(robot, task)
-    damping = ca.SX.sym("damping")
-    gradient = x.gradient
-    step = -cholesky_solve(x.hessian(damping), gradient)
-    return ca.Function(
-        f"ik_step_{function_name(robot, task)}", [x.q, *x.parameters, damping],
-        [ca.norm_2(x.error), ca.densify(gradient), ca.densify(step), x.cost],
-        ["q", "target", "q_posture", "weight", "damping"],
-        ["error", "gradient", "step", "cost"],
-    )
+    key = _key(robot, tasks, constraints)
+    return robot.build_cache.get(lower, key, lambda: _lower(robot, tuple(tasks),
+                                                            tuple(constraints)))
 
 
-@built_once(key=function_name)
-def cost_function(robot: Robot, task: Task) -> ca.Function:
-    """The line search's objective: ``(q, target, q_posture, weight) -> (cost, error)``."""
-    x = expressions(robot, task)
-    return ca.Function(
-        f"ik_cost_{function_name(robot, task)}", [x.q, *x.parameters],
-        [x.cost, ca.norm_2(x.error)], ["q", "target", "q_posture", "weight"], ["cost", "error"],
-    )
+def _expressions(model, task: Task, target: ca.SX) -> tuple[ca.SX, ca.SX, ca.SX | None]:
+    """(e (m,), J (m, nq), residual or None) of a task, as SX.
 
-
-@built_once(key=function_name)
-def qp_function(robot: Robot, task: Task) -> ca.Function:
-    """One sequential-QP iteration's data, as a CasADi function (cached on the robot).
-
-    Inputs ``q, target, q_posture, weight, damping, lb, ub`` (±inf allowed) and
-    ``error_damping`` μ; outputs ``H`` (J̄ᵀJ̄ + (w² + λ + μ‖ē‖²)I: damping that grows with the
-    squared error, Sugihara's Levenberg-Marquardt rule, and vanishes at a solution),
-    ``gradient`` (J̄ᵀē), ``error`` (‖e‖), ``projected`` (the projected
-    gradient norm ‖q − clip(q − J̄ᵀē, lb, ub)‖), ``step`` (the unconstrained Gauss-Newton step
-    −H⁻¹J̄ᵀē), ``inside`` (1 when q + step is within [lb, ub]: then it is the QP's solution),
-    ``cost`` (½‖ē‖² at q) and ``cost_step`` (at q + step). One call per iteration, so the
-    Python loop only reads scalars unless a bound is active.
+    `InputError` names a task that fails.
     """
-    x = expressions(robot, task)
-    q = x.q
-    damping, error_damping = ca.SX.sym("damping"), ca.SX.sym("error_damping")
-    lb, ub = ca.SX.sym("lb", robot.nq), ca.SX.sym("ub", robot.nq)
-    H = x.hessian(damping + error_damping * 2 * x.cost)
-    gradient = x.gradient
-    step = -cholesky_solve(H, gradient)
-    projected = ca.norm_2(q - ca.fmin(ca.fmax(q - gradient, lb), ub))
-    trial = q + step
-    inside = ca.mmin(ca.vertcat(trial >= lb, trial <= ub))
-    cost_of = ca.Function("cost", [q, *x.parameters], [x.cost])
-    return ca.Function(
-        f"ik_qp_{function_name(robot, task)}",
-        [q, *x.parameters, damping, lb, ub, error_damping],
-        [ca.densify(H), ca.densify(gradient), ca.norm_2(x.error), projected, ca.densify(step),
-         inside, x.cost, cost_of(trial, *x.parameters)],
-        ["q", "target", "q_posture", "weight", "damping", "lb", "ub", "error_damping"],
-        ["H", "gradient", "error", "projected", "step", "inside", "cost", "cost_step"])
+    nq = model.q.shape[0]
+    try:
+        e = ca.SX(task.error(model, target))
+        e = ca.vec(e)
+        J = ca.SX(task.jacobian(model, target, e))
+        v = task.residual(model, target, e)
+        v = None if v is None else ca.vec(ca.SX(v))
+    except OptarmError:
+        raise
+    except Exception as error:   # a user task's own code
+        raise InputError(f"The task {task!r} could not build its error and Jacobian: "
+                         f"{type(error).__name__}: {error}") from None
+    if J.shape != (e.shape[0], nq):
+        raise InputError(f"The Jacobian of {task!r} has shape {J.shape}; its error has "
+                         f"{e.shape[0]} rows and the robot {nq} joints, so it must be "
+                         f"({e.shape[0]}, {nq}).")
+    if e.shape[0] == 0:
+        raise InputError(f"The task {task!r} has no error rows.")
+    if v is not None and e.shape[0] != 1:
+        raise InputError(f"The task {task!r} has a residual vector; its error must then be one "
+                         f"row (the vector's length). Got {e.shape[0]} rows.")
+    free = [s for s in ca.symvar(ca.vertcat(e, ca.vec(J)))
+            if not (ca.depends_on(s, model.q) or ca.depends_on(s, ca.vec(target)))]
+    if free:
+        raise InputError(f"The error of {task!r} depends on symbols other than the joint "
+                         f"positions and its target: {[str(s) for s in free][:5]}.")
+    return e, J, v
 
 
+def _unique(names: list[str]) -> list[str]:
+    out, seen = [], {}
+    for name in names:
+        base = c_name(name)
+        seen[base] = seen.get(base, 0) + 1
+        out.append(base if seen[base] == 1 else f"{base}_{seen[base]}")
+    return out
 
-class LineSearch:
-    """Backtracking on the cost ½‖ē‖² through a compiled evaluator of `cost_function`.
 
-    `bind` sets the task's parameters; `backtrack` tries α, βα, β²α, ... down to `ALPHA_MIN`.
-    Not thread-safe (one per robot and task kind, like the robot).
+def _built(model, everything: list[Task], names: list[str], n_tasks: int):
+    """Each item's symbols and expressions, and the parameter layout's fields."""
+    built, symbols, fields, offset = [], [], [], 0
+    for index, (task, name) in enumerate(zip(everything, names, strict=True)):
+        hard = index >= n_tasks
+        shape = task.target.shape
+        r, c = shape if len(shape) == 2 else (shape[0], 1) if shape else (1, 1)
+        target = ca.SX.sym(f"{name}_target", r, c)
+        e, J, v = _expressions(model, task, target)
+        rows = e.shape[0]
+        for role in ("weight", "tolerance"):   # checked against the rows
+            task.row_numbers(role, rows)
+        weight = ca.SX.sym(f"{name}_weight", 0 if hard else rows)
+        tolerance = ca.SX.sym(f"{name}_tolerance", rows)
+        built.append((task, hard, weight, tolerance, e, J, v))
+        parts = [(name, target, "target", _CHECK_OF.get(type(task), "finite"), shape,
+                  f"the target of {task!r}")]
+        if not hard:
+            parts.append((f"{name}_weight", weight, "weight", "weight", (rows,),
+                          "weight per error row"))
+        parts.append((f"{name}_tolerance", tolerance, "tolerance", "tolerance", (rows,),
+                      "tolerance per error row"))
+        for field_name, symbol, role, check, fshape, doc in parts:
+            size = symbol.numel()
+            symbols.append(ca.vec(symbol))
+            fields.append(Field(field_name, offset, size, tuple(fshape), check, index, role, doc))
+            offset += size
+    return built, symbols, fields
+
+
+def _residual(soft: list, x: ca.SX, columns: list[int],
+              n: int) -> tuple[ca.SX, ca.SX, ca.SX]:
+    """(r, J_r, goal error) of the soft items: weighted dead zones of their tolerances.
+
+    A secondary item's rows come after the others' and act in their null space (see
+    `Task.secondary`): r_s = N J_sᵀ(w ⊙ dz(e_s)) with N = ε(J_PᵀJ_P + εI)⁻¹ the damped
+    projector onto the null space of the primary rows J_P, its Jacobian N J_sᵀ W J_s.
     """
+    residual, residual_jacobian, goal_rows, secondary = [], [], [], []
+    for task, _, weight, tolerance, e, J, v in soft:
+        inside = e - ca.fmin(ca.fmax(e, -tolerance), tolerance)   # the dead zone
+        if task.goal:
+            goal_rows.append(ca.if_else(weight > 0, inside, 0))
+        if getattr(task, "secondary", False):
+            secondary.append((weight, tolerance, e, J, inside))
+        elif v is None:
+            counted = ca.fabs(e) >= tolerance
+            residual.append(weight * inside)
+            residual_jacobian.append(ca.diag(weight * counted) @ J[:, columns])
+        else:   # the vector of length |e|, shortened by the tolerance (exactly 1 at t = 0)
+            shrink = 1 - ca.fmin(ca.fabs(e), tolerance) / ca.sqrt(e**2 + _TINY)
+            r = weight * shrink * v
+            residual.append(r)
+            residual_jacobian.append(ca.jacobian(r, x))
+    if secondary:
+        J_P = ca.vertcat(*residual_jacobian) if residual_jacobian else ca.SX(0, n)
+        N = cholesky_solve(J_P.T @ J_P + NULLSPACE_DAMPING * ca.SX.eye(n),
+                           NULLSPACE_DAMPING * ca.SX.eye(n))
+        for weight, tolerance, e, J, inside in secondary:
+            Js = J[:, columns]
+            counted = ca.fabs(e) >= tolerance
+            residual.append(N @ (Js.T @ (weight * inside)))
+            residual_jacobian.append(N @ Js.T @ ca.diag(weight * counted) @ Js)
+    r = ca.vertcat(*residual) if residual else ca.SX(0, 1)
+    Jr = ca.vertcat(*residual_jacobian) if residual_jacobian else ca.SX(0, n)
+    goal = ca.vertcat(*goal_rows)
+    return r, Jr, ca.norm_2(goal) if goal.shape[0] else ca.SX(0)
 
-    def __init__(self, robot: Robot, task: Task, compiled: bool = True):
-        self.cost = fast_evaluator(cost_function(robot, task), compiled)
 
-    def bind(self, task: Task, q_posture: np.ndarray, weight: float) -> None:
-        """Set the target, posture and weight of the next evaluations."""
-        self.cost.inputs[1][:] = task.parameters()
-        self.cost.inputs[2][:] = q_posture
-        self.cost.inputs[3][...] = weight
-
-    def error(self, q: np.ndarray) -> float:
-        """The task-error norm ‖e(q)‖."""
-        self.cost.inputs[0][:] = q
-        self.cost.evaluate()
-        return float(self.cost.outputs[1][0])
-
-    def backtrack(self, q: np.ndarray, dq: np.ndarray, cost0: float, alpha: float,
-                  beta: float) -> float | None:
-        """The first α of alpha, βα, β²α, ... (>= ALPHA_MIN) with cost(q + α dq) < cost0."""
-        cost_in, cost_value = self.cost.inputs[0], self.cost.outputs[0]
-        while alpha >= ALPHA_MIN:
-            cost_in[:] = q + alpha * dq
-            self.cost.evaluate()
-            if cost_value[0] < cost0:
-                return alpha
-            alpha *= beta
-        return None
+def _constraint_rows(hard: list, columns: list[int], n: int) -> tuple[ca.SX, ...]:
+    """(c, J_c, tolerances, violation, infeasibility) of the constraint items."""
+    if not hard:
+        return ca.SX(0, 1), ca.SX(0, n), ca.SX(0, 1), ca.SX(0), ca.SX(0)
+    c = ca.vertcat(*[b[4] for b in hard])
+    tc = ca.vertcat(*[b[3] for b in hard])
+    excess = ca.fabs(c) - tc
+    return (c, ca.vertcat(*[b[5][:, columns] for b in hard]), tc,
+            ca.fmax(0, ca.mmax(excess)), ca.sum1(ca.fmax(0, excess)))
 
 
-@built_once(key=lambda robot, task, compiled=True: (function_name(robot, task), compiled))
-def line_search(robot: Robot, task: Task, compiled: bool = True) -> LineSearch:
-    """The robot's `LineSearch` for a task kind and frame (built once).
+def _groups(built: list, nq: int, q: ca.SX) -> list[list[int]]:
+    """The items in groups that share no joint (items of no joint join the first group)."""
+    joints = [frozenset(k for k, d in enumerate(ca.which_depends(
+        ca.vertcat(b[4], ca.vec(b[5])), q, 1, False)) if d) for b in built]
+    parent = list(range(len(built)))
 
-    `compiled=False`: evaluated by CasADi's virtual machine (`compile.fast_evaluator`).
-    """
-    return LineSearch(robot, task, compiled)
+    def find(i: int) -> int:
+        while parent[i] != i:
+            i = parent[i]
+        return i
+
+    owner: dict[int, int] = {}
+    for i, used in enumerate(joints):
+        for k in used:
+            if k in owner:
+                parent[find(i)] = find(owner[k])
+            else:
+                owner[k] = i
+    groups: dict[int, list[int]] = {}
+    for i in range(len(built)):
+        groups.setdefault(find(i), []).append(i)
+    moving = [g for g in groups.values() if any(joints[i] for i in g)]
+    still = [i for g in groups.values() if not any(joints[i] for i in g) for i in g]
+    if moving:
+        moving[0] = sorted(moving[0] + still)
+    return moving or [still]
+
+
+def _parts(robot: Robot, tasks: tuple[Task, ...], constraints: tuple[Task, ...],
+           built: list, fields: list[Field], sizes: list[int]) -> tuple[Part, ...]:
+    """The independent groups as `Part` s (none when there is one group)."""
+    groups = _groups(built, robot.nq, robot.symbolic.q)
+    if len(groups) < 2:
+        return ()
+    starts = {f.item: f.offset for f in reversed(fields)}
+    row_starts = np.cumsum([0, *sizes])
+    everything = [*tasks, *constraints]
+    out = []
+    for group in groups:
+        sub = lower(robot, tuple(everything[i] for i in group if i < len(tasks)),
+                    tuple(everything[i] for i in group if i >= len(tasks)))
+        parameters = np.concatenate([np.arange(starts[i], starts[i] + item.size)
+                                     for i, item in zip(group, sub.items, strict=True)])
+        rows = np.concatenate([np.arange(row_starts[i], row_starts[i + 1]) for i in group])
+        out.append(Part(sub, parameters, rows))
+    return tuple(out)
+
+
+def _lower(robot: Robot, tasks: tuple[Task, ...], constraints: tuple[Task, ...]) -> Lowered:
+    model = symbolic_robot(robot)
+    everything = [*tasks, *constraints]
+    for task in everything:
+        for frame in task.frames():
+            robot.frame(frame)
+    names = _unique([t.default_name(robot) for t in everything])
+    built, symbols, fields = _built(model, everything, names, len(tasks))
+    p = ca.vertcat(*symbols) if symbols else ca.SX(0, 1)
+    everything_rows = ca.vertcat(*[b[4] for b in built])
+    jacobians = ca.vertcat(*[b[5] for b in built])
+    depends = ca.which_depends(ca.vertcat(everything_rows, ca.vec(jacobians)), model.q, 1,
+                               False)
+    active = tuple(k for k in range(robot.nq) if depends[k])   # may be none: nothing moves
+    x = ca.vertcat(*[model.q[k] for k in active]) if active else ca.SX(0, 1)
+    columns = list(active)
+    r, Jr, error = _residual([b for b in built if not b[1]], x, columns, len(active))
+    c, Jc, tc, violation, infeasibility = _constraint_rows([b for b in built if b[1]], columns,
+                                                          len(active))
+    items = tuple(Item(name, t.kind(), i >= len(tasks), b[4].shape[0], bool(t.goal),
+                       b[2].numel() + b[3].numel() + t.target.size,
+                       tuple(robot.frame(f).name for f in t.frames()))
+                  for i, (t, name, b) in enumerate(zip(everything, names, built, strict=True)))
+    parts = _parts(robot, tasks, constraints, built, fields, [i.rows for i in items])
+    lowered = Lowered(robot, items, active, Layout(fields), x, p, r, Jr, error,
+                      everything_rows, c, Jc, tc, violation, infeasibility, "", parts)
+    digest = hashlib.sha256()
+    digest.update(lowered.function("ik_problem").serialize().encode())
+    digest.update(repr((robot.nq, active, [(list(q.parameters), list(q.rows))
+                                           for q in parts])).encode())
+    object.__setattr__(lowered, "digest", digest.hexdigest()[:24])
+    return lowered

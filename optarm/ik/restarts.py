@@ -10,6 +10,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from optarm.ik.limits import clip_guess
+from optarm.ik.problem import CONSTRAINT_TOLERANCE, Lowered
 from optarm.ik.result import IKResult
 
 if TYPE_CHECKING:
@@ -64,7 +65,7 @@ def restart_guesses(seed: int, lower: np.ndarray, upper: np.ndarray, count: int)
 
 @dataclass
 class Attempt:
-    """One constrained solve from one guess."""
+    """One constrained solve from one guess (q: the active joints)."""
 
     q: np.ndarray
     error: float
@@ -72,6 +73,18 @@ class Attempt:
     iterations: int
     errors: list
     gradients: list
+    violation: float = 0.0
+    rows: np.ndarray | None = None
+
+    @property
+    def excess(self) -> float:
+        """The constraint violation beyond `CONSTRAINT_TOLERANCE` (0 when within)."""
+        return self.violation if self.violation > CONSTRAINT_TOLERANCE else 0.0
+
+    def better_than(self, other: Attempt) -> bool:
+        """Converged, else less violation beyond the tolerance, then less error (as in C)."""
+        return self.status == "converged" or self.excess < other.excess or (
+            self.excess == other.excess and self.error < other.error)
 
 
 def with_restarts(attempt: Callable[[np.ndarray], Attempt], q0: np.ndarray,
@@ -81,8 +94,8 @@ def with_restarts(attempt: Callable[[np.ndarray], Attempt], q0: np.ndarray,
 
     The guesses are those of `RestartGuesses(seed, lower, upper)`, in turn. Stops at the
     first converged attempt, after `restarts` restarts, or once `time_budget` seconds have
-    passed. Returns (the best attempt: converged, else least error;
-    restarts used; total iterations).
+    passed. Returns (the best attempt (`Attempt.better_than`); restarts used; total
+    iterations).
     """
     start = time.perf_counter()
     guesses = RestartGuesses(seed, lower, upper)
@@ -94,7 +107,7 @@ def with_restarts(attempt: Callable[[np.ndarray], Attempt], q0: np.ndarray,
         used += 1
         trial = attempt(guesses.next())
         total += trial.iterations
-        if trial.status == "converged" or trial.error < best.error:
+        if trial.better_than(best):
             best = trial
     return best, used, total
 
@@ -109,17 +122,24 @@ def clear(collision, q: np.ndarray, min_distance: float) -> bool:
     return bool(distances.size == 0 or distances.min() >= min_distance - CLEARANCE_TOL)
 
 
-def solve_with_restarts(robot: Robot, attempt: Callable[[np.ndarray], Attempt],
+def solve_with_restarts(robot: Robot, lowered: Lowered, attempt: Callable[[np.ndarray], Attempt],
                         q_init: np.ndarray, options: ConstrainedOptions, method: str,
                         start: float) -> IKResult:
     """The `IKResult` of a constrained method: an attempt from the clipped guess, restarts.
 
-    Restarts as `with_restarts`; `start` is the solve's perf_counter start time.
+    Attempts work on the problem's active joints (the others keep the clipped guess);
+    restarts as `with_restarts`; `start` is the solve's perf_counter start time. A result
+    whose constraints are violated beyond `CONSTRAINT_TOLERANCE` is "infeasible".
     """
     q0 = clip_guess(robot, q_init, options.lower, options.upper, "ik.solve")
-    best, used, total = with_restarts(attempt, q0, options.lower, options.upper,
-                                      options.restarts, options.time_budget, options.seed)
-    return IKResult(q=best.q, converged=best.status == "converged", status=best.status,
+    active = list(lowered.active)
+    best, used, total = with_restarts(attempt, q0[active], options.lower[active],
+                                      options.upper[active], options.restarts,
+                                      options.time_budget, options.seed)
+    q = q0.copy()
+    q[active] = best.q
+    return IKResult(q=q, converged=best.status == "converged", status=best.status,
                     iterations=total, error=best.error, errors=np.array(best.errors),
                     gradients=np.array(best.gradients),
-                    solve_time=time.perf_counter() - start, method=method, restarts=used)
+                    solve_time=time.perf_counter() - start, method=method, restarts=used,
+                    rows=best.rows, problem=lowered)

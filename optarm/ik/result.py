@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -18,6 +19,8 @@ STATUSES = {
     "solver_failed": "the underlying NLP or QP solver reported a failure",
     "in_collision": "the best q found is closer than min_distance to a collision (with a "
                     "collision model: no collision-free solution found from these guesses)",
+    "infeasible": "no q found that keeps every constraint within its tolerance (from these "
+                  "guesses; the constraints may contradict each other or the limits)",
 }
 
 
@@ -40,6 +43,8 @@ class IKResult:
         solve_time: wall time of the solve [s].
         method: the method that produced it.
         restarts: restarts used (constrained methods).
+        rows: every raw error row at q, tasks then constraints (see `task_errors`).
+        problem: the lowered problem it solved (`optarm.ik.problem.Lowered`).
     """
 
     q: np.ndarray
@@ -52,6 +57,18 @@ class IKResult:
     solve_time: float
     method: str = "gauss-newton"
     restarts: int = 0
+    rows: np.ndarray = field(default=None, repr=False)
+    problem: Any = field(default=None, repr=False)
+
+    @property
+    def task_errors(self) -> list[np.ndarray]:
+        """Each task's error rows at q (raw, before weights and tolerances), in task order."""
+        return self.problem.split(self.rows)[0]
+
+    @property
+    def constraint_errors(self) -> list[np.ndarray]:
+        """Each constraint's error rows at q, in order (each within ±tolerance if converged)."""
+        return self.problem.split(self.rows)[1]
 
 
 @dataclass(frozen=True)

@@ -34,6 +34,7 @@ EXAMPLE_ROBOT_DATA = {
     "ur10": ("robots/ur_description/urdf/ur10_robot.urdf", "tool0", ()),
     "z1": ("robots/z1_description/urdf/z1.urdf", "link06", ()),
     "kinova": ("robots/kinova_description/robots/kinova.urdf", "j2s6s200_end_effector", ()),
+    "baxter": ("robots/baxter_description/urdf/baxter.urdf", "left_gripper", ()),
 }
 """Robots resolved from example-robot-data: name -> (URDF path inside its share folder,
 end-effector frame, joints locked at their neutral value (gripper fingers))."""

@@ -18,7 +18,7 @@ METHODS = (*OPTARM_METHODS, "tracik", "pinocchio-dls", "pink", "rtb-lm")
 """Method names a study may list."""
 
 STUDY_KEYS = ("name", "seed", "samples", "regime", "tolerance", "time_budget", "robots",
-              "methods", "task", "restarts", "targets", "description")
+              "methods", "task", "restarts", "targets", "description", "task_tolerance")
 MAX_STUDY_SAMPLES = 10_000_000
 """The most samples per robot a study may ask for (the result rows stay in memory)."""
 MAX_STUDY_RESTARTS = 10_000
@@ -45,15 +45,25 @@ class Study:
     restarts: int
     targets: list[list[float]] | None
     options: dict[str, dict[str, Any]] = field(default_factory=dict)
+    task_tolerance: list[float] | None = None
+    """Per-row tolerances of the sample task (its target frame's axes; inf frees a row): the
+    optarm methods solve with them, and every solver is judged beyond them."""
+    tasks: list[dict[str, Any]] = field(default_factory=list)
+    """``[[tasks]]`` tables: tasks every optarm method solves with each sample's (a posture, a
+    centring), in the problem files' format; peers solve the sample task alone."""
 
 
 def load_study(path: str | Path) -> Study:
     """Read and check a study file (clear `ProblemError` messages, as for problem files)."""
     path = Path(path)
     data = read_toml(path)
-    unknown = sorted(set(data) - {"study", "methods"})
+    unknown = sorted(set(data) - {"study", "methods", "tasks"})
     if unknown:
-        raise ProblemError(f"{path}: unknown table(s) {unknown}; allowed: study, methods.")
+        raise ProblemError(f"{path}: unknown table(s) {unknown}; allowed: study, methods, "
+                           "tasks.")
+    extra = data.get("tasks", [])
+    if not isinstance(extra, list) or not all(isinstance(t, dict) for t in extra):
+        raise ProblemError(f"{path}: 'tasks' must be an array of tables ([[tasks]]).")
     if "study" not in data:
         raise ProblemError(f"{path}: a study file needs a [study] table.")
     s = Reader(str(path), "study", data["study"], STUDY_KEYS)
@@ -89,6 +99,13 @@ def load_study(path: str | Path) -> Study:
         targets = np.array(rows).reshape(len(targets), size).tolist()
     samples = len(targets) if targets is not None else s.integer("samples", 100, 1,
                                                                    MAX_STUDY_SAMPLES)
+    tolerance = None
+    if s.has("task_tolerance"):
+        tolerance = s.vector("task_tolerance").tolist()
+        rows = {"pose": 6, "position": 3, "position_roll": 4}[task]
+        if len(tolerance) != rows or min(tolerance) < 0:
+            raise ProblemError(f"{path}: [study] task_tolerance must be {rows} numbers >= 0 "
+                               f"(inf frees a row) for task '{task}'. Got {tolerance}.")
     return Study(
         path=str(path), name=s.string("name", path.stem),
         seed=s.integer("seed", 0, 0, 2**63 - 1), samples=samples,
@@ -97,4 +114,4 @@ def load_study(path: str | Path) -> Study:
         time_budget=s.number("time_budget", 0.005, positive=True),
         robots=robots, methods=methods, task=task,
         restarts=s.integer("restarts", 20, 0, MAX_STUDY_RESTARTS),
-        targets=targets, options=options)
+        targets=targets, options=options, task_tolerance=tolerance, tasks=extra)

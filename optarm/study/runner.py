@@ -17,18 +17,20 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import pinocchio as pin
 
 from optarm import ik
 from optarm._validate import output_directory
 from optarm.errors import InputError, MissingDependency, OptarmError, PeerError, ProblemError
+from optarm.experiments import Reader
+from optarm.experiments.tasks import TASK_KEYS, task_from
 from optarm.peers import make_peer, package_version
 from optarm.robot import Robot, random_configuration, shared_robot
 from optarm.rotations import matrix_from_rpy, rpy_from_matrix, wrap_angles
 from optarm.study.config import MAX_STUDY_RESTARTS, OPTARM_METHODS, Study
+from optarm.study.judge import failure, pose_errors, within_limits
 from optarm.study.report import write_results
 
-__all__ = ["run_study", "run_chunk", "pose_errors", "within_limits", "failure"]
+__all__ = ["run_study", "run_chunk", "pose_errors", "within_limits", "failure", "extra_tasks"]
 
 _SOLVERS: dict[tuple, Any] = {}
 
@@ -45,12 +47,19 @@ def _task_and_target(study: Study, robot: Robot, index: int) -> tuple[ik.Task, n
         rng = np.random.default_rng([study.seed, index])
         T = robot.fk(random_configuration(rng, robot.lower, robot.upper))
         value = None
+    tolerance = 0.0 if study.task_tolerance is None else study.task_tolerance
     if study.task == "pose":
-        return ik.Pose(T), T
+        return ik.Pose(T, tolerance=tolerance), T
     if study.task == "position":
-        return ik.Position(T[:3, 3]), T
+        return ik.Position(T[:3, 3], tolerance=tolerance), T
     roll = value[3] if value is not None else rpy_from_matrix(T[:3, :3])[0]
-    return ik.PositionRoll(np.r_[T[:3, 3], roll]), T
+    return ik.PositionRoll(np.r_[T[:3, 3], roll], tolerance=tolerance), T
+
+
+def extra_tasks(study: Study, robot: Robot) -> list[ik.Task]:
+    """The study's ``[[tasks]]``, solved with every sample's task by optarm's methods."""
+    return [task_from(Reader(study.path, f"tasks[{k}]", table, TASK_KEYS), robot)
+            for k, table in enumerate(study.tasks)]
 
 
 def _guess(study: Study, robot: Robot, index: int) -> np.ndarray:
@@ -60,35 +69,19 @@ def _guess(study: Study, robot: Robot, index: int) -> np.ndarray:
                                 robot.upper)
 
 
-def pose_errors(T_reached: np.ndarray, T_target: np.ndarray) -> tuple[float, float]:
-    """The largest position [m] and rotation [rad] component of the pose error, target frame.
-
-    The error twist expressed in the target's frame, (R_dᵀ(p − p_d), log3(R_dᵀR)): KDL's
-    ``diffRelative(target, reached)``, the test TRAC-IK's solvers stop on (each component
-    below epsilon). Its rotation part has the norm of the world-frame log3(R R_dᵀ), not its
-    components, so a per-axis test must pick a frame: this one judges every solver as TRAC-IK
-    judges itself.
-
-    Args:
-        T_reached: (4, 4) the pose reached.
-        T_target: (4, 4) the target pose.
-    """
-    R_d = T_target[:3, :3]
-    position = R_d.T @ (T_reached[:3, 3] - T_target[:3, 3])
-    rotation = pin.log3(R_d.T @ T_reached[:3, :3])
-    return float(np.abs(position).max()), float(np.abs(rotation).max())
-
-
 def _errors(study: Study, robot: Robot, q: np.ndarray, task: ik.Task,
             T: np.ndarray) -> tuple[float, float]:
     T_q = robot.fk(q)
+    tolerance = task.row_numbers("tolerance", {"pose": 6, "position": 3,
+                                               "position_roll": 4}[study.task])
     if study.task == "pose":
-        return pose_errors(T_q, T)
-    position = float(np.abs(T_q[:3, 3] - T[:3, 3]).max())
+        return pose_errors(T_q, T, tolerance)
+    rows = np.abs(T_q[:3, 3] - T[:3, 3])
     if study.task == "position_roll":
         roll = rpy_from_matrix(T_q[:3, :3])[0]
-        return position, float(abs(wrap_angles(roll - task.parameters()[3])))
-    return position, 0.0
+        rows = np.r_[rows, abs(wrap_angles(roll - task.parameters()[3]))]
+    rows = np.maximum(rows - tolerance, 0.0)
+    return float(rows[:3].max()), float(rows[3:].max(initial=0.0))
 
 
 Sample = tuple[int, ik.Task, np.ndarray, np.ndarray]  # index, task, target pose, guess
@@ -116,10 +109,12 @@ def _solver(study: Study, robot_name: str, method: str):
     if method in OPTARM_METHODS:
         _study_defaults(study, method, options)
 
+        extra = extra_tasks(study, robot)
+
         def solve(samples: list[Sample]) -> list[Solved]:
             seeds = None if method == "gauss-newton" else np.array([s[0] for s in samples])
             try:
-                batch = ik.solve_batch(robot, [s[1] for s in samples],
+                batch = ik.solve_batch(robot, [[s[1], *extra] for s in samples],
                                        np.array([s[3] for s in samples]), method=method,
                                        workers=1, seeds=seeds, **options)
             except OptarmError as error:   # a configuration the option check cannot see
@@ -165,29 +160,6 @@ def _study_defaults(study: Study, method: str, options: dict[str, Any]) -> None:
 def _message(error: BaseException) -> str:
     """`error` in one line (for results.csv)."""
     return f"{type(error).__name__}: {' '.join(str(error).split())}"[:300]
-
-
-def failure(position: float, orientation: float, inside: bool, elapsed: float, study: Study,
-            message: str = "") -> str:
-    """The failure reason of one sample (one of `report.FAILURES`), or "" for a success."""
-    if message:
-        return "error"
-    if not (position < study.tolerance and orientation < study.tolerance):
-        return "budget" if elapsed >= study.time_budget else "tolerance"
-    return "" if inside else "limits"
-
-
-LIMIT_SLACK = 2.0**-23
-"""Limits are judged with a slack of this times ``|limit|`` (one float32 ulp) plus 1e-12, the same
-for every method: KDL (under TRAC-IK) keeps URDF limits as float32, and a solution on a bound
-is not charged a failure for that rounding."""
-
-
-def within_limits(robot: Robot, q: np.ndarray) -> bool:
-    """Whether q is within the robot's limits, up to `LIMIT_SLACK`."""
-    lower = robot.lower - (np.abs(robot.lower) * LIMIT_SLACK + 1e-12)
-    upper = robot.upper + (np.abs(robot.upper) * LIMIT_SLACK + 1e-12)
-    return bool((q >= lower).all() and (q <= upper).all())
 
 
 def run_chunk(study: Study, robot_name: str, method: str, indices: list[int]) -> list[dict]:
@@ -239,6 +211,11 @@ def _check_available(study: Study) -> dict[str, str]:
                  if method in OPTARM_METHODS}
     for robot in study.robots:
         r = shared_robot(robot)
+        try:
+            _task_and_target(study, r, 0)
+            extra_tasks(study, r)
+        except InputError as error:
+            raise ProblemError(f"{study.path}: {error}") from None
         for method in study.methods:
             if method in OPTARM_METHODS:
                 _check_options(study, r, method)

@@ -31,7 +31,9 @@ from optarm._validate import as_float, as_vector, sample_count
 from optarm.compile import Evaluator, fast_evaluator
 from optarm.errors import InputError
 from optarm.ik import IKWarning, Pose, Position, PositionRoll, Task, solve
+from optarm.ik.problem import lower
 from optarm.ik.solvers.gauss_newton import STEPS_PER_CALL, chunk_function
+from optarm.ik.tasks import symbolic_robot
 from optarm.robot import Robot, as_robot, built_once
 from optarm.rotations import rpy_from_matrix
 from optarm.symbolic import cholesky_solve
@@ -92,45 +94,56 @@ def distance_to_segment(points: np.ndarray, start: np.ndarray, end: np.ndarray) 
 
 
 def _task_targets(kind: str, positions: np.ndarray, T_start: np.ndarray) -> np.ndarray:
-    """(N, target_size) task parameters along the line, orientation held from the start."""
+    """(N, target size) task targets along the line (column-major), orientation held."""
     n = len(positions)
     if kind == "position":
         return positions
     if kind == "position_roll":
         roll = rpy_from_matrix(T_start[:3, :3])[0]
         return np.column_stack([positions, np.full(n, roll)])
-    R = T_start[:3, :3].ravel("F")
-    return np.column_stack([positions, np.tile(R, (n, 1))])
+    T = np.tile(T_start.ravel("F"), (n, 1))
+    T[:, 12:15] = positions
+    return T
 
 
-@built_once(key=lambda robot, task, n_samples: (task.kind, task.frame, n_samples))
+@built_once(key=lambda robot, task, n_samples: (task.fingerprint(), n_samples))
 def _position_evaluator(robot: Robot, task: Task, n_samples: int) -> Evaluator:
-    chunk = chunk_function(robot, task)
-    return fast_evaluator(chunk.mapaccum(f"track_position_{task.kind}_{n_samples}", n_samples))
+    chunk = chunk_function(robot, lower(robot, (task,), ()))
+    return fast_evaluator(chunk.mapaccum(f"{chunk.name()}_track_{n_samples}", n_samples))
 
 
 def _position_level(robot: Robot, task: Task, targets: np.ndarray, q0: np.ndarray,
                     tol: float) -> np.ndarray:
     """IK at every sample in one call: the chunked Gauss-Newton mapped over the samples."""
+    lowered = lower(robot, (task,), ())
+    active = list(lowered.active)
+    rows = lowered.items[0].rows
     ev = _position_evaluator(robot, task, len(targets))
-    ev.inputs[0][:] = q0
-    ev.inputs[1][...] = targets.T
-    for i, value in ((2, q0), (3, 0.0), (4, 1e-8), (5, tol), (6, STEPS_PER_CALL)):
-        ev.inputs[i][...] = np.reshape(value, (-1, 1)) if np.ndim(value) else value
+    ev.input["x"][:] = q0[active]
+    ev.input["p"][...] = np.column_stack([targets, np.ones((len(targets), rows)),
+                                          np.zeros((len(targets), rows))]).T
+    for name, value in (("q_posture", q0[active]), ("weight", 0.0), ("damping", 1e-8),
+                        ("tol", tol), ("budget", STEPS_PER_CALL)):
+        ev.input[name][...] = np.reshape(value, (-1, 1)) if np.ndim(value) else value
     ev.evaluate()
-    q = ev.outputs[0].T.copy()
+    q = np.tile(q0, (len(targets), 1))
+    q[:, active] = ev.output["x_next"].T
     return q
 
 
-@built_once(key=lambda robot, task, level, dt: (level, task.kind, task.frame, dt))
+@built_once(key=lambda robot, task, level, dt: (level, task.fingerprint(), dt))
 def _rate_step(robot: Robot, task: Task, level: str, dt: float) -> ca.Function:
     """One velocity- or acceleration-level tracking step as a CasADi function (cached)."""
-    model, frame = robot.symbolic, robot.frame(task.frame)
+    model = robot.symbolic
     n = robot.nq
     q, qd = model.q, model.qd
-    target = ca.SX.sym("target", task.target_size)
-    e, J = task.expressions(model, frame, target)
-    m = task.size
+    shape = task.target.shape
+    target = ca.SX.sym("target", *(shape if len(shape) == 2 else (shape[0], 1)))
+    view = symbolic_robot(robot)
+    e = ca.vec(task.error(view, target))
+    J = task.jacobian(view, target, e)
+    target = ca.vec(target)
+    m = e.shape[0]
     xd_dot, xd_ddot = ca.SX.sym("xd_dot", m), ca.SX.sym("xd_ddot", m)
     q_p = ca.SX.sym("q_posture", n)
     gains = ca.SX.sym("gains", 6)
@@ -154,11 +167,11 @@ def _rate_step(robot: Robot, task: Task, level: str, dt: float) -> ca.Function:
         [ca.vertcat(outputs[0], outputs[1]), ca.vertcat(q, qd, outputs[2], ca.norm_2(e))])
 
 
-@built_once(key=lambda robot, task, level, dt, n_samples: (level, task.kind, task.frame, dt,
+@built_once(key=lambda robot, task, level, dt, n_samples: (level, task.fingerprint(), dt,
                                                            n_samples))
 def _rate_evaluator(robot: Robot, task: Task, level: str, dt: float, n_samples: int) -> Evaluator:
-    f = _rate_step(robot, task, level, dt).mapaccum(f"track_{level}_{task.kind}_{n_samples}",
-                                                    n_samples)
+    f = _rate_step(robot, task, level, dt).mapaccum(
+        f"track_{level}_{task.kind()}_{n_samples}", n_samples)
     return fast_evaluator(f)
 
 
@@ -239,17 +252,19 @@ def track_line(robot: Robot, start_point: ArrayLike, end_point: ArrayLike, durat
     desired = p0 + s[:, None] * direction
     T0 = robot.fk(q0)
     targets = _task_targets(task, desired, T0)
-    task_obj = Pose(T0) if task == "pose" else TASKS[task](targets[0])  # its kind and frame
+    task_obj = Pose(T0) if task == "pose" else TASKS[task](targets[0])  # its structure
     if level == "position":
         q = _position_level(robot, task_obj, targets, q0, tol=1e-10)
         qd = np.gradient(q, t, axis=0)
         qdd = np.gradient(qd, t, axis=0)
     else:
-        m = task_obj.size
+        m = task_obj.size or 0
         rates = np.zeros((len(t), m))
         accelerations = np.zeros((len(t), m))
-        rates[:, :3] = s_dot[:, None] * direction
-        accelerations[:, :3] = s_ddot[:, None] * direction
+        # the pose task's position rows are in the target's (the start's) frame
+        along = T0[:3, :3].T @ direction if task == "pose" else direction
+        rates[:, :3] = s_dot[:, None] * along
+        accelerations[:, :3] = s_ddot[:, None] * along
         q, qd, qdd = _rate_level(robot, task_obj, level, dt, targets, rates, accelerations,
                                  q0, gains)
     positions = np.array([robot.fk(qi)[:3, 3] for qi in q])

@@ -21,6 +21,7 @@ from optarm._validate import as_array, as_float, as_int, as_vector
 from optarm.collision import CollisionModel
 from optarm.errors import InputError, SolveWarning
 from optarm.ik import Task, solve
+from optarm.ik.problem import lower
 from optarm.robot import as_robot
 from optarm.trajectory.limits import TrajectoryLimits, trajectory_limits
 from optarm.trajectory.quintic import Quintic
@@ -121,9 +122,6 @@ def _goal(robot: Robot, goal, q_start: np.ndarray, limits: TrajectoryLimits,
     """
     where = "trajectory.optimize"
     if isinstance(goal, Task):
-        if goal.kind not in ("position", "position_roll", "pose"):
-            raise InputError(f"The goal task of {where} must be a Position, PositionRoll or "
-                             f"Pose. Got {goal!r}.")
         clear = {} if collision is None else {"collision": collision,
                                               "min_distance": min_distance}
         with warnings.catch_warnings():   # a guess: the NLP decides
@@ -207,7 +205,7 @@ def _row_bounds(tr, limits: TrajectoryLimits, min_distance: float = 0.0):
     clear_hi = np.full(tr.clearance_rows, np.inf)
     stage_lo = np.concatenate([np.zeros(nx), *lo, clear_lo])
     stage_hi = np.concatenate([np.zeros(nx), *hi, clear_hi])
-    goal = tr.task.size if tr.task is not None else 0
+    goal = tr.goal.rows.shape[0] if tr.goal is not None else 0
     end_tau = tr.end_rows - goal - tr.clearance_rows
     end_lo = np.concatenate([np.zeros(goal), -limits.effort[:end_tau], clear_lo])
     end_hi = np.concatenate([np.zeros(goal), limits.effort[:end_tau], clear_hi])
@@ -318,14 +316,15 @@ def optimize(robot: Robot, q_start: ArrayLike, goal: ArrayLike | Task,
     q_goal, task = _goal(robot, goal, q0, limits, collision, min_distance)
     model = "jerk" if weights[3] > 0 or np.isfinite(limits.jerk).any() else "acceleration"
     torque = bool(np.isfinite(limits.effort).any() or weights[1] > 0)
-    tr = transcription(robot, knots, model, torque, task,
+    goal_problem = None if task is None else lower(robot, (task,), ())
+    tr = transcription(robot, knots, model, torque, goal_problem,
                        None if collision is None else collision.function)
     obstacles = np.zeros(0) if collision is None else collision.parameters
     layout = tr.layout
     guess_T = duration or _guess_duration(np.abs(q_goal - q0), limits)
     lbx, ubx = _bounds(layout, limits, q0, None if task is not None else q_goal, duration)
     lbg, ubg = _row_bounds(tr, limits, min_distance)
-    target = task.parameters() if task is not None else np.zeros(0)
+    target = np.zeros(0) if task is None else goal_problem.parameters((task,), ())
     w0 = np.clip(_guess(layout, q0, q_goal, guess_T), lbx, ubx)
     holding = [q0] + ([q_goal] if task is None else [])
     attempts: list[tuple[str, str, int, float]] = []

@@ -33,13 +33,12 @@ import casadi as ca
 import numpy as np
 
 from optarm.compile import c_name, cached_library, jit_enabled
-from optarm.ik.problem import expressions, function_name
 from optarm.robot import built_once
 from optarm.symbolic import GRAVITY
 from optarm.trajectory.derivatives import assembled
 
 if TYPE_CHECKING:
-    from optarm.ik.tasks import Task
+    from optarm.ik.problem import Lowered
     from optarm.robot import Robot
 
 __all__ = ["Layout", "Transcription", "transcription", "COSTS", "MODELS", "STAGE_FLAGS"]
@@ -124,24 +123,23 @@ def _stage(robot: Robot, layout: Layout, torque: bool,
                        ["z", "parameters"], ["c", "cost"], {"cse": True})
 
 
-def _terminal(robot: Robot, layout: Layout, torque: bool, task: Task | None,
+def _terminal(robot: Robot, layout: Layout, torque: bool, goal: Lowered | None,
               distances: ca.Function | None) -> ca.Function:
     """The last knot: (x_N, [obstacles; target]) -> [goal error; holding torque; distances]."""
     x = ca.SX.sym("x", layout.nx)
     obstacles = ca.SX.sym("obstacles", 0 if distances is None else distances.size1_in(1))
     q = x[:layout.nq]
     rows, target = [], ca.SX.sym("target", 0)
-    if task is not None:
-        e = expressions(robot, task)
-        target = ca.SX.sym("target", task.target_size)
-        rows.append(ca.substitute(e.error, ca.vertcat(e.q, e.target), ca.vertcat(q, target)))
+    if goal is not None:   # the goal task's error rows vanish at the last knot
+        target = ca.SX.sym("target", goal.layout.size)
+        rows.append(goal.rows_function("goal")(q, target))
     if torque:
         rows.append(robot.functions["rnea"](q, np.zeros(layout.nq), np.zeros(layout.nq),
                                             GRAVITY, np.zeros(6)))
     if distances is not None:
         rows.append(distances(q, obstacles))
-    goal = "" if task is None else "_" + function_name(robot, task)
-    name = f"trajopt_{c_name(robot.name)}_{layout.model}{'_tau' if torque else ''}_end{goal}" + (
+    suffix = "" if goal is None else "_" + goal.digest[:12]
+    name = f"trajopt_{c_name(robot.name)}_{layout.model}{'_tau' if torque else ''}_end{suffix}" + (
         "" if distances is None else f"_{distances.name()}")
     return ca.Function(name, [x, ca.vertcat(obstacles, target)],
                        [ca.vertcat(*rows) if rows else ca.SX(0, 1)],
@@ -166,7 +164,7 @@ class Transcription:
         layout: the decision vector's layout.
         torque: whether torque rows (and the effort cost) are present.
         clearance_rows: distance rows per knot (the collision model's pairs; 0 without).
-        task: the goal task kind (None: a joint goal, held by bounds).
+        goal: the goal task's lowered problem (None: a joint goal, held by bounds).
         path_rows: rows of the path constraints per interval (hull points, then torques).
         end_rows: rows of the last knot's constraints (goal error, then torque at rest).
         nlp: the CasADi NLP {x, p, f, g}; equality: which rows of g are equalities.
@@ -175,7 +173,7 @@ class Transcription:
     layout: Layout
     torque: bool
     clearance_rows: int
-    task: Task | None
+    goal: Lowered | None
     path_rows: int
     end_rows: int
     nlp: dict
@@ -204,15 +202,15 @@ class Transcription:
         return self.solvers[key]
 
 
-def _key(robot: Robot, knots: int, model: str, torque: bool, task: Task | None,
+def _key(robot: Robot, knots: int, model: str, torque: bool, goal: Lowered | None,
          distances: ca.Function | None = None):
-    return (knots, model, torque, None if task is None else function_name(robot, task),
+    return (knots, model, torque, None if goal is None else goal.digest,
             None if distances is None else id(distances))   # the cache keeps it alive
 
 
 @built_once(key=_key)
 def transcription(robot: Robot, knots: int, model: str, torque: bool,
-                  task: Task | None, distances: ca.Function | None = None) -> Transcription:
+                  goal: Lowered | None, distances: ca.Function | None = None) -> Transcription:
     """The robot's NLP for a knot count, model, torque rows, goal kind and collision model.
 
     `distances` is a `CollisionModel.function` (q, obstacles) -> d, whose rows are imposed at
@@ -221,7 +219,7 @@ def transcription(robot: Robot, knots: int, model: str, torque: bool,
     layout = Layout(robot.nq, knots, model)
     n, nx, nz = layout.intervals, layout.nx, layout.nz
     stage_sx = _stage(robot, layout, torque, distances)
-    end_sx = _terminal(robot, layout, torque, task, distances)
+    end_sx = _terminal(robot, layout, torque, goal, distances)
     stage, end = _compiled(stage_sx), _compiled(end_sx)
     Z = [ca.MX.sym(f"z{k}", nz) for k in range(n)]
     x_end = ca.MX.sym("x_end", nx)
@@ -237,11 +235,11 @@ def transcription(robot: Robot, knots: int, model: str, torque: bool,
         following = Z[k + 1][:nx] if k + 1 < n else x_end
         g += [following - C[:nx, k], C[nx:, k]]
         equality += [True] * nx + [False] * path_rows
-    goal_rows = task.size if task is not None else 0
+    goal_rows = goal.rows.shape[0] if goal is not None else 0
     g.append(end(x_end, ca.vertcat(obstacles, target)))
     equality += [True] * goal_rows + [False] * (end_rows - goal_rows)
     nlp = {"x": ca.vertcat(*Z, x_end), "p": ca.vertcat(weights, obstacles, target),
            "f": ca.sum2(L), "g": ca.vertcat(*g)}
     clearance = 0 if distances is None else distances.size1_out(0)
-    return Transcription(layout, torque, clearance, task, path_rows, end_rows, nlp, equality,
+    return Transcription(layout, torque, clearance, goal, path_rows, end_rows, nlp, equality,
                          expand=not jit_enabled(), stage=stage, end=end)

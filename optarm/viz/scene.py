@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import ArrayLike
 
-from optarm._validate import as_batch, as_vector, output_file
+from optarm._validate import as_batch, as_matrix, as_vector, output_file
 from optarm.errors import InputError
 from optarm.viz.drawing import CAMERA, RobotDrawing, cylinder_between, meshcat_module
 from optarm.viz.live import LiveViewer, viewer_js
@@ -75,6 +75,15 @@ class Scene:
         T = np.eye(4)
         T[:3, 3] = p
         self.vis[f"markers/{name}"].set_transform(T)
+
+    def add_frame(self, T_world_frame: ArrayLike, name: str = "frame",
+                  length: float = 0.1) -> None:
+        """The axes of a frame (x red, y green, z blue) of `length` [m] at a (4, 4) pose."""
+        T = as_matrix("T_world_frame", T_world_frame, (4, 4), "Scene.add_frame")
+        for k, (axis, color) in enumerate(zip("xyz", (0xE02020, 0x20B020, 0x2040E0),
+                                              strict=True)):
+            self.add_path(np.vstack([T[:3, 3], T[:3, 3] + length * T[:3, k]]),
+                          f"{name}/{axis}", color, width=3.0)
 
     def add_obstacles(self, obstacles, color: int = 0xE08020, opacity: float = 0.6) -> None:
         """Collision obstacles (`optarm.collision` spheres, capsules and planes) in the world.

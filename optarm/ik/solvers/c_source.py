@@ -1,14 +1,21 @@
-"""The C source of the whole IK solvers: the kernels, the templates filled in, the README.
+"""The C source of whole IK solvers: kernels, the templates of ``c/`` filled in, the README.
 
-`kernels` are the CasADi functions the C driver calls (the iteration's data, the cost, and
-with a collision model the distances and their Jacobian); `c_source` fills the templates of
-``c/`` (the shared driver, each task kind, the collision rows) for a robot, and `readme` is
-the generated README's section. `optarm.ik.solvers.native` compiles and calls them.
+A generated file holds what every problem shares (``ik_common.c.in``: options, restart
+guesses, the box QP, the dual active-set QP with general rows) once, then one block per
+problem (``ik_problem.c.in``, with ``ik_rows.c.in`` when it has constraints or collision
+rows): its work struct, the attempts, restarts, and ``<symbol>_solve`` on the parameter vector.
+The three ready-made problems (``ik_pose``, ``ik_position``, ``ik_position_roll``) add an entry
+point that takes the target alone (``ik_ready.c.in``); an exported composed problem adds its
+parameter struct and ``<prefix>_solve`` (``ik_composed.c.in``). Kernel inputs and outputs are
+filled in by name (``@EVAL_IN_x@`` is the index of input "x" of the eval kernel), and every
+constant the C shares with Python is filled in from the Python constant.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import re
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -17,58 +24,74 @@ import numpy as np
 
 from optarm.collision import CollisionModel
 from optarm.compile import renamed
+from optarm.ik.kernels import cost_function, eval_function
+from optarm.ik.limits import PERIODIC_SLACK
+from optarm.ik.line_search import ALPHA_MIN
 from optarm.ik.options import IKOptions
-from optarm.ik.problem import cost_function, qp_function
+from optarm.ik.problem import CONSTRAINT_TOLERANCE, Lowered, lower
+from optarm.ik.restarts import CLEARANCE_TOL
+from optarm.ik.solvers.qp_rows import DETECTION, ELASTIC, ESCAPE_DAMPING, GAIN, NOISE
 from optarm.ik.tasks import Pose, Position, PositionRoll, Task
+from optarm.ik.tasks.base import ROTATION_TOLERANCE
 
 if TYPE_CHECKING:
     from optarm.robot import Robot
 
-__all__ = ["kernels", "c_source", "readme", "option_defaults", "TEMPLATES", "EXPORTED_TASKS"]
+__all__ = ["ProblemCode", "problem_code", "ready_made", "common_source", "problem_source",
+           "ready_source", "composed_source", "ready_code", "option_defaults", "fill",
+           "TEMPLATES", "READY_MADE", "slots"]
 
 TEMPLATES = Path(__file__).parent / "c"
 """The C driver's templates."""
 
-EXPORTED_TASKS = {"position": Position(np.zeros(3)), "position_roll": PositionRoll(np.zeros(4)),
-                  "pose": Pose(np.eye(4))}
-"""The task kinds with an exported C solver, at the ee frame."""
-
-
-_TARGET_INPUT = {"position": 3, "position_roll": 4, "pose": 16}
-_TARGET_DOC = {
-    "position": "Reach a position: target = (x, y, z) of the frame in the world [m].",
-    "position_roll": "Reach a position and a roll angle: target = (x, y, z [m], roll [rad]).",
-    "pose": "Reach a pose: target = the 4x4 homogeneous transform, column-major (16 numbers).",
+READY_MADE = {
+    "position": (lambda: Position(np.zeros(3)), 3,
+                 "Reach a position: target = (x, y, z) of the frame in the world [m]."),
+    "position_roll": (lambda: PositionRoll(np.zeros(4)), 4,
+                      "Reach a position and a roll angle: target = (x, y, z [m], roll [rad])."),
+    "pose": (lambda: Pose(np.eye(4)), 16,
+             "Reach a pose: target = the 4x4 homogeneous transform, column-major (16 numbers)."),
 }
+"""The ready-made problems (one task at the ee frame): (task factory, target size, doc)."""
 
 
+def ready_made(kind: str) -> Task:
+    """The task of a ready-made problem, at the ee frame (a zero target)."""
+    return READY_MADE[kind][0]()
 
-def kernels(robot: Robot, task: Task, prefix: str, kind: str,
-            collision: CollisionModel | None = None) -> list[ca.Function]:
-    """The C solver's CasADi kernels of the symbolic model.
 
-    ``<prefix>_ik_<kind>_eval`` (`problem.qp_function`: the iteration's QP data, step and
-    costs) and ``<prefix>_ik_<kind>_cost`` (`problem.cost_function`, for the line search).
-    The box QP is the driver's own C (``c/ik_common.c.in``), the active-set method of
-    `optarm.ik.boxqp` with an early exit.
-    """
-    out = [renamed(qp_function(robot, task), f"{prefix}_ik_{kind}_eval"),
-           renamed(cost_function(robot, task), f"{prefix}_ik_{kind}_cost")]
-    if collision is not None:   # (q, obstacles) -> (d, J), and -> d for the line search
-        out.append(renamed(collision.with_jacobian, f"{prefix}_ik_clear"))
-        out.append(renamed(collision.function, f"{prefix}_ik_clear_d"))
-    return out
+_PLACEHOLDER = re.compile(r"@[A-Za-z_][A-Za-z0-9_]*@")
+
+
+def fill(template: str, values: dict[str, object]) -> str:
+    """The template with every ``@KEY@`` replaced; a placeholder left unfilled is a bug."""
+    for key, value in values.items():
+        template = template.replace(f"@{key}@", str(value))
+    left = sorted(set(_PLACEHOLDER.findall(template)))
+    if left:
+        raise RuntimeError(f"unfilled placeholders in a C template: {left}")
+    return template
+
+
+def _template(name: str) -> str:
+    return (TEMPLATES / name).read_text()
 
 
 def _literal(x: float) -> str:
     return "HUGE_VAL" if x == np.inf else "-HUGE_VAL" if x == -np.inf else repr(float(x))
 
 
-def _fill(template: str, values: dict[str, object]) -> str:
-    for key, value in values.items():
-        template = template.replace(f"@{key}@", str(value))
-    return template
+def slots(alias: str, f: ca.Function) -> dict[str, object]:
+    """``{alias}`` (the C name) and ``{alias}_IN_<name>``, ``{alias}_OUT_<name>`` indices."""
+    out: dict[str, object] = {alias: f.name(), f"{alias}_FN": f.name()}
+    out.update({f"{alias}_IN_{f.name_in(i)}": i for i in range(f.n_in())})
+    out.update({f"{alias}_OUT_{f.name_out(i)}": i for i in range(f.n_out())})
+    return out
 
+
+_VARIANT_OUTPUTS = ("A", "lo", "hi", "violation", "infeasibility", "step", "inside",
+                    "cost_step")
+"""Outputs of `kernels.eval_function` with constraints (A ... violation) or without."""
 
 _NOT_IN_C = {"collision", "min_distance"}   # inputs of *_solve_clear, not C options
 
@@ -79,19 +102,66 @@ def option_defaults(options_type: type[IKOptions]) -> dict[str, object]:
             if f.default is not dataclasses.MISSING and f.name not in _NOT_IN_C}
 
 
-def c_source(robot: Robot, kinds: list[str], prefix: str, functions: list[ca.Function],
-             defaults: dict[str, object],
-             collision: CollisionModel | None = None) -> tuple[str, str]:
-    """The C driver for `kinds` (after the kernels in `functions`) and its header block.
+@dataclass(frozen=True)
+class ProblemCode:
+    """One problem's part of a generated file: its symbol, kernels and collision model.
 
-    `defaults` (see `option_defaults`) are those of ``<prefix>_ik_default_options``. With a
-    collision model (and its ``_ik_clear`` kernel in `functions`), each kind also gets
-    ``<prefix>_ik_<kind>_solve_clear``, which takes the obstacles and min_distance.
+    A problem in independent parts (`Lowered.parts`, without a collision model) has no
+    kernels of its own: its `parts` have them, and its C solves them one after the other.
     """
+
+    symbol: str
+    lowered: Lowered
+    kernels: dict[str, ca.Function]
+    collision: CollisionModel | None
+    description: str
+    parts: tuple[ProblemCode, ...] = ()
+
+    @property
+    def leaves(self) -> list[ProblemCode]:
+        """The problems whose C iterates: itself, or its parts."""
+        return list(self.parts) or [self]
+
+    @property
+    def functions(self) -> list[ca.Function]:
+        """The kernels, in the order they are generated."""
+        return [f for leaf in self.leaves for f in leaf.kernels.values()]
+
+    @property
+    def rows(self) -> int:
+        """The most rows a QP of it can have (constraints and pairs)."""
+        pairs = 0 if self.collision is None else len(self.collision.pairs)
+        return max(leaf.lowered.c.shape[0] + pairs for leaf in self.leaves)
+
+
+def problem_code(robot: Robot, lowered: Lowered, symbol: str,
+                 collision: CollisionModel | None, description: str) -> ProblemCode:
+    """The kernels of a lowered problem named for `symbol` (and the collision model's)."""
+    if lowered.parts and collision is None:
+        parts = tuple(problem_code(robot, part.problem, f"{symbol}_{k}", None,
+                                   f"part {k} of {symbol}")
+                      for k, part in enumerate(lowered.parts))
+        return ProblemCode(symbol, lowered, {}, None, description, parts)
+    kernels = {"EVAL": renamed(eval_function(robot, lowered), f"{symbol}_eval"),
+               "COST": renamed(cost_function(robot, lowered), f"{symbol}_cost")}
+    if collision is not None:   # (q, obstacles) -> (d, J), and -> d for the line search
+        kernels["CLEAR"] = renamed(collision.with_jacobian, f"{symbol}_clear")
+        kernels["DIST"] = renamed(collision.function, f"{symbol}_clear_d")
+    return ProblemCode(symbol, lowered, kernels, collision, description)
+
+
+def common_source(robot: Robot, prefix: str, defaults: dict[str, object],
+                  codes: list[ProblemCode]) -> tuple[str, str]:
+    """What the problems `codes` of a file share: (source, header).
+
+    Only the helpers they use are written (the C builds with -Wall -Wextra -Werror).
+    """
+    codes = [leaf for c in codes for leaf in c.leaves]
+    checks = {f.check for c in codes for f in c.lowered.layout.fields if f.size}
+    rows = max(c.rows for c in codes)
+    with_rows = any(c.lowered.constrained or c.collision is not None for c in codes)
     values = {
         "P": prefix, "PU": prefix.upper(), "ROBOT": robot.name, "NQ": robot.nq,
-        "SZ_ARG": max(f.sz_arg() for f in functions), "SZ_RES": max(f.sz_res() for f in functions),
-        "SZ_IW": max(f.sz_iw() for f in functions), "SZ_W": max(f.sz_w() for f in functions),
         "ANGULAR": ", ".join("0" if k == "prismatic" else "1" for k in robot.joint_types),
         "LOWER": ", ".join(_literal(x) for x in robot.lower),
         "UPPER": ", ".join(_literal(x) for x in robot.upper),
@@ -102,100 +172,143 @@ def c_source(robot: Robot, kinds: list[str], prefix: str, functions: list[ca.Fun
         "DAMPING": repr(float(defaults.get("damping", 1e-8))),
         "ERROR_DAMPING": repr(float(defaults.get("error_damping", 0.0))),
         "BETA": repr(float(defaults.get("beta", 0.5))),
-        "NP": 0 if collision is None else len(collision.pairs),
-        "NO": 0 if collision is None else len(collision.parameters),
+        "ROWS": max(rows, 1), "CONSTRAINT_TOL": repr(CONSTRAINT_TOLERANCE),
+        "PERIODIC_SLACK": repr(PERIODIC_SLACK), "ALPHA_MIN": repr(ALPHA_MIN),
+        "ROTATION_TOL": repr(ROTATION_TOLERANCE),
+        "NEED_WEIGHTS": int("weight" in checks), "NEED_TOLERANCES": int("tolerance" in checks),
+        "NEED_ROTATION": int(bool(checks & {"pose", "rotation"})),
+        "NEED_POSE": int("pose" in checks), "NEED_DIRECTION": int("direction" in checks),
+        "NEED_BOX": int(any(not c.lowered.constrained for c in codes)),
+        "NEED_ROWS": int(with_rows),
     }
-    source = _fill((TEMPLATES / "ik_common.c.in").read_text(), values)
-    header = _fill((TEMPLATES / "ik_header.h.in").read_text(), values)
-    if collision is not None:
-        source += _fill((TEMPLATES / "ik_clear.c.in").read_text(), values)
-    for kind in kinds:
-        size = EXPORTED_TASKS[kind].target_size
-        if kind == "pose":
-            convert = ("  if (@P@_ik_pose_parameters(target, parameters) != 0) "
-                       "return @PU@_IK_BAD_INPUT;")
+    return fill(_template("ik_common.c.in"), values), fill(_template("ik_header.h.in"), values)
+
+
+def _parameter_doc(lowered: Lowered) -> str:
+    return "\n".join(f"     [{f.offset}:{f.offset + f.size}] {f.name}: {f.doc}"
+                     for f in lowered.layout.fields) or "     (none)"
+
+
+def _parts_source(robot: Robot, prefix: str, code: ProblemCode,
+                  values: dict[str, object]) -> str:
+    """The C of a problem in parts: each part's, then the solve that runs them in turn."""
+    source = "".join(problem_source(robot, prefix, part)[0] for part in code.parts)
+    tables = []
+    for k, part in enumerate(code.lowered.parts):
+        for name, index in (("parameters", part.parameters), ("rows", part.rows)):
+            tables.append(f"static const int {code.symbol}_{name}_{k}[{max(len(index), 1)}] "
+                          f"= {{{', '.join(str(int(i)) for i in index) or '0'}}};")
+    parts = code.lowered.parts
+    return source + fill(_template("ik_parts.c.in"), {
+        **values, "PARTS": len(parts), "TABLES": "\n".join(tables),
+        "SOLVERS": ", ".join(f"{p.symbol}_solve" for p in code.parts),
+        "PARAMETER_TABLES": ", ".join(f"{code.symbol}_parameters_{k}"
+                                      for k in range(len(parts))),
+        "ROW_TABLES": ", ".join(f"{code.symbol}_rows_{k}" for k in range(len(parts))),
+        "PART_NP": ", ".join(str(len(p.parameters)) for p in parts),
+        "PART_NR": ", ".join(str(len(p.rows)) for p in parts),
+        "PART_NP_MAX": max(max(len(p.parameters) for p in parts), 1),
+        "PART_NR_MAX": max(max(len(p.rows) for p in parts), 1),
+        "BATCH": fill(_template("ik_batch.c.in"), values)})
+
+
+def problem_source(robot: Robot, prefix: str, code: ProblemCode) -> tuple[str, str]:
+    """The C of one problem (after `common_source`) and its header block."""
+    lowered, s = code.lowered, code.symbol
+    functions = code.functions
+    cm = code.collision
+    values = {
+        "P": prefix, "PU": prefix.upper(), "S": s, "SU": s.upper(), "NQ": robot.nq,
+        "NV": lowered.n, "NP": lowered.layout.size, "NP1": max(lowered.layout.size, 1),
+        "NC": lowered.c.shape[0], "NC1": max(lowered.c.shape[0], 1),
+        "NR": lowered.rows.shape[0], "CONSTRAINED": int(lowered.constrained),
+        "WITH_CLEAR": int(cm is not None), "PAIRS": 1 if cm is None else len(cm.pairs),
+        "OBSTACLES": 0 if cm is None else len(cm.parameters),
+        "ACTIVE": ", ".join(str(k) for k in lowered.active), "DESCRIPTION": code.description,
+        "SZ_ARG": max(f.sz_arg() for f in functions), "SZ_RES": max(f.sz_res() for f in functions),
+        "SZ_IW": max(f.sz_iw() for f in functions), "SZ_W": max(f.sz_w() for f in functions),
+        "CHECK_PARAMETERS": lowered.layout.c_check("p", f"{prefix}_ik"),
+        "PARAMETER_DOC": _parameter_doc(lowered),
+        "GAIN": repr(GAIN), "DETECTION": repr(DETECTION), "CLEAR_TOL": repr(CLEARANCE_TOL),
+        "ESCAPE_DAMPING": repr(ESCAPE_DAMPING), "ELASTIC": repr(ELASTIC), "NOISE": repr(NOISE),
+    }
+    # the outputs of one variant of the eval kernel, read only under #if in the other
+    values.update({f"EVAL_OUT_{name}": 0 for name in _VARIANT_OUTPUTS})
+    values["EVAL_IN_multipliers"] = 0
+    for alias, f in code.kernels.items():
+        values.update(slots(alias, f))
+    for alias, names in (("CLEAR", (("IN", "q"), ("IN", "obstacles"), ("OUT", "d"),
+                                    ("OUT", "J"))),
+                         ("DIST", (("IN", "q"), ("IN", "obstacles"), ("OUT", "d")))):
+        if alias not in code.kernels:   # referenced only under #if CLEAR
+            values[alias + "_FN"] = "0"
+            values.update({f"{alias}_{d}_{n}": 0 for d, n in names})
         else:
-            convert = f"  int k;\n  for (k = 0; k < {size}; ++k) parameters[k] = target[k];"
-        task_values = {**values, "KIND": kind, "NT": size, "TARGET_INPUT": _TARGET_INPUT[kind],
-                       "TASK_DOC": _TARGET_DOC[kind]}
-        source += _fill(_fill((TEMPLATES / "ik_task.c.in").read_text(),
-                              {"TARGET_TO_PARAMETERS": convert}), task_values)
-        header += _fill((TEMPLATES / "ik_task_header.h.in").read_text(), task_values)
-        if collision is not None:
-            source += _fill((TEMPLATES / "ik_task_clear.c.in").read_text(), task_values)
-            header += _fill((TEMPLATES / "ik_task_clear_header.h.in").read_text(),
-                            task_values)
-    return header + source, header  # the .c file declares what it defines, as the .h
+            values[alias + "_FN"] = code.kernels[alias].name()
+    header = fill(_template("ik_problem_header.h.in"), values)
+    if code.parts:
+        return _parts_source(robot, prefix, code, values), header
+    rows = ""
+    if lowered.constrained or cm is not None:
+        rows = fill(_template("ik_rows.c.in"), values)
+    source = fill(_template("ik_problem.c.in"), {**values, "ROWS_ATTEMPT": rows,
+                                                 "BATCH": fill(_template("ik_batch.c.in"),
+                                                               values)})
+    if cm is not None:
+        header += fill(_template("ik_problem_clear_header.h.in"), values)
+    return source, header
 
 
-def _clear_readme(prefix: str, kind: str, cm: CollisionModel) -> str:
-    kinds = {"Sphere": "x, y, z, radius", "Capsule": "a (3), b (3), radius",
-             "Plane": "normal (3), offset"}
-    layout = "; ".join(f"{i}: {type(o).__name__.lower()} ({kinds[type(o).__name__]})"
-                       for i, o in enumerate(cm.obstacles)) or "none"
-    return f"""
-## Clear of collisions
-
-`{prefix}_ik_{kind}_solve_clear(parameters, obstacles, min_distance, q_init, options, q_out,
-info, errors, gradients, log_capacity, log_count)` (and likewise for every kind) solves keeping
-the {len(cm.pairs)} pairs of the collision model it was generated with (capsules on the links;
-{len(cm.obstacles)} obstacles) at least `min_distance` [m] apart: the rows of the pairs near
-contact in the velocity-damper form, a line search on the true distances, and
-`{prefix.upper()}_IK_IN_COLLISION` (6) for a result that is not clear. `obstacles` holds
-{len(cm.parameters)} numbers, the obstacles' parameters in order (world frame, m): {layout}.
-The obstacles may move between calls; their kinds and number are those of the model.
-"""
+def ready_source(robot: Robot, prefix: str, kind: str, code: ProblemCode) -> tuple[str, str]:
+    """The entry point ``<prefix>_ik_<kind>(target, ...)`` of a ready-made problem."""
+    _, size, doc = READY_MADE[kind]
+    task = ready_made(kind)
+    lowered = code.lowered
+    defaults = lowered.parameters((task,), ())
+    target = lowered.layout.fields[0]
+    values = {"P": prefix, "PU": prefix.upper(), "S": code.symbol, "KIND": kind,
+              "NQ": robot.nq, "NP1": max(lowered.layout.size, 1), "TARGET_SIZE": size,
+              "TARGET_OFFSET": target.offset, "TASK_DOC": doc,
+              "DEFAULTS": ", ".join(_literal(x) for x in defaults)}
+    return fill(_template("ik_ready.c.in"), values), fill(_template("ik_ready_header.h.in"),
+                                                           values)
 
 
-def readme(robot: Robot, prefix: str, kinds: list[str], defaults: dict[str, object],
-           collision: CollisionModel | None = None) -> str:
-    """The generated README's section on the whole IK solvers (and clear of collisions)."""
-    calls = "\n".join(f"int {prefix}_ik_{k}(const double target[{_TARGET_INPUT[k]}], "
-                      f"const double q_init[{robot.nq}], const {prefix}_ik_options *options, "
-                      f"double q_out[{robot.nq}], {prefix}_ik_info *info);" for k in kinds)
-    first = kinds[0]
-    return f"""
-## Whole IK solvers
+def composed_source(robot: Robot, prefix: str, code: ProblemCode,
+                    parameters: np.ndarray) -> tuple[str, str]:
+    """``<prefix>_params``, ``<prefix>_default_params`` and ``<prefix>_solve``.
 
-{", ".join(f"`{prefix}_ik_{k}`" for k in kinds)}: constrained inverse kinematics of the
-{robot.name} in one call — sequential QP within the joint limits (optarm's box QP), backtracking
-line search, restarts from seeded random guesses and a time budget — exactly the solver behind
-`ik.solve(robot, task, q_init, method="qp")`. C99, the C standard library and libm only, no
-mutable global state (two threads may solve at once), and a q_out within [lower, upper].
+    With a collision model the struct also holds ``obstacles`` and ``min_distance``.
+    """
+    layout = code.lowered.layout
+    cm = code.collision
+    struct = layout.c_struct(f"{prefix}_params")
+    defaults = layout.c_defaults("p", parameters)
+    args = "v, q_init, options"
+    if cm is None:
+        call = (f"  return {code.symbol}_solve({args}, {prefix.upper()}_IK_SQP, q_out, info, "
+                "NULL, NULL, 0, NULL, NULL);")
+    else:
+        extra = (f"  double obstacles[{max(len(cm.parameters), 1)}];  /* the collision model's "
+                 "obstacles (per sphere x, y, z, r; capsule a, b, r; plane n, offset) */\n"
+                 "  double min_distance;  /* the clearance kept from collisions [m] */\n")
+        struct = struct.replace(f"}} {prefix}_params;", f"{extra}}} {prefix}_params;")
+        defaults += "".join(f"\n  p.obstacles[{k}] = {_literal(x)};"
+                            for k, x in enumerate(cm.parameters))
+        defaults += f"\n  p.min_distance = {0.0!r};"
+        call = (f"  return {code.symbol}_solve_clear(v, params->obstacles, params->min_distance, "
+                "q_init, options, q_out, info, NULL, NULL, 0, NULL, NULL);")
+    values = {"P": prefix, "PU": prefix.upper(), "NQ": robot.nq,
+              "NP1": max(layout.size, 1), "DEFAULTS": defaults,
+              "PACK": layout.c_pack("params", "v"), "CALL": call, "STRUCT": struct,
+              "STRUCT_DOC": _parameter_doc(code.lowered), "DESCRIPTION": code.description}
+    return fill(_template("ik_composed.c.in"), values), fill(
+        _template("ik_composed_header.h.in"), values)
 
-```c
-{calls}
-```
 
-```c
-#include "{prefix}.h"
-
-{prefix}_ik_options opt = {prefix}_ik_default_options();  /* tuned defaults, the URDF's limits */
-opt.time_budget = 0.005;                                   /* seconds */
-double q[{robot.nq}];
-{prefix}_ik_info info;              /* iterations, restarts, error, solve_time */
-/* {prefix.upper()}_IK_SOLVED (0): solved */
-int status = {prefix}_ik_{first}(target, q_init, &opt, q, &info);
-```
-
-Build: `cc -std=c99 -O2 -Wall -Wextra -Werror my_program.c {prefix}.c -lm` (add
-`-D_POSIX_C_SOURCE=199309L` only if your own file needs it; `{prefix}.c` defines it itself).
-
-- `target`: {"; ".join(f"`{k}`: {_TARGET_DOC[k]}" for k in kinds)}
-- `options` NULL means `{prefix}_ik_default_options()`: tolerance {defaults["tol"]}, error_tolerance
-  {defaults["error_tol"]}, max_iter {defaults["max_iter"]}, restarts {defaults.get("restarts", 0)},
-  line_search {int(bool(defaults.get("line_search")))}, damping {defaults.get("damping")},
-  error_damping {defaults.get("error_damping")},
-  beta {defaults.get("beta")}, no time budget (`HUGE_VAL`), seed 0, no posture, the URDF's limits.
-- Returns an `enum {prefix}_ik_status`: `{prefix.upper()}_IK_SOLVED` (0), `_LOCAL_MINIMUM`,
-  `_MAX_ITER` (iterations or time budget used up), `_LINE_SEARCH_FAILED`, `_DIVERGED`,
-  `_SOLVER_FAILED`; `_BAD_INPUT` (-1: a NaN/inf target or guess, a pose that is not a
-  rotation) and `_BAD_OPTIONS` (-2: NaN or crossed limits, a negative budget, ...) leave q_out
-  untouched. `info` may be NULL.
-- Restarts: guess k is, joint by joint, `lo + (hi - lo) * u` with u the next number of
-  SplitMix64 seeded with `seed` (the top 53 bits of its output over 2^53) and [lo, hi] the
-  limits (an unbounded joint: [-pi, pi)). A revolute joint whose range spans a full turn is
-  treated as periodic: its result is moved by whole turns into the range.
-- `{prefix}_ik_{first}_solve` takes the task's parameter vector and can log the error and gradient
-  norms per iteration; `{prefix}_ik_{first}_batch` solves many targets in a loop.
-{"" if collision is None else _clear_readme(prefix, first, collision)}"""
+def ready_code(robot: Robot, prefix: str, kind: str,
+               collision: CollisionModel | None) -> ProblemCode:
+    """The `ProblemCode` of a ready-made problem (symbol ``<prefix>_ik_<kind>``)."""
+    task = ready_made(kind)
+    return problem_code(robot, lower(robot, (task,), ()), f"{prefix}_ik_{kind}", collision,
+                        f"{type(task).__name__} of the frame {robot.ee_frame}")

@@ -1,19 +1,18 @@
-"""Whole IK solves in C: the iterations, line search, box QP, restarts and time budget in one call.
+"""Whole IK solves in C: iterations, line search, QPs, restarts and time budget in one call.
 
-For a robot and a task kind (and frame), two CasADi kernels of the symbolic model — the
-iteration's data (`problem.qp_function`) and the cost (`problem.cost_function`), and with a
-collision model its distances and their Jacobian — are generated as C (`c_source`), and a C
-driver written once for every robot (``c/ik_common.c.in``,
-``c/ik_task.c.in``: the iteration, optarm's box QP (the active-set method of
-`optarm.ik.boxqp`), the line search, restarts, time budget) runs the sequential QP within the
-joint limits (or the unconstrained Gauss-Newton iteration) around them. It uses only the C
-standard library and libm, keeps no mutable global state, and is the same code that
-`optarm.codegen` exports (``ik_pose``, ``ik_position``, ``ik_position_roll``).
+For a robot and a lowered problem (`optarm.ik.problem.Lowered`), two CasADi kernels of the
+symbolic model — the iteration's data (`kernels.eval_function`) and the cost
+(`kernels.cost_function`), and with a collision model its distances and their Jacobian — are
+generated as C (`c_source`), and a C driver written once for every problem (``c/``: the
+iteration, optarm's box QP, the dual active-set QP for constraint and collision rows, the line
+search, restarts, time budget) runs the sequential QP within the joint limits (or the
+unconstrained Gauss-Newton iteration) around them. It uses only the C standard library and
+libm, keeps no mutable global state, and is the same code `optarm.codegen` exports.
 
-Restart guesses come from SplitMix64 seeded with `seed`: guess k is, joint by joint, ``lo + (hi
-− lo)·u`` with u the next number of the generator (its top 53 bits over 2⁵³) and [lo, hi] the
-limits (an unbounded side spans a full turn); `optarm.ik.restarts.restart_guesses` is the same
-sequence in Python, used by the methods that restart in Python.
+Restart guesses come from SplitMix64 seeded with `seed`: guess k is, joint by joint over the
+problem's active joints, ``lo + (hi − lo)·u`` with u the next number of the generator (its top
+53 bits over 2⁵³) and [lo, hi] the limits (an unbounded side spans a full turn);
+`optarm.ik.restarts.restart_guesses` is the same sequence in Python.
 """
 
 from __future__ import annotations
@@ -26,38 +25,32 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from optarm.collision import CollisionModel
-from optarm.compile import c_name, cached_library, jit_enabled
+from optarm.compile import cached_library, jit_enabled
 from optarm.compile.background import Build, in_background, submit
 from optarm.ik.options import IKOptions
-from optarm.ik.problem import function_name
-from optarm.ik.solvers.c_source import (
-    EXPORTED_TASKS,
-    TEMPLATES,
-    c_source,
-    kernels,
-    option_defaults,
-    readme,
-)
-from optarm.ik.tasks import Task
+from optarm.ik.problem import Lowered
+from optarm.ik.solvers.c_source import common_source, option_defaults, problem_code, problem_source
 from optarm.robot import built_once
 
 if TYPE_CHECKING:
     from optarm.robot import Robot
 
-__all__ = ["NativeSolver", "native_solver", "available", "kernels", "c_source", "readme",
-           "option_defaults", "C_STATUSES", "SQP", "GAUSS_NEWTON", "EXPORTED_TASKS",
-           "TEMPLATES", "LOG_CAP"]
+__all__ = ["NativeSolver", "native_solver", "available", "available_for", "option_defaults",
+           "C_STATUSES", "SQP", "GAUSS_NEWTON", "LOG_CAP", "PREFIX", "SYMBOL"]
 
 SQP, GAUSS_NEWTON = 0, 1
 """The `method` argument of the C solve: sequential QP in the limits, or Gauss-Newton."""
 
 C_STATUSES = {0: "converged", 1: "local_minimum", 2: "max_iter", 3: "line_search_failed",
-              4: "diverged", 5: "solver_failed", 6: "in_collision", -1: "bad_input",
-              -2: "bad_options"}
+              4: "diverged", 5: "solver_failed", 6: "in_collision", 7: "infeasible",
+              -1: "bad_input", -2: "bad_options"}
 """The C status codes and the `IKResult` statuses they stand for."""
 
 LOG_CAP = 100_000
 """At most this many iterates of the returned attempt are logged (errors, gradients)."""
+
+PREFIX, SYMBOL = "optarm", "optarm_p"
+"""The C prefix and problem symbol of the solvers optarm builds for itself."""
 
 
 class _Info(ctypes.Structure):
@@ -78,38 +71,37 @@ def options_type(nq: int) -> type[ctypes.Structure]:
         ("upper", vector)]})
 
 
-class NativeSolver:
-    """The compiled solver of one task kind and frame, called through ctypes.
+_P = ctypes.c_void_p
 
-    `solve` is for one target (preallocated buffers: not thread-safe); `batch` runs many,
-    across threads (each thread its own buffers; ctypes releases the GIL during the call).
+
+class NativeSolver:
+    """The compiled solver of one lowered problem, called through ctypes.
+
+    `solve` is for one parameter vector (preallocated buffers: not thread-safe); `batch` runs
+    many, across threads (each thread its own buffers; ctypes releases the GIL during the call).
     """
 
-    def __init__(self, robot: Robot, task: Task, library: Path, prefix: str, kind: str):
-        self.nq, self.nt = robot.nq, task.target_size
+    def __init__(self, robot: Robot, lowered: Lowered, library: Path, symbol: str):
+        self.nq, self.np = robot.nq, lowered.layout.size
         self.library = library
         self._lib = ctypes.CDLL(str(library))
-        self._solve = getattr(self._lib, f"{prefix}_ik_{kind}_solve")
+        self._solve = getattr(self._lib, f"{symbol}_solve")
         self._solve.restype = ctypes.c_int
-        self._solve.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int,
-                                ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p,
-                                ctypes.c_void_p, ctypes.c_int, ctypes.c_void_p]
-        self._solve_clear = getattr(self._lib, f"{prefix}_ik_{kind}_solve_clear", None)
+        self._solve.argtypes = [_P, _P, _P, ctypes.c_int, _P, _P, _P, _P, ctypes.c_int, _P, _P]
+        self._solve_clear = getattr(self._lib, f"{symbol}_solve_clear", None)
         if self._solve_clear is not None:
             self._solve_clear.restype = ctypes.c_int
-            self._solve_clear.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_double,
-                                          ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p,
-                                          ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p,
-                                          ctypes.c_int, ctypes.c_void_p]
-        self._batch = getattr(self._lib, f"{prefix}_ik_{kind}_batch")
-        self._batch.restype = None
-        self._batch.argtypes = [ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int,
-                                ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int,
-                                ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p]
+            self._solve_clear.argtypes = [_P, _P, ctypes.c_double, _P, _P, _P, _P, _P, _P,
+                                          ctypes.c_int, _P, _P]
+        self._batch = getattr(self._lib, f"{symbol}_batch")
+        self._batch.restype = ctypes.c_int
+        self._batch.argtypes = [ctypes.c_int, _P, _P, ctypes.c_int, _P, _P, ctypes.c_int, _P, _P,
+                                _P]
         self.Options = options_type(self.nq)
-        self._parameters = np.zeros(self.nt)
+        self._parameters = np.zeros(max(self.np, 1))
         self._q_init = np.zeros(self.nq)
         self._q_out = np.zeros(self.nq)
+        self._rows = np.zeros(lowered.rows.shape[0])
         self._info = _Info()
         self._count = ctypes.c_int()
         self._recent: dict[tuple, tuple] = {}
@@ -123,7 +115,7 @@ class NativeSolver:
         self._pointers = (self._parameters.ctypes.data, self._q_init.ctypes.data,
                           self._q_out.ctypes.data, ctypes.addressof(self._info),
                           self._errors.ctypes.data, self._gradients.ctypes.data,
-                          ctypes.addressof(self._count))
+                          ctypes.addressof(self._count), self._rows.ctypes.data)
 
     def options(self, o: IKOptions, lower: np.ndarray, upper: np.ndarray, restarts: int,
                 time_budget: float | None, seed: int) -> ctypes.Structure:
@@ -152,8 +144,8 @@ class NativeSolver:
         c.damping = getattr(o, "damping", 1e-8)
         c.error_damping = getattr(o, "error_damping", 0.0)
         c.beta = getattr(o, "beta", 0.5)
-        c.weight = o.weight
-        c.q_posture[:], c.lower[:], c.upper[:] = o.q_posture, lower, upper
+        c.weight = 0.0   # postures are tasks in Python (the C options' own is for C users)
+        c.lower[:], c.upper[:] = lower, upper
         return c
 
     def solve(self, parameters: np.ndarray, q_init: np.ndarray, options: ctypes.Structure,
@@ -164,37 +156,40 @@ class NativeSolver:
         With `obstacles` (the collision model's parameters; a library built with one), the
         sequential QP clear of collisions (``_solve_clear``).
 
-        Returns (status, q, iterations, restarts, error, solve_time, errors, gradients).
+        Returns (status, q, iterations, restarts, error, solve_time, errors, gradients, rows).
         """
         needed = min(options.max_iter + 2, LOG_CAP)
         if needed > self._log_capacity:
             self._grow_log(needed)
-        self._parameters[:] = parameters
+        self._parameters[:self.np] = parameters
         self._q_init[:] = q_init
-        p, q0, q_out, info, errors, gradients, count = self._pointers
+        p, q0, q_out, info, errors, gradients, count, rows = self._pointers
         if obstacles is not None:
             obstacles = np.ascontiguousarray(obstacles, dtype=float)
             code = self._solve_clear(p, obstacles.ctypes.data, float(min_distance), q0,
                                      ctypes.addressof(options), q_out, info, errors, gradients,
-                                     self._log_capacity, count)
+                                     self._log_capacity, count, rows)
         else:
             code = self._solve(p, q0, ctypes.addressof(options), method, q_out, info, errors,
-                               gradients, self._log_capacity, count)
+                               gradients, self._log_capacity, count, rows)
         count = self._count.value
         info = self._info
         return (C_STATUSES[code], self._q_out.copy(), info.iterations, info.restarts,
                 info.error, info.solve_time, self._errors[:count].copy(),
-                self._gradients[:count].copy())
+                self._gradients[:count].copy(), self._rows.copy())
 
     def batch(self, parameters: np.ndarray, q_init: np.ndarray, options: ctypes.Structure,
               method: int, workers: int,
               seeds: np.ndarray | None = None) -> tuple[np.ndarray, ...]:
         """N solves: (codes (N,), q (N, nq), iterations, restarts, error, solve_time (N,)).
 
-        `q_init` is (nq,) for all or (N, nq); `seeds` (N,) overrides the options' seed.
+        `parameters` is (N, P); `q_init` (nq,) for all or (N, nq); `seeds` (N,) overrides the
+        options' seed.
         """
         count = len(parameters)
-        parameters = np.ascontiguousarray(parameters, dtype=float)
+        parameters = np.ascontiguousarray(parameters, dtype=float).reshape(count, self.np)
+        if self.np == 0:
+            parameters = np.zeros((count, 1))
         q_init = np.ascontiguousarray(q_init, dtype=float)
         stride = 0 if q_init.ndim == 1 else self.nq
         seeds = None if seeds is None else np.ascontiguousarray(seeds, dtype=np.uint64)
@@ -241,52 +236,51 @@ def available_for(robot: Robot) -> bool:
 class _Slot:
     """A solver that is built, or being built in the background (`optarm.compile.background`)."""
 
-    def __init__(self, robot: Robot, task: Task, library: Path | None, build: Build | None,
-                 prefix: str):
-        self.robot, self.task, self.prefix = robot, task, prefix
+    def __init__(self, robot: Robot, lowered: Lowered, library: Path | None,
+                 build: Build | None):
+        self.robot, self.lowered = robot, lowered
         self.build = build
-        self.solver = None if library is None else NativeSolver(robot, task, library, prefix,
-                                                                 task.kind)
+        self.solver = None if library is None else NativeSolver(robot, lowered, library, SYMBOL)
 
     def get(self, wait: bool) -> NativeSolver | None:
         if self.solver is None and self.build is not None and (wait or self.build.done()):
             build, self.build = self.build, None
             library = build.result()   # None when it failed (it warned)
             if library is not None:
-                self.solver = NativeSolver(self.robot, self.task, library, self.prefix,
-                                           self.task.kind)
+                self.solver = NativeSolver(self.robot, self.lowered, library, SYMBOL)
         return self.solver
 
 
-def _slot_key(robot, task, defaults, collision):
-    return (function_name(robot, task), defaults,
+def _slot_key(robot, lowered, defaults, collision):
+    return (lowered.digest, defaults,
             None if collision is None else id(collision.function))   # shared by its moves
 
 
 @built_once(key=_slot_key)
-def _slot(robot: Robot, task: Task, defaults: tuple[tuple[str, object], ...],
+def _slot(robot: Robot, lowered: Lowered, defaults: tuple[tuple[str, object], ...],
           collision: CollisionModel | None) -> _Slot:
-    kind = task.kind
-    prefix = "optarm"
-    name = f"ik_{c_name(function_name(robot, task))}" + (
-        "" if collision is None else f"_{collision.function.name()}")
-    functions = kernels(robot, task, prefix, kind, collision)
-    source, header = c_source(robot, [kind], prefix, functions, dict(defaults), collision)
-    label = f"the {name} solver for {robot.name}"
+    name = f"ik_{lowered.digest[:16]}" + ("" if collision is None
+                                          else f"_{collision.function.name()}")
+    code = problem_code(robot, lowered, SYMBOL, collision, f"{len(lowered.items)} tasks")
+    common, common_header = common_source(robot, PREFIX, dict(defaults), [code])
+    source, header = problem_source(robot, PREFIX, code)
+    headers = common_header + header
+    label = f"the IK solver of {', '.join(i.name for i in lowered.items)} for {robot.name}"
 
     def build() -> Path:
-        return cached_library(functions, name, source, header, label=label)
+        return cached_library(code.functions, name, headers + common + source, headers,
+                              label=label)
 
-    if in_background(functions):
-        return _Slot(robot, task, None, submit(("ik", id(robot), name, defaults), label, build),
-                     prefix)
-    return _Slot(robot, task, build(), None, prefix)
+    if in_background(code.functions):
+        return _Slot(robot, lowered, None, submit(("ik", id(robot), name, defaults), label,
+                                                  build))
+    return _Slot(robot, lowered, build(), None)
 
 
-def native_solver(robot: Robot, task: Task, defaults: tuple[tuple[str, object], ...],
+def native_solver(robot: Robot, lowered: Lowered, defaults: tuple[tuple[str, object], ...],
                   wait: bool = True,
                   collision: CollisionModel | None = None) -> NativeSolver | None:
-    """The robot's compiled solver of a task kind and frame (built once, cached on disk).
+    """The robot's compiled solver of a lowered problem (built once, cached on disk).
 
     `defaults` (the items of `option_defaults`) are written into its default options. A small
     solver is compiled at the first call; a large one (`optarm.compile.background`) in the
@@ -295,4 +289,4 @@ def native_solver(robot: Robot, task: Task, defaults: tuple[tuple[str, object], 
     than `optarm.compile.store.SLOW_BUILD` seconds says so on stderr. With a collision model
     the solver also solves clear of its collisions (`NativeSolver.solve` with obstacles).
     """
-    return _slot(robot, task, defaults, collision).get(wait)
+    return _slot(robot, lowered, defaults, collision).get(wait)

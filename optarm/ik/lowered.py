@@ -1,0 +1,155 @@
+"""A lowered IK problem: what the solvers consume, built by `optarm.ik.problem.lower`.
+
+`Lowered` holds the problem's expressions on the robot's symbolic model (the residual of its
+tasks and its Jacobian, the goal error, the constraint rows), the joints that matter, the
+`Layout` of its parameter vector, the digest that keys everything compiled from it, and, for
+a problem whose items share no joint across groups, its `Part` s.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import casadi as ca
+import numpy as np
+
+from optarm.ik.layout import Layout
+from optarm.ik.tasks import Task
+
+if TYPE_CHECKING:
+    from optarm.robot import Robot
+
+__all__ = ["Item", "Part", "Lowered"]
+
+
+@dataclass(frozen=True)
+class Item:
+    """One task or constraint of a lowered problem.
+
+    Attributes:
+        name: its C name (unique in the problem); kind: its task kind; hard: a constraint.
+        rows: error rows; goal: whether its error counts towards convergence.
+        size: its numbers in the parameter vector (target, weight unless hard, tolerance).
+        frames: the frame names it is about (resolved).
+    """
+
+    name: str
+    kind: str
+    hard: bool
+    rows: int
+    goal: bool
+    size: int
+    frames: tuple[str, ...]
+
+
+@dataclass(frozen=True, eq=False)
+class Part:
+    """A group of a problem's items that shares no joint with the others.
+
+    Attributes:
+        problem: the group as a `Lowered` problem of its own.
+        parameters: (P_k,) indices of its parameter vector in the whole problem's.
+        rows: (R_k,) indices of its error rows in the whole problem's.
+    """
+
+    problem: Lowered
+    parameters: np.ndarray
+    rows: np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
+class Lowered:
+    """An IK problem on one robot's symbolic model: what every solver consumes.
+
+    Attributes:
+        robot: the robot; items: the tasks, then the constraints (`Item`).
+        active: (n,) indices of the joints that move any of the problem's frames (or that a
+            joint task names), in q order; the others keep their given values.
+        layout: the parameter vector's `Layout`.
+        x: (n,) SX of the active joints (entries of robot.symbolic.q); p: the parameter vector.
+        residual: (m,) r = w ⊙ dz(e) of the tasks; residual_jacobian: (m, n) ∂r/∂x.
+        error: ‖dz(e)‖ over the goal tasks' rows of non-zero weight (the convergence test).
+        rows: every raw error row (tasks, then constraints): res.task_errors.
+        c, c_jacobian, c_tolerance: the constraints' rows (mc,), (mc, n) and tolerances.
+        violation: max(0, |c| − tolerance) over the constraint rows.
+        infeasibility: Σ max(0, |c| − tolerance): the constraints' part of the merit function.
+        digest: a hash of the expressions (the key of everything compiled from them).
+        parts: when its items fall into groups that share no joint (two arms of a tree), one
+            `Part` per group, solved one after the other (each with its own restarts); empty
+            otherwise.
+    """
+
+    robot: Robot
+    items: tuple[Item, ...]
+    active: tuple[int, ...]
+    layout: Layout
+    x: ca.SX
+    p: ca.SX
+    residual: ca.SX
+    residual_jacobian: ca.SX
+    error: ca.SX
+    rows: ca.SX
+    c: ca.SX
+    c_jacobian: ca.SX
+    c_tolerance: ca.SX
+    violation: ca.SX
+    infeasibility: ca.SX
+    digest: str
+    parts: tuple[Part, ...] = ()
+
+    @property
+    def n(self) -> int:
+        """The number of active joints."""
+        return len(self.active)
+
+    @property
+    def constrained(self) -> bool:
+        """Whether it has constraint rows."""
+        return self.c.shape[0] > 0
+
+    @property
+    def all_active(self) -> bool:
+        """Whether every joint of the robot takes part."""
+        return self.n == self.robot.nq
+
+    def parameters(self, tasks: Sequence[Task], constraints: Sequence[Task]) -> np.ndarray:
+        """The parameter vector of tasks and constraints of this problem's structure."""
+        items = self.items
+        if len(items) == 1:
+            task = tasks[0] if tasks else constraints[0]
+            return task.numbers(items[0].rows, items[0].hard)
+        values = [*tasks, *constraints]
+        return np.concatenate([t.numbers(i.rows, i.hard) for t, i in
+                               zip(values, items, strict=True)])
+
+    def split(self, rows: np.ndarray) -> tuple[list[np.ndarray], list[np.ndarray]]:
+        """The stacked raw rows cut per item: (task errors, constraint errors)."""
+        out, start = [], 0
+        for item in self.items:
+            out.append(rows[start:start + item.rows])
+            start += item.rows
+        soft = [r for r, i in zip(out, self.items, strict=True) if not i.hard]
+        return soft, [r for r, i in zip(out, self.items, strict=True) if i.hard]
+
+    def full(self, x: np.ndarray, q_fixed: np.ndarray) -> np.ndarray:
+        """The full q: the active joints from x, the others from q_fixed."""
+        q = q_fixed.copy()
+        q[list(self.active)] = x
+        return q
+
+    def rows_function(self, name: str) -> ca.Function:
+        """``(q, p) -> rows``: every raw error row as a function of the full q (nq)."""
+        return ca.Function(name, [self.robot.symbolic.q, self.p], [ca.densify(self.rows)],
+                           ["q", "p"], ["rows"])
+
+    def function(self, name: str) -> ca.Function:
+        """The problem's expressions as one function of (x, p)."""
+        return ca.Function(name, [self.x, self.p],
+                           [self.residual, self.residual_jacobian, self.error, self.rows,
+                            self.c, self.c_jacobian, self.c_tolerance, self.violation,
+                            self.infeasibility],
+                           ["x", "p"], ["residual", "residual_jacobian", "error", "rows", "c",
+                                        "c_jacobian", "c_tolerance", "violation",
+                                        "infeasibility"])

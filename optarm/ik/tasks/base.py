@@ -1,0 +1,390 @@
+"""The base of every IK task: error rows of the symbolic model, a target, weights, tolerances.
+
+A task is what an IK problem is made of. It owns numbers — its `target`, one `weight` and one
+`tolerance` per error row — and builds, on demand, symbolic rows e(q; target) (CasADi SX of the
+joint positions and of a symbolic target) with their Jacobian ∂e/∂q. It never compiles
+anything: `optarm.ik.problem` lowers a list of tasks into the kernels every solver uses, keyed
+by the expressions themselves.
+
+Writing a task: subclass `Task` and define `error` (and, optionally, `jacobian`; the default
+differentiates the error)::
+
+    class Height(ik.Task):
+        '''Keep a frame at a height: e = z(q) - target [m].'''
+
+        def error(self, model, target):
+            _, p = model.placement(self.frame)
+            return p[2] - target
+
+    ik.solve(robot, [ik.Position(p), Height(0.3, frame="wrist_3_link")], q0, method="qp")
+
+Its target is any array (a number, a vector, a matrix); `error` receives it as an SX of the
+same shape. Numbers that change from solve to solve belong in the target (a parameter of the
+compiled code); anything else the error reads from the task (an axis, a joint list) is part
+of the problem's structure, and a change to it builds new kernels.
+"""
+
+from __future__ import annotations
+
+import math
+from abc import ABC, abstractmethod
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any
+
+import casadi as ca
+import numpy as np
+from numpy.typing import ArrayLike
+
+from optarm.errors import InputError
+from optarm.robot import built_once
+from optarm.symbolic import Frame
+
+if TYPE_CHECKING:
+    from optarm.robot import Robot
+
+__all__ = ["Task", "SymbolicRobot", "symbolic_robot", "frozen"]
+
+# What a task owns as numbers (parameters of the compiled code), not structure.
+_NUMBERS = frozenset({"_target", "_weight", "_tolerance", "_cache"})
+
+
+def frozen(value: Any) -> Any:
+    """A hashable stand-in for an attribute value (arrays by shape, type and bytes)."""
+    if isinstance(value, np.ndarray):
+        return ("array", value.shape, value.dtype.str, value.tobytes())
+    if isinstance(value, (list, tuple)):
+        return (type(value).__name__, *map(frozen, value))
+    if isinstance(value, dict):
+        return ("dict", *sorted((str(k), frozen(v)) for k, v in value.items()))
+    if value is None or isinstance(value, (bool, int, float, str, complex, np.generic)):
+        return value
+    return ("object", id(value))
+
+
+class SymbolicRobot:
+    """The robot's symbolic model as a task sees it: CasADi SX of the joint positions q.
+
+    Attributes:
+        robot: the `optarm.Robot`.
+        q: (nq,) SX symbols of the joint positions.
+    """
+
+    def __init__(self, robot: Robot):
+        self.robot = robot
+        self.q = robot.symbolic.q
+
+    def frame(self, frame: str | None = None) -> Frame:
+        """The `Frame` of a name (None: the ee frame); `FrameNotFound` lists the valid ones."""
+        return self.robot.frame(frame)
+
+    def placement(self, frame: str | None = None) -> tuple[ca.SX, ca.SX]:
+        """World rotation (3, 3) and position (3,) [m] of a frame (None: the ee frame)."""
+        return self.robot.symbolic.placement(self.robot.frame(frame))
+
+    def pose(self, frame: str | None = None) -> ca.SX:
+        """The (4, 4) homogeneous transform T_world_frame."""
+        R, p = self.placement(frame)
+        return ca.vertcat(ca.horzcat(R, p), ca.DM([[0, 0, 0, 1]]))
+
+    def jacobian(self, frame: str | None = None) -> ca.SX:
+        """Geometric Jacobian (6, nq) of a frame: [linear; angular], world axes, its origin."""
+        return self.robot.symbolic.jacobian(self.robot.frame(frame))
+
+    def com(self) -> ca.SX:
+        """Centre of mass (3,) of the moving bodies in the world [m]."""
+        model = self.robot.symbolic
+        total, weighted = 0.0, ca.SX.zeros(3)
+        for k, body in enumerate(self.robot.bodies):
+            if body.mass > 0:
+                weighted += body.mass * (model.positions[k] + model.rotations[k] @ ca.DM(body.com))
+                total += body.mass
+        if total <= 0:
+            raise InputError(f"The robot '{self.robot.name}' has no mass: it has no centre of "
+                             "mass (ik.Com).")
+        return weighted / total
+
+
+@built_once(key=lambda robot: ())
+def symbolic_robot(robot: Robot) -> SymbolicRobot:
+    """The robot's `SymbolicRobot` (one per robot)."""
+    return SymbolicRobot(robot)
+
+
+def _numbers(name: str, value: ArrayLike, where: str, *, infinite: bool) -> np.ndarray:
+    """A scalar or a vector of numbers >= 0 (inf allowed when `infinite`), never NaN."""
+    try:
+        array = np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        raise InputError(f"The '{name}' argument of {where} must be a number >= 0 or one per "
+                         f"error row. Got {value!r}.") from None
+    ok = array.ndim <= 1 and not np.isnan(array).any() and (array >= 0).all() and (
+        infinite or np.isfinite(array).all())
+    if not ok:
+        kind = "numbers >= 0 (inf: the row is free)" if infinite else "finite numbers >= 0"
+        raise InputError(f"The '{name}' argument of {where} must be one or one per error row "
+                         f"of {kind}. Got {array.tolist()}.")
+    array.setflags(write=False)
+    return array
+
+
+class Task(ABC):
+    """An IK task: error rows e(q; target) of the robot's symbolic model.
+
+    As a task of `ik.solve` (soft), it adds ½‖w ⊙ dz(e)‖² to the cost, where dz is the dead
+    zone of the tolerance: a row within ±tolerance counts as zero, an infinite tolerance frees
+    the row. As a constraint (`ik.solve(..., constraints=[...])`, hard) each row must stay
+    within ±tolerance (0: an equality). The target, weights and tolerances are numbers of the
+    compiled problem: changing them never rebuilds anything.
+
+    Args:
+        target: the task's target (a number, vector or matrix; see the subclass).
+        frame: the frame the task is about (None: the robot's ee frame).
+        weight: w >= 0, one or one per error row (soft tasks).
+        tolerance: >= 0, one or one per error row (inf: that row is free).
+        name: its name in the parameter layout and exported C (default from the class and the
+            frame, e.g. "tool0_pose").
+        size: the number of error rows, when known (then weight and tolerance are checked at
+            once; otherwise when the problem is built).
+
+    Subclasses define `error` (and may define `jacobian` and `check_target`).
+    """
+
+    goal = True
+    """Whether the task's error counts towards convergence (False for regularising tasks)."""
+
+    secondary = False
+    """Whether the task only breaks the others' ties: its least squares act in the null space
+    of the other (primary) tasks' rows, so it never pulls them off their targets (the task
+    priority of Nakamura's redundancy resolution; `problem.NULLSPACE_DAMPING`). Its weight
+    ranks it among the secondary tasks."""
+
+    def __init__(self, target: ArrayLike, *, frame: str | None = None,
+                 weight: ArrayLike = 1.0, tolerance: ArrayLike = 0.0, name: str | None = None,
+                 size: int | None = None):
+        if frame is not None and not isinstance(frame, str):
+            raise InputError(f"The 'frame' of {self.where} must be a frame name or None. "
+                             f"Got {frame!r}.")
+        if name is not None and (not isinstance(name, str) or not name.strip()):
+            raise InputError(f"The 'name' of {self.where} must be a non-empty string. "
+                             f"Got {name!r}.")
+        self.frame = frame
+        self.name = name
+        self.size = size
+        self.target = target
+        self.weight = weight
+        self.tolerance = tolerance
+
+    # -- numbers ------------------------------------------------------------------------------
+
+    @property
+    def where(self) -> str:
+        return f"ik.{type(self).__name__}"
+
+    def __setattr__(self, key: str, value: Any) -> None:
+        if key not in _NUMBERS:
+            self.__dict__.pop("_fingerprint", None)   # the structure may have changed
+        object.__setattr__(self, key, value)
+
+    @property
+    def target(self) -> np.ndarray:
+        """The target (read-only array); assign a new one to change it."""
+        return self._target
+
+    @target.setter
+    def target(self, value: ArrayLike) -> None:
+        array = np.array(self.check_target(value), dtype=float)
+        array.setflags(write=False)
+        self._target = array
+        self._cache = {}
+
+    @property
+    def weight(self) -> np.ndarray:
+        """W >= 0: one (shape ()) or one per error row."""
+        return self._weight
+
+    @weight.setter
+    def weight(self, value: ArrayLike) -> None:
+        self._weight = self._per_row("weight", value, infinite=False)
+        self._cache = {}
+
+    @property
+    def tolerance(self) -> np.ndarray:
+        """>= 0 per row (shape () for all rows); inf frees a row."""
+        return self._tolerance
+
+    @tolerance.setter
+    def tolerance(self, value: ArrayLike) -> None:
+        self._tolerance = self._per_row("tolerance", value, infinite=True)
+        self._cache = {}
+
+    def _per_row(self, name: str, value: ArrayLike, infinite: bool) -> np.ndarray:
+        array = _numbers(name, value, self.where, infinite=infinite)
+        if self.size is not None and array.ndim == 1 and array.size != self.size:
+            raise InputError(f"The '{name}' argument of {self.where} must be one number or "
+                             f"{self.size} (one per error row). Got {array.size}.")
+        return array
+
+    def row_numbers(self, name: str, rows: int) -> np.ndarray:
+        """The weight or tolerance as (rows,) numbers.
+
+        Raises:
+            InputError: it has another number of entries than the error has rows.
+        """
+        value = self.weight if name == "weight" else self.tolerance
+        if value.ndim == 0:
+            return np.full(rows, float(value))
+        if value.size != rows:
+            raise InputError(f"The '{name}' of {self!r} has {value.size} entries; its error has "
+                             f"{rows} rows.")
+        return value
+
+    def parameters(self) -> np.ndarray:
+        """The target as a flat vector (column-major), as the compiled problem holds it."""
+        return self._target.ravel(order="F")
+
+    def numbers(self, rows: int, hard: bool) -> np.ndarray:
+        """The task's numbers in the problem's parameter vector.
+
+        [target (column-major), weight (rows), tolerance (rows)]; a constraint (`hard`) has no
+        weight. Cached until one of them is assigned again.
+        """
+        key = (rows, hard)
+        out = self._cache.get(key)
+        if out is None:
+            parts = [self._target.ravel(order="F")]
+            if not hard:
+                parts.append(self.row_numbers("weight", rows))
+            parts.append(self.row_numbers("tolerance", rows))
+            out = np.concatenate(parts)
+            out.setflags(write=False)
+            self._cache[key] = out
+        return out
+
+    @property
+    def has_tolerance(self) -> bool:
+        """Whether any row has a tolerance (a dead zone, or a free row)."""
+        return bool((self._tolerance != 0).any())
+
+    # -- structure ----------------------------------------------------------------------------
+
+    def fingerprint(self) -> tuple:
+        """What fixes this task's expressions apart from its numbers.
+
+        Its class, its attributes and the shape of its target: two tasks with the same
+        fingerprint on one robot build the same expressions. The attributes are read again
+        whenever one is assigned; tasks of optarm's own classes keep their structure in
+        read-only values, so theirs are read once.
+        """
+        cached = self.__dict__.get("_fingerprint")
+        if cached is None or type(self) not in _BUILT_IN:
+            cached = (type(self), *sorted((k, frozen(v)) for k, v in self.__dict__.items()
+                                          if k not in _NUMBERS and k != "_fingerprint"))
+            self.__dict__["_fingerprint"] = cached
+        return (cached, self._target.shape)
+
+    def check_target(self, value: ArrayLike, name: str = "target") -> np.ndarray:
+        """The target as a finite float array (subclasses check its shape and meaning).
+
+        Raises:
+            InputError: not numbers, or not finite (naming the argument `name`).
+        """
+        try:
+            array = np.asarray(value, dtype=float)
+        except (TypeError, ValueError):
+            raise InputError(f"The '{name}' argument of {self.where} must be numbers. "
+                             f"Got {value!r}.") from None
+        if array.ndim > 2 or not np.isfinite(array).all():
+            raise InputError(f"The '{name}' argument of {self.where} must be finite numbers "
+                             f"(a number, a vector or a matrix). Got {array.tolist()}.")
+        return array
+
+    def frames(self) -> tuple[str | None, ...]:
+        """The frames the task is about (drawn by `optarm view`; checked before lowering)."""
+        return (self.frame,)
+
+    @abstractmethod
+    def error(self, model: SymbolicRobot, target: ca.SX) -> ca.SX:
+        """The error rows e (m,) as SX of model.q and the symbolic target (its shape)."""
+
+    def jacobian(self, model: SymbolicRobot, target: ca.SX, error: ca.SX) -> ca.SX:
+        """∂e/∂q (m, nq) of the error built by `error`; default: its exact derivative."""
+        return ca.jacobian(error, model.q)
+
+    def residual(self, model: SymbolicRobot, target: ca.SX, error: ca.SX) -> ca.SX | None:
+        """A vector whose norm is the (one-row, >= 0) error, for the least squares of a task.
+
+        None (the default): the least squares use the error rows themselves. A task whose
+        error is a distance or an angle — zero at a kink, like |x| — returns the vector whose
+        length it is (the rotation vector of an angle): least squares on a kinked residual
+        zig-zag around the kink as soon as another task pulls, on the vector they converge.
+        The dead zone of a tolerance t then shrinks the vector's length to max(|e| − t, 0).
+        """
+        return None
+
+    def kind(self) -> str:
+        """The task's kind in names: its class name in snake case ("position_roll")."""
+        name = type(self).__name__
+        return "".join(f"_{c.lower()}" if c.isupper() and i else c.lower()
+                       for i, c in enumerate(name))
+
+    def default_name(self, robot: Robot) -> str:
+        """`name` if given, else "<frame>_<kind>" (the kind alone without a frame)."""
+        if self.name is not None:
+            return self.name
+        frames = [f for f in self.frames() if f is not None or self.frame is None]
+        if not frames:
+            return self.kind()
+        return f"{robot.frame(frames[0]).name}_{self.kind()}"
+
+    def __repr__(self) -> str:
+        frame = "" if self.frame is None else f", frame={self.frame!r}"
+        return f"{type(self).__name__}({_short(self._target)}{frame})"
+
+
+def _short(array: np.ndarray) -> str:
+    values = array.ravel().round(6).tolist()
+    return str(values if len(values) <= 8 else values[:8] + ["..."])
+
+
+_BUILT_IN: set[type] = set()
+"""optarm's own task classes: their structure is read-only, so their fingerprint is cached."""
+
+
+def built_in(cls: type) -> type:
+    """Mark one of optarm's task classes (see `Task.fingerprint`)."""
+    _BUILT_IN.add(cls)
+    return cls
+
+
+def vector_target(task: Task, value: ArrayLike, size: int, what: str,
+                  name: str = "target") -> np.ndarray:
+    """A target that must be `size` finite numbers.
+
+    `what` says what they are and `name` is the argument's name, in the message.
+    """
+    array = Task.check_target(task, value, name)
+    if array.shape not in ((size,), (size, 1)):
+        raise InputError(f"The '{name}' argument of {task.where} must have shape ({size},): "
+                         f"{what}. Got shape {array.shape}.")
+    return array.reshape(size)
+
+
+ROTATION_TOLERANCE = 1e-6
+"""Largest |R Rᵀ − I| entry (and |det R − 1|) of a rotation target."""
+
+
+def is_rotation(R: np.ndarray) -> bool:
+    """Whether a (3, 3) array is a rotation to `ROTATION_TOLERANCE`."""
+    return bool(np.abs(R @ R.T - np.eye(3)).max() <= ROTATION_TOLERANCE
+                and abs(np.linalg.det(R) - 1) <= ROTATION_TOLERANCE)
+
+
+def check_frame_names(robot: Robot, names: Sequence[str | None]) -> None:
+    """Every name is a frame of the robot (`FrameNotFound` lists the valid ones)."""
+    for name in names:
+        robot.frame(name)
+
+
+def isclose_unit(v: np.ndarray) -> bool:
+    """Whether a vector has a usable length (not ~0) for a direction."""
+    return bool(math.isfinite(float(np.linalg.norm(v))) and np.linalg.norm(v) > 1e-12)

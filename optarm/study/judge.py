@@ -1,0 +1,66 @@
+"""How a study judges one sample: the pose error in the target's frame, the limits, the reason.
+
+Every solver is judged by these functions, the same way (`failure`): the largest component of
+the error twist in the target's frame below the study's tolerance (`pose_errors`, TRAC-IK's
+own test), the joint limits with one float32 ulp of slack (`within_limits`), the budget.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+import pinocchio as pin
+
+if TYPE_CHECKING:
+    from optarm.robot import Robot
+    from optarm.study.config import Study
+
+__all__ = ["pose_errors", "within_limits", "failure", "LIMIT_SLACK"]
+
+
+def pose_errors(T_reached: np.ndarray, T_target: np.ndarray,
+                tolerance: np.ndarray | None = None) -> tuple[float, float]:
+    """The largest position [m] and rotation [rad] component of the pose error, target frame.
+
+    The error twist expressed in the target's frame, (R_dᵀ(p − p_d), log3(R_dᵀR)): KDL's
+    ``diffRelative(target, reached)``, the test TRAC-IK's solvers stop on (each component
+    below epsilon). Its rotation part has the norm of the world-frame log3(R R_dᵀ), not its
+    components, so a per-axis test must pick a frame: this one judges every solver as TRAC-IK
+    judges itself.
+
+    Args:
+        T_reached: (4, 4) the pose reached.
+        T_target: (4, 4) the target pose.
+        tolerance: (6,) per-row tolerances (that of `ik.Pose`): each component counts beyond
+            its tolerance only (inf: not at all).
+    """
+    R_d = T_target[:3, :3]
+    rows = np.abs(np.r_[R_d.T @ (T_reached[:3, 3] - T_target[:3, 3]),
+                        pin.log3(R_d.T @ T_reached[:3, :3])])
+    if tolerance is not None:
+        rows = np.maximum(rows - tolerance, 0.0)
+    return float(rows[:3].max()), float(rows[3:].max())
+
+
+def failure(position: float, orientation: float, inside: bool, elapsed: float, study: Study,
+            message: str = "") -> str:
+    """The failure reason of one sample (one of `report.FAILURES`), or "" for a success."""
+    if message:
+        return "error"
+    if not (position < study.tolerance and orientation < study.tolerance):
+        return "budget" if elapsed >= study.time_budget else "tolerance"
+    return "" if inside else "limits"
+
+
+LIMIT_SLACK = 2.0**-23
+"""Limits are judged with a slack of this times ``|limit|`` (one float32 ulp) plus 1e-12, the same
+for every method: KDL (under TRAC-IK) keeps URDF limits as float32, and a solution on a bound
+is not charged a failure for that rounding."""
+
+
+def within_limits(robot: Robot, q: np.ndarray) -> bool:
+    """Whether q is within the robot's limits, up to `LIMIT_SLACK`."""
+    lower = robot.lower - (np.abs(robot.lower) * LIMIT_SLACK + 1e-12)
+    upper = robot.upper + (np.abs(robot.upper) * LIMIT_SLACK + 1e-12)
+    return bool((q >= lower).all() and (q <= upper).all())

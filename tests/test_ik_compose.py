@@ -1,0 +1,264 @@
+"""Composed IK problems: several tasks, weights, tolerances, constraints, user tasks, active
+joints — on every method, in C, in batches and exported."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+from conftest import cached_robot, random_q
+
+import optarm
+from optarm import codegen, ik
+from optarm.ik.problem import CONSTRAINT_TOLERANCE, lower
+from optarm.ik.solvers.qp import c_solver
+
+
+def _quiet(*args, **kwargs):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ik.IKWarning)
+        return ik.solve(*args, **kwargs)
+
+
+class Coordinate(ik.Task):
+    """A user task: one world coordinate of a frame, e = p_axis(q) − target (no class attribute)."""
+
+    def __init__(self, target, axis, frame=None):
+        self.axis = axis   # part of the structure: two axes are two problems
+        super().__init__(target, frame=frame)
+
+    def error(self, model, target):
+        _, p = model.placement(self.frame)
+        return p[self.axis] - target
+
+
+class Reach(ik.Task):
+    """Another user task, with its own Jacobian: e = p(q) − target."""
+
+    def error(self, model, target):
+        _, p = model.placement(self.frame)
+        return p - target
+
+    def jacobian(self, model, target, error):
+        return model.jacobian(self.frame)[0:3, :]
+
+
+METHODS = [("gauss-newton", {}), ("qp", {}), ("qp", {"solver": "proxqp"}), ("nlp", {})]
+
+
+@pytest.mark.parametrize("method, options", METHODS)
+def test_user_tasks_are_solved_on_every_method_and_never_share_a_solver(method, options):
+    robot = cached_robot("ur5")
+    q_true = np.array([0.3, -1.1, 1.3, -0.4, 0.9, 0.2])
+    p = robot.fk(q_true)[:3, 3]
+    guess = q_true + 0.2
+    x = _quiet(robot, Coordinate(p[0], axis=0), guess, method, **options)
+    y = _quiet(robot, Coordinate(p[1] - 0.05, axis=1), guess, method, **options)
+    both = _quiet(robot, [Reach(p), Coordinate(p[2], axis=2)], guess, method, **options)
+    assert x.converged and abs(robot.fk(x.q)[0, 3] - p[0]) < 1e-5
+    assert y.converged and abs(robot.fk(y.q)[1, 3] - (p[1] - 0.05)) < 1e-5   # its own task
+    assert both.converged and np.abs(robot.fk(both.q)[:3, 3] - p).max() < 1e-5
+    first, second = lower(robot, (Coordinate(0.0, axis=0),)), lower(robot, (Coordinate(0.0, 1),))
+    assert first.digest != second.digest and first is not second
+    assert lower(robot, (Coordinate(0.5, axis=0),)) is first   # new numbers, the same problem
+
+
+def test_user_tasks_run_in_c_in_batches_and_exported(tmp_path):
+    robot = cached_robot("ur5")
+    rng = np.random.default_rng(1)
+    qs = random_q(robot, rng, 40)
+    ps = robot.batch("fk", qs)[:, :3, 3]
+    problems = [[Reach(p), Coordinate(p[2], axis=2)] for p in ps]
+    c_solver(robot, lower(robot, problems[0]), wait=True)
+    batch = ik.solve_batch(robot, problems, robot.mid_limits, seeds=np.arange(40))
+    assert batch.converged.mean() >= 0.95
+    reached = robot.batch("fk", batch.q)[:, :3, 3]
+    assert np.abs(reached - ps)[batch.converged].max() < 1e-5
+    lib = codegen.compile(robot, ik.Problem(problems[0]), directory=tmp_path, prefix="user")
+    for k in range(0, 40, 7):
+        ours = _quiet(robot, problems[k], robot.mid_limits, method="qp", seed=k)
+        exported = lib.solve(robot.mid_limits, problems[k], seed=k)
+        assert (exported.status, exported.iterations) == (ours.status, ours.iterations)
+        assert np.abs(exported.q - ours.q).max() <= 1e-12
+
+
+def _cost(result: ik.IKResult, tasks) -> float:
+    return 0.5 * sum(float(np.sum((t.row_numbers("weight", e.size) * e) ** 2))
+                     for t, e in zip(tasks, result.task_errors, strict=True))
+
+
+@pytest.mark.parametrize("with_constraint", [False, True])
+def test_qp_and_nlp_reach_the_same_optimum(with_constraint):
+    robot = cached_robot("panda")
+    q_true = np.array([0.2, -0.4, 0.3, -2.0, 0.1, 1.8, 0.5])
+    T = robot.fk(q_true)
+    q_rest = robot.mid_limits
+    tasks = [ik.Position(T[:3, 3]), ik.Posture(q_rest, weight=0.05)]
+    constraints = [ik.Axis(None, [0, 0, 1], T[:3, 2], tolerance=0.02)] if with_constraint \
+        else []
+    guess = q_true + 0.1
+    options = dict(tol=1e-10, max_iter=500, error_tol=0.05, restarts=0)   # a trade-off
+    a = _quiet(robot, tasks, guess, "qp", constraints=constraints, **options)
+    b = _quiet(robot, tasks, guess, "nlp", constraints=constraints, **options)
+    assert a.converged and b.converged
+    assert abs(_cost(a, tasks) - _cost(b, tasks)) < 1e-6
+    for ea, eb in zip(a.task_errors, b.task_errors, strict=True):
+        assert np.abs(ea - eb).max() < 1e-6
+    if with_constraint:
+        for r in (a, b):
+            assert abs(r.constraint_errors[0][0]) <= 0.02 + CONSTRAINT_TOLERANCE
+
+
+@pytest.mark.parametrize("method, options", [("qp", {}), ("qp", {"solver": "proxqp"}),
+                                             ("nlp", {})])
+def test_constraints_hold_whenever_converged(method, options):
+    robot = cached_robot("ur5")
+    rng = np.random.default_rng(4)
+    held = 0
+    for q_true in random_q(robot, rng, 25):
+        T = robot.fk(q_true)
+        elbow = robot.fk(q_true, "forearm_link")[:3, 3]
+        constraints = [ik.Axis(None, [0, 0, 1], T[:3, 2], tolerance=0.05),   # a cone
+                       ik.Position([0, 0, elbow[2]], "forearm_link",
+                                   tolerance=[np.inf, np.inf, 0.1])]          # a height band
+        res = _quiet(robot, ik.Position(T[:3, 3]), robot.mid_limits, method,
+                     constraints=constraints, **options)
+        if res.converged:
+            held += 1
+            angle, height = res.constraint_errors
+            assert abs(angle[0]) <= 0.05 + CONSTRAINT_TOLERANCE
+            assert abs(height[2]) <= 0.1 + CONSTRAINT_TOLERANCE
+            assert np.abs(robot.fk(res.q)[:3, 3] - T[:3, 3]).max() < 1e-4
+        else:
+            assert res.status in ik.STATUSES
+    assert held >= 20
+
+
+def test_a_free_yaw_is_free_and_the_other_rows_hold():
+    robot = cached_robot("ur5")
+    q_true = np.array([0.3, -1.1, 1.3, -0.4, 0.9, 0.2])
+    T = robot.fk(q_true)
+    free_yaw = ik.Pose(T, tolerance=[0, 0, 0, 0, 0, np.inf])
+    rng = np.random.default_rng(7)
+    yaws = []
+    for _ in range(8):
+        guess = q_true.copy()
+        guess[5] += rng.uniform(-2.5, 2.5)   # the last joint turns the tool about its z axis
+        res = _quiet(robot, free_yaw, guess, "qp", restarts=0, tol=1e-12, error_tol=1e-9)
+        assert res.converged
+        e = res.task_errors[0]
+        assert np.abs(e[:5]).max() < 1e-9      # position and tilt of the target's z axis
+        yaws.append(e[5])
+    assert np.ptp(yaws) > 1.0   # the yaw stays wherever the guess put it
+
+
+def test_a_tolerance_is_a_dead_zone():
+    robot = cached_robot("ur5")
+    q0 = np.array([0.3, -1.1, 1.3, -0.4, 0.9, 0.2])
+    p = robot.fk(q0)[:3, 3]
+    band = ik.Position(p + [0, 0, 0.05], tolerance=[0, 0, 0.02])   # z within 0.03..0.07 above
+    res = _quiet(robot, band, q0, "qp")
+    assert res.converged
+    e = res.task_errors[0]
+    assert np.abs(e[:2]).max() < 1e-6 and abs(e[2]) <= 0.02 + 1e-6
+    assert abs(e[2]) > 0.02 - 1e-3   # it stopped at the edge of the band, not at the target
+
+
+@pytest.mark.parametrize("method", ["gauss-newton", "qp", "nlp"])
+def test_joints_that_move_no_frame_keep_their_values_exactly(method):
+    robot = cached_robot("odd")
+    rng = np.random.default_rng(2)
+    guess = random_q(robot, rng)
+    q_true = random_q(robot, rng)
+    branch = robot.joint_names.index("branch")   # a side branch: it cannot move the tool
+    res = _quiet(robot, ik.Position(robot.fk(q_true)[:3, 3]), guess, method)
+    assert branch not in lower(robot, (ik.Position(np.zeros(3)),)).active
+    assert res.q[branch] == guess[branch]
+    assert res.converged
+
+
+def test_gauss_newton_refuses_tolerances_and_constraints_by_name():
+    robot = cached_robot("ur5")
+    with pytest.raises(optarm.InputError, match="'gauss-newton' method of ik.solve takes tasks "
+                                                "without tolerances; Position"):
+        ik.solve(robot, ik.Position([0.3, 0, 0.3], tolerance=0.1), np.zeros(6))
+    with pytest.raises(optarm.InputError, match="takes no constraints; use method='qp'"):
+        ik.solve(robot, ik.Position([0.3, 0, 0.3]), np.zeros(6),
+                 constraints=[ik.Position([0, 0, 0.3], "forearm_link")])
+
+
+def test_contradicting_constraints_are_infeasible_not_converged():
+    robot = cached_robot("ur5")
+    constraints = [ik.Position([0, 0, 0.3], "forearm_link", tolerance=[np.inf, np.inf, 0]),
+                   ik.Position([0, 0, 0.5], "forearm_link", tolerance=[np.inf, np.inf, 0])]
+    for method in ("qp", "nlp"):
+        res = _quiet(robot, ik.Position([0.3, 0.2, 0.3]), np.zeros(6), method,
+                     constraints=constraints, restarts=2)
+        assert not res.converged and res.status in ("infeasible", "max_iter", "solver_failed")
+
+
+def _two_hands(robot, rng, count):
+    qs = random_q(robot, rng, count)
+    left = robot.batch("fk", qs, frame="left_gripper")
+    right = robot.batch("fk", qs, frame="right_gripper")
+    return [[ik.Pose(a, frame="left_gripper"), ik.Pose(b, frame="right_gripper")]
+            for a, b in zip(left, right, strict=True)]
+
+
+def test_two_arms_are_two_independent_parts_solved_as_the_parts_alone():
+    from optarm.ik.solvers import METHODS
+
+    robot = cached_robot("baxter")
+    rng = np.random.default_rng(5)
+    problems = _two_hands(robot, rng, 30)
+    lowered = lower(robot, problems[0])
+    left = [robot.joint_names.index(f"left_{j}") for j in ("s0", "s1", "e0", "e1", "w0",
+                                                           "w1", "w2")]
+    assert [list(p.problem.active) for p in lowered.parts] == [left, [k + 9 for k in left]]
+    c_solver(robot, lowered, wait=True)
+    for p in lowered.parts:
+        c_solver(robot, p.problem, wait=True)
+    qp = METHODS["qp"]
+    options = qp.options_type.from_keywords(robot, "test")
+    for tasks in problems[:10]:
+        whole = _quiet(robot, tasks, robot.mid_limits, "qp")   # the C solve of both parts
+        parts = qp.solve_parts(robot, lowered, lowered.parameters(tasks, ()), robot.mid_limits,
+                               options)                        # each part's own C solve
+        assert (whole.status, whole.iterations, whole.restarts) == (parts.status,
+                                                                    parts.iterations,
+                                                                    parts.restarts)
+        assert np.abs(whole.q - parts.q).max() <= 1e-12 and abs(whole.error - parts.error) \
+            < 1e-15
+        assert np.array_equal(whole.rows, parts.rows)
+    batch = ik.solve_batch(robot, problems, robot.mid_limits)
+    assert batch.converged.mean() >= 0.95
+    for q, tasks, ok in zip(batch.q, problems, batch.converged, strict=True):
+        if ok:
+            for task in tasks:
+                T = robot.fk(q, task.frame)
+                assert np.abs(T - task.target).max() < 1e-4
+    nlp = _quiet(robot, problems[0], robot.mid_limits, "nlp")   # parts in Python too
+    assert nlp.converged
+
+
+def test_the_codegen_cli_exports_a_problem_file_that_builds_under_werror(tmp_path, capsys):
+    import subprocess
+    from pathlib import Path
+
+    from optarm.cli import main
+    from optarm.compile import compiler
+
+    problem = Path(__file__).parents[1] / "problems" / "ik_constrained_tool_down.toml"
+    assert main(["codegen", "ur5", "--problem", str(problem), "--out", str(tmp_path)]) == 0
+    assert "ik_constrained_tool_down_solve" in capsys.readouterr().out
+    header = (tmp_path / "ik_constrained_tool_down.h").read_text()
+    for field in ("ee_link_position[3]", "ee_link_axis[3]", "ee_link_axis_tolerance[1]",
+                  "forearm_link_position_tolerance[3]"):
+        assert f"double {field};" in header
+    subprocess.run([compiler(), "-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-c",
+                    str(tmp_path / "ik_constrained_tool_down.c"), "-o", str(tmp_path / "p.o")],
+                   check=True)
+    assert main(["codegen", "ur5", "--problem", str(problem), "--functions", "fk", "--out",
+                 str(tmp_path / "b")]) == 2   # one or the other
+    assert "takes --functions or --problem, not both" in capsys.readouterr().err
