@@ -19,7 +19,7 @@ from optarm.ik.line_search import line_search
 from optarm.ik.options import IKOptions, posture_task
 from optarm.ik.problem import CONSTRAINT_TOLERANCE, Lowered, Problem, as_problem, lower
 from optarm.ik.result import STATUSES, BatchResult, IKResult, IKWarning
-from optarm.ik.solvers import get_method
+from optarm.ik.solvers import METHODS, get_method
 from optarm.ik.tasks import Posture, Task
 from optarm.robot import Robot, as_robot
 from optarm.rotations import wrap_angles
@@ -110,19 +110,31 @@ def solve(robot: Robot, task: Task | Sequence[Task] | Problem, q_init: ArrayLike
     if posture is not None:
         tasks = (*tasks, posture_task(posture, _WHERE))
     lowered = lower(robot, tasks, hard)
-    chosen = get_method(method)
     if type(q_init) is not np.ndarray or q_init.shape != (robot.nq,) or q_init.dtype != float:
         q_init = as_vector("q_init", q_init, robot.nq, _WHERE)
     elif not all_finite(q_init):
         raise InputError(f"The 'q_init' argument of {_WHERE} must be finite. "
                          f"Got {q_init.tolist()}.")
-    given = {"line_search": line_search, "damping": damping, "tol": tol, "max_iter": max_iter,
-             "beta": beta, "limits": limits, "solver": solver,
-             "error_tol": error_tol, "restarts": restarts, "time_budget": time_budget,
-             "seed": seed, "error_damping": error_damping, "collision": collision,
-             "min_distance": min_distance}
-    options = chosen.options_type.from_keywords(
-        robot, _WHERE, **{k: v for k, v in given.items() if v is not None})
+    # scalar options (the usual case) are validated once per robot and combination
+    key = (method, line_search, damping, tol, max_iter, beta, solver, error_tol, restarts,
+           time_budget, seed, error_damping, min_distance)
+    prepared = None if limits is not None or collision is not None else _PREPARED.get(
+        (robot, key))
+    if prepared is None or METHODS.get(method) is not prepared[0]:   # (re-registered)
+        chosen = get_method(method)
+        given = {"line_search": line_search, "damping": damping, "tol": tol,
+                 "max_iter": max_iter, "beta": beta, "limits": limits, "solver": solver,
+                 "error_tol": error_tol, "restarts": restarts, "time_budget": time_budget,
+                 "seed": seed, "error_damping": error_damping, "collision": collision,
+                 "min_distance": min_distance}
+        options = chosen.options_type.from_keywords(
+            robot, _WHERE, **{k: v for k, v in given.items() if v is not None})
+        if limits is None and collision is None and _hashable(key):
+            if len(_PREPARED) > _PREPARED_MAX:
+                _PREPARED.clear()
+            _PREPARED[robot, key] = (chosen, options)
+    else:
+        chosen, options = prepared
     chosen.check(lowered, tasks, options)
     if lowered.n:
         result = chosen.solve(robot, lowered, lowered.parameters(tasks, hard), q_init, options)
@@ -137,6 +149,19 @@ def solve(robot: Robot, task: Task | Sequence[Task] | Problem, q_init: ArrayLike
             f"({STATUSES[result.status]}) after {result.iterations} iterations, task error "
             f"{result.error:.3g}; {chosen.hint(result.status, options)}."), stacklevel=2)
     return result
+
+
+_PREPARED: dict[tuple, tuple] = {}
+"""(robot, scalar options) -> (method, validated options): what every solve with them reuses."""
+_PREPARED_MAX = 256
+
+
+def _hashable(key: tuple) -> bool:
+    try:
+        hash(key)
+    except TypeError:
+        return False
+    return all(v is None or isinstance(v, (bool, int, float, str)) for v in key)
 
 
 def _problems(tasks, constraints, where: str) -> list[tuple[tuple[Task, ...], tuple[Task, ...]]]:

@@ -104,8 +104,9 @@ def as_problem(tasks, constraints, where: str) -> tuple[tuple[Task, ...], tuple[
     return out
 
 
-def _key(robot: Robot, tasks: Sequence[Task], constraints: Sequence[Task]) -> tuple:
-    return (tuple(t.fingerprint() for t in tasks), tuple(c.fingerprint() for c in constraints))
+_LOWERED: dict[tuple, Lowered] = {}
+"""(robot, fingerprints) -> the lowered problem: the look-up every solve makes, kept flat."""
+_LOWERED_MAX = 4096
 
 
 def lower(robot: Robot, tasks: Sequence[Task], constraints: Sequence[Task] = ()) -> Lowered:
@@ -113,12 +114,19 @@ def lower(robot: Robot, tasks: Sequence[Task], constraints: Sequence[Task] = ())
 
     Raises:
         FrameNotFound: a task names a frame the robot does not have.
-        InputError: a task whose error or Jacobian cannot be built (names it and why), weights
-            or tolerances that do not match its rows, or a problem no joint can move.
+        InputError: a task whose error or Jacobian cannot be built (names it and why), or
+            weights or tolerances that do not match its rows.
     """
-    key = _key(robot, tasks, constraints)
-    return robot.build_cache.get(lower, key, lambda: _lower(robot, tuple(tasks),
-                                                            tuple(constraints)))
+    key = (robot, tuple([t.fingerprint() for t in tasks]),
+           tuple([c.fingerprint() for c in constraints]))
+    lowered = _LOWERED.get(key)
+    if lowered is None:
+        lowered = robot.build_cache.get(lower, key[1:], lambda: _lower(
+            robot, tuple(tasks), tuple(constraints)))
+        if len(_LOWERED) > _LOWERED_MAX:
+            _LOWERED.clear()
+        _LOWERED[key] = lowered
+    return lowered
 
 
 def _expressions(model, task: Task, target: ca.SX) -> tuple[ca.SX, ca.SX, ca.SX | None]:

@@ -60,6 +60,18 @@ class IKResult:
     rows: np.ndarray = field(default=None, repr=False)
     problem: Any = field(default=None, repr=False)
 
+    @classmethod
+    def of(cls, q: np.ndarray, status: str, iterations: int, error: float, errors: np.ndarray,
+           gradients: np.ndarray, solve_time: float, method: str, restarts: int,
+           rows: np.ndarray | None, problem: Any) -> IKResult:
+        """A result, built without the frozen dataclass's per-field checks (hot paths)."""
+        result = object.__new__(cls)
+        result.__dict__.update(q=q, converged=status == "converged", status=status,
+                               iterations=iterations, error=error, errors=errors,
+                               gradients=gradients, solve_time=solve_time, method=method,
+                               restarts=restarts, rows=rows, problem=problem)
+        return result
+
     @property
     def task_errors(self) -> list[np.ndarray]:
         """Each task's error rows at q (raw, before weights and tolerances), in task order."""

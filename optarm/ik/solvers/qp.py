@@ -20,6 +20,7 @@ from __future__ import annotations
 import ctypes
 import time
 import warnings
+import weakref
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -41,7 +42,8 @@ if TYPE_CHECKING:
     from optarm.robot import Robot
 
 __all__ = ["SequentialQP", "QPOptions", "available_solvers", "c_solver", "BOX", "DEFAULT_SOLVER",
-           "QP_MAX_ITER", "QP_RESTARTS", "C_DEFAULTS", "from_outcome", "batch_from_c"]
+           "QP_MAX_ITER", "QP_RESTARTS", "C_DEFAULTS", "from_outcome", "batch_from_c",
+           "Prepared"]
 
 DEFAULT_SOLVER = BOX
 
@@ -115,8 +117,28 @@ def from_outcome(out: tuple, method: str, start: float, lowered: Lowered) -> IKR
     if status in ("bad_input", "bad_options"):
         raise InputError(f"ik.solve ({method}): the C solver refused the inputs ({status}); "
                          "check the limits (finite lower < +inf, upper > -inf) and the guess.")
-    return IKResult(q, status == "converged", status, iterations, error, errors, gradients,
-                    time.perf_counter() - start, method, restarts, rows, lowered)
+    return IKResult.of(q, status, iterations, error, errors, gradients,
+                       time.perf_counter() - start, method, restarts, rows, lowered)
+
+
+class Prepared:
+    """What every C solve of one problem with one options object reuses.
+
+    Attributes:
+        solver: the `NativeSolver`; options: its C options; lower, upper: the limits as
+            lists (the guess's check).
+    """
+
+    def __init__(self, solver: native.NativeSolver, options: QPOptions):
+        self.solver, self.source = solver, options
+        self.options = solver.options(options, options.lower, options.upper, options.restarts,
+                                      options.time_budget, options.seed)
+        self.lower, self.upper = options.lower.tolist(), options.upper.tolist()
+
+    def inside(self, q: np.ndarray) -> bool:
+        """Whether q is within the limits (then no clipping warning is due)."""
+        return all(lo <= x <= hi for lo, x, hi in zip(self.lower, q.tolist(), self.upper,
+                                                       strict=True))
 
 
 class SequentialQP(Method):
@@ -130,10 +152,20 @@ class SequentialQP(Method):
     name = "qp"
     options_type = QPOptions
 
+    def __init__(self) -> None:
+        self._prepared: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+        """problem -> the `Prepared` C solve of its last options (one per problem)."""
+
     def solve(self, robot: Robot, problem: Lowered, parameters: np.ndarray,
               q_init: np.ndarray, options: QPOptions) -> IKResult:
         """Iterate from the clipped guess, then restart while it fails."""
         start = time.perf_counter()
+        prepared = self._prepared.get(problem)
+        if prepared is not None and prepared.source is options:   # the usual, short way
+            if not prepared.inside(q_init):
+                clip_guess(robot, q_init, options.lower, options.upper, "ik.solve")
+            out = prepared.solver.solve(parameters, q_init, prepared.options, native.SQP)
+            return from_outcome(out, self.name, start, problem)
         solver = options.solver or DEFAULT_SOLVER
         if solver != BOX and solver not in available_solvers():
             raise SolverNotFound("QP solver", solver, available_solvers())
@@ -147,6 +179,8 @@ class SequentialQP(Method):
             out = c.solve(parameters, q_init, c.options(
                 options, options.lower, options.upper, options.restarts, options.time_budget,
                 options.seed), native.SQP, *clear)
+            if cm is None:
+                self._prepared[problem] = Prepared(c, options)
             return from_outcome(out, self.name, start, problem)
         if problem.parts and cm is None:   # independent groups, one after the other
             return self.solve_parts(robot, problem, parameters, q_init, options)

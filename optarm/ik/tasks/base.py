@@ -35,6 +35,7 @@ import casadi as ca
 import numpy as np
 from numpy.typing import ArrayLike
 
+from optarm._validate import all_finite
 from optarm.errors import InputError
 from optarm.robot import built_once
 from optarm.symbolic import Frame
@@ -46,6 +47,7 @@ __all__ = ["Task", "SymbolicRobot", "symbolic_robot", "frozen"]
 
 # What a task owns as numbers (parameters of the compiled code), not structure.
 _NUMBERS = frozenset({"_target", "_weight", "_tolerance", "_cache"})
+_TAILS: dict[tuple, np.ndarray] = {}   # scalar weights and tolerances as rows (shared, read-only)
 
 
 def frozen(value: Any) -> Any:
@@ -110,8 +112,19 @@ def symbolic_robot(robot: Robot) -> SymbolicRobot:
     return SymbolicRobot(robot)
 
 
+_SCALARS = {}   # 0-d read-only arrays of the usual scalar weights and tolerances (shared)
+
+
 def _numbers(name: str, value: ArrayLike, where: str, *, infinite: bool) -> np.ndarray:
     """A scalar or a vector of numbers >= 0 (inf allowed when `infinite`), never NaN."""
+    if type(value) in (float, int):   # the usual case, without NumPy's checks
+        number = float(value)
+        if number >= 0 and (infinite or number < math.inf):
+            shared = _SCALARS.get(number)
+            if shared is None:
+                shared = _SCALARS[number] = np.array(number)
+                shared.setflags(write=False)
+            return shared
     try:
         array = np.array(value, dtype=float)
     except (TypeError, ValueError):
@@ -180,11 +193,6 @@ class Task(ABC):
     def where(self) -> str:
         return f"ik.{type(self).__name__}"
 
-    def __setattr__(self, key: str, value: Any) -> None:
-        if key not in _NUMBERS:
-            self.__dict__.pop("_fingerprint", None)   # the structure may have changed
-        object.__setattr__(self, key, value)
-
     @property
     def target(self) -> np.ndarray:
         """The target (read-only array); assign a new one to change it."""
@@ -192,7 +200,9 @@ class Task(ABC):
 
     @target.setter
     def target(self, value: ArrayLike) -> None:
-        array = np.array(self.check_target(value), dtype=float)
+        array = self.check_target(value)
+        if array is value or not array.flags.owndata or array.dtype != float:
+            array = np.array(array, dtype=float)   # our own copy
         array.setflags(write=False)
         self._target = array
         self._cache = {}
@@ -251,11 +261,17 @@ class Task(ABC):
         key = (rows, hard)
         out = self._cache.get(key)
         if out is None:
-            parts = [self._target.ravel(order="F")]
-            if not hard:
-                parts.append(self.row_numbers("weight", rows))
-            parts.append(self.row_numbers("tolerance", rows))
-            out = np.concatenate(parts)
+            w, t = self._weight, self._tolerance
+            if w.ndim == 0 and t.ndim == 0:   # the usual case: one number each
+                tail_key = (rows, hard, float(w), float(t))
+                tail = _TAILS.get(tail_key)
+                if tail is None:
+                    tail = np.array(([] if hard else [float(w)] * rows) + [float(t)] * rows)
+                    _TAILS[tail_key] = tail
+            else:
+                tail = np.concatenate(([] if hard else [self.row_numbers("weight", rows)])
+                                      + [self.row_numbers("tolerance", rows)])
+            out = np.concatenate((self._target.ravel(order="F"), tail))
             out.setflags(write=False)
             self._cache[key] = out
         return out
@@ -271,16 +287,17 @@ class Task(ABC):
         """What fixes this task's expressions apart from its numbers.
 
         Its class, its attributes and the shape of its target: two tasks with the same
-        fingerprint on one robot build the same expressions. The attributes are read again
-        whenever one is assigned; tasks of optarm's own classes keep their structure in
-        read-only values, so theirs are read once.
+        fingerprint on one robot build the same expressions. A task of optarm's own classes
+        reads the attributes its class declares structural (`built_in`); any other reads
+        every attribute but its numbers, each call (an attribute may have changed).
         """
-        cached = self.__dict__.get("_fingerprint")
-        if cached is None or type(self) not in _BUILT_IN:
-            cached = (type(self), *sorted((k, frozen(v)) for k, v in self.__dict__.items()
-                                          if k not in _NUMBERS and k != "_fingerprint"))
-            self.__dict__["_fingerprint"] = cached
-        return (cached, self._target.shape)
+        names = _STRUCTURE.get(type(self))
+        if names is not None:
+            attributes = self.__dict__
+            return (type(self), tuple([attributes[a] for a in names]), self._target.shape)
+        items = tuple(sorted((k, frozen(v)) for k, v in self.__dict__.items()
+                             if k not in _NUMBERS))
+        return (type(self), items, self._target.shape)
 
     def check_target(self, value: ArrayLike, name: str = "target") -> np.ndarray:
         """The target as a finite float array (subclasses check its shape and meaning).
@@ -293,7 +310,7 @@ class Task(ABC):
         except (TypeError, ValueError):
             raise InputError(f"The '{name}' argument of {self.where} must be numbers. "
                              f"Got {value!r}.") from None
-        if array.ndim > 2 or not np.isfinite(array).all():
+        if array.ndim > 2 or not all_finite(array):
             raise InputError(f"The '{name}' argument of {self.where} must be finite numbers "
                              f"(a number, a vector or a matrix). Got {array.tolist()}.")
         return array
@@ -346,14 +363,22 @@ def _short(array: np.ndarray) -> str:
     return str(values if len(values) <= 8 else values[:8] + ["..."])
 
 
-_BUILT_IN: set[type] = set()
-"""optarm's own task classes: their structure is read-only, so their fingerprint is cached."""
+_STRUCTURE: dict[type, tuple[str, ...]] = {}
+"""optarm's own task classes and their structural attributes (`Task.fingerprint`)."""
+
+_BASE_STRUCTURE = ("frame", "name", "size")
 
 
-def built_in(cls: type) -> type:
-    """Mark one of optarm's task classes (see `Task.fingerprint`)."""
-    _BUILT_IN.add(cls)
-    return cls
+def built_in(*structure: str):
+    """Mark one of optarm's task classes, naming its structural attributes beyond the base's.
+
+    Their values must be immutable (strings, numbers, tuples): `Task.fingerprint` reads them
+    as they are. `tests/test_ik_tasks.py` checks that no other attribute is set.
+    """
+    def mark(cls: type) -> type:
+        _STRUCTURE[cls] = (*_BASE_STRUCTURE, *structure)
+        return cls
+    return mark
 
 
 def vector_target(task: Task, value: ArrayLike, size: int, what: str,
@@ -374,9 +399,15 @@ ROTATION_TOLERANCE = 1e-6
 
 
 def is_rotation(R: np.ndarray) -> bool:
-    """Whether a (3, 3) array is a rotation to `ROTATION_TOLERANCE`."""
-    return bool(np.abs(R @ R.T - np.eye(3)).max() <= ROTATION_TOLERANCE
-                and abs(np.linalg.det(R) - 1) <= ROTATION_TOLERANCE)
+    """Whether a (3, 3) array is a rotation to `ROTATION_TOLERANCE` (R Rᵀ = I, det R = 1).
+
+    In plain Python on the nine numbers: NumPy's per-call cost is larger than the work.
+    """
+    (a, b, c), (d, e, f), (g, h, i) = R.tolist()
+    det = a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)
+    gram = (a * a + b * b + c * c - 1, d * d + e * e + f * f - 1, g * g + h * h + i * i - 1,
+            a * d + b * e + c * f, a * g + b * h + c * i, d * g + e * h + f * i)
+    return max(map(abs, gram)) <= ROTATION_TOLERANCE and abs(det - 1) <= ROTATION_TOLERANCE
 
 
 def check_frame_names(robot: Robot, names: Sequence[str | None]) -> None:

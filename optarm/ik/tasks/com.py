@@ -9,7 +9,7 @@ from optarm.ik.tasks.base import Task, built_in, vector_target
 __all__ = ["Com"]
 
 
-@built_in
+@built_in()
 class Com(Task):
     """Place the centre of mass: e = c(q) − c_d (3 rows, world axes) [m].
 

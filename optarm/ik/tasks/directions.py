@@ -55,7 +55,7 @@ def _axis(task: Task, value: ArrayLike) -> tuple[float, float, float]:
     return tuple(float(x) for x in _unit(task, "axis", value))
 
 
-@built_in
+@built_in("axis")
 class Axis(Task):
     """Align an axis of a frame with a world direction: e = the angle between them [rad].
 
@@ -94,7 +94,7 @@ class Axis(Task):
         return rotation_between(R @ ca.DM(self.axis), target / ca.norm_2(target))
 
 
-@built_in
+@built_in("axis")
 class LookAt(Task):
     """Point an axis of a frame at a point: e = the angle to the line of sight [rad].
 

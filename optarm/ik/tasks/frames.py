@@ -31,7 +31,7 @@ def _pose_target(task: Task, value: ArrayLike, name: str) -> np.ndarray:
     if T.shape != (4, 4):
         raise InputError(f"The '{name}' argument of {task.where} must have shape (4, 4): a "
                          f"homogeneous transform. Got shape {T.shape}.")
-    if not is_rotation(T[:3, :3]) or np.abs(T[3] - [0, 0, 0, 1]).max() > 1e-12:
+    if not is_rotation(T[:3, :3]) or T[3].tolist() != [0.0, 0.0, 0.0, 1.0]:
         raise InputError(f"The '{name}' argument of {task.where} must be a homogeneous "
                          "transform: a "
                          "rotation matrix (orthonormal, determinant +1) in its upper-left "
@@ -39,7 +39,7 @@ def _pose_target(task: Task, value: ArrayLike, name: str) -> np.ndarray:
     return T
 
 
-@built_in
+@built_in()
 class Position(Task):
     """Reach a position: e = p(q) − p_d (3 rows, world axes; the linear rows of the Jacobian).
 
@@ -69,7 +69,7 @@ class Position(Task):
         return model.jacobian(self.frame)[0:3, :]
 
 
-@built_in
+@built_in()
 class Orientation(Task):
     """Reach an orientation: e = log3(R_dᵀR(q)) (3 rows, about the target frame's axes).
 
@@ -95,7 +95,7 @@ class Orientation(Task):
         return log3(target.T @ R)
 
 
-@built_in
+@built_in()
 class Pose(Task):
     """Reach a full pose: e = [R_dᵀ(p − p_d); log3(R_dᵀR)] (6 rows, target-frame axes).
 
@@ -131,7 +131,7 @@ class Pose(Task):
         return f"Pose(p={self.target[0:3, 3].round(6).tolist()}{frame})"
 
 
-@built_in
+@built_in()
 class PositionRoll(Task):
     """The lab's 4-DoF task: position and the roll angle of the frame.
 
@@ -169,7 +169,7 @@ class PositionRoll(Task):
         return ca.vertcat(J[0:3, :], roll_rate_row)
 
 
-@built_in
+@built_in("relative_to")
 class RelativePose(Task):
     """Place one frame in another: T_ref_frame(q) = T_world_refᵀ T_world_frame reaches T.
 

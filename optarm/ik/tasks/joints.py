@@ -51,7 +51,7 @@ def _flag(value: object, where: str) -> bool:
     return bool(value)
 
 
-@built_in
+@built_in("joints", "secondary")
 class Posture(Task):
     """Stay close to a posture: e = q_J − q_p over joints J (the lab's postural task).
 
@@ -112,7 +112,7 @@ class Posture(Task):
         return f"Posture({self.target.round(6).tolist()}, weight={weight})"
 
 
-@built_in
+@built_in("joints", "secondary")
 class JointCentering(Task):
     """Stay near the middle of the joint limits: e_k = (q_k − mid_k) / half_range_k.
 
