@@ -30,20 +30,23 @@ from optarm import ik
 from optarm.errors import MissingDependency, PeerError
 from optarm.peers import PEERS, make_peer
 from optarm.robot import random_configuration
-from optarm.study.runner import pose_errors, within_limits
+from optarm.study.judge import pose_errors, within_limits
 
 DEFAULT_METHODS = ["qp", "qp-batch", "gauss-newton", "tracik", "rtb-lm"]
 
 
-def optarm_method(robot, name: str, budget: float):
-    """A solve(T, seed) -> q for one of optarm's methods (one call per target)."""
+def optarm_method(robot, name: str, budget: float, tol: float):
+    """A solve(T, seed) -> q for one of optarm's methods (one call per target).
+
+    Each is told the protocol's tolerance (`error_tol`), as every peer is.
+    """
     if name == "gauss-newton":
-        options = {"method": "gauss-newton", "wrap": True, "max_iter": 100}
+        options = {"method": "gauss-newton", "wrap": True, "max_iter": 100, "error_tol": tol}
     elif name == "qp":
-        options = {"method": "qp", "time_budget": budget}
+        options = {"method": "qp", "time_budget": budget, "error_tol": tol}
     elif name.startswith("nlp-"):
         options = {"method": "nlp", "solver": name.removeprefix("nlp-"), "restarts": 10_000,
-                   "time_budget": budget, "max_iter": 30}
+                   "time_budget": budget, "max_iter": 30, "error_tol": tol}
     else:
         raise SystemExit(f"unknown method {name}")
 
@@ -65,9 +68,9 @@ def run_method(robot, name, targets, tol, budget):
     q_seed = robot.mid_limits
     if name == "qp-batch":
         tasks = [ik.Pose(T) for T in targets]
-        ik.solve_batch(robot, tasks[:10], q_seed, time_budget=budget)  # builds once
+        ik.solve_batch(robot, tasks[:10], q_seed, time_budget=budget, error_tol=tol)  # builds
         start = time.perf_counter()
-        batch = ik.solve_batch(robot, tasks, q_seed, time_budget=budget)
+        batch = ik.solve_batch(robot, tasks, q_seed, time_budget=budget, error_tol=tol)
         wall = time.perf_counter() - start
         return judge(robot, batch.q, targets, batch.solve_time, tol, budget), wall
     if name in PEERS:
@@ -76,7 +79,7 @@ def run_method(robot, name, targets, tol, budget):
         def solve(T, seed):
             return peer(T, seed)[0]   # q (its own verdict is not the protocol's test)
     else:
-        solve = optarm_method(robot, name, budget)
+        solve = optarm_method(robot, name, budget, tol)
     solve(targets[0], q_seed)  # warm-up: builds (and compiles) what is built once
     qs, times = [], []
     for T in targets:

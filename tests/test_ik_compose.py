@@ -13,6 +13,7 @@ import optarm
 from optarm import codegen, ik
 from optarm.ik.problem import CONSTRAINT_TOLERANCE, lower
 from optarm.ik.solvers.qp import c_solver
+from optarm.study.judge import pose_errors
 
 
 def _quiet(*args, **kwargs):
@@ -133,6 +134,65 @@ def test_constraints_hold_whenever_converged(method, options):
         else:
             assert res.status in ik.STATUSES
     assert held >= 20
+
+
+def _tangent_gradient(robot, q, q_rest) -> float:
+    """|N (q − q_rest)|: the posture's gradient along the pose's self-motion within the limits.
+
+    N projects onto the null space of the end frame's Jacobian and of the joints at a limit: it
+    is zero where the posture is (first-order) optimal among the pose's solutions.
+    """
+    at_limit = (q <= robot.lower + 1e-9) | (q >= robot.upper - 1e-9)
+    A = np.vstack([robot.jacobian(q), np.eye(robot.nq)[at_limit]])
+    N = np.eye(robot.nq) - np.linalg.pinv(A) @ A
+    return float(np.linalg.norm(N @ (q - q_rest)))
+
+
+@pytest.mark.parametrize("method, options", [
+    ("gauss-newton", {"line_search": True, "wrap": True, "tol": 1e-9}),   # (constant steps wander)
+    *METHODS[1:]])
+def test_a_secondary_posture_is_the_weighted_choice_with_the_pose_exact(method, options):
+    robot = cached_robot("panda")
+    rng = np.random.default_rng(8)
+    q_rest = robot.mid_limits
+    compared, plain_gradients = 0, []
+    for q_true in random_q(robot, rng, 4):
+        T = robot.fk(q_true)
+        guess = np.clip(q_true + rng.normal(0.0, 0.3, robot.nq), robot.lower, robot.upper)
+        secondary = _quiet(robot, [ik.Pose(T), ik.Posture(q_rest, 1e-3, secondary=True)],
+                           guess, method, error_tol=1e-7, **options)
+        weighted = _quiet(robot, [ik.Pose(T), ik.Posture(q_rest, 1e-3)], guess, method,
+                          error_tol=1.0, **options)   # its optimum is off the pose
+        plain = _quiet(robot, ik.Pose(T), guess, method, error_tol=1e-7, **options)
+        assert secondary.converged and weighted.converged and plain.converged
+        assert max(pose_errors(robot.fk(secondary.q), T)) < 1e-7   # the pose as if alone
+        assert max(pose_errors(robot.fk(weighted.q), T)) > 1e-6    # the weighted one gives way
+        if secondary.restarts == weighted.restarts == 0 and weighted.error < 1e-4:
+            # the same attempt, which reached the weighted optimum (no stall), polished
+            compared += 1
+            assert np.abs(secondary.q - weighted.q).max() < 1e-3
+            assert (_tangent_gradient(robot, secondary.q, q_rest)
+                    <= _tangent_gradient(robot, weighted.q, q_rest) + 1e-3)
+        plain_gradients.append(_tangent_gradient(robot, plain.q, q_rest))
+    assert compared >= 2
+    assert max(plain_gradients) > 1e-1   # a solution of the pose alone is not the choice
+
+
+def test_a_secondary_posture_in_c_equals_the_export_and_its_batch(tmp_path):
+    robot = cached_robot("panda")
+    rng = np.random.default_rng(9)
+    qs = random_q(robot, rng, 12)
+    problems = [[ik.Pose(T), ik.Posture(robot.mid_limits, 1e-3, secondary=True)]
+                for T in robot.batch("fk", qs)]
+    c_solver(robot, lower(robot, problems[0]), wait=True)
+    batch = ik.solve_batch(robot, problems, robot.mid_limits, seeds=np.arange(12))
+    lib = codegen.compile(robot, ik.Problem(problems[0]), directory=tmp_path, prefix="tie")
+    for k in range(12):
+        ours = _quiet(robot, problems[k], robot.mid_limits, method="qp", seed=k)
+        exported = lib.solve(robot.mid_limits, problems[k], seed=k)
+        assert (exported.status, exported.iterations) == (ours.status, ours.iterations)
+        assert np.abs(exported.q - ours.q).max() <= 1e-12
+        assert np.abs(batch.q[k] - ours.q).max() <= 1e-12
 
 
 def test_a_free_yaw_is_free_and_the_other_rows_hold():

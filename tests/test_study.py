@@ -301,7 +301,7 @@ def test_an_unknown_peer_lists_the_known_ones_and_a_mismatch_is_a_peer_error():
 def test_pose_errors_are_components_in_the_target_frame():
     """KDL's diffRelative: a 2e-5 m error along world y is along the target's x when the target
     is turned 90° about z; a rotation about world x is about the target's -y then."""
-    from optarm.study.runner import pose_errors
+    from optarm.study.judge import pose_errors
     target = np.eye(4)
     target[:3, :3] = pin.utils.rotate("z", np.pi / 2)
     reached = target.copy()

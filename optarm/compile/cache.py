@@ -108,18 +108,25 @@ def write_c(functions: list[ca.Function], name: str, directory: Path, source: st
 
 
 def build_library(functions: list[ca.Function], name: str, directory: Path,
-                  flags: tuple[str, ...] = FLAGS, source: str = "", header: str = "") -> Path:
+                  flags: tuple[str, ...] = FLAGS, source: str = "", header: str = "",
+                  companions: tuple[tuple[str, str], ...] = ()) -> Path:
     """Generate C for `functions` (and `source`, see `write_c`) and compile `name`.so.
 
-    The compiler is called with an argument list (no shell); the library is written to a
-    temporary name and moved into place, so a concurrent reader never sees half a file.
+    `companions` are more C files, (name, text), written beside it and compiled into the same
+    library (`flags` carry what they need, e.g. include folders). The compiler is called with
+    an argument list (no shell); the library is written to a temporary name and moved into
+    place, so a concurrent reader never sees half a file.
     """
     cc = compiler()
     source, _ = write_c(functions, name, directory, source, header)
+    extra = []
+    for file_name, text in companions:
+        (directory / file_name).write_text(text)
+        extra.append(str(directory / file_name))
     library = directory / f"{name}.so"
     fd, tmp = tempfile.mkstemp(suffix=".so", dir=directory)
     os.close(fd)
-    proc = run_compiler([cc, *flags, str(source), "-o", tmp, "-lm"])
+    proc = run_compiler([cc, *flags, f"-I{directory}", str(source), *extra, "-o", tmp, "-lm"])
     if proc.returncode != 0:
         os.unlink(tmp)
         raise CompilerError(f"The C compiler '{cc}' failed on {source}:\n{proc.stderr.strip()}")
@@ -193,20 +200,24 @@ def jit(function: ca.Function, robot: str | None = None) -> ca.Function:
 
 def cached_library(functions: list[ca.Function], name: str, source: str = "",
                    header: str = "", flags: tuple[str, ...] = FLAGS,
-                   label: str | None = None) -> Path:
+                   label: str | None = None,
+                   companions: tuple[tuple[str, str], ...] = ()) -> Path:
     """The shared library of `functions` and extra C `source`, built once and cached on disk.
 
-    Keyed like `jit` (the serialized functions, the extra source, CasADi, compiler, flags).
-    `flags` replace `FLAGS` (e.g. a lower optimisation level for very large derivatives);
-    `label` names the library in the cache's manifest and in the slow-build notice.
+    Keyed like `jit` (the serialized functions, the extra source and `companions` (see
+    `build_library`), CasADi, compiler, flags). `flags` replace `FLAGS` (e.g. a lower
+    optimisation level for very large derivatives); `label` names the library in the cache's
+    manifest and in the slow-build notice.
 
     Raises:
         CompilerError: no compiler, or the compilation failed.
     """
-    key = cache_key(*(f.serialize() for f in functions), source, header, ca.__version__,
+    key = cache_key(*(f.serialize() for f in functions), source, header,
+                    *(part for companion in companions for part in companion), ca.__version__,
                     compiler(), *flags)
     directory = store.entry(name, key)
     library = directory / f"{name}.so"
     return store.ensure(library, lambda: build_library(functions, name, directory, flags=flags,
-                                                       source=source, header=header),
+                                                       source=source, header=header,
+                                                       companions=companions),
                         function=label or name)

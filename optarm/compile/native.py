@@ -26,7 +26,8 @@ from optarm.compile.background import HOT_CALLS, in_background, mode, run_compil
 from optarm.compile.cache import FLAGS, cache_key, compiler, jit_enabled
 from optarm.errors import CompilerError
 
-__all__ = ["extension", "extension_possible", "extension_cached", "fast_call", "with_native"]
+__all__ = ["extension", "extension_possible", "extension_cached", "fast_call", "with_native",
+           "python_flags", "load_module"]
 
 _TEMPLATE = r"""
 #define PY_SSIZE_T_CLEAN
@@ -120,6 +121,30 @@ def _location(function: ca.Function) -> tuple[str, str, Path]:
                     sysconfig.get_config_var("EXT_SUFFIX") or "", np.__version__, _TEMPLATE)
     module = f"_optarm_{function.name()}_{key}"
     return key, module, store.root() / f"_optarm_{function.name()}_{key}" / f"{module}.so"
+
+
+def python_flags() -> tuple[str, ...] | None:
+    """Compiler flags for a C file that is a Python extension module, or None.
+
+    The include folders of Python and NumPy, and `FLAGS`; None where it cannot be built (no
+    compiler, no Python.h).
+    """
+    include = sysconfig.get_paths()["include"]
+    if not jit_enabled() or not os.path.exists(os.path.join(include, "Python.h")):
+        return None
+    return (*FLAGS, f"-I{include}", f"-I{np.get_include()}")
+
+
+def load_module(library: Path, module: str):
+    """The Python extension module `module` of a built library (None when it does not load)."""
+    try:
+        spec = importlib.util.spec_from_file_location(
+            module, library, loader=importlib.machinery.ExtensionFileLoader(module, str(library)))
+        loaded = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(loaded)
+    except (ImportError, OSError):
+        return None
+    return loaded
 
 
 def extension_cached(function: ca.Function) -> bool:

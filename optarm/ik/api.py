@@ -118,8 +118,12 @@ def solve(robot: Robot, task: Task | Sequence[Task] | Problem, q_init: ArrayLike
     # scalar options (the usual case) are validated once per robot and combination
     key = (method, line_search, damping, tol, max_iter, beta, solver, error_tol, restarts,
            time_budget, seed, error_damping, min_distance)
-    prepared = None if limits is not None or collision is not None else _PREPARED.get(
-        (robot, key))
+    key = (key, tuple(map(type, key)))   # True is not 1 here
+    try:
+        prepared = None if limits is not None or collision is not None else _PREPARED.get(
+            (robot, key))
+    except TypeError:   # an unhashable value (a list): validated below, never kept
+        key = prepared = None
     if prepared is None or METHODS.get(method) is not prepared[0]:   # (re-registered)
         chosen = get_method(method)
         given = {"line_search": line_search, "damping": damping, "tol": tol,
@@ -129,7 +133,7 @@ def solve(robot: Robot, task: Task | Sequence[Task] | Problem, q_init: ArrayLike
                  "min_distance": min_distance}
         options = chosen.options_type.from_keywords(
             robot, _WHERE, **{k: v for k, v in given.items() if v is not None})
-        if limits is None and collision is None and _hashable(key):
+        if limits is None and collision is None and key is not None and _hashable(key[0]):
             if len(_PREPARED) > _PREPARED_MAX:
                 _PREPARED.clear()
             _PREPARED[robot, key] = (chosen, options)

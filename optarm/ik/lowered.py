@@ -79,6 +79,10 @@ class Lowered:
         parts: when its items fall into groups that share no joint (two arms of a tree), one
             `Part` per group, solved one after the other (each with its own restarts); empty
             otherwise.
+        polish: indices in the parameter vector of the secondary tasks' weights
+            (`Task.secondary`). When there are any, every attempt of every solver has two
+            stages: the weighted problem, then, from where it stopped, the same problem with
+            these weights at zero (`primary`), whose end decides the status.
     """
 
     robot: Robot
@@ -98,6 +102,7 @@ class Lowered:
     infeasibility: ca.SX
     digest: str
     parts: tuple[Part, ...] = ()
+    polish: tuple[int, ...] = ()
 
     @property
     def n(self) -> int:
@@ -113,6 +118,12 @@ class Lowered:
     def all_active(self) -> bool:
         """Whether every joint of the robot takes part."""
         return self.n == self.robot.nq
+
+    def primary(self, parameters: np.ndarray) -> np.ndarray:
+        """The parameter vector of the polishing stage: the secondary tasks' weights at 0."""
+        out = np.array(parameters, dtype=float)
+        out[list(self.polish)] = 0.0
+        return out
 
     def parameters(self, tasks: Sequence[Task], constraints: Sequence[Task]) -> np.ndarray:
         """The parameter vector of tasks and constraints of this problem's structure."""

@@ -28,23 +28,16 @@ from optarm.ik.lowered import Item, Lowered, Part
 from optarm.ik.tasks import Task, symbolic_robot
 from optarm.ik.tasks.directions import Axis
 from optarm.ik.tasks.frames import Orientation, Pose, RelativePose
-from optarm.symbolic import cholesky_solve
 
 if TYPE_CHECKING:
     from optarm.robot import Robot
 
-__all__ = ["Problem", "Lowered", "Item", "lower", "as_problem", "CONSTRAINT_TOLERANCE",
-           "NULLSPACE_DAMPING"]
+__all__ = ["Problem", "Lowered", "Item", "lower", "as_problem", "CONSTRAINT_TOLERANCE"]
 
 CONSTRAINT_TOLERANCE = 1e-9
 """How far beyond its tolerance a converged result may leave a constraint row."""
 
 _TINY = 1e-24   # keeps |e| / |e| defined at e = 0 in a residual vector's dead zone
-
-NULLSPACE_DAMPING = 1e-6
-"""ε of the null-space projector N = ε(J_PᵀJ_P + εI)⁻¹ of secondary tasks: directions the
-primary tasks move with singular value σ leak ε/(σ² + ε) into it (none for σ² ≫ ε); near a
-singularity of the primary tasks, a secondary posture damps it."""
 
 _CHECK_OF = {Pose: "pose", RelativePose: "pose", Orientation: "rotation", Axis: "direction"}
 
@@ -206,18 +199,15 @@ def _residual(soft: list, x: ca.SX, columns: list[int],
               n: int) -> tuple[ca.SX, ca.SX, ca.SX]:
     """(r, J_r, goal error) of the soft items: weighted dead zones of their tolerances.
 
-    A secondary item's rows come after the others' and act in their null space (see
-    `Task.secondary`): r_s = N J_sᵀ(w ⊙ dz(e_s)) with N = ε(J_PᵀJ_P + εI)⁻¹ the damped
-    projector onto the null space of the primary rows J_P, its Jacobian N J_sᵀ W J_s.
+    Secondary items are weighted rows like the others; the solvers drop them (`Lowered.polish`)
+    for the last stage of every attempt.
     """
-    residual, residual_jacobian, goal_rows, secondary = [], [], [], []
+    residual, residual_jacobian, goal_rows = [], [], []
     for task, _, weight, tolerance, e, J, v in soft:
         inside = e - ca.fmin(ca.fmax(e, -tolerance), tolerance)   # the dead zone
         if task.goal:
             goal_rows.append(ca.if_else(weight > 0, inside, 0))
-        if getattr(task, "secondary", False):
-            secondary.append((weight, tolerance, e, J, inside))
-        elif v is None:
+        if v is None:
             counted = ca.fabs(e) >= tolerance
             residual.append(weight * inside)
             residual_jacobian.append(ca.diag(weight * counted) @ J[:, columns])
@@ -226,15 +216,6 @@ def _residual(soft: list, x: ca.SX, columns: list[int],
             r = weight * shrink * v
             residual.append(r)
             residual_jacobian.append(ca.jacobian(r, x))
-    if secondary:
-        J_P = ca.vertcat(*residual_jacobian) if residual_jacobian else ca.SX(0, n)
-        N = cholesky_solve(J_P.T @ J_P + NULLSPACE_DAMPING * ca.SX.eye(n),
-                           NULLSPACE_DAMPING * ca.SX.eye(n))
-        for weight, tolerance, e, J, inside in secondary:
-            Js = J[:, columns]
-            counted = ca.fabs(e) >= tolerance
-            residual.append(N @ (Js.T @ (weight * inside)))
-            residual_jacobian.append(N @ Js.T @ ca.diag(weight * counted) @ Js)
     r = ca.vertcat(*residual) if residual else ca.SX(0, 1)
     Jr = ca.vertcat(*residual_jacobian) if residual_jacobian else ca.SX(0, n)
     goal = ca.vertcat(*goal_rows)
@@ -324,11 +305,14 @@ def _lower(robot: Robot, tasks: tuple[Task, ...], constraints: tuple[Task, ...])
                        tuple(robot.frame(f).name for f in t.frames()))
                   for i, (t, name, b) in enumerate(zip(everything, names, built, strict=True)))
     parts = _parts(robot, tasks, constraints, built, fields, [i.rows for i in items])
+    polish = tuple(k for f in fields if f.role == "weight"
+                   and getattr(everything[f.item], "secondary", False)
+                   for k in range(f.offset, f.offset + f.size))
     lowered = Lowered(robot, items, active, Layout(fields), x, p, r, Jr, error,
-                      everything_rows, c, Jc, tc, violation, infeasibility, "", parts)
+                      everything_rows, c, Jc, tc, violation, infeasibility, "", parts, polish)
     digest = hashlib.sha256()
     digest.update(lowered.function("ik_problem").serialize().encode())
     digest.update(repr((robot.nq, active, [(list(q.parameters), list(q.rows))
-                                           for q in parts])).encode())
+                                           for q in parts], polish)).encode())
     object.__setattr__(lowered, "digest", digest.hexdigest()[:24])
     return lowered

@@ -18,7 +18,7 @@ if TYPE_CHECKING:
     from optarm.robot import Robot
 
 __all__ = ["clear", "CLEARANCE_TOL", "Attempt", "with_restarts", "solve_with_restarts",
-           "RESTARTS", "restart_guesses", "RestartGuesses"]
+           "RESTARTS", "restart_guesses", "RestartGuesses", "polished", "FATAL"]
 
 RESTARTS = 5
 """Default number of restarts from random guesses when a constrained solve fails."""
@@ -85,6 +85,39 @@ class Attempt:
         """Converged, else less violation beyond the tolerance, then less error (as in C)."""
         return self.status == "converged" or self.excess < other.excess or (
             self.excess == other.excess and self.error < other.error)
+
+
+FATAL = ("diverged", "solver_failed")
+"""Statuses after which an attempt stops (no polishing stage)."""
+
+
+def polished(attempt_with: Callable[[np.ndarray], Callable[[np.ndarray], Attempt]],
+             lowered: Lowered, parameters: np.ndarray,
+             polish_with: Callable[[np.ndarray], Callable[[np.ndarray], Attempt]] | None = None,
+             ) -> Callable[[np.ndarray], Attempt]:
+    """The attempt of a problem, in two stages when it has secondary tasks (`Lowered.polish`).
+
+    `attempt_with(parameters)` is a method's attempt for a parameter vector (it may bind shared
+    evaluators: it is called again for each stage). Without secondary tasks it is that attempt;
+    with them, each attempt runs the weighted problem, then the problem without them from where
+    it stopped: its status, q and rows are the second stage's, its iterations and logs both
+    stages' (as the C solvers do). `polish_with` (default `attempt_with`) makes the second
+    stage's attempt.
+    """
+    if not lowered.polish:
+        return attempt_with(parameters)
+    primary = lowered.primary(parameters)
+
+    def attempt(guess: np.ndarray) -> Attempt:
+        weighted = attempt_with(parameters)(guess)
+        if weighted.status in FATAL:
+            return weighted
+        out = (polish_with or attempt_with)(primary)(weighted.q)
+        out.iterations += weighted.iterations
+        out.errors = [*weighted.errors, *out.errors]
+        out.gradients = [*weighted.gradients, *out.gradients]
+        return out
+    return attempt
 
 
 def with_restarts(attempt: Callable[[np.ndarray], Attempt], q0: np.ndarray,

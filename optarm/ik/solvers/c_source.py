@@ -39,7 +39,7 @@ if TYPE_CHECKING:
 
 __all__ = ["ProblemCode", "problem_code", "ready_made", "common_source", "problem_source",
            "ready_source", "composed_source", "ready_code", "option_defaults", "fill",
-           "TEMPLATES", "READY_MADE", "slots"]
+           "TEMPLATES", "READY_MADE", "slots", "python_call"]
 
 TEMPLATES = Path(__file__).parent / "c"
 """The C driver's templates."""
@@ -231,6 +231,8 @@ def problem_source(robot: Robot, prefix: str, code: ProblemCode) -> tuple[str, s
         "PARAMETER_DOC": _parameter_doc(lowered),
         "GAIN": repr(GAIN), "DETECTION": repr(DETECTION), "CLEAR_TOL": repr(CLEARANCE_TOL),
         "ESCAPE_DAMPING": repr(ESCAPE_DAMPING), "ELASTIC": repr(ELASTIC), "NOISE": repr(NOISE),
+        "SECONDARY": int(bool(lowered.polish)),
+        "POLISH": "\n".join(f"  s.p_primary[{k}] = 0.0;" for k in lowered.polish),
     }
     # the outputs of one variant of the eval kernel, read only under #if in the other
     values.update({f"EVAL_OUT_{name}": 0 for name in _VARIANT_OUTPUTS})
@@ -304,6 +306,14 @@ def composed_source(robot: Robot, prefix: str, code: ProblemCode,
               "STRUCT_DOC": _parameter_doc(code.lowered), "DESCRIPTION": code.description}
     return fill(_template("ik_composed.c.in"), values), fill(
         _template("ik_composed_header.h.in"), values)
+
+
+def python_call(prefix: str, code: ProblemCode, header: str, module: str) -> str:
+    """The C of a Python extension module `module` calling ``<symbol>_solve`` (one call)."""
+    lowered = code.lowered
+    return fill(_template("ik_python.c.in"), {
+        "P": prefix, "S": code.symbol, "NQ": lowered.robot.nq, "NR": lowered.rows.shape[0],
+        "NP1": max(lowered.layout.size, 1), "HEADER": header, "MODULE": module})
 
 
 def ready_code(robot: Robot, prefix: str, kind: str,

@@ -162,6 +162,19 @@ def _line_search(s: Stepper, x: np.ndarray, max_iter: int, tol: float, beta: flo
         iterations += 1
 
 
+def _iterate(s: Stepper, x: np.ndarray, options: GaussNewtonOptions, errors: list,
+             gradients: list) -> tuple[np.ndarray, int, str]:
+    """One run of the iterations (line search or constant step): (x, iterations, status)."""
+    if options.line_search:
+        return _line_search(s, x, options.max_iter, options.tol, options.beta, errors,
+                            gradients)
+    x, iterations, stationary = _constant_step(s, x, options.max_iter, options.tol, errors,
+                                               gradients)
+    if not (np.isfinite(errors[-1]) and np.isfinite(x).all()):
+        return x, iterations, "diverged"
+    return x, iterations, "stationary" if stationary else "max_iter"
+
+
 class GaussNewton(Method):
     """The lab's Gauss-Newton: e = x(q) − x_d, Δq = −(J̄ᵀJ̄ + λI)⁻¹J̄ᵀē until ‖J̄ᵀē‖ < tol."""
 
@@ -193,17 +206,18 @@ class GaussNewton(Method):
             return self.solve_parts(robot, problem, parameters, q_init, options)
         s = stepper(robot, problem)
         active = list(problem.active)
-        s.bind(parameters, np.zeros(problem.n), 0.0, options.damping, options.tol)
         x = q_init[active].copy()
         errors: list[float] = []
         gradients: list[float] = []
-        if options.line_search:
-            x, iterations, status = _line_search(s, x, options.max_iter, options.tol,
-                                                 options.beta, errors, gradients)
-        else:
-            x, iterations, stationary = _constant_step(s, x, options.max_iter, options.tol,
-                                                       errors, gradients)
-            status = "stationary" if stationary else "max_iter"
+        iterations = 0
+        # with secondary tasks, a last stage without them (`Lowered.polish`), as in C
+        stages = [parameters, problem.primary(parameters)] if problem.polish else [parameters]
+        for values in stages:
+            s.bind(values, np.zeros(problem.n), 0.0, options.damping, options.tol)
+            x, taken, status = _iterate(s, x, options, errors, gradients)
+            iterations += taken
+            if status == "diverged":
+                break
         if not (np.isfinite(errors[-1]) and np.isfinite(gradients[-1]) and np.isfinite(x).all()):
             status = "diverged"
         elif status == "stationary":

@@ -27,9 +27,16 @@ import numpy as np
 from optarm.collision import CollisionModel
 from optarm.compile import cached_library, jit_enabled
 from optarm.compile.background import Build, in_background, submit
+from optarm.compile.native import load_module, python_flags
 from optarm.ik.options import IKOptions
 from optarm.ik.problem import Lowered
-from optarm.ik.solvers.c_source import common_source, option_defaults, problem_code, problem_source
+from optarm.ik.solvers.c_source import (
+    common_source,
+    option_defaults,
+    problem_code,
+    problem_source,
+    python_call,
+)
 from optarm.robot import built_once
 
 if TYPE_CHECKING:
@@ -81,10 +88,14 @@ class NativeSolver:
     many, across threads (each thread its own buffers; ctypes releases the GIL during the call).
     """
 
-    def __init__(self, robot: Robot, lowered: Lowered, library: Path, symbol: str):
+    def __init__(self, robot: Robot, lowered: Lowered, library: Path, symbol: str,
+                 module: str | None = None):
         self.nq, self.np = robot.nq, lowered.layout.size
         self.library = library
         self._lib = ctypes.CDLL(str(library))
+        loaded = None if module is None else load_module(library, module)
+        self._call = None if loaded is None else loaded.solve
+        """The library's own Python call of the solve (None: ctypes only)."""
         self._solve = getattr(self._lib, f"{symbol}_solve")
         self._solve.restype = ctypes.c_int
         self._solve.argtypes = [_P, _P, _P, ctypes.c_int, _P, _P, _P, _P, ctypes.c_int, _P, _P]
@@ -159,6 +170,10 @@ class NativeSolver:
         Returns (status, q, iterations, restarts, error, solve_time, errors, gradients, rows).
         """
         needed = min(options.max_iter + 2, LOG_CAP)
+        if obstacles is None and self._call is not None:   # one call, its outputs made in C
+            out = self._call(parameters, q_init, ctypes.addressof(options), method, needed)
+            if out is not NotImplemented:
+                return (C_STATUSES[out[0]], *out[1:])
         if needed > self._log_capacity:
             self._grow_log(needed)
         self._parameters[:self.np] = parameters
@@ -237,17 +252,19 @@ class _Slot:
     """A solver that is built, or being built in the background (`optarm.compile.background`)."""
 
     def __init__(self, robot: Robot, lowered: Lowered, library: Path | None,
-                 build: Build | None):
-        self.robot, self.lowered = robot, lowered
+                 build: Build | None, module: str | None):
+        self.robot, self.lowered, self.module = robot, lowered, module
         self.build = build
-        self.solver = None if library is None else NativeSolver(robot, lowered, library, SYMBOL)
+        self.solver = None if library is None else NativeSolver(robot, lowered, library, SYMBOL,
+                                                                 module)
 
     def get(self, wait: bool) -> NativeSolver | None:
         if self.solver is None and self.build is not None and (wait or self.build.done()):
             build, self.build = self.build, None
             library = build.result()   # None when it failed (it warned)
             if library is not None:
-                self.solver = NativeSolver(self.robot, self.lowered, library, SYMBOL)
+                self.solver = NativeSolver(self.robot, self.lowered, library, SYMBOL,
+                                           self.module)
         return self.solver
 
 
@@ -266,15 +283,20 @@ def _slot(robot: Robot, lowered: Lowered, defaults: tuple[tuple[str, object], ..
     source, header = problem_source(robot, PREFIX, code)
     headers = common_header + header
     label = f"the IK solver of {', '.join(i.name for i in lowered.items)} for {robot.name}"
+    flags = python_flags()   # with the Python call compiled in, when it can be
+    module = None if flags is None else f"_optarm_{name}"
+    companions = () if module is None else (
+        (f"{module}.c", python_call(PREFIX, code, f"{name}.h", module)),)
 
     def build() -> Path:
         return cached_library(code.functions, name, headers + common + source, headers,
-                              label=label)
+                              label=label, **({} if flags is None else {
+                                  "flags": flags, "companions": companions}))
 
     if in_background(code.functions):
         return _Slot(robot, lowered, None, submit(("ik", id(robot), name, defaults), label,
-                                                  build))
-    return _Slot(robot, lowered, build(), None)
+                                                  build), module)
+    return _Slot(robot, lowered, build(), None, module)
 
 
 def native_solver(robot: Robot, lowered: Lowered, defaults: tuple[tuple[str, object], ...],

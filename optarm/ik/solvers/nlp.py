@@ -26,9 +26,10 @@ from optarm.ik.limits import Box
 from optarm.ik.line_search import line_search
 from optarm.ik.options import ConstrainedOptions
 from optarm.ik.problem import CONSTRAINT_TOLERANCE, Lowered
-from optarm.ik.restarts import Attempt, clear, solve_with_restarts
+from optarm.ik.restarts import Attempt, clear, polished, solve_with_restarts
 from optarm.ik.result import IKResult
 from optarm.ik.solvers.base import Method
+from optarm.ik.solvers.qp import QPOptions, python_attempts
 from optarm.ik.solvers.qp_loop import qp_evaluator
 from optarm.robot import built_once
 
@@ -159,8 +160,7 @@ class NLP(Method):
                             ("weight", 0.0), ("damping", 0.0), ("lb", lbx),
                             ("ub", ubx), ("error_damping", 0.0)):
             measure.input[name][...] = value
-        p = np.concatenate([parameters, q_posture, [0.0], q_fixed,
-                            [] if cm is None else cm.parameters])
+        obstacles = [] if cm is None else cm.parameters
         lbg, ubg = constraint_bounds(problem, parameters)
         if cm is not None:
             lbg = np.concatenate([lbg, np.full(len(cm.pairs), options.min_distance)])
@@ -172,7 +172,11 @@ class NLP(Method):
             measure.evaluate()
             return float(measure.output["error"][0]), float(measure.output["projected"][0])
 
-        def attempt(guess: np.ndarray) -> Attempt:
+        def attempt_with(values: np.ndarray):
+            p = np.concatenate([values, q_posture, [0.0], q_fixed, obstacles])
+            return lambda guess: attempt(guess, p)
+
+        def attempt(guess: np.ndarray, p: np.ndarray) -> Attempt:
             e0, g0 = judge(guess)
             out = nlp(x0=guess, p=p, lbx=lbx, ubx=ubx, **bounds)
             x = inner.into_range(np.array(out["x"]).ravel())
@@ -198,7 +202,13 @@ class NLP(Method):
                            int(stats.get("iter_count", 0)), [e0, error], [g0, gnorm],
                            violation=violation, rows=final["rows"].copy())
 
-        return solve_with_restarts(robot, problem, attempt, q_init, options, self.name, start)
+        # The polish (secondary tasks) is qp's Gauss-Newton: an interior-point NLP without
+        # them would drift along their free directions, away from the bounds.
+        deadline = np.inf if options.time_budget is None else start + options.time_budget
+        polish = python_attempts(robot, problem, QPOptions.like(options), deadline, q_init)
+        return solve_with_restarts(robot, problem, polished(attempt_with, problem, parameters,
+                                                            polish), q_init, options,
+                                   self.name, start)
 
     def hint(self, status: str, options: NLPOptions) -> str:
         """What to tune when a solve ends with `status`."""

@@ -18,6 +18,7 @@ compiler the whole solve is one call of C (`native`); otherwise it iterates in P
 from __future__ import annotations
 
 import ctypes
+import dataclasses
 import time
 import warnings
 import weakref
@@ -31,7 +32,7 @@ from optarm.errors import InputError, SolverNotFound
 from optarm.ik.limits import Box, clip_guess
 from optarm.ik.options import ConstrainedOptions
 from optarm.ik.problem import Lowered
-from optarm.ik.restarts import solve_with_restarts
+from optarm.ik.restarts import polished, solve_with_restarts
 from optarm.ik.result import BatchResult, IKResult, IKWarning
 from optarm.ik.solvers import native
 from optarm.ik.solvers.base import Method
@@ -77,6 +78,31 @@ class QPOptions(ConstrainedOptions):
     beta: float = 0.5
 
     method = "qp"
+
+    @classmethod
+    def like(cls, options: ConstrainedOptions) -> QPOptions:
+        """These options with another constrained method's common fields (the box solver)."""
+        common = {f.name: getattr(options, f.name) for f in dataclasses.fields(
+            ConstrainedOptions)}
+        return cls(**{**common, "solver": None})
+
+
+def python_attempts(robot: Robot, problem: Lowered, options: QPOptions, deadline: float,
+                    q_init: np.ndarray):
+    """``attempt_with(parameters)`` of the Python loops (`restarts.polished`).
+
+    With rows (constraints, a collision model), `RowsLoop`; else `PythonLoop` (the box
+    solver's stands in for the C solver: no compiler, or it is compiled in the background).
+    """
+    solver = options.solver or DEFAULT_SOLVER
+    box = Box.of(robot, options.lower, options.upper)
+    cm = options.collision
+    if (cm is not None and cm.pairs) or problem.constrained:
+        q_fixed = np.clip(q_init, options.lower, options.upper)
+        return lambda p: RowsLoop(robot, problem, p, options, box, solver, deadline,
+                                  q_fixed).attempt
+    return lambda p: PythonLoop(robot, problem, p, options, box, solver, deadline,
+                                compiled=solver != BOX).attempt
 
 
 C_DEFAULTS = tuple(sorted(native.option_defaults(QPOptions).items()))
@@ -184,17 +210,10 @@ class SequentialQP(Method):
             return from_outcome(out, self.name, start, problem)
         if problem.parts and cm is None:   # independent groups, one after the other
             return self.solve_parts(robot, problem, parameters, q_init, options)
-        box = Box.of(robot, options.lower, options.upper)
         deadline = np.inf if options.time_budget is None else start + options.time_budget
-        if cm is not None or problem.constrained:   # rows in Python, with a qpsolvers backend
-            q_fixed = np.clip(q_init, options.lower, options.upper)
-            run = RowsLoop(robot, problem, parameters, options, box, solver, deadline,
-                           q_fixed).attempt
-        else:   # the box solver's Python path stands in for the C solver (no compiler, or
-            # it is compiled in the background): it is not worth compiling itself
-            run = PythonLoop(robot, problem, parameters, options, box, solver, deadline,
-                             compiled=solver != BOX).attempt
-        return solve_with_restarts(robot, problem, run, q_init, options, self.name, start)
+        attempt_with = python_attempts(robot, problem, options, deadline, q_init)
+        return solve_with_restarts(robot, problem, polished(attempt_with, problem, parameters),
+                                   q_init, options, self.name, start)
 
     def solve_batch(self, robot: Robot, problem: Lowered, parameters: np.ndarray,
                     q_inits: np.ndarray, options: QPOptions, seeds: np.ndarray | None,

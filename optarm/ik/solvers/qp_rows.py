@@ -217,10 +217,13 @@ class RowsLoop(QPIteration):
             errors.append(error)
             gradients.append(float(out["projected"][0]))
             d = J = None
-            smallest = np.inf
-            if self.cm is not None:
-                d, J = self._distances(x, jacobian=True)
+            smallest, rows = np.inf, True
+            if self.cm is not None:   # the Jacobian only when a pair is near (as in C)
+                d = self._distances(x)
                 smallest = d.min() if d.size else np.inf
+                rows = self.constrained or smallest < o.min_distance + DETECTION
+                if smallest < o.min_distance + DETECTION:
+                    d, J = self._distances(x, jacobian=True)
             if not (np.isfinite(error) and np.isfinite(violation)):
                 status = "diverged"
                 break
@@ -230,16 +233,25 @@ class RowsLoop(QPIteration):
                 met = error <= o.error_tol and violation <= CONSTRAINT_TOLERANCE and not inside
                 status = "stationary" if met else "max_iter"
                 break
-            dx, multiplier = self._step(x, out, d, J, inside)
+            if not rows:   # every pair far: the iteration without rows (the box alone)
+                if float(out["projected"][0]) < o.tol:
+                    status = "stationary"
+                    break
+                dx = out["step"].copy() if out["inside"][0] == 1.0 else self.solve_qp(
+                    out["H"].copy(), out["g"].copy(), x)
+                multiplier = 0.0
+            else:
+                dx, multiplier = self._step(x, out, d, J, inside)
             if dx is None or not np.isfinite(dx).all():
                 status = "solver_failed"
                 break
             norm = float(np.linalg.norm(dx))
-            if not inside and norm < o.tol and violation <= CONSTRAINT_TOLERANCE:
+            if rows and not inside and norm < o.tol and violation <= CONSTRAINT_TOLERANCE:
                 status = "stationary"
                 break
             if not inside and norm < 1e-14:
-                status = "infeasible"
+                status = "infeasible" if rows and violation > CONSTRAINT_TOLERANCE \
+                    else "stationary"
                 break
             rho = max(rho, 2 * multiplier)
             x_next = self._accept(x, dx, smallest, inside, out, rho)

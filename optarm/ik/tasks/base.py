@@ -37,13 +37,12 @@ from numpy.typing import ArrayLike
 
 from optarm._validate import all_finite
 from optarm.errors import InputError
-from optarm.robot import built_once
-from optarm.symbolic import Frame
+from optarm.ik.tasks.model import SymbolicRobot
 
 if TYPE_CHECKING:
     from optarm.robot import Robot
 
-__all__ = ["Task", "SymbolicRobot", "symbolic_robot", "frozen"]
+__all__ = ["Task", "frozen", "built_in", "vector_target", "is_rotation", "ROTATION_TOLERANCE"]
 
 # What a task owns as numbers (parameters of the compiled code), not structure.
 _NUMBERS = frozenset({"_target", "_weight", "_tolerance", "_cache"})
@@ -61,55 +60,6 @@ def frozen(value: Any) -> Any:
     if value is None or isinstance(value, (bool, int, float, str, complex, np.generic)):
         return value
     return ("object", id(value))
-
-
-class SymbolicRobot:
-    """The robot's symbolic model as a task sees it: CasADi SX of the joint positions q.
-
-    Attributes:
-        robot: the `optarm.Robot`.
-        q: (nq,) SX symbols of the joint positions.
-    """
-
-    def __init__(self, robot: Robot):
-        self.robot = robot
-        self.q = robot.symbolic.q
-
-    def frame(self, frame: str | None = None) -> Frame:
-        """The `Frame` of a name (None: the ee frame); `FrameNotFound` lists the valid ones."""
-        return self.robot.frame(frame)
-
-    def placement(self, frame: str | None = None) -> tuple[ca.SX, ca.SX]:
-        """World rotation (3, 3) and position (3,) [m] of a frame (None: the ee frame)."""
-        return self.robot.symbolic.placement(self.robot.frame(frame))
-
-    def pose(self, frame: str | None = None) -> ca.SX:
-        """The (4, 4) homogeneous transform T_world_frame."""
-        R, p = self.placement(frame)
-        return ca.vertcat(ca.horzcat(R, p), ca.DM([[0, 0, 0, 1]]))
-
-    def jacobian(self, frame: str | None = None) -> ca.SX:
-        """Geometric Jacobian (6, nq) of a frame: [linear; angular], world axes, its origin."""
-        return self.robot.symbolic.jacobian(self.robot.frame(frame))
-
-    def com(self) -> ca.SX:
-        """Centre of mass (3,) of the moving bodies in the world [m]."""
-        model = self.robot.symbolic
-        total, weighted = 0.0, ca.SX.zeros(3)
-        for k, body in enumerate(self.robot.bodies):
-            if body.mass > 0:
-                weighted += body.mass * (model.positions[k] + model.rotations[k] @ ca.DM(body.com))
-                total += body.mass
-        if total <= 0:
-            raise InputError(f"The robot '{self.robot.name}' has no mass: it has no centre of "
-                             "mass (ik.Com).")
-        return weighted / total
-
-
-@built_once(key=lambda robot: ())
-def symbolic_robot(robot: Robot) -> SymbolicRobot:
-    """The robot's `SymbolicRobot` (one per robot)."""
-    return SymbolicRobot(robot)
 
 
 _SCALARS = {}   # 0-d read-only arrays of the usual scalar weights and tolerances (shared)
@@ -166,10 +116,11 @@ class Task(ABC):
     """Whether the task's error counts towards convergence (False for regularising tasks)."""
 
     secondary = False
-    """Whether the task only breaks the others' ties: its least squares act in the null space
-    of the other (primary) tasks' rows, so it never pulls them off their targets (the task
-    priority of Nakamura's redundancy resolution; `problem.NULLSPACE_DAMPING`). Its weight
-    ranks it among the secondary tasks."""
+    """Whether the task only breaks the others' ties. Every attempt then has two stages: the
+    weighted problem with it, then, from where that stopped, the problem without it (its
+    weight at zero, `Lowered.polish`), so the other tasks are met as if it were not there and
+    it picks, among their solutions, one near its own optimum (the weighted optimum's nearest:
+    a task priority by a vanishing weight). Its weight ranks it among the secondary tasks."""
 
     def __init__(self, target: ArrayLike, *, frame: str | None = None,
                  weight: ArrayLike = 1.0, tolerance: ArrayLike = 0.0, name: str | None = None,

@@ -10,7 +10,8 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from optarm.errors import InputError
-from optarm.ik.tasks.base import SymbolicRobot, Task, built_in, is_rotation, vector_target
+from optarm.ik.tasks.base import Task, built_in, is_rotation, vector_target
+from optarm.ik.tasks.model import SymbolicRobot
 from optarm.symbolic import log3, rpy_rates_from_omega, wrap_angle
 
 __all__ = ["Position", "Orientation", "Pose", "PositionRoll", "RelativePose", "pose_error"]

@@ -9,7 +9,8 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from optarm.errors import InputError
-from optarm.ik.tasks.base import SymbolicRobot, Task, built_in
+from optarm.ik.tasks.base import Task, built_in
+from optarm.ik.tasks.model import SymbolicRobot
 
 __all__ = ["Posture", "JointCentering", "joint_indices"]
 
@@ -64,8 +65,9 @@ class Posture(Task):
         q_posture: the postural configuration, one entry per joint of `joints` [rad, m].
         weight: w >= 0, one or one per joint.
         joints: names of the joints (None: all, in q order).
-        secondary: only break the other tasks' ties (act in their null space, `Task.secondary`)
-            instead of weighing against them (the lab's weighted posture).
+        secondary: only break the other tasks' ties (dropped for the last stage of each
+            attempt, `Task.secondary`) instead of weighing against them (the lab's weighted
+            posture, which pulls them off their targets by about w²‖e_q‖/σ).
         tolerance, name: as `Task` (default name "posture").
     """
 
