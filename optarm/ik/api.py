@@ -120,8 +120,7 @@ def solve(robot: Robot, task: Task | Sequence[Task] | Problem, q_init: ArrayLike
            time_budget, seed, error_damping, min_distance)
     key = (key, tuple(map(type, key)))   # True is not 1 here
     try:
-        prepared = None if limits is not None or collision is not None else _PREPARED.get(
-            (robot, key))
+        prepared = None if limits is not None else _PREPARED.get((robot, key, collision))
     except TypeError:   # an unhashable value (a list): validated below, never kept
         key = prepared = None
     if prepared is None or METHODS.get(method) is not prepared[0]:   # (re-registered)
@@ -133,10 +132,11 @@ def solve(robot: Robot, task: Task | Sequence[Task] | Problem, q_init: ArrayLike
                  "min_distance": min_distance}
         options = chosen.options_type.from_keywords(
             robot, _WHERE, **{k: v for k, v in given.items() if v is not None})
-        if limits is None and collision is None and key is not None and _hashable(key[0]):
+        if limits is None and key is not None and _hashable(key[0]) and (
+                collision is None or isinstance(collision, CollisionModel)):
             if len(_PREPARED) > _PREPARED_MAX:
                 _PREPARED.clear()
-            _PREPARED[robot, key] = (chosen, options)
+            _PREPARED[robot, key, collision] = (chosen, options)
     else:
         chosen, options = prepared
     chosen.check(lowered, tasks, options)

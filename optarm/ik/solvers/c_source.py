@@ -309,11 +309,16 @@ def composed_source(robot: Robot, prefix: str, code: ProblemCode,
 
 
 def python_call(prefix: str, code: ProblemCode, header: str, module: str) -> str:
-    """The C of a Python extension module `module` calling ``<symbol>_solve`` (one call)."""
-    lowered = code.lowered
+    """The C of a Python extension module `module`: one call of the problem's solve.
+
+    It calls ``<symbol>_solve``, and ``<symbol>_solve_clear`` when the problem has a collision
+    model.
+    """
+    lowered, cm = code.lowered, code.collision
     return fill(_template("ik_python.c.in"), {
         "P": prefix, "S": code.symbol, "NQ": lowered.robot.nq, "NR": lowered.rows.shape[0],
-        "NP1": max(lowered.layout.size, 1), "HEADER": header, "MODULE": module})
+        "NP1": max(lowered.layout.size, 1), "HEADER": header, "MODULE": module,
+        "CLEAR": int(cm is not None), "OBSTACLES": 0 if cm is None else len(cm.parameters)})
 
 
 def ready_code(robot: Robot, prefix: str, kind: str,

@@ -96,6 +96,7 @@ class NativeSolver:
         loaded = None if module is None else load_module(library, module)
         self._call = None if loaded is None else loaded.solve
         """The library's own Python call of the solve (None: ctypes only)."""
+        self._call_clear = getattr(loaded, "solve_clear", None)
         self._solve = getattr(self._lib, f"{symbol}_solve")
         self._solve.restype = ctypes.c_int
         self._solve.argtypes = [_P, _P, _P, ctypes.c_int, _P, _P, _P, _P, ctypes.c_int, _P, _P]
@@ -172,6 +173,11 @@ class NativeSolver:
         needed = min(options.max_iter + 2, LOG_CAP)
         if obstacles is None and self._call is not None:   # one call, its outputs made in C
             out = self._call(parameters, q_init, ctypes.addressof(options), method, needed)
+            if out is not NotImplemented:
+                return (C_STATUSES[out[0]], *out[1:])
+        elif obstacles is not None and self._call_clear is not None:
+            out = self._call_clear(parameters, obstacles, float(min_distance), q_init,
+                                   ctypes.addressof(options), needed)
             if out is not NotImplemented:
                 return (C_STATUSES[out[0]], *out[1:])
         if needed > self._log_capacity:

@@ -32,7 +32,7 @@ from optarm.errors import InputError, SolverNotFound
 from optarm.ik.limits import Box, clip_guess
 from optarm.ik.options import ConstrainedOptions
 from optarm.ik.problem import Lowered
-from optarm.ik.restarts import polished, solve_with_restarts
+from optarm.ik.restarts import Attempt, clear, polished, solve_with_restarts
 from optarm.ik.result import BatchResult, IKResult, IKWarning
 from optarm.ik.solvers import native
 from optarm.ik.solvers.base import Method
@@ -93,16 +93,47 @@ def python_attempts(robot: Robot, problem: Lowered, options: QPOptions, deadline
 
     With rows (constraints, a collision model), `RowsLoop`; else `PythonLoop` (the box
     solver's stands in for the C solver: no compiler, or it is compiled in the background).
+    Clear of collisions without constraints, each attempt is first the plain one: its solution
+    stands when it is clear and a failure to converge ends the attempt; of its solutions in
+    collision, the first, third, ... end it too (the next guess), the second, fourth, ... make
+    the attempt with the collision rows run from the same guess (as in C).
     """
     solver = options.solver or DEFAULT_SOLVER
     box = Box.of(robot, options.lower, options.upper)
-    cm = options.collision
-    if (cm is not None and cm.pairs) or problem.constrained:
-        q_fixed = np.clip(q_init, options.lower, options.upper)
-        return lambda p: RowsLoop(robot, problem, p, options, box, solver, deadline,
-                                  q_fixed).attempt
-    return lambda p: PythonLoop(robot, problem, p, options, box, solver, deadline,
-                                compiled=solver != BOX).attempt
+    cm = options.collision if options.collision is not None and options.collision.pairs \
+        else None
+    q_fixed = np.clip(q_init, options.lower, options.upper)
+
+    def plain(p: np.ndarray):
+        return PythonLoop(robot, problem, p, options, box, solver, deadline,
+                          compiled=solver != BOX).attempt
+
+    def rows(p: np.ndarray):
+        return RowsLoop(robot, problem, p, options, box, solver, deadline, q_fixed).attempt
+
+    if cm is None:
+        return rows if problem.constrained else plain
+    if problem.constrained:
+        return rows
+
+    tries = 0   # plain solutions in collision so far
+
+    def plain_first(p: np.ndarray):
+        def attempt(guess: np.ndarray) -> Attempt:
+            nonlocal tries
+            first = plain(p)(guess)
+            if first.status != "converged" or clear(cm, problem.full(first.q, q_fixed),
+                                                    options.min_distance):
+                return first
+            tries += 1
+            if tries % 2 == 1:   # every other time the next guess, not the rows
+                first.status = "in_collision"
+                return first
+            out = rows(p)(guess)
+            out.iterations += first.iterations
+            return out
+        return attempt
+    return plain_first
 
 
 C_DEFAULTS = tuple(sorted(native.option_defaults(QPOptions).items()))
@@ -152,14 +183,18 @@ class Prepared:
 
     Attributes:
         solver: the `NativeSolver`; options: its C options; lower, upper: the limits as
-            lists (the guess's check).
+            lists (the guess's check); obstacles: () or the collision model's parameters and
+            the clearance (`NativeSolver.solve`'s last arguments).
     """
 
-    def __init__(self, solver: native.NativeSolver, options: QPOptions):
+    def __init__(self, solver: native.NativeSolver, options: QPOptions,
+                 collision: CollisionModel | None):
         self.solver, self.source = solver, options
         self.options = solver.options(options, options.lower, options.upper, options.restarts,
                                       options.time_budget, options.seed)
         self.lower, self.upper = options.lower.tolist(), options.upper.tolist()
+        self.obstacles = () if collision is None else (collision.parameters,
+                                                       options.min_distance)
 
     def inside(self, q: np.ndarray) -> bool:
         """Whether q is within the limits (then no clipping warning is due)."""
@@ -187,10 +222,13 @@ class SequentialQP(Method):
         """Iterate from the clipped guess, then restart while it fails."""
         start = time.perf_counter()
         prepared = self._prepared.get(problem)
-        if prepared is not None and prepared.source is options:   # the usual, short way
+        if prepared is not None and prepared.source is options and (
+                not prepared.obstacles   # (or the same obstacles: they may be replaced)
+                or prepared.obstacles[0] is options.collision.parameters):   # the short way
             if not prepared.inside(q_init):
                 clip_guess(robot, q_init, options.lower, options.upper, "ik.solve")
-            out = prepared.solver.solve(parameters, q_init, prepared.options, native.SQP)
+            out = prepared.solver.solve(parameters, q_init, prepared.options, native.SQP,
+                                        *prepared.obstacles)
             return from_outcome(out, self.name, start, problem)
         solver = options.solver or DEFAULT_SOLVER
         if solver != BOX and solver not in available_solvers():
@@ -201,12 +239,8 @@ class SequentialQP(Method):
             solver == BOX and native.available_for(robot)) else None
         if c is not None:   # the whole solve in C (clear of the collisions with a model)
             clip_guess(robot, q_init, options.lower, options.upper, "ik.solve")
-            clear = () if cm is None else (cm.parameters, options.min_distance)
-            out = c.solve(parameters, q_init, c.options(
-                options, options.lower, options.upper, options.restarts, options.time_budget,
-                options.seed), native.SQP, *clear)
-            if cm is None:
-                self._prepared[problem] = Prepared(c, options)
+            prepared = self._prepared[problem] = Prepared(c, options, cm)
+            out = c.solve(parameters, q_init, prepared.options, native.SQP, *prepared.obstacles)
             return from_outcome(out, self.name, start, problem)
         if problem.parts and cm is None:   # independent groups, one after the other
             return self.solve_parts(robot, problem, parameters, q_init, options)
