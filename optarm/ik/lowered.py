@@ -2,8 +2,8 @@
 
 `Lowered` holds the problem's expressions on the robot's symbolic model (the residual of its
 tasks and its Jacobian, the goal error, the constraint rows), the joints that matter, the
-`Layout` of its parameter vector, the digest that keys everything compiled from it, and, for
-a problem whose items share no joint across groups, its `Part` s.
+`~optarm.ik.layout.Layout` of its parameter vector, the digest that keys everything compiled
+from it, and, for a problem whose items share no joint across groups, its `Part` s.
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING
 import casadi as ca
 import numpy as np
 
-from optarm.ik.layout import Layout
+import optarm.ik.layout
 from optarm.ik.tasks import Task
 
 if TYPE_CHECKING:
@@ -67,14 +67,14 @@ class Lowered:
         robot: the robot; items: the tasks, then the constraints (`Item`).
         active: (n,) indices of the joints that move any of the problem's frames (or that a
             joint task names), in q order; the others keep their given values.
-        layout: the parameter vector's `Layout`.
+        layout: the parameter vector's `~optarm.ik.layout.Layout`.
         x: (n,) SX of the active joints (entries of robot.symbolic.q); p: the parameter vector.
         residual: (m,) r = w ⊙ dz(e) of the tasks; residual_jacobian: (m, n) ∂r/∂x.
         error: ‖dz(e)‖ over the goal tasks' rows of non-zero weight (the convergence test).
         rows: every raw error row (tasks, then constraints): res.task_errors.
         c, c_jacobian, c_tolerance: the constraints' rows (mc,), (mc, n) and tolerances.
-        violation: max(0, |c| − tolerance) over the constraint rows.
-        infeasibility: Σ max(0, |c| − tolerance): the constraints' part of the merit function.
+        violation: max(0, abs(c) − tolerance) over the constraint rows.
+        infeasibility: Σ max(0, abs(c) − tolerance): the constraints' part of the merit function.
         digest: a hash of the expressions (the key of everything compiled from them).
         parts: when its items fall into groups that share no joint (two arms of a tree), one
             `Part` per group, solved one after the other (each with its own restarts); empty
@@ -88,7 +88,7 @@ class Lowered:
     robot: Robot
     items: tuple[Item, ...]
     active: tuple[int, ...]
-    layout: Layout
+    layout: optarm.ik.layout.Layout   # (qualified: the API reference has two Layouts)
     x: ca.SX
     p: ca.SX
     residual: ca.SX

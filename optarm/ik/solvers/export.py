@@ -11,7 +11,6 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import casadi as ca
 from numpy.typing import ArrayLike
@@ -41,9 +40,7 @@ from optarm.ik.solvers.c_source import (
     ready_source,
 )
 from optarm.ik.solvers.qp import C_DEFAULTS, QPOptions, from_outcome
-
-if TYPE_CHECKING:
-    from optarm.robot import Robot
+from optarm.robot import Robot  # (at run time: the API reference resolves the annotations)
 
 __all__ = ["generate_ready", "bind_ready", "generate_problem", "bind_problem", "readme"]
 

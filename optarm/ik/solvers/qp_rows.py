@@ -57,7 +57,7 @@ search cannot accept then ends the attempt as stationary, not as a failed line s
 
 
 def convexified(H: np.ndarray) -> np.ndarray:
-    """H made positive definite as the C driver does: 1e-8·(1 + max |H_jj|)·10^k I added."""
+    """H made positive definite as the C driver does: 1e-8·(1 + max abs(H_jj))·10^k I added."""
     H = H.copy()
     scale, shift = float(np.abs(np.diag(H)).max(initial=0.0)), 0.0
     for _ in range(21):

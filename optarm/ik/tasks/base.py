@@ -282,10 +282,10 @@ class Task(ABC):
         """A vector whose norm is the (one-row, >= 0) error, for the least squares of a task.
 
         None (the default): the least squares use the error rows themselves. A task whose
-        error is a distance or an angle — zero at a kink, like |x| — returns the vector whose
+        error is a distance or an angle — zero at a kink, like abs(x) — returns the vector whose
         length it is (the rotation vector of an angle): least squares on a kinked residual
         zig-zag around the kink as soon as another task pulls, on the vector they converge.
-        The dead zone of a tolerance t then shrinks the vector's length to max(|e| − t, 0).
+        The dead zone of a tolerance t then shrinks the vector's length to max(abs(e) − t, 0).
         """
         return None
 
@@ -346,7 +346,7 @@ def vector_target(task: Task, value: ArrayLike, size: int, what: str,
 
 
 ROTATION_TOLERANCE = 1e-6
-"""Largest |R Rᵀ − I| entry (and |det R − 1|) of a rotation target."""
+"""Largest entry of abs(R Rᵀ − I) (and abs(det R − 1)) of a rotation target."""
 
 
 def is_rotation(R: np.ndarray) -> bool:
