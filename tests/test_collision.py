@@ -310,29 +310,39 @@ def test_the_c_solver_clear_of_collisions_follows_the_python_loop():
     from optarm.ik.problem import lower
     from optarm.ik.solvers.qp import c_solver
 
-    robot = cached_robot("panda")
+    robot = cached_robot("ur5")   # a third of its plain solutions are in collision
     cm = CollisionModel(robot, obstacles=[OBSTACLE])
-    targets = _clear_targets(cm, 8, seed=11)
-    task = ik.Pose(targets[0][0])
+    candidates = _clear_targets(cm, 80, seed=11)
+    task = ik.Pose(candidates[0][0])
     problem = lower(robot, (task,))
     c_solver(robot, problem, wait=True, collision=cm)   # built now, not in the background
     wait_for_builds()
     assert c_solver(robot, problem, wait=False, collision=cm) is not None
-    for T, guess in targets:
+    # the plain attempt comes first: the targets whose plain solution is in collision are the
+    # ones that compare the rows loops; four of them and four others
+    colliding, clear = [], []
+    for T, guess in candidates:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", ik.IKWarning)
+            blind = ik.solve(robot, ik.Pose(T), guess, method="qp", restarts=0, max_iter=60)
+        hit = blind.converged and cm.distances(blind.q).min() < MIN_DISTANCE - 1e-6
+        (colliding if hit else clear).append((T, guess))
+    assert len(colliding) >= 4
+    for T, guess in colliding[:4] + clear[:4]:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", ik.IKWarning)
             in_c = ik.solve(robot, ik.Pose(T), guess, method="qp", collision=cm,
                             min_distance=MIN_DISTANCE, restarts=0, max_iter=60)
+            # daqp: an exact active set, as C's (proxqp fails some of these QPs)
             in_python = ik.solve(robot, ik.Pose(T), guess, method="qp", collision=cm,
                                  min_distance=MIN_DISTANCE, restarts=0, max_iter=60,
-                                 solver="proxqp")
+                                 solver="daqp")
         assert in_c.status == in_python.status
-        # the same iterates, to the accuracy of proxqp's steps (its KKT residual 1e-12 over
-        # the damped Hessian's smallest eigenvalue, ~1e-8 on the redundant Panda): the task
-        # errors agree to the stopping tolerance 1e-6
+        # the same iterates, to the accuracy of the backend's steps: the task errors agree to
+        # the stopping tolerance 1e-6
         n = min(len(in_c.errors), len(in_python.errors), 10)
         np.testing.assert_allclose(in_c.errors[:n], in_python.errors[:n], rtol=1e-6, atol=1e-6)
-        if in_c.converged:   # q may drift along the redundant Panda's self-motion: compare poses
+        if in_c.converged:
             assert cm.distances(in_c.q).min() >= MIN_DISTANCE - 1e-6
             np.testing.assert_allclose(robot.fk(in_c.q), robot.fk(in_python.q), atol=1e-5)
     # the obstacles are an input: moved, the same library answers for the new placement

@@ -131,8 +131,11 @@ def test_constraints_hold_whenever_converged(method, options):
             assert abs(angle[0]) <= 0.05 + CONSTRAINT_TOLERANCE
             assert abs(height[2]) <= 0.1 + CONSTRAINT_TOLERANCE
             assert np.abs(robot.fk(res.q)[:3, 3] - T[:3, 3]).max() < 1e-4
-        else:
-            assert res.status in ik.STATUSES
+        else:   # an honest status: something is really not met
+            angle, height = res.constraint_errors
+            missed = (abs(angle[0]) > 0.05 + CONSTRAINT_TOLERANCE
+                      or abs(height[2]) > 0.1 + CONSTRAINT_TOLERANCE or res.error > 1e-4)
+            assert res.status != "converged" and missed
     assert held >= 20
 
 
@@ -256,6 +259,8 @@ def test_contradicting_constraints_are_infeasible_not_converged():
         res = _quiet(robot, ik.Position([0.3, 0.2, 0.3]), np.zeros(6), method,
                      constraints=constraints, restarts=2)
         assert not res.converged and res.status in ("infeasible", "max_iter", "solver_failed")
+        # the forearm cannot be at 0.3 and 0.5 m at once: a row misses by 0.1 m or more
+        assert max(abs(c[2]) for c in res.constraint_errors) >= 0.1 - 1e-9
 
 
 def _two_hands(robot, rng, count):
@@ -322,3 +327,37 @@ def test_the_codegen_cli_exports_a_problem_file_that_builds_under_werror(tmp_pat
     assert main(["codegen", "ur5", "--problem", str(problem), "--functions", "fk", "--out",
                  str(tmp_path / "b")]) == 2   # one or the other
     assert "takes --functions or --problem, not both" in capsys.readouterr().err
+
+
+def _with_collision(robot):
+    from optarm.collision import CollisionModel, Sphere
+
+    return CollisionModel(robot, obstacles=[Sphere([0.45, 0.0, 0.45], 0.1)])
+
+
+@pytest.mark.parametrize("case", ["secondary+constrained", "collision", "secondary+collision",
+                                  "parts+secondary"])
+def test_exported_problems_of_every_flag_combination_build_under_werror(case, tmp_path):
+    import subprocess
+
+    from optarm.compile import compiler
+
+    name = "baxter" if case.startswith("parts") else "ur5"
+    robot = cached_robot(name)
+    rest = robot.mid_limits
+    if case.startswith("parts"):
+        tasks = [ik.Pose(robot.fk(rest, "left_gripper"), frame="left_gripper"),
+                 ik.Pose(robot.fk(rest, "right_gripper"), frame="right_gripper"),
+                 ik.Posture(rest[:1], 1e-3, joints=robot.joint_names[:1], secondary=True)]
+        problem, collision = ik.Problem(tasks), None
+    else:
+        T = robot.fk(rest)
+        tasks = [ik.Pose(T)] + ([ik.Posture(rest, 1e-3, secondary=True)]
+                                if "secondary" in case else [])
+        constraints = [ik.Axis(None, [0, 0, 1], T[:3, 2], tolerance=0.1)] \
+            if "constrained" in case else []
+        problem = ik.Problem(tasks, constraints)
+        collision = _with_collision(robot) if "collision" in case else None
+    code = codegen.generate(robot, problem, tmp_path, prefix="flags", collision=collision)
+    subprocess.run([compiler(), "-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-c",
+                    str(code.source), "-o", str(tmp_path / "flags.o")], check=True)

@@ -213,6 +213,26 @@ def test_compiled_and_python_paths_agree(monkeypatch):
     assert same >= 10  # the box QPs differ in rounding only; a rare iterate may branch off
 
 
+def test_the_two_stages_of_a_secondary_task_agree_in_c_and_in_python(monkeypatch):
+    """`restarts.polished` (Python) and ``attempt_any`` (C): the same stages, seeds, results."""
+    rng = np.random.default_rng(13)
+    compiled = cached_robot("panda")
+    monkeypatch.setenv("OPTARM_JIT", "0")
+    interpreted = optarm.load_robot("panda")
+    rest = compiled.mid_limits
+    same = 0
+    for k, task in enumerate(_tasks(compiled, "pose", random_q(compiled, rng, 10))):
+        tasks = [task, ik.Posture(rest, 1e-3, secondary=True)]
+        a = _quiet_solve(interpreted, tasks, rest, method="qp", seed=k, error_tol=1e-7)
+        monkeypatch.delenv("OPTARM_JIT")
+        b = _quiet_solve(compiled, tasks, rest, method="qp", seed=k, error_tol=1e-7)
+        monkeypatch.setenv("OPTARM_JIT", "0")
+        assert a.converged and b.converged
+        same += (a.restarts, a.iterations) == (b.restarts, b.iterations) and np.abs(
+            a.q - b.q).max() < 1e-8
+    assert same >= 8  # the box QPs differ in rounding only; a rare iterate may branch off
+
+
 def test_bad_inputs_in_c_give_a_status_and_leave_q_out_alone(tmp_path):
     robot = cached_robot("ur5")
     _, lib = _export(robot, tmp_path, prefix="bad")
@@ -299,3 +319,26 @@ def test_codegen_cli_exports_the_solver(tmp_path, capsys):
     assert "ur5_ik_pose, ur5_ik_position" in capsys.readouterr().out
     subprocess.run([compiler(), *C_FLAGS, "-c", str(tmp_path / "ur5.c"), "-o",
                     str(tmp_path / "ur5.o")], check=True)
+
+
+def test_the_python_call_compiled_with_a_solver_builds_under_werror(tmp_path):
+    """The CPython extension beside each C solver (``ik_python.c.in``): warnings as errors."""
+    import subprocess
+    import sysconfig
+
+    from optarm.collision import CollisionModel, Sphere
+    from optarm.compile import compiler
+    from optarm.ik.problem import lower
+    from optarm.ik.solvers.qp import c_solver
+
+    robot = cached_robot("ur5")
+    cm = CollisionModel(robot, obstacles=[Sphere([0.45, 0.0, 0.45], 0.1)])
+    problem = lower(robot, (ik.Pose(robot.fk(robot.mid_limits)),))
+    for collision in (None, cm):
+        solver = c_solver(robot, problem, wait=True, collision=collision)
+        folder = solver.library.parent
+        (source,) = folder.glob("_optarm_*.c")
+        subprocess.run([compiler(), "-std=c99", "-O2", "-Wall", "-Wextra", "-Werror",
+                        f"-I{sysconfig.get_paths()['include']}", f"-I{np.get_include()}",
+                        f"-I{folder}", "-c", str(source), "-o", str(tmp_path / "check.o")],
+                       check=True)

@@ -267,3 +267,54 @@ def test_a_look_at_task_with_a_posture_converges_on_every_method():
                 ("gauss-newton", {"line_search": True}))]
     assert all(r.converged and r.iterations <= 20 for r in results)
     assert max(np.abs(r.q - results[1].q).max() for r in results) < 1e-4
+
+
+def _every_built_in_task(robot):
+    T = robot.fk(robot.mid_limits)
+    return [ik.Position(T[:3, 3]), ik.Orientation(T[:3, :3]), ik.Pose(T),
+            ik.PositionRoll([*T[:3, 3], 0.1]), ik.RelativePose(np.eye(4), frame=robot.ee_frame,
+                                                               relative_to="base_link"),
+            ik.Axis(None, [0, 0, 1], [0, 0, -1]), ik.LookAt(None, [0.5, 0, 0]),
+            ik.Com([0, 0, 0.3]), ik.Posture(robot.mid_limits),
+            ik.JointCentering(joints=[robot.joint_names[0]], secondary=True)]
+
+
+def test_built_in_tasks_set_only_their_declared_attributes():
+    from optarm.ik.tasks.base import _NUMBERS, _STRUCTURE  # the registry under test
+
+    for task in _every_built_in_task(cached_robot("ur5")):
+        undeclared = set(vars(task)) - set(_STRUCTURE[type(task)]) - _NUMBERS
+        assert not undeclared, (type(task).__name__, undeclared)
+
+
+def test_an_attribute_set_on_a_task_from_outside_is_part_of_its_structure():
+    robot = cached_robot("ur5")
+    plain = ik.Posture(robot.mid_limits)
+    marked = ik.Posture(robot.mid_limits)
+    marked.goal = True   # not a constructor argument: the fingerprint still sees it
+    assert plain.fingerprint() != marked.fingerprint()
+    assert plain.fingerprint() == ik.Posture(robot.mid_limits + 0.1).fingerprint()
+
+
+def test_task_names_never_give_two_fields_one_name():
+    from optarm.ik.problem import lower
+
+    robot = cached_robot("ur5")
+    p = robot.fk(robot.mid_limits)[:3, 3]
+    problem = lower(robot, (ik.Position(p), ik.Position(p),
+                            ik.Position(p, name="ee_link_position_2")))
+    names = [f.name for f in problem.layout.fields]
+    assert len(names) == len(set(names)) and "ee_link_position_2" in names
+    with pytest.raises(optarm.InputError, match="a_weight"):
+        lower(robot, (ik.Position(p, name="a"), ik.Position(p, name="a_weight")))
+
+
+def test_the_rotation_residual_has_the_angle_next_to_opposite_directions():
+    from optarm.ik.tasks.directions import rotation_between
+
+    u, d = ca.SX.sym("u", 3), ca.SX.sym("d", 3)
+    f = ca.Function("f", [u, d], [rotation_between(u, d)])
+    for tilt in (1e-8, 1e-6, 1e-3, 0.1):
+        v = np.array([tilt, 0.0, -1.0]) / np.hypot(tilt, 1.0)
+        angle = np.pi - np.arctan(tilt)   # (arccos of v_z is inexact next to -1)
+        assert abs(np.linalg.norm(np.array(f([0, 0, 1], v)).ravel()) - angle) < 1e-9

@@ -15,7 +15,7 @@ import numpy as np
 
 from optarm.errors import InputError
 
-__all__ = ["Field", "Layout", "CHECKS"]
+__all__ = ["Field", "Layout", "CHECKS", "c_literal"]
 
 CHECKS = {
     "finite": "finite numbers",
@@ -103,7 +103,7 @@ class Layout:
         lines = []
         for f in self.fields:
             for k in range(f.size):
-                lines.append(f"  {name}.{f.name}[{k}] = {_literal(vector[f.offset + k])};")
+                lines.append(f"  {name}.{f.name}[{k}] = {c_literal(vector[f.offset + k])};")
         return "\n".join(lines)
 
     def c_check(self, vector: str, helpers: str) -> str:
@@ -130,7 +130,8 @@ class Layout:
                          for f in self.fields)
 
 
-def _literal(x: float) -> str:
+def c_literal(x: float) -> str:
+    """A number as a C literal (±HUGE_VAL for ±inf)."""
     if x == np.inf:
         return "HUGE_VAL"
     if x == -np.inf:

@@ -66,7 +66,8 @@ class Lowered:
     Attributes:
         robot: the robot; items: the tasks, then the constraints (`Item`).
         active: (n,) indices of the joints that move any of the problem's frames (or that a
-            joint task names), in q order; the others keep their given values.
+            joint task names), in q order; the others keep their given values (clipped into the
+            limits by the constrained methods).
         layout: the parameter vector's `~optarm.ik.layout.Layout`.
         x: (n,) SX of the active joints (entries of robot.symbolic.q); p: the parameter vector.
         residual: (m,) r = w ⊙ dz(e) of the tasks; residual_jacobian: (m, n) ∂r/∂x.

@@ -156,12 +156,39 @@ def _expressions(model, task: Task, target: ca.SX) -> tuple[ca.SX, ca.SX, ca.SX 
     return e, J, v
 
 
-def _unique(names: list[str]) -> list[str]:
-    out, seen = [], {}
-    for name in names:
-        base = c_name(name)
-        seen[base] = seen.get(base, 0) + 1
-        out.append(base if seen[base] == 1 else f"{base}_{seen[base]}")
+def _fields_of(name: str) -> tuple[str, str, str]:
+    return name, f"{name}_weight", f"{name}_tolerance"
+
+
+def _names(tasks: list[Task], robot: Robot) -> list[str]:
+    """Each item's C name: the one it was given, else its default made unique (_2, _3, ...).
+
+    Its fields are named <name>, <name>_weight and <name>_tolerance, and no two items' fields
+    may share a name: given names are kept (two that clash are an `InputError` naming both
+    tasks), defaults step aside.
+    """
+    taken: dict[str, Task] = {}
+    for task in tasks:
+        if task.name is None:
+            continue
+        name = c_name(task.name)
+        clash = [taken[f] for f in _fields_of(name) if f in taken]
+        if clash:
+            raise InputError(f"The name {task.name!r} of {task!r} gives fields of the same "
+                             f"names as those of {clash[0]!r} in one problem; give it another.")
+        taken.update(dict.fromkeys(_fields_of(name), task))
+    out = []
+    for task in tasks:
+        if task.name is not None:
+            out.append(c_name(task.name))
+            continue
+        base = c_name(task.default_name(robot))
+        name, k = base, 1
+        while any(f in taken for f in _fields_of(name)):
+            k += 1
+            name = f"{base}_{k}"
+        out.append(name)
+        taken.update(dict.fromkeys(_fields_of(name), task))
     return out
 
 
@@ -287,7 +314,7 @@ def _lower(robot: Robot, tasks: tuple[Task, ...], constraints: tuple[Task, ...])
     for task in everything:
         for frame in task.frames():
             robot.frame(frame)
-    names = _unique([t.default_name(robot) for t in everything])
+    names = _names(everything, robot)
     built, symbols, fields = _built(model, everything, names, len(tasks))
     p = ca.vertcat(*symbols) if symbols else ca.SX(0, 1)
     everything_rows = ca.vertcat(*[b[4] for b in built])

@@ -25,6 +25,7 @@ import numpy as np
 from optarm.collision import CollisionModel
 from optarm.compile import renamed
 from optarm.ik.kernels import cost_function, eval_function
+from optarm.ik.layout import c_literal
 from optarm.ik.limits import PERIODIC_SLACK
 from optarm.ik.line_search import ALPHA_MIN
 from optarm.ik.options import IKOptions
@@ -75,10 +76,6 @@ def fill(template: str, values: dict[str, object]) -> str:
 
 def _template(name: str) -> str:
     return (TEMPLATES / name).read_text()
-
-
-def _literal(x: float) -> str:
-    return "HUGE_VAL" if x == np.inf else "-HUGE_VAL" if x == -np.inf else repr(float(x))
 
 
 def slots(alias: str, f: ca.Function) -> dict[str, object]:
@@ -154,7 +151,8 @@ def common_source(robot: Robot, prefix: str, defaults: dict[str, object],
                   codes: list[ProblemCode]) -> tuple[str, str]:
     """What the problems `codes` of a file share: (source, header).
 
-    Only the helpers they use are written (the C builds with -Wall -Wextra -Werror).
+    Only the helpers they use are written (the exported C builds with -Wall -Wextra -Werror;
+    so does the extension of `python_call`, with Python's headers).
     """
     codes = [leaf for c in codes for leaf in c.leaves]
     checks = {f.check for c in codes for f in c.lowered.layout.fields if f.size}
@@ -163,8 +161,8 @@ def common_source(robot: Robot, prefix: str, defaults: dict[str, object],
     values = {
         "P": prefix, "PU": prefix.upper(), "ROBOT": robot.name, "NQ": robot.nq,
         "ANGULAR": ", ".join("0" if k == "prismatic" else "1" for k in robot.joint_types),
-        "LOWER": ", ".join(_literal(x) for x in robot.lower),
-        "UPPER": ", ".join(_literal(x) for x in robot.upper),
+        "LOWER": ", ".join(c_literal(x) for x in robot.lower),
+        "UPPER": ", ".join(c_literal(x) for x in robot.upper),
         "TOLERANCE": repr(float(defaults["tol"])),
         "ERROR_TOLERANCE": repr(float(defaults["error_tol"])),
         "MAX_ITER": int(defaults["max_iter"]), "RESTARTS": int(defaults.get("restarts", 0)),
@@ -271,7 +269,7 @@ def ready_source(robot: Robot, prefix: str, kind: str, code: ProblemCode) -> tup
     values = {"P": prefix, "PU": prefix.upper(), "S": code.symbol, "KIND": kind,
               "NQ": robot.nq, "NP1": max(lowered.layout.size, 1), "TARGET_SIZE": size,
               "TARGET_OFFSET": target.offset, "TASK_DOC": doc,
-              "DEFAULTS": ", ".join(_literal(x) for x in defaults)}
+              "DEFAULTS": ", ".join(c_literal(x) for x in defaults)}
     return fill(_template("ik_ready.c.in"), values), fill(_template("ik_ready_header.h.in"),
                                                            values)
 
@@ -295,7 +293,7 @@ def composed_source(robot: Robot, prefix: str, code: ProblemCode,
                  "obstacles (per sphere x, y, z, r; capsule a, b, r; plane n, offset) */\n"
                  "  double min_distance;  /* the clearance kept from collisions [m] */\n")
         struct = struct.replace(f"}} {prefix}_params;", f"{extra}}} {prefix}_params;")
-        defaults += "".join(f"\n  p.obstacles[{k}] = {_literal(x)};"
+        defaults += "".join(f"\n  p.obstacles[{k}] = {c_literal(x)};"
                             for k, x in enumerate(cm.parameters))
         defaults += f"\n  p.min_distance = {0.0!r};"
         call = (f"  return {code.symbol}_solve_clear(v, params->obstacles, params->min_distance, "

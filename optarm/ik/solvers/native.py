@@ -91,6 +91,10 @@ class NativeSolver:
     def __init__(self, robot: Robot, lowered: Lowered, library: Path, symbol: str,
                  module: str | None = None):
         self.nq, self.np = robot.nq, lowered.layout.size
+        parts = lowered.parts or ()
+        self._log_factor = max(1, len(parts)) * (2 if lowered.polish or any(
+            part.problem.polish for part in parts) else 1)
+        """Logged runs of `max_iter` iterations a solve may hold: parts × stages."""
         self.library = library
         self._lib = ctypes.CDLL(str(library))
         loaded = None if module is None else load_module(library, module)
@@ -170,7 +174,7 @@ class NativeSolver:
 
         Returns (status, q, iterations, restarts, error, solve_time, errors, gradients, rows).
         """
-        needed = min(options.max_iter + 2, LOG_CAP)
+        needed = min((options.max_iter + 2) * self._log_factor, LOG_CAP)
         if obstacles is None and self._call is not None:   # one call, its outputs made in C
             out = self._call(parameters, q_init, ctypes.addressof(options), method, needed)
             if out is not NotImplemented:
@@ -258,8 +262,10 @@ class _Slot:
     """A solver that is built, or being built in the background (`optarm.compile.background`)."""
 
     def __init__(self, robot: Robot, lowered: Lowered, library: Path | None,
-                 build: Build | None, module: str | None):
+                 build: Build | None, module: str | None, collision: CollisionModel | None):
         self.robot, self.lowered, self.module = robot, lowered, module
+        # the slot is keyed by id(collision.function): holding it keeps that id its own
+        self.distance_function = None if collision is None else collision.function
         self.build = build
         self.solver = None if library is None else NativeSolver(robot, lowered, library, SYMBOL,
                                                                  module)
@@ -276,7 +282,8 @@ class _Slot:
 
 def _slot_key(robot, lowered, defaults, collision):
     return (lowered.digest, defaults,
-            None if collision is None else id(collision.function))   # shared by its moves
+            None if collision is None else id(collision.function))   # shared by its moves;
+    # the slot holds the function, so no other function can take its id while it is cached
 
 
 @built_once(key=_slot_key)
@@ -301,8 +308,8 @@ def _slot(robot: Robot, lowered: Lowered, defaults: tuple[tuple[str, object], ..
 
     if in_background(code.functions):
         return _Slot(robot, lowered, None, submit(("ik", id(robot), name, defaults), label,
-                                                  build), module)
-    return _Slot(robot, lowered, build(), None, module)
+                                                  build), module, collision)
+    return _Slot(robot, lowered, build(), None, module, collision)
 
 
 def native_solver(robot: Robot, lowered: Lowered, defaults: tuple[tuple[str, object], ...],

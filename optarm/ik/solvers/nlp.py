@@ -99,7 +99,7 @@ def build_nlp(robot: Robot, lowered: Lowered, solver: str = DEFAULT_SOLVER,
 
 def _nlp_key(robot, lowered, solver, tol, max_iter, distances):
     return (lowered.digest, solver, tol, max_iter,
-            None if distances is None else id(distances))   # the cache keeps it alive
+            None if distances is None else id(distances))   # the solver holds it (below)
 
 
 @built_once(key=_nlp_key)
@@ -116,8 +116,10 @@ def _nlp(robot: Robot, lowered: Lowered, solver: str, tol: float, max_iter: int,
                          for k in range(robot.nq)])
         nlp["p"] = ca.vertcat(nlp["p"], obstacles)
         nlp["g"] = ca.vertcat(nlp["g"], distances(q, obstacles))
-    return ca.nlpsol(f"ik_nlp_{lowered.digest[:16]}", solver, nlp,
-                     SOLVERS[solver](tol, max_iter))
+    out = ca.nlpsol(f"ik_nlp_{lowered.digest[:16]}", solver, nlp,
+                    SOLVERS[solver](tol, max_iter))
+    out.distances = distances   # keyed by its id: holding it keeps the id its own
+    return out
 
 
 def constraint_bounds(lowered: Lowered, parameters: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -93,10 +93,11 @@ def python_attempts(robot: Robot, problem: Lowered, options: QPOptions, deadline
 
     With rows (constraints, a collision model), `RowsLoop`; else `PythonLoop` (the box
     solver's stands in for the C solver: no compiler, or it is compiled in the background).
-    Clear of collisions without constraints, each attempt is first the plain one: its solution
-    stands when it is clear and a failure to converge ends the attempt; of its solutions in
-    collision, the first, third, ... end it too (the next guess), the second, fourth, ... make
-    the attempt with the collision rows run from the same guess (as in C).
+    Clear of collisions without constraints (nor secondary tasks), each attempt is first the
+    plain one: its solution stands when it is clear and a failure to converge ends the
+    attempt; of its solutions in collision, the first, third, ... end the attempt too (the
+    next guess) unless no attempt follows, the others make the attempt with the collision rows
+    run from the same guess (as in C).
     """
     solver = options.solver or DEFAULT_SOLVER
     box = Box.of(robot, options.lower, options.upper)
@@ -113,22 +114,25 @@ def python_attempts(robot: Robot, problem: Lowered, options: QPOptions, deadline
 
     if cm is None:
         return rows if problem.constrained else plain
-    if problem.constrained:
+    if problem.constrained or problem.polish:
         return rows
-
-    tries = 0   # plain solutions in collision so far
+    attempts = tries = 0   # attempts so far; plain solutions in collision so far
 
     def plain_first(p: np.ndarray):
         def attempt(guess: np.ndarray) -> Attempt:
-            nonlocal tries
+            nonlocal attempts, tries
+            last = attempts >= options.restarts or time.perf_counter() >= deadline
+            attempts += 1
             first = plain(p)(guess)
             if first.status != "converged" or clear(cm, problem.full(first.q, q_fixed),
                                                     options.min_distance):
                 return first
-            tries += 1
-            if tries % 2 == 1:   # every other time the next guess, not the rows
-                first.status = "in_collision"
-                return first
+            if not last:
+                skip = tries % 2 == 0   # every other time the next guess, not the rows
+                tries += 1
+                if skip:
+                    first.status = "in_collision"
+                    return first
             out = rows(p)(guess)
             out.iterations += first.iterations
             return out

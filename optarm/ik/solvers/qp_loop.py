@@ -164,15 +164,14 @@ class QPIteration:
     """What every Python loop of "qp" shares: the backend, the bounds, the bound evaluator.
 
     Attributes:
-        qpsolvers: the qpsolvers module; backend, backend_options: the backend of the QPs the
-            box solver leaves unsolved (or the one named) and its options.
+        backend, backend_options: the backend of the QPs the box solver leaves unsolved (or
+            the one named) and its options (qpsolvers is imported when one is solved).
         lb, ub: the solver's bounds of the active joints; ev: `qp_evaluator` with the
             parameters' and options' inputs set.
     """
 
     def __init__(self, robot: Robot, lowered: Lowered, parameters: np.ndarray,
                  options: QPOptions, box: Box, solver: str, compiled: bool):
-        self.qpsolvers = qpsolvers_module()
         self.backend = BACKEND if solver == BOX else solver
         self.backend_options = backend_options(self.backend)
         active = list(lowered.active)
@@ -197,11 +196,11 @@ class QPIteration:
             from scipy.sparse import csc_matrix
 
             H = csc_matrix(H)
-        problem = self.qpsolvers.Problem(
+        qpsolvers = qpsolvers_module()   # needed only here (the box solver's fallback)
+        problem = qpsolvers.Problem(
             H, g, lb=np.maximum(self.lb - x, -INFINITE_BOUND),
             ub=np.minimum(self.ub - x, INFINITE_BOUND), **rows)
-        return self.qpsolvers.solve_problem(problem, solver=self.backend,
-                                            **self.backend_options)
+        return qpsolvers.solve_problem(problem, solver=self.backend, **self.backend_options)
 
 
 @built_once(key=lambda robot, lowered, line_search, compiled: (lowered.digest, line_search,

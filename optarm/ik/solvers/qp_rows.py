@@ -56,8 +56,11 @@ NOISE = 1e-14
 search cannot accept then ends the attempt as stationary, not as a failed line search."""
 
 
-def convexified(H: np.ndarray) -> np.ndarray:
-    """H made positive definite as the C driver does: 1e-8·(1 + max abs(H_jj))·10^k I added."""
+def convexified(H: np.ndarray) -> np.ndarray | None:
+    """H made positive definite as the C driver does: 1e-8·(1 + max abs(H_jj))·10^k I added.
+
+    None when 20 such shifts do not make it so (the C driver then reports "solver_failed").
+    """
     H = H.copy()
     scale, shift = float(np.abs(np.diag(H)).max(initial=0.0)), 0.0
     for _ in range(21):
@@ -68,7 +71,7 @@ def convexified(H: np.ndarray) -> np.ndarray:
             step = 1e-8 * (1 + scale) if shift == 0 else 9 * shift
             shift += step
             H[np.diag_indices_from(H)] += step
-    return H
+    return None
 
 
 class RowsLoop(QPIteration):
@@ -150,6 +153,8 @@ class RowsLoop(QPIteration):
             return Jv.T @ np.linalg.solve(Jv @ Jv.T + ESCAPE_DAMPING * np.eye(len(gap)),
                                           gap), 0.0
         H, g = convexified(out["H"]), out["g"].copy()
+        if H is None:
+            return None, 0.0
         rows, of_g, of_a = self._rows(out, d, J, True)
         solution = self.solve_problem(H, g, x, **rows)
         self.multipliers[:] = 0.0

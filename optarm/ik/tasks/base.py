@@ -59,10 +59,18 @@ def frozen(value: Any) -> Any:
         return ("dict", *sorted((str(k), frozen(v)) for k, v in value.items()))
     if value is None or isinstance(value, (bool, int, float, str, complex, np.generic)):
         return value
-    return ("object", id(value))
+    try:   # the key holds the object (an id alone could be another object's later)
+        hash(value)
+    except TypeError:
+        raise InputError(f"An attribute of an IK task holds {type(value).__name__!r}, which "
+                         "is neither a number, an array, a list, a tuple, a dict nor hashable: "
+                         "a task's attributes are the structure of its problem and must be "
+                         "comparable.") from None
+    return ("object", type(value).__qualname__, value)
 
 
 _SCALARS = {}   # 0-d read-only arrays of the usual scalar weights and tolerances (shared)
+_SHARED_MAX = 1024   # entries of _SCALARS and _TAILS kept at most
 
 
 def _numbers(name: str, value: ArrayLike, where: str, *, infinite: bool) -> np.ndarray:
@@ -72,6 +80,8 @@ def _numbers(name: str, value: ArrayLike, where: str, *, infinite: bool) -> np.n
         if number >= 0 and (infinite or number < math.inf):
             shared = _SCALARS.get(number)
             if shared is None:
+                if len(_SCALARS) >= _SHARED_MAX:   # (weights that change every call)
+                    _SCALARS.clear()
                 shared = _SCALARS[number] = np.array(number)
                 shared.setflags(write=False)
             return shared
@@ -218,6 +228,8 @@ class Task(ABC):
                 tail = _TAILS.get(tail_key)
                 if tail is None:
                     tail = np.array(([] if hard else [float(w)] * rows) + [float(t)] * rows)
+                    if len(_TAILS) >= _SHARED_MAX:
+                        _TAILS.clear()
                     _TAILS[tail_key] = tail
             else:
                 tail = np.concatenate(([] if hard else [self.row_numbers("weight", rows)])
@@ -239,12 +251,14 @@ class Task(ABC):
 
         Its class, its attributes and the shape of its target: two tasks with the same
         fingerprint on one robot build the same expressions. A task of optarm's own classes
-        reads the attributes its class declares structural (`built_in`); any other reads
-        every attribute but its numbers, each call (an attribute may have changed).
+        reads the attributes its class declares structural (`built_in`) unless more were set on
+        it; any other reads every attribute but its numbers, each call (an attribute may have
+        changed).
         """
         names = _STRUCTURE.get(type(self))
-        if names is not None:
-            attributes = self.__dict__
+        attributes = self.__dict__
+        if names is not None and len(attributes) == len(names) + sum(
+                [k in attributes for k in _NUMBERS]):   # (no attribute set from outside)
             return (type(self), tuple([attributes[a] for a in names]), self._target.shape)
         items = tuple(sorted((k, frozen(v)) for k, v in self.__dict__.items()
                              if k not in _NUMBERS))

@@ -34,12 +34,16 @@ _SMALL = 1e-10   # below this squared sine, θ/sin θ by its Taylor series (as l
 def rotation_between(u: ca.SX, d: ca.SX) -> ca.SX:
     """The rotation vector θ·n̂ turning unit u onto unit d (its norm is the angle θ).
 
-    Smooth at θ = 0 (there ≈ u × d), exact away from it: θ/sin θ · (u × d).
+    Smooth at θ = 0 (there ≈ u × d), exact away from it: θ/sin θ · (u × d), also next to
+    θ = π. At exactly θ = π its axis is undefined and it is zero: a stationary point of the
+    least squares whose error (the angle, `angle_between`) is π, so a solve that stops there
+    reports it unsolved.
     """
     w = ca.cross(u, d)
     s2 = ca.dot(w, w)
-    s = ca.sqrt(ca.fmax(s2, _SMALL))
-    factor = ca.if_else(s2 < _SMALL, 1 + s2 / 6, ca.atan2(s, ca.dot(u, d)) / s)
+    aligned = (s2 < _SMALL) * (ca.dot(u, d) > 0)
+    s = ca.sqrt(s2 + 1e-300)
+    factor = ca.if_else(aligned, 1 + s2 / 6, ca.atan2(s, ca.dot(u, d)) / s)
     return factor * w
 
 

@@ -56,10 +56,11 @@ def _flag(value: object, where: str) -> bool:
 class Posture(Task):
     """Stay close to a posture: e = q_J − q_p over joints J (the lab's postural task).
 
-    As the ``posture=`` option of `ik.solve` it resolves redundancy among the joints the
-    problem moves (weight w: the Gauss-Newton step becomes
-    Δq = −(JᵀJ + w²I)⁻¹(Jᵀe_x + w²e_q), section 2.6). As a task in a list it is an objective on
-    the joints it names (all by default), which then take part in the solve.
+    As the ``posture=`` option of `ik.solve` (a task appended to the others) it resolves
+    redundancy (weight w: the Gauss-Newton step becomes Δq = −(JᵀJ + w²I)⁻¹(Jᵀe_x + w²e_q),
+    section 2.6). Like any task it is an objective on the joints it names (all by default),
+    which then take part in the solve: a posture over every joint of a tree joins its parts
+    into one problem (name `joints` to keep them apart).
 
     Args:
         q_posture: the postural configuration, one entry per joint of `joints` [rad, m].
