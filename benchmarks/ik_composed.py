@@ -47,15 +47,19 @@ def _solved(robot, q, poses, tolerance, tol):
 
 
 def _batch(robot, problems, judged, tol, budget, **options):
-    """Solve in C (one worker): (solved share, mean charged time [s], mean C time [s])."""
+    """Solve in C (one worker): (solved share, mean charged time [s], mean C time [s]).
+
+    The batch runs twice (the same seeded outcomes); the times are the quieter run's.
+    """
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         ik.solve_batch(robot, problems[:4], robot.mid_limits, time_budget=budget,
                        error_tol=tol, **options)
         wait_for_builds(timeout=1200)
-        batch = ik.solve_batch(robot, problems, robot.mid_limits, time_budget=budget,
-                               workers=1, seeds=np.arange(len(problems)), error_tol=tol,
-                               **options)
+        batch = min((ik.solve_batch(robot, problems, robot.mid_limits, time_budget=budget,
+                                    workers=1, seeds=np.arange(len(problems)), error_tol=tol,
+                                    **options) for _ in range(2)),
+                    key=lambda b: b.solve_time.mean())   # the quieter of two runs (seeded)
     ok = np.array([_solved(robot, q, poses, tolerance, tol) for q, (poses, tolerance)
                    in zip(batch.q, judged, strict=True)])
     charged = np.where(ok, batch.solve_time, np.maximum(batch.solve_time, budget))
@@ -122,14 +126,15 @@ def python_rows(name, samples, budget):
         for t in T[:20]:
             ik.solve(robot, ik.Pose(t), seed, method="qp", time_budget=budget)
         wait_for_builds(timeout=1200)
-        batch = ik.solve_batch(robot, [ik.Pose(t) for t in T], seed, time_budget=budget,
-                               workers=1)
+        c_time = min(ik.solve_batch(robot, [ik.Pose(t) for t in T], seed, time_budget=budget,
+                                    workers=1).solve_time.mean() for _ in range(2))
         tasks = [ik.Pose(t) for t in T]   # built outside the timing, as a user's loop would
-        start = time.perf_counter()
-        for task in tasks:
-            ik.solve(robot, task, seed, method="qp", time_budget=budget)
-        per_call = (time.perf_counter() - start) / len(tasks)
-    c_time = batch.solve_time.mean()
+        per_call = np.inf
+        for _ in range(2):   # the quieter of two passes
+            start = time.perf_counter()
+            for task in tasks:
+                ik.solve(robot, task, seed, method="qp", time_budget=budget)
+            per_call = min(per_call, (time.perf_counter() - start) / len(tasks))
     return [[name, f"{1e6 * per_call:.1f}", f"{1e6 * c_time:.1f}",
              f"{1e6 * (per_call - c_time):.1f}"]]
 
@@ -191,7 +196,8 @@ def main() -> None:
         f"{args.samples} targets per row (random q within the limits → FK), mid-limit seed, "
         f"budget {args.budget * 1e3:g} ms (failures charged it), judged {args.tol:g} per axis "
         "of the target frame beyond each row's tolerance and within the limits; times per "
-        "solve measured in C (`ik.solve_batch`, one worker).", "", machine(), "",
+        "solve measured in C (`ik.solve_batch`, one worker, the quieter of two runs).", "",
+        machine(), "",
         f"Command: `python benchmarks/ik_composed.py --samples {args.samples}`", "",
         "## One arm: pose, pose + posture, free yaw", "",
         markdown_table(["robot", "problem", "solved", "mean C µs", "mean µs (failures "

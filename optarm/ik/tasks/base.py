@@ -257,8 +257,8 @@ class Task(ABC):
         """
         names = _STRUCTURE.get(type(self))
         attributes = self.__dict__
-        if names is not None and len(attributes) == len(names) + sum(
-                [k in attributes for k in _NUMBERS]):   # (no attribute set from outside)
+        if names is not None and len(attributes) == len(names) + len(_NUMBERS):
+            # (its numbers and declared attributes only: none was set on it from outside)
             return (type(self), tuple([attributes[a] for a in names]), self._target.shape)
         items = tuple(sorted((k, frozen(v)) for k, v in self.__dict__.items()
                              if k not in _NUMBERS))
