@@ -32,8 +32,18 @@ from optarm.ik.tasks import (
     SymbolicRobot,
     Task,
 )
+from optarm.ik.velocity import (
+    TICK_STATUSES,
+    Limits,
+    ServoLog,
+    TickInfo,
+    VelocityController,
+    servo,
+    velocity,
+)
 
 __all__ = ["solve", "solve_batch", "BatchResult", "METHODS", "Task", "SymbolicRobot",
            "Position", "Orientation", "Pose", "PositionRoll", "RelativePose", "Axis", "LookAt",
            "Com", "Posture", "JointCentering", "Problem", "IKResult", "IKWarning", "STATUSES",
-           "wrap_joints", "RESTARTS", "CONSTRAINT_TOLERANCE"]
+           "wrap_joints", "RESTARTS", "CONSTRAINT_TOLERANCE", "VelocityController", "Limits",
+           "TickInfo", "velocity", "TICK_STATUSES", "servo", "ServoLog"]

@@ -33,6 +33,8 @@ class Item:
         rows: error rows; goal: whether its error counts towards convergence.
         size: its numbers in the parameter vector (target, weight unless hard, tolerance).
         frames: the frame names it is about (resolved).
+        residual_rows: its rows in the residual r (0 for a constraint; a task with a residual
+            vector has that vector's length, e.g. 3 for an angle).
     """
 
     name: str
@@ -42,6 +44,7 @@ class Item:
     goal: bool
     size: int
     frames: tuple[str, ...]
+    residual_rows: int = 0
 
 
 @dataclass(frozen=True, eq=False)

@@ -329,7 +329,9 @@ def _lower(robot: Robot, tasks: tuple[Task, ...], constraints: tuple[Task, ...])
                                                           len(active))
     items = tuple(Item(name, t.kind(), i >= len(tasks), b[4].shape[0], bool(t.goal),
                        b[2].numel() + b[3].numel() + t.target.size,
-                       tuple(robot.frame(f).name for f in t.frames()))
+                       tuple(robot.frame(f).name for f in t.frames()),
+                       0 if i >= len(tasks) else b[4].shape[0] if b[6] is None
+                       else b[6].shape[0])
                   for i, (t, name, b) in enumerate(zip(everything, names, built, strict=True)))
     parts = _parts(robot, tasks, constraints, built, fields, [i.rows for i in items])
     polish = tuple(k for f in fields if f.role == "weight"

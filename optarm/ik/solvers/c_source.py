@@ -1,7 +1,8 @@
 """The C source of whole IK solvers: kernels, the templates of ``c/`` filled in, the README.
 
-A generated file holds what every problem shares (``ik_common.c.in``: options, restart
-guesses, the box QP, the dual active-set QP with general rows) once, then one block per
+A generated file holds what every problem shares once (``base.c.in``: the clock, checks of
+numbers; ``ik_common.c.in``: options, restart guesses; ``qp.c.in``: the box QP, the dual
+active-set QP with general rows), then one block per
 problem (``ik_problem.c.in``, with ``ik_rows.c.in`` when it has constraints or collision
 rows): its work struct, the attempts, restarts, and ``<symbol>_solve`` on the parameter vector.
 The three ready-made problems (``ik_pose``, ``ik_position``, ``ik_position_roll``) add an entry
@@ -179,7 +180,9 @@ def common_source(robot: Robot, prefix: str, defaults: dict[str, object],
         "NEED_BOX": int(any(not c.lowered.constrained for c in codes)),
         "NEED_ROWS": int(with_rows),
     }
-    return fill(_template("ik_common.c.in"), values), fill(_template("ik_header.h.in"), values)
+    source = "".join(fill(_template(name), values)
+                     for name in ("base.c.in", "ik_common.c.in", "qp.c.in"))
+    return source, fill(_template("ik_header.h.in"), values)
 
 
 def _parameter_doc(lowered: Lowered) -> str:

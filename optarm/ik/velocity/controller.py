@@ -1,0 +1,291 @@
+"""Differential IK at control rate: one QP per tick over the composed tasks, within limits.
+
+`VelocityController` is built once — its tasks lowered, its tick compiled — and `step(q)` then
+returns, per control tick, the joint velocity that best moves every task towards its target
+within the configuration, velocity and acceleration limits (`optarm.ik.velocity.limits`) and,
+with a collision model, clear of collisions. New targets, weights and tolerances are numbers
+of the tasks: set them between ticks, nothing is rebuilt. The tick is one call of C
+(`optarm.ik.velocity.native`); without a compiler it runs in CasADi's virtual machine with a
+qpsolvers backend (the ``qp`` extra).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import operator
+import time
+import warnings
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from optarm._validate import all_finite, as_float, as_vector
+from optarm.collision import CollisionModel
+from optarm.compile import fast_evaluator
+from optarm.errors import CompilerError, InputError
+from optarm.ik.problem import Lowered, as_problem, lower
+from optarm.ik.result import IKWarning
+from optarm.ik.solvers import native as ik_native
+from optarm.ik.solvers.qp_loop import qpsolvers_module
+from optarm.ik.tasks import Task
+from optarm.ik.velocity.kernel import gain_rows, tick_function
+from optarm.ik.velocity.limits import Limits, ResolvedLimits, tick_bounds
+from optarm.ik.velocity.native import (
+    COLLISION_GAIN,
+    DETECTION,
+    STATUSES,
+    NativeTick,
+    native_tick,
+    options_type,
+)
+from optarm.robot import Robot, as_robot
+
+__all__ = ["VelocityController", "TickInfo", "velocity", "TICK_STATUSES"]
+
+TICK_STATUSES = ("ok", "clamped", "infeasible", "solver_failed")
+"""What a tick reports: "ok"; "clamped" (some joint's limits did not intersect: the closest
+feasible velocity); "infeasible" (the collision rows and the limits cannot hold together: it
+stops); "solver_failed" (the QP failed, e.g. damping 0 at a singularity: it stops)."""
+
+_WHERE = "ik.VelocityController"
+
+
+@dataclass(frozen=True)
+class TickInfo:
+    """What the last tick did.
+
+    Attributes:
+        status: one of `TICK_STATUSES`.
+        rows: collision rows in its QP.
+        error: the tasks' goal-error norm at q, before the step.
+        solve_time: its time in C [s] (0 on the Python path).
+    """
+
+    status: str
+    rows: int
+    error: float
+    solve_time: float
+
+
+class VelocityController:
+    """Per-tick differential IK: ``qd = ctrl.step(q)``, then q ← q + qd·dt.
+
+    Each tick minimises ½Σ‖W_k(J_k q̇·dt + g_k e_k)‖² + ½λ‖q̇·dt‖² over the tasks k (weights W,
+    gains g, tolerances as dead zones; `optarm.ik.velocity.kernel`) within the `limits`, and,
+    with `collision`, keeps every pair within `detection` of its clearance from closing faster
+    than J_d q̇·dt ≥ −ξ(d − min_distance − margin).
+
+    Args:
+        robot: the robot.
+        tasks: one `ik.Task` or a list (soft; ``secondary`` tasks have no meaning in one QP).
+        dt: the control tick [s] (> 0).
+        limits: an `ik.Limits` (default: configuration limits at gain 0.5 and the robot
+            file's velocity limits).
+        collision: a `CollisionModel` whose pairs the ticks keep clear (None: none).
+        min_distance: the clearance [m] (>= 0).
+        damping: λ >= 0 (1e-12: numerical stability only).
+        gains: one gain in [0, 1] for every task, or one per task (default 1: each tick closes
+            its whole error where nothing stands in the way).
+        margin: a safety margin d_s [m] of the collision rows (>= 0).
+        collision_gain: ξ in (0, 1].
+
+    Attributes:
+        tasks: the tasks (set their targets between ticks); robot, dt, lowered (the problem).
+    """
+
+    def __init__(self, robot: Robot, tasks: Task | Sequence[Task], dt: float,
+                 limits: Limits | None = None, collision: CollisionModel | None = None,
+                 min_distance: float = 0.0, damping: float = 1e-12,
+                 gains: float | ArrayLike = 1.0, margin: float = 0.0,
+                 collision_gain: float = COLLISION_GAIN):
+        self.robot = robot = as_robot(robot, _WHERE)
+        soft, hard = as_problem(tasks, (), _WHERE)
+        if not soft:
+            raise InputError(f"{_WHERE} needs at least one task.")
+        for task in soft:
+            if getattr(task, "secondary", False):
+                raise InputError(f"{_WHERE}: {task!r} is secondary; one tick is one QP, where "
+                                 "a secondary task is a weighted one: give it a weight instead.")
+        self.tasks = soft
+        self.lowered: Lowered = lower(robot, soft, hard)
+        self.dt = as_float("dt", dt, _WHERE, 0.0, strict=True)
+        if limits is not None and not isinstance(limits, Limits):
+            raise InputError(f"The 'limits' of {_WHERE} must be an ik.Limits. Got {limits!r}.")
+        self.limits: ResolvedLimits = (limits or Limits()).resolve(robot)
+        if collision is not None and not isinstance(collision, CollisionModel):
+            raise InputError(f"The 'collision' of {_WHERE} must be a CollisionModel. "
+                             f"Got {collision!r}.")
+        if collision is not None and collision.robot is not robot:
+            raise InputError(f"The collision model of {_WHERE} is of another robot "
+                             f"({collision.robot.name}), not of {robot.name}.")
+        self.collision = collision if collision is not None and collision.pairs else None
+        self.min_distance = as_float("min_distance", min_distance, _WHERE, 0.0)
+        self.margin = as_float("margin", margin, _WHERE, 0.0)
+        self.damping = as_float("damping", damping, _WHERE, 0.0)
+        self.collision_gain = as_float("collision_gain", collision_gain, _WHERE, 0.0,
+                                       strict=True)
+        if self.collision_gain > 1:
+            raise InputError(f"The 'collision_gain' of {_WHERE} must be in (0, 1]. "
+                             f"Got {self.collision_gain}.")
+        self.gains = _gains(gains, len(soft))
+        self._options = self._c_options()
+        self._native = self._build()
+        self._python = None if self._native is not None else _PythonTick(self)
+        self._qd = np.zeros(robot.nq)
+        self._info = TickInfo("ok", 0, float("nan"), 0.0)   # (the Python path's)
+        self._rows = [(task, item.rows) for task, item in zip(soft, self.lowered.items,
+                                                              strict=True)]
+        self._parts: list[np.ndarray] = []
+        self._vector = np.zeros(0)
+
+    def _c_options(self) -> ctypes.Structure:
+        lim = self.limits
+        o = options_type(self.robot, self.robot.nq, len(self.tasks))()
+        o.dt, o.damping, o.configuration_gain = self.dt, self.damping, lim.configuration_gain
+        o.gains[:len(self.gains)] = self.gains.tolist()
+        o.lower[:], o.upper[:] = lim.lower.tolist(), lim.upper.tolist()
+        o.velocity[:], o.acceleration[:] = lim.velocity.tolist(), lim.acceleration.tolist()
+        o.min_distance, o.collision_gain = self.min_distance, self.collision_gain
+        o.detection, o.margin = DETECTION, self.margin
+        return o
+
+    def _build(self) -> NativeTick | None:
+        if not ik_native.available_for(self.robot):
+            return None
+        try:
+            return native_tick(self.robot, self.lowered, self.collision)
+        except CompilerError as error:
+            warnings.warn(f"{_WHERE}: the C tick did not build ({error}); the ticks run in "
+                          "CasADi's virtual machine.", IKWarning, stacklevel=3)
+            return None
+
+    @property
+    def obstacles(self) -> np.ndarray | None:
+        """The collision model's obstacle parameters (None without one)."""
+        return None if self.collision is None else self.collision.parameters
+
+    def reset(self) -> None:
+        """Forget the last velocity (the acceleration limits start from rest)."""
+        self._qd = np.zeros(self.robot.nq)
+
+    def step(self, q: ArrayLike, qd_prev: ArrayLike | None = None) -> np.ndarray:
+        """One tick: the joint velocity (nq,) [rad/s, m/s] to apply for `dt` from q (nq,).
+
+        `qd_prev` (default: what the last tick returned) anchors the acceleration limits.
+
+        Raises:
+            InputError: q or qd_prev not (nq,) finite numbers.
+        """
+        if type(q) is not np.ndarray or q.shape != self._qd.shape or q.dtype != float:
+            q = as_vector("q", q, self.robot.nq, _WHERE)
+        if qd_prev is None:
+            qd_prev = self._qd
+        elif (type(qd_prev) is not np.ndarray or qd_prev.shape != self._qd.shape
+              or qd_prev.dtype != float):
+            qd_prev = as_vector("qd_prev", qd_prev, self.robot.nq, _WHERE)
+        parameters = self._parameters()
+        if self._native is None:
+            qd = self._python.step(parameters, q, qd_prev)
+        else:
+            qd = self._native.step(parameters, q, qd_prev, self._options, self.obstacles)
+            code = self._native.info.status
+            if code < 0:
+                self._raise(q, qd_prev)
+        self._qd = qd
+        return qd
+
+    def _parameters(self) -> np.ndarray:
+        """The parameter vector of the tasks' numbers, rebuilt only when one was assigned."""
+        parts = [task.numbers(rows, False) for task, rows in self._rows]
+        if len(parts) != len(self._parts) or not all(map(operator.is_, parts, self._parts)):
+            self._parts = parts
+            self._vector = np.concatenate(parts) if parts else np.zeros(0)
+        return self._vector
+
+    def _raise(self, q: np.ndarray, qd_prev: np.ndarray) -> None:
+        for name, value in (("q", q), ("qd_prev", qd_prev)):
+            if not all_finite(value):
+                raise InputError(f"The '{name}' argument of {_WHERE}.step must be finite. "
+                                 f"Got {value.tolist()}.")
+        raise InputError(f"{_WHERE}.step: the C tick refused its inputs "
+                         f"({STATUSES.get(self._native.info.status)}).")
+
+    @property
+    def info(self) -> TickInfo:
+        """The last tick's `TickInfo` (read from C on demand)."""
+        if self._native is None:
+            return self._info
+        i = self._native.info
+        return TickInfo(STATUSES.get(i.status, "solver_failed"), i.rows, i.error, i.solve_time)
+
+
+def _gains(gains: float | ArrayLike, count: int) -> np.ndarray:
+    try:
+        array = np.array(gains, dtype=float)
+    except (TypeError, ValueError):
+        raise InputError(f"The 'gains' of {_WHERE} must be numbers. Got {gains!r}.") from None
+    if array.ndim == 0:
+        array = np.full(count, float(array))
+    if array.shape != (count,) or not np.all((array >= 0) & (array <= 1)):
+        raise InputError(f"The 'gains' of {_WHERE} must be one number in [0, 1] or one per "
+                         f"task ({count}). Got {np.atleast_1d(gains).tolist()}.")
+    return array
+
+
+class _PythonTick:
+    """The tick without a compiler: the kernel in CasADi's VM, a qpsolvers backend."""
+
+    def __init__(self, controller: VelocityController):
+        self.c = controller
+        self.ev = fast_evaluator(tick_function(controller.robot, controller.lowered),
+                                 compiled=False)
+        starts = gain_rows(controller.lowered)
+        self.gain = np.concatenate([np.full(b - a, g) for a, b, g in
+                                    zip(starts[:-1], starts[1:], controller.gains, strict=True)]
+                                   or [np.zeros(0)])
+        self.active = list(controller.lowered.active)
+        self.qpsolvers = qpsolvers_module()
+
+    def step(self, parameters: np.ndarray, q: np.ndarray, qd_prev: np.ndarray) -> np.ndarray:
+        c, a = self.c, self.active
+        start = time.perf_counter()
+        ev = self.ev
+        ev.input["x"][:], ev.input["p"][:] = q[a], parameters
+        ev.input["gain"][:], ev.input["damping"][...] = self.gain, c.damping
+        ev.evaluate()
+        lo, hi, clamped = tick_bounds(c.limits, q, qd_prev, c.dt)
+        lo, hi = lo[a], hi[a]
+        rows = {}
+        if c.collision is not None:
+            d, J = c.collision.distances_and_jacobian(q)
+            near = d < c.min_distance + DETECTION
+            if near.any():   # J_d Δq >= −ξ(d − d_min − d_s), as −J_d Δq <= ξ(...)
+                rows = {"G": -J[near][:, a],
+                        "h": c.collision_gain * (d[near] - c.min_distance - c.margin)}
+        H, g = ev.output["H"].copy(), ev.output["c"].copy()
+        solution = self.qpsolvers.solve_problem(
+            self.qpsolvers.Problem(H, g, lb=lo, ub=hi, **rows), solver="daqp")
+        status = "clamped" if clamped else "ok"
+        if not solution.found or solution.x is None:
+            status = "infeasible" if rows else "solver_failed"
+            step = np.clip(0.0, lo, hi)
+        else:
+            step = solution.x
+        qd = np.zeros(c.robot.nq)
+        qd[a] = step / c.dt
+        c._info = TickInfo(status, len(rows.get("h", ())), float(ev.output["error"][0]),
+                          time.perf_counter() - start)
+        return qd
+
+
+def velocity(robot: Robot, q: ArrayLike, tasks: Task | Sequence[Task], dt: float,
+             qd_prev: ArrayLike | None = None, **options) -> np.ndarray:
+    """One tick without keeping a controller: ``VelocityController(...).step(q, qd_prev)``.
+
+    The lowered problem and the compiled tick are built once per robot and structure either
+    way; a loop should keep a `VelocityController` (no options to check per tick).
+    """
+    return VelocityController(robot, tasks, dt, **options).step(q, qd_prev)
+

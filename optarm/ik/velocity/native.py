@@ -1,0 +1,239 @@
+"""The differential-IK tick in C: its source from the templates of ``c/``, built and called.
+
+A tick's C file holds the shared helpers (``optarm/ik/solvers/c/base.c.in``: the clock and
+checks; ``qp.c.in``: the box QP and the dual active-set QP for collision rows), the tick kernel
+and, with a collision model, its distance kernel (CasADi's C), then ``c/tick.c.in``:
+``<prefix>_default_options``, ``<prefix>_step_vector`` (bounds, QP, status). The in-process
+library adds the CPython call of ``c/tick_python.c.in``; an export adds the parameter struct
+and ``<prefix>_step`` (``c/tick_params.c.in``).
+"""
+
+from __future__ import annotations
+
+import ctypes
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import casadi as ca
+import numpy as np
+
+from optarm.collision import CollisionModel
+from optarm.compile import cached_library, renamed
+from optarm.compile.native import load_module, python_flags
+from optarm.ik.layout import c_literal
+from optarm.ik.problem import Lowered
+from optarm.ik.solvers.c_source import fill, slots
+from optarm.ik.solvers.qp_rows import DETECTION
+from optarm.ik.tasks.base import ROTATION_TOLERANCE
+from optarm.ik.velocity.kernel import gain_rows, tick_function
+from optarm.robot import built_once
+
+if TYPE_CHECKING:
+    from optarm.robot import Robot
+
+__all__ = ["TickCode", "tick_code", "tick_source", "params_source", "python_source",
+           "options_type", "TickInfo", "NativeTick", "native_tick", "PREFIX", "STATUSES",
+           "COLLISION_GAIN", "DETECTION"]
+
+PREFIX = "optarm_tick"
+"""The C prefix of the in-process tick libraries."""
+COLLISION_GAIN = 0.5
+"""ξ of the collision rows: a pair may close at most this fraction of its gap (beyond
+min_distance and the margin) in one tick (mink's default 0.85 is less cautious)."""
+STATUSES = {0: "ok", 1: "clamped", 2: "infeasible", 3: "solver_failed", -1: "bad_input",
+            -2: "bad_options"}
+"""The C statuses by code (``<prefix>_status``)."""
+
+_TEMPLATES = Path(__file__).parent / "c"
+_SHARED = Path(__file__).parents[1] / "solvers" / "c"
+
+
+def _template(name: str) -> str:
+    return (_TEMPLATES / name).read_text()
+
+
+@dataclass(frozen=True)
+class TickCode:
+    """One tick's part of a generated file: its prefix, problem, kernels and collision model."""
+
+    prefix: str
+    lowered: Lowered
+    kernels: dict[str, ca.Function]
+    collision: CollisionModel | None
+    description: str
+
+    @property
+    def functions(self) -> list[ca.Function]:
+        """The kernels, in the order they are generated."""
+        return list(self.kernels.values())
+
+
+def tick_code(robot: Robot, lowered: Lowered, prefix: str,
+              collision: CollisionModel | None) -> TickCode:
+    """The kernels of a tick named for `prefix` (and the collision model's distances)."""
+    kernels = {"TICK": renamed(tick_function(robot, lowered), f"{prefix}_kernel")}
+    if collision is not None:
+        kernels["CLEAR"] = renamed(collision.with_jacobian, f"{prefix}_clear")
+    description = ", ".join(item.name for item in lowered.items)
+    return TickCode(prefix, lowered, kernels, collision, description)
+
+
+def _values(robot: Robot, code: TickCode, defaults: dict[str, float]) -> dict[str, object]:
+    lowered, cm, p = code.lowered, code.collision, code.prefix
+    tasks = sum(1 for item in lowered.items if not item.hard)
+    functions = code.functions
+    velocity = np.where(robot.velocity_limit > 0, robot.velocity_limit, np.inf)
+    values = {
+        "P": p, "PU": p.upper(), "ROBOT": robot.name, "NQ": robot.nq, "NV": lowered.n,
+        "NP": lowered.layout.size, "NP1": max(lowered.layout.size, 1),
+        "NR": lowered.residual.shape[0], "NR1": max(lowered.residual.shape[0], 1),
+        "NROWS1": max(lowered.rows.shape[0], 1), "NG": tasks, "NG1": max(tasks, 1),
+        "GAIN_ROWS": ", ".join(str(k) for k in gain_rows(lowered)),
+        "ACTIVE": ", ".join(str(k) for k in lowered.active), "DESCRIPTION": code.description,
+        "WITH_CLEAR": int(cm is not None), "PAIRS": 1 if cm is None else len(cm.pairs),
+        "ROWS": 1 if cm is None else max(len(cm.pairs), 1),
+        "OBSTACLES": 0 if cm is None else len(cm.parameters),
+        "OBSTACLES1": 1 if cm is None else max(len(cm.parameters), 1),
+        "SZ_ARG": max(f.sz_arg() for f in functions), "SZ_RES": max(f.sz_res() for f in functions),
+        "SZ_IW": max(f.sz_iw() for f in functions), "SZ_W": max(f.sz_w() for f in functions),
+        "LOWER": ", ".join(c_literal(x) for x in robot.lower),
+        "UPPER": ", ".join(c_literal(x) for x in robot.upper),
+        "VELOCITY": ", ".join(c_literal(x) for x in velocity),
+        "DT": repr(float(defaults["dt"])), "DAMPING": repr(float(defaults["damping"])),
+        "CONFIGURATION_GAIN": repr(float(defaults["configuration_gain"])),
+        "COLLISION_GAIN": repr(COLLISION_GAIN), "DETECTION": repr(DETECTION),
+        "CHECK_PARAMETERS": lowered.layout.c_check("p", f"{p}_ik"),
+    }
+    checks = {f.check for f in lowered.layout.fields if f.size}
+    values.update({"NEED_WEIGHTS": int("weight" in checks),
+                   "NEED_TOLERANCES": int("tolerance" in checks),
+                   "NEED_ROTATION": int(bool(checks & {"pose", "rotation"})),
+                   "NEED_POSE": int("pose" in checks), "NEED_DIRECTION": int("direction" in checks),
+                   "NEED_BOX": 1, "NEED_ROWS": int(cm is not None)})
+    values["ROTATION_TOL"] = repr(ROTATION_TOLERANCE)
+    for alias, f in code.kernels.items():
+        values.update(slots(alias, f))
+    if cm is None:   # referenced only under #if CLEAR
+        values.update({"CLEAR_FN": "0", "CLEAR_IN_q": 0, "CLEAR_IN_obstacles": 0,
+                       "CLEAR_OUT_d": 0, "CLEAR_OUT_J": 0})
+    else:
+        values["CLEAR_FN"] = code.kernels["CLEAR"].name()
+    return values
+
+
+def tick_source(robot: Robot, code: TickCode, defaults: dict[str, float]) -> tuple[str, str]:
+    """The C (after the kernels') and header of a tick: helpers, options, the step."""
+    values = _values(robot, code, defaults)
+    source = "".join(fill((_SHARED / name).read_text(), values)
+                     for name in ("base.c.in", "qp.c.in"))
+    return source + fill(_template("tick.c.in"), values), fill(
+        _template("tick_header.h.in"), values)
+
+
+def params_source(robot: Robot, code: TickCode, parameters: np.ndarray) -> tuple[str, str]:
+    """``<prefix>_params``, ``<prefix>_default_params`` and ``<prefix>_step`` (an export)."""
+    layout = code.lowered.layout
+    values = {"P": code.prefix, "PU": code.prefix.upper(), "NQ": robot.nq,
+              "NP1": max(layout.size, 1), "STRUCT": layout.c_struct(f"{code.prefix}_params"),
+              "DEFAULTS": layout.c_defaults("p", parameters), "PACK": layout.c_pack("params", "v"),
+              "STRUCT_DOC": "\n".join(f"     {f.name}: {f.doc}" for f in layout.fields)
+              or "     (none)"}
+    return fill(_template("tick_params.c.in"), values), fill(
+        _template("tick_params_header.h.in"), values)
+
+
+def python_source(robot: Robot, code: TickCode, header: str, module: str) -> str:
+    """The C of the CPython extension `module` calling ``<prefix>_step_vector``."""
+    values = _values(robot, code, {"dt": 1e-3, "damping": 0.0, "configuration_gain": 0.5})
+    return fill(_template("tick_python.c.in"), {**values, "HEADER": header, "MODULE": module})
+
+
+@built_once(key=lambda robot, nq, tasks: (nq, tasks))
+def options_type(robot: Robot, nq: int, tasks: int) -> type[ctypes.Structure]:
+    """The ctypes mirror of ``<prefix>_options`` for nq joints and `tasks` gains."""
+    d, vec = ctypes.c_double, ctypes.c_double * nq
+    return type("TickOptions", (ctypes.Structure,), {"_fields_": [
+        ("dt", d), ("damping", d), ("gains", d * max(tasks, 1)), ("configuration_gain", d),
+        ("lower", vec), ("upper", vec), ("velocity", vec), ("acceleration", vec),
+        ("min_distance", d), ("collision_gain", d), ("detection", d), ("margin", d)]})
+
+
+class TickInfo(ctypes.Structure):
+    """The ctypes mirror of ``<prefix>_info``."""
+
+    _fields_ = [("status", ctypes.c_int), ("rows", ctypes.c_int), ("error", ctypes.c_double),
+                ("solve_time", ctypes.c_double)]
+
+
+_P = ctypes.c_void_p
+
+
+class NativeTick:
+    """A compiled tick: ``step(p, q, qd_prev, options, obstacles) -> qd``, info in `info`.
+
+    One per robot, problem and collision model; not thread-safe (one `info`).
+    """
+
+    def __init__(self, robot: Robot, lowered: Lowered, library: Path, module: str | None):
+        self.nq = robot.nq
+        self.library = library
+        self._lib = ctypes.CDLL(str(library))
+        self._step = getattr(self._lib, f"{PREFIX}_step_vector")
+        self._step.restype = ctypes.c_int
+        self._step.argtypes = [_P, _P, _P, _P, _P, _P, _P]
+        loaded = None if module is None else load_module(library, module)
+        self._call = None if loaded is None else loaded.step
+        self.info = TickInfo()
+        self._info_address = ctypes.addressof(self.info)
+
+    def step(self, parameters: np.ndarray, q: np.ndarray, qd_prev: np.ndarray,
+             options: ctypes.Structure, obstacles: np.ndarray | None) -> np.ndarray:
+        """One tick; the status and the rest in `info` (a negative status: qd is zeros)."""
+        if self._call is not None:
+            out = self._call(parameters, q, qd_prev, ctypes.addressof(options), obstacles,
+                             self._info_address)
+            if out is not NotImplemented:
+                return out
+        parameters = np.ascontiguousarray(parameters, dtype=float)
+        q = np.ascontiguousarray(q, dtype=float)
+        qd_prev = np.ascontiguousarray(qd_prev, dtype=float)
+        out = np.zeros(self.nq)
+        code = self._step(parameters.ctypes.data, q.ctypes.data, qd_prev.ctypes.data,
+                          ctypes.addressof(options),
+                          None if obstacles is None else np.ascontiguousarray(
+                              obstacles, dtype=float).ctypes.data,
+                          out.ctypes.data, self._info_address)
+        if code < 0:
+            self.info.status = code
+        return out
+
+
+def _key(robot, lowered, collision):
+    return (lowered.digest, None if collision is None else id(collision.function))
+
+
+@built_once(key=_key)
+def native_tick(robot: Robot, lowered: Lowered,
+                collision: CollisionModel | None) -> NativeTick:
+    """The compiled tick of a lowered problem (built once, cached on disk).
+
+    Raises:
+        CompilerError: no compiler, or the compilation failed.
+    """
+    code = tick_code(robot, lowered, PREFIX, collision)
+    defaults = {"dt": 1e-3, "damping": 1e-12, "configuration_gain": 0.5}
+    source, header = tick_source(robot, code, defaults)
+    name = f"tick_{lowered.digest[:16]}" + ("" if collision is None
+                                            else f"_{collision.function.name()}")
+    flags = python_flags()
+    module = None if flags is None else f"_optarm_{name}"
+    extra = {} if flags is None else {
+        "flags": flags,
+        "companions": ((f"{module}.c", python_source(robot, code, f"{name}.h", module)),)}
+    library = cached_library(code.functions, name, header + source, header,
+                             label=f"the differential-IK tick of {code.description} for "
+                                   f"{robot.name}", **extra)
+    tick = NativeTick(robot, lowered, library, module)
+    tick.distance_function = None if collision is None else collision.function   # (the id key)
+    return tick
