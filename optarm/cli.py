@@ -19,6 +19,7 @@ from optarm.compile import c_name, store
 from optarm.errors import InputError, OptarmError
 from optarm.experiments import load_problem, load_problems, plot_outcome, run_problem, scene_of
 from optarm.experiments.ik import collision_file, problem_of
+from optarm.experiments.servo import controller_of
 from optarm.robot import Robot, robot_from_spec
 from optarm.study import load_study, run_study
 
@@ -175,11 +176,21 @@ def _cmd_codegen(args: argparse.Namespace) -> int:
     names = [n.strip() for n in args.functions.split(",") if n.strip()]
     cm = None if args.collision is None else collision_file(args.collision, robot)
     prefix = args.prefix
+    chosen = [flag for flag, value in (("--functions", args.functions != FUNCTIONS_DEFAULT),
+                                       ("--problem", args.problem is not None),
+                                       ("--controller", args.controller is not None)) if value]
+    if len(chosen) > 1:
+        raise InputError(f"optarm codegen takes one of --functions, --problem and "
+                         f"--controller. Got {' and '.join(chosen)}.")
     if args.problem is not None:   # a composed problem's whole solver
-        if args.functions != FUNCTIONS_DEFAULT:
-            raise InputError("optarm codegen takes --functions or --problem, not both.")
         names = problem_of(load_problem(args.problem), robot)
         prefix = prefix or c_name(Path(args.problem).stem)
+    if args.controller is not None:   # a servo problem's tick
+        if cm is not None:
+            raise InputError("optarm codegen --controller takes the collision model of the "
+                             "servo file's [collision] table, not --collision.")
+        names = controller_of(load_problem(args.controller), robot)
+        prefix = prefix or c_name(Path(args.controller).stem)
     generated = codegen.generate(robot, names, args.out, prefix=prefix, batch=args.batch,
                                  collision=cm)
     print(f"wrote {generated.source}, {generated.header} and {generated.readme}")
@@ -258,6 +269,9 @@ def build_parser() -> argparse.ArgumentParser:
     gen.add_argument("--problem", default=None, metavar="FILE.toml",
                      help="an ik problem file ([[tasks]], [[constraints]]): its whole solver, "
                           "<prefix>_solve on <prefix>_params (prefix: the file's name)")
+    gen.add_argument("--controller", default=None, metavar="FILE.toml",
+                     help="a servo problem file ([[tasks]], [controller]): its differential-IK "
+                          "tick, <prefix>_step on <prefix>_params (prefix: the file's name)")
     gen.add_argument("--collision", default=None, metavar="FILE.toml",
                      help="a [collision] table (problem-file format): the IK solvers also "
                           "solve clear of those obstacles (*_solve_clear, obstacles an input)")

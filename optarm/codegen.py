@@ -96,7 +96,7 @@ def export_plan(robot: Robot, names: Sequence[str] | object, prefix: str, batch:
     export = problem_export(names)
     if export is not None:
         source = export.generate(robot, names, prefix, collision)
-        return ExportPlan(source.functions, [source], [f"{prefix}_solve"], [], names)
+        return ExportPlan(source.functions, [source], [f"{prefix}_{export.entry}"], [], names)
     if isinstance(names, str):
         names = [names]
     if not names:
@@ -215,8 +215,8 @@ class CompiledLibrary:
                                                         SOURCE_EXPORTS[name].member, collision)
                         for name in solvers}
         if problem is not None:
-            self.solvers["solve"] = problem_export(problem).bind(robot, path, prefix, problem,
-                                                                 collision)
+            export = problem_export(problem)
+            self.solvers[export.entry] = export.bind(robot, path, prefix, problem, collision)
 
     def __repr__(self) -> str:
         return f"CompiledLibrary({str(self.path)!r}, functions={list(self.functions)})"
@@ -257,6 +257,10 @@ class CompiledLibrary:
         options are those of ``ik.solve(method="qp")``.
         """
         return self._solver("solve")(q_init, tasks, constraints, **options)
+
+    def step(self, q, qd_prev=None):
+        """A compiled `ik.VelocityController`'s tick: (qd, `ik.TickInfo`), as its `step`."""
+        return self._solver("step")(q, qd_prev)
 
     def ik_pose(self, T_world_ee, q_init, **options):
         """`ik.solve(robot, ik.Pose(T_world_ee), q_init, method="qp", **options)` in C."""

@@ -12,7 +12,7 @@ import numpy as np
 from optarm.errors import MissingDependency
 
 __all__ = ["ik_convergence", "joint_trajectories", "line_tracking", "simulation",
-           "quintic_vs_ruckig", "joint_path", "study_summary", "pyplot", "save"]
+           "quintic_vs_ruckig", "joint_path", "study_summary", "servo", "pyplot", "save"]
 
 
 def pyplot():
@@ -137,6 +137,30 @@ def simulation(log, path, names=None, title: str = "") -> Path:
     """Simulation traces (q, q̇) and the energy against time."""
     return _stacked(log.t, (log.q, log.qd, log.energy), ("q [rad]", "q̇ [rad/s]", "energy [J]"),
                     path, names, title)
+
+
+def servo(log, path, limits=None, names=None, title: str = "") -> Path:
+    """A closed loop of differential IK against time.
+
+    Top, the tasks' goal error; bottom, each joint's velocity and its limit (dashed).
+    """
+    plt = pyplot()
+    fig, (top, bottom) = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+    top.semilogy(log.t, np.maximum(log.error, 1e-16))
+    top.set_ylabel("task error")
+    top.grid(True, which="both", alpha=0.3)
+    t = log.t[:-1]
+    for j in range(log.qd.shape[1]):
+        line, = bottom.plot(t, log.qd[:, j], label=names[j] if names else f"q{j + 1}")
+        if limits is not None and np.isfinite(limits[j]):
+            for sign in (1, -1):
+                bottom.axhline(sign * limits[j], color=line.get_color(), ls="--", lw=0.8)
+    bottom.set_ylabel("q̇ [rad/s]")
+    bottom.set_xlabel("t [s]")
+    bottom.grid(True, alpha=0.3)
+    bottom.legend(fontsize=6, ncol=4)
+    fig.suptitle(title)
+    return save(fig, path)
 
 
 def quintic_vs_ruckig(traj, report, path, title: str = "") -> Path:

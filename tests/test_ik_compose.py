@@ -326,7 +326,7 @@ def test_the_codegen_cli_exports_a_problem_file_that_builds_under_werror(tmp_pat
                    check=True)
     assert main(["codegen", "ur5", "--problem", str(problem), "--functions", "fk", "--out",
                  str(tmp_path / "b")]) == 2   # one or the other
-    assert "takes --functions or --problem, not both" in capsys.readouterr().err
+    assert "takes one of --functions, --problem and --controller" in capsys.readouterr().err
 
 
 def _with_collision(robot):

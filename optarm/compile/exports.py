@@ -128,10 +128,13 @@ class ProblemExport:
         generate: ``generate(robot, problem, prefix, collision) -> GeneratedSource``.
         bind: ``bind(robot, library, prefix, problem, collision) -> callable``: the solver as
             a Python callable on a compiled library (`codegen.CompiledLibrary.solve`).
+        entry: the name of its C entry point, ``<prefix>_<entry>`` (and of the callable in
+            `codegen.CompiledLibrary.solvers`).
     """
 
     generate: Callable[[Robot, Any, str, Any], GeneratedSource]
     bind: Callable[[Robot, Path, str, Any, Any], Callable[..., Any]]
+    entry: str = "solve"
 
 
 PROBLEM_EXPORTS: dict[type, ProblemExport] = {}

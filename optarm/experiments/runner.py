@@ -11,13 +11,13 @@ from pathlib import Path
 
 from optarm._validate import output_directory
 from optarm.errors import OptarmError, ProblemError
-from optarm.experiments import ik, simulation, trajectory, trajopt
+from optarm.experiments import ik, servo, simulation, trajectory, trajopt
 from optarm.experiments.schema import Kind, Outcome, Problem, Reader, expect_checks, read_toml
 from optarm.viz import Scene
 
 __all__ = ["KINDS", "load_problem", "load_problems", "run_problem", "plot_outcome", "scene_of"]
 
-KINDS: dict[str, Kind] = {"ik": ik.KIND, "simulation": simulation.KIND,
+KINDS: dict[str, Kind] = {"ik": ik.KIND, "servo": servo.KIND, "simulation": simulation.KIND,
                           "trajectory": trajectory.KIND, "trajopt": trajopt.TRAJOPT,
                           "retime": trajopt.RETIME}
 """Problem kinds by name; a new kind is one module here and one entry."""

@@ -125,6 +125,10 @@ class Task(ABC):
     goal = True
     """Whether the task's error counts towards convergence (False for regularising tasks)."""
 
+    assignments = 0
+    """How many times any task's target, weight or tolerance was assigned (a counter of the
+    class): what a caller built from tasks' numbers stays valid while it has not changed."""
+
     secondary = False
     """Whether the task only breaks the others' ties. Every attempt then has two stages: the
     weighted problem with it, then, from where that stopped, the problem without it (its
@@ -167,6 +171,7 @@ class Task(ABC):
         array.setflags(write=False)
         self._target = array
         self._cache = {}
+        Task.assignments += 1
 
     @property
     def weight(self) -> np.ndarray:
@@ -177,6 +182,7 @@ class Task(ABC):
     def weight(self, value: ArrayLike) -> None:
         self._weight = self._per_row("weight", value, infinite=False)
         self._cache = {}
+        Task.assignments += 1
 
     @property
     def tolerance(self) -> np.ndarray:
@@ -187,6 +193,7 @@ class Task(ABC):
     def tolerance(self, value: ArrayLike) -> None:
         self._tolerance = self._per_row("tolerance", value, infinite=True)
         self._cache = {}
+        Task.assignments += 1
 
     def _per_row(self, name: str, value: ArrayLike, infinite: bool) -> np.ndarray:
         array = _numbers(name, value, self.where, infinite=infinite)

@@ -4,6 +4,7 @@
 `controller` the per-tick API, `servo` closed loops.
 """
 
+from optarm.ik.velocity import export as _export  # noqa: F401  (registers the C export)
 from optarm.ik.velocity.controller import TICK_STATUSES, TickInfo, VelocityController, velocity
 from optarm.ik.velocity.limits import Limits
 from optarm.ik.velocity.servo import ServoLog, servo

@@ -130,7 +130,7 @@ class VelocityController:
             raise InputError(f"The 'collision_gain' of {_WHERE} must be in (0, 1]. "
                              f"Got {self.collision_gain}.")
         self.gains = _gains(gains, len(soft))
-        self._options = self._c_options()
+        self._options = self.c_options()
         self._native = self._build()
         self._python = None if self._native is not None else _PythonTick(self)
         self._qd = np.zeros(robot.nq)
@@ -139,8 +139,10 @@ class VelocityController:
                                                               strict=True)]
         self._parts: list[np.ndarray] = []
         self._vector = np.zeros(0)
+        self._stamp = -1   # Task.assignments when the vector was last checked
 
-    def _c_options(self) -> ctypes.Structure:
+    def c_options(self) -> ctypes.Structure:
+        """Its options as the C tick's ``<prefix>_options`` (a ctypes structure, new each call)."""
         lim = self.limits
         o = options_type(self.robot, self.robot.nq, len(self.tasks))()
         o.dt, o.damping, o.configuration_gain = self.dt, self.damping, lim.configuration_gain
@@ -187,7 +189,7 @@ class VelocityController:
             qd_prev = as_vector("qd_prev", qd_prev, self.robot.nq, _WHERE)
         parameters = self._parameters()
         if self._native is None:
-            qd = self._python.step(parameters, q, qd_prev)
+            qd, self._info = self._python.step(parameters, q, qd_prev)
         else:
             qd = self._native.step(parameters, q, qd_prev, self._options, self.obstacles)
             code = self._native.info.status
@@ -196,12 +198,29 @@ class VelocityController:
         self._qd = qd
         return qd
 
+    def loop_in_c(self, q0: np.ndarray, ticks: int) -> tuple[np.ndarray, ...] | None:
+        """`ticks` ticks from q0 with the current targets as one call of C, or None (no C).
+
+        Returns (q (ticks + 1, nq), qd (ticks, nq), errors (ticks + 1), statuses (ticks,)
+        indices into `TICK_STATUSES`); see `optarm.ik.velocity.servo`.
+        """
+        if self._native is None:
+            return None
+        code, q, qd, errors, statuses = self._native.servo(self._parameters(), q0, ticks,
+                                                          self._options, self.obstacles)
+        if code < 0:
+            self._raise(q0, np.zeros(self.robot.nq))
+        self._qd = qd[-1].copy() if ticks else np.zeros(self.robot.nq)
+        return q, qd, errors, statuses
+
     def _parameters(self) -> np.ndarray:
         """The parameter vector of the tasks' numbers, rebuilt only when one was assigned."""
-        parts = [task.numbers(rows, False) for task, rows in self._rows]
-        if len(parts) != len(self._parts) or not all(map(operator.is_, parts, self._parts)):
-            self._parts = parts
-            self._vector = np.concatenate(parts) if parts else np.zeros(0)
+        if Task.assignments != self._stamp:
+            self._stamp = Task.assignments
+            parts = [task.numbers(rows, False) for task, rows in self._rows]
+            if len(parts) != len(self._parts) or not all(map(operator.is_, parts, self._parts)):
+                self._parts = parts
+                self._vector = np.concatenate(parts) if parts else np.zeros(0)
         return self._vector
 
     def _raise(self, q: np.ndarray, qd_prev: np.ndarray) -> None:
@@ -248,7 +267,8 @@ class _PythonTick:
         self.active = list(controller.lowered.active)
         self.qpsolvers = qpsolvers_module()
 
-    def step(self, parameters: np.ndarray, q: np.ndarray, qd_prev: np.ndarray) -> np.ndarray:
+    def step(self, parameters: np.ndarray, q: np.ndarray,
+             qd_prev: np.ndarray) -> tuple[np.ndarray, TickInfo]:
         c, a = self.c, self.active
         start = time.perf_counter()
         ev = self.ev
@@ -272,12 +292,11 @@ class _PythonTick:
             status = "infeasible" if rows else "solver_failed"
             step = np.clip(0.0, lo, hi)
         else:
-            step = solution.x
+            step = np.clip(solution.x, lo, hi)   # (its rounding never beyond a limit, as C)
         qd = np.zeros(c.robot.nq)
         qd[a] = step / c.dt
-        c._info = TickInfo(status, len(rows.get("h", ())), float(ev.output["error"][0]),
-                          time.perf_counter() - start)
-        return qd
+        return qd, TickInfo(status, len(rows.get("h", ())), float(ev.output["error"][0]),
+                            time.perf_counter() - start)
 
 
 def velocity(robot: Robot, q: ArrayLike, tasks: Task | Sequence[Task], dt: float,

@@ -7,7 +7,10 @@ formulation):
   fraction of the distance to a limit is covered in one tick, so q nears it geometrically and
   never crosses it;
 - velocity: −v_max·dt ≤ Δq ≤ v_max·dt;
-- acceleration: (v_prev − a_max·dt)·dt ≤ Δq ≤ (v_prev + a_max·dt)·dt, v_prev the last tick's.
+- acceleration: (v_prev − a_max·dt)·dt ≤ Δq ≤ (v_prev + a_max·dt)·dt, v_prev the last tick's;
+  and with an acceleration limit, braking before a joint limit: |v| ≤ −a_max·dt +
+  √((a_max·dt)² + 2·a_max·d), d the distance left to the limit (moving at v for one tick, then
+  braking at a_max, it stops before it).
 
 When they do not intersect (a start outside the limits, a previous velocity beyond the
 velocity limit), the tick takes the closest feasible interval instead and says so (status
@@ -141,6 +144,13 @@ def tick_bounds(limits: ResolvedLimits, q: np.ndarray, v_prev: np.ndarray,
     lo, hi = np.where(lo > hi, nearest, lo), np.where(lo > hi, nearest, hi)
     g = limits.configuration_gain
     c_lo, c_hi = g * (limits.lower - q), g * (limits.upper - q)   # (±inf without limits)
+    a = limits.acceleration
+    with np.errstate(invalid="ignore"):   # (inf − inf where a joint has neither limit)
+        brake_hi = (-a * dt + np.sqrt((a * dt) ** 2 + 2 * a * np.maximum(limits.upper - q, 0)))
+        brake_lo = (-a * dt + np.sqrt((a * dt) ** 2 + 2 * a * np.maximum(q - limits.lower, 0)))
+    finite = np.isfinite(a)
+    c_hi = np.where(finite, np.minimum(c_hi, brake_hi * dt), c_hi)
+    c_lo = np.where(finite, np.maximum(c_lo, -brake_lo * dt), c_lo)
     out_lo, out_hi = np.maximum(lo, c_lo), np.minimum(hi, c_hi)
     empty = out_lo > out_hi
     clamped = clamped or bool(np.any(empty))

@@ -33,8 +33,8 @@ if TYPE_CHECKING:
     from optarm.robot import Robot
 
 __all__ = ["TickCode", "tick_code", "tick_source", "params_source", "python_source",
-           "options_type", "TickInfo", "NativeTick", "native_tick", "PREFIX", "STATUSES",
-           "COLLISION_GAIN", "DETECTION"]
+           "options_type", "CInfo", "NativeTick", "native_tick", "PREFIX", "STATUSES",
+           "COLLISION_GAIN", "DETECTION", "robot_defaults"]
 
 PREFIX = "optarm_tick"
 """The C prefix of the in-process tick libraries."""
@@ -81,9 +81,10 @@ def tick_code(robot: Robot, lowered: Lowered, prefix: str,
 
 def _values(robot: Robot, code: TickCode, defaults: dict[str, float]) -> dict[str, object]:
     lowered, cm, p = code.lowered, code.collision, code.prefix
-    tasks = sum(1 for item in lowered.items if not item.hard)
+    tasks = _tasks(lowered)
     functions = code.functions
-    velocity = np.where(robot.velocity_limit > 0, robot.velocity_limit, np.inf)
+    def numbers(key: str) -> str:
+        return ", ".join(c_literal(x) for x in np.atleast_1d(defaults[key]))
     values = {
         "P": p, "PU": p.upper(), "ROBOT": robot.name, "NQ": robot.nq, "NV": lowered.n,
         "NP": lowered.layout.size, "NP1": max(lowered.layout.size, 1),
@@ -97,12 +98,14 @@ def _values(robot: Robot, code: TickCode, defaults: dict[str, float]) -> dict[st
         "OBSTACLES1": 1 if cm is None else max(len(cm.parameters), 1),
         "SZ_ARG": max(f.sz_arg() for f in functions), "SZ_RES": max(f.sz_res() for f in functions),
         "SZ_IW": max(f.sz_iw() for f in functions), "SZ_W": max(f.sz_w() for f in functions),
-        "LOWER": ", ".join(c_literal(x) for x in robot.lower),
-        "UPPER": ", ".join(c_literal(x) for x in robot.upper),
-        "VELOCITY": ", ".join(c_literal(x) for x in velocity),
+        "LOWER": numbers("lower"), "UPPER": numbers("upper"), "VELOCITY": numbers("velocity"),
+        "ACCELERATION": numbers("acceleration"),
+        "GAINS": numbers("gains") if tasks else "1.0",
         "DT": repr(float(defaults["dt"])), "DAMPING": repr(float(defaults["damping"])),
         "CONFIGURATION_GAIN": repr(float(defaults["configuration_gain"])),
-        "COLLISION_GAIN": repr(COLLISION_GAIN), "DETECTION": repr(DETECTION),
+        "COLLISION_GAIN": repr(float(defaults["collision_gain"])), "DETECTION": repr(DETECTION),
+        "MIN_DISTANCE": repr(float(defaults["min_distance"])),
+        "MARGIN": repr(float(defaults["margin"])),
         "CHECK_PARAMETERS": lowered.layout.c_check("p", f"{p}_ik"),
     }
     checks = {f.check for f in lowered.layout.fields if f.size}
@@ -110,7 +113,8 @@ def _values(robot: Robot, code: TickCode, defaults: dict[str, float]) -> dict[st
                    "NEED_TOLERANCES": int("tolerance" in checks),
                    "NEED_ROTATION": int(bool(checks & {"pose", "rotation"})),
                    "NEED_POSE": int("pose" in checks), "NEED_DIRECTION": int("direction" in checks),
-                   "NEED_BOX": 1, "NEED_ROWS": int(cm is not None)})
+                   "NEED_BOX": 1, "NEED_ROWS": int(cm is not None),
+                   "NEED_CONVEXIFY": 0})
     values["ROTATION_TOL"] = repr(ROTATION_TOLERANCE)
     for alias, f in code.kernels.items():
         values.update(slots(alias, f))
@@ -122,8 +126,20 @@ def _values(robot: Robot, code: TickCode, defaults: dict[str, float]) -> dict[st
     return values
 
 
-def tick_source(robot: Robot, code: TickCode, defaults: dict[str, float]) -> tuple[str, str]:
-    """The C (after the kernels') and header of a tick: helpers, options, the step."""
+def robot_defaults(robot: Robot, tasks: int) -> dict[str, object]:
+    """The C options' defaults from the robot alone: its limits, gains 1, dt 1 ms."""
+    return {"lower": robot.lower, "upper": robot.upper,
+            "velocity": np.where(robot.velocity_limit > 0, robot.velocity_limit, np.inf),
+            "acceleration": np.full(robot.nq, np.inf), "gains": np.ones(tasks), "dt": 1e-3,
+            "damping": 1e-12, "configuration_gain": 0.5, "collision_gain": COLLISION_GAIN,
+            "min_distance": 0.0, "margin": 0.0}
+
+
+def tick_source(robot: Robot, code: TickCode, defaults: dict[str, object]) -> tuple[str, str]:
+    """The C (after the kernels') and header of a tick: helpers, options, the step.
+
+    `defaults` (the keys of `robot_defaults`) are those of ``<prefix>_default_options()``.
+    """
     values = _values(robot, code, defaults)
     source = "".join(fill((_SHARED / name).read_text(), values)
                      for name in ("base.c.in", "qp.c.in"))
@@ -145,8 +161,12 @@ def params_source(robot: Robot, code: TickCode, parameters: np.ndarray) -> tuple
 
 def python_source(robot: Robot, code: TickCode, header: str, module: str) -> str:
     """The C of the CPython extension `module` calling ``<prefix>_step_vector``."""
-    values = _values(robot, code, {"dt": 1e-3, "damping": 0.0, "configuration_gain": 0.5})
+    values = _values(robot, code, robot_defaults(robot, _tasks(code.lowered)))
     return fill(_template("tick_python.c.in"), {**values, "HEADER": header, "MODULE": module})
+
+
+def _tasks(lowered: Lowered) -> int:
+    return sum(1 for item in lowered.items if not item.hard)
 
 
 @built_once(key=lambda robot, nq, tasks: (nq, tasks))
@@ -159,7 +179,7 @@ def options_type(robot: Robot, nq: int, tasks: int) -> type[ctypes.Structure]:
         ("min_distance", d), ("collision_gain", d), ("detection", d), ("margin", d)]})
 
 
-class TickInfo(ctypes.Structure):
+class CInfo(ctypes.Structure):
     """The ctypes mirror of ``<prefix>_info``."""
 
     _fields_ = [("status", ctypes.c_int), ("rows", ctypes.c_int), ("error", ctypes.c_double),
@@ -182,9 +202,12 @@ class NativeTick:
         self._step = getattr(self._lib, f"{PREFIX}_step_vector")
         self._step.restype = ctypes.c_int
         self._step.argtypes = [_P, _P, _P, _P, _P, _P, _P]
+        self._servo = getattr(self._lib, f"{PREFIX}_servo_vector")
+        self._servo.restype = ctypes.c_int
+        self._servo.argtypes = [_P, _P, ctypes.c_int, _P, _P, _P, _P, _P, _P]
         loaded = None if module is None else load_module(library, module)
         self._call = None if loaded is None else loaded.step
-        self.info = TickInfo()
+        self.info = CInfo()
         self._info_address = ctypes.addressof(self.info)
 
     def step(self, parameters: np.ndarray, q: np.ndarray, qd_prev: np.ndarray,
@@ -209,6 +232,24 @@ class NativeTick:
         return out
 
 
+    def servo(self, parameters: np.ndarray, q0: np.ndarray, ticks: int,
+              options: ctypes.Structure, obstacles: np.ndarray | None) -> tuple[np.ndarray, ...]:
+        """A closed loop in C: (code, q (ticks + 1, nq), qd (ticks, nq), errors, statuses)."""
+        parameters = np.ascontiguousarray(parameters, dtype=float)
+        q0 = np.ascontiguousarray(q0, dtype=float)
+        q = np.zeros((ticks + 1, self.nq))
+        qd = np.zeros((ticks, self.nq))
+        errors = np.zeros(ticks + 1)
+        statuses = np.zeros(ticks, dtype=np.intc)
+        if obstacles is not None:
+            obstacles = np.ascontiguousarray(obstacles, dtype=float)
+        code = self._servo(parameters.ctypes.data, q0.ctypes.data, ticks,
+                           ctypes.addressof(options),
+                           None if obstacles is None else obstacles.ctypes.data, q.ctypes.data,
+                           qd.ctypes.data, errors.ctypes.data, statuses.ctypes.data)
+        return code, q, qd, errors, statuses
+
+
 def _key(robot, lowered, collision):
     return (lowered.digest, None if collision is None else id(collision.function))
 
@@ -222,8 +263,7 @@ def native_tick(robot: Robot, lowered: Lowered,
         CompilerError: no compiler, or the compilation failed.
     """
     code = tick_code(robot, lowered, PREFIX, collision)
-    defaults = {"dt": 1e-3, "damping": 1e-12, "configuration_gain": 0.5}
-    source, header = tick_source(robot, code, defaults)
+    source, header = tick_source(robot, code, robot_defaults(robot, _tasks(lowered)))
     name = f"tick_{lowered.digest[:16]}" + ("" if collision is None
                                             else f"_{collision.function.name()}")
     flags = python_flags()

@@ -1,8 +1,10 @@
 """A whole closed loop of differential IK: tick, integrate, log — `servo`.
 
 Each tick the targets are updated (a callable of the time), the controller returns q̇ and q
-advances by q̇·dt (the ideal velocity-controlled robot). The log holds q, q̇, the goal error
-before each tick and each tick's status, for checks and plots.
+advances by q̇·dt (the ideal velocity-controlled robot). With fixed targets the whole loop is
+one call of C (`VelocityController.loop_in_c`); with a targets callable it runs in Python.
+The log holds q, q̇, the goal error before each tick and each tick's status, for checks and
+plots.
 """
 
 from __future__ import annotations
@@ -85,6 +87,12 @@ def servo(controller: VelocityController, q0: ArrayLike, duration: float,
     tasks = controller.tasks
     controller.reset()
     start = time.perf_counter()
+    if targets is None:   # fixed targets: the whole loop in C when it is there
+        out = controller.loop_in_c(q, ticks)
+        if out is not None:
+            qs, qds, errors, codes = out
+            return ServoLog(t, qs, qds, errors, codes.astype(np.int8),
+                            time.perf_counter() - start)
     qs[0] = q
     for k in range(ticks):
         if targets is not None:
