@@ -128,6 +128,16 @@ def test_clear_of_an_obstacle_in_closed_loop():
     assert log.final_error < 1e-6
 
 
+def test_a_model_of_the_robots_own_pairs_only_gives_its_rows():
+    robot = cached_robot("ur5")
+    cm = CollisionModel(robot)   # no obstacle: self pairs (the wrist's 12.9 mm apart at rest)
+    assert cm.parameters.size == 0 and cm.pairs
+    controller = ik.VelocityController(robot, ik.Pose(robot.fk(robot.mid_limits + 0.3)), 1e-3,
+                                       collision=cm, min_distance=0.005)
+    controller.step(robot.mid_limits)
+    assert controller.info.rows >= 1
+
+
 def test_the_python_tick_equals_the_c_tick(monkeypatch):
     compiled = cached_robot("panda")
     monkeypatch.setenv("OPTARM_JIT", "0")

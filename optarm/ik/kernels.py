@@ -19,7 +19,7 @@ import casadi as ca
 
 from optarm.ik.problem import Lowered
 from optarm.robot import built_once
-from optarm.symbolic import cholesky_solve
+from optarm.symbolic import cholesky_solve, gram
 
 if TYPE_CHECKING:
     from optarm.robot import Robot
@@ -54,8 +54,8 @@ class Symbols:
 
     def hessian(self, damping: ca.SX) -> ca.SX:
         """J_rᵀJ_r + (ω² + damping)I."""
-        Jr = self.lowered.residual_jacobian
-        return Jr.T @ Jr + (self.weight**2 + damping) * ca.SX.eye(self.lowered.n)
+        return gram(self.lowered.residual_jacobian) + (self.weight**2 + damping) * ca.SX.eye(
+            self.lowered.n)
 
     def inputs(self, names: tuple[str, ...]) -> list[ca.SX]:
         """The symbols of `names` (a kernel's inputs)."""

@@ -10,6 +10,7 @@ from optarm.symbolic.kinematics import SymbolicModel
 from optarm.symbolic.maths import (
     axis_rotation,
     cholesky_solve,
+    gram,
     log3,
     rpy_rates_from_omega,
     skew,
@@ -19,4 +20,4 @@ from optarm.symbolic.tree import Body, Frame, Joint
 
 __all__ = ["Joint", "Body", "Frame", "SymbolicModel", "GRAVITY", "rnea_expression",
            "dynamics_functions", "skew", "axis_rotation", "cholesky_solve",
-           "rpy_rates_from_omega", "log3", "wrap_angle"]
+           "rpy_rates_from_omega", "log3", "wrap_angle", "gram"]

@@ -10,7 +10,7 @@ import casadi as ca
 import numpy as np
 
 __all__ = ["skew", "axis_rotation", "cholesky_solve", "rpy_rates_from_omega", "log3",
-           "wrap_angle", "AXIS_TOLERANCE"]
+           "wrap_angle", "gram", "AXIS_TOLERANCE"]
 
 AXIS_TOLERANCE = 1e-12
 """An axis closer than this to a coordinate axis is treated as that axis (exact sparsity)."""
@@ -43,6 +43,20 @@ def axis_rotation(axis: np.ndarray, angle: ca.SX) -> ca.SX:
         return R
     K = skew(ca.DM(axis))
     return ca.SX.eye(3) + s * K + (1 - c) * (K @ K)
+
+
+def gram(J: ca.SX) -> ca.SX:
+    """JᵀJ (n, n) for J (m, n), each entry computed once and mirrored.
+
+    ``J.T @ J`` builds entry (i, j) and entry (j, i) as two expressions (CasADi does not see
+    that a·b and b·a are the same), twice the work for the matrix of every Gauss-Newton step.
+    """
+    n = J.shape[1]
+    upper = ca.SX(n, n)
+    for i in range(n):
+        for j in range(i, n):
+            upper[i, j] = ca.dot(J[:, i], J[:, j])
+    return upper + ca.triu(upper, False).T
 
 
 def cholesky_solve(M: ca.SX, b: ca.SX) -> ca.SX:

@@ -165,8 +165,10 @@ class VelocityController:
 
     @property
     def obstacles(self) -> np.ndarray | None:
-        """The collision model's obstacle parameters (None without one)."""
-        return None if self.collision is None else self.collision.parameters
+        """The collision model's obstacle parameters (None without one, or without obstacles)."""
+        if self.collision is None or not self.collision.parameters.size:
+            return None
+        return self.collision.parameters
 
     def reset(self) -> None:
         """Forget the last velocity (the acceleration limits start from rest)."""

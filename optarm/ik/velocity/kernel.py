@@ -19,6 +19,7 @@ import casadi as ca
 
 from optarm.ik.problem import Lowered
 from optarm.robot import built_once
+from optarm.symbolic import gram
 
 if TYPE_CHECKING:
     from optarm.robot import Robot
@@ -48,7 +49,7 @@ def tick_function(robot: Robot, lowered: Lowered) -> ca.Function:
     n, m = lowered.n, r.shape[0]
     gain = ca.SX.sym("gain", m)
     damping = ca.SX.sym("damping")
-    H = Jr.T @ Jr + damping * ca.SX.eye(n)
+    H = gram(Jr) + damping * ca.SX.eye(n)   # (each entry of JᵀJ once)
     c = Jr.T @ (gain * r)
     return ca.Function(f"ik_tick_{lowered.digest[:16]}", [lowered.x, lowered.p, gain, damping],
                        [ca.densify(H), ca.densify(c), lowered.error, ca.densify(lowered.rows)],
