@@ -57,6 +57,27 @@ def test_a_tick_is_pinks_qp_on_com_and_posture_tasks(name, gain):
         np.testing.assert_allclose(ours, theirs, rtol=0, atol=1e-6)
 
 
+def test_a_frame_task_reaches_the_static_target_pinks_frame_task_reaches():
+    """pink's FrameTask differentiates the SE(3) logarithm (another QP than a Pose task), so
+    the two are compared by their closed loops: both arrive at the same pose."""
+    from pink.tasks import FrameTask
+
+    robot = cached_robot("ur5")
+    rng = np.random.default_rng(24)
+    q_goal = np.clip(robot.mid_limits + rng.uniform(-0.5, 0.5, robot.nq), robot.lower,
+                     robot.upper)
+    T = robot.fk(q_goal)
+    dt, q0 = 1e-3, robot.mid_limits.copy()
+    frame = FrameTask(robot.ee_frame, position_cost=1.0, orientation_cost=1.0, gain=0.01)
+    frame.set_target(pin.SE3(T[:3, :3], T[:3, 3]))
+    q = q0.copy()
+    for _ in range(3000):
+        q = q + _pink_velocity(robot, q, [frame], dt) * dt
+    log = ik.servo(ik.VelocityController(robot, ik.Pose(T), dt, gains=0.01), q0, 3.0)
+    np.testing.assert_allclose(robot.fk(q), T, atol=1e-6)
+    np.testing.assert_allclose(robot.fk(log.q[-1]), T, atol=1e-6)
+
+
 def _check_limits(controller, log):
     lim, dt = controller.limits, controller.dt
     assert np.all(log.q >= lim.lower - 1e-9) and np.all(log.q <= lim.upper + 1e-9)
@@ -228,9 +249,15 @@ def test_the_servo_problem_file_runs_and_exports_as_c(tmp_path, capsys):
     from optarm.compile import compiler
     from optarm.experiments import load_problem, run_problem
 
+    from optarm.experiments import plot_outcome, scene_of
+
     path = PROBLEMS_DIR / "servo_ur5_pose.toml"
     outcome = run_problem(load_problem(path))
     assert outcome.passed and outcome.summary["final_error"] < 1e-4
+    picture = plot_outcome(outcome, tmp_path / "plots")
+    assert picture.exists() and picture.stat().st_size > 10_000
+    packed = b"".join(scene_of(outcome).commands)
+    assert b"animation" in packed.lower() and b"/task0" in packed
     assert main(["codegen", "ur5", "--controller", str(path), "--out", str(tmp_path)]) == 0
     assert "servo_ur5_pose_step" in capsys.readouterr().out
     subprocess.run([compiler(), "-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-c",

@@ -178,6 +178,7 @@ def common_source(robot: Robot, prefix: str, defaults: dict[str, object],
         "NEED_ROTATION": int(bool(checks & {"pose", "rotation"})),
         "NEED_POSE": int("pose" in checks), "NEED_DIRECTION": int("direction" in checks),
         "NEED_BOX": int(any(not c.lowered.constrained for c in codes)),
+        "NEED_BOX_COLD": int(any(not c.lowered.constrained for c in codes)),
         "NEED_ROWS": int(with_rows), "NEED_CONVEXIFY": int(with_rows),
     }
     source = "".join(fill(_template(name), values)

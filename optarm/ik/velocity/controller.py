@@ -171,8 +171,10 @@ class VelocityController:
         return self.collision.parameters
 
     def reset(self) -> None:
-        """Forget the last velocity (the acceleration limits start from rest)."""
+        """Start afresh: the acceleration limits from rest, the QP from a cold start."""
         self._qd = np.zeros(self.robot.nq)
+        if self._native is not None:
+            self._native.reset()
 
     def step(self, q: ArrayLike, qd_prev: ArrayLike | None = None) -> np.ndarray:
         """One tick: the joint velocity (nq,) [rad/s, m/s] to apply for `dt` from q (nq,).

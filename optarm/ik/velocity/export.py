@@ -20,7 +20,7 @@ from optarm.collision import CollisionModel
 from optarm.compile import GeneratedSource, ProblemExport, register_problem_export
 from optarm.errors import InputError
 from optarm.ik.velocity.controller import TickInfo, VelocityController
-from optarm.ik.velocity.native import STATUSES, CInfo, params_source, tick_code, tick_source
+from optarm.ik.velocity.native import STATUSES, info_type, params_source, tick_code, tick_source
 from optarm.robot import Robot
 
 __all__ = ["generate_controller", "bind_controller"]
@@ -65,13 +65,14 @@ def bind_controller(robot: Robot, library: Path, prefix: str, controller: Veloci
     fn.restype = ctypes.c_int
     fn.argtypes = [ctypes.c_void_p] * 7
     options = controller.c_options()
+    record = info_type(robot, robot.nq)()   # (kept: it warm-starts the next tick, as in C)
 
     def step(q: ArrayLike, qd_prev: ArrayLike | None = None) -> tuple[np.ndarray, TickInfo]:
         q = np.ascontiguousarray(as_vector("q", q, robot.nq, "CompiledLibrary.step"))
         prev = np.zeros(robot.nq) if qd_prev is None else np.ascontiguousarray(
             as_vector("qd_prev", qd_prev, robot.nq, "CompiledLibrary.step"))
         p = np.ascontiguousarray(controller.lowered.parameters(controller.tasks, ()))
-        out, record = np.zeros(robot.nq), CInfo()
+        out = np.zeros(robot.nq)
         obstacles = None if cm is None else np.ascontiguousarray(cm.parameters)
         code = fn(p.ctypes.data, q.ctypes.data, prev.ctypes.data, ctypes.addressof(options),
                   None if obstacles is None else obstacles.ctypes.data, out.ctypes.data,

@@ -33,7 +33,7 @@ if TYPE_CHECKING:
     from optarm.robot import Robot
 
 __all__ = ["TickCode", "tick_code", "tick_source", "params_source", "python_source",
-           "options_type", "CInfo", "NativeTick", "native_tick", "PREFIX", "STATUSES",
+           "options_type", "info_type", "NativeTick", "native_tick", "PREFIX", "STATUSES",
            "COLLISION_GAIN", "DETECTION", "robot_defaults"]
 
 PREFIX = "optarm_tick"
@@ -113,8 +113,8 @@ def _values(robot: Robot, code: TickCode, defaults: dict[str, float]) -> dict[st
                    "NEED_TOLERANCES": int("tolerance" in checks),
                    "NEED_ROTATION": int(bool(checks & {"pose", "rotation"})),
                    "NEED_POSE": int("pose" in checks), "NEED_DIRECTION": int("direction" in checks),
-                   "NEED_BOX": 1, "NEED_ROWS": int(cm is not None),
-                   "NEED_CONVEXIFY": 0})
+                   "NEED_BOX": 1, "NEED_BOX_COLD": 0,
+                   "NEED_ROWS": int(cm is not None), "NEED_CONVEXIFY": 0})
     values["ROTATION_TOL"] = repr(ROTATION_TOLERANCE)
     for alias, f in code.kernels.items():
         values.update(slots(alias, f))
@@ -179,11 +179,12 @@ def options_type(robot: Robot, nq: int, tasks: int) -> type[ctypes.Structure]:
         ("min_distance", d), ("collision_gain", d), ("detection", d), ("margin", d)]})
 
 
-class CInfo(ctypes.Structure):
-    """The ctypes mirror of ``<prefix>_info``."""
-
-    _fields_ = [("status", ctypes.c_int), ("rows", ctypes.c_int), ("error", ctypes.c_double),
-                ("solve_time", ctypes.c_double)]
+@built_once(key=lambda robot, nq: nq)
+def info_type(robot: Robot, nq: int) -> type[ctypes.Structure]:
+    """The ctypes mirror of ``<prefix>_info`` for nq joints."""
+    return type("CInfo", (ctypes.Structure,), {"_fields_": [
+        ("status", ctypes.c_int), ("rows", ctypes.c_int), ("error", ctypes.c_double),
+        ("solve_time", ctypes.c_double), ("active", ctypes.c_int * nq)]})
 
 
 _P = ctypes.c_void_p
@@ -207,8 +208,12 @@ class NativeTick:
         self._servo.argtypes = [_P, _P, ctypes.c_int, _P, _P, _P, _P, _P, _P]
         loaded = None if module is None else load_module(library, module)
         self._call = None if loaded is None else loaded.step
-        self.info = CInfo()
+        self.info = info_type(robot, robot.nq)()   # (kept: it warm-starts the next tick)
         self._info_address = ctypes.addressof(self.info)
+
+    def reset(self) -> None:
+        """A cold start for the next tick (no working set carried over)."""
+        ctypes.memset(ctypes.addressof(self.info), 0, ctypes.sizeof(self.info))
 
     def step(self, parameters: np.ndarray, q: np.ndarray, qd_prev: np.ndarray,
              options: ctypes.Structure, obstacles: np.ndarray | None) -> np.ndarray:
