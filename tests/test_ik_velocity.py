@@ -247,9 +247,7 @@ def test_the_servo_problem_file_runs_and_exports_as_c(tmp_path, capsys):
 
     from optarm.cli import main
     from optarm.compile import compiler
-    from optarm.experiments import load_problem, run_problem
-
-    from optarm.experiments import plot_outcome, scene_of
+    from optarm.experiments import load_problem, plot_outcome, run_problem, scene_of
 
     path = PROBLEMS_DIR / "servo_ur5_pose.toml"
     outcome = run_problem(load_problem(path))
