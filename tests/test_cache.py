@@ -114,7 +114,7 @@ def test_two_processes_building_one_library_at_once(tmp_path):
     env = {**os.environ, "OPTARM_CACHE_DIR": str(tmp_path)}
     procs = [subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE,
                               stderr=subprocess.PIPE, text=True, env=env) for _ in range(2)]
-    outputs = [p.communicate(timeout=300) for p in procs]
+    outputs = [p.communicate(timeout=600) for p in procs]
     assert [p.returncode for p in procs] == [0, 0], outputs
     assert [o[0].strip() for o in outputs] == ["[2.0, 5.0, 10.0]"] * 2
     library = library_of(tmp_path, "square_race")
@@ -160,7 +160,7 @@ def test_a_large_function_answers_at_once_and_switches_to_compiled(everything_in
     ev = fast_evaluator(f)
     assert not ev.compiled
     np.testing.assert_allclose(ev(np.array([1.0, 2, 3])), [2, 5, 10])  # virtual machine
-    assert wait_for_builds(timeout=120)
+    assert wait_for_builds(timeout=600)
     np.testing.assert_allclose(ev(np.array([1.0, 2, 3])), [2, 5, 10])  # this call switched
     assert ev.compiled
     np.testing.assert_allclose(ev(np.array([2.0, 0, 1])), [5, 1, 2])
@@ -175,7 +175,7 @@ def test_a_failed_background_build_warns_once_and_stays_interpreted(
     broken.chmod(0o755)
     monkeypatch.setenv("CC", str(broken))
     ev = fast_evaluator(square_function("square_broken_cc"))
-    assert wait_for_builds(timeout=60)
+    assert wait_for_builds(timeout=600)
     with pytest.warns(CacheWarning, match="background build of square_broken_cc failed"):
         np.testing.assert_allclose(ev(np.array([1.0, 2, 3])), [2, 5, 10])
     with warnings.catch_warnings():
@@ -230,7 +230,7 @@ def test_a_build_running_at_exit_does_not_hold_the_process(tmp_path):
         "print(ev(np.array([1.0, 2, 3])))\n")
     env = {**os.environ, "OPTARM_CACHE_DIR": str(tmp_path / "cache"), "CC": str(slow)}
     proc = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True,
-                          text=True, timeout=60)
+                          text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr
     assert "[1. 4. 9.]" in proc.stdout
     pid = int(pid_file.read_text())

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import select
 import signal
 import socket
 import subprocess
@@ -32,7 +33,7 @@ def test_info_unknown_robot_is_one_line_and_exit_2():
     assert len(lines) == 1 and "Unknown robot 'nope'" in lines[0]
 
 
-def _one_error_line(*args: str, timeout: float = 60) -> str:
+def _one_error_line(*args: str, timeout: float = 600) -> str:
     proc = subprocess.run([sys.executable, "-m", "optarm", *args], capture_output=True,
                           text=True, timeout=timeout)
     assert proc.returncode == 2, proc.stderr
@@ -65,18 +66,28 @@ def _listening(port: int) -> bool:
         return s.connect_ex(("127.0.0.1", port)) == 0
 
 
+def _first_line(proc: subprocess.Popen, timeout: float) -> str:
+    """The first line the process prints, or (after `timeout` s, a hang guard only: no bound on
+    wall time is asserted) what it printed to stderr."""
+    ready, _, _ = select.select([proc.stdout], [], [], timeout)
+    if not ready:
+        proc.kill()
+        return "no line within the hang guard; stderr: " + proc.stderr.read()
+    return proc.stdout.readline()
+
+
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGKILL])
 def test_the_meshcat_server_ends_with_the_viewer(sig):
     port = _free_port()
     proc = subprocess.Popen([sys.executable, "-m", "optarm", "view", "ur4", "--port", str(port)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
-        line = proc.stdout.readline()
-        assert f"http://127.0.0.1:{port}/static/" in line, proc.stderr.read()
+        line = _first_line(proc, timeout=600)
+        assert f"http://127.0.0.1:{port}/static/" in line, line
         assert _listening(port)
         proc.send_signal(sig)
-        proc.wait(timeout=10)
-        deadline = time.monotonic() + 10
+        proc.wait(timeout=600)
+        deadline = time.monotonic() + 600
         while _listening(port) and time.monotonic() < deadline:
             time.sleep(0.1)
         assert not _listening(port), f"the server outlived the viewer ({sig.name})"

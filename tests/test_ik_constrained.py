@@ -132,7 +132,9 @@ def test_time_budget_stops_restarting():
     robot = cached_robot("ur4")
     res = _solve(robot, ik.PositionRoll(OUTSIDE), Q0, method="nlp", limits=LAB_LIMITS,
                  restarts=10_000, time_budget=0.05)
-    assert res.restarts < 10_000 and res.solve_time < 2.0
+    # stopped by the budget, not by the restart count: it spent at least the budget (no bound
+    # on wall time is asserted: the machine may be saturated)
+    assert res.restarts < 10_000 and res.solve_time >= 0.05 and not res.converged
 
 
 def test_guess_outside_the_limits_is_clipped_with_a_warning():

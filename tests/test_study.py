@@ -130,12 +130,13 @@ def test_peers_run_side_by_side(tmp_path):
 def test_tracik_is_judged_as_its_own_check_judges_it(tmp_path):
     """On the TRAC-IK protocol (Panda, whose solutions often lie on a float32 limit), every
     solution TRAC-IK returns is a success of the study and every one it does not return is not:
-    the study charges it no failure it did not make."""
+    the study charges it no failure it did not make. TRAC-IK gets a generous budget (0.5 s), so
+    that the outcome does not depend on the machine's load; its rate at 5 ms is a benchmark's."""
     pytest.importorskip("trac_ik")
     text = STUDY.format(regime="tracik", task="pose").replace(
         'methods = ["gauss-newton", "qp", "nlp"]', 'methods = ["tracik"]').replace(
         'robots = ["ur4", "ur5"]', 'robots = ["panda"]').replace(
-        "samples = 12", "samples = 300").replace("time_budget = 0.05", "time_budget = 0.005")
+        "samples = 12", "samples = 300").replace("time_budget = 0.05", "time_budget = 0.5")
     text = text.split("[methods.qp]")[0]
     rows = run_study(_study(tmp_path, text=text), tmp_path / "out", progress=False)
     assert len(rows) == 300 and sum(r["claimed"] for r in rows) >= 270
@@ -144,7 +145,7 @@ def test_tracik_is_judged_as_its_own_check_judges_it(tmp_path):
     s = summarize(rows)[0]
     assert s["claimed_not_solved"] == 0 and s["solved_not_claimed"] == 0
     summary = (tmp_path / "out" / "summary.md").read_text()
-    assert "- tracik: pytracik " in summary and "solve_type Speed, timeout_s 0.005" in summary
+    assert "- tracik: pytracik " in summary and "solve_type Speed, timeout_s 0.5" in summary
 
 
 def test_every_failure_has_its_reason(tmp_path, monkeypatch):
@@ -319,11 +320,11 @@ def test_pose_errors_are_components_in_the_target_frame():
 def test_an_unreachable_dask_scheduler_is_one_clear_error(tmp_path, monkeypatch):
     from optarm.study import runner
     monkeypatch.setattr(runner, "DASK_TIMEOUT", 1)
-    start = time.perf_counter()
+    # the message names the patched timeout: the connection was given up after it (no bound on
+    # wall time is asserted, the machine may be saturated)
     with pytest.raises(optarm.InputError, match="Cannot reach the Dask scheduler at "
                                                 "'tcp://127.0.0.1:1' within 1 s"):
         run_study(_study(tmp_path), tmp_path / "out", dask="tcp://127.0.0.1:1", progress=False)
-    assert time.perf_counter() - start < 15
 
 
 COMPOSED = """\

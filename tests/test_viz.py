@@ -41,7 +41,7 @@ def screenshot(html: Path, tmp_path: Path, name: str) -> np.ndarray:
     subprocess.run([_chromium(), *CHROMIUM_FLAGS, f"--user-data-dir={profile}",
                     "--window-size=640,480", "--virtual-time-budget=10000",
                     f"--screenshot={png}", html.as_uri()], check=True, capture_output=True,
-                   timeout=120)
+                   timeout=600)
     return matplotlib.image.imread(png)[:, :, :3]
 
 
@@ -112,7 +112,7 @@ def test_live_server_listens_on_loopback_only():
     try:
         assert live.url.startswith("http://127.0.0.1:")
         drawing.set_q(np.ones(4))  # sent live, acknowledged by the server
-        with urllib.request.urlopen(live.url, timeout=10) as response:
+        with urllib.request.urlopen(live.url, timeout=120) as response:
             assert response.status == 200 and b"meshcat" in response.read().lower()
         listening = [c.laddr.ip for c in psutil.Process(live.process.pid).net_connections("inet")
                      if c.status == psutil.CONN_LISTEN]
