@@ -117,3 +117,13 @@ def test_output_paths_that_cannot_be_written_are_one_line(tmp_path):
     for args, message in cases:
         assert message in _one_error_line(*args), args
     assert a_file.read_text() == "x"
+
+
+@pytest.mark.parametrize("option, name, message", [
+    ("--controller", "ik_free_yaw.toml", 'a controller comes from a problem of kind "servo"'),
+    ("--problem", "servo_ur5_pose.toml", "exports with --controller"),
+])
+def test_codegen_of_a_file_of_the_wrong_kind_is_one_line(tmp_path, option, name, message):
+    line = _one_error_line("codegen", "ur5", option, str(PROBLEMS_DIR / name), "--out",
+                           str(tmp_path / "out"))
+    assert message in line

@@ -156,8 +156,55 @@ def test_pairs_leave_out_neighbours_neutral_contacts_srdf_and_ignored(tmp_path):
                                                 ("panda_link1", "panda_link4")}
 
 
+def _random_configurations(robot, count, seed):
+    rng = np.random.default_rng(seed)
+    low = np.where(np.isfinite(robot.lower), robot.lower, -np.pi)
+    high = np.where(np.isfinite(robot.upper), robot.upper, np.pi)
+    return rng.uniform(low, high, (count, robot.nq))
+
+
+@pytest.mark.parametrize("name", ["ur5", "panda", "baxter"])
+def test_the_collision_matrix_leaves_out_what_sampling_finds_and_says_why(name):
+    """MoveIt's rules by sampling, checked on configurations the model did not sample (another
+    seed), with the full model (samples=0) as the reference: a "fixed" pair's distance barely
+    moves, an "always" pair is nearly always touching, a "never" pair stays far, and every pair
+    kept is none of these."""
+    robot = cached_robot(name)
+    cm, full = CollisionModel(robot), CollisionModel(robot, samples=0)
+    assert set(cm.pairs) <= set(full.pairs) and set(full.pairs) - set(cm.pairs) == {
+        p for p, why in cm.disabled.items() if why in ("fixed", "always", "never")}
+    assert CollisionModel(robot).pairs == cm.pairs                     # seeded: the same
+    Q = _random_configurations(robot, 1000, seed=99)
+    d = np.array([full.distances(q) for q in Q])
+    column = {p: k for k, p in enumerate(full.pairs)}
+    for pair, why in cm.disabled.items():
+        if why in ("adjacent", "default", "srdf", "ignored"):
+            continue
+        row = d[:, column[pair]]
+        if why == "fixed":
+            assert row.max() - row.min() < 0.01 + 2e-3, pair
+        elif why == "always":
+            assert np.mean(row < 0.01) > 0.9, pair
+        elif why == "never":
+            assert row.min() > 0.1 - 0.03, pair
+    for pair in cm.pairs:
+        row = d[:, column[pair]]
+        assert row.max() - row.min() > 0.01 - 2e-3 and np.mean(row < 0.01) < 0.97, pair
+    if name == "ur5":   # the wrist pair 8–13 mm apart everywhere; the forearm and wrist_2 at q=0
+        assert cm.disabled[("wrist_1_link", "wrist_3_link")] == "fixed"
+        assert cm.disabled[("forearm_link", "wrist_2_link")] == "default"
+        clear = np.mean([cm.distances(q).min() > 0.01 for q in Q])
+        clear_before = np.mean((d[:, [column[p] for p in full.pairs
+                                      if cm.disabled.get(p) != "default"]] > 0.02).all(axis=1))
+        assert clear > 0.4 and clear_before < 0.01   # (47 % at 1 cm, README; was 0 % at 2 cm)
+
+
 @pytest.mark.parametrize("bad, message", [
     ({"obstacles": ["sphere"]}, "must be a collision.Sphere, Capsule or Plane"),
+    ({"obstacles": 5}, "'obstacles' of collision.CollisionModel must be a list"),
+    ({"samples": -1}, "'samples' option of collision.CollisionModel must be an integer"),
+    ({"near": "far"}, "'near' option of collision.CollisionModel must be a float"),
+    ({"ignore": "panda_link1"}, "'ignore' option of collision.CollisionModel must be a list"),
     ({"capsules": {"nowhere": ([0, 0, 0], [0, 0, 1], 0.1)}}, "'nowhere' in the capsules"),
     ({"capsules": {"panda_link3": ([0, 0, 0], 0.1)}}, r"must be \(a \(3,\), b \(3,\), radius\)"),
     ({"ignore": [("panda_link1", 3)]}, r"Obstacle index 3 in 'ignore' is not in \[0, 0\)"),

@@ -150,13 +150,99 @@ def test_clear_of_an_obstacle_in_closed_loop():
 
 
 def test_a_model_of_the_robots_own_pairs_only_gives_its_rows():
+    """No obstacle: the robot's own pairs give the rows; a loop that folds the forearm onto the
+    shoulder keeps their clearance, and moves (the wrist pair the capsules keep 8–13 mm apart
+    in every configuration is left out of the model, so a 2 cm clearance does not freeze it)."""
     robot = cached_robot("ur5")
-    cm = CollisionModel(robot)   # no obstacle: self pairs (the wrist's 12.9 mm apart at rest)
+    cm = CollisionModel(robot)
     assert cm.parameters.size == 0 and cm.pairs
-    controller = ik.VelocityController(robot, ik.Pose(robot.fk(robot.mid_limits + 0.3)), 1e-3,
-                                       collision=cm, min_distance=0.005)
-    controller.step(robot.mid_limits)
+    assert cm.disabled[("wrist_1_link", "wrist_3_link")] == "fixed"
+    start = robot.mid_limits.copy()
+    goal = start + np.array([0.0, 0.0, 2.6, 0.0, 0.0, 0.0])   # the elbow folded shut
+    assert cm.distances(goal).min() < 0 < cm.distances(start).min() - 0.02
+    controller = ik.VelocityController(robot, ik.Posture(goal), 1e-3, gains=0.01, collision=cm,
+                                       min_distance=0.02)
+    log = ik.servo(controller, start, 3.0)
+    clearances = np.array([cm.distances(q).min() for q in log.q])
+    assert clearances.min() >= 0.02 - 1e-6
+    assert np.linalg.norm(log.q[-1] - start) > 1.0   # it moved, and stopped at the clearance
+    assert clearances[-1] < 0.03 and set(log.statuses()) == {"ok"}
+    controller.step(log.q[-1])
     assert controller.info.rows >= 1
+
+
+def test_rows_that_cannot_hold_keep_the_pairs_from_closing_and_say_so(monkeypatch):
+    """Started inside the clearance of a ball with velocity limits too low to leave it at the
+    rate asked (0.05 rad/s), the tick cannot hold its rows: "infeasible", and the pairs inside
+    only do not close while the task moves on, in C and in Python alike."""
+    robot = cached_robot("ur5")
+    q = robot.mid_limits + np.array([0.3, -0.9, 1.2, -0.4, 0.6, 0.2])   # (not singular)
+    tool = robot.fk(q)[:3, 3]
+    cm = CollisionModel(robot, obstacles=[Sphere(tool + [-0.12, 0.0, 0.0], 0.05)],
+                        self_collision=False)
+    d0 = cm.distances(q).min()
+    assert 0 < d0 < 0.05
+    options = dict(gains=0.05, collision=cm, min_distance=0.05,
+                   limits=ik.Limits(velocity=0.05))
+    task = ik.Pose(robot.fk(q + 0.2))
+    c = ik.VelocityController(robot, task, 1e-2, **options)
+    qd = c.step(q)
+    assert c.info.status == "infeasible" and c.info.rows >= 1
+    d, J = cm.distances_and_jacobian(q)
+    assert np.all(J[d < 0.05] @ qd >= -1e-9)          # no pair inside its clearance closes
+    assert np.abs(qd).max() > 0                       # and it still moves where it may
+    monkeypatch.setenv("OPTARM_JIT", "0")
+    interpreted = optarm.load_robot("ur5")
+    python = ik.VelocityController(interpreted, task, 1e-2, **{
+        **options, "collision": CollisionModel(interpreted, obstacles=cm.obstacles,
+                                               self_collision=False)})
+    assert python._native is None
+    np.testing.assert_allclose(python.step(q), qd, rtol=0, atol=1e-9)
+    assert python.info.status == "infeasible"
+
+
+def test_controllers_of_one_structure_keep_their_own_state():
+    """Two controllers share one compiled tick, not its record: each its status, its warm
+    start, its reset."""
+    robot = cached_robot("ur5")
+    q = robot.mid_limits.copy()
+    free = ik.VelocityController(robot, ik.Posture(q + 1.0), 1e-3)
+    tight = ik.VelocityController(robot, ik.Posture(q + 1.0), 1e-3,
+                                  limits=ik.Limits(lower=q + 0.05))   # q below its lower limit
+    assert free._native is tight._native
+    free.step(q)
+    tight.step(q)
+    assert free.info.status == "ok" and tight.info.status == "clamped"
+    tight.reset()
+    assert free.info.status == "ok"
+    again = ik.VelocityController(robot, ik.Posture(q + 1.0), 1e-3)
+    np.testing.assert_array_equal(free.step(q), again.step(q))
+
+
+def test_options_are_fixed_at_construction():
+    robot = cached_robot("ur5")
+    controller = ik.VelocityController(robot, ik.Posture(robot.mid_limits), 1e-3)
+    for name, value in (("dt", 4e-3), ("damping", 1.0), ("gains", [0.5]), ("min_distance", 1.0),
+                        ("limits", ik.Limits())):
+        with pytest.raises(optarm.InputError, match=f"'{name}' of an ik.VelocityController is "
+                                                    "fixed at construction"):
+            setattr(controller, name, value)
+    assert controller.dt == 1e-3
+
+
+def test_a_servo_loop_leaves_the_controller_as_its_last_applied_tick():
+    """The loop in Python measures the end error without keeping that tick: the next step is
+    the same after either loop."""
+    robot = cached_robot("ur5")
+    q0 = robot.mid_limits.copy()
+    after = []
+    for targets in (None, lambda t: None):
+        c = ik.VelocityController(robot, ik.Pose(robot.fk(q0 + 0.3)), 1e-3, gains=0.02,
+                                  limits=ik.Limits(acceleration=5.0))
+        log = ik.servo(c, q0, 0.2, targets=targets)
+        after.append((log.q[-1], c.step(log.q[-1])))
+    np.testing.assert_allclose(after[0][0], after[1][0], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(after[0][1], after[1][1], rtol=0, atol=1e-12)
 
 
 def test_the_python_tick_equals_the_c_tick(monkeypatch):
@@ -167,20 +253,30 @@ def test_the_python_tick_equals_the_c_tick(monkeypatch):
     T = compiled.fk(np.clip(compiled.mid_limits + rng.uniform(-0.5, 0.5, 7), compiled.lower,
                             compiled.upper))
 
-    def controller(robot):
+    def controller(robot, **collision):
         return ik.VelocityController(robot, [ik.Pose(T, weight=[1, 1, 1, 0.3, 0.3, 0.3]),
                                              ik.Posture(robot.mid_limits, 1e-2)],
-                                     1e-3, gains=[0.05, 0.05], limits=ik.Limits(acceleration=9.0))
-    python = controller(interpreted)
+                                     1e-3, gains=[0.02, 0.9], limits=ik.Limits(acceleration=5.0),
+                                     **collision)
+    ball = [Sphere(compiled.fk(compiled.mid_limits)[:3, 3] + [0.1, 0.0, -0.05], 0.06)]
+    pythons = [controller(interpreted), controller(interpreted, min_distance=0.02, collision=(
+        CollisionModel(interpreted, obstacles=ball)))]
     monkeypatch.delenv("OPTARM_JIT")
-    c = controller(compiled)
-    assert python._native is None and c._native is not None   # (the two paths under test)
-    q = compiled.mid_limits.copy()
-    for _ in range(150):
-        a, b = python.step(q), c.step(q)
-        np.testing.assert_allclose(a, b, rtol=0, atol=1e-9)
-        assert python.info.status == c.info.status
-        q = q + b * 1e-3
+    cs = [controller(compiled), controller(compiled, min_distance=0.02,
+                                           collision=CollisionModel(compiled, obstacles=ball))]
+    for python, c in zip(pythons, cs, strict=True):
+        assert python._native is None and c._native is not None   # (the two paths under test)
+        q = compiled.mid_limits.copy()
+        limited = rows = 0
+        previous = np.zeros(compiled.nq)
+        for _ in range(300):
+            a, b = python.step(q), c.step(q)
+            np.testing.assert_allclose(a, b, rtol=0, atol=1e-9)
+            assert python.info.status == c.info.status and python.info.rows == c.info.rows
+            limited += np.any(np.isclose(np.abs(b - previous), 5.0 * 1e-3, rtol=0, atol=1e-12))
+            rows += c.info.rows
+            q, previous = q + b * 1e-3, b
+        assert rows > 0 if c.collision is not None else limited > 0   # (limits were active)
 
 
 def test_the_exported_tick_equals_the_controller_over_a_loop_and_builds_standalone(tmp_path):
@@ -199,9 +295,9 @@ def test_the_exported_tick_equals_the_controller_over_a_loop_and_builds_standalo
                     str(code.source), "-o", str(tmp_path / "tick.o")], check=True)
     lib = codegen.compile(robot, controller, directory=tmp_path / "lib", prefix="tick")
     q, previous = robot.mid_limits.copy(), np.zeros(robot.nq)
-    for _ in range(1000):
+    for k in range(1000):
         ours = controller.step(q)
-        exported, info = lib.step(q, previous)
+        exported, info = lib.step(q, previous if k % 2 else None)   # (None: the last one)
         assert np.abs(exported - ours).max() <= 1e-12 and info.status == controller.info.status
         previous = exported
         q = q + ours * 1e-3
@@ -240,6 +336,27 @@ def test_bad_inputs_are_named_errors():
         task.target = np.diag([2.0, 1.0, 1.0, 1.0])
     with pytest.raises(optarm.InputError, match="targets"):
         ik.servo(controller, robot.mid_limits, 0.01, targets=lambda t: [1, 2, 3])
+    with pytest.raises(optarm.InputError, match="must return a list of one target per task"):
+        ik.servo(controller, robot.mid_limits, 0.01, targets=lambda t: 5)
+    with pytest.raises(optarm.InputError, match="ik.velocity has no option 'foo'"):
+        ik.velocity(robot, robot.mid_limits, task, 1e-3, foo=1)
+    with pytest.raises(optarm.InputError, match="lower limit of joint 'shoulder_pan_joint' is "
+                                                "inf"):
+        ik.VelocityController(robot, task, 1e-3, limits=ik.Limits(lower=np.inf))
+    with pytest.raises(optarm.InputError, match="'velocity' of ik.Limits must be numbers"):
+        ik.VelocityController(robot, task, 1e-3, limits=ik.Limits(velocity="1"))
+
+
+def test_the_python_tick_names_bad_inputs_too(monkeypatch):
+    monkeypatch.setenv("OPTARM_JIT", "0")
+    robot = optarm.load_robot("ur5")
+    controller = ik.VelocityController(robot, ik.Pose(robot.fk(robot.mid_limits)), 1e-3)
+    assert controller._native is None
+    with pytest.raises(optarm.InputError, match="'q' argument of ik.VelocityController.step "
+                                                "must be finite"):
+        controller.step(np.full(robot.nq, np.nan))
+    with pytest.raises(optarm.InputError, match="'qd_prev' argument"):
+        controller.step(robot.mid_limits, np.full(robot.nq, np.inf))
 
 
 def test_the_servo_problem_file_runs_and_exports_as_c(tmp_path, capsys):

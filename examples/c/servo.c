@@ -14,7 +14,7 @@
 int main(void) {
   servo_params params = servo_default_params();   /* the tasks as exported */
   servo_options options = servo_default_options();
-  servo_info info;
+  servo_info info = {0};
   double q[SERVO_NQ], qd[SERVO_NQ], qd_prev[SERVO_NQ];
   int j, k, ticks, status = SERVO_OK;
   for (j = 0; j < SERVO_NQ; ++j) {   /* start in the middle of the joint range */

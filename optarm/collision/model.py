@@ -10,12 +10,27 @@ contains its collision geometry, or its visual geometry when the URDF has no col
 per link; a link without geometry gets none (listed in `uncovered`).
 Capsules are given in the frame of the joint that moves the link (the link's URDF frame).
 
-**Pairs.** Self pairs are every two links except parent and child, pairs that already touch at
-the neutral configuration (q = 0: closer than `touching`, 1 cm by default, since capsules are
-conservative envelopes: a UR5's wrist capsules are 2 mm apart there, though its links never
-collide), and the pairs an SRDF file's ``<disable_collisions>`` lists;
-obstacle pairs are every moving link with every obstacle (the fixed base is not: its distance
-to a fixed obstacle cannot change). `ignore` removes more.
+**Pairs.** Self pairs are every two links but those a collision matrix leaves out, found as
+MoveIt's setup assistant finds its own, by sampling `samples` seeded configurations within the
+limits (continuous joints within ±π); `disabled` gives each left-out pair its reason:
+
+- ``"adjacent"``: parent and child;
+- ``"default"``: closer than `touching` (1 cm) at the neutral configuration q = 0: capsules are
+  conservative envelopes (a UR5's forearm and wrist_2 capsules overlap there, though the
+  links never collide);
+- ``"always"``: closer than `touching` in at least 95 % of the samples;
+- ``"fixed"``: its distance changes by less than `touching` over the samples: the joints between
+  the two links cannot bring them together or apart, so a clearance below `touching` is the
+  envelopes' and not the motion's (the UR5's wrist_1 and wrist_3 capsules are 8.3–13.3 mm
+  apart in every configuration);
+- ``"never"``: never closer than `near` (0.1 m) in any sample; raise `near` above the largest
+  `min_distance` (plus margin) you use, or set ``samples=0`` to keep these;
+- ``"srdf"``: listed by an SRDF file's ``<disable_collisions>``; ``"ignored"``: in `ignore`.
+
+Sampling is a heuristic, as MoveIt's is (a pair sampled never near could come nearer in a
+configuration no sample hit); ``samples=0`` keeps every pair but the adjacent, default, SRDF and
+ignored ones. Obstacle pairs are every moving link with every obstacle (the fixed base is not:
+its distance to a fixed obstacle cannot change); `ignore` removes them too.
 
 **Distances** are one CasADi function of (q, the obstacles' parameters), written with
 `optarm.symbolic.collision` on the robot's symbolic kinematics, so the solvers use its exact
@@ -28,13 +43,14 @@ import copy
 import os
 import xml.etree.ElementTree as ET
 from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import casadi as ca
 import numpy as np
 from numpy.typing import ArrayLike
 
-from optarm._validate import as_float, as_vector
+from optarm._validate import as_float, as_int, as_vector
 from optarm.collision.geometry import body_names, fit_capsule, link_points
 from optarm.collision.shapes import SIZES, Capsule, Obstacle, Sphere, checked_obstacles
 from optarm.compile import fast_checked, fast_evaluator, with_finite_flag
@@ -59,11 +75,16 @@ class CollisionModel:
         capsules: {link name: (a (3,), b (3,), radius)} replacing fitted capsules (link frame).
         srdf: an SRDF file whose ``<disable_collisions link1= link2=>`` pairs are not checked.
         ignore: more pairs not to check: (link, link) or (link, obstacle index).
-        touching: self pairs closer than this at q = 0 [m] are not checked.
+        touching: the distance [m] below which two capsules count as touching (see the module
+            docstring for the self pairs it leaves out).
+        samples: configurations sampled for the collision matrix (0: no sampling).
+        near: self pairs never closer than this [m] in any sample are not checked.
+        seed: the seed of the samples (the same seed gives the same pairs).
 
     Attributes:
         capsules: {link name: (a, b, radius)} in the frame of the joint moving the link.
         pairs: [(link, link) self pairs, then (link, obstacle index) pairs].
+        disabled: {(link, link): reason} the self pairs left out (see the module docstring).
         obstacles: the obstacles (a tuple).
         geometry: "collision", "visual" or "none": what the capsules were fitted to.
         uncovered: links without geometry (and so without a capsule).
@@ -79,7 +100,8 @@ class CollisionModel:
                  self_collision: bool = True,
                  capsules: dict[str, tuple[ArrayLike, ArrayLike, float]] | None = None,
                  srdf: str | os.PathLike | None = None,
-                 ignore: Sequence[tuple[str, str | int]] = (), touching: float = 0.01):
+                 ignore: Sequence[tuple[str, str | int]] = (), touching: float = 0.01,
+                 samples: int = 2000, near: float = 0.1, seed: int = 0):
         self.robot = as_robot(robot, "collision.CollisionModel")
         self.obstacles = checked_obstacles(obstacles)
         bodies = body_names(robot)
@@ -91,13 +113,20 @@ class CollisionModel:
         order = [bodies[k] for k in sorted(bodies)]
         self.capsules = {name: fitted[name] for name in order if name in fitted}
         self.uncovered = [name for name in order if name not in fitted]
-        skipped = {frozenset(self._pair_names(p)) for p in ignore}
+        where = "collision.CollisionModel"
+        if isinstance(ignore, str | bytes) or not isinstance(ignore, Sequence):
+            raise InputError(f"The 'ignore' option of {where} must be a list of pairs. "
+                             f"Got {ignore!r}.")
+        skipped = {frozenset(self._pair_names(p)): "ignored" for p in ignore}
         if srdf is not None:
-            skipped |= _srdf_pairs(srdf, self)
+            skipped.update(dict.fromkeys(_srdf_pairs(srdf, self) - set(skipped), "srdf"))
+        matrix = _Sampling(as_float("touching", touching, where, 0),
+                           as_int("samples", samples, where, 0, 1_000_000),
+                           as_float("near", near, where, 0), as_int("seed", seed, where, 0))
         self.pairs: list[tuple[str, str | int]] = []
+        self.disabled: dict[tuple[str, str], str] = {}
         if self_collision:
-            self.pairs += self._self_pairs(
-                skipped, as_float("touching", touching, "collision.CollisionModel", 0))
+            self.pairs += self._self_pairs(skipped, matrix)
         self.pairs += [(link, i) for link in self.capsules if self._body[link] >= 0
                        for i in range(len(self.obstacles))
                        if frozenset((link, i)) not in skipped]
@@ -142,25 +171,26 @@ class CollisionModel:
             return first, second
         return first, self.resolve_link(second, "ignore pairs")
 
-    def _self_pairs(self, skipped: set, touching: float) -> list[tuple[str, str]]:
+    def _self_pairs(self, skipped: dict, matrix: _Sampling) -> list[tuple[str, str]]:
         parents = {k: j.parent for k, j in enumerate(self.robot.joints)}
         names = list(self.capsules)
         candidates = []
         for i, first in enumerate(names):
             for second in names[i + 1:]:
                 a, b = self._body[first], self._body[second]
-                if parents.get(a) == b or parents.get(b) == a or frozenset((first, second)) \
-                        in skipped:
-                    continue
-                candidates.append((first, second))
-        # pairs touching at the neutral configuration are not checked
-        probe = ca.Function("probe", [self.robot.symbolic.q],
-                            [ca.vertcat(*[self._distance(p, None) for p in candidates])]) \
-            if candidates else None
-        if probe is None:
+                reason = "adjacent" if parents.get(a) == b or parents.get(b) == a else \
+                    skipped.get(frozenset((first, second)))
+                if reason is None:
+                    candidates.append((first, second))
+                else:
+                    self.disabled[(first, second)] = reason
+        if not candidates:
             return []
-        at_zero = np.asarray(probe(np.zeros(self.robot.nq))).ravel()
-        return [pair for pair, d in zip(candidates, at_zero, strict=True) if d > touching]
+        probe = ca.Function("probe", [self.robot.symbolic.q],
+                            [ca.vertcat(*[self._distance(p, None) for p in candidates])])
+        reasons = matrix.reasons(probe, self.robot)
+        self.disabled.update({p: r for p, r in zip(candidates, reasons, strict=True) if r})
+        return [p for p, r in zip(candidates, reasons, strict=True) if r is None]
 
     def _world(self, link: str) -> tuple[ca.SX, ca.SX, float]:
         a, b, r = self.capsules[link]
@@ -288,3 +318,36 @@ def _srdf_pairs(path: str | os.PathLike, cm: CollisionModel) -> set[frozenset]:
         except InputError:
             continue   # a link the (reduced) robot does not have
     return pairs
+
+
+@dataclass(frozen=True)
+class _Sampling:
+    """The collision matrix's rules (the module docstring): which self pairs to leave out."""
+
+    touching: float
+    samples: int
+    near: float
+    seed: int
+    always: float = 0.95   # the share of samples closer than `touching` that makes "always"
+
+    def reasons(self, probe: ca.Function, robot: Robot) -> list[str | None]:
+        """Per candidate pair of `probe` (q -> (P,) distances), why it is left out (None: kept)."""
+        at_zero = np.asarray(probe(np.zeros(robot.nq))).ravel()
+        reasons: list[str | None] = [None if d > self.touching else "default" for d in at_zero]
+        if self.samples == 0:
+            return reasons
+        low = np.where(np.isfinite(robot.lower), robot.lower, -np.pi)
+        high = np.where(np.isfinite(robot.upper), robot.upper, np.pi)
+        rng = np.random.default_rng(self.seed)
+        q = rng.uniform(low, high, (self.samples, robot.nq))
+        d = np.asarray(probe.map(self.samples)(q.T)).reshape(len(at_zero), self.samples)
+        for k, row in enumerate(d):
+            if reasons[k] is not None:
+                continue
+            if np.mean(row < self.touching) >= self.always:
+                reasons[k] = "always"
+            elif row.max() - row.min() < self.touching:
+                reasons[k] = "fixed"
+            elif row.min() > self.near:
+                reasons[k] = "never"
+        return reasons

@@ -80,7 +80,11 @@ SIZES = {Sphere: 4, Capsule: 7, Plane: 4}
 
 def checked_obstacles(obstacles) -> tuple[Obstacle, ...]:
     """`obstacles` as a tuple, each checked to be a Sphere, Capsule or Plane."""
-    out = tuple(obstacles)
+    try:
+        out = tuple(obstacles)
+    except TypeError:
+        raise InputError("The 'obstacles' of collision.CollisionModel must be a list of "
+                         f"collision.Sphere, Capsule or Plane. Got {obstacles!r}.") from None
     for i, o in enumerate(out):
         if not isinstance(o, Sphere | Capsule | Plane):
             raise InputError(f"Obstacle {i} of collision.CollisionModel must be a "

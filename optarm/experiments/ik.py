@@ -136,7 +136,16 @@ def _violation(res: ik.IKResult, constraints: list[ik.Task]) -> float:
 
 
 def problem_of(problem: Problem, robot: Robot) -> ik.Problem:
-    """The `ik.Problem` of a problem file (its tasks and constraints), e.g. to export as C."""
+    """The `ik.Problem` of a problem file (its tasks and constraints), e.g. to export as C.
+
+    Raises:
+        ProblemError: the file is not of kind "ik" (a servo file exports with --controller).
+    """
+    if problem.kind != "ik":
+        hint = " (a servo file's tick exports with --controller)" if problem.kind == "servo" \
+            else ""
+        raise ProblemError(f"{problem.path}: an IK problem comes from a problem of kind "
+                           f"\"ik\"; this one is {problem.kind!r}{hint}.")
     return ik.Problem(*problem_tasks(problem, robot))
 
 

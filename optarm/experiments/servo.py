@@ -46,7 +46,14 @@ EXPECT_KEYS = ("max_final_error", "min_final_error", "max_limit_violation",
 
 
 def controller_of(problem: Problem, robot: Robot) -> ik.VelocityController:
-    """The `ik.VelocityController` of a servo problem file (its tasks, [controller], collision)."""
+    """The `ik.VelocityController` of a servo problem file (its tasks, [controller], collision).
+
+    Raises:
+        ProblemError: the file is not of kind "servo", or has constraints.
+    """
+    if problem.kind != "servo":
+        raise ProblemError(f"{problem.path}: a controller comes from a problem of kind "
+                           f"\"servo\" ([[tasks]], [controller]); this one is {problem.kind!r}.")
     tasks, constraints = problem_tasks(problem, robot)
     if constraints:
         raise ProblemError(f"{problem.path}: a servo problem takes [[tasks]] only; one tick is "

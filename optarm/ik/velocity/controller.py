@@ -12,6 +12,7 @@ qpsolvers backend (the ``qp`` extra).
 from __future__ import annotations
 
 import ctypes
+import inspect
 import operator
 import time
 import warnings
@@ -46,8 +47,12 @@ __all__ = ["VelocityController", "TickInfo", "velocity", "TICK_STATUSES"]
 
 TICK_STATUSES = ("ok", "clamped", "infeasible", "solver_failed")
 """What a tick reports: "ok"; "clamped" (some joint's limits did not intersect: the closest
-feasible velocity); "infeasible" (the collision rows and the limits cannot hold together: it
+feasible velocity); "infeasible" (the collision rows and the limits cannot hold together: the
+pairs inside their clearance are only kept from closing, J_d q̇ >= 0, or, if even that fails, it
 stops); "solver_failed" (the QP failed, e.g. damping 0 at a singularity: it stops)."""
+
+_FROZEN = frozenset({"robot", "tasks", "lowered", "dt", "limits", "collision", "min_distance",
+                     "margin", "damping", "collision_gain", "gains"})
 
 _WHERE = "ik.VelocityController"
 
@@ -92,8 +97,16 @@ class VelocityController:
         collision_gain: ξ in (0, 1].
 
     Attributes:
-        tasks: the tasks (set their targets between ticks); robot, dt, lowered (the problem).
+        tasks: the tasks (set their targets, weights and tolerances between ticks); robot, dt,
+            limits, collision, min_distance, margin, damping, collision_gain, gains and
+            lowered (the problem) are fixed at construction (a new controller for others).
     """
+
+    def __setattr__(self, name: str, value: object) -> None:
+        if name in _FROZEN and name in self.__dict__:
+            raise InputError(f"The '{name}' of an {_WHERE} is fixed at construction (its C "
+                             "tick was set up with it): build a new controller for another.")
+        object.__setattr__(self, name, value)
 
     def __init__(self, robot: Robot, tasks: Task | Sequence[Task], dt: float,
                  limits: Limits | None = None, collision: CollisionModel | None = None,
@@ -133,6 +146,8 @@ class VelocityController:
         self._options = self.c_options()
         self._native = self._build()
         self._python = None if self._native is not None else _PythonTick(self)
+        # its own record of the C tick (the tick is shared by controllers of one structure)
+        self._record = None if self._native is None else self._native.new_info()
         self._qd = np.zeros(robot.nq)
         self._info = TickInfo("ok", 0, float("nan"), 0.0)   # (the Python path's)
         self._rows = [(task, item.rows) for task, item in zip(soft, self.lowered.items,
@@ -173,8 +188,8 @@ class VelocityController:
     def reset(self) -> None:
         """Start afresh: the acceleration limits from rest, the QP from a cold start."""
         self._qd = np.zeros(self.robot.nq)
-        if self._native is not None:
-            self._native.reset()
+        if self._record is not None:
+            ctypes.memset(ctypes.addressof(self._record), 0, ctypes.sizeof(self._record))
 
     def step(self, q: ArrayLike, qd_prev: ArrayLike | None = None) -> np.ndarray:
         """One tick: the joint velocity (nq,) [rad/s, m/s] to apply for `dt` from q (nq,).
@@ -193,14 +208,30 @@ class VelocityController:
             qd_prev = as_vector("qd_prev", qd_prev, self.robot.nq, _WHERE)
         parameters = self._parameters()
         if self._native is None:
+            if not (all_finite(q) and all_finite(qd_prev)):
+                self._raise(q, qd_prev)
             qd, self._info = self._python.step(parameters, q, qd_prev)
         else:
-            qd = self._native.step(parameters, q, qd_prev, self._options, self.obstacles)
-            code = self._native.info.status
-            if code < 0:
+            qd = self._native.step(parameters, q, qd_prev, self._options, self.obstacles,
+                                   self._record)
+            if self._record.status < 0:
                 self._raise(q, qd_prev)
         self._qd = qd
         return qd
+
+    def end_error(self, q: ArrayLike) -> float:
+        """The tasks' goal-error norm at q, as a tick would report it.
+
+        Nothing is kept: the next tick's acceleration limit and working set are as before.
+        """
+        qd, record, info = self._qd, self._record, self._info
+        if record is not None:
+            self._record = type(record).from_buffer_copy(record)
+        try:
+            self.step(q)
+            return self.info.error
+        finally:
+            self._qd, self._record, self._info = qd, record, info
 
     def loop_in_c(self, q0: np.ndarray, ticks: int) -> tuple[np.ndarray, ...] | None:
         """`ticks` ticks from q0 with the current targets as one call of C, or None (no C).
@@ -233,14 +264,14 @@ class VelocityController:
                 raise InputError(f"The '{name}' argument of {_WHERE}.step must be finite. "
                                  f"Got {value.tolist()}.")
         raise InputError(f"{_WHERE}.step: the C tick refused its inputs "
-                         f"({STATUSES.get(self._native.info.status)}).")
+                         f"({STATUSES.get(self._record.status)}).")
 
     @property
     def info(self) -> TickInfo:
         """The last tick's `TickInfo` (read from C on demand)."""
         if self._native is None:
             return self._info
-        i = self._native.info
+        i = self._record
         return TickInfo(STATUSES.get(i.status, "solver_failed"), i.rows, i.error, i.solve_time)
 
 
@@ -284,15 +315,18 @@ class _PythonTick:
         rows = {}
         if c.collision is not None:
             d, J = c.collision.distances_and_jacobian(q)
-            near = d < c.min_distance + DETECTION
+            near = d < c.min_distance + c.margin + DETECTION
             if near.any():   # J_d Δq >= −ξ(d − d_min − d_s), as −J_d Δq <= ξ(...)
                 rows = {"G": -J[near][:, a],
                         "h": c.collision_gain * (d[near] - c.min_distance - c.margin)}
         H, g = ev.output["H"].copy(), ev.output["c"].copy()
-        solution = self.qpsolvers.solve_problem(
-            self.qpsolvers.Problem(H, g, lb=lo, ub=hi, **rows), solver="daqp")
+        solution = self._solve(H, g, lo, hi, rows)
         status = "clamped" if clamped else "ok"
-        if not solution.found or solution.x is None:
+        if rows and not solution.found:   # pairs inside their clearance: only "no closer"
+            solution = self._solve(H, g, lo, hi, {"G": rows["G"],
+                                                  "h": np.maximum(rows["h"], 0.0)})
+            status = "infeasible"
+        if not solution.found or solution.x is None or not all_finite(solution.x):
             status = "infeasible" if rows else "solver_failed"
             step = np.clip(0.0, lo, hi)
         else:
@@ -303,6 +337,12 @@ class _PythonTick:
                             time.perf_counter() - start)
 
 
+    def _solve(self, H: np.ndarray, g: np.ndarray, lo: np.ndarray, hi: np.ndarray, rows: dict):
+        """The QP by daqp at tolerances near the C QP's (its defaults leave ~1e-4 of a step)."""
+        return self.qpsolvers.solve_problem(self.qpsolvers.Problem(H, g, lb=lo, ub=hi, **rows),
+                                            solver="daqp", primal_tol=1e-12, dual_tol=1e-12)
+
+
 def velocity(robot: Robot, q: ArrayLike, tasks: Task | Sequence[Task], dt: float,
              qd_prev: ArrayLike | None = None, **options) -> np.ndarray:
     """One tick without keeping a controller: ``VelocityController(...).step(q, qd_prev)``.
@@ -310,5 +350,12 @@ def velocity(robot: Robot, q: ArrayLike, tasks: Task | Sequence[Task], dt: float
     The lowered problem and the compiled tick are built once per robot and structure either
     way; a loop should keep a `VelocityController` (no options to check per tick).
     """
+    unknown = sorted(set(options) - _OPTIONS)
+    if unknown:
+        raise InputError(f"ik.velocity has no option {unknown[0]!r}; its options are those of "
+                         f"ik.VelocityController: {sorted(_OPTIONS)}.")
     return VelocityController(robot, tasks, dt, **options).step(q, qd_prev)
+
+
+_OPTIONS = frozenset(inspect.signature(VelocityController).parameters) - {"robot", "tasks", "dt"}
 

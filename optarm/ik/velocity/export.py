@@ -57,7 +57,8 @@ def bind_controller(robot: Robot, library: Path, prefix: str, controller: Veloci
                     collision: CollisionModel | None = None) -> Callable[..., np.ndarray]:
     """The exported tick on a compiled library: ``step(q, qd_prev=None) -> (qd, TickInfo)``.
 
-    It reads the controller's tasks (their current targets) and options, as its `step`.
+    It reads the controller's tasks (their current targets) and options, as its `step`, and
+    `qd_prev` defaults to the velocity it last returned (zeros at first), as the controller's.
     """
     cm = _collision(controller, collision)
     lib = ctypes.CDLL(str(library))
@@ -66,10 +67,11 @@ def bind_controller(robot: Robot, library: Path, prefix: str, controller: Veloci
     fn.argtypes = [ctypes.c_void_p] * 7
     options = controller.c_options()
     record = info_type(robot, robot.nq)()   # (kept: it warm-starts the next tick, as in C)
+    last = [np.zeros(robot.nq)]   # the velocity it last returned, as the controller keeps it
 
     def step(q: ArrayLike, qd_prev: ArrayLike | None = None) -> tuple[np.ndarray, TickInfo]:
         q = np.ascontiguousarray(as_vector("q", q, robot.nq, "CompiledLibrary.step"))
-        prev = np.zeros(robot.nq) if qd_prev is None else np.ascontiguousarray(
+        prev = last[0] if qd_prev is None else np.ascontiguousarray(
             as_vector("qd_prev", qd_prev, robot.nq, "CompiledLibrary.step"))
         p = np.ascontiguousarray(controller.lowered.parameters(controller.tasks, ()))
         out = np.zeros(robot.nq)
@@ -80,6 +82,7 @@ def bind_controller(robot: Robot, library: Path, prefix: str, controller: Veloci
         if code < 0:
             raise InputError(f"CompiledLibrary.step: the tick refused its inputs "
                              f"({STATUSES.get(code)}).")
+        last[0] = out
         return out, TickInfo(STATUSES[record.status], record.rows, record.error,
                              record.solve_time)
     return step
@@ -91,7 +94,8 @@ def _readme(robot: Robot, prefix: str, controller: VelocityController) -> str:
     cm = controller.collision
     clear = "" if cm is None else f"""
 With its collision model ({len(cm.pairs)} pairs; `obstacles`: {len(cm.parameters)} numbers,
-the obstacles' parameters in order), every pair within `min_distance + detection` of contact
+the obstacles' parameters in order), every pair within `min_distance + margin + detection` of
+contact
 adds the row J_d qd dt >= -collision_gain (d - min_distance - margin) (the velocity damper).
 """
     return f"""
@@ -110,7 +114,7 @@ limits. It moves {lowered.n} of the {robot.nq} joints ({joints}); the others get
 {prefix}_params params = {prefix}_default_params();   /* the exported targets, weights */
 {prefix}_options opt = {prefix}_default_options();   /* dt {controller.dt}, the limits */
 double qd[{robot.nq}], qd_prev[{robot.nq}] = {{0}};
-{prefix}_info info;
+{prefix}_info info = {{0}};
 for (;;) {{
   /* write the new targets into params, read q */
   int status = {prefix}_step(&params, q, qd_prev, &opt, NULL, qd, &info);
@@ -125,7 +129,8 @@ The fields of `{prefix}_params`:
 
 Statuses: `{prefix.upper()}_OK` (0), `_CLAMPED` (1: some joint's limits did not intersect —
 a q outside its range, a qd_prev beyond its velocity limit — the closest feasible velocity),
-`_INFEASIBLE` (2: the collision rows and the limits cannot hold together; qd stops),
+`_INFEASIBLE` (2: the collision rows and the limits cannot hold together: the pairs inside
+their clearance are only kept from closing, J_d qd >= 0, or, if even that fails, qd stops),
 `_SOLVER_FAILED` (3); `_BAD_INPUT` (-1) and `_BAD_OPTIONS` (-2) leave qd_out untouched.
 `{prefix}_step_vector` takes the parameters as one vector; `{prefix}_servo_vector` runs a
 closed loop with fixed targets (q += qd dt).

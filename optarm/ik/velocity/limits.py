@@ -75,6 +75,11 @@ class Limits:
                              f"Got {gain}.")
         lower = robot.lower if self.lower is None else _vector("lower", self.lower, n, True)
         upper = robot.upper if self.upper is None else _vector("upper", self.upper, n, True)
+        for name, values, wrong in (("lower", lower, np.inf), ("upper", upper, -np.inf)):
+            if np.any(values == wrong):
+                k = int(np.argmax(values == wrong))
+                raise InputError(f"{where}: the {name} limit of joint '{robot.joint_names[k]}' "
+                                 f"is {wrong}; no q is within it (use {-wrong} for none).")
         if np.any(lower > upper):
             k = int(np.argmax(lower > upper))
             raise InputError(f"{where}: the lower limit of joint '{robot.joint_names[k]}' "
@@ -96,6 +101,8 @@ class Limits:
 
 def _vector(name: str, value: ArrayLike, n: int, infinite: bool) -> np.ndarray:
     try:
+        if np.asarray(value).dtype.kind not in "iuf":   # (no text, no booleans)
+            raise TypeError
         array = np.array(value, dtype=float)
     except (TypeError, ValueError):
         raise InputError(f"The '{name}' of ik.Limits must be numbers. Got {value!r}.") from None

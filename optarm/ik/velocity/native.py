@@ -193,7 +193,8 @@ _P = ctypes.c_void_p
 class NativeTick:
     """A compiled tick: ``step(p, q, qd_prev, options, obstacles) -> qd``, info in `info`.
 
-    One per robot, problem and collision model; not thread-safe (one `info`).
+    One per robot, problem and collision model, shared by the controllers of that structure;
+    each keeps its own `new_info()` record (status, working set) and passes it to `step`.
     """
 
     def __init__(self, robot: Robot, lowered: Lowered, library: Path, module: str | None):
@@ -208,19 +209,20 @@ class NativeTick:
         self._servo.argtypes = [_P, _P, ctypes.c_int, _P, _P, _P, _P, _P, _P]
         loaded = None if module is None else load_module(library, module)
         self._call = None if loaded is None else loaded.step
-        self.info = info_type(robot, robot.nq)()   # (kept: it warm-starts the next tick)
-        self._info_address = ctypes.addressof(self.info)
+        self._info_type = info_type(robot, robot.nq)
 
-    def reset(self) -> None:
-        """A cold start for the next tick (no working set carried over)."""
-        ctypes.memset(ctypes.addressof(self.info), 0, ctypes.sizeof(self.info))
+    def new_info(self) -> ctypes.Structure:
+        """A zeroed ``<prefix>_info`` (a cold start); each caller keeps its own, tick to tick."""
+        return self._info_type()
 
     def step(self, parameters: np.ndarray, q: np.ndarray, qd_prev: np.ndarray,
-             options: ctypes.Structure, obstacles: np.ndarray | None) -> np.ndarray:
+             options: ctypes.Structure, obstacles: np.ndarray | None,
+             info: ctypes.Structure) -> np.ndarray:
         """One tick; the status and the rest in `info` (a negative status: qd is zeros)."""
+        address = ctypes.addressof(info)
         if self._call is not None:
             out = self._call(parameters, q, qd_prev, ctypes.addressof(options), obstacles,
-                             self._info_address)
+                             address)
             if out is not NotImplemented:
                 return out
         parameters = np.ascontiguousarray(parameters, dtype=float)
@@ -231,9 +233,9 @@ class NativeTick:
                           ctypes.addressof(options),
                           None if obstacles is None else np.ascontiguousarray(
                               obstacles, dtype=float).ctypes.data,
-                          out.ctypes.data, self._info_address)
+                          out.ctypes.data, address)
         if code < 0:
-            self.info.status = code
+            info.status = code
         return out
 
 

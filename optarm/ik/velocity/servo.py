@@ -102,14 +102,16 @@ def servo(controller: VelocityController, q0: ArrayLike, duration: float,
         q = q + qd * dt
         qs[k + 1], qds[k], errors[k], status[k] = q, qd, info.error, code[info.status]
     run_time = time.perf_counter() - start
-    controller.step(q)   # the error at the end (its velocity is not applied)
-    errors[ticks] = controller.info.error
+    errors[ticks] = controller.end_error(q)
     return ServoLog(t, qs, qds, errors, status, run_time)
 
 
 def _assign(tasks: Sequence, new: Sequence | None) -> None:
     if new is None:
         return
+    if isinstance(new, str | bytes) or not isinstance(new, Sequence):
+        raise InputError(f"The targets callable of {_WHERE} must return a list of one target "
+                         f"per task ({len(tasks)}, None to keep one). Got {new!r}.")
     if len(new) != len(tasks):
         raise InputError(f"The targets callable of {_WHERE} must return one target per task "
                          f"({len(tasks)}, None to keep one). Got {len(new)}.")
