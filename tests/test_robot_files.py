@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import subprocess
 import sys
+import warnings
 
 import numpy as np
 import pinocchio as pin
@@ -143,11 +144,51 @@ def test_the_urdf_parsers_console_output_becomes_one_line(tmp_path):
     bad.write_text('<robot name="r"><link name="a"/><link name="b"><inertial><mass value="1"/>'
                    '<inertia ixx="1" iyy="1" izz="1" ixy="0" ixz="0" iyz="0"/></inertial>'
                    '</link><joint name="j" type="revolute"><parent link="a"/><child link="b"/>'
-                   '<origin xyz="0 0 q"/><axis xyz="0 0 1"/><limit lower="-1" upper="1"/>'
-                   '</joint></robot>')
+                   '<origin xyz="0 0 1"/><axis xyz="0 0 1"/><limit lower="-1" upper="1"/>'
+                   '</joint></robot>')   # (a limit without effort: urdfdom's own refusal)
     proc = subprocess.run([sys.executable, "-m", "optarm", "info", str(bad)],
                           capture_output=True, text=True)
     assert proc.returncode == 2 and proc.stdout == ""
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1, proc.stderr
-    assert "Unable to parse component [q] to a double" in lines[0]
+    assert "the URDF parser refused it: joint [j]: limit has no effort" in lines[0]
+
+
+def test_every_description_of_example_robot_data_loads_and_agrees_with_pinocchio():
+    """Every URDF of example-robot-data with a moving joint loads (arms, mobile manipulators,
+    hands, legged robots as trees from their base; finite but inconsistent inertias warn) and
+    its kinematics equal Pinocchio's at seeded states: the default end-effector frame and the
+    body of the last joint. The three files without a moving joint are refused by name."""
+    from optarm.robot.registry import example_robot_data_share
+
+    share = example_robot_data_share()
+    files = sorted((share / "example-robot-data" / "robots").rglob("*.urdf"))
+    assert len(files) >= 60
+    refused, loaded = {}, 0
+    rng = np.random.default_rng(5)
+    for path in files:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", optarm.URDFWarning)
+            try:
+                robot = optarm.Robot.from_urdf(path, package_dirs=[share])
+            except optarm.URDFError as error:
+                refused[path.name] = str(error)
+                continue
+        loaded += 1
+        model = robot.pinocchio_model
+        data = model.createData()
+        last = [f.name for f in model.frames if f.type == pin.FrameType.BODY
+                and f.parentJoint == model.njoints - 1][0]
+        low = np.where(np.isfinite(robot.lower), robot.lower, -np.pi)
+        high = np.where(np.isfinite(robot.upper), robot.upper, np.pi)
+        for _ in range(2):
+            q = rng.uniform(low, high)
+            pin.framesForwardKinematics(model, data, robot.pinocchio_configuration(q))
+            for frame in (robot.ee_frame, last):
+                reference = data.oMf[model.getFrameId(frame)].homogeneous
+                np.testing.assert_allclose(robot.fk(q, frame=frame), reference, rtol=0,
+                                           atol=1e-12, err_msg=f"{path.name} {frame}")
+    assert set(refused) == {"quadrotor_base.urdf", "iris_simple.urdf", "ur3.urdf"}, refused
+    assert "no moving joint" in refused["iris_simple.urdf"]
+    assert "it defines no link" in refused["ur3.urdf"]
+    assert loaded == len(files) - 3

@@ -137,13 +137,68 @@ def test_a_kinematic_loop_is_refused_not_a_crash(tmp_path):
     ({"mass": "inf"}, "link 'a' has the mass"),
     ({"mass": ""}, "link 'a' has the mass"),
     ({"mass": "-2"}, "link 'a' has the mass \"-2\""),
-    ({"inertia": ("-0.01", "0.01", "0.01")}, "link 'a' has an inertia no body has"),
-    ({"inertia": ("0.01", "0.01", "0.05")}, "link 'a' has an inertia no body has"),
     ({"inertia": ("0.01", "x", "0.01")}, "link 'a' has an inertia that is not six finite"),
+    ({"inertia": ("0.01", "inf", "0.01")}, "link 'a' has an inertia that is not six finite"),
 ])
 def test_impossible_joints_and_bodies_are_refused_by_name(tmp_path, kwargs, message):
     with pytest.raises(optarm.URDFError, match=message):
         optarm.Robot.from_urdf(_urdf(tmp_path, _arm(**kwargs)))
+
+
+@pytest.mark.parametrize("old, new, message", [
+    ('<inertial><mass', '<inertial><origin xyz="nan 0 0"/><mass',
+     "link 'a' inertial origin: xyz=\"nan 0 0\" must be 3 finite numbers"),
+    ('<inertial><mass', '<inertial><origin xyz="abc 0 0"/><mass', "link 'a' inertial origin"),
+    ('<inertial><mass', '<inertial><origin xyz="0 1e308 0"/><mass', "beyond 1e\\+06 m"),
+    ('<origin xyz="0 0 0.1"/>', '<origin xyz="0 0 0.1" rpy="0 inf 0"/>',
+     "joint 'j1' origin: rpy=\"0 inf 0\" must be 3 finite numbers"),
+    ('<origin xyz="0 0 0.1"/>', '<origin xyz="0 0 1e300"/>', "joint 'j1' origin: xyz="),
+])
+def test_origins_no_model_can_use_are_refused_by_name(tmp_path, old, new, message):
+    body = _arm().replace(old, new, 1)
+    assert body != _arm()
+    with pytest.raises(optarm.URDFError, match=message):
+        optarm.Robot.from_urdf(_urdf(tmp_path, body))
+
+
+@pytest.mark.parametrize("inertia", [("-0.01", "0.01", "0.01"), ("0.01", "0.01", "0.05")])
+def test_inconsistent_but_finite_inertias_load_with_a_warning(tmp_path, inertia):
+    """As in many published descriptions: the robot loads, one warning names the link, and the
+    dynamics use the numbers as given, as Pinocchio's do."""
+    with pytest.warns(optarm.URDFWarning, match="inertias of links 'a' are physically "
+                                                "inconsistent"):
+        robot = optarm.Robot.from_urdf(_urdf(tmp_path, _arm(inertia=inertia)))
+    model = robot.pinocchio_model
+    data = model.createData()
+    q = np.array([0.3, -0.7])
+    pin.crba(model, data, q)
+    M = np.triu(data.M) + np.triu(data.M, 1).T
+    np.testing.assert_allclose(robot.mass_matrix(q), M, rtol=0, atol=1e-12)
+
+
+def test_mimic_joints_load_with_a_warning_and_oversized_files_are_refused(tmp_path):
+    arm = _arm()
+    end = arm.rindex("</joint>")   # j2 mimics j1
+    mimic = arm[:end] + '<mimic joint="j1"/>' + arm[end:]
+    with pytest.warns(optarm.URDFWarning, match=r"joints \['j2'\] mimic others"):
+        optarm.Robot.from_urdf(_urdf(tmp_path, mimic))
+    chain = '<link name="l0"/>' + "".join(
+        f'<link name="l{k + 1}"/>' + _joint(f"j{k}", f"l{k}", f"l{k + 1}", kind="fixed")
+        for k in range(1001))
+    with pytest.raises(optarm.URDFError, match="it has 1002 links; optarm reads robots of at "
+                                               "most 1000"):
+        optarm.Robot.from_urdf(_urdf(tmp_path, chain, "long.urdf"))
+    with pytest.raises(optarm.URDFError, match="it defines no link"):
+        optarm.Robot.from_urdf(_urdf(tmp_path, "", "empty.urdf"))
+
+
+def test_urdf_text_with_a_byte_order_mark_is_text(tmp_path):
+    text = '\ufeff<?xml version="1.0"?><robot name="r">' + _arm() + "</robot>"
+    robot = optarm.Robot.from_urdf(text)
+    assert robot.nq == 2
+    path = tmp_path / "bom.urdf"
+    path.write_text(text, encoding="utf-8")
+    assert optarm.Robot.from_urdf(path).nq == 2
 
 
 def test_massless_robots_load_with_a_warning(tmp_path):

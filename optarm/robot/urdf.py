@@ -30,6 +30,15 @@ __all__ = ["JointTree", "read_urdf", "read_mjcf", "check_urdf_text", "read_tree"
 URDF_JOINT_TYPES = ("revolute", "continuous", "prismatic", "fixed")
 """The URDF joint types optarm models."""
 
+MAX_ELEMENTS = 1000
+"""The most links and joints (each) a robot file may have: larger ones are refused before any
+parser runs (Pinocchio's parser overflows its stack on some 10 000-joint files; published
+humanoids have ~100)."""
+
+MAX_DISTANCE = 1e6
+"""The largest placement coordinate [m] a robot file may give (larger ones overflow the
+products of the dynamics)."""
+
 # Pinocchio joint models (by short name) -> optarm joint kind.
 _PIN_KINDS = {
     **{f"JointModelR{a}": "revolute" for a in "XYZ"},
@@ -61,30 +70,41 @@ class JointTree:
 
 
 def is_urdf_text(source: object) -> bool:
-    """Whether `source` is URDF text rather than a path (it starts with "<")."""
-    return isinstance(source, str) and source.lstrip().startswith("<")
+    """Whether `source` is URDF text rather than a path: it starts with "<" (after a BOM)."""
+    return isinstance(source, str) and source.lstrip("\ufeff \t\r\n").startswith("<")
 
 
 def check_urdf_text(path: str, text: str) -> None:
     """Check a URDF before any parser builds from it.
 
-    Refuses, naming the link or joint: malformed XML, unsupported joint types, a link tree that
-    is not a tree (two parents, a loop, several roots, a joint naming a missing link), a zero or
-    non-finite joint axis, crossed or non-finite position limits, and masses or inertias that
-    no body has (not a number, negative, not positive semi-definite, breaking the triangle
-    inequality).
+    Refuses, naming the link or joint: malformed XML, more than `MAX_ELEMENTS` links or joints,
+    unsupported joint types, a link tree that is not a tree (two parents, a loop, several
+    roots, a joint naming a missing link), a zero or non-finite joint axis, crossed or
+    non-finite position limits, origins that are not finite numbers within `MAX_DISTANCE`, and
+    masses or inertias no model can use (not numbers, NaN or infinite, a negative mass).
+
+    Warns (one `URDFWarning` naming the links) of inertias that are finite but physically
+    inconsistent (a negative principal moment, or one above the sum of the others: CAD exports
+    and placeholder inertias of sensor links often are): kinematics and IK do not use them, the
+    dynamics use them as given (as Pinocchio does). Warns of ``<mimic>`` joints, which optarm
+    moves as independent joints (q counts them).
 
     Raises:
         URDFError: the reason, naming the link or joint.
         UnsupportedJointError: a joint type optarm does not model.
     """
     try:
-        root = ET.fromstring(text)
+        root = ET.fromstring(text.lstrip("\ufeff"))
     except ET.ParseError as error:
         line, column = error.position
         raise URDFError(path, f"malformed XML at line {line}, column {column}") from None
     if root.tag != "robot":
         raise URDFError(path, f"the root element is <{root.tag}>, expected <robot>")
+    for tag in ("link", "joint"):
+        count = len(root.findall(tag))
+        if count > MAX_ELEMENTS:
+            raise URDFError(path, f"it has {count} {tag}s; optarm reads robots of at most "
+                            f"{MAX_ELEMENTS} links and {MAX_ELEMENTS} joints")
     for joint in root.findall("joint"):
         kind = joint.get("type", "")
         if kind not in URDF_JOINT_TYPES:
@@ -92,8 +112,21 @@ def check_urdf_text(path: str, text: str) -> None:
     _check_tree(path, root)
     for joint in root.findall("joint"):
         _check_joint(path, joint)
-    for link in root.findall("link"):
-        _check_inertial(path, link)
+    inconsistent = [link.get("name") for link in root.findall("link")
+                    if not _check_inertial(path, link)]
+    if inconsistent:
+        shown = ", ".join(f"'{n}'" for n in inconsistent[:5]) + (
+            f" and {len(inconsistent) - 5} more" if len(inconsistent) > 5 else "")
+        warnings.warn(URDFWarning(
+            f"{path}: the inertias of links {shown} are physically inconsistent (a negative "
+            "principal moment, or one above the sum of the others); kinematics and IK do not "
+            "use them, the dynamics use them as given."), stacklevel=3)
+    mimics = [j.get("name", "?") for j in root.findall("joint") if j.find("mimic") is not None]
+    if mimics:
+        warnings.warn(URDFWarning(
+            f"{path}: joints {mimics} mimic others; optarm moves them as independent joints "
+            "(q counts them): lock them (locked_joints=...) or drive them yourself."),
+            stacklevel=3)
 
 
 def _numbers(path: str, element, attribute: str, count: int, where: str) -> np.ndarray:
@@ -107,8 +140,22 @@ def _numbers(path: str, element, attribute: str, count: int, where: str) -> np.n
     return values
 
 
+def _check_origin(path: str, element, where: str) -> None:
+    origin = element.find("origin")
+    if origin is None:
+        return
+    for attribute in ("xyz", "rpy"):
+        if origin.get(attribute) is not None:
+            values = _numbers(path, origin, attribute, 3, f"{where} origin")
+            if attribute == "xyz" and np.abs(values).max() > MAX_DISTANCE:
+                raise URDFError(path, f"{where} origin: xyz=\"{origin.get('xyz')}\" is beyond "
+                                f"{MAX_DISTANCE:g} m")
+
+
 def _check_tree(path: str, root) -> None:
     links = [link.get("name") for link in root.findall("link")]
+    if not links:
+        raise URDFError(path, "it defines no link")
     if len(set(links)) != len(links):
         twice = sorted({n for n in links if links.count(n) > 1})
         raise URDFError(path, f"links {twice} are defined twice")
@@ -143,6 +190,7 @@ def _check_tree(path: str, root) -> None:
 
 def _check_joint(path: str, joint) -> None:
     name, kind = joint.get("name", "?"), joint.get("type", "")
+    _check_origin(path, joint, f"joint '{name}'")
     if kind == "fixed":
         return
     axis_element = joint.find("axis")
@@ -168,11 +216,13 @@ def _is_number(text: str) -> bool:
     return True
 
 
-def _check_inertial(path: str, link) -> None:
+def _check_inertial(path: str, link) -> bool:
+    """Refuse what no model can use; False for a finite but inconsistent inertia."""
     inertial = link.find("inertial")
     if inertial is None:
-        return
+        return True
     name = link.get("name")
+    _check_origin(path, inertial, f"link '{name}' inertial")
     mass = inertial.find("mass")
     if mass is not None:
         text = mass.get("value", "")
@@ -190,9 +240,8 @@ def _check_inertial(path: str, link) -> None:
         moments = np.linalg.eigvalsh(np.array([[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]]))
         slack = 1e-9 * max(1.0, float(np.abs(moments).max()))
         if moments[0] < -slack or moments[0] + moments[1] < moments[2] - slack:
-            raise URDFError(path, f"link '{name}' has an inertia no body has (principal moments "
-                            f"{np.round(moments, 9).tolist()}: they must be >= 0 and each at most "
-                            "the sum of the others)")
+            return False
+    return True
 
 
 def read_tree(model: pin.Model, path: str) -> tuple[list[Joint], list[Body], list[Frame]]:
@@ -253,9 +302,9 @@ def _check_parsed(path: str, model: pin.Model, i: int, axis: np.ndarray, lower: 
     if not np.isfinite(values).all() or inertia.mass < 0:
         raise URDFError(path, f"the body moved by joint '{name}' has a negative or non-finite "
                         f"mass or inertia (mass {inertia.mass})")
-    if np.linalg.eigvalsh(np.asarray(inertia.inertia)).min() < -1e-9 * max(1.0, inertia.mass):
-        raise URDFError(path, f"the body moved by joint '{name}' has an inertia that is not "
-                        "positive semi-definite")
+    reach = np.abs(np.r_[np.ravel(inertia.lever), np.ravel(model.jointPlacements[i].translation)])
+    if reach.max() > MAX_DISTANCE:
+        raise URDFError(path, f"joint '{name}' or its body is placed beyond {MAX_DISTANCE:g} m")
 
 
 def read_urdf(source: str | os.PathLike, locked_joints: Sequence[str] = (),
@@ -289,6 +338,7 @@ def read_urdf(source: str | os.PathLike, locked_joints: Sequence[str] = (),
                 text = Path(path).read_text()
             except (OSError, UnicodeDecodeError) as error:
                 raise URDFError(path, str(error)) from None
+    text = text.lstrip("\ufeff")
     check_urdf_text(path, text)
     model = _parsed(path, "the URDF parser refused it", lambda: pin.buildModelFromXML(text))
     return _tree(path, model, locked_joints, text)
@@ -327,7 +377,8 @@ def read_mjcf(path: str | os.PathLike, locked_joints: Sequence[str] = ()) -> Joi
 
     Raises:
         URDFError: the file is missing or malformed, or its model has no moving joint, a zero
-            axis or impossible inertias (naming the joint).
+            axis, a negative or non-finite mass or inertia, or a placement beyond
+            `MAX_DISTANCE` (naming the joint).
         UnsupportedJointError: a joint other than hinge or slide.
     """
     path = str(path)

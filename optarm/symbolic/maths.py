@@ -32,7 +32,9 @@ def axis_rotation(axis: np.ndarray, angle: ca.SX) -> ca.SX:
     """Rotation by `angle` about a unit `axis`; exact elementary rotations for ±x, ±y, ±z."""
     c, s = ca.cos(angle), ca.sin(angle)
     k = int(np.argmax(np.abs(axis)))
-    if abs(abs(axis[k]) - 1.0) < AXIS_TOLERANCE:
+    # (by the other components: 1 − |a_k| is only ~ε²/2 for an axis ε off, so a test on a_k
+    # would snap axes 1e-6 off, e.g. Romeo's thumb at 4.4e-8)
+    if np.abs(np.delete(np.asarray(axis, dtype=float), k)).max() < AXIS_TOLERANCE:
         s = s if axis[k] > 0 else -s
         i, j = (k + 1) % 3, (k + 2) % 3
         R = ca.SX.eye(3)
