@@ -88,7 +88,7 @@ def as_float(name: str, value: object, where: str, minimum: float | None = None,
     """Return `value` as a finite float (optionally >= or > `minimum`) or raise `InputError`."""
     bound = "" if minimum is None else (f" > {minimum:g}" if strict else f" >= {minimum:g}")
     message = f"The '{name}' option of {where} must be a float{bound}. Got {value!r}."
-    if isinstance(value, bool):
+    if isinstance(value, bool | str | bytes | complex | np.complexfloating):   # (no "1", no 1j)
         raise InputError(message)
     try:
         number = float(value)  # type: ignore[arg-type]

@@ -104,6 +104,7 @@ BAD_FILES = [
     (GOOD + "\n[extra]\nx = 1\n", r"unknown table\(s\) \['extra'\]"),
     (GOOD.replace('robot = "ur4"', 'robot = "ur9"'), "Unknown robot 'ur9'"),
     (GOOD.replace('"-pi"]', '"-tau"]'), "must be a number or an expression of pi"),
+    (GOOD.replace('"-pi"]', '"(-1)**0.5"]'), "must be a number or an expression of pi"),
     (GOOD.replace("line_search = true", "line_search = 1"), "line_search must be true or false"),
     (GOOD.replace("[expect]", "[expect]\nmax_speed = 3"),
      r"unknown key\(s\) \['max_speed'\] in \[expect\]"),

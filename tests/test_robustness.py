@@ -328,3 +328,16 @@ def test_every_entry_point_refuses_a_missing_robot_by_name(tmp_path, entry):
                                                 "optarm.Robot"):
         calls[entry]()
     assert not any(tmp_path.iterdir())
+
+
+def test_codegen_and_options_escapes_are_named_errors(tmp_path):
+    robot = cached_robot("ur4")
+    with pytest.raises(optarm.InputError, match="5000 characters long; at most 200"):
+        codegen.generate(robot, ("fk",), tmp_path / "long", prefix="a" * 5000)
+    with pytest.raises(optarm.InputError, match="cannot write its files into /proc/self/fdinfo"):
+        codegen.generate(robot, ("fk",), "/proc/self/fdinfo")
+    for text in ("1", 1j, np.complex128(1.0)):
+        with pytest.raises(optarm.InputError, match="'time_budget' option of ik.solve must be "
+                                                    "a float"):
+            ik.solve(robot, ik.PositionRoll([0.3, 0.1, 0.2, 0.0]), np.zeros(4), method="qp",
+                     time_budget=text)

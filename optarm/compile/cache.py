@@ -97,7 +97,7 @@ def write_c(functions: list[ca.Function], name: str, directory: Path, source: st
     gen = ca.CodeGenerator(f"{name}.c", {"with_header": True})
     for f in functions:
         gen.add(f)
-    gen.generate(str(directory) + os.sep)
+    gen.generate(os.path.join(str(directory), ""))   # (one separator, also for "/")
     c_path, h_path = directory / f"{name}.c", directory / f"{name}.h"
     c_path.write_text(C_PRELUDE + c_path.read_text() + source)
     if header:

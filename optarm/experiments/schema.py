@@ -44,7 +44,10 @@ def expression(text: str) -> float:
         if isinstance(node, ast.UnaryOp) and type(node.op) in _OPERATORS:
             return _OPERATORS[type(node.op)](walk(node.operand))
         raise ValueError(text)
-    return walk(ast.parse(text, mode="eval").body)
+    value = walk(ast.parse(text, mode="eval").body)
+    if not isinstance(value, float):   # (a negative number to a fractional power is complex)
+        raise ValueError(text)
+    return value
 
 
 def read_toml(path: str | Path) -> dict[str, Any]:
