@@ -107,7 +107,9 @@ def main() -> None:
     for name in args.robots:
         results = {"optarm": _optarm_tick(name, args.ticks, args.seed, False)}
         if name == "ur5":
-            results["optarm + 13 self pairs"] = _optarm_tick(name, args.ticks, args.seed, True)
+            pairs = len(CollisionModel(optarm.load_robot(name)).pairs)
+            results[f"optarm + {pairs} self pairs"] = _optarm_tick(name, args.ticks, args.seed,
+                                                                   True)
         for peer, python, script in (("placo", args.placo, "tick_placo.py"),
                                      ("pink", sys.executable, "tick_pink.py"),
                                      ("mink", args.mink, "tick_mink.py")):

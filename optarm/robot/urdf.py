@@ -74,7 +74,7 @@ def is_urdf_text(source: object) -> bool:
     return isinstance(source, str) and source.lstrip("\ufeff \t\r\n").startswith("<")
 
 
-def check_urdf_text(path: str, text: str) -> None:
+def check_urdf_text(path: str, text: str, locked_joints: Sequence[str] = ()) -> None:
     """Check a URDF before any parser builds from it.
 
     Refuses, naming the link or joint: malformed XML, more than `MAX_ELEMENTS` links or joints,
@@ -86,8 +86,8 @@ def check_urdf_text(path: str, text: str) -> None:
     Warns (one `URDFWarning` naming the links) of inertias that are finite but physically
     inconsistent (a negative principal moment, or one above the sum of the others: CAD exports
     and placeholder inertias of sensor links often are): kinematics and IK do not use them, the
-    dynamics use them as given (as Pinocchio does). Warns of ``<mimic>`` joints, which optarm
-    moves as independent joints (q counts them).
+    dynamics use them as given (as Pinocchio does). Warns of ``<mimic>`` joints not in
+    `locked_joints`, which optarm moves as independent joints (q counts them).
 
     Raises:
         URDFError: the reason, naming the link or joint.
@@ -121,7 +121,8 @@ def check_urdf_text(path: str, text: str) -> None:
             f"{path}: the inertias of links {shown} are physically inconsistent (a negative "
             "principal moment, or one above the sum of the others); kinematics and IK do not "
             "use them, the dynamics use them as given."), stacklevel=3)
-    mimics = [j.get("name", "?") for j in root.findall("joint") if j.find("mimic") is not None]
+    mimics = [j.get("name", "?") for j in root.findall("joint")
+              if j.find("mimic") is not None and j.get("name") not in locked_joints]
     if mimics:
         warnings.warn(URDFWarning(
             f"{path}: joints {mimics} mimic others; optarm moves them as independent joints "
@@ -339,7 +340,7 @@ def read_urdf(source: str | os.PathLike, locked_joints: Sequence[str] = (),
             except (OSError, UnicodeDecodeError) as error:
                 raise URDFError(path, str(error)) from None
     text = text.lstrip("\ufeff")
-    check_urdf_text(path, text)
+    check_urdf_text(path, text, locked_joints)
     model = _parsed(path, "the URDF parser refused it", lambda: pin.buildModelFromXML(text))
     return _tree(path, model, locked_joints, text)
 

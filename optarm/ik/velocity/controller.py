@@ -102,11 +102,6 @@ class VelocityController:
             lowered (the problem) are fixed at construction (a new controller for others).
     """
 
-    def __setattr__(self, name: str, value: object) -> None:
-        if name in _FROZEN and name in self.__dict__:
-            raise InputError(f"The '{name}' of an {_WHERE} is fixed at construction (its C "
-                             "tick was set up with it): build a new controller for another.")
-        object.__setattr__(self, name, value)
 
     def __init__(self, robot: Robot, tasks: Task | Sequence[Task], dt: float,
                  limits: Limits | None = None, collision: CollisionModel | None = None,
@@ -148,6 +143,10 @@ class VelocityController:
         self._python = None if self._native is not None else _PythonTick(self)
         # its own record of the C tick (the tick is shared by controllers of one structure)
         self._record = None if self._native is None else self._native.new_info()
+        self._addresses = None if self._native is None else (
+            ctypes.addressof(self._options), ctypes.addressof(self._record))
+        self._obstacles = None if self.collision is None or not self.collision.parameters.size \
+            else self.collision.parameters
         self._qd = np.zeros(robot.nq)
         self._info = TickInfo("ok", 0, float("nan"), 0.0)   # (the Python path's)
         self._rows = [(task, item.rows) for task, item in zip(soft, self.lowered.items,
@@ -181,9 +180,7 @@ class VelocityController:
     @property
     def obstacles(self) -> np.ndarray | None:
         """The collision model's obstacle parameters (None without one, or without obstacles)."""
-        if self.collision is None or not self.collision.parameters.size:
-            return None
-        return self.collision.parameters
+        return self._obstacles
 
     def reset(self) -> None:
         """Start afresh: the acceleration limits from rest, the QP from a cold start."""
@@ -212,8 +209,7 @@ class VelocityController:
                 self._raise(q, qd_prev)
             qd, self._info = self._python.step(parameters, q, qd_prev)
         else:
-            qd = self._native.step(parameters, q, qd_prev, self._options, self.obstacles,
-                                   self._record)
+            qd = self._native.step(parameters, q, qd_prev, self._addresses, self._obstacles)
             if self._record.status < 0:
                 self._raise(q, qd_prev)
         self._qd = qd
@@ -224,14 +220,15 @@ class VelocityController:
 
         Nothing is kept: the next tick's acceleration limit and working set are as before.
         """
-        qd, record, info = self._qd, self._record, self._info
+        qd, record, addresses, info = self._qd, self._record, self._addresses, self._info
         if record is not None:
             self._record = type(record).from_buffer_copy(record)
+            self._addresses = (addresses[0], ctypes.addressof(self._record))
         try:
             self.step(q)
             return self.info.error
         finally:
-            self._qd, self._record, self._info = qd, record, info
+            self._qd, self._record, self._addresses, self._info = qd, record, addresses, info
 
     def loop_in_c(self, q0: np.ndarray, ticks: int) -> tuple[np.ndarray, ...] | None:
         """`ticks` ticks from q0 with the current targets as one call of C, or None (no C).
@@ -273,6 +270,25 @@ class VelocityController:
             return self._info
         i = self._record
         return TickInfo(STATUSES.get(i.status, "solver_failed"), i.rows, i.error, i.solve_time)
+
+
+def _fixed(name: str) -> property:
+    """An attribute set once, in the constructor (the C tick's options are made from it)."""
+    private = f"_fixed_{name}"
+
+    def get(self: VelocityController) -> object:
+        return self.__dict__[private]
+
+    def set(self: VelocityController, value: object) -> None:
+        if private in self.__dict__:
+            raise InputError(f"The '{name}' of an {_WHERE} is fixed at construction (its C "
+                             "tick was set up with it): build a new controller for another.")
+        self.__dict__[private] = value
+    return property(get, set, doc=f"The controller's {name} (fixed at construction).")
+
+
+for _name in _FROZEN:
+    setattr(VelocityController, _name, _fixed(_name))
 
 
 def _gains(gains: float | ArrayLike, count: int) -> np.ndarray:

@@ -216,26 +216,25 @@ class NativeTick:
         return self._info_type()
 
     def step(self, parameters: np.ndarray, q: np.ndarray, qd_prev: np.ndarray,
-             options: ctypes.Structure, obstacles: np.ndarray | None,
-             info: ctypes.Structure) -> np.ndarray:
-        """One tick; the status and the rest in `info` (a negative status: qd is zeros)."""
-        address = ctypes.addressof(info)
+             addresses: tuple[int, int], obstacles: np.ndarray | None) -> np.ndarray:
+        """One tick (a negative status: qd is zeros).
+
+        `addresses` are those of the caller's ``<prefix>_options`` and of its ``<prefix>_info``
+        (`new_info`), which gets the status and the rest.
+        """
+        options, address = addresses
         if self._call is not None:
-            out = self._call(parameters, q, qd_prev, ctypes.addressof(options), obstacles,
-                             address)
+            out = self._call(parameters, q, qd_prev, options, obstacles, address)
             if out is not NotImplemented:
                 return out
         parameters = np.ascontiguousarray(parameters, dtype=float)
         q = np.ascontiguousarray(q, dtype=float)
         qd_prev = np.ascontiguousarray(qd_prev, dtype=float)
         out = np.zeros(self.nq)
-        code = self._step(parameters.ctypes.data, q.ctypes.data, qd_prev.ctypes.data,
-                          ctypes.addressof(options),
-                          None if obstacles is None else np.ascontiguousarray(
-                              obstacles, dtype=float).ctypes.data,
-                          out.ctypes.data, address)
-        if code < 0:
-            info.status = code
+        self._step(parameters.ctypes.data, q.ctypes.data, qd_prev.ctypes.data, options,
+                   None if obstacles is None else np.ascontiguousarray(
+                       obstacles, dtype=float).ctypes.data,
+                   out.ctypes.data, address)   # (a negative code goes into the record too)
         return out
 
 
