@@ -139,6 +139,11 @@ def _cmd_view(args: argparse.Namespace) -> int:
         q = np.zeros(robot.nq) if args.q is None else np.array(args.q, dtype=float)
         if q.shape != (robot.nq,):
             raise InputError(f"--q needs {robot.nq} values for {robot.name}. Got {q.size}.")
+        outside = ~np.isfinite(q) | (q < robot.lower - 1e-9) | (q > robot.upper + 1e-9)
+        if outside.any():
+            k = int(np.argmax(outside))
+            raise InputError(f"--q: joint '{robot.joint_names[k]}' at {q[k]:g} is outside its "
+                             f"limits [{robot.lower[k]:g}, {robot.upper[k]:g}].")
         scene = viz.Scene()
         scene.add_robot(robot, q)
         what = f"{robot.name} at q = {q.round(4).tolist()}"

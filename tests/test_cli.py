@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import select
 import signal
 import socket
@@ -12,6 +13,7 @@ import time
 import pytest
 from conftest import PROBLEMS_DIR
 
+import optarm
 from optarm.cli import main
 
 
@@ -127,3 +129,23 @@ def test_codegen_of_a_file_of_the_wrong_kind_is_one_line(tmp_path, option, name,
     line = _one_error_line("codegen", "ur5", option, str(PROBLEMS_DIR / name), "--out",
                            str(tmp_path / "out"))
     assert message in line
+
+
+def test_special_files_and_configurations_outside_the_limits_are_one_line(tmp_path):
+    fifo = tmp_path / "problem.toml"
+    os.mkfifo(fifo)
+    assert "it is not a regular file" in _one_error_line("solve", str(fifo))
+    line = _one_error_line("view", "ur4", "--q", "1e308", "0", "0", "0", "--html",
+                           str(tmp_path / "v.html"))
+    assert "joint 'shoulder_pan_joint' at 1e+308 is outside its limits" in line
+
+
+def test_a_study_caps_its_workers_and_names_a_bad_dask_address(tmp_path):
+    from optarm.study import runner
+
+    with pytest.warns(optarm.SolveWarning, match="1000000 workers asked"):
+        assert runner._workers(1_000_000) == (os.cpu_count() or 1)
+    with pytest.raises(optarm.InputError, match="'workers' option of run_study"):
+        runner._workers(0)
+    with pytest.raises(optarm.InputError, match="The Dask scheduler address 'bogus' is not one"):
+        runner._run_dask(None, [], "bogus")

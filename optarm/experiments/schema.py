@@ -57,6 +57,9 @@ def read_toml(path: str | Path) -> dict[str, Any]:
         ProblemError: an unreadable file, one that is not UTF-8 text, or a TOML syntax error
             (with its line), naming the file.
     """
+    if Path(path).exists() and not Path(path).is_file():   # (a FIFO or a device would block)
+        kind = "a folder" if Path(path).is_dir() else "not a regular file"
+        raise ProblemError(f"{path}: cannot read: it is {kind}.")
     try:
         text = Path(path).read_text(encoding="utf-8")
     except OSError as error:

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import multiprocessing
+import os
 import sys
 import time
 import warnings
@@ -19,8 +20,15 @@ from typing import Any
 import numpy as np
 
 from optarm import ik
-from optarm._validate import output_directory
-from optarm.errors import InputError, MissingDependency, OptarmError, PeerError, ProblemError
+from optarm._validate import as_int, output_directory
+from optarm.errors import (
+    InputError,
+    MissingDependency,
+    OptarmError,
+    PeerError,
+    ProblemError,
+    SolveWarning,
+)
 from optarm.experiments import Reader
 from optarm.experiments.tasks import TASK_KEYS, task_from
 from optarm.peers import make_peer, package_version
@@ -299,6 +307,10 @@ def run_study(study: Study, out: str | Path, workers: int = 1, dask: str | None 
     Returns:
         The result rows, sorted by robot, method, sample.
     """
+    workers = _workers(workers)
+    if dask is not None and (not isinstance(dask, str) or not dask.strip()):
+        raise InputError(f"The 'dask' option of run_study must be a scheduler address such as "
+                         f"'tcp://host:8786', or 'local'. Got {dask!r}.")
     out = output_directory(out, "run_study", own={})
     solvers = _check_available(study)
     jobs = _jobs(study, chunk)
@@ -326,6 +338,17 @@ def run_study(study: Study, out: str | Path, workers: int = 1, dask: str | None 
     return rows
 
 
+def _workers(workers: object) -> int:
+    """The worker count, at least 1 and at most the machine's cores (a warning beyond)."""
+    count = as_int("workers", workers, "run_study", 1)
+    cores = os.cpu_count() or 1
+    if count > cores:
+        warnings.warn(f"run_study: {count} workers asked, {cores} cores here; running {cores} "
+                      "(one process per worker).", SolveWarning, stacklevel=3)
+        count = cores
+    return count
+
+
 DASK_TIMEOUT = 10
 """Seconds to wait for a Dask scheduler before giving up with a clear error."""
 
@@ -343,6 +366,9 @@ def _run_dask(study: Study, jobs, address: str) -> list[list[dict]]:
     else:
         try:
             client = Client(address, timeout=DASK_TIMEOUT)
+        except ValueError as error:   # (an address Dask cannot parse)
+            raise InputError(f"The Dask scheduler address {address!r} is not one: {error} "
+                             "(e.g. 'tcp://127.0.0.1:8786', or 'local').") from None
         except (OSError, TimeoutError) as error:
             raise InputError(f"Cannot reach the Dask scheduler at {address!r} within "
                              f"{DASK_TIMEOUT} s ({type(error).__name__}); is it running? "
