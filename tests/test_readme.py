@@ -25,3 +25,30 @@ def test_readme_quick_start_has_two_commands_and_ci_runs_the_second():
     assert len(commands) == 2
     ci = (README.parent / ".ci" / "run").read_text()
     assert commands[1] in ci.splitlines()
+
+
+def _python_blocks(text: str) -> list[tuple[int, str]]:
+    blocks, start = [], 0
+    while (start := text.find("```python\n", start)) >= 0:
+        end = text.index("```", start + 10)
+        blocks.append((text.count("\n", 0, start) + 2, text[start + 10:end]))
+        start = end
+    return blocks
+
+
+def test_every_readme_python_block_runs_as_written(tmp_path, monkeypatch):
+    """Each block sets up what it uses (no name it never defines) and runs."""
+    import warnings
+
+    import optarm
+    from optarm.ik.result import IKWarning
+
+    monkeypatch.chdir(tmp_path)
+    blocks = _python_blocks(README.read_text())
+    assert len(blocks) >= 5
+    for line, code in blocks:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", optarm.URDFWarning)   # (Baxter's mimic fingers)
+            warnings.simplefilter("error", optarm.SolveWarning)   # every solve succeeds
+            warnings.simplefilter("error", IKWarning)
+            exec(compile("\n" * (line - 1) + code, "README.md", "exec"), {})
