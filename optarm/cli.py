@@ -16,11 +16,12 @@ from optarm import codegen, viz
 from optarm._validate import output_directory, output_file
 from optarm.benchmark import FUNCTIONS, machine, markdown_table, python_calls
 from optarm.compile import c_name, store
-from optarm.errors import InputError, OptarmError
+from optarm.errors import InputError, MissingDependency, OptarmError, URDFWarning
 from optarm.experiments import load_problem, load_problems, plot_outcome, run_problem, scene_of
 from optarm.experiments.ik import collision_file, problem_of
 from optarm.experiments.servo import controller_of
-from optarm.robot import Robot, robot_from_spec
+from optarm.robot import Robot, robot_from_spec, shared_robot
+from optarm.robot.registry import SHIPPED, robot_names
 from optarm.study import load_study, run_study
 
 __all__ = ["main", "json_safe"]
@@ -47,6 +48,12 @@ def info_text(robot: Robot) -> str:
         cells = "  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True))
         lines.append(("  " + cells).rstrip())
     lines.append(f"frames ({len(robot.frame_names)}): " + ", ".join(robot.frame_names))
+    joint = robot.frame(robot.ee_frame).joint
+    moving = set(robot.symbolic.ancestors(joint)) if joint >= 0 else set()
+    idle = [j.name for k, j in enumerate(robot.joints) if k not in moving]
+    if idle:
+        lines.append(f"joints that do not move '{robot.ee_frame}' ({len(idle)}): "
+                     + ", ".join(idle) + " (IK on that frame keeps them as given)")
     T = robot.fk(np.zeros(robot.nq))
     lines.append("ee position at q = 0 [m]: " + " ".join(f"{v:.5f}" for v in T[:3, 3]))
     return "\n".join(lines)
@@ -54,6 +61,27 @@ def info_text(robot: Robot) -> str:
 
 def _cmd_info(args: argparse.Namespace) -> int:
     print(info_text(robot_from_spec(args.robot)))
+    return 0
+
+
+def _cmd_robots(args: argparse.Namespace) -> int:
+    rows = [("robot", "nq", "end-effector frame", "source")]
+    missing = []
+    for name in robot_names():
+        source = "shipped" if name in SHIPPED else "example-robot-data"
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", URDFWarning)
+                robot = shared_robot(name)
+        except MissingDependency:
+            missing.append(name)
+            continue
+        rows.append((name, str(robot.nq), robot.ee_frame, source))
+    print(_table(rows))
+    print("chain<N>: a generated chain of N revolute joints (e.g. chain12); or a path to a "
+          ".urdf, .xacro or MJCF file")
+    if missing:
+        print(f"not installed ({', '.join(missing)}): pip install 'optarm[robots]'")
     return 0
 
 
@@ -235,6 +263,8 @@ def build_parser() -> argparse.ArgumentParser:
         description="Optimization-based IK, trajectories and dynamics of serial robot arms.",
     )
     sub = parser.add_subparsers(dest="command", required=True)
+    robots = sub.add_parser("robots", help="the robots known by name: nq, end-effector frame")
+    robots.set_defaults(run=_cmd_robots)
     info = sub.add_parser("info", help="joints, axes, limits and frames of a robot")
     info.add_argument("robot", help="a robot name (ur4, ur5, panda, ...) or a URDF path")
     info.set_defaults(run=_cmd_info)

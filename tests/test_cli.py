@@ -149,3 +149,14 @@ def test_a_study_caps_its_workers_and_names_a_bad_dask_address(tmp_path):
         runner._workers(0)
     with pytest.raises(optarm.InputError, match="The Dask scheduler address 'bogus' is not one"):
         runner._run_dask(None, [], "bogus")
+
+
+def test_robots_lists_every_name_and_info_names_joints_that_do_not_move_the_tool(capsys):
+    assert main(["robots"]) == 0
+    out = capsys.readouterr().out
+    lines = out.splitlines()
+    assert lines[0].split() == ["robot", "nq", "end-effector", "frame", "source"]
+    assert "ur5      6   ee_link" in out and any(
+        line.split()[:3] == ["baxter", "19", "left_gripper"] for line in lines)
+    assert main(["info", "z1"]) == 0
+    assert "joints that do not move 'link06' (1): jointGripper" in capsys.readouterr().out
