@@ -245,14 +245,17 @@ def _cmd_cache(args: argparse.Namespace) -> int:
     print(f"{store.root()}: {len(items)} compiled libraries, {total / 1e6:.1f} MB")
     by_function: dict[str, list[int]] = {}
     for item in items:
-        name = item.get("function", f"{item['entry']} (no manifest: rebuilt on first use)")
+        name = str(item.get("function", f"{item['entry']} (no manifest: rebuilt on first use)"))
         if item.get("robot"):
             name += f" [{item['robot']}]"
         counts = by_function.setdefault(name, [0, 0])
         counts[0] += 1
         counts[1] += item["size"]
-    for name, (count, size) in sorted(by_function.items()):
-        print(f"  {name:<40} {count:>4} {size / 1e3:>10.0f} kB")
+    if by_function:
+        rows = [("what [robot]", "libraries", "size kB")] + [
+            (name, str(count), f"{size / 1e3:.0f}") for name, (count, size)
+            in sorted(by_function.items())]
+        print("\n".join("  " + line for line in _table(rows).splitlines()))
     return 0
 
 

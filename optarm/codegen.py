@@ -26,7 +26,6 @@ from optarm.compile import (
     SOURCE_EXPORTS,
     Evaluator,
     GeneratedSource,
-    build_library,
     c_name,
     cache_dir,
     cache_key,
@@ -35,6 +34,7 @@ from optarm.compile import (
     functions_readme,
     problem_export,
     renamed,
+    stored_library,
     write_c,
 )
 from optarm.errors import InputError
@@ -358,11 +358,10 @@ def compile(robot: Robot, functions: Sequence[str] | object = ("fk", "jacobian",
     key = cache_key(*(f.serialize() for f in plan.functions), source, header, ca.__version__,
                     cc, *FLAGS)
     folder = Path(directory) if directory is not None else cache_dir()
-    build = folder / f"{prefix}_{key}"
-    library = build / f"{prefix}.so"
-    reused = library.exists()
-    if not reused:
-        build_library(plan.functions, prefix, build, source=source, header=header)
+    if directory is not None:
+        output_directory(folder, "codegen.compile", {})
+    library, reused = stored_library(plan.functions, prefix, folder / f"{prefix}_{key}", source,
+                                     header, label=f"codegen.compile {prefix} of {robot.name}")
     if plan.problem is not None:
         return CompiledLibrary(robot, library, prefix, [], reused, collision=collision,
                                problem=plan.problem)

@@ -3,6 +3,7 @@
 import hashlib
 import json
 import os
+import shutil
 import subprocess
 import sys
 import warnings
@@ -248,3 +249,86 @@ def _running(pid: int) -> bool:
             return False
         __import__("time").sleep(0.1)
     return True
+
+
+@pytest.mark.parametrize("damage", ["manifest list", "manifest deep", "manifest folder",
+                                    "library folder", "entry file", "lock folder"])
+def test_entries_of_any_shape_are_rebuilt_never_a_raw_error(tmp_path, monkeypatch, damage):
+    monkeypatch.setenv("OPTARM_CACHE_DIR", str(tmp_path))
+    name = f"square_{damage.replace(' ', '_')}"
+    library = cached_library([square_function(name)], name)
+    entry = library.parent
+    if damage == "manifest list":
+        (entry / store.MANIFEST).write_text("[1, 2]")
+    elif damage == "manifest deep":
+        (entry / store.MANIFEST).write_text("[" * 100_000 + "]" * 100_000)
+    elif damage == "manifest folder":
+        (entry / store.MANIFEST).unlink()
+        (entry / store.MANIFEST).mkdir()
+    elif damage == "library folder":
+        library.unlink()
+        library.mkdir()
+    elif damage == "entry file":
+        shutil.rmtree(entry)
+        entry.write_text("not a folder")
+    else:
+        (entry / ".lock").unlink(missing_ok=True)
+        (entry / ".lock").mkdir()
+    store.entries()   # (never raises)
+    again = cached_library([square_function(name)], name)
+    assert again == library and store.verified(library)
+    f = ca.external(name, str(library))
+    np.testing.assert_allclose(np.asarray(f([1, 2, 3])).ravel(), [2, 5, 10])
+
+
+def test_the_store_never_follows_a_link(tmp_path, monkeypatch):
+    """A .lock that links to a file leaves the file whole; an entry that links elsewhere is
+    replaced by a real directory, and nothing is written into the link's target."""
+    cache, outside = tmp_path / "cache", tmp_path / "outside"
+    outside.mkdir()
+    precious = outside / "precious.txt"
+    precious.write_text("keep me")
+    monkeypatch.setenv("OPTARM_CACHE_DIR", str(cache))
+    library = cached_library([square_function("square_link")], "square_link")
+    entry = library.parent
+    (entry / ".lock").unlink(missing_ok=True)
+    (entry / ".lock").symlink_to(precious)
+    garbage = tmp_path / "garbage.so"   # (a rebuild takes the lock)
+    garbage.write_bytes(b"garbage")
+    os.replace(garbage, library)
+    cached_library([square_function("square_link")], "square_link")
+    assert precious.read_text() == "keep me" and not (entry / ".lock").is_symlink()
+    shutil.rmtree(entry)
+    entry.symlink_to(outside, target_is_directory=True)
+    cached_library([square_function("square_link")], "square_link")
+    assert not entry.is_symlink() and entry.is_dir() and store.verified(library)
+    assert sorted(p.name for p in outside.iterdir()) == ["precious.txt"]
+
+
+def test_codegen_compile_keeps_its_libraries_in_the_verified_store(tmp_path, monkeypatch,
+                                                                   capsys):
+    """With a manifest, mode 0700 and verification before loading: a garbage library there is
+    rebuilt, not loaded; `optarm cache info` lists it with its name under a header."""
+    import stat
+
+    from conftest import cached_robot
+
+    from optarm import codegen
+    from optarm.cli import main
+
+    monkeypatch.setenv("OPTARM_CACHE_DIR", str(tmp_path))
+    robot = cached_robot("ur4")
+    lib = codegen.compile(robot, ("fk",), prefix="ur4g")
+    assert store.verified(lib.path) and not lib.reused
+    assert stat.S_IMODE(lib.path.parent.stat().st_mode) == 0o700
+    garbage = tmp_path / "garbage.so"   # (a new file: this process has the library mapped)
+    garbage.write_bytes(b"garbage")
+    os.replace(garbage, lib.path)
+    again = codegen.compile(robot, ("fk",), prefix="ur4g")
+    assert not again.reused and store.verified(again.path)
+    q = np.array([0.1, -0.2, 0.3, 0.4])
+    np.testing.assert_allclose(again.fk(q), robot.fk(q), rtol=0, atol=1e-12)
+    assert main(["cache", "info"]) == 0
+    out = capsys.readouterr().out
+    assert "what [robot]" in out and "codegen.compile ur4g of ur4" in out
+    assert "no manifest" not in out

@@ -21,6 +21,7 @@ from optarm.compile.cache import (
     fast_evaluator,
     jit,
     jit_enabled,
+    stored_library,
     write_c,
 )
 from optarm.compile.evaluator import CheckedEvaluator, Evaluator, with_finite_flag
@@ -42,7 +43,8 @@ from optarm.compile.exports import (
 from optarm.compile.names import c_name, check_identifier
 from optarm.compile.native import extension
 
-__all__ = ["C_PRELUDE", "FLAGS", "build_library", "cached_library", "write_c", "cache_dir",
+__all__ = ["C_PRELUDE", "FLAGS", "build_library", "cached_library", "stored_library", "write_c",
+           "cache_dir",
            "cache_key", "compiler", "fast", "fast_evaluator", "fast_checked", "wait_for_builds",
            "jit", "jit_enabled", "Evaluator", "CheckedEvaluator", "with_finite_flag",
            "EXPORTABLE", "ExportTable", "register_exportable", "SOURCE_EXPORTS", "SourceExport",

@@ -25,7 +25,8 @@ from optarm.compile.names import check_identifier
 from optarm.errors import CacheWarning, CompilerError
 
 __all__ = ["FLAGS", "compiler", "jit_enabled", "cache_dir", "cache_key", "build_library", "jit",
-           "fast", "fast_evaluator", "fast_checked", "write_c", "cached_library", "C_PRELUDE"]
+           "fast", "fast_evaluator", "fast_checked", "write_c", "cached_library", "stored_library",
+           "C_PRELUDE"]
 
 C_PRELUDE = """#define _POSIX_C_SOURCE 199309L  /* clock_gettime */
 #if defined(__GNUC__)
@@ -215,9 +216,36 @@ def cached_library(functions: list[ca.Function], name: str, source: str = "",
     key = cache_key(*(f.serialize() for f in functions), source, header,
                     *(part for companion in companions for part in companion), ca.__version__,
                     compiler(), *flags)
-    directory = store.entry(name, key)
+    library, _ = stored_library(functions, name, store.entry(name, key), source, header, flags,
+                                label, companions)
+    return library
+
+
+def stored_library(functions: list[ca.Function], name: str, directory: Path, source: str = "",
+                   header: str = "", flags: tuple[str, ...] = FLAGS, label: str | None = None,
+                   companions: tuple[tuple[str, str], ...] = ()) -> tuple[Path, bool]:
+    """`directory`/`name`.so, built once, verified and loadable: (its path, whether it was there).
+
+    Built under the store's lock, with its manifest; loadable means with the functions'
+    symbols. A library that verifies but does not load (garbage, or a foreign library without the
+    symbols) is rebuilt once.
+
+    Raises:
+        CompilerError: no compiler, a failed compilation, or a rebuilt library that still does
+            not load.
+    """
+    directory = store.private_directory(directory)
     library = directory / f"{name}.so"
-    return store.ensure(library, lambda: build_library(functions, name, directory, flags=flags,
-                                                       source=source, header=header,
-                                                       companions=companions),
-                        function=label or name)
+    reused = store.verified(library)
+    symbols = tuple(f.name() for f in functions)
+    for _ in range(2):
+        store.ensure(library, lambda: build_library(functions, name, directory, flags=flags,
+                                                    source=source, header=header,
+                                                    companions=companions),
+                     function=label or name)
+        reason = store.loads(library, symbols)
+        if reason is None:
+            return library, reused
+        store.remove(directory / store.MANIFEST)   # (rebuilt by the next ensure)
+        reused = False
+    raise CompilerError(f"The compiled {library} does not load ({reason}), even rebuilt.")

@@ -31,7 +31,7 @@ from pathlib import Path
 from optarm.errors import CacheWarning, CompilerError
 
 __all__ = ["root", "entry", "ensure", "verified", "record", "entries", "clear", "MANIFEST",
-           "SLOW_BUILD"]
+           "SLOW_BUILD", "private_directory", "remove", "loads"]
 
 MANIFEST = "manifest.json"
 SLOW_BUILD = 2.0
@@ -83,10 +83,36 @@ def root() -> Path:
 
 
 def entry(name: str, key: str) -> Path:
-    """The directory of one library (created 0700)."""
+    """The directory of one library (created 0700).
+
+    What stands at its place and is not a directory of the user's (a symlink, a file, another
+    user's directory) is removed first: the store never follows a link or writes elsewhere.
+    """
     directory = root() / f"{name}_{key}"
+    return private_directory(directory)
+
+
+def private_directory(directory: Path) -> Path:
+    """`directory`, a real directory of the user's (0700): anything else there is replaced."""
+    try:
+        info = directory.lstat()
+    except FileNotFoundError:
+        info = None
+    if info is not None and not (stat.S_ISDIR(info.st_mode) and info.st_uid == os.getuid()):
+        remove(directory)
     directory.mkdir(mode=0o700, exist_ok=True)
     return directory
+
+
+def remove(path: Path) -> None:
+    """Remove `path` whatever it is (a file, a symlink itself, a directory tree); no error."""
+    try:
+        if path.is_symlink() or not path.is_dir():
+            path.unlink(missing_ok=True)
+        else:
+            shutil.rmtree(path, ignore_errors=True)
+    except OSError:
+        pass
 
 
 def _digest(path: Path) -> str:
@@ -100,24 +126,46 @@ def record(library: Path, **about: str) -> None:
     fd, tmp = tempfile.mkstemp(dir=library.parent, suffix=".json")
     with os.fdopen(fd, "w") as out:
         json.dump(manifest, out)
-    os.replace(tmp, library.parent / MANIFEST)
+    target = library.parent / MANIFEST
+    if target.is_symlink() or target.is_dir():
+        remove(target)
+    os.replace(tmp, target)
+
+
+def _manifest(directory: Path) -> dict:
+    """The manifest of an entry, {} when it is missing, unreadable or not a JSON object."""
+    path = directory / MANIFEST
+    try:
+        if path.is_symlink() or not path.is_file():
+            return {}
+        manifest = json.loads(path.read_text())
+    except (OSError, ValueError, RecursionError):
+        return {}
+    return manifest if isinstance(manifest, dict) else {}
 
 
 def verified(library: Path) -> bool:
     """Whether `library` exists, is the user's, and matches its manifest's SHA-256."""
+    manifest = _manifest(library.parent)
     try:
-        manifest = json.loads((library.parent / MANIFEST).read_text())
-        info = library.stat()
-        return (manifest.get("library") == library.name and info.st_uid == os.getuid()
+        info = library.lstat()
+        return (stat.S_ISREG(info.st_mode) and manifest.get("library") == library.name
+                and info.st_uid == os.getuid()
                 and not info.st_mode & (stat.S_IWGRP | stat.S_IWOTH)
                 and manifest.get("sha256") == _digest(library))
-    except (OSError, ValueError):
+    except OSError:
         return False
 
 
 @contextlib.contextmanager
 def _locked(directory: Path):
-    with open(directory / ".lock", "w") as lock:
+    path = directory / ".lock"
+    try:   # never through a link: O_NOFOLLOW, and anything but a file is replaced
+        fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_NOFOLLOW, 0o600)
+    except OSError:
+        remove(path)
+        fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_NOFOLLOW | os.O_EXCL, 0o600)
+    with os.fdopen(fd, "w") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)
         try:
             yield
@@ -143,7 +191,7 @@ def ensure(library: Path, build: Callable[[], None], **about: str) -> Path:
         return library
     with _locked(library.parent):
         if not verified(library):   # another process may have built it meanwhile
-            library.unlink(missing_ok=True)
+            remove(library)
             what = about.get("function", library.stem)
             where = library.parent.parent
             text = (f"optarm: compiling {what} in the background (cached in {where}); "
@@ -168,13 +216,19 @@ def ensure(library: Path, build: Callable[[], None], **about: str) -> Path:
 def entries() -> list[dict]:
     """The cached libraries: directory, size [bytes] and what the manifest says."""
     out = []
-    for directory in sorted(p for p in root().iterdir() if p.is_dir()):
-        try:
-            manifest = json.loads((directory / MANIFEST).read_text())
-        except (OSError, ValueError):
-            manifest = {}
-        size = sum(f.stat().st_size for f in directory.rglob("*") if f.is_file())
-        out.append({"entry": directory.name, "size": size, **manifest})
+    try:
+        found = sorted(root().iterdir())
+    except OSError:
+        return out
+    for directory in found:
+        if directory.is_symlink() or not directory.is_dir():
+            continue
+        size = 0
+        with contextlib.suppress(OSError):
+            size = sum(f.lstat().st_size for f in directory.rglob("*")
+                       if not f.is_symlink() and f.is_file())
+        out.append({**{k: v for k, v in _manifest(directory).items() if isinstance(k, str)},
+                    "entry": directory.name, "size": size})
     return out
 
 
@@ -183,6 +237,22 @@ def clear() -> tuple[int, int]:
     count = freed = 0
     for item in entries():
         freed += item["size"]
-        shutil.rmtree(root() / item["entry"], ignore_errors=True)
+        remove(root() / item["entry"])
         count += 1
     return count, freed
+
+
+def loads(library: Path, symbols: tuple[str, ...] = ()) -> str | None:
+    """Why `library` does not load as a shared library with `symbols` (None: it does)."""
+    import _ctypes
+    import ctypes
+
+    try:
+        handle = ctypes.CDLL(str(library))
+    except OSError as error:
+        return str(error).strip().splitlines()[-1]
+    try:
+        missing = [s for s in symbols if not hasattr(handle, s)]
+    finally:   # (unloaded again: a process that keeps a library open keeps its first copy)
+        _ctypes.dlclose(handle._handle)
+    return f"it has no symbol {missing[0]}" if missing else None
