@@ -332,3 +332,24 @@ def test_codegen_compile_keeps_its_libraries_in_the_verified_store(tmp_path, mon
     out = capsys.readouterr().out
     assert "what [robot]" in out and "codegen.compile ur4g of ur4" in out
     assert "no manifest" not in out
+
+
+def test_an_ik_solver_that_does_not_load_warns_once_and_solves_in_python(tmp_path, monkeypatch):
+    """Rebuilt once, still not loading (here: every load refused): one CacheWarning, and the
+    solve runs its Python path to the same answer."""
+    import optarm
+    from optarm import ik
+    from optarm.robot.registry import URDF_DIR
+
+    monkeypatch.setenv("OPTARM_CACHE_DIR", str(tmp_path))
+    monkeypatch.setattr(store, "loads", lambda library, symbols=(): "refused by the test")
+    robot = optarm.Robot.from_urdf(URDF_DIR / "ur4.urdf", ee_frame="ee_link", name="ur4_vm")
+    target = ik.PositionRoll([0.3, 0.1, 0.2, 0.4])
+    q0 = np.array([0.1, -0.3, 0.5, 0.2])
+    with pytest.warns(CacheWarning, match="did not build or load .*refused by the test"):
+        first = ik.solve(robot, target, q0, method="qp")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", CacheWarning)
+        second = ik.solve(robot, target, q0, method="qp")   # (warned once)
+    assert first.converged and second.converged
+    np.testing.assert_allclose(first.q, second.q, rtol=0, atol=1e-12)

@@ -18,6 +18,7 @@ problem's active joints, ``lo + (hi − lo)·u`` with u the next number of the g
 from __future__ import annotations
 
 import ctypes
+import warnings
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -28,6 +29,7 @@ from optarm.collision import CollisionModel
 from optarm.compile import cached_library, jit_enabled
 from optarm.compile.background import Build, in_background, submit
 from optarm.compile.native import load_module, python_flags
+from optarm.errors import CacheWarning, CompilerError
 from optarm.ik.options import IKOptions
 from optarm.ik.problem import Lowered
 from optarm.ik.solvers.c_source import (
@@ -309,7 +311,13 @@ def _slot(robot: Robot, lowered: Lowered, defaults: tuple[tuple[str, object], ..
     if in_background(code.functions):
         return _Slot(robot, lowered, None, submit(("ik", id(robot), name, defaults), label,
                                                   build), module, collision)
-    return _Slot(robot, lowered, build(), None, module, collision)
+    try:
+        library = build()
+    except CompilerError as error:   # (a failed build, or a library that does not load)
+        warnings.warn(f"optarm: {label} did not build or load ({error}); it runs in Python "
+                      "instead.", CacheWarning, stacklevel=4)
+        library = None
+    return _Slot(robot, lowered, library, None, module, collision)
 
 
 def native_solver(robot: Robot, lowered: Lowered, defaults: tuple[tuple[str, object], ...],
