@@ -43,6 +43,9 @@ def main() -> None:
         worst = max(worst, float(np.abs(robot.fk(q) - T).max()))
     print(f"C solved {solved} of {len(targets)} poses; largest pose difference {worst:.1e} "
           "(Robot.fk of the C solutions against the targets)")
+    if solved < len(targets) or worst > 1e-6:   # (what it prints is what it checks)
+        raise SystemExit(f"the C solver missed: {solved} of {len(targets)} solved, largest "
+                         f"difference {worst:.1e} (1e-6 expected)")
 
 
 if __name__ == "__main__":

@@ -80,17 +80,19 @@ def test_distances_equal_coals(name):
     rng = np.random.default_rng(1)
     lower, upper = np.maximum(cm.robot.lower, -np.pi), np.minimum(cm.robot.upper, np.pi)
     separated = contact = 0
-    worst = 0.0
+    worst = {True: 0.0, False: 0.0}
     for _ in range(120):
         q = rng.uniform(lower, upper)
-        ours, theirs = cm.distances(q), _coal_distances(cm, q)
-        apart = theirs > 1e-6
-        worst = max(worst, float(np.abs(ours[apart] - theirs[apart]).max(initial=0)))
-        assert (ours[~apart] <= 1e-6).all(), (ours[~apart], theirs[~apart])
+        ours, theirs = cm.distances(q), _coal_distances(cm, q)   # (coal's signed distance)
+        apart = theirs > 0
+        for side in (True, False):   # separated pairs, and pairs in contact (penetration)
+            chosen = apart == side
+            worst[side] = max(worst[side], float(np.abs(ours[chosen] - theirs[chosen])
+                                                 .max(initial=0)))
         separated += int(apart.sum())
-        contact += int((~apart).sum())
-    assert worst < 1e-9, f"{name}: {worst:.3e}"
-    assert separated > 100 and contact > 0   # both cases were exercised
+        contact += int((theirs < -1e-3).sum())
+    assert worst[True] < 1e-9 and worst[False] < 1e-9, f"{name}: {worst}"
+    assert separated > 100 and contact > 10   # both cases were exercised
 
 
 def test_every_panda_mesh_vertex_is_inside_its_capsule():
@@ -284,6 +286,39 @@ def test_a_target_inside_an_obstacle_is_not_reached_and_says_so():
             result = ik.solve(robot, ik.Pose(T), q, method=method, collision=cm,
                               min_distance=MIN_DISTANCE, restarts=2)
         assert not result.converged
+
+
+def test_binding_clearances_hold_exactly_and_a_miss_is_reported_in_collision():
+    """Guesses in collision with a ball next to the elbow, a hand target that needs the elbow
+    moved: the clearance binds (a converged q sits on it) and holds; a ball next to the
+    forearm that the target cannot avoid: every unconverged result says "in_collision" and is
+    closer than the clearance (never converged)."""
+    from optarm import ik
+
+    robot = cached_robot("panda")
+    rng = np.random.default_rng(3)
+    clearances, statuses = [], {}
+    for offset, frame in ((0.09, "panda_link4"), (0.12, "panda_link5")):
+        for _ in range(12):
+            q = np.clip(robot.mid_limits + rng.uniform(-0.8, 0.8, 7), robot.lower, robot.upper)
+            hand, joint = robot.fk(q)[:3, 3], robot.fk(q, frame=frame)[:3, 3]
+            away = (joint - hand) / np.linalg.norm(joint - hand)
+            center = joint + offset * away if frame == "panda_link4" else joint + [offset, 0, 0]
+            cm = CollisionModel(robot, self_collision=False, obstacles=[Sphere(center, 0.05)])
+            assert cm.distances(q).min() < 0   # the guess is in collision
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", ik.IKWarning)
+                result = ik.solve(robot, ik.Position(hand), q, method="qp", collision=cm,
+                                  min_distance=0.02)
+            d = cm.distances(result.q).min()
+            statuses[result.status] = statuses.get(result.status, 0) + 1
+            if result.converged:
+                assert d >= 0.02 - 1e-6 and np.abs(robot.fk(result.q)[:3, 3] - hand).max() < 1e-5
+                clearances.append(d)
+            else:
+                assert result.status == "in_collision" and d < 0.02, (result.status, d)
+    assert len(clearances) >= 12 and min(clearances) < 0.02 + 1e-4   # it binds
+    assert statuses.get("in_collision", 0) >= 5, statuses
 
 
 def test_collision_options_are_checked():

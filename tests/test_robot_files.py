@@ -192,3 +192,58 @@ def test_every_description_of_example_robot_data_loads_and_agrees_with_pinocchio
     assert "no moving joint" in refused["iris_simple.urdf"]
     assert "it defines no link" in refused["ur3.urdf"]
     assert loaded == len(files) - 3
+
+
+def _rpy(r, p, y):
+    cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
+    return np.array([[cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+                     [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+                     [-sp, cp * sr, cp * cr]])
+
+
+def _about(axis, angle):
+    k = np.asarray(axis, dtype=float) / np.linalg.norm(axis)
+    K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+    return np.eye(3) + np.sin(angle) * K + (1 - np.cos(angle)) * K @ K
+
+
+@pytest.mark.parametrize("name", ["ur5.urdf", "ur4.urdf"])
+def test_the_shipped_trees_match_an_independent_reading_of_their_urdf(name):
+    """The URDF's XML read by the standard library, each link placed by composing its joints'
+    origins (xyz, rpy) and axis rotations by hand: the same placements as optarm's fk of every
+    link, at seeded states (no Pinocchio on this side)."""
+    import xml.etree.ElementTree as ET
+
+    root = ET.parse(URDF_DIR / name).getroot()
+    robot = optarm.Robot.from_urdf(URDF_DIR / name)
+    joints = {j.find("child").get("link"): j for j in root.findall("joint")}
+    index = {n: k for k, n in enumerate(robot.joint_names)}
+
+    def placement(link, q):
+        if link not in joints:
+            return np.eye(4)
+        joint = joints[link]
+        origin = joint.find("origin")
+        xyz = [float(v) for v in (origin.get("xyz", "0 0 0") if origin is not None
+                                  else "0 0 0").split()]
+        rpy = [float(v) for v in (origin.get("rpy", "0 0 0") if origin is not None
+                                  else "0 0 0").split()]
+        T = np.eye(4)
+        T[:3, :3], T[:3, 3] = _rpy(*rpy), xyz
+        if joint.get("type") != "fixed":
+            axis = [float(v) for v in joint.find("axis").get("xyz").split()]
+            motion = np.eye(4)
+            if joint.get("type") == "prismatic":
+                motion[:3, 3] = np.asarray(axis) * q[index[joint.get("name")]]
+            else:
+                motion[:3, :3] = _about(axis, q[index[joint.get("name")]])
+            T = T @ motion
+        return placement(joint.find("parent").get("link"), q) @ T
+
+    rng = np.random.default_rng(9)
+    links = [link.get("name") for link in root.findall("link")]
+    for _ in range(5):
+        q = rng.uniform(-np.pi, np.pi, robot.nq)
+        for link in links:
+            np.testing.assert_allclose(robot.fk(q, frame=link), placement(link, q), rtol=0,
+                                       atol=1e-12, err_msg=link)

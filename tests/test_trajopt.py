@@ -61,9 +61,9 @@ def test_minimum_time_with_kinematic_limits_matches_ruckig_and_is_never_shorter(
         reference = ruckig_duration(q0, q1, robot.velocity_limit, a)
         assert 0.999 <= traj.duration / reference <= 1.03, (traj.duration, reference)
         q, qd, qdd = dense(traj)
-        assert (np.abs(qd) <= robot.velocity_limit + 1e-3).all()
-        assert (np.abs(qdd) <= a + 1e-3).all()
-        assert (q >= robot.lower - 1e-3).all() and (q <= robot.upper + 1e-3).all()
+        assert (np.abs(qd) <= robot.velocity_limit + 1e-6).all()
+        assert (np.abs(qdd) <= a + 1e-6).all()
+        assert (q >= robot.lower - 1e-6).all() and (q <= robot.upper + 1e-6).all()
         np.testing.assert_allclose(traj.q[[0, -1]], [q0, q1], atol=1e-9)
         np.testing.assert_allclose(traj.qd[[0, -1]], 0, atol=1e-9)
 
@@ -76,8 +76,8 @@ def test_jerk_limits_hold_between_knots_and_the_motion_is_continuous(ur5):
     assert traj.converged and traj.model == "jerk"
     t = np.linspace(0, traj.duration, 2001)
     q, qd, qdd = traj.sample(t)
-    assert (np.abs(qd) <= ur5.velocity_limit + 1e-3).all()
-    assert (np.abs(qdd) <= 6.0 + 1e-3).all()
+    assert (np.abs(qd) <= ur5.velocity_limit + 1e-6).all()
+    assert (np.abs(qdd) <= 6.0 + 1e-6).all()
     jerk = np.diff(qdd, axis=0) / np.diff(t)[:, None]
     assert (np.abs(jerk) <= 40.0 * (1 + 1e-3)).all()
     # the sampled motion is the integral of itself: q̇ and q̈ are q's derivatives
