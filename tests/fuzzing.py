@@ -264,6 +264,106 @@ def trajectory_call(draw: Draw, folder: Path) -> None:
                                                          {"kp": -1}, {"zz": 1}, "g"]), "gains"))
 
 
+# -- the other public entry points -------------------------------------------------------------
+
+def robot_call(draw: Draw, folder: Path) -> None:
+    """The `Robot` methods with hostile configurations, frames and batch inputs; what they
+    return for a good q is finite."""
+    robot = _robot("ur4")
+    q = draw(mostly([np.zeros(4), np.full(4, 0.3), [0.1, 0.2, 0.3, 0.4]],
+                    [*HOSTILE[:12], np.zeros(3), np.full(4, np.nan), np.zeros((2, 4)), "q"]),
+             "q")
+    method = draw(["fk", "jacobian", "rnea", "mass_matrix", "coriolis", "forward_dynamics",
+                   "batch", "gravity"], "method")
+    if method == "fk":
+        out = robot.fk(q, frame=draw(mostly([None, "ee_link", "world"],
+                                            ["nowhere", 3, "", "x" * 5000]), "frame"))
+    elif method == "batch":
+        out = robot.batch(draw(mostly(["fk", "rnea"], ["nope", 3, None]), "function"),
+                          draw(mostly([np.zeros((3, 4))], [np.zeros((3, 5)), np.full((2, 4),
+                                                           np.inf), "x", []]), "inputs"))
+    elif method in ("rnea", "forward_dynamics"):
+        out = getattr(robot, method)(q, draw(mostly([np.zeros(4)], HOSTILE[:10]), "qd"),
+                                     draw(mostly([np.zeros(4)], HOSTILE[:10]), "third"))
+    elif method == "coriolis":
+        out = robot.coriolis(q, draw(mostly([np.ones(4)], HOSTILE[:10]), "qd"))
+    else:
+        out = getattr(robot, method)(q)
+    assert np.isfinite(np.asarray(out, dtype=float)).all()
+
+
+def collision_call(draw: Draw, folder: Path) -> None:
+    """CollisionModel with hostile obstacles, capsules, pairs and options; its distances at a
+    good q are finite."""
+    from optarm.collision import Capsule, CollisionModel, Plane, Sphere
+
+    robot = _robot("ur4")
+    obstacles = draw(mostly([[], [Sphere([0.3, 0, 0.3], 0.1)],
+                             [Capsule([0, 0, 0], [0, 0, 1], 0.05), Plane([0, 0, 1], -0.1)]],
+                            [5, "sphere", [None], [[0.3, 0, 0.3, 0.1]], None]), "obstacles")
+    options = {}
+    for _ in range(draw([0, 1, 2], "option count")):
+        key = draw(["capsules", "ignore", "touching", "samples", "near", "seed", "srdf",
+                    "self_collision"], "option")
+        options[key] = draw(mostly({
+            "capsules": [{"link_2": ([0, 0, 0], [0, 0, 0.2], 0.05)}],
+            "ignore": [[("link_2", "link_4")], []], "touching": [0.01, 0.0],
+            "samples": [0, 50], "near": [0.1, 1.0], "seed": [0, 3],
+            "srdf": [], "self_collision": [True, False]}[key] or [None],
+            [*HOSTILE[:14], {"nowhere": 1}, [("a",)], folder / "missing.srdf"]), key)
+    cm = CollisionModel(robot, obstacles=obstacles, **options)
+    assert np.isfinite(cm.distances(np.zeros(4))).all()
+
+
+def controller_call(draw: Draw, folder: Path) -> None:
+    """ik.VelocityController and its step with hostile tasks, limits, options and states; a tick
+    that returns is finite and within the velocity limits."""
+    from optarm import ik
+
+    robot = _robot("ur4")
+    target = robot.fk(np.array([0.3, -0.5, 0.8, 0.2]))
+    tasks = draw(mostly([ik.Pose(target), [ik.Position(target[:3, 3]), ik.Posture(np.zeros(4),
+                                                                                  0.1)]],
+                        [None, [], "pose", [ik.Posture(np.zeros(4), secondary=True)]]), "tasks")
+    dt = draw(mostly([1e-3, 0.01], HOSTILE[:12]), "dt")
+    limits = draw(mostly([None, ik.Limits(acceleration=5.0), ik.Limits(velocity=0.5)],
+                         [ik.Limits(velocity="1"), ik.Limits(lower=np.inf),
+                          ik.Limits(acceleration=-1.0), ik.Limits(configuration_gain=2.0),
+                          "limits", 5]), "limits")
+    options = {}
+    for _ in range(draw([0, 1, 2], "option count")):
+        key = draw(["gains", "damping", "min_distance", "margin", "collision_gain"], "option")
+        options[key] = draw(mostly([0.5, 0.01, 1.0], HOSTILE[:14]), key)
+    controller = ik.VelocityController(robot, tasks, dt, limits=limits, **options)
+    q = draw(mostly([np.zeros(4), np.full(4, 3.0)], [np.full(4, np.nan), np.zeros(3), "q",
+                                                      [1e308] * 4]), "q")
+    qd = controller.step(q)
+    assert np.isfinite(qd).all()
+    assert (np.abs(qd) <= controller.limits.velocity * (1 + 1e-9)).all()
+
+
+def batch_and_codegen_call(draw: Draw, folder: Path) -> None:
+    """ik.solve_batch and codegen.generate with hostile tasks, guesses, names and folders."""
+    from optarm import codegen, ik
+
+    robot = _robot("ur4")
+    if draw(["batch", "codegen"], "entry") == "batch":
+        target = robot.fk(np.array([0.3, -0.5, 0.8, 0.2]))
+        ik.solve_batch(robot, draw(mostly([[ik.Position(target[:3, 3])] * 3],
+                                          [None, [], [None], "x", [ik.Pose(target), "p"]]),
+                                   "tasks"),
+                       draw(mostly([np.zeros(4), np.zeros((3, 4))],
+                                   [np.zeros((2, 4)), np.full(4, np.nan), "q"]), "q_init"),
+                       workers=draw(mostly([1, 2], [0, -1, 10**9, "2", 1.5]), "workers"))
+    else:
+        codegen.generate(robot, draw(mostly([("fk",), ("rnea", "fk_batch")],
+                                            [("nope",), "fk", (), None, (3,)]), "functions"),
+                         draw(mostly([folder / "out"], ["", "/proc/self/fdinfo",
+                                                        folder / "x" / ("y" * 300)]), "directory"),
+                         prefix=draw(mostly([None, "ur4x"], ["a" * 5000, "9x", "", "x__y", 3]),
+                                     "prefix"))
+
+
 _ROBOTS: dict[str, Any] = {}
 
 
@@ -277,5 +377,7 @@ def _robot(name: str):
 TARGETS: dict[str, Callable[[Draw, Path], None]] = {
     "problem files": problem_file, "study files": study_file, "URDF text": urdf_text,
     "ik.solve": ik_call, "trajectories and simulation": trajectory_call,
+    "Robot methods": robot_call, "CollisionModel": collision_call,
+    "VelocityController": controller_call, "solve_batch and codegen": batch_and_codegen_call,
 }
 """Every fuzz target by name."""

@@ -4,9 +4,11 @@ Deterministic (hypothesis derandomized, bounded examples) so that CI stays fast.
 (`fuzzing`): shipped problem and study files with one value replaced by one a careless or
 hostile user writes (huge or negative integers, NaN and infinities, tiny numbers, strings where
 numbers go, lists of the wrong length or depth, a key removed); the shipped ur4 URDF with one
-attribute, element or joint end changed; `ik.solve`, the trajectory and simulation entry points
-with such arguments. What they return is checked too (finite kinematics of a robot that loads,
-limits of a converged constrained IK, finite simulation logs). `benchmarks/fuzz_inputs.py` runs
+attribute, element or joint end changed; `ik.solve`, the trajectory and simulation entry points,
+the `Robot` methods, `CollisionModel`, `ik.VelocityController`, `ik.solve_batch` and
+`codegen.generate` with such arguments; every refusal carries a message. What they return is
+checked too (finite kinematics of a robot that loads, limits of a converged constrained IK,
+finite simulation logs, ticks within their velocity limits). `benchmarks/fuzz_inputs.py` runs
 the same targets with many more examples and counts what escapes.
 """
 
@@ -23,7 +25,8 @@ from hypothesis import strategies as st
 from optarm.errors import OptarmError
 
 EXAMPLES = {"problem files": 80, "study files": 40, "URDF text": 80, "ik.solve": 100,
-            "trajectories and simulation": 100}
+            "trajectories and simulation": 100, "Robot methods": 80, "CollisionModel": 60,
+            "VelocityController": 80, "solve_batch and codegen": 60}
 
 
 @pytest.mark.parametrize("target", list(TARGETS))
@@ -38,8 +41,9 @@ def test_hostile_inputs_give_a_result_or_an_optarm_error(tmp_path, target):
             warnings.simplefilter("ignore")
             try:
                 TARGETS[target](draw, tmp_path)
-            except OptarmError:
-                pass   # refused with optarm's own error: what a bad input must give
+            except OptarmError as error:   # refused with optarm's own error, which says why
+                message = str(error).strip()
+                assert message and "Traceback" not in message, repr(error)
     run()
 
 

@@ -51,6 +51,9 @@ feasible velocity); "infeasible" (the collision rows and the limits cannot hold 
 pairs inside their clearance are only kept from closing, J_d q̇ >= 0, or, if even that fails, it
 stops); "solver_failed" (the QP failed, e.g. damping 0 at a singularity: it stops)."""
 
+MIN_DT, MAX_DT = 1e-9, 10.0
+"""The control ticks a controller takes [s]."""
+
 _FROZEN = frozenset({"robot", "tasks", "lowered", "dt", "limits", "collision", "min_distance",
                      "margin", "damping", "collision_gain", "gains"})
 
@@ -119,6 +122,9 @@ class VelocityController:
         self.tasks = soft
         self.lowered: Lowered = lower(robot, soft, hard)
         self.dt = as_float("dt", dt, _WHERE, 0.0, strict=True)
+        if not MIN_DT <= self.dt <= MAX_DT:   # (a denormal tick loses the velocity's digits)
+            raise InputError(f"The 'dt' of {_WHERE} must be a control tick in "
+                             f"[{MIN_DT:g}, {MAX_DT:g}] s. Got {self.dt!r}.")
         if limits is not None and not isinstance(limits, Limits):
             raise InputError(f"The 'limits' of {_WHERE} must be an ik.Limits. Got {limits!r}.")
         self.limits: ResolvedLimits = (limits or Limits()).resolve(robot)
