@@ -50,7 +50,11 @@ __all__ = ["generate", "compile", "CompiledLibrary", "GeneratedCode", "EXPORTABL
 
 
 def exportable_names() -> list[str]:
-    """Every name `generate` accepts: the functions, then the whole solvers (``ik_pose``, ...)."""
+    """Every name `generate` accepts: the functions, then the whole solvers (``ik_pose``, ...).
+
+    Returns:
+        The names of `EXPORTABLE`, then those of the source exports (without ``_batch``).
+    """
     return [*EXPORTABLE, *SOURCE_EXPORTS]
 
 
@@ -87,6 +91,18 @@ def export_plan(robot: Robot, names: Sequence[str] | object, prefix: str, batch:
     `names` may also be a whole problem (an ``ik.Problem``): then the plan is its solver,
     ``<prefix>_solve`` on ``<prefix>_params``. With a collision model, the whole IK solvers
     also solve clear of its collisions (the obstacles an input).
+
+    Args:
+        robot: the `optarm.Robot`.
+        names: one name or a list of names of `exportable_names` (functions also as
+            ``<name>_batch``), or an ``ik.Problem``.
+        prefix: the C prefix of every symbol (a C identifier).
+        batch: number of calls of the batched variants (>= 1).
+        collision: a `CollisionModel` for the whole IK solvers (None: none).
+
+    Returns:
+        An `ExportPlan`: the CasADi functions to generate, the C sources of the whole solvers,
+        the entry points' symbols and the solvers asked for (and the problem, for one).
 
     Raises:
         InputError: a name that is not a C identifier or not exportable, or no name at all.
@@ -161,6 +177,10 @@ def generate(robot: Robot, functions: Sequence[str] | object = ("rnea",),
         collision: a `CollisionModel`: the whole IK solvers (``ik_pose``, ...) also solve clear
             of its collisions, its obstacles' parameters an input of the C function.
 
+    Returns:
+        A `GeneratedCode`: the paths of the .c, .h and README files written and the exported
+        C symbols.
+
     Raises:
         InputError: a prefix or function name that is not a C identifier or not exportable
             (before any file is written).
@@ -188,7 +208,18 @@ def generate(robot: Robot, functions: Sequence[str] | object = ("rnea",),
 
 
 def c_prefix(robot: Robot, prefix: str | None) -> str:
-    """The C prefix: the given one (checked), else the robot's name made an identifier."""
+    """The C prefix: the given one (checked), else the robot's name made an identifier.
+
+    Args:
+        robot: the `optarm.Robot` (its name).
+        prefix: the C prefix asked for, or None.
+
+    Returns:
+        `prefix`, or `c_name` of the robot's name cut to `MAX_PREFIX` characters.
+
+    Raises:
+        InputError: a prefix that is not a C identifier or longer than `MAX_PREFIX`.
+    """
     if prefix is None:
         return c_name(robot.name)[:MAX_PREFIX]
     if isinstance(prefix, str) and len(prefix) > MAX_PREFIX:
@@ -345,8 +376,13 @@ def compile(robot: Robot, functions: Sequence[str] | object = ("fk", "jacobian",
         collision: a `CollisionModel` for the whole IK solvers (see `generate`); their Python
             calls then take ``obstacles=`` (default the model's) and ``min_distance=``.
 
+    Returns:
+        The loaded `CompiledLibrary` (its methods call the compiled functions; ``lib.solve``
+        for a problem).
+
     Raises:
-        InputError: bad names (before any file is written). CompilerError: no or failing compiler.
+        InputError: bad names (before any file is written).
+        CompilerError: no or failing compiler.
     """
     robot = as_robot(robot, "codegen.compile")
     prefix = c_prefix(robot, prefix)

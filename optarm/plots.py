@@ -32,7 +32,15 @@ def pyplot():
 
 
 def save(fig, path) -> Path:
-    """Write `fig` as a PNG at `path` (folders created), close it, return the path."""
+    """Write `fig` as a PNG at `path` (folders created), close it, return the path.
+
+    Args:
+        fig: the Matplotlib figure.
+        path: the PNG file to write (110 dpi).
+
+    Returns:
+        `path` as a `Path`.
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.tight_layout()
@@ -48,7 +56,16 @@ def _label_xyz(ax) -> None:
 
 
 def ik_convergence(result, path, title: str = "") -> Path:
-    """The lab's IK plots: task-error and gradient norms per iteration (semilog)."""
+    """The lab's IK plots: task-error and gradient norms per iteration (semilog).
+
+    Args:
+        result: an `ik.IKResult` (its ``errors`` and ``gradients`` per iteration).
+        path: the PNG file to write.
+        title: the figure's title (default: the method, status and iterations).
+
+    Returns:
+        The path written.
+    """
     plt = pyplot()
     fig, axes = plt.subplots(1, 2, figsize=(9, 3.4))
     k = np.arange(len(result.errors))
@@ -88,7 +105,20 @@ def _stacked(t, series, ylabels, path, names=None, title: str = "", bounds=None)
 
 
 def joint_trajectories(t, q, qd, qdd, path, names=None, title: str = "") -> Path:
-    """Joint positions, velocities and accelerations against time."""
+    """Joint positions, velocities and accelerations against time.
+
+    Args:
+        t: (N,) times [s].
+        q: (N, n) joint positions [rad].
+        qd: (N, n) joint velocities [rad/s].
+        qdd: (N, n) joint accelerations [rad/s²].
+        path: the PNG file to write.
+        names: the n joint names for the legend (default q1, q2, ...).
+        title: the figure's title.
+
+    Returns:
+        The path written.
+    """
     return _stacked(t, (q, qd, qdd), ("q [rad]", "q̇ [rad/s]", "q̈ [rad/s²]"), path, names,
                     title)
 
@@ -101,7 +131,16 @@ def limited_profiles(t, q, qd, qdd, tau, limits, path, names=None, title: str = 
 
 
 def line_tracking(line, path, title: str = "") -> Path:
-    """The end-effector path against the desired line, and the tracking error over time."""
+    """The end-effector path against the desired line, and the tracking error over time.
+
+    Args:
+        line: a `trajectory.LineTracking` (``t``, ``positions`` and ``desired`` (N, 3) [m]).
+        path: the PNG file to write.
+        title: the figure's title (default: the level, status and maximum deviation).
+
+    Returns:
+        The path written.
+    """
     plt = pyplot()
     fig = plt.figure(figsize=(10, 4))
     ax = fig.add_subplot(1, 2, 1, projection="3d")
@@ -121,7 +160,16 @@ def line_tracking(line, path, title: str = "") -> Path:
 
 
 def joint_path(positions, path, title: str = "") -> Path:
-    """An end-effector path in 3-D with the straight segment between its ends."""
+    """An end-effector path in 3-D with the straight segment between its ends.
+
+    Args:
+        positions: (N, 3) end-effector positions [m].
+        path: the PNG file to write.
+        title: the figure's title.
+
+    Returns:
+        The path written.
+    """
     plt = pyplot()
     fig = plt.figure(figsize=(5.5, 4.5))
     ax = fig.add_subplot(projection="3d")
@@ -134,7 +182,17 @@ def joint_path(positions, path, title: str = "") -> Path:
 
 
 def simulation(log, path, names=None, title: str = "") -> Path:
-    """Simulation traces (q, q̇) and the energy against time."""
+    """Simulation traces (q, q̇) and the energy against time.
+
+    Args:
+        log: a simulation log (``t`` (N,) [s], ``q``, ``qd`` (N, nq), ``energy`` (N,) [J]).
+        path: the PNG file to write.
+        names: the joint names for the legend (default q1, q2, ...).
+        title: the figure's title.
+
+    Returns:
+        The path written.
+    """
     return _stacked(log.t, (log.q, log.qd, log.energy), ("q [rad]", "q̇ [rad/s]", "energy [J]"),
                     path, names, title)
 
@@ -143,6 +201,16 @@ def servo(log, path, limits=None, names=None, title: str = "") -> Path:
     """A closed loop of differential IK against time.
 
     Top, the tasks' goal error; bottom, each joint's velocity and its limit (dashed).
+
+    Args:
+        log: an `ik.ServoLog`.
+        path: the PNG file to write.
+        limits: (nq,) velocity limits [rad/s] drawn at ±limit (None or inf: not drawn).
+        names: the joint names for the legend (default q1, q2, ...).
+        title: the figure's title.
+
+    Returns:
+        The path written.
     """
     plt = pyplot()
     fig, (top, bottom) = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
@@ -164,7 +232,17 @@ def servo(log, path, limits=None, names=None, title: str = "") -> Path:
 
 
 def quintic_vs_ruckig(traj, report, path, title: str = "") -> Path:
-    """The quintic against ruckig's trajectory of the same duration, per joint."""
+    """The quintic against ruckig's trajectory of the same duration, per joint.
+
+    Args:
+        traj: the `trajectory.Quintic`.
+        report: its `trajectory.RuckigComparison` (ruckig's curves are left out when None).
+        path: the PNG file to write.
+        title: the figure's title (default: both durations).
+
+    Returns:
+        The path written.
+    """
     plt = pyplot()
     fig, axes = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
     t = report.t
@@ -189,8 +267,15 @@ def study_summary(summary: list[dict], rows: list[dict], out: Path) -> list[Path
     """A study's outcomes (stacked bars) and times per solve (box plots) per robot × method.
 
     The bars stack the solved share and each failure reason (the summary's ``failures_<reason>``
-    counts), so that a picture says why a method fails. Writes ``success_rates.png`` and
-    ``times.png`` into `out`; returns their paths.
+    counts), so that a picture says why a method fails.
+
+    Args:
+        summary: the rows of `study.summarize`.
+        rows: the result rows of the study (their ``charged_time_s`` for the box plots).
+        out: the folder to write into.
+
+    Returns:
+        The paths of ``success_rates.png`` and ``times.png`` written into `out`.
     """
     plt = pyplot()
     labels = [f"{s['robot']}\n{s['method']}" for s in summary]

@@ -81,6 +81,16 @@ def step_function(robot: Robot) -> ca.Function:
     Inputs ``q, qd, tau (external torque), dt, damping (nv), lower, upper, stiffness (nv),
     stop_damping (nv)``; outputs ``q_next, qd_next, qdd`` (at the start of the step) and
     ``energy`` (kinetic + potential at the start of the step).
+
+    Beyond a limit, a joint stop adds −stiffness·(q − limit) − stop_damping·qd to the torque;
+    the viscous damping adds −damping·qd. Then q_next = q + qd·dt + ½qdd·dt² and
+    qd_next = qd + qdd·dt.
+
+    Args:
+        robot: the robot (its ``forward_dynamics`` and ``energy`` functions).
+
+    Returns:
+        The CasADi function ``simulation_step``, cached per robot.
     """
     n = robot.nq
     fd = robot.functions["forward_dynamics"]

@@ -33,6 +33,10 @@ def fit_capsule(points: np.ndarray, radii: np.ndarray | None = None
     Args:
         points: (N, 3) centers [m].
         radii: (N,) their radii [m] (default 0: points).
+
+    Returns:
+        (a (3,), b (3,), radius): the segment's ends [m] and the radius [m], in the frame of
+        the points.
     """
     points = np.asarray(points, dtype=float).reshape(-1, 3)
     radii = np.zeros(len(points)) if radii is None else np.asarray(radii, dtype=float)
@@ -78,6 +82,12 @@ def link_points(robot: Robot) -> tuple[dict[int, np.ndarray], str]:
     The collision geometry, else the visual geometry (Pinocchio's URDF geometry loading);
     ({}, "none") when neither loads (no robot file, meshes that do not resolve). MJCF models
     through Pinocchio's MJCF geometry loading.
+
+    Args:
+        robot: the robot (its Pinocchio model and URDF or MJCF file).
+
+    Returns:
+        ({joint index: (N, 3) points [m]}, kind), kind "collision", "visual" or "none".
     """
     if robot.pinocchio_model is None or (robot.urdf is None and robot.mjcf_path is None):
         return {}, "none"

@@ -149,7 +149,14 @@ def submit(key: object, label: str, work: Callable[[], Any]) -> Build:
 
 
 def wait_for_builds(timeout: float | None = None) -> bool:
-    """Wait for every background build submitted so far; False if `timeout` [s] ran out."""
+    """Wait for every background build submitted so far; False if `timeout` [s] ran out.
+
+    Args:
+        timeout: the longest wait over all builds [s] (None: no limit).
+
+    Returns:
+        True when every build is done, False when the timeout ran out first.
+    """
     with _lock:
         pending = list(_builds.values())
     deadline = None if timeout is None else time.monotonic() + timeout

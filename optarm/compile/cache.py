@@ -42,6 +42,9 @@ FLAGS = ("-O3", "-fPIC", "-shared")
 def compiler() -> str:
     """Path of the C compiler: $CC, else cc.
 
+    Returns:
+        The compiler's path, found on the PATH.
+
     Raises:
         CompilerError: no such compiler on the PATH.
     """
@@ -59,7 +62,11 @@ def _which(name: str) -> str | None:
 
 
 def jit_enabled() -> bool:
-    """Whether solvers compile their hot functions: a C compiler exists and OPTARM_JIT != "0"."""
+    """Whether solvers compile their hot functions: a C compiler exists and OPTARM_JIT != "0".
+
+    Returns:
+        True when compiling is enabled.
+    """
     return _jit_enabled(os.environ.get("OPTARM_JIT", "1"), os.environ.get("CC", "cc"))
 
 
@@ -73,12 +80,22 @@ def cache_dir() -> Path:
 
     A directory that is unsafe or unusable is replaced by a private temporary one, with one
     warning (`optarm.compile.store`).
+
+    Returns:
+        The cache's root folder.
     """
     return store.root()
 
 
 def cache_key(*parts: str) -> str:
-    """A short hex digest of `parts` (the serialized functions, versions, compiler, flags)."""
+    """A short hex digest of `parts` (the serialized functions, versions, compiler, flags).
+
+    Args:
+        *parts: the strings to hash, in order.
+
+    Returns:
+        The first 20 hex digits of their SHA-256.
+    """
     digest = hashlib.sha256()
     for part in parts:
         digest.update(part.encode())
@@ -91,7 +108,20 @@ def write_c(functions: list[ca.Function], name: str, directory: Path, source: st
     """Write CasADi's C code of `functions` as `directory`/`name`.c and .h, with extra code.
 
     `C_PRELUDE` goes first; `source` is appended to the .c file (it may call the functions)
-    and `header` to the .h file, inside its ``extern "C"`` block. Returns (source, header).
+    and `header` to the .h file, inside its ``extern "C"`` block.
+
+    Args:
+        functions: the CasADi functions to generate.
+        name: the files' name (a C identifier).
+        directory: the folder to write into (created).
+        source: extra C appended to the .c file.
+        header: extra declarations appended to the .h file.
+
+    Returns:
+        (the .c file's path, the .h file's path).
+
+    Raises:
+        InputError: `name` is not a C identifier.
     """
     check_identifier("library name", name)
     directory.mkdir(parents=True, exist_ok=True)
@@ -117,6 +147,21 @@ def build_library(functions: list[ca.Function], name: str, directory: Path,
     library (`flags` carry what they need, e.g. include folders). The compiler is called with
     an argument list (no shell); the library is written to a temporary name and moved into
     place, so a concurrent reader never sees half a file.
+
+    Args:
+        functions: the CasADi functions to compile.
+        name: the library's name (a C identifier): ``name.c``, ``name.h``, ``name.so``.
+        directory: the folder to write into.
+        flags: the compiler's flags.
+        source: extra C appended to the .c file.
+        header: extra declarations appended to the .h file.
+        companions: more C files, (file name, text), compiled into the library.
+
+    Returns:
+        The path of `directory`/`name`.so.
+
+    Raises:
+        CompilerError: no compiler, or the compilation failed.
     """
     cc = compiler()
     source, _ = write_c(functions, name, directory, source, header)
@@ -140,6 +185,15 @@ def fast(function: ca.Function) -> ca.Function:
 
     It compiles before returning, whatever the size; `fast_evaluator` follows the background
     policy (`optarm.compile.background`).
+
+    Args:
+        function: the CasADi function.
+
+    Returns:
+        The compiled function (`jit`), or `function` itself.
+
+    Raises:
+        CompilerError: the compilation failed.
     """
     return jit(function) if jit_enabled() else function
 
@@ -152,12 +206,29 @@ def fast_evaluator(function: ca.Function, compiled: bool = True,
     machine at once and switches to its compiled library when the background build is done.
     `compiled=False` never compiles (what runs only while another build is under way);
     `robot` names the robot in the cache's manifest.
+
+    Args:
+        function: the CasADi function; every output must be dense.
+        compiled: whether it may be compiled.
+        robot: the robot's name in the cache's manifest (None: none).
+
+    Returns:
+        An `Evaluator` of `function` (that switches to its compiled library when it is built).
     """
     return Evaluator(*_under_policy(function, compiled, robot))
 
 
 def fast_checked(function: ca.Function, where: str, compiled: bool = True) -> CheckedEvaluator:
-    """`fast_evaluator` of a `with_finite_flag` function, as a `CheckedEvaluator`."""
+    """`fast_evaluator` of a `with_finite_flag` function, as a `CheckedEvaluator`.
+
+    Args:
+        function: a `with_finite_flag` function whose inputs are all vectors.
+        where: the name of the caller, in the `InputError` of an invalid argument.
+        compiled: whether it may be compiled.
+
+    Returns:
+        A `CheckedEvaluator` of `function`.
+    """
     evaluated, upgrade = _under_policy(function, compiled, None)
     return CheckedEvaluator(evaluated, where, upgrade)
 
@@ -178,6 +249,14 @@ def jit(function: ca.Function, robot: str | None = None) -> ca.Function:
     The cache key hashes the serialized function, the CasADi version, the compiler and the
     flags, so a changed model or toolchain never reuses a stale library. `robot` names the
     robot in the cache's manifest (`optarm cache info`).
+
+    Args:
+        function: the CasADi function.
+        robot: the robot's name in the cache's manifest (None: none).
+
+    Returns:
+        The compiled function (``casadi.external``), or `function` itself, with a
+        `CacheWarning`, when the library does not load even rebuilt.
 
     Raises:
         CompilerError: no compiler, or the compilation failed.
@@ -210,6 +289,18 @@ def cached_library(functions: list[ca.Function], name: str, source: str = "",
     optimisation level for very large derivatives); `label` names the library in the cache's
     manifest and in the slow-build notice.
 
+    Args:
+        functions: the CasADi functions to compile.
+        name: the library's name (a C identifier).
+        source: extra C appended to the .c file.
+        header: extra declarations appended to the .h file.
+        flags: the compiler's flags.
+        label: the library's name in the manifest and the notice (default `name`).
+        companions: more C files, (file name, text), compiled into the library.
+
+    Returns:
+        The path of the cached ``name.so`` (in its entry of `cache_dir()`).
+
     Raises:
         CompilerError: no compiler, or the compilation failed.
     """
@@ -229,6 +320,19 @@ def stored_library(functions: list[ca.Function], name: str, directory: Path, sou
     Built under the store's lock, with its manifest; loadable means with the functions'
     symbols. A library that verifies but does not load (garbage, or a foreign library without the
     symbols) is rebuilt once.
+
+    Args:
+        functions: the CasADi functions to compile (their symbols must load).
+        name: the library's name (a C identifier).
+        directory: the library's folder (made private).
+        source: extra C appended to the .c file.
+        header: extra declarations appended to the .h file.
+        flags: the compiler's flags.
+        label: the library's name in the manifest (default `name`).
+        companions: more C files, (file name, text), compiled into the library.
+
+    Returns:
+        (the library's path, whether a verified library was already there).
 
     Raises:
         CompilerError: no compiler, a failed compilation, or a rebuilt library that still does

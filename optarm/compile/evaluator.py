@@ -95,6 +95,12 @@ def with_finite_flag(function: ca.Function) -> ca.Function:
     """`function` with one more output, ``finite``: 1 when every input entry is finite, else 0.
 
     The check runs inside the (compiled) function, so validating inputs costs no NumPy call.
+
+    Args:
+        function: the CasADi function.
+
+    Returns:
+        ``<name>_checked``: the same inputs, the outputs of `function`, then ``finite``.
     """
     inputs = [ca.SX.sym(function.name_in(i), function.sparsity_in(i))
               for i in range(function.n_in())]

@@ -29,6 +29,13 @@ def c_name(name: str) -> str:
 
     Runs of other characters become one underscore; a name that had to change, or is longer
     than 48 characters, also gets 8 hex digits of its hash, so that two names never meet.
+
+    Args:
+        name: any string.
+
+    Returns:
+        `name` itself when it is a valid piece of at most 48 characters, else its cleaned
+        piece (cut to 48 characters) with ``_<8 hex digits>``.
     """
     piece = re.sub(r"[^A-Za-z0-9]+", "_", name).strip("_")
     if not piece or not piece[0].isalpha():
@@ -40,7 +47,18 @@ def c_name(name: str) -> str:
 
 
 def check_identifier(kind: str, name: str) -> str:
-    """Return `name` if it is a valid name piece, else raise `InputError` (before writing files)."""
+    """Return `name` if it is a valid name piece, else raise `InputError` (before writing files).
+
+    Args:
+        kind: what `name` is (e.g. "prefix"), for the message.
+        name: the name to check.
+
+    Returns:
+        `name`, unchanged.
+
+    Raises:
+        InputError: `name` is not a valid name piece (`is_identifier`).
+    """
     if not is_identifier(name):
         raise InputError(f"The {kind} '{name}' is not a C identifier as CasADi takes them: a "
                          "letter, then letters, digits and single underscores, not ending in "

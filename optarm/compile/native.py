@@ -156,6 +156,14 @@ def extension(function: ca.Function, robot: str | None = None):
     """The compiled ``call(*arrays)`` of `function`, or None where it cannot be built.
 
     `robot` names the robot in the cache's manifest (`optarm cache info`).
+
+    Args:
+        function: the CasADi function.
+        robot: the robot's name in the cache's manifest (None: none).
+
+    Returns:
+        The compiled module's ``call``, or None (a function it cannot take, or a build or
+        load that failed, which is not retried).
     """
     if not extension_possible(function):
         return None

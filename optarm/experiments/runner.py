@@ -26,6 +26,13 @@ KINDS: dict[str, Kind] = {"ik": ik.KIND, "servo": servo.KIND, "simulation": simu
 def load_problem(path: str | Path) -> Problem:
     """Read and check a problem file.
 
+    Args:
+        path: the problem's TOML file.
+
+    Returns:
+        The `Problem`, every table's keys checked (its name defaults to the file's stem, its
+        kind to "ik").
+
     Raises:
         ProblemError: unreadable file, TOML syntax (with its line), unknown tables or keys
             (listing the allowed ones), missing robot or kind.
@@ -63,7 +70,17 @@ def load_problem(path: str | Path) -> Problem:
 
 
 def load_problems(path: str | Path) -> list[Problem]:
-    """A problem file, or every ``*.toml`` problem of a folder (sorted by name)."""
+    """A problem file, or every ``*.toml`` problem of a folder (sorted by name).
+
+    Args:
+        path: a problem file or a folder of them.
+
+    Returns:
+        The problems, each read by `load_problem`.
+
+    Raises:
+        ProblemError: no such path, a folder without ``*.toml`` files, or a bad problem file.
+    """
     path = Path(path)
     if path.is_dir():
         files = sorted(p for p in path.glob("*.toml"))
@@ -76,19 +93,45 @@ def load_problems(path: str | Path) -> list[Problem]:
 
 
 def plot_outcome(outcome: Outcome, directory: str | Path) -> Path:
-    """Write the outcome's plot as DIR/<problem name>.png."""
+    """Write the outcome's plot as DIR/<problem name>.png.
+
+    Args:
+        outcome: an `Outcome` of `run_problem`.
+        directory: the folder DIR (created).
+
+    Returns:
+        The path of the PNG file written.
+    """
     kind = KINDS[outcome.problem.kind]
     folder = output_directory(directory, "plot_outcome", own={})
     return kind.plot(outcome, folder / f"{outcome.problem.name}.png")
 
 
 def scene_of(outcome: Outcome) -> Scene:
-    """A `viz.Scene` showing the outcome (the solution, or the motion animated)."""
+    """A `viz.Scene` showing the outcome (the solution, or the motion animated).
+
+    Args:
+        outcome: an `Outcome` of `run_problem`.
+
+    Returns:
+        The scene, built by the problem kind.
+    """
     return KINDS[outcome.problem.kind].scene(outcome)
 
 
 def run_problem(problem: Problem) -> Outcome:
-    """Run a problem and check its expectations (solver warnings are folded into the status)."""
+    """Run a problem and check its expectations (solver warnings are folded into the status).
+
+    Args:
+        problem: a `Problem` from `load_problem`.
+
+    Returns:
+        The `Outcome`: the result, its summary row, the expectations' checks and the run time
+        [s].
+
+    Raises:
+        ProblemError: the problem cannot run (an optarm error, prefixed with the file).
+    """
     start = time.perf_counter()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")

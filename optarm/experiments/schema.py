@@ -53,6 +53,12 @@ def expression(text: str) -> float:
 def read_toml(path: str | Path) -> dict[str, Any]:
     """The tables of a TOML file (problem, study or collision file).
 
+    Args:
+        path: the TOML file.
+
+    Returns:
+        The parsed file, {table or key: value}.
+
     Raises:
         ProblemError: an unreadable file, one that is not UTF-8 text, or a TOML syntax error
             (with its line), naming the file.

@@ -30,7 +30,15 @@ _WHERE = "ik.solve"
 
 
 def wrap_joints(robot: Robot, q: np.ndarray) -> np.ndarray:
-    """Wrap the angles of revolute and continuous joints into [−π, π) (prismatic untouched)."""
+    """Wrap the angles of revolute and continuous joints into [−π, π) (prismatic untouched).
+
+    Args:
+        robot: the `optarm.Robot` (its ``joint_types``).
+        q: (nq,) joint positions [rad, m].
+
+    Returns:
+        (nq,) q with every non-prismatic joint wrapped [rad, m].
+    """
     angular = np.array([kind != "prismatic" for kind in robot.joint_types])
     return np.where(angular, wrap_angles(q), q)
 

@@ -41,7 +41,11 @@ end-effector frame, joints locked at their neutral value (gripper fingers))."""
 
 
 def robot_names() -> list[str]:
-    """Names `load_robot` knows: the shipped ones, then those from example-robot-data."""
+    """Names `load_robot` knows: the shipped ones, then those from example-robot-data.
+
+    Returns:
+        The robot names, shipped ones first.
+    """
     return [*SHIPPED, *EXAMPLE_ROBOT_DATA]
 
 
@@ -122,7 +126,14 @@ def _from_file(path: str) -> Robot:
 
 
 def robot_from_spec(spec: str) -> Robot:
-    """A robot from a name or a robot file (`load_robot`)."""
+    """A robot from a name or a robot file (`load_robot`).
+
+    Args:
+        spec: a name of `robot_names` or the path of a robot file.
+
+    Returns:
+        The `Robot` that ``load_robot(spec)`` returns.
+    """
     return load_robot(spec)
 
 

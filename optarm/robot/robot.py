@@ -302,7 +302,18 @@ class Robot:
 
 
 def as_robot(value: object, where: str) -> Robot:
-    """`value` if it is an `optarm.Robot`, else an `InputError` naming `where`."""
+    """`value` if it is an `optarm.Robot`, else an `InputError` naming `where`.
+
+    Args:
+        value: the argument to check.
+        where: the name of the calling function, for the message.
+
+    Returns:
+        `value`, unchanged.
+
+    Raises:
+        InputError: `value` is not an `optarm.Robot`.
+    """
     if not isinstance(value, Robot):
         raise InputError(f"The 'robot' argument of {where} must be an optarm.Robot "
                          f"(optarm.load_robot or Robot.from_urdf). Got {value!r}.")

@@ -22,6 +22,9 @@ def random_configuration(rng: np.random.Generator, lower: np.ndarray, upper: np.
         lower: (nq,) lower limits; ±inf allowed.
         upper: (nq,) upper limits; ±inf allowed.
         size: None for one (nq,) configuration, else N for an (N, nq) array.
+
+    Returns:
+        (nq,) or (N, nq) joint positions [rad, m].
     """
     span = 2 * UNBOUNDED_RANGE
     lo = np.where(np.isfinite(lower), lower,

@@ -54,7 +54,18 @@ class Study:
 
 
 def load_study(path: str | Path) -> Study:
-    """Read and check a study file (clear `ProblemError` messages, as for problem files)."""
+    """Read and check a study file (clear `ProblemError` messages, as for problem files).
+
+    Args:
+        path: the study's TOML file ([study], optional [methods.<name>] and [[tasks]]).
+
+    Returns:
+        The `Study`, with its defaults filled in (seed 0, 100 samples, regime "tracik",
+        task "pose", tolerance 1e-5, time budget 0.005 s, 20 restarts).
+
+    Raises:
+        ProblemError: an unreadable file, unknown tables or keys, or invalid values.
+    """
     path = Path(path)
     data = read_toml(path)
     unknown = sorted(set(data) - {"study", "methods", "tasks"})

@@ -41,7 +41,16 @@ def _percentile(values: Iterable[float], q: float) -> float:
 
 
 def summarize(rows: list[dict]) -> list[dict]:
-    """Per robot × method: success rate, time statistics, 98th-percentile errors."""
+    """Per robot × method: success rate, time statistics, 98th-percentile errors.
+
+    Args:
+        rows: the result rows of `run_chunk`.
+
+    Returns:
+        One dict per (robot, method), in the order first seen: samples, success rates, mean,
+        median, p95 and p99 times [ms] (failures charged the budget), p98 errors [mm, rad],
+        failure counts per reason and the disagreements with the solvers' own verdicts.
+    """
     groups: dict[tuple[str, str], list[dict]] = {}
     for row in rows:
         groups.setdefault((row["robot"], row["method"]), []).append(row)
@@ -100,7 +109,16 @@ def write_results(study: Study, rows: list[dict], out: Path,
 
 def summary_markdown(study: Study, summary: list[dict],
                      solvers: dict[str, str] | None = None) -> str:
-    """The summary as Markdown: the protocol, the table, failures by reason, the solvers."""
+    """The summary as Markdown: the protocol, the table, failures by reason, the solvers.
+
+    Args:
+        study: the `Study` (its protocol: samples, seed, regime, task, tolerance, budget).
+        summary: the rows of `summarize`.
+        solvers: {method: package version and settings} (None: no solvers section).
+
+    Returns:
+        The Markdown text.
+    """
     lines = [f"# Study {study.name}", "",
              f"{study.samples} samples per robot, seed {study.seed}, regime '{study.regime}', "
              f"task '{study.task}', tolerance {study.tolerance:g} per axis, budget "

@@ -171,7 +171,19 @@ def _message(error: BaseException) -> str:
 
 
 def run_chunk(study: Study, robot_name: str, method: str, indices: list[int]) -> list[dict]:
-    """Solve samples `indices` of one robot with one method; one result row per sample."""
+    """Solve samples `indices` of one robot with one method; one result row per sample.
+
+    Args:
+        study: the `Study`.
+        robot_name: one of the study's robots.
+        method: one of the study's methods.
+        indices: the sample indices to solve (each sample reproducible from the seed).
+
+    Returns:
+        One dict per sample: robot, method, sample, success, failure (a reason of `FAILURES`
+        or ""), time_s, charged_time_s, iterations, position_error [m],
+        orientation_error [rad], within_limits, within_budget, claimed, message.
+    """
     robot = shared_robot(robot_name)
     solve = _solver(study, robot_name, method)
     samples = [(index, *_task_and_target(study, robot, index), _guess(study, robot, index))

@@ -53,6 +53,9 @@ def rnea_expression(
         gravity: (3,) gravity in the world frame [m/s²].
         f_ee: (6,) force [N]; moment [N·m] that the end effector exerts on the environment, at
             the ee frame's origin, world-aligned axes. It adds Jᵀ·f_ee to τ.
+
+    Returns:
+        (nv,) SX joint torques τ [N·m, N] (recursive Newton-Euler).
     """
     n = model.nq
     omega, omega_dot, acc = [], [], []
@@ -124,6 +127,11 @@ def dynamics_functions(
     model: SymbolicModel, bodies: list[Body], ee: Frame
 ) -> dict[str, ca.Function]:
     """The dynamics functions of a robot, all derived from one RNEA expression.
+
+    Args:
+        model: the symbolic kinematic model.
+        bodies: the body (mass, centre of mass, inertia) moved by each joint.
+        ee: the frame at which the end-effector wrench f_ee acts.
 
     Returns:
         {"rnea": (q, qd, qdd, gravity, f_ee) → tau, "gravity": q → g, "mass_matrix": q → M,

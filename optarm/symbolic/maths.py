@@ -20,7 +20,14 @@ _LOG3_SMALL = 1e-10
 
 
 def skew(v: ca.SX) -> ca.SX:
-    """The (3, 3) cross-product matrix of a 3-vector."""
+    """The (3, 3) cross-product matrix of a 3-vector.
+
+    Args:
+        v: (3,) vector (SX or DM).
+
+    Returns:
+        (3, 3) SX [v]ₓ, with [v]ₓ·u = v × u.
+    """
     return ca.vertcat(
         ca.horzcat(0, -v[2], v[1]),
         ca.horzcat(v[2], 0, -v[0]),
@@ -29,7 +36,16 @@ def skew(v: ca.SX) -> ca.SX:
 
 
 def axis_rotation(axis: np.ndarray, angle: ca.SX) -> ca.SX:
-    """Rotation by `angle` about a unit `axis`; exact elementary rotations for ±x, ±y, ±z."""
+    """Rotation by `angle` about a unit `axis`; exact elementary rotations for ±x, ±y, ±z.
+
+    Args:
+        axis: (3,) unit rotation axis (numbers, not symbols).
+        angle: the rotation angle [rad] (symbol or expression).
+
+    Returns:
+        (3, 3) SX rotation matrix (Rodrigues' formula; an axis within `AXIS_TOLERANCE` of
+        ±x, ±y or ±z gives the elementary rotation, with structural zeros and ones).
+    """
     c, s = ca.cos(angle), ca.sin(angle)
     k = int(np.argmax(np.abs(axis)))
     # (by the other components: 1 − |a_k| is only ~ε²/2 for an axis ε off, so a test on a_k
@@ -52,6 +68,12 @@ def gram(J: ca.SX) -> ca.SX:
 
     ``J.T @ J`` builds entry (i, j) and entry (j, i) as two expressions (CasADi does not see
     that a·b and b·a are the same), twice the work for the matrix of every Gauss-Newton step.
+
+    Args:
+        J: (m, n) SX matrix.
+
+    Returns:
+        (n, n) SX JᵀJ, symmetric.
     """
     n = J.shape[1]
     upper = ca.SX(n, n)
@@ -71,6 +93,9 @@ def cholesky_solve(M: ca.SX, b: ca.SX) -> ca.SX:
     Args:
         M: (n, n) SX, symmetric positive definite.
         b: (n,) or (n, k) right-hand side(s).
+
+    Returns:
+        X, SX of the shape of `b`.
     """
     n = M.shape[0]
     M, b = ca.SX(M), ca.SX(b)
@@ -99,6 +124,13 @@ def rpy_rates_from_omega(R: ca.SX) -> ca.SX:
 
     The convention is the one of `optarm.rotations` (R = Rz(yaw)·Ry(pitch)·Rx(roll)), with
     T = [[cy·cp, −sy, 0], [sy·cp, cy, 0], [−sp, 0, 1]] (README, "Conventions").
+
+    Args:
+        R: (3, 3) rotation matrix (SX).
+
+    Returns:
+        (3, 3) SX T⁻¹, mapping ω [rad/s] to (roll_dot, pitch_dot, yaw_dot) [rad/s]; singular
+        at pitch = ±π/2.
     """
     pitch = ca.atan2(-R[2, 0], ca.sqrt(R[2, 1] ** 2 + R[2, 2] ** 2))
     yaw = ca.atan2(R[1, 0], R[0, 0])
@@ -112,12 +144,26 @@ def rpy_rates_from_omega(R: ca.SX) -> ca.SX:
 
 
 def wrap_angle(angle: ca.SX) -> ca.SX:
-    """An angle wrapped into (−π, π], smooth (derivative 1) away from ±π."""
+    """An angle wrapped into (−π, π], smooth (derivative 1) away from ±π.
+
+    Args:
+        angle: angle(s) [rad] (SX).
+
+    Returns:
+        atan2(sin(angle), cos(angle)) [rad], of the shape of `angle`.
+    """
     return ca.atan2(ca.sin(angle), ca.cos(angle))
 
 
 def log3(R: ca.SX) -> ca.SX:
-    """Rotation vector (axis · angle) of a rotation matrix, differentiable at the identity."""
+    """Rotation vector (axis · angle) of a rotation matrix, differentiable at the identity.
+
+    Args:
+        R: (3, 3) rotation matrix (SX).
+
+    Returns:
+        (3,) SX rotation vector [rad] (a series expansion of θ/sinθ near the identity).
+    """
     v = 0.5 * ca.vertcat(R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1])  # sinθ·axis
     c = 0.5 * (R[0, 0] + R[1, 1] + R[2, 2] - 1)  # cosθ
     s2 = ca.dot(v, v)

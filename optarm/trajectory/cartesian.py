@@ -86,7 +86,16 @@ class LineTracking:
 
 
 def distance_to_segment(points: np.ndarray, start: np.ndarray, end: np.ndarray) -> np.ndarray:
-    """(N,) distances of points (N, 3) from the segment start–end [m]."""
+    """(N,) distances of points (N, 3) from the segment start–end [m].
+
+    Args:
+        points: (N, 3) points [m].
+        start: (3,) one end of the segment [m].
+        end: (3,) the other end [m] (equal to `start`: distances to that point).
+
+    Returns:
+        (N,) distance of each point from its nearest point on the segment [m].
+    """
     d = end - start
     length2 = float(d @ d)
     s = np.zeros(len(points)) if length2 == 0 else np.clip((points - start) @ d / length2, 0, 1)

@@ -169,6 +169,19 @@ def minimum_quintic_duration(start: ArrayLike, end: ArrayLike, max_velocity: Arr
 
     With ``h = |end − start|``, the peaks are 1.875 h/T, 5.7735 h/T² and 60 h/T³, so
     T = max over joints of max(1.875 h/v, sqrt(5.7735 h/a), cbrt(60 h/j)).
+
+    Args:
+        start: (n,) or scalar start positions.
+        end: (n,) or scalar end positions.
+        max_velocity: (n,) or scalar velocity limits (> 0).
+        max_acceleration: (n,) or scalar acceleration limits (> 0).
+        max_jerk: (n,) or scalar jerk limits (> 0).
+
+    Returns:
+        The duration T [s] (0 when start equals end).
+
+    Raises:
+        InputError: arguments that do not broadcast to one 1-D shape, or a limit <= 0.
     """
     where = "trajectory.minimum_quintic_duration"
     q0, qf, v, a, j = _broadcast(where, start=start, end=end, max_velocity=max_velocity,

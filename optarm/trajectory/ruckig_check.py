@@ -106,6 +106,11 @@ def compare_with_ruckig(traj: Quintic, max_velocity: ArrayLike, max_acceleration
         max_acceleration: (n,) or scalar acceleration limits (> 0).
         max_jerk: (n,) or scalar jerk limits (> 0).
         dt: sampling step of the resampled ruckig trajectory [s].
+
+    Returns:
+        A `RuckigComparison`: both durations, the quintic's peaks and whether they are within
+        the limits, and ruckig's trajectory of the quintic's duration sampled at the quintic's
+        sample times (None when the quintic is shorter than ruckig's optimum).
     """
     if not isinstance(traj, Quintic):
         raise InputError(f"compare_with_ruckig needs a trajectory.Quintic. Got {traj!r}.")

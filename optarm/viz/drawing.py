@@ -47,7 +47,16 @@ def meshcat_module():
 
 
 def resolve_mesh(filename: str, search: list[Path]) -> Path | None:
-    """The file a URDF mesh name points at (``package://pkg/...``, ``file://`` or relative)."""
+    """The file a URDF mesh name points at (``package://pkg/...``, ``file://`` or relative).
+
+    Args:
+        filename: the mesh's ``filename`` attribute in the URDF.
+        search: folders to look in: ``package://`` paths are taken relative to each, relative
+            paths as given, then relative to each.
+
+    Returns:
+        The first candidate that is a file, or None when none is.
+    """
     if filename.startswith("package://"):
         relative = filename.removeprefix("package://")
         candidates = [d / relative for d in search]

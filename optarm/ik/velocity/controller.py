@@ -371,6 +371,22 @@ def velocity(robot: Robot, q: ArrayLike, tasks: Task | Sequence[Task], dt: float
 
     The lowered problem and the compiled tick are built once per robot and structure either
     way; a loop should keep a `VelocityController` (no options to check per tick).
+
+    Args:
+        robot: the robot.
+        q: (nq,) joint positions [rad, m].
+        tasks: one `ik.Task` or a list of them.
+        dt: the control tick [s] (> 0).
+        qd_prev: (nq,) the previous tick's velocity [rad/s, m/s], anchoring the acceleration
+            limits (default zero).
+        **options: keyword arguments of `VelocityController` (limits, collision,
+            min_distance, damping, gains, margin, collision_gain).
+
+    Returns:
+        (nq,) the joint velocity [rad/s, m/s] to apply for `dt` from q.
+
+    Raises:
+        InputError: an option `VelocityController` does not take, or a malformed argument.
     """
     unknown = sorted(set(options) - _OPTIONS)
     if unknown:

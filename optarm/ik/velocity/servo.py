@@ -66,6 +66,10 @@ def servo(controller: VelocityController, q0: ArrayLike, duration: float,
         targets: None (the tasks keep their targets), or a callable of the time t [s]
             returning one new target per task (None to keep one), called before each tick.
 
+    Returns:
+        A `ServoLog`: times, joint positions and velocities, goal errors and tick statuses
+        (the whole loop runs in C when the targets are fixed and the C tick is there).
+
     Raises:
         InputError: q0 not (nq,) finite numbers, a duration <= 0 or too many ticks, targets
             that are not callable or return the wrong count.
