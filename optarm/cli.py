@@ -76,6 +76,9 @@ def _cmd_robots(args: argparse.Namespace) -> int:
         except MissingDependency:
             missing.append(name)
             continue
+        except OptarmError as error:   # (one description that does not load: say so, go on)
+            rows.append((name, "-", "-", f"{source}: does not load ({type(error).__name__})"))
+            continue
         rows.append((name, str(robot.nq), robot.ee_frame, source))
     print(_table(rows))
     print("chain<N>: a generated chain of N revolute joints (e.g. chain12); or a path to a "

@@ -353,3 +353,43 @@ def test_an_ik_solver_that_does_not_load_warns_once_and_solves_in_python(tmp_pat
         second = ik.solve(robot, target, q0, method="qp")   # (warned once)
     assert first.converged and second.converged
     np.testing.assert_allclose(first.q, second.q, rtol=0, atol=1e-12)
+
+
+def test_a_lock_that_is_a_fifo_is_replaced_not_waited_on(tmp_path, monkeypatch):
+    monkeypatch.setenv("OPTARM_CACHE_DIR", str(tmp_path))
+    library = cached_library([square_function("square_fifo")], "square_fifo")
+    (library.parent / store.MANIFEST).unlink()
+    (library.parent / ".lock").unlink(missing_ok=True)
+    os.mkfifo(library.parent / ".lock")
+    assert cached_library([square_function("square_fifo")], "square_fifo") == library
+    assert store.verified(library) and (library.parent / ".lock").is_file()
+
+
+def test_clear_removes_the_stores_entries_and_nothing_else(tmp_path, monkeypatch):
+    monkeypatch.setenv("OPTARM_CACHE_DIR", str(tmp_path))
+    mine = tmp_path / "Documents" / "important"
+    mine.mkdir(parents=True)
+    (mine / "a.txt").write_text("keep")
+    lookalike = tmp_path / "notes_0123456789abcdef0123"   # an entry's name, not its contents
+    lookalike.mkdir()
+    (lookalike / "plan.txt").write_text("keep too")
+    library = cached_library([square_function("square_clear")], "square_clear")
+    count, _ = store.clear()
+    assert count == 1 and not library.exists()
+    assert (mine / "a.txt").read_text() == "keep" and (lookalike / "plan.txt").exists()
+
+
+def test_a_foreign_library_under_a_matching_manifest_is_rebuilt(tmp_path, monkeypatch):
+    """Another library's code with a manifest recording its own digest verifies, but has none
+    of the symbols: it is found by loading and rebuilt once."""
+    monkeypatch.setenv("OPTARM_CACHE_DIR", str(tmp_path))
+    library = cached_library([square_function("square_foreign")], "square_foreign")
+    other = cached_library([square_function("square_stranger")], "square_stranger")
+    copy = tmp_path / "copy.so"
+    copy.write_bytes(other.read_bytes())
+    os.replace(copy, library)
+    store.record(library, function="square_foreign")   # its manifest matches the stranger
+    assert store.verified(library)
+    assert cached_library([square_function("square_foreign")], "square_foreign") == library
+    f = ca.external("square_foreign", str(library))
+    np.testing.assert_allclose(np.asarray(f([1, 2, 3])).ravel(), [2, 5, 10])

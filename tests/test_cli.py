@@ -144,7 +144,7 @@ def test_a_study_caps_its_workers_and_names_a_bad_dask_address(tmp_path):
     from optarm.study import runner
 
     with pytest.warns(optarm.SolveWarning, match="1000000 workers asked"):
-        assert runner._workers(1_000_000) == (os.cpu_count() or 1)
+        assert runner._workers(1_000_000) == len(os.sched_getaffinity(0))
     with pytest.raises(optarm.InputError, match="'workers' option of run_study"):
         runner._workers(0)
     with pytest.raises(optarm.InputError, match="The Dask scheduler address 'bogus' is not one"):

@@ -499,3 +499,21 @@ def test_optarm_codegen_takes_a_collision_file(tmp_path):
                                str(scene)], capture_output=True, text=True)
         lines = proc.stderr.strip().splitlines()
         assert proc.returncode == 2 and len(lines) == 1 and message in lines[0], proc.stderr
+
+
+def test_geometry_that_does_not_load_is_said_not_silently_empty(tmp_path):
+    """A mesh that does not resolve: one URDFWarning naming why, and no capsule (the pairs a
+    solver would check are visibly none), not a silent "clear"."""
+    urdf = tmp_path / "r.urdf"
+    urdf.write_text(
+        '<robot name="r"><link name="world"/><link name="a"><collision><geometry>'
+        '<mesh filename="package://nowhere/missing.stl"/></geometry></collision>'
+        '<inertial><mass value="1"/><inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" '
+        'izz="0.01"/></inertial></link>'
+        '<joint name="j" type="revolute"><parent link="world"/><child link="a"/>'
+        '<axis xyz="0 0 1"/><limit lower="-1" upper="1" effort="1" velocity="1"/></joint>'
+        '</robot>')
+    robot = optarm.Robot.from_urdf(urdf)
+    with pytest.warns(optarm.URDFWarning, match="r: its geometry did not load"):
+        cm = CollisionModel(robot)
+    assert cm.geometry == "none" and cm.uncovered == ["world", "a"] and not cm.pairs

@@ -378,3 +378,12 @@ def test_the_servo_problem_file_runs_and_exports_as_c(tmp_path, capsys):
     subprocess.run([compiler(), "-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-c",
                     str(tmp_path / "servo_ur5_pose.c"), "-o", str(tmp_path / "s.o")],
                    check=True)
+
+
+def test_a_clearance_beyond_the_models_near_distance_warns():
+    robot = cached_robot("panda")
+    cm = CollisionModel(robot)
+    assert "never" in cm.disabled.values() and cm.near == 0.1
+    with pytest.warns(ik.IKWarning, match="beyond the collision model's near"):
+        ik.VelocityController(robot, ik.Posture(robot.mid_limits), 1e-3, collision=cm,
+                              min_distance=0.15)

@@ -123,9 +123,15 @@ def test_bad_robot_files_are_one_clear_error(tmp_path):
         optarm.Robot.from_mjcf(free)
     malformed = tmp_path / "malformed.xml"
     malformed.write_text("<mujoco><worldbody><body></mujoco>")
-    with pytest.raises(optarm.URDFError, match="Cannot read the MJCF file .*the MJCF parser "
-                                               "refused it"):
+    with pytest.raises(optarm.URDFError, match="Cannot read the MJCF file .*malformed XML "
+                                               r"\(mismatched tag: line 1"):
         optarm.Robot.from_mjcf(malformed)
+    deep = tmp_path / "deep.xml"   # (Pinocchio's parser recursed into a crash on this)
+    deep.write_text("<mujoco><worldbody>" + '<body><joint type="hinge"/>' * 1500
+                    + "</body>" * 1500 + "</worldbody></mujoco>")
+    with pytest.raises(optarm.URDFError, match="it has 1500 <body> elements; optarm reads "
+                                               "robots of at most 1000"):
+        optarm.Robot.from_mjcf(deep)
     with pytest.raises(optarm.URDFError, match="xacro arguments apply to .xacro files only"):
         optarm.Robot.from_urdf(URDF_DIR / "ur5.urdf", xacro_args={"a": "1"})
     with pytest.raises(optarm.URDFError, match="no such file"):

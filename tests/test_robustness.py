@@ -153,6 +153,11 @@ def test_impossible_joints_and_bodies_are_refused_by_name(tmp_path, kwargs, mess
     ('<origin xyz="0 0 0.1"/>', '<origin xyz="0 0 0.1" rpy="0 inf 0"/>',
      "joint 'j1' origin: rpy=\"0 inf 0\" must be 3 finite numbers"),
     ('<origin xyz="0 0 0.1"/>', '<origin xyz="0 0 1e300"/>', "joint 'j1' origin: xyz="),
+    ('<inertial><mass', '<collision><origin xyz="nan 0 0"/><geometry><sphere radius="0.1"/>'
+     '</geometry></collision><inertial><mass', "link 'a' collision origin: xyz=\"nan 0 0\""),
+    ('<inertial><mass', '<visual><origin xyz="1e300 0 0"/><geometry><sphere radius="0.1"/>'
+     '</geometry></visual><inertial><mass', "link 'a' visual origin: xyz=\"1e300 0 0\" is "
+     "beyond"),
 ])
 def test_origins_no_model_can_use_are_refused_by_name(tmp_path, old, new, message):
     body = _arm().replace(old, new, 1)

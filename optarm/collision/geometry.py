@@ -10,11 +10,13 @@ cubes, so their hulls, and the shapes, are inside.
 
 from __future__ import annotations
 
+import warnings
 from typing import TYPE_CHECKING
 
 import numpy as np
 import pinocchio as pin
 
+from optarm.errors import URDFWarning
 from optarm.robot.console import parser_console
 from optarm.robot.registry import mesh_dirs
 
@@ -91,6 +93,7 @@ def link_points(robot: Robot) -> tuple[dict[int, np.ndarray], str]:
     """
     if robot.pinocchio_model is None or (robot.urdf is None and robot.mjcf_path is None):
         return {}, "none"
+    failures: list[str] = []
     for kind, flag in (("collision", pin.GeometryType.COLLISION),
                        ("visual", pin.GeometryType.VISUAL)):
         try:
@@ -102,7 +105,9 @@ def link_points(robot: Robot) -> tuple[dict[int, np.ndarray], str]:
                 else:
                     geometry = pin.buildGeomFromMJCF(robot.pinocchio_model, robot.mjcf_path,
                                                      flag)
-        except (RuntimeError, ValueError, OSError):
+        except (RuntimeError, ValueError, OSError) as error:
+            text = str(error).strip()
+            failures.append(f"{kind}: {text.splitlines()[-1] if text else repr(error)}")
             continue
         out: dict[int, list[np.ndarray]] = {}
         for g in geometry.geometryObjects:
@@ -114,6 +119,10 @@ def link_points(robot: Robot) -> tuple[dict[int, np.ndarray], str]:
             out.setdefault(int(g.parentJoint) - 1, []).append(placed)
         if out:
             return {k: np.vstack(v) for k, v in out.items()}, kind
+    if failures:   # (a robot without geometry tags loads none silently: nothing failed)
+        warnings.warn(URDFWarning(f"{robot.name}: its geometry did not load "
+                                  f"({'; '.join(failures)}): no capsule is fitted; give "
+                                  "capsules= or fix the robot file."), stacklevel=3)
     return {}, "none"
 
 

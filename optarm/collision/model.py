@@ -42,7 +42,7 @@ from __future__ import annotations
 import copy
 import os
 import xml.etree.ElementTree as ET
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -85,6 +85,8 @@ class CollisionModel:
         capsules: {link name: (a, b, radius)} in the frame of the joint moving the link.
         pairs: [(link, link) self pairs, then (link, obstacle index) pairs].
         disabled: {(link, link): reason} the self pairs left out (see the module docstring).
+        near: the distance [m] beyond which sampled pairs were left out as "never" near (inf
+            with ``samples=0``): a clearance plus detection band beyond it may miss them.
         obstacles: the obstacles (a tuple).
         geometry: "collision", "visual" or "none": what the capsules were fitted to.
         uncovered: links without geometry (and so without a capsule).
@@ -114,7 +116,7 @@ class CollisionModel:
         self.capsules = {name: fitted[name] for name in order if name in fitted}
         self.uncovered = [name for name in order if name not in fitted]
         where = "collision.CollisionModel"
-        if isinstance(ignore, str | bytes) or not isinstance(ignore, Sequence):
+        if isinstance(ignore, str | bytes) or not isinstance(ignore, Iterable):
             raise InputError(f"The 'ignore' option of {where} must be a list of pairs. "
                              f"Got {ignore!r}.")
         skipped = {frozenset(self._pair_names(p)): "ignored" for p in ignore}
@@ -123,6 +125,7 @@ class CollisionModel:
         matrix = _Sampling(as_float("touching", touching, where, 0),
                            as_int("samples", samples, where, 0, 1_000_000),
                            as_float("near", near, where, 0), as_int("seed", seed, where, 0))
+        self.near = matrix.near if matrix.samples else np.inf
         self.pairs: list[tuple[str, str | int]] = []
         self.disabled: dict[tuple[str, str], str] = {}
         if self_collision:

@@ -268,10 +268,11 @@ def jit(function: ca.Function, robot: str | None = None) -> ca.Function:
     for _ in range(2):   # a library that verifies but does not load is rebuilt once
         store.ensure(library, lambda: build_library([function], name, directory),
                      function=name, **({"robot": robot} if robot else {}))
+        seen = store.digest(library)
         try:
             return ca.external(name, str(library))
         except RuntimeError as error:
-            (directory / store.MANIFEST).unlink(missing_ok=True)
+            store.invalidate(library, seen)
             reason = str(error).strip().splitlines()[-1]
     warnings.warn(f"optarm: the compiled {library} does not load ({reason}); {name} runs in "
                   "CasADi's virtual machine instead.", CacheWarning, stacklevel=2)
@@ -347,9 +348,10 @@ def stored_library(functions: list[ca.Function], name: str, directory: Path, sou
                                                     source=source, header=header,
                                                     companions=companions),
                      function=label or name)
+        seen = store.digest(library)
         reason = store.loads(library, symbols)
         if reason is None:
             return library, reused
-        store.remove(directory / store.MANIFEST)   # (rebuilt by the next ensure)
+        store.invalidate(library, seen)   # (rebuilt by the next ensure)
         reused = False
     raise CompilerError(f"The compiled {library} does not load ({reason}), even rebuilt.")

@@ -18,6 +18,7 @@ import functools
 import hashlib
 import json
 import os
+import re
 import shutil
 import stat
 import sys
@@ -31,7 +32,8 @@ from pathlib import Path
 from optarm.errors import CacheWarning, CompilerError
 
 __all__ = ["root", "entry", "ensure", "verified", "record", "entries", "clear", "MANIFEST",
-           "SLOW_BUILD", "private_directory", "remove", "loads"]
+           "SLOW_BUILD", "private_directory", "remove", "loads", "invalidate", "digest",
+           "is_entry"]
 
 MANIFEST = "manifest.json"
 SLOW_BUILD = 2.0
@@ -93,23 +95,40 @@ def entry(name: str, key: str) -> Path:
 
 
 def private_directory(directory: Path) -> Path:
-    """`directory`, a real directory of the user's (0700): anything else there is replaced."""
+    """`directory`, a real directory of the user's (0700): anything else there is replaced.
+
+    Raises:
+        CompilerError: it cannot be made one (e.g. another user's folder that cannot be
+            removed): nothing is built or loaded from a folder others control.
+    """
     try:
         info = directory.lstat()
     except FileNotFoundError:
         info = None
     if info is not None and not (stat.S_ISDIR(info.st_mode) and info.st_uid == os.getuid()):
         remove(directory)
-    directory.mkdir(mode=0o700, exist_ok=True)
+    try:
+        directory.mkdir(mode=0o700, exist_ok=True)
+        info = directory.lstat()
+        if stat.S_ISDIR(info.st_mode) and info.st_uid == os.getuid():
+            directory.chmod(0o700)
+            info = directory.lstat()
+    except OSError as error:
+        raise CompilerError(f"Cannot use the cache entry {directory}: "
+                            f"{error.strerror or error}.") from None
+    if not (stat.S_ISDIR(info.st_mode) and info.st_uid == os.getuid()
+            and not info.st_mode & (stat.S_IWGRP | stat.S_IWOTH)):
+        raise CompilerError(f"The cache entry {directory} is not a private directory of this "
+                            "user and cannot be replaced.")
     return directory
 
 
 def remove(path: Path) -> None:
-    """Remove `path` whatever it is (a file, a symlink itself, a directory tree); no error."""
+    """Remove `path`, whatever it is (a file, a link itself, a tree; never across a mount)."""
     try:
         if path.is_symlink() or not path.is_dir():
             path.unlink(missing_ok=True)
-        else:
+        elif not os.path.ismount(path):
             shutil.rmtree(path, ignore_errors=True)
     except OSError:
         pass
@@ -157,14 +176,30 @@ def verified(library: Path) -> bool:
         return False
 
 
+def _open_lock(path: Path) -> int:
+    """The lock file's descriptor, a regular file; anything else there is replaced.
+
+    Opened without following a link and without blocking (a FIFO would block an open for
+    writing).
+    """
+    flags = os.O_WRONLY | os.O_CREAT | os.O_NOFOLLOW | os.O_NONBLOCK
+    for attempt in range(2):
+        try:
+            fd = os.open(path, flags | (os.O_EXCL if attempt else 0), 0o600)
+        except OSError:
+            remove(path)
+            continue
+        if stat.S_ISREG(os.fstat(fd).st_mode):
+            os.set_blocking(fd, True)
+            return fd
+        os.close(fd)
+        remove(path)
+    raise CompilerError(f"Cannot make the lock file {path} a regular file.")
+
+
 @contextlib.contextmanager
 def _locked(directory: Path):
-    path = directory / ".lock"
-    try:   # never through a link: O_NOFOLLOW, and anything but a file is replaced
-        fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_NOFOLLOW, 0o600)
-    except OSError:
-        remove(path)
-        fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_NOFOLLOW | os.O_EXCL, 0o600)
+    fd = _open_lock(directory / ".lock")
     with os.fdopen(fd, "w") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)
         try:
@@ -191,7 +226,8 @@ def ensure(library: Path, build: Callable[[], None], **about: str) -> Path:
         return library
     with _locked(library.parent):
         if not verified(library):   # another process may have built it meanwhile
-            remove(library)
+            if library.is_symlink() or library.is_dir():   # (a file is replaced atomically)
+                remove(library)
             what = about.get("function", library.stem)
             where = library.parent.parent
             text = (f"optarm: compiling {what} in the background (cached in {where}); "
@@ -221,7 +257,7 @@ def entries() -> list[dict]:
     except OSError:
         return out
     for directory in found:
-        if directory.is_symlink() or not directory.is_dir():
+        if not is_entry(directory):
             continue
         size = 0
         with contextlib.suppress(OSError):
@@ -232,14 +268,55 @@ def entries() -> list[dict]:
     return out
 
 
+_ENTRY = re.compile(r"[A-Za-z_][A-Za-z0-9_]*_[0-9a-f]{20}")
+"""The name of an entry: the library's name, then 20 hex digits of its key."""
+
+
+def is_entry(directory: Path) -> bool:
+    """Whether `directory` is one of the store's entries (by its name and its contents).
+
+    The store never touches anything else under its root.
+    """
+    if not _ENTRY.fullmatch(directory.name) or directory.is_symlink() or not directory.is_dir():
+        return False
+    try:
+        return any(p.name in (MANIFEST, ".lock") or p.suffix in (".so", ".c", ".h")
+                   for p in directory.iterdir())
+    except OSError:
+        return False
+
+
 def clear() -> tuple[int, int]:
-    """Remove every cached library: (entries removed, bytes freed)."""
+    """Remove every cached library: (entries removed, bytes freed); nothing else is touched."""
     count = freed = 0
     for item in entries():
         freed += item["size"]
         remove(root() / item["entry"])
         count += 1
     return count, freed
+
+
+def invalidate(library: Path, seen: str | None = None) -> None:
+    """Mark `library` for a rebuild: its manifest removed, under the entry's lock.
+
+    Unless the file changed since it was found bad (`seen`, its SHA-256): another process
+    rebuilt it meanwhile.
+    """
+    with _locked(library.parent):
+        try:
+            if seen is not None and _digest(library) != seen:
+                return
+        except OSError:
+            pass
+        remove(library.parent / MANIFEST)
+
+
+def digest(library: Path) -> str | None:
+    """The SHA-256 of `library`, None when it cannot be read."""
+    try:
+        return _digest(library)
+    except OSError:
+        return None
 
 
 def loads(library: Path, symbols: tuple[str, ...] = ()) -> str | None:

@@ -112,6 +112,10 @@ def check_urdf_text(path: str, text: str, locked_joints: Sequence[str] = ()) -> 
     _check_tree(path, root)
     for joint in root.findall("joint"):
         _check_joint(path, joint)
+    for link in root.findall("link"):
+        for tag in ("collision", "visual"):
+            for element in link.findall(tag):
+                _check_origin(path, element, f"link '{link.get('name')}' {tag}")
     inconsistent = [link.get("name") for link in root.findall("link")
                     if not _check_inertial(path, link)]
     if inconsistent:
@@ -385,8 +389,32 @@ def read_mjcf(path: str | os.PathLike, locked_joints: Sequence[str] = ()) -> Joi
     path = str(path)
     if not os.path.isfile(path):
         raise URDFError(path, "no such file")
+    _check_mjcf_size(path)
     model = _parsed(path, "the MJCF parser refused it", lambda: pin.buildModelFromMJCF(path))
     return _tree(path, model, locked_joints, None)
+
+
+def _check_mjcf_size(path: str) -> None:
+    """Refuse an MJCF of more than `MAX_ELEMENTS` bodies or joints, or nested deeper.
+
+    Before Pinocchio's parser runs, which recurses once per nesting level.
+    """
+    try:
+        root = ET.parse(path).getroot()
+    except (ET.ParseError, OSError) as error:
+        raise URDFError(path, f"malformed XML ({error})") from None
+    for tag in ("body", "joint"):
+        count = sum(1 for _ in root.iter(tag))
+        if count > MAX_ELEMENTS:
+            raise URDFError(path, f"it has {count} <{tag}> elements; optarm reads robots of at "
+                            f"most {MAX_ELEMENTS} bodies and {MAX_ELEMENTS} joints")
+    depth, stack = 0, [(root, 1)]
+    while stack:
+        element, level = stack.pop()
+        depth = max(depth, level)
+        if depth > MAX_ELEMENTS:
+            raise URDFError(path, f"its elements nest deeper than {MAX_ELEMENTS} levels")
+        stack.extend((child, level + 1) for child in element)
 
 
 def _tree(path: str, model: pin.Model, locked_joints: Sequence[str],

@@ -353,7 +353,8 @@ def run_study(study: Study, out: str | Path, workers: int = 1, dask: str | None 
 def _workers(workers: object) -> int:
     """The worker count, at least 1 and at most the machine's cores (a warning beyond)."""
     count = as_int("workers", workers, "run_study", 1)
-    cores = os.cpu_count() or 1
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (
+        os.cpu_count() or 1)   # (the cores this process may use, in a container too)
     if count > cores:
         warnings.warn(f"run_study: {count} workers asked, {cores} cores here; running {cores} "
                       "(one process per worker).", SolveWarning, stacklevel=3)

@@ -144,6 +144,14 @@ class VelocityController:
             raise InputError(f"The 'collision_gain' of {_WHERE} must be in (0, 1]. "
                              f"Got {self.collision_gain}.")
         self.gains = _gains(gains, len(soft))
+        if self.collision is not None and self.min_distance + self.margin > self.collision.near:
+            never = [p for p, why in self.collision.disabled.items() if why == "never"]
+            if never:
+                warnings.warn(f"{_WHERE}: min_distance + margin ({self.min_distance + self.margin}"
+                              f" m) is beyond the collision model's near ({self.collision.near} "
+                              f"m): its pairs left out as never near ({len(never)}) may come "
+                              "closer than that; build the model with a larger near.",
+                              IKWarning, stacklevel=2)
         self._options = self.c_options()
         self._native = self._build()
         self._python = None if self._native is not None else _PythonTick(self)
