@@ -346,3 +346,12 @@ def test_codegen_and_options_escapes_are_named_errors(tmp_path):
                                                     "a float"):
             ik.solve(robot, ik.PositionRoll([0.3, 0.1, 0.2, 0.0]), np.zeros(4), method="qp",
                      time_budget=text)
+
+
+def test_random_configurations_within_huge_limits_do_not_overflow():
+    from optarm.robot import random_configuration
+
+    q = random_configuration(np.random.default_rng(0), np.array([-1e308, 0.0]),
+                             np.array([1e308, 1.0]), size=100)
+    assert np.isfinite(q).all() and (np.abs(q[:, 0]) <= 1e308).all()
+    assert (q[:, 1] >= 0).all() and (q[:, 1] <= 1).all()

@@ -213,7 +213,9 @@ BAD = [
      r"\[methods.tracik\] configures a method the study does not list"),
     ('solver = "daqp"', 'solvr = "daqp"', r"unknown key\(s\) \['solvr'\] in \[methods.qp\]"),
     ('samples = 12', 'samples = 12\ntargets = [[1, 2]]',
-     "targets must be a list of 3-number lists"),
+     "targets must be a non-empty list of 3-number lists"),
+    ('samples = 12', 'samples = 12\ntargets = []',
+     "targets must be a non-empty list of 3-number lists"),
     ('tolerance = 1e-5', 'tolerance = = 1', "TOML syntax error"),
     # fields checked for sense, not only type (a study that never ends, a traceback at run time)
     ('seed = 7', 'seed = -1', r"seed must be an integer in \[0, "),

@@ -30,4 +30,9 @@ def random_configuration(rng: np.random.Generator, lower: np.ndarray, upper: np.
     lo = np.where(np.isfinite(lower), lower,
                   np.where(np.isfinite(upper), upper - span, -UNBOUNDED_RANGE))
     hi = np.where(np.isfinite(upper), upper, lo + span)
-    return rng.uniform(lo, hi, size=None if size is None else (size, len(lo)))
+    u = rng.random(lo.shape if size is None else (size, len(lo)))
+    with np.errstate(over="ignore", invalid="ignore"):
+        width = hi - lo
+        q = lo + width * u   # (what rng.uniform(lo, hi) draws, number for number)
+    huge = ~np.isfinite(width)   # limits like ±1e308: their difference overflows
+    return np.where(huge, lo * (1 - u) + hi * u, q) if huge.any() else q

@@ -104,9 +104,9 @@ def load_study(path: str | Path) -> Study:
         size = {"pose": 6, "position": 3, "position_roll": 4}[task]
         rows = [s.to_number("targets", v) for row in targets for v in row] \
             if isinstance(targets, list) and all(isinstance(r, list) for r in targets) else None
-        if rows is None or any(len(r) != size for r in targets):
-            raise ProblemError(f"{path}: [study] targets must be a list of {size}-number lists "
-                               f"for task '{task}'.")
+        if rows is None or not targets or any(len(r) != size for r in targets):
+            raise ProblemError(f"{path}: [study] targets must be a non-empty list of "
+                               f"{size}-number lists for task '{task}'.")
         targets = np.array(rows).reshape(len(targets), size).tolist()
     samples = len(targets) if targets is not None else s.integer("samples", 100, 1,
                                                                    MAX_STUDY_SAMPLES)
