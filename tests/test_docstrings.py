@@ -40,3 +40,17 @@ def test_public_functions_document_args_and_returns():
             print(f"  {section}: {module}.{name}")
     assert not missing, "missing docstring sections: " + ", ".join(
         f"{section} of {module}.{name}" for section, module, name in missing)
+
+
+def test_ik_solve_documents_the_defaults_of_every_method_from_its_options_class():
+    import dataclasses
+
+    from optarm import ik
+    from optarm.ik.solvers import METHODS
+
+    doc = ik.solve.__doc__
+    for name, method in METHODS.items():
+        line = next(x for x in doc.splitlines() if f"``{name}``" in x)
+        for field in dataclasses.fields(method.options_type):
+            if field.default is not dataclasses.MISSING and field.init:
+                assert f"{field.name}={field.default!r}" in line, (name, field.name)

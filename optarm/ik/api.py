@@ -302,3 +302,22 @@ def _guesses(q_init: ArrayLike, nq: int, count: int, where: str) -> np.ndarray:
         raise InputError(f"The 'q_init' argument of {where} must have shape ({nq},) or "
                          f"({count}, {nq}). Got shape {array.shape}.")
     return array
+
+
+def _defaults_note() -> str:
+    """The options' defaults of every registered method, read from their options classes.
+
+    So that the documentation cannot drift from them.
+    """
+    lines = ["", "", "    Note:",
+             "        Defaults by method, from each method's options class:", ""]
+    for name, method in METHODS.items():
+        fields = [f for f in dataclasses.fields(method.options_type)
+                  if f.default is not dataclasses.MISSING and f.init]
+        shown = ", ".join(f"{f.name}={f.default!r}" for f in fields)
+        lines.append(f"        - ``{name}`` (`{method.options_type.__name__}`): {shown}.")
+    return "\n".join(lines) + "\n"
+
+
+if solve.__doc__:
+    solve.__doc__ = solve.__doc__.rstrip() + _defaults_note()
