@@ -43,9 +43,10 @@ def main() -> None:
         worst = max(worst, float(np.abs(robot.fk(q) - T).max()))
     print(f"C solved {solved} of {len(targets)} poses; largest pose difference {worst:.1e} "
           "(Robot.fk of the C solutions against the targets)")
-    if solved < len(targets) or worst > 1e-6:   # (what it prints is what it checks)
+    if solved < len(targets) or worst > 1e-4:   # (what it prints is what it checks: within
+        # the solver's error_tol, 1e-4 by default)
         raise SystemExit(f"the C solver missed: {solved} of {len(targets)} solved, largest "
-                         f"difference {worst:.1e} (1e-6 expected)")
+                         f"difference {worst:.1e} (at most 1e-4, its error_tol)")
 
 
 if __name__ == "__main__":

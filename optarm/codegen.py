@@ -107,7 +107,7 @@ def export_plan(robot: Robot, names: Sequence[str] | object, prefix: str, batch:
     Raises:
         InputError: a name that is not a C identifier or not exportable, or no name at all.
     """
-    check_identifier("prefix", prefix)
+    check_identifier("prefix", prefix, True)
     batch = as_int("batch", batch, "optarm.codegen", minimum=1)
     export = problem_export(names)
     if export is not None:
@@ -215,21 +215,12 @@ def c_prefix(robot: Robot, prefix: str | None) -> str:
         prefix: the C prefix asked for, or None.
 
     Returns:
-        `prefix`, or `c_name` of the robot's name cut to `MAX_PREFIX` characters.
+        `prefix`, or `c_name` of the robot's name.
 
     Raises:
-        InputError: a prefix that is not a C identifier or longer than `MAX_PREFIX`.
+        InputError: a prefix that is not a C identifier, or too long to name files.
     """
-    if prefix is None:
-        return c_name(robot.name)[:MAX_PREFIX]
-    if isinstance(prefix, str) and len(prefix) > MAX_PREFIX:
-        raise InputError(f"The prefix of optarm.codegen is {len(prefix)} characters long; at "
-                         f"most {MAX_PREFIX} (it names files: <prefix>.c).")
-    return check_identifier("prefix", prefix)
-
-
-MAX_PREFIX = 200
-"""The longest C prefix (file names are at most 255 bytes)."""
+    return c_name(robot.name) if prefix is None else check_identifier("prefix", prefix, True)
 
 
 class CompiledLibrary:

@@ -337,7 +337,8 @@ def test_every_entry_point_refuses_a_missing_robot_by_name(tmp_path, entry):
 
 def test_codegen_and_options_escapes_are_named_errors(tmp_path):
     robot = cached_robot("ur4")
-    with pytest.raises(optarm.InputError, match="5000 characters long; at most 200"):
+    with pytest.raises(optarm.InputError, match="The prefix is 5000 characters long; at most "
+                                                "200"):
         codegen.generate(robot, ("fk",), tmp_path / "long", prefix="a" * 5000)
     with pytest.raises(optarm.InputError, match="cannot write its files into /proc/self/fdinfo"):
         codegen.generate(robot, ("fk",), "/proc/self/fdinfo")

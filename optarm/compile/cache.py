@@ -123,7 +123,7 @@ def write_c(functions: list[ca.Function], name: str, directory: Path, source: st
     Raises:
         InputError: `name` is not a C identifier.
     """
-    check_identifier("library name", name)
+    check_identifier("library name", name, True)
     directory.mkdir(parents=True, exist_ok=True)
     gen = ca.CodeGenerator(f"{name}.c", {"with_header": True})
     for f in functions:

@@ -46,19 +46,27 @@ def c_name(name: str) -> str:
     return f"{piece[:_LONGEST]}_{digest}"
 
 
-def check_identifier(kind: str, name: str) -> str:
+MAX_FILE_NAME = 200
+"""The longest name that names files (``<name>.c``; file names are at most 255 bytes)."""
+
+
+def check_identifier(kind: str, name: str, names_files: bool = False) -> str:
     """Return `name` if it is a valid name piece, else raise `InputError` (before writing files).
 
     Args:
         kind: what `name` is (e.g. "prefix"), for the message.
         name: the name to check.
+        names_files: `name` names files, so it is at most `MAX_FILE_NAME` characters.
 
     Returns:
         `name`, unchanged.
 
     Raises:
-        InputError: `name` is not a valid name piece (`is_identifier`).
+        InputError: `name` is not a valid name piece (`is_identifier`), or too long.
     """
+    if names_files and isinstance(name, str) and len(name) > MAX_FILE_NAME:
+        raise InputError(f"The {kind} is {len(name)} characters long; at most {MAX_FILE_NAME} "
+                         f"(it names files: <{kind}>.c).")
     if not is_identifier(name):
         raise InputError(f"The {kind} '{name}' is not a C identifier as CasADi takes them: a "
                          "letter, then letters, digits and single underscores, not ending in "

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import atexit
 import contextlib
+import ctypes
 import fcntl
 import functools
 import hashlib
@@ -320,16 +321,32 @@ def digest(library: Path) -> str | None:
 
 
 def loads(library: Path, symbols: tuple[str, ...] = ()) -> str | None:
-    """Why `library` does not load as a shared library with `symbols` (None: it does)."""
-    import _ctypes
-    import ctypes
+    """Why `library` does not load as a shared library with `symbols` (None: it does).
 
+    Opened and closed again with the C library's dlopen (a process that keeps a library open
+    keeps its first copy, so a probe must not).
+
+    Args:
+        library: the shared library.
+        symbols: names it must define.
+
+    Returns:
+        None, or the reason (the loader's message, or the first missing symbol).
+    """
+    handle = _DL.dlopen(str(library).encode(), _RTLD_NOW | _RTLD_LOCAL)
+    if not handle:
+        reason = _DL.dlerror()
+        return reason.decode(errors="replace").strip() if reason else "it does not load"
     try:
-        handle = ctypes.CDLL(str(library))
-    except OSError as error:
-        return str(error).strip().splitlines()[-1]
-    try:
-        missing = [s for s in symbols if not hasattr(handle, s)]
-    finally:   # (unloaded again: a process that keeps a library open keeps its first copy)
-        _ctypes.dlclose(handle._handle)
+        missing = [s for s in symbols if not _DL.dlsym(handle, s.encode())]
+    finally:
+        _DL.dlclose(handle)
     return f"it has no symbol {missing[0]}" if missing else None
+
+
+_RTLD_NOW, _RTLD_LOCAL = 2, 0
+_DL = ctypes.CDLL(None)   # (dlopen, dlsym and dlclose are the C library's: glibc 2.34+)
+_DL.dlopen.restype, _DL.dlopen.argtypes = ctypes.c_void_p, [ctypes.c_char_p, ctypes.c_int]
+_DL.dlsym.restype, _DL.dlsym.argtypes = ctypes.c_void_p, [ctypes.c_void_p, ctypes.c_char_p]
+_DL.dlclose.argtypes = [ctypes.c_void_p]
+_DL.dlerror.restype = ctypes.c_char_p

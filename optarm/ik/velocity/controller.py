@@ -14,7 +14,6 @@ from __future__ import annotations
 import ctypes
 import inspect
 import operator
-import time
 import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -24,15 +23,12 @@ from numpy.typing import ArrayLike
 
 from optarm._validate import all_finite, as_float, as_vector
 from optarm.collision import CollisionModel
-from optarm.compile import fast_evaluator
 from optarm.errors import CompilerError, InputError
 from optarm.ik.problem import Lowered, as_problem, lower
 from optarm.ik.result import IKWarning
 from optarm.ik.solvers import native as ik_native
-from optarm.ik.solvers.qp_loop import qpsolvers_module
 from optarm.ik.tasks import Task
-from optarm.ik.velocity.kernel import gain_rows, tick_function
-from optarm.ik.velocity.limits import Limits, ResolvedLimits, tick_bounds
+from optarm.ik.velocity.limits import Limits, ResolvedLimits
 from optarm.ik.velocity.native import (
     COLLISION_GAIN,
     DETECTION,
@@ -41,6 +37,7 @@ from optarm.ik.velocity.native import (
     native_tick,
     options_type,
 )
+from optarm.ik.velocity.python_tick import PythonTick
 from optarm.robot import Robot, as_robot
 
 __all__ = ["VelocityController", "TickInfo", "velocity", "TICK_STATUSES"]
@@ -154,7 +151,7 @@ class VelocityController:
                               IKWarning, stacklevel=2)
         self._options = self.c_options()
         self._native = self._build()
-        self._python = None if self._native is not None else _PythonTick(self)
+        self._python = None if self._native is not None else PythonTick(self)
         # its own record of the C tick (the tick is shared by controllers of one structure)
         self._record = None if self._native is None else self._native.new_info()
         self._addresses = None if self._native is None else (
@@ -221,7 +218,8 @@ class VelocityController:
         if self._native is None:
             if not (all_finite(q) and all_finite(qd_prev)):
                 self._raise(q, qd_prev)
-            qd, self._info = self._python.step(parameters, q, qd_prev)
+            qd, *record = self._python.step(parameters, q, qd_prev)
+            self._info = TickInfo(*record)
         else:
             qd = self._native.step(parameters, q, qd_prev, self._addresses, self._obstacles)
             if self._record.status < 0:
@@ -316,61 +314,6 @@ def _gains(gains: float | ArrayLike, count: int) -> np.ndarray:
         raise InputError(f"The 'gains' of {_WHERE} must be one number in [0, 1] or one per "
                          f"task ({count}). Got {np.atleast_1d(gains).tolist()}.")
     return array
-
-
-class _PythonTick:
-    """The tick without a compiler: the kernel in CasADi's VM, a qpsolvers backend."""
-
-    def __init__(self, controller: VelocityController):
-        self.c = controller
-        self.ev = fast_evaluator(tick_function(controller.robot, controller.lowered),
-                                 compiled=False)
-        starts = gain_rows(controller.lowered)
-        self.gain = np.concatenate([np.full(b - a, g) for a, b, g in
-                                    zip(starts[:-1], starts[1:], controller.gains, strict=True)]
-                                   or [np.zeros(0)])
-        self.active = list(controller.lowered.active)
-        self.qpsolvers = qpsolvers_module()
-
-    def step(self, parameters: np.ndarray, q: np.ndarray,
-             qd_prev: np.ndarray) -> tuple[np.ndarray, TickInfo]:
-        c, a = self.c, self.active
-        start = time.perf_counter()
-        ev = self.ev
-        ev.input["x"][:], ev.input["p"][:] = q[a], parameters
-        ev.input["gain"][:], ev.input["damping"][...] = self.gain, c.damping
-        ev.evaluate()
-        lo, hi, clamped = tick_bounds(c.limits, q, qd_prev, c.dt)
-        lo, hi = lo[a], hi[a]
-        rows = {}
-        if c.collision is not None:
-            d, J = c.collision.distances_and_jacobian(q)
-            near = d < c.min_distance + c.margin + DETECTION
-            if near.any():   # J_d Δq >= −ξ(d − d_min − d_s), as −J_d Δq <= ξ(...)
-                rows = {"G": -J[near][:, a],
-                        "h": c.collision_gain * (d[near] - c.min_distance - c.margin)}
-        H, g = ev.output["H"].copy(), ev.output["c"].copy()
-        solution = self._solve(H, g, lo, hi, rows)
-        status = "clamped" if clamped else "ok"
-        if rows and not solution.found:   # pairs inside their clearance: only "no closer"
-            solution = self._solve(H, g, lo, hi, {"G": rows["G"],
-                                                  "h": np.maximum(rows["h"], 0.0)})
-            status = "infeasible"
-        if not solution.found or solution.x is None or not all_finite(solution.x):
-            status = "infeasible" if rows else "solver_failed"
-            step = np.clip(0.0, lo, hi)
-        else:
-            step = np.clip(solution.x, lo, hi)   # (its rounding never beyond a limit, as C)
-        qd = np.zeros(c.robot.nq)
-        qd[a] = step / c.dt
-        return qd, TickInfo(status, len(rows.get("h", ())), float(ev.output["error"][0]),
-                            time.perf_counter() - start)
-
-
-    def _solve(self, H: np.ndarray, g: np.ndarray, lo: np.ndarray, hi: np.ndarray, rows: dict):
-        """The QP by daqp at tolerances near the C QP's (its defaults leave ~1e-4 of a step)."""
-        return self.qpsolvers.solve_problem(self.qpsolvers.Problem(H, g, lb=lo, ub=hi, **rows),
-                                            solver="daqp", primal_tol=1e-12, dual_tol=1e-12)
 
 
 def velocity(robot: Robot, q: ArrayLike, tasks: Task | Sequence[Task], dt: float,
