@@ -281,3 +281,41 @@ def test_trajopt_and_retime_problems_run_plot_and_animate(tmp_path):
                    'q_start = [0, 0, 0, 0, 0, 0]\ngoal = [0, 0, 0, 0, 0, 0.5]\ncost = "speed"\n')
     with pytest.raises(ProblemError, match="cost"):
         run_problem(load_problem(bad))
+
+
+def test_a_pose_goal_on_a_four_joint_arm_goes_to_ipopt_and_converges():
+    """fatrop does not take a last stage with more equalities than joints: IPOPT by design,
+    said in the attempts, and the pose is reached (before: fatrop's assertion escaped)."""
+    robot = load_robot("ur4")
+    q0 = np.array([0.1, -0.5, 0.8, 0.2])
+    T = robot.fk(np.array([0.6, -0.3, 0.5, 0.4]))
+    traj = trajectory.optimize(robot, q0, ik.Pose(T), duration=2.0, cost="jerk")
+    assert traj.converged and traj.solver == "ipopt"
+    assert traj.attempts[0][:2] == ("fatrop", "not_applicable")
+    np.testing.assert_allclose(robot.fk(traj.q[-1]), T, rtol=0, atol=1e-8)
+
+
+def test_a_solver_that_raises_is_a_status_and_the_fallback_runs(ur5, monkeypatch):
+    from optarm.trajectory.transcription import Transcription
+
+    original = Transcription.solver
+
+    def solver(self, name, options):
+        if name != "fatrop":
+            return original(self, name, options)
+
+        def raising(**_):
+            raise RuntimeError("Assertion failed: a solver's own failure")
+        raising.stats = dict
+        return raising
+    monkeypatch.setattr(Transcription, "solver", solver)
+    rng = np.random.default_rng(5)
+    q0, q1 = inner(ur5, rng), inner(ur5, rng)
+    traj = trajectory.optimize(ur5, q0, q1, duration=2.0, cost="jerk", effort_limit=np.inf)
+    assert [a[:2] for a in traj.attempts] == [("fatrop", "solver_error"),
+                                              ("ipopt", "converged")]
+    assert traj.converged
+    with pytest.warns(SolveWarning, match="fatrop: solver_error"):
+        failed = trajectory.optimize(ur5, q0, q1, duration=2.0, cost="jerk",
+                                     effort_limit=np.inf, fallback=False)
+    assert failed.status == "solver_error" and not failed.converged

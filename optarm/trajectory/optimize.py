@@ -44,8 +44,11 @@ class Trajectory:
     """An optimized motion: knots and the exact piecewise polynomial between them.
 
     Attributes:
-        status: "converged", "infeasible", "max_iter", "solver_failed" or
-            "constraint_violation" (the solver stopped on a point that breaks a limit).
+        status: "converged", "infeasible", "max_iter", "solver_failed", "solver_error" (the
+            solver raised, e.g. fatrop on a problem shape it does not take; IPOPT is tried
+            next) or "constraint_violation" (the solver stopped on a point that breaks a
+            limit). A goal task with more rows than joints (a pose on a 4-joint arm) goes to
+            IPOPT at once (fatrop does not take it; `attempts` says "not_applicable").
         converged: status == "converged".
         duration: [s]; solve_time: wall time of the solver call [s]; iterations.
         solver: "fatrop" or "ipopt"; model: "acceleration" or "jerk".
@@ -237,7 +240,12 @@ def _run(tr, name: str, options, w0, lbx, ubx, lbg, ubg, p):
     """One solver call: (status, w, cost, solve time, iterations)."""
     nlpsol = tr.solver(name, options)
     start = time.perf_counter()
-    out = nlpsol(x0=w0, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, p=p)
+    try:
+        out = nlpsol(x0=w0, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, p=p)
+    except RuntimeError:   # (e.g. fatrop's assertion on a stage with more equalities than
+        # tangent variables, a pose goal on a 4-joint arm): a status, and the fallback next
+        return "solver_error", np.asarray(w0, dtype=float).ravel(), float("nan"), \
+            time.perf_counter() - start, 0
     elapsed = time.perf_counter() - start
     stats = nlpsol.stats()
     status = _status(stats)
@@ -335,6 +343,12 @@ def optimize(robot: Robot, q_start: ArrayLike, goal: ArrayLike | Task,
         status, w, solve_time, iterations, value = "infeasible", w0, 0.0, 0, float("nan")
     else:
         order = [solver] + (["ipopt"] if solver == "fatrop" and fallback else [])
+        goal_rows = 0 if tr.goal is None else tr.goal.rows.shape[0]
+        if solver == "fatrop" and fallback and goal_rows > robot.nq:
+            # fatrop refuses a last stage with more equalities than its tangent states (a
+            # pose goal on a 4-joint arm): IPOPT, by design
+            attempts.append(("fatrop", "not_applicable", 0, 0.0))
+            order = ["ipopt"]
         for name in order:
             status, w, value, elapsed, iterations = _run(
                 tr, name, (("max_iter", max_iter), ("tol", tol)), w0, lbx, ubx, lbg, ubg,
