@@ -1,6 +1,6 @@
 """trajectory.retime against toppra, trajectory.optimize against OpTaS, side by side in one run.
 
-    python benchmarks/trajectory_vs_peers.py [--repeats 20] [--out benchmarks/results/trajectory.md]
+    python benchmarks/trajectory_vs_peers.py [--repeats 20] [--only retime] [--out FILE]
 
 - retime: UR5, 5 seeded waypoints, grid 200, the URDF's velocity limits, 6 rad/s² and 60 % of
   the URDF's effort; toppra 0.6 configured as its examples do (`SplineInterpolator`,
@@ -50,7 +50,7 @@ def toppra_run(robot, waypoints, acc, effort, grid):
     model, data = robot.pinocchio_model, robot.pinocchio_model.createData()
     v = robot.velocity_limit
 
-    def run():
+    def run(whole: bool = False):
         path = ta.SplineInterpolator(np.linspace(0, 1, len(waypoints)), waypoints)
         rows = [ta.constraint.JointVelocityConstraint(np.vstack([-v, v]).T),
                 ta.constraint.JointAccelerationConstraint(np.vstack([-acc, acc]).T),
@@ -58,8 +58,16 @@ def toppra_run(robot, waypoints, acc, effort, grid):
                     lambda q, qd, qdd: pin.rnea(model, data, q, qd, qdd),
                     np.vstack([-effort, effort]).T, np.zeros(robot.nq))]
         algorithm = ta.algorithm.TOPPRA(rows, path, gridpoints=np.linspace(0, 1, grid + 1))
-        return algorithm.compute_trajectory().duration
+        trajectory = algorithm.compute_trajectory()
+        return trajectory if whole else trajectory.duration
     return run
+
+
+def worst_ratio(robot, q, qd, qdd, acc, effort) -> float:
+    """The largest |q̇|/v, |q̈|/a, |τ|/τ_max over dense samples of a timed motion."""
+    tau = robot.batch("rnea", q, qd, qdd)
+    return float(max((np.abs(qd) / robot.velocity_limit).max(), (np.abs(qdd) / acc).max(),
+                     (np.abs(tau) / effort).max()))
 
 
 def optas_run(urdf, knots, duration):
@@ -99,8 +107,13 @@ def optas_run(urdf, knots, duration):
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=20)
-    parser.add_argument("--out", type=Path, default=Path("benchmarks/results/trajectory.md"))
+    parser.add_argument("--out", type=Path, default=None,
+                        help="default benchmarks/results/trajectory.md (retime.md with --only)")
+    parser.add_argument("--only", choices=("retime",), default=None,
+                        help="only the retime rows (toppra; no OpTaS needed)")
     args = parser.parse_args()
+    if args.out is None:
+        args.out = Path("benchmarks/results/" + ("retime.md" if args.only else "trajectory.md"))
     warnings.simplefilter("ignore")
     robot = load_robot("ur5")
     rng = np.random.default_rng(0)
@@ -113,10 +126,26 @@ def main() -> None:
     t_ours, ours = median_time(lambda: trajectory.retime(robot, waypoints, acceleration_limit=acc,
                                                          effort_limit=effort), args.repeats)
     t_peer, peer = median_time(toppra_run(robot, waypoints, acc, effort, 200), args.repeats)
+    times = np.linspace(0, ours.duration, 20001)
+    worst_ours = worst_ratio(robot, *ours.sample(times), acc, effort)
+    t_coll, coll = median_time(lambda: trajectory.retime(
+        robot, waypoints, acceleration_limit=acc, effort_limit=effort,
+        discretization="collocation"), args.repeats)
+    worst_coll = worst_ratio(robot, *coll.sample(np.linspace(0, coll.duration, 20001)), acc,
+                             effort)
+    theirs = toppra_run(robot, waypoints, acc, effort, 200)(whole=True)
+    times = np.linspace(0, theirs.duration, 20001)
+    worst_theirs = worst_ratio(robot, theirs(times), theirs(times, 1), theirs(times, 2), acc,
+                               effort)
     lines += [f"| retime, grid 200, torque limits | optarm | {1e3 * t_ours:.2f} | "
-              f"{ours.duration:.4f} s |",
-              f"| | toppra | {1e3 * t_peer:.2f} | {peer:.4f} s |"]
-    for label, kwargs in [("min jerk 2 s, torque limits", dict(duration=2.0, cost="jerk")),
+              f"{ours.duration:.4f} s, grid {len(ours.s) - 1}, worst limit ratio on 20 001 "
+              f"samples {worst_ours:.4f} |",
+              f"| | optarm, collocation | {1e3 * t_coll:.2f} | {coll.duration:.4f} s, worst "
+              f"limit ratio {worst_coll:.4f} |",
+              f"| | toppra | {1e3 * t_peer:.2f} | {peer:.4f} s, worst limit ratio "
+              f"{worst_theirs:.4f} |"]
+    for label, kwargs in [] if args.only else [
+            ("min jerk 2 s, torque limits", dict(duration=2.0, cost="jerk")),
                           ("min jerk 2 s, no torque limits",
                            dict(duration=2.0, cost="jerk", effort_limit=np.inf)),
                           ("min time, 6 rad/s², torque limits",

@@ -162,12 +162,12 @@ def test_bad_arguments_name_themselves(ur5):
 
 # -- retime ---------------------------------------------------------------------------------
 
-def toppra_duration(robot, waypoints, v, a, effort, grid):
+def toppra_duration(robot, waypoints, v, a, effort, grid, scheme="Collocation"):
     import toppra as ta  # the test extra
     constraint, algorithm = ta.constraint, ta.algorithm
     ta.setup_logging("ERROR")
     path = ta.SplineInterpolator(np.linspace(0, 1, len(waypoints)), waypoints)
-    scheme = constraint.DiscretizationType.Collocation
+    scheme = getattr(constraint.DiscretizationType, scheme)
     rows = [constraint.JointVelocityConstraint(np.vstack([-v, v]).T),
             constraint.JointAccelerationConstraint(np.vstack([-a, a]).T, scheme)]
     if effort is not None:
@@ -186,14 +186,15 @@ def test_retime_matches_toppra_and_stays_on_the_path(name, request):
     rng = np.random.default_rng(21)
     waypoints = np.array([inner(robot, rng) for _ in range(5)])
     a = np.full(robot.nq, 6.0)
-    loose = trajectory.retime(robot, waypoints, acceleration_limit=a)
+    loose = trajectory.retime(robot, waypoints, acceleration_limit=a, discretization="collocation")
     assert loose.converged
     assert loose.duration == pytest.approx(
         toppra_duration(robot, waypoints, robot.velocity_limit, a, None, 200), rel=0.01)
     # torque limits that bind: the motion gets longer, toppra agrees
     holding = np.abs(robot.batch("gravity", loose.q)).max(axis=0)  # moving slowly needs this
     effort = np.maximum(0.8 * np.abs(loose.tau).max(axis=0), 1.05 * holding + 0.01)
-    tight = trajectory.retime(robot, waypoints, acceleration_limit=a, effort_limit=effort)
+    tight = trajectory.retime(robot, waypoints, acceleration_limit=a, effort_limit=effort,
+                              discretization="collocation")
     assert tight.converged and tight.duration > loose.duration
     assert tight.duration == pytest.approx(
         toppra_duration(robot, waypoints, robot.velocity_limit, a, effort, 200), rel=0.01)
@@ -213,6 +214,37 @@ def test_retime_matches_toppra_and_stays_on_the_path(name, request):
     assert (np.abs(tight.qd) <= robot.velocity_limit * (1 + 1e-9)).all()
     assert (np.abs(tight.qdd) <= a * (1 + 1e-9)).all()
     assert (np.abs(qd) <= robot.velocity_limit * 1.02).all()
+
+
+@pytest.mark.parametrize("name", ["ur5", "panda"])
+def test_retime_holds_every_limit_on_the_represented_motion(name, request):
+    """Dense resampling of `timed.sample` within 1e-3 of every velocity, acceleration and
+    torque limit on seeded random paths of 3–8 waypoints, some doubling back on themselves
+    (collocation: 1.3–3.8x on such paths); the duration within 1 % of toppra's own
+    interpolation scheme on the same limits and first grid."""
+    robot = request.getfixturevalue(name)
+    rng = np.random.default_rng(8)
+    for case in range(5):
+        waypoints = np.array([inner(robot, rng) for _ in range(int(rng.integers(3, 9)))])
+        if case >= 3:   # there and back again
+            waypoints = np.array([waypoints[0], waypoints[1], waypoints[0], waypoints[1]])
+        a = rng.uniform(3.0, 8.0, robot.nq)
+        holding = np.abs(robot.batch("gravity", path_spline(waypoints)(
+            np.linspace(0, 1, 201)))).max(axis=0)
+        effort = np.minimum(robot.effort_limit, np.maximum(1.05 * holding + 0.5,
+                                                           0.6 * robot.effort_limit))
+        timed = trajectory.retime(robot, waypoints, acceleration_limit=a, effort_limit=effort)
+        assert timed.converged, case
+        t = np.linspace(0, timed.duration, 20001)
+        q, qd, qdd = timed.sample(t)
+        tau = robot.batch("rnea", q, qd, qdd)
+        assert (np.abs(qd) <= robot.velocity_limit * (1 + 1e-3)).all(), case
+        assert (np.abs(qdd) <= a * (1 + 1e-3)).all(), case
+        assert (np.abs(tau) <= effort * (1 + 1e-3)).all(), case
+        if case < 3:
+            assert timed.duration == pytest.approx(toppra_duration(
+                robot, waypoints, robot.velocity_limit, a, effort, 200, "Interpolation"),
+                rel=0.01)
 
 
 def test_the_compiled_passes_equal_the_python_transcription(ur5):

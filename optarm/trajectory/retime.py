@@ -40,12 +40,44 @@ if TYPE_CHECKING:
     from optarm.robot import Robot
 
 __all__ = ["TimedPath", "retime", "path_spline", "path_constraints", "with_end_rows",
-           "topp_passes", "TOPP_SOURCE"]
+           "interpolated_rows", "topp_passes", "TOPP_SOURCE", "CHECK_POINTS", "CHECK_TOLERANCE",
+           "REFINEMENTS"]
 
 TOPP_SOURCE = Path(__file__).parent / "c" / "topp.c"
 """The C of the two passes."""
 
 _MAX_GRID = 100_000
+
+CHECK_POINTS = 8
+"""Points inside each segment at which "interpolation" checks the represented motion."""
+CHECK_TOLERANCE = 2e-4
+"""A limit exceeded by more than this (relative) inside a segment refines it."""
+REFINEMENTS = 8
+"""The most refinements of the grid (each halves the segments that exceed a limit)."""
+
+
+def _segments_over(robot: Robot, spline, s: np.ndarray, x: np.ndarray, u: np.ndarray,
+                   limits: TrajectoryLimits) -> np.ndarray:
+    """(n,) whether the motion inside each segment exceeds a limit by `CHECK_TOLERANCE`.
+
+    Inside segment i the represented motion has s̈ = u_i and ṡ² = x_i + 2 (s − s_i) u_i; its
+    q̇ = q'(s) ṡ, q̈ = q'(s) s̈ + q''(s) ṡ², and τ from the symbolic RNEA where effort is limited.
+    """
+    n = len(s) - 1
+    f = (np.arange(1, CHECK_POINTS + 1) / (CHECK_POINTS + 1))[None, :]
+    ds = np.diff(s)[:, None]
+    points = (s[:-1, None] + f * ds).ravel()
+    xs = np.maximum((x[:-1, None] + 2 * f * ds * u[:-1, None]).ravel(), 0.0)
+    us = np.repeat(u[:-1], CHECK_POINTS)
+    qs, qss = spline(points, 1), spline(points, 2)
+    qd, qdd = qs * np.sqrt(xs)[:, None], qs * us[:, None] + qss * xs[:, None]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = np.maximum(np.abs(qd) / limits.velocity, np.abs(qdd) / limits.acceleration)
+        if np.isfinite(limits.effort).any():
+            tau = robot.batch("rnea", spline(points), qd, qdd)
+            ratio = np.maximum(ratio, np.abs(tau) / limits.effort)
+    ratio = np.nan_to_num(ratio, nan=0.0, posinf=np.inf)
+    return (ratio.max(axis=1) > 1 + CHECK_TOLERANCE).reshape(n, CHECK_POINTS).any(axis=1)
 
 
 def path_spline(waypoints: np.ndarray):
@@ -87,6 +119,31 @@ def path_constraints(robot: Robot, q: np.ndarray, qs: np.ndarray, qss: np.ndarra
     alpha, beta, gamma = (np.ascontiguousarray(np.hstack(v), dtype=float)
                           for v in (alpha, beta, gamma))
     return alpha, beta, gamma, xmax
+
+
+def interpolated_rows(ds: np.ndarray, alpha: np.ndarray, beta: np.ndarray,
+                      gamma: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Each segment's rows with the next point's too (toppra's interpolation scheme).
+
+    A segment's state (u_i, x_i) reaches x_{i+1} = x_i + 2 Δs_i u_i at its end, so the next
+    point's rows are imposed on it as (alpha_{i+1} + 2 Δs_i beta_{i+1}) u + beta_{i+1} x <=
+    gamma_{i+1}: the limits hold at both ends of every segment, with the segment's own s̈.
+
+    Args:
+        ds: (n,) segment lengths.
+        alpha: (n+1, m) the points' coefficients of u (`path_constraints`).
+        beta: (n+1, m) their coefficients of x.
+        gamma: (n+1, m) their right-hand sides (inf: no row).
+
+    Returns:
+        (alpha, beta, gamma), each (n+1, 2m) (the last point's extra rows free: inf).
+    """
+    extra_a, extra_b = np.zeros_like(alpha), np.zeros_like(beta)
+    extra_c = np.full_like(gamma, np.inf)
+    extra_a[:-1] = alpha[1:] + 2 * ds[:, None] * beta[1:]
+    extra_b[:-1] = beta[1:]
+    extra_c[:-1] = gamma[1:]
+    return np.hstack([alpha, extra_a]), np.hstack([beta, extra_b]), np.hstack([gamma, extra_c])
 
 
 def with_end_rows(ds: np.ndarray, alpha: np.ndarray, beta: np.ndarray,
@@ -238,7 +295,7 @@ class TimedPath:
 
 def retime(robot: Robot, waypoints: ArrayLike, velocity_limit: ArrayLike | None = None,
            acceleration_limit: ArrayLike | None = None, effort_limit: ArrayLike | None = None,
-           grid: int = 200) -> TimedPath:
+           grid: int = 200, discretization: str = "interpolation") -> TimedPath:
     """Time the spline through `waypoints` in minimum time within the limits (TOPP-RA).
 
     Args:
@@ -249,7 +306,13 @@ def retime(robot: Robot, waypoints: ArrayLike, velocity_limit: ArrayLike | None 
         acceleration_limit: scalar or (nq,) [rad/s²]; None: unlimited.
         effort_limit: scalar or (nq,) [N·m]; None: unlimited (inf); give ``robot.effort_limit``
             for the URDF's.
-        grid: n, the number of segments (n + 1 grid points), 1 ≤ n ≤ 100 000.
+        grid: n, the number of segments (n + 1 grid points), 1 ≤ n ≤ 100 000: the first
+            grid; "interpolation" refines it where a limit is exceeded between its points.
+        discretization: "interpolation" (default: the limits at both ends of every segment,
+            as toppra's `Interpolation`, then a check of the represented motion at
+            `CHECK_POINTS` points inside each segment and a finer grid in the segments that
+            exceed a limit by more than `CHECK_TOLERANCE`, up to `REFINEMENTS` times) or
+            "collocation" (the limits at the grid points only, toppra's `Collocation`).
 
     Returns:
         A `TimedPath`; when the path cannot be timed, status "infeasible" and a `SolveWarning`.
@@ -273,12 +336,25 @@ def retime(robot: Robot, waypoints: ArrayLike, velocity_limit: ArrayLike | None 
     if not (np.isfinite(limits.velocity).any() or np.isfinite(limits.acceleration).any()
             or np.isfinite(limits.effort).any()):
         raise InputError(f"{where} needs a finite velocity, acceleration or effort limit.")
+    if discretization not in ("interpolation", "collocation"):
+        raise InputError(f"The 'discretization' of {where} must be 'interpolation' or "
+                         f"'collocation'. Got {discretization!r}.")
     spline = path_spline(wp)
     s = np.linspace(0.0, 1.0, grid + 1)
-    q, qs, qss = spline(s), spline(s, 1), spline(s, 2)
     start = time.perf_counter()
-    alpha, beta, gamma, xmax = path_constraints(robot, q, qs, qss, limits)
-    passes = topp_passes(np.diff(s), *with_end_rows(np.diff(s), alpha, beta, gamma), xmax)
+    for refinement in range(REFINEMENTS + 1):
+        q, qs, qss = spline(s), spline(s, 1), spline(s, 2)
+        alpha, beta, gamma, xmax = path_constraints(robot, q, qs, qss, limits)
+        rows = (interpolated_rows if discretization == "interpolation" else with_end_rows)(
+            np.diff(s), alpha, beta, gamma)
+        passes = topp_passes(np.diff(s), *rows, xmax)
+        if isinstance(passes, int) or discretization == "collocation":
+            break
+        over = _segments_over(robot, spline, s, passes[0], passes[1], limits)
+        if refinement == REFINEMENTS or not over.any() or len(s) + over.sum() > _MAX_GRID + 1:
+            break
+        s = np.sort(np.r_[s, 0.5 * (s[:-1] + s[1:])[over]])   # (their midpoints added)
+    grid = len(s) - 1
     if isinstance(passes, int):
         nan = np.full(grid + 1, np.nan)
         warnings.warn(f"{where}: the path cannot be timed within the limits (grid point "
