@@ -124,10 +124,40 @@ def joint_trajectories(t, q, qd, qdd, path, names=None, title: str = "") -> Path
 
 
 def limited_profiles(t, q, qd, qdd, tau, limits, path, names=None, title: str = "") -> Path:
-    """q, q̇, q̈ and τ against time with their limits dashed (a `TrajectoryLimits`)."""
-    return _stacked(t, (q, qd, qdd, tau), ("q [rad]", "q̇ [rad/s]", "q̈ [rad/s²]", "τ [N·m]"),
-                    path, names, title,
-                    bounds=(None, limits.velocity, limits.acceleration, limits.effort))
+    """q, q̇, q̈ and τ against time with their limits dashed (a `TrajectoryLimits`).
+
+    A panel whose every joint has a finite limit shows each joint's value divided by its
+    limit, the limits at ±1: limits of 1.5 and 150 N·m side by side stay readable. A panel with
+    unlimited joints shows its values in their units.
+
+    Args:
+        t: (N,) times [s].
+        q: (N, n) joint positions [rad].
+        qd: (N, n) joint velocities [rad/s].
+        qdd: (N, n) joint accelerations [rad/s²].
+        tau: (N, n) joint torques [N·m].
+        limits: the `TrajectoryLimits` (velocity, acceleration, effort; inf: none).
+        path: the PNG file to write.
+        names: the n joint names for the legend (default q1, q2, ...).
+        title: the figure's title.
+
+    Returns:
+        The path written.
+    """
+    series, labels, bounds = [q], ["q [rad]"], [None]
+    for values, limit, name, unit in ((qd, limits.velocity, "q̇", "rad/s"),
+                                      (qdd, limits.acceleration, "q̈", "rad/s²"),
+                                      (tau, limits.effort, "τ", "N·m")):
+        limit = np.broadcast_to(np.asarray(limit, dtype=float), (values.shape[1],))
+        if np.isfinite(limit).all() and (limit > 0).all():
+            series.append(values / limit)
+            labels.append(f"{name} / its limit")
+            bounds.append(np.ones(values.shape[1]))
+        else:
+            series.append(values)
+            labels.append(f"{name} [{unit}]")
+            bounds.append(limit)
+    return _stacked(t, tuple(series), tuple(labels), path, names, title, bounds=tuple(bounds))
 
 
 def line_tracking(line, path, title: str = "") -> Path:

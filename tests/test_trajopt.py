@@ -351,3 +351,27 @@ def test_a_solver_that_raises_is_a_status_and_the_fallback_runs(ur5, monkeypatch
         failed = trajectory.optimize(ur5, q0, q1, duration=2.0, cost="jerk",
                                      effort_limit=np.inf, fallback=False)
     assert failed.status == "solver_error" and not failed.converged
+
+
+def test_the_limited_profiles_plot_shows_every_panel_against_its_limits(ur5, tmp_path,
+                                                                       monkeypatch):
+    """Torque limits of 28 and 150 N·m on one panel: each joint over its own limit, so every
+    line spans its panel (before: the small ones were flat next to the large)."""
+    from optarm import plots
+
+    traj = trajectory.optimize(ur5, ur5.mid_limits, ur5.mid_limits + 0.5, duration=2.0,
+                               cost="jerk")
+    figures = []
+    monkeypatch.setattr(plots, "save", lambda fig, path: figures.append(fig) or path)
+    plots.limited_profiles(traj.t, traj.q, traj.qd, traj.qdd, traj.tau, traj.limits,
+                           tmp_path / "p.png")
+    (fig,) = figures
+    axes = fig.axes
+    assert [ax.get_ylabel() for ax in axes] == ["q [rad]", "q̇ / its limit", "q̈ [rad/s²]",
+                                                "τ / its limit"]
+    torque = axes[3]
+    assert torque.get_ylim()[0] >= -1.2 and torque.get_ylim()[1] <= 1.2   # the limits frame it
+    ratios = np.array([line.get_ydata() for line in torque.get_lines()[::3]])   # (joint lines)
+    assert np.abs(ratios).max() <= 1 + 1e-6
+    assert (np.abs(traj.tau) / traj.limits.effort).max() == pytest.approx(
+        np.abs(ratios).max(), rel=1e-9)
