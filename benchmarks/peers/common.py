@@ -8,6 +8,7 @@ own configuration vector by joint name.
 from __future__ import annotations
 
 import argparse
+import importlib.metadata as md
 import json
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
@@ -121,3 +122,12 @@ def report(args, *, peer: str, version: str, solve_s: list[float], update_s: lis
     else:
         for key, value in out.items():
             print(f"{key:>28}: {value}")
+
+
+def qp_backend_version(solver: str) -> str:
+    """The installed version of a qpsolvers backend ("?" when its package is not found)."""
+    dist = {"proxqp": "proxsuite"}.get(solver, solver)
+    try:
+        return md.version(dist)
+    except md.PackageNotFoundError:
+        return "?"

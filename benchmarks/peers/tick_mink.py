@@ -86,16 +86,8 @@ def main() -> None:
                        f"VelocityLimit(URDF velocities)]; dt={c.DT}; damping={c.DAMPING}; "
                        f"solve_ik(solver={args.solver!r}); mujoco {mujoco.__version__}, "
                        f"qpsolvers {qpsolvers.__version__}, {args.solver} "
-                       f"{_backend_version(args.solver)}; timed: mink.solve_ik only; "
+                       f"{c.qp_backend_version(args.solver)}; timed: mink.solve_ik only; "
                        f"urdf={prob.urdf_mujoco.name}"))
-
-
-def _backend_version(solver: str) -> str:
-    dist = {"proxqp": "proxsuite"}.get(solver, solver)
-    try:
-        return md.version(dist)
-    except md.PackageNotFoundError:
-        return "?"
 
 
 if __name__ == "__main__":

@@ -85,16 +85,8 @@ def main() -> None:
                        f"config_limit_gain={c.CONFIG_LIMIT_GAIN}), VelocityLimit(URDF)]; "
                        f"dt={c.DT}; damping={c.DAMPING}; solve_ik(solver={args.solver!r}); "
                        f"pin {pin.__version__}, qpsolvers {qpsolvers.__version__}, "
-                       f"{args.solver} {_backend_version(args.solver)}; "
+                       f"{args.solver} {c.qp_backend_version(args.solver)}; "
                        f"timed: pink.solve_ik only; urdf={prob.urdf.name}"))
-
-
-def _backend_version(solver: str) -> str:
-    dist = {"proxqp": "proxsuite"}.get(solver, solver)
-    try:
-        return md.version(dist)
-    except md.PackageNotFoundError:
-        return "?"
 
 
 if __name__ == "__main__":

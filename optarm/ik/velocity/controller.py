@@ -102,7 +102,6 @@ class VelocityController:
             lowered (the problem) are fixed at construction (a new controller for others).
     """
 
-
     def __init__(self, robot: Robot, tasks: Task | Sequence[Task], dt: float,
                  limits: Limits | None = None, collision: CollisionModel | None = None,
                  min_distance: float = 0.0, damping: float = 1e-12,

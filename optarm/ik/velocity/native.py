@@ -237,7 +237,6 @@ class NativeTick:
                    out.ctypes.data, address)   # (a negative code goes into the record too)
         return out
 
-
     def servo(self, parameters: np.ndarray, q0: np.ndarray, ticks: int,
               options: ctypes.Structure, obstacles: np.ndarray | None) -> tuple[np.ndarray, ...]:
         """A closed loop in C: (code, q (ticks + 1, nq), qd (ticks, nq), errors, statuses)."""
