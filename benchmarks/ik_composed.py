@@ -8,8 +8,8 @@ measured inside C (`ik.solve_batch`, one worker), failures charged the budget.
 
 - UR5 and Panda: the plain pose (the reference), pose + posture (weight 1e-3, weighted as the
   lab's, and secondary: dropped for each attempt's last stage), pose with a free yaw;
-- Baxter (19 joints): both hands at once, one hand (the other arm, the head and the grippers
-  take no part), against the Panda's pose;
+- Baxter (17 coordinates; its fingers' mimic joints follow): both hands at once, one hand
+  (the other arm, the head and the grippers take no part), against the Panda's pose;
 - Python: `ik.solve` per call (a new task object each, as a user writes it) against the C time
   of the same solves;
 - a UR5 and a Panda clear of one sphere (min_distance 1 cm), against the same targets

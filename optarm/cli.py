@@ -41,7 +41,10 @@ def info_text(robot: Robot) -> str:
     rows = [header]
     for joint, body in zip(robot.joints, robot.bodies, strict=True):
         axis = " ".join(f"{a:g}" for a in np.round(joint.axis, 6))
-        rows.append((joint.name, joint.kind, f"({axis})", _fmt(joint.lower), _fmt(joint.upper),
+        kind = joint.kind if joint.mimic is None else (
+            f"{joint.kind} = {joint.mimic.multiplier:g}·{joint.mimic.joint}"
+            f"{joint.mimic.offset:+g}")
+        rows.append((joint.name, kind, f"({axis})", _fmt(joint.lower), _fmt(joint.upper),
                      _fmt(joint.velocity_limit), _fmt(joint.effort_limit), f"{body.mass:g}"))
     widths = [max(len(r[i]) for r in rows) for i in range(len(header))]
     for r in rows:
@@ -49,8 +52,9 @@ def info_text(robot: Robot) -> str:
         lines.append(("  " + cells).rstrip())
     lines.append(f"frames ({len(robot.frame_names)}): " + ", ".join(robot.frame_names))
     joint = robot.frame(robot.ee_frame).joint
-    moving = set(robot.symbolic.ancestors(joint)) if joint >= 0 else set()
-    idle = [j.name for k, j in enumerate(robot.joints) if k not in moving]
+    model = robot.symbolic
+    moving = {model.coordinate_of[k] for k in model.ancestors(joint)} if joint >= 0 else set()
+    idle = [name for k, name in enumerate(robot.joint_names) if k not in moving]
     if idle:
         lines.append(f"joints that do not move '{robot.ee_frame}' ({len(idle)}): "
                      + ", ".join(idle) + " (IK on that frame keeps them as given)")

@@ -89,8 +89,8 @@ def _urdf_of(robot: Robot, peer: str) -> str:
 def _to_optarm(robot: Robot, q_pin: np.ndarray) -> np.ndarray:
     model = robot.pinocchio_model
     out = np.empty(robot.nq)
-    for k in range(robot.nq):
-        j = model.joints[k + 1]
+    for k, name in enumerate(robot.joint_names):
+        j = model.joints[model.getJointId(name)]
         out[k] = (np.arctan2(q_pin[j.idx_q + 1], q_pin[j.idx_q])
                   if robot.joint_types[k] == "continuous" else q_pin[j.idx_q])
     return out

@@ -157,6 +157,6 @@ def test_robots_lists_every_name_and_info_names_joints_that_do_not_move_the_tool
     lines = out.splitlines()
     assert lines[0].split() == ["robot", "nq", "end-effector", "frame", "source"]
     assert "ur5      6   ee_link" in out and any(
-        line.split()[:3] == ["baxter", "19", "left_gripper"] for line in lines)
+        line.split()[:3] == ["baxter", "17", "left_gripper"] for line in lines)
     assert main(["info", "z1"]) == 0
     assert "joints that do not move 'link06' (1): jointGripper" in capsys.readouterr().out

@@ -278,9 +278,10 @@ def test_two_arms_are_two_independent_parts_solved_as_the_parts_alone():
     rng = np.random.default_rng(5)
     problems = _two_hands(robot, rng, 30)
     lowered = lower(robot, problems[0])
-    left = [robot.joint_names.index(f"left_{j}") for j in ("s0", "s1", "e0", "e1", "w0",
-                                                           "w1", "w2")]
-    assert [list(p.problem.active) for p in lowered.parts] == [left, [k + 9 for k in left]]
+    left, right = ([robot.joint_names.index(f"{side}_{j}") for j in ("s0", "s1", "e0", "e1",
+                                                                      "w0", "w1", "w2")]
+                   for side in ("left", "right"))
+    assert [list(p.problem.active) for p in lowered.parts] == [left, right]
     c_solver(robot, lowered, wait=True)
     for p in lowered.parts:
         c_solver(robot, p.problem, wait=True)

@@ -181,12 +181,7 @@ def test_inconsistent_but_finite_inertias_load_with_a_warning(tmp_path, inertia)
     np.testing.assert_allclose(robot.mass_matrix(q), M, rtol=0, atol=1e-12)
 
 
-def test_mimic_joints_load_with_a_warning_and_oversized_files_are_refused(tmp_path):
-    arm = _arm()
-    end = arm.rindex("</joint>")   # j2 mimics j1
-    mimic = arm[:end] + '<mimic joint="j1"/>' + arm[end:]
-    with pytest.warns(optarm.URDFWarning, match=r"joints \['j2'\] mimic others"):
-        optarm.Robot.from_urdf(_urdf(tmp_path, mimic))
+def test_oversized_and_empty_files_are_refused(tmp_path):
     chain = '<link name="l0"/>' + "".join(
         f'<link name="l{k + 1}"/>' + _joint(f"j{k}", f"l{k}", f"l{k + 1}", kind="fixed")
         for k in range(1001))

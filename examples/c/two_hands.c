@@ -7,7 +7,7 @@
  *      build/two_hands/two_hands.c -lm -o two_hands
  *   ./two_hands < targets.txt
  * Each input line holds the left and the right hand's 4x4 pose, column-major (32 numbers);
- * each output line the status, the iterations, the restarts, the error and q (19 numbers).
+ * each output line the status, the iterations, the restarts, the error and q (17 numbers).
  */
 #include <stdio.h>
 #include <string.h>

@@ -16,7 +16,7 @@ import numpy as np
 
 from optarm.errors import UnsupportedJointError, URDFError, URDFWarning
 
-__all__ = ["check_urdf_text", "check_mjcf_size", "URDF_JOINT_TYPES", "MAX_ELEMENTS",
+__all__ = ["check_urdf_text", "check_mjcf_size", "is_number", "URDF_JOINT_TYPES", "MAX_ELEMENTS",
            "MAX_DISTANCE"]
 
 URDF_JOINT_TYPES = ("revolute", "continuous", "prismatic", "fixed")
@@ -44,8 +44,8 @@ def check_urdf_text(path: str, text: str, locked_joints: Sequence[str] = ()) -> 
     Warns (one `URDFWarning` naming the links) of inertias that are finite but physically
     inconsistent (a negative principal moment, or one above the sum of the others: CAD exports
     and placeholder inertias of sensor links often are): kinematics and IK do not use them, the
-    dynamics use them as given (as Pinocchio does). Warns of ``<mimic>`` joints not in
-    `locked_joints`, which optarm moves as independent joints (q counts them).
+    dynamics use them as given (as Pinocchio does). Refuses ``<mimic>`` multipliers and
+    offsets that are not finite numbers (the rest of a ``<mimic>`` is `optarm.robot.mimic`'s).
 
     Raises:
         URDFError: the reason, naming the link or joint.
@@ -83,15 +83,6 @@ def check_urdf_text(path: str, text: str, locked_joints: Sequence[str] = ()) -> 
             f"{path}: the inertias of links {shown} are physically inconsistent (a negative "
             "principal moment, or one above the sum of the others); kinematics and IK do not "
             "use them, the dynamics use them as given."), stacklevel=3)
-    mimics = [j.get("name", "?") for j in root.findall("joint")
-              if j.find("mimic") is not None and j.get("name") not in locked_joints]
-    if mimics:
-        warnings.warn(URDFWarning(
-            f"{path}: joints {mimics} mimic others; optarm moves them as independent joints "
-            "(q counts them): lock them (locked_joints=...) or drive them yourself."),
-            stacklevel=3)
-
-
 def _numbers(path: str, element, attribute: str, count: int, where: str) -> np.ndarray:
     text = element.get(attribute, "")
     try:
@@ -154,6 +145,12 @@ def _check_tree(path: str, root) -> None:
 def _check_joint(path: str, joint) -> None:
     name, kind = joint.get("name", "?"), joint.get("type", "")
     _check_origin(path, joint, f"joint '{name}'")
+    mimic = joint.find("mimic")
+    for attribute in ("multiplier", "offset"):
+        text = None if mimic is None else mimic.get(attribute)
+        if text is not None and not (is_number(text) and np.isfinite(float(text))):
+            raise URDFError(path, f"joint '{name}' mimics '{mimic.get('joint')}' with "
+                            f"{attribute}=\"{text}\": it must be a finite number")
     if kind == "fixed":
         return
     axis_element = joint.find("axis")
@@ -164,14 +161,22 @@ def _check_joint(path: str, joint) -> None:
                             "direction")
     limit = joint.find("limit")
     if limit is not None and kind in ("revolute", "prismatic"):
-        bounds = [float(limit.get(side, "0")) if _is_number(limit.get(side, "0")) else np.nan
+        bounds = [float(limit.get(side, "0")) if is_number(limit.get(side, "0")) else np.nan
                   for side in ("lower", "upper")]
         if not np.isfinite(bounds).all() or bounds[0] > bounds[1]:
             raise URDFError(path, f"joint '{name}' has the limits lower={limit.get('lower')}, "
                             f"upper={limit.get('upper')}: they must be numbers with lower <= upper")
 
 
-def _is_number(text: str) -> bool:
+def is_number(text: str) -> bool:
+    """Whether `text` reads as a float (NaN and infinities included).
+
+    Args:
+        text: an attribute's text (None reads as no number).
+
+    Returns:
+        True when ``float(text)`` succeeds.
+    """
     try:
         float(text)
     except (TypeError, ValueError):
@@ -189,7 +194,7 @@ def _check_inertial(path: str, link) -> bool:
     mass = inertial.find("mass")
     if mass is not None:
         text = mass.get("value", "")
-        value = float(text) if _is_number(text) else np.nan
+        value = float(text) if is_number(text) else np.nan
         if not np.isfinite(value) or value < 0:
             raise URDFError(path, f"link '{name}' has the mass \"{text}\": it must be a finite "
                             "number >= 0")
@@ -197,7 +202,7 @@ def _check_inertial(path: str, link) -> bool:
     if tensor is not None:
         keys = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
         texts = [tensor.get(k, "0") for k in keys]
-        if not all(_is_number(t) and np.isfinite(float(t)) for t in texts):
+        if not all(is_number(t) and np.isfinite(float(t)) for t in texts):
             raise URDFError(path, f"link '{name}' has an inertia that is not six finite numbers")
         xx, xy, xz, yy, yz, zz = (float(t) for t in texts)
         moments = np.linalg.eigvalsh(np.array([[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]]))

@@ -36,12 +36,14 @@ class Robot:
 
     Attributes:
         name: robot name.
-        nq, nv: number of joint coordinates and velocities (equal: one per moving joint).
-        joint_names, joint_types: per moving joint, in q order (URDF chain order).
+        nq, nv: number of joint coordinates and velocities (equal: one per independent moving
+            joint; a ``<mimic>`` joint follows the joint it names and has no coordinate).
+        joint_names, joint_types: per coordinate, in q order (URDF chain order).
         frame_names: every frame (links, joints, the base "universe").
         ee_frame: the default frame of `fk`, `jacobian`, ... and of the RNEA wrench.
         lower, upper, velocity_limit, effort_limit: (nq,) limits from the URDF.
-        joints, bodies, frames: the joint tree as read.
+        joints, bodies, frames: the joint tree as read (every moving joint, mimic ones too).
+        mimic_joints: {name: `Mimic`} of the joints that follow another.
         symbolic: the `SymbolicModel`.
         functions: {name: casadi.Function}: the ee frame's "fk", "jacobian",
             "analytic_jacobian", "jdot_qdot", and "rnea", "gravity", "mass_matrix", "coriolis",
@@ -71,14 +73,19 @@ class Robot:
         self.urdf = urdf
         self.mjcf_path = mjcf_path
         self.package_dirs = tuple(str(d) for d in package_dirs)
-        self.nq = self.nv = len(self.joints)
-        self.joint_names = [j.name for j in self.joints]
-        self.joint_types = [j.kind for j in self.joints]
-        self.lower = np.array([j.lower for j in self.joints])
-        self.upper = np.array([j.upper for j in self.joints])
-        self.velocity_limit = np.array([j.velocity_limit for j in self.joints])
-        self.effort_limit = np.array([j.effort_limit for j in self.joints])
-        self.symbolic = SymbolicModel(self.joints, self.frames)
+        try:
+            self.symbolic = SymbolicModel(self.joints, self.frames)
+        except ValueError as error:
+            raise InputError(f"Robot {name!r}: {error}.") from None
+        self.mimic_joints = {j.name: j.mimic for j in self.joints if j.mimic is not None}
+        moving = [self.joints[k] for k in self.symbolic.coordinates]
+        self.nq = self.nv = len(moving)
+        self.joint_names = [j.name for j in moving]
+        self.joint_types = [j.kind for j in moving]
+        self.lower = np.array([j.lower for j in moving])
+        self.upper = np.array([j.upper for j in moving])
+        self.velocity_limit = np.array([j.velocity_limit for j in moving])
+        self.effort_limit = np.array([j.effort_limit for j in moving])
         self.build_cache = BuildCache()
         self.calls = FunctionTable(self.symbolic, self.bodies, self.frame, name)
         self.functions: dict[str, ca.Function] = self.calls.functions
@@ -285,9 +292,9 @@ class Robot:
         q = as_vector("q", q, self.nq, "Robot.pinocchio_configuration")
         model = self.pinocchio_model
         out = np.zeros(model.nq)
-        for k in range(self.nq):
-            joint = model.joints[k + 1]
-            if self.joints[k].kind == "continuous":
+        for k, name in enumerate(self.joint_names):
+            joint = model.joints[model.getJointId(name)]
+            if self.joint_types[k] == "continuous":
                 out[joint.idx_q:joint.idx_q + 2] = np.cos(q[k]), np.sin(q[k])
             else:
                 out[joint.idx_q] = q[k]

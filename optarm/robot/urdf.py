@@ -12,7 +12,7 @@ from __future__ import annotations
 import os
 import warnings
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -27,7 +27,8 @@ from optarm.robot.checks import (
     check_urdf_text,
 )
 from optarm.robot.console import parser_console, parser_reason
-from optarm.symbolic import Body, Frame, Joint
+from optarm.robot.mimic import mimic_text
+from optarm.symbolic import Body, Frame, Joint, Mimic
 
 __all__ = ["JointTree", "read_urdf", "read_mjcf", "check_urdf_text", "read_tree",
            "URDF_JOINT_TYPES", "is_urdf_text"]
@@ -50,7 +51,8 @@ class JointTree:
     Attributes:
         name: the URDF's robot name.
         joints, bodies, frames: the moving joints (q order), their bodies, every named frame.
-        pinocchio_model: Pinocchio's model (locked joints removed), for tests and peers.
+        pinocchio_model: Pinocchio's model (locked joints removed; mimic joints as Pinocchio's
+            mimic joints, so its nq is optarm's), for tests and peers.
     """
 
     name: str
@@ -164,7 +166,7 @@ def read_urdf(source: str | os.PathLike, locked_joints: Sequence[str] = (),
     text = text.lstrip("\ufeff")
     check_urdf_text(path, text, locked_joints)
     model = _parsed(path, "the URDF parser refused it", lambda: pin.buildModelFromXML(text))
-    return _tree(path, model, locked_joints, text)
+    return _tree(path, model, locked_joints, text, _mimic_model(path, text, model, locked_joints))
 
 
 def _parsed(path: str, refused: str, parse: Callable[[], Any]) -> Any:
@@ -212,19 +214,68 @@ def read_mjcf(path: str | os.PathLike, locked_joints: Sequence[str] = ()) -> Joi
     return _tree(path, model, locked_joints, None)
 
 
-def _tree(path: str, model: pin.Model, locked_joints: Sequence[str],
-          urdf: str | None) -> JointTree:
+def _tree(path: str, model: pin.Model, locked_joints: Sequence[str], urdf: str | None,
+          mimic_model: pin.Model | None = None) -> JointTree:
+    """The tree of `model` (every joint moving), its mimic joints read from `mimic_model`.
+
+    `mimic_model` (Pinocchio's parse with mimic joints, one coordinate per independent joint)
+    becomes the reference model.
+    """
     if locked_joints:
         unknown = [j for j in locked_joints if not model.existJointName(j)]
         if unknown:
             raise URDFError(path, f"cannot lock unknown joints {unknown}")
-        ids = [model.getJointId(j) for j in locked_joints]
-        model = pin.buildReducedModel(model, ids, pin.neutral(model))
+        model = _locked(model, locked_joints)
+        mimic_model = None if mimic_model is None else _locked(mimic_model, locked_joints)
     if model.nv == 0:
         raise URDFError(path, "the robot has no moving joint")
     joints, bodies, frames = read_tree(model, path)
+    if mimic_model is not None:
+        joints = _with_mimics(joints, mimic_model)
     _warn_massless(path, joints, bodies)
-    return JointTree(model.name, tuple(joints), tuple(bodies), tuple(frames), model, urdf)
+    return JointTree(model.name, tuple(joints), tuple(bodies), tuple(frames),
+                     model if mimic_model is None else mimic_model, urdf)
+
+
+def _mimic_model(path: str, text: str, model: pin.Model,
+                 locked_joints: Sequence[str]) -> pin.Model | None:
+    """Pinocchio's model with the mimic joints it follows (None: none, or it cannot)."""
+    if locked_joints:
+        unknown = [j for j in locked_joints if not model.existJointName(j)]
+        if unknown:
+            raise URDFError(path, f"cannot lock unknown joints {unknown}")
+    mimic = mimic_text(path, text, model, locked_joints)
+    if mimic is None:
+        return None
+    try:
+        return _parsed(path, "", lambda: pin.buildModelFromXML(mimic, mimic=True))
+    except URDFError as error:
+        warnings.warn(URDFWarning(f"{path}: Pinocchio's parser cannot follow its <mimic> "
+                                  f"joints ({error.reason.removeprefix(': ')}); they move as "
+                                  "independent joints (q counts them)."), stacklevel=4)
+        return None
+
+
+def _locked(model: pin.Model, names: Sequence[str]) -> pin.Model:
+    return pin.buildReducedModel(model, [model.getJointId(j) for j in names], pin.neutral(model))
+
+
+def _with_mimics(joints: list[Joint], mimic_model: pin.Model) -> list[Joint]:
+    """`joints` with the `Mimic` of each joint Pinocchio's mimic model has as one."""
+    independent = {}
+    for i in range(1, mimic_model.njoints):
+        if mimic_model.joints[i].shortname() != "JointModelMimic":
+            independent[mimic_model.joints[i].idx_q] = mimic_model.names[i]
+    out = []
+    for joint in joints:
+        model_joint = mimic_model.joints[mimic_model.getJointId(joint.name)]
+        if model_joint.shortname() != "JointModelMimic":
+            out.append(joint)
+            continue
+        mimic = model_joint.extract()
+        out.append(replace(joint, mimic=Mimic(independent[model_joint.idx_q],
+                                              float(mimic.scaling), float(mimic.offset))))
+    return out
 
 
 def _warn_massless(path: str, joints: list[Joint], bodies: list[Body]) -> None:

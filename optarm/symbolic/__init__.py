@@ -16,8 +16,8 @@ from optarm.symbolic.maths import (
     skew,
     wrap_angle,
 )
-from optarm.symbolic.tree import Body, Frame, Joint
+from optarm.symbolic.tree import Body, Frame, Joint, Mimic
 
-__all__ = ["Joint", "Body", "Frame", "SymbolicModel", "GRAVITY", "rnea_expression",
+__all__ = ["Joint", "Mimic", "Body", "Frame", "SymbolicModel", "GRAVITY", "rnea_expression",
            "dynamics_functions", "skew", "axis_rotation", "cholesky_solve",
            "rpy_rates_from_omega", "log3", "wrap_angle", "gram"]

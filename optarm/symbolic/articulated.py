@@ -55,9 +55,9 @@ def _transforms(model: SymbolicModel) -> list[tuple[ca.SX, ca.DM]]:
         if joint.kind == "prismatic":
             eye = ca.SX.eye(3)
             own = ca.vertcat(ca.horzcat(eye, zero),
-                             ca.horzcat(-skew(ca.DM(joint.axis) * model.q[k]), eye))
+                             ca.horzcat(-skew(ca.DM(joint.axis) * model.angle(k)), eye))
         else:
-            At = axis_rotation(np.asarray(joint.axis), model.q[k]).T
+            At = axis_rotation(np.asarray(joint.axis), model.angle(k)).T
             own = ca.vertcat(ca.horzcat(At, zero), ca.horzcat(zero, At))
         out.append((own, placement))
     return out
@@ -87,8 +87,10 @@ def crba_expression(model: SymbolicModel, bodies: list[Body]) -> ca.SX:
     mass m, first moment h = m·c and rotational inertia Ī about the frame's origin — which is
     cheaper than 6×6 products: to the parent, h' = R h + m p and
     Ī' = R Ī Rᵀ − [p]×[R h]× − [R h]×[p]× − m[p]×².
+
+    Over every joint of the tree; with mimic joints, M = Aᵀ M_tree A (`SymbolicModel.contract`).
     """
-    n = model.nq
+    n = len(model.joints)
     mass = [ca.SX(b.mass) for b in bodies]
     moment = [ca.SX(ca.DM(b.mass * np.asarray(b.com, dtype=float))) for b in bodies]
     rotational = [ca.SX(ca.DM(spatial_inertia(b)[0:3, 0:3])) for b in bodies]
@@ -121,7 +123,7 @@ def crba_expression(model: SymbolicModel, bodies: list[Body]) -> ca.SX:
             axis = ca.DM(model.joints[j].axis)
             M[j, k] = M[k, j] = ca.dot(axis, f if model.joints[j].kind == "prismatic"
                                        else torque)
-    return M
+    return model.contract(M)
 
 
 def _joint_rotation(model: SymbolicModel, k: int) -> tuple[ca.SX, ca.DM]:
@@ -130,7 +132,7 @@ def _joint_rotation(model: SymbolicModel, k: int) -> tuple[ca.SX, ca.DM]:
     R0 = ca.sparsify(ca.DM(np.where(np.abs(joint.rotation) < _ZERO, 0.0, joint.rotation)))
     if joint.kind == "prismatic":
         return ca.SX.eye(3), R0
-    return axis_rotation(np.asarray(joint.axis), model.q[k]), R0
+    return axis_rotation(np.asarray(joint.axis), model.angle(k)), R0
 
 
 def aba_expression(model: SymbolicModel, bodies: list[Body], qd: ca.SX, tau: ca.SX,
@@ -143,7 +145,13 @@ def aba_expression(model: SymbolicModel, bodies: list[Body], qd: ca.SX, tau: ca.
         qd: (nv,) joint velocities.
         tau: (nv,) joint torques.
         gravity: (3,) gravity in the world frame [m/s²].
+
+    Raises:
+        ValueError: the tree has mimic joints (its motion is constrained; use the Cholesky
+            expression of `optarm.symbolic.dynamics`).
     """
+    if model.has_mimics:
+        raise ValueError("the articulated body algorithm does not apply to mimic joints")
     n = model.nq
     X = _transforms(model)
     S = [_subspace(model, k) for k in range(n)]

@@ -55,9 +55,11 @@ def rnea_expression(
             the ee frame's origin, world-aligned axes. It adds Jᵀ·f_ee to τ.
 
     Returns:
-        (nv,) SX joint torques τ [N·m, N] (recursive Newton-Euler).
+        (nv,) SX joint torques τ [N·m, N] (recursive Newton-Euler over every joint of the tree;
+        a mimic joint's torque adds, times its multiplier, to its coordinate's: τ = Aᵀ τ_tree).
     """
-    n = model.nq
+    n = len(model.joints)
+    qd, qdd = model.expand(qd), model.expand(qdd)
     omega, omega_dot, acc = [], [], []
     force, moment = [None] * n, [None] * n
     for k, joint in enumerate(model.joints):
@@ -106,7 +108,7 @@ def rnea_expression(
             f_parent = R @ force[k]
             force[joint.parent] = force[joint.parent] + f_parent
             moment[joint.parent] = moment[joint.parent] + R @ moment[k] + ca.cross(p, f_parent)
-    return tau
+    return model.contract(tau)
 
 
 def forward_dynamics_expressions(model: SymbolicModel, bodies: list[Body], ee: Frame,
@@ -115,12 +117,15 @@ def forward_dynamics_expressions(model: SymbolicModel, bodies: list[Body], ee: F
 
     Returns:
         {"cholesky": a Cholesky solve of M against τ minus one RNEA pass (c + g at q̈ = 0),
-        "aba": the articulated body algorithm}.
+        "aba": the articulated body algorithm (not for trees with mimic joints, whose motion
+        is constrained: there only "cholesky")}.
     """
     n = model.nq
     bias = rnea_expression(model, bodies, ee, model.qd, ca.SX.zeros(n), gravity, ca.SX.zeros(6))
-    return {"cholesky": cholesky_solve(M, tau - bias),
-            "aba": aba_expression(model, bodies, model.qd, tau, gravity)}
+    out = {"cholesky": cholesky_solve(M, tau - bias)}
+    if not model.has_mimics:
+        out["aba"] = aba_expression(model, bodies, model.qd, tau, gravity)
+    return out
 
 
 def dynamics_functions(

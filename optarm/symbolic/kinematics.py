@@ -20,22 +20,32 @@ __all__ = ["SymbolicModel"]
 class SymbolicModel:
     """CasADi SX placements of every joint of a tree, built once.
 
+    q holds one coordinate per independent joint (tree order); a mimic joint k moves by
+    θ_k = m_k · q[c_k] + o_k, so every tree quantity is a function of q, and what is per joint
+    of the tree (Jacobian columns, torques, the mass matrix) maps to q by the constant
+    (n_joints, nq) matrix A of the multipliers: J = J_tree A, τ = Aᵀ τ_tree, M = Aᵀ M_tree A.
+
     Args:
-        joints: the moving joints, parents before children; joint k is driven by q[k].
+        joints: the moving joints of the tree, parents before children; independent joints
+            (``mimic`` None) are the coordinates of q in their order.
         frames: the named frames.
 
     Attributes:
         q, qd: (nq,) SX symbols of joint positions and velocities.
-        local_rotations, local_translations: joint k's frame in its parent's, as SX of q[k].
+        coordinates: (nq,) tree index of each coordinate's joint.
+        coordinate_of, multipliers: per tree joint, the coordinate that drives it and m_k.
+        local_rotations, local_translations: joint k's frame in its parent's, as SX of θ_k.
         rotations, positions: joint k's frame in the world, as SX of q.
     """
 
     def __init__(self, joints: Sequence[Joint], frames: Sequence[Frame]):
         self.joints = tuple(joints)
         self.frames = tuple(frames)
-        self.nq = len(self.joints)
+        self.coordinates = [k for k, j in enumerate(self.joints) if j.mimic is None]
+        self.nq = len(self.coordinates)
         self.q = ca.SX.sym("q", self.nq)
         self.qd = ca.SX.sym("qd", self.nq)
+        self._map_mimics()
         self.local_rotations: list[ca.SX] = []
         self.local_translations: list[ca.SX] = []
         self.rotations: list[ca.SX] = []
@@ -45,9 +55,9 @@ class SymbolicModel:
             p = ca.SX(ca.DM(joint.translation))
             if joint.kind == "prismatic":
                 R = ca.SX(R0)
-                p = p + R0 @ ca.DM(joint.axis) * self.q[k]
+                p = p + R0 @ ca.DM(joint.axis) * self.angle(k)
             else:
-                R = R0 @ axis_rotation(joint.axis, self.q[k])
+                R = R0 @ axis_rotation(joint.axis, self.angle(k))
             self.local_rotations.append(R)
             self.local_translations.append(p)
             if joint.parent < 0:
@@ -57,6 +67,43 @@ class SymbolicModel:
                 Rp, pp = self.rotations[joint.parent], self.positions[joint.parent]
                 self.rotations.append(Rp @ R)
                 self.positions.append(pp + Rp @ p)
+
+    def _map_mimics(self) -> None:
+        index = {self.joints[k].name: i for i, k in enumerate(self.coordinates)}
+        self.coordinate_of, self.multipliers, self._offsets = [], [], []
+        for joint in self.joints:
+            m = joint.mimic
+            if m is not None and m.joint not in index:
+                raise ValueError(f"joint '{joint.name}' mimics '{m.joint}', which is not an "
+                                 "independent joint of the tree")
+            self.coordinate_of.append(index[joint.name if m is None else m.joint])
+            self.multipliers.append(1.0 if m is None else float(m.multiplier))
+            self._offsets.append(0.0 if m is None else float(m.offset))
+        self.has_mimics = len(self.coordinates) < len(self.joints)
+
+    def angle(self, k: int) -> ca.SX:
+        """θ_k: tree joint k's position [rad or m] as SX of q."""
+        q = self.q[self.coordinate_of[k]]
+        if self.multipliers[k] == 1.0 and self._offsets[k] == 0.0:
+            return q
+        return self.multipliers[k] * q + self._offsets[k]
+
+    def expand(self, v: ca.SX) -> ca.SX:
+        """A v: (nq,) joint rates to (n_joints,) rates of every tree joint."""
+        if not self.has_mimics:
+            return v
+        return ca.vertcat(*[m * v[c] for c, m in zip(self.coordinate_of, self.multipliers,
+                                                     strict=True)])
+
+    def contract(self, tree: ca.SX) -> ca.SX:
+        """Aᵀ t: (n_joints,) torques (or (n_joints, n_joints) Aᵀ M A) to the coordinates'."""
+        if not self.has_mimics:
+            return tree
+        A = ca.DM.zeros(len(self.joints), self.nq)
+        for k, (c, m) in enumerate(zip(self.coordinate_of, self.multipliers, strict=True)):
+            A[k, c] = m
+        A = ca.sparsify(A)
+        return A.T @ tree if tree.size2() == 1 else A.T @ tree @ A
 
     def ancestors(self, joint: int) -> list[int]:
         """Indices of `joint` and every joint above it, base first."""
@@ -82,7 +129,8 @@ class SymbolicModel:
         """Geometric Jacobian (6, nv) of a frame by the lab's column formula.
 
         Column k is ``[z_k × (p_e − p_k); z_k]`` for a revolute joint and ``[z_k; 0]`` for a
-        prismatic one, for the joints above the frame; zero elsewhere.
+        prismatic one, for the joints above the frame; zero elsewhere. A mimic joint's column
+        adds, times its multiplier, to the column of the coordinate that drives it.
         """
         _, p_e = self.placement(frame)
         J = ca.SX.zeros(6, self.nq)
@@ -91,10 +139,11 @@ class SymbolicModel:
         for k in self.ancestors(frame.joint):
             z = self.world_axis(k)
             if self.joints[k].kind == "prismatic":
-                J[0:3, k] = z
+                column = ca.vertcat(z, ca.SX.zeros(3))
             else:
-                J[0:3, k] = ca.cross(z, p_e - self.positions[k])
-                J[3:6, k] = z
+                column = ca.vertcat(ca.cross(z, p_e - self.positions[k]), z)
+            c, m = self.coordinate_of[k], self.multipliers[k]
+            J[:, c] = J[:, c] + (column if m == 1.0 else m * column)
         return J
 
     def frame_functions(self, frame: Frame, suffix: str = "") -> dict[str, ca.Function]:

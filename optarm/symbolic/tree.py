@@ -10,7 +10,22 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Joint", "Body", "Frame"]
+__all__ = ["Joint", "Mimic", "Body", "Frame"]
+
+
+@dataclass(frozen=True)
+class Mimic:
+    """A joint that follows another (URDF ``<mimic>``): θ = multiplier · θ_joint + offset.
+
+    Attributes:
+        joint: name of the joint it follows (an independent one).
+        multiplier: [rad/rad, m/m, or mixed for a rack and pinion].
+        offset: [rad or m].
+    """
+
+    joint: str
+    multiplier: float = 1.0
+    offset: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -26,6 +41,8 @@ class Joint:
         axis: (3,) unit axis in the joint frame.
         lower, upper: position limits [rad or m] (infinite for continuous joints).
         velocity_limit: [rad/s or m/s]; effort_limit: [N·m or N].
+        mimic: for a joint that follows another, how; None for an independent joint (one
+            coordinate of q). A mimic joint's own limits are not imposed (as in Pinocchio).
     """
 
     name: str
@@ -38,6 +55,7 @@ class Joint:
     upper: float
     velocity_limit: float
     effort_limit: float
+    mimic: Mimic | None = None
 
 
 @dataclass(frozen=True)

@@ -26,6 +26,9 @@ def joint_indices(model: SymbolicRobot, joints: Sequence[str] | None, where: str
                 if np.isfinite(robot.lower[k]) and np.isfinite(robot.upper[k])]
     out = []
     for name in joints:
+        if name in robot.mimic_joints:
+            raise InputError(f"{where}: '{name}' mimics '{robot.mimic_joints[name].joint}': name "
+                             "that joint (a mimic joint has no coordinate of its own).")
         if name not in robot.joint_names:
             raise InputError(f"{where}: '{name}' is not a joint of {robot.name}; its joints are "
                              f"{', '.join(robot.joint_names)}.")
