@@ -131,8 +131,8 @@ def test_fatrop_and_ipopt_agree_and_the_nlp_is_built_once(ur5):
             assert traj.converged and [a[0] for a in traj.attempts] == [solver]
             costs[solver] = traj.cost
         assert costs["fatrop"] == pytest.approx(costs["ipopt"], rel=1e-6)
-    built = transcription(ur5, 50, "acceleration", False, None)
-    assert transcription(ur5, 50, "acceleration", False, None) is built
+    built = transcription(ur5, 50, "acceleration", False, None, None, False)   # (fixed time)
+    assert transcription(ur5, 50, "acceleration", False, None, None, False) is built
     assert {key[0] for key in built.solvers} == {"fatrop", "ipopt"}
 
 

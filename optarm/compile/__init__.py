@@ -21,6 +21,7 @@ from optarm.compile.cache import (
     fast_evaluator,
     jit,
     jit_enabled,
+    library_in_store,
     stored_library,
     write_c,
 )
@@ -44,7 +45,7 @@ from optarm.compile.names import c_name, check_identifier
 from optarm.compile.native import extension
 
 __all__ = ["C_PRELUDE", "FLAGS", "build_library", "cached_library", "stored_library", "write_c",
-           "cache_dir",
+           "library_in_store", "cache_dir",
            "cache_key", "compiler", "fast", "fast_evaluator", "fast_checked", "wait_for_builds",
            "jit", "jit_enabled", "Evaluator", "CheckedEvaluator", "with_finite_flag",
            "EXPORTABLE", "ExportTable", "register_exportable", "SOURCE_EXPORTS", "SourceExport",

@@ -26,6 +26,7 @@ from optarm.errors import CacheWarning, CompilerError
 
 __all__ = ["FLAGS", "compiler", "jit_enabled", "cache_dir", "cache_key", "build_library", "jit",
            "fast", "fast_evaluator", "fast_checked", "write_c", "cached_library", "stored_library",
+           "library_in_store",
            "C_PRELUDE"]
 
 C_PRELUDE = """#define _POSIX_C_SOURCE 199309L  /* clock_gettime */
@@ -305,12 +306,37 @@ def cached_library(functions: list[ca.Function], name: str, source: str = "",
     Raises:
         CompilerError: no compiler, or the compilation failed.
     """
-    key = cache_key(*(f.serialize() for f in functions), source, header,
-                    *(part for companion in companions for part in companion), ca.__version__,
-                    compiler(), *flags)
+    key = _library_key(functions, source, header, flags, companions)
     library, _ = stored_library(functions, name, store.entry(name, key), source, header, flags,
                                 label, companions)
     return library
+
+
+def _library_key(functions: list[ca.Function], source: str, header: str,
+                 flags: tuple[str, ...], companions: tuple[tuple[str, str], ...]) -> str:
+    return cache_key(*(f.serialize() for f in functions), source, header,
+                     *(part for companion in companions for part in companion), ca.__version__,
+                     compiler(), *flags)
+
+
+def library_in_store(functions: list[ca.Function], name: str,
+                     flags: tuple[str, ...] = FLAGS) -> Path | None:
+    """The library `cached_library(functions, name, flags=flags)` returns, if it is built.
+
+    Nothing is built: a caller that finds nothing can go on in CasADi's virtual machine and
+    build in the background.
+
+    Args:
+        functions: the CasADi functions.
+        name: the library's name.
+        flags: the compiler's flags.
+
+    Returns:
+        The verified library's path, or None when it is not in the store (or does not verify).
+    """
+    key = _library_key(functions, "", "", flags, ())
+    library = store.entry(name, key) / f"{name}.so"
+    return library if store.verified(library) else None
 
 
 def stored_library(functions: list[ca.Function], name: str, directory: Path, source: str = "",

@@ -217,6 +217,26 @@ def _notice(text: str) -> None:
         pass
 
 
+@contextlib.contextmanager
+def slow_notice(text: str, after: float = SLOW_BUILD):
+    """One line `text` on stderr if the block takes longer than `after` [s] (none otherwise).
+
+    Args:
+        text: the line.
+        after: the delay [s] before it is printed.
+
+    Yields:
+        Nothing; the notice is cancelled when the block ends.
+    """
+    notice = threading.Timer(after, _notice, (text,))
+    notice.daemon = True
+    notice.start()
+    try:
+        yield
+    finally:
+        notice.cancel()
+
+
 def ensure(library: Path, build: Callable[[], None], **about: str) -> Path:
     """`library`, verified; built (once, under a lock) when missing, tampered or corrupt.
 
@@ -234,13 +254,8 @@ def ensure(library: Path, build: Callable[[], None], **about: str) -> Path:
             text = (f"optarm: compiling {what} in the background (cached in {where}); "
                     "interpreted until then" if threading.current_thread().name == BUILD_THREAD
                     else f"optarm: compiling {what} once (cached in {where})...")
-            notice = threading.Timer(SLOW_BUILD, _notice, (text,))
-            notice.daemon = True
-            notice.start()
-            try:
+            with slow_notice(text):
                 build()
-            finally:
-                notice.cancel()
             if not library.exists():
                 raise CompilerError(f"Building {library} produced no library.")
             library.chmod(0o700)   # whatever the umask gave the linker's output

@@ -2,10 +2,11 @@
 
 CasADi would differentiate the mapped stage function as a whole (directional derivatives over
 all intervals, several times slower); here each interval's Jacobian and Hessian block comes
-from the compiled ``jac_`` and ``jac_adj1_`` functions, mapped over the intervals, and is
-placed in the NLP's block structure: the shooting rows x_{k+1} − F(z_k) give −∂F/∂z_k and an
-identity on x_{k+1}; the Hessian is block diagonal (x_{k+1} enters stage k linearly).
-The functions are handed to the solvers through nlpsol's function cache.
+from compiled functions of one interval (`derivative_functions`: the rows' Jacobian in z only,
+the Lagrangian's gradient and Hessian in z only, nothing in the parameters), mapped over the
+intervals, and is placed in the NLP's block structure: the shooting rows x_{k+1} − F(z_k)
+give −∂F/∂z_k and an identity on x_{k+1}; the Hessian is block diagonal (x_{k+1} enters
+stage k linearly). The functions are handed to the solvers through nlpsol's function cache.
 """
 
 from __future__ import annotations
@@ -13,7 +14,32 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-__all__ = ["assembled"]
+__all__ = ["assembled", "derivative_functions"]
+
+
+def derivative_functions(function: ca.Function) -> list[ca.Function]:
+    """A stage function and the derivatives the assembled NLP calls, for one library.
+
+    Args:
+        function: an SX function (z, p) -> (c[, cost]).
+
+    Returns:
+        [function, ``dz_<name>``: (z, p) -> ∂c/∂z, ``lag_<name>``: (z, p, λ, σ) ->
+        (∇_z L, ∇²_z L) with L = λᵀc + σ·cost (σ unused without a cost), and CasADi's
+        ``adj1_<name>`` (its reverse mode, which the solvers' own gradients call)].
+    """
+    name = function.name()
+    z, p = function.sx_in()
+    out = function.call([z, p])
+    c, cost = out[0], (out[1] if function.n_out() > 1 else 0)
+    lam, sigma = ca.SX.sym("lam", c.size1()), ca.SX.sym("sigma")
+    H, g = ca.hessian(ca.dot(lam, c) + sigma * cost, z)
+    options = {"cse": True}
+    return [function,
+            ca.Function(f"dz_{name}", [z, p], [ca.jacobian(c, z)], ["z", "p"], ["J"], options),
+            ca.Function(f"lag_{name}", [z, p, lam, sigma], [g, H], ["z", "p", "lam", "sigma"],
+                        ["grad", "H"], options),
+            function.reverse(1)]
 
 
 def _blocks(matrix: ca.MX, rows: int, cols: int, count: int) -> list[ca.MX]:
@@ -28,7 +54,7 @@ def _identity(n: int, nx: int, nz: int, stage_rows: int, shape: tuple[int, int])
     return ca.DM(sp, 1.0)
 
 
-def assembled(solver: str, nlp: dict, stage: ca.Function, end: ca.Function,
+def assembled(solver: str, nlp: dict, stage: list[ca.Function], end: list[ca.Function],
               n: int, nx: int, n_weights: int, end_from: int) -> dict[str, ca.Function]:
     """nlp_jac_g and nlp_hess_l (in `solver`'s signature: "fatrop" or "ipopt") for the cache.
 
@@ -36,50 +62,41 @@ def assembled(solver: str, nlp: dict, stage: ca.Function, end: ca.Function,
         solver: "fatrop" (full Hessian and the Lagrangian's gradient) or "ipopt" (upper
             triangle).
         nlp: the NLP {x: w = (z_0, ..., z_{N-1}, x_N), p, f, g}.
-        stage: (z, p[:n_weights]) -> (c = [x⁺; path rows], cost), with compiled derivatives.
-        end: (x_N, p[end_from:]) -> rows of the last knot.
+        stage: `derivative_functions` of (z, p[:n_weights]) -> (c = [x⁺; path rows], cost),
+            compiled.
+        end: `derivative_functions` of (x_N, p[end_from:]) -> rows of the last knot.
         n: the number of intervals.
         nx: the state size.
         n_weights: how many parameters the stage takes (the first ones).
         end_from: where the last knot's parameters start in p.
     """
+    (function, jac, lag, _), (end_function, end_jac, end_lag, _) = stage, end
     w, p = nlp["x"], nlp["p"]
-    nz = stage.size1_in(0)
-    rows = stage.size1_out(0)
-    end_rows = end.size1_out(0)
+    nz = function.size1_in(0)
+    rows = function.size1_out(0)
+    end_rows = end_function.size1_out(0)
     Z = ca.reshape(w[:n * nz], nz, n)
     x_end = w[n * nz:]
     weights, target = p[:n_weights], p[end_from:]
     W = ca.repmat(weights, 1, n)
-    C, L = stage.map(n)(Z, W)
     sign = ca.DM(np.r_[-np.ones(nx), np.ones(rows - nx)])
     # Jacobian of g = [x_{k+1} − F(z_k); P(z_k)]_k, end(x_N)
-    jac = stage.jacobian().map(n)
-    J_all = jac(Z, W, ca.MX(rows, n), ca.MX(1, n))[0]
+    J_all = jac.map(n)(Z, W)
     blocks = [ca.diag(sign) @ b for b in _blocks(J_all, rows, nz, n)]
-    end_jac = end.jacobian()(x_end, target, ca.MX(end_rows, 1))[0]
-    J = ca.diagcat(*blocks, end_jac)
+    J = ca.diagcat(*blocks, end_jac(x_end, target))
     J = J + _identity(n, nx, nz, rows, J.shape)
-    # Hessian of σ f + λᵀ g: stage blocks from the adjoint's Jacobian, seeds (−λ_F, λ_P, σ)
+    # Hessian of σ f + λᵀ g: stage blocks of the Lagrangian with seeds (−λ_F, λ_P, σ)
     lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", n * rows + end_rows)
     Lam = ca.reshape(lam_g[:n * rows], rows, n)
     lam_end = lam_g[n * rows:]
     seeds = ca.vertcat(-Lam[:nx, :], Lam[nx:, :])
-    adjoint = stage.reverse(1)
-    hess = adjoint.jacobian().map(n)
-    zero_z, zero_w = ca.MX(nz, n), ca.MX(n_weights, n)
-    H_all = hess(Z, W, ca.MX(rows, n), ca.MX(1, n), seeds, ca.repmat(lam_f, 1, n),
-                 zero_z, zero_w)[0]
-    end_adjoint = end.reverse(1)
-    H_end = end_adjoint.jacobian()(x_end, target, ca.MX(end_rows, 1), lam_end,
-                                   ca.MX(nx, 1), ca.MX(end.size1_in(1), 1))[0]
+    grad_all, H_all = lag.map(n)(Z, W, seeds, ca.repmat(lam_f, 1, n))
+    grad_end, H_end = end_lag(x_end, target, lam_end, 0)
     H = ca.diagcat(*_blocks(H_all, nz, nz, n), H_end)
-    # the Lagrangian's gradient: stage adjoints, the identities' λ_F on x_{k+1}, the end's
-    adj = adjoint.map(n)(Z, W, C, L, seeds, ca.repmat(lam_f, 1, n))[0]
+    # the Lagrangian's gradient: stage gradients, the identities' λ_F on x_{k+1}, the end's
     shifted = ca.horzcat(ca.MX(nx, 1), Lam[:nx, :n - 1])
-    grad = ca.vertcat(ca.vec(adj + ca.vertcat(shifted, ca.MX(nz - nx, n))),
-                      Lam[:nx, n - 1] + end_adjoint(x_end, target, end(x_end, target),
-                                                    lam_end)[0])
+    grad = ca.vertcat(ca.vec(grad_all + ca.vertcat(shifted, ca.MX(nz - nx, n))),
+                      Lam[:nx, n - 1] + grad_end)
     jac_g = ca.Function("nlp_jac_g", [w, p], [nlp["g"], J], ["x", "p"], ["g", "jac_g_x"])
     if solver == "fatrop":
         hess_l = ca.Function("nlp_hess_l", [w, p, lam_f, lam_g], [grad, H],

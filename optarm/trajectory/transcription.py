@@ -1,10 +1,12 @@
 """The NLP of `trajectory.optimize`: direct multiple shooting on the symbolic model.
 
-N = knots − 1 intervals of one length h (a state, so that the duration N·h can be free). The
-control is piecewise constant, so the represented motion is an exact polynomial between knots:
+N = knots − 1 intervals of one length h: a parameter when the duration N·h is fixed, a state
+when it is free (a fixed state would cost fatrop's Riccati recursion about twice its time).
+The control is piecewise constant, so the represented motion is an exact polynomial between
+knots:
 
-- model "acceleration": state (q, q̇, h), control q̈ (a quadratic q per interval);
-- model "jerk": state (q, q̇, q̈, h), control the jerk (a cubic q, continuous q̈).
+- model "acceleration": state (q, q̇[, h]), control q̈ (a quadratic q per interval);
+- model "jerk": state (q, q̇, q̈[, h]), control the jerk (a cubic q, continuous q̈).
 
 The shooting constraints x_{k+1} = F(x_k, u_k) are that polynomial's exact values. Limits hold
 *between* knots, not only at them: a polynomial on an interval lies in the convex hull of its
@@ -32,16 +34,20 @@ from typing import TYPE_CHECKING
 import casadi as ca
 import numpy as np
 
-from optarm.compile import c_name, cached_library, jit_enabled
+from optarm.compile import c_name, cached_library, jit_enabled, library_in_store
+from optarm.compile.background import Build, mode, submit
+from optarm.compile.store import slow_notice
 from optarm.robot import built_once
 from optarm.symbolic import GRAVITY
-from optarm.trajectory.derivatives import assembled
+from optarm.trajectory.derivatives import assembled, derivative_functions
+from optarm.trajectory.limits import TrajectoryLimits
 
 if TYPE_CHECKING:
     from optarm.ik.problem import Lowered
     from optarm.robot import Robot
 
-__all__ = ["Layout", "Transcription", "transcription", "COSTS", "MODELS", "STAGE_FLAGS"]
+__all__ = ["Layout", "Transcription", "transcription", "group_bounds", "COSTS", "MODELS",
+           "GROUPS", "STAGE_FLAGS"]
 
 MODELS = ("acceleration", "jerk")
 COSTS = ("time", "effort", "acceleration", "jerk")
@@ -56,11 +62,12 @@ class Layout:
     nq: int
     knots: int
     model: str
+    free_time: bool = True
 
     @property
     def nx(self) -> int:
-        """State size: q, q̇ (and q̈ with the jerk model), h."""
-        return (3 if self.model == "jerk" else 2) * self.nq + 1
+        """State size: q, q̇ (and q̈ with the jerk model), and h when the time is free."""
+        return (3 if self.model == "jerk" else 2) * self.nq + (1 if self.free_time else 0)
 
     @property
     def nz(self) -> int:
@@ -89,71 +96,162 @@ class Layout:
         return np.concatenate([np.hstack([X[:-1], U]).ravel(), X[-1]])
 
 
-def _stage(robot: Robot, layout: Layout, torque: bool,
-           distances: ca.Function | None) -> ca.Function:
-    """One interval: (z, [weights; obstacles]) -> ([x⁺; path rows; distances at q], cost)."""
+GROUPS = ("dynamics", "position", "velocity", "effort", "goal", "clearance")
+"""The constraint groups, each owning its rows and their bounds (`group_bounds`): shooting
+continuity and the goal error are equalities; hull points of position and velocity within
+their limits, torques within the effort limits, distances at least the clearance."""
+
+
+def group_bounds(kind: str, size: int, limits: TrajectoryLimits,
+                 min_distance: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """(lower, upper) (size,) bounds of `size` rows of the group `kind`.
+
+    Per-joint groups ("position", "velocity", "effort") are whole multiples of nq rows.
+    """
+    nq = len(limits.lower)
+    if kind in ("dynamics", "goal"):
+        return np.zeros(size), np.zeros(size)
+    if kind == "clearance":
+        return np.full(size, float(min_distance)), np.full(size, np.inf)
+    low, high = {"position": (limits.lower, limits.upper),
+                 "velocity": (-limits.velocity, limits.velocity),
+                 "effort": (-limits.effort, limits.effort)}[kind]
+    return np.tile(low, size // nq), np.tile(high, size // nq)
+
+
+def _stage(robot: Robot, layout: Layout, torque: bool, distances: ca.Function | None,
+           effort_cost: bool = False) -> tuple[ca.Function, tuple[tuple[str, int], ...]]:
+    """One interval: (z, [weights; h; obstacles]) -> ([x⁺; path rows; distances at q], cost).
+
+    h is the last state when the time is free (no parameter then). The effort term of the cost
+    is there only with `effort_cost` (its Hessian, second derivatives of the RNEA squared, is a
+    third of a UR5 acceleration stage's Lagrangian Hessian, half of a jerk stage's: 44 000 and
+    15 000 instructions with it, 28 000 and 7 300 without).
+
+    Returns:
+        The function and its row groups ((kind, rows), ...) in the order of its rows.
+    """
     nq, nx = layout.nq, layout.nx
     z, wts = ca.SX.sym("z", layout.nz), ca.SX.sym("weights", len(COSTS))
     obstacles = ca.SX.sym("obstacles", 0 if distances is None else distances.size1_in(1))
-    q, qd, h, u = z[:nq], z[nq:2 * nq], z[nx - 1], z[nx:]
+    step = ca.SX.sym("h", 0 if layout.free_time else 1)
+    q, qd, u = z[:nq], z[nq:2 * nq], z[nx:]
+    h = z[nx - 1] if layout.free_time else step[0]
+    held = [h] if layout.free_time else []
     rnea = robot.functions["rnea"]
     zero = np.zeros(6)
     if layout.model == "acceleration":
         qn, qdn = q + h * qd + h**2 / 2 * u, qd + h * u
-        nxt = ca.vertcat(qn, qdn, h)
-        rows = [q + h * qd / 2]
-        taus = [rnea(q, qd, u, GRAVITY, zero), rnea(qn, qdn, u, GRAVITY, zero)] if torque else []
+        groups = [("dynamics", ca.vertcat(qn, qdn, *held)), ("position", q + h * qd / 2)]
+        taus = [rnea(q, qd, u, GRAVITY, zero), rnea(qn, qdn, u, GRAVITY, zero)] if (
+            torque or effort_cost) else []
         effort = sum(ca.sumsqr(t) for t in taus) / 2
         acc, jerk = ca.sumsqr(u), 0
     else:
         qdd = z[2 * nq:3 * nq]
         nxt = ca.vertcat(q + h * qd + h**2 / 2 * qdd + h**3 / 6 * u,
-                         qd + h * qdd + h**2 / 2 * u, qdd + h * u, h)
-        rows = [q + h * qd / 3, q + 2 * h * qd / 3 + h**2 * qdd / 6, qd + h * qdd / 2]
-        taus = [rnea(q, qd, qdd, GRAVITY, zero)] if torque else []
+                         qd + h * qdd + h**2 / 2 * u, qdd + h * u, *held)
+        groups = [("dynamics", nxt),
+                  ("position", ca.vertcat(q + h * qd / 3, q + 2 * h * qd / 3 + h**2 * qdd / 6)),
+                  ("velocity", qd + h * qdd / 2)]
+        taus = [rnea(q, qd, qdd, GRAVITY, zero)] if torque or effort_cost else []
         effort = sum(ca.sumsqr(t) for t in taus)
         acc = ca.sumsqr(qdd) + h * ca.dot(qdd, u) + h**2 * ca.sumsqr(u) / 3
         jerk = ca.sumsqr(u)
-    clear = [] if distances is None else [distances(q, obstacles)]
+    if torque:
+        groups.append(("effort", ca.vertcat(*taus)))
+    if not effort_cost:
+        effort = 0
+    if distances is not None:
+        groups.append(("clearance", distances(q, obstacles)))
     cost = h * (wts[0] + wts[1] * effort + wts[2] * acc + wts[3] * jerk)
     name = f"trajopt_{c_name(robot.name)}_{layout.model}{'_tau' if torque else ''}" + (
+        "_effort" if effort_cost else "") + ("_free" if layout.free_time else "") + (
         "" if distances is None else f"_{distances.name()}")
-    return ca.Function(name, [z, ca.vertcat(wts, obstacles)],
-                       [ca.vertcat(nxt, *rows, *taus, *clear), cost],
-                       ["z", "parameters"], ["c", "cost"], {"cse": True})
+    function = ca.Function(name, [z, ca.vertcat(wts, step, obstacles)],
+                           [ca.vertcat(*(rows for _, rows in groups)), cost],
+                           ["z", "parameters"], ["c", "cost"], {"cse": True})
+    return function, tuple((kind, rows.size1()) for kind, rows in groups)
 
 
 def _terminal(robot: Robot, layout: Layout, torque: bool, goal: Lowered | None,
-              distances: ca.Function | None) -> ca.Function:
-    """The last knot: (x_N, [obstacles; target]) -> [goal error; holding torque; distances]."""
+              distances: ca.Function | None) -> tuple[ca.Function, tuple[tuple[str, int], ...]]:
+    """The last knot: (x_N, [obstacles; target]) -> [goal error; holding torque; distances].
+
+    Returns:
+        The function and its row groups, as `_stage`'s.
+    """
     x = ca.SX.sym("x", layout.nx)
     obstacles = ca.SX.sym("obstacles", 0 if distances is None else distances.size1_in(1))
     q = x[:layout.nq]
-    rows, target = [], ca.SX.sym("target", 0)
+    groups, target = [], ca.SX.sym("target", 0)
     if goal is not None:   # the goal task's error rows vanish at the last knot
         target = ca.SX.sym("target", goal.layout.size)
-        rows.append(goal.rows_function("goal")(q, target))
+        groups.append(("goal", goal.rows_function("goal")(q, target)))
     if torque:
-        rows.append(robot.functions["rnea"](q, np.zeros(layout.nq), np.zeros(layout.nq),
-                                            GRAVITY, np.zeros(6)))
+        groups.append(("effort", robot.functions["rnea"](
+            q, np.zeros(layout.nq), np.zeros(layout.nq), GRAVITY, np.zeros(6))))
     if distances is not None:
-        rows.append(distances(q, obstacles))
+        groups.append(("clearance", distances(q, obstacles)))
     suffix = "" if goal is None else "_" + goal.digest[:12]
     name = f"trajopt_{c_name(robot.name)}_{layout.model}{'_tau' if torque else ''}_end{suffix}" + (
-        "" if distances is None else f"_{distances.name()}")
-    return ca.Function(name, [x, ca.vertcat(obstacles, target)],
-                       [ca.vertcat(*rows) if rows else ca.SX(0, 1)],
-                       ["x", "parameters"], ["c"], {"cse": True})
+        "_free" if layout.free_time else "") + ("" if distances is None else
+                                                f"_{distances.name()}")
+    rows = ca.vertcat(*(r for _, r in groups)) if groups else ca.SX(0, 1)
+    function = ca.Function(name, [x, ca.vertcat(obstacles, target)], [rows],
+                           ["x", "parameters"], ["c"], {"cse": True})
+    return function, tuple((kind, r.size1()) for kind, r in groups)
 
 
-def _compiled(function: ca.Function) -> ca.Function:
-    """`function` with its first and second derivatives compiled (cached on disk)."""
+def _compiled(functions: list[ca.Function]):
+    """(the `derivative_functions` of each, compiled, or None; the build under way, or None).
+
+    Compiled forms are cached on disk. Under the default policy, libraries not in the store yet
+    are built in the background while the solvers expand the functions in CasADi's virtual
+    machine (a first solve in seconds, not the build's minute); "sync" builds them first;
+    without a compiler there are none.
+    """
     if not jit_enabled():
-        return function
-    adjoint = function.reverse(1)
-    library = cached_library([function, function.jacobian(), adjoint, adjoint.jacobian()],
-                             function.name(), flags=STAGE_FLAGS)
-    return ca.external(function.name(), str(library))
+        return None, None
+
+    def builder(parts: list[ca.Function]):
+        name = parts[0].name()
+        return lambda: [ca.external(part.name(), str(library)) for part in parts
+                        for library in [cached_library(parts, name, flags=STAGE_FLAGS)]]
+
+    builders, stored = [], []
+    for function in functions:
+        parts = derivative_functions(function)
+        stored.append(library_in_store(parts, function.name(), STAGE_FLAGS) is not None)
+        builders.append(builder(parts))
+    if mode() == "1" and not all(stored):
+        names = tuple(f.name() for f in functions)
+        return None, submit(("trajopt", *names), names[0],
+                            lambda: [build() for build in builders])
+    return [build() for build in builders], None
+
+
+def _nlp(layout: Layout, stage: ca.Function, end: ca.Function, n_obstacles: int,
+         n_target: int) -> dict:
+    """The NLP {x, p, f, g}: the stages mapped over the intervals, then the last knot.
+
+    p = [weights; h (a fixed duration's interval); obstacles; target].
+    """
+    n, nx, nz = layout.intervals, layout.nx, layout.nz
+    Z = [ca.MX.sym(f"z{k}", nz) for k in range(n)]
+    x_end = ca.MX.sym("x_end", nx)
+    weights = ca.MX.sym("weights", len(COSTS))
+    step = ca.MX.sym("h", 0 if layout.free_time else 1)
+    obstacles = ca.MX.sym("obstacles", n_obstacles)
+    target = ca.MX.sym("target", n_target)
+    C, L = stage.map(n)(ca.horzcat(*Z), ca.repmat(ca.vertcat(weights, step, obstacles), 1, n))
+    g = []
+    for k in range(n):
+        following = Z[k + 1][:nx] if k + 1 < n else x_end
+        g += [following - C[:nx, k], C[nx:, k]]
+    g.append(end(x_end, ca.vertcat(obstacles, target)))
+    return {"x": ca.vertcat(*Z, x_end), "p": ca.vertcat(weights, step, obstacles, target),
+            "f": ca.sum2(L), "g": ca.vertcat(*g)}
 
 
 @dataclass
@@ -162,29 +260,51 @@ class Transcription:
 
     Attributes:
         layout: the decision vector's layout.
-        torque: whether torque rows (and the effort cost) are present.
-        clearance_rows: distance rows per knot (the collision model's pairs; 0 without).
+        torque: whether torque rows are present.
         goal: the goal task's lowered problem (None: a joint goal, held by bounds).
-        path_rows: rows of the path constraints per interval (hull points, then torques).
-        end_rows: rows of the last knot's constraints (goal error, then torque at rest).
+        stage_groups, end_groups: ((kind, rows), ...) of each interval's rows (shooting
+            continuity first) and of the last knot's, in their order (`GROUPS`).
         nlp: the CasADi NLP {x, p, f, g}; equality: which rows of g are equalities.
     """
 
     layout: Layout
     torque: bool
-    clearance_rows: int
     goal: Lowered | None
-    path_rows: int
-    end_rows: int
+    stage_groups: tuple[tuple[str, int], ...]
+    end_groups: tuple[tuple[str, int], ...]
     nlp: dict
     equality: list[bool]
     expand: bool
     stage: ca.Function
     end: ca.Function
+    compiled: list | None = None
+    """The compiled `derivative_functions` of the stage and the end (None: the VM's)."""
     solvers: dict[tuple, ca.Function] = field(default_factory=dict)
+    pending: Build | None = None
+    """The background build of the compiled stage and end (None: none under way)."""
+    label: str = ""
+
+    def _upgrade(self) -> None:
+        """Switch to the compiled stages once their background builds are done."""
+        if self.pending is None or not self.pending.done():
+            return
+        built, self.pending = self.pending.result(), None
+        if built is None:   # (a failed build warned; the VM stays)
+            return
+        stage, end = built[0][0], built[1][0]
+        n_obstacles = stage.size1_in(1) - len(COSTS) - (0 if self.layout.free_time else 1)
+        self.nlp = _nlp(self.layout, stage, end, n_obstacles, end.size1_in(1) - n_obstacles)
+        self.stage, self.end, self.compiled, self.expand = stage, end, built, False
+        self.solvers.clear()
 
     def solver(self, name: str, options: tuple[tuple[str, object], ...]) -> ca.Function:
-        """The nlpsol of `name` ("fatrop" or "ipopt") with its own options, built once."""
+        """The nlpsol of `name` ("fatrop" or "ipopt") with its own options, built once.
+
+        While the compiled stages build in the background, the NLP is expanded in CasADi's
+        virtual machine (a line on stderr when that takes over 2 s); the next call after the
+        build uses the compiled stages.
+        """
+        self._upgrade()
         key = (name, options)
         if key not in self.solvers:
             inner = dict(options)
@@ -195,51 +315,62 @@ class Transcription:
                 opts = {"ipopt": {"print_level": 0, "sb": "yes", **inner}}
             opts.update({"print_time": False, "expand": self.expand, "error_on_fail": False})
             if not self.expand:   # compiled stages: the block-structured derivatives
-                opts["cache"] = assembled(name, self.nlp, self.stage, self.end,
+                opts["cache"] = assembled(name, self.nlp, *self.compiled,
                                           self.layout.intervals, self.layout.nx,
-                                          self.stage.size1_in(1), len(COSTS))
-            self.solvers[key] = ca.nlpsol(f"trajopt_{name}", name, self.nlp, opts)
+                                          self.stage.size1_in(1),
+                                          len(COSTS) + (0 if self.layout.free_time else 1))
+            with slow_notice(f"optarm: preparing the trajectory NLP {self.label} in CasADi's "
+                             "virtual machine" + (" (compiled in the background)"
+                                                  if self.pending else "") + "..."):
+                self.solvers[key] = ca.nlpsol(f"trajopt_{name}", name, self.nlp, opts)
         return self.solvers[key]
+
+    def row_bounds(self, limits: TrajectoryLimits,
+                   min_distance: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+        """(lbg, ubg) of every row of the NLP, each group's from `group_bounds`."""
+        stage = [group_bounds(kind, rows, limits, min_distance)
+                 for kind, rows in self.stage_groups]
+        end = [group_bounds(kind, rows, limits, min_distance) for kind, rows in self.end_groups]
+        stage_lo = np.concatenate([lo for lo, _ in stage])
+        stage_hi = np.concatenate([hi for _, hi in stage])
+        n = self.layout.intervals
+        return (np.concatenate([np.tile(stage_lo, n), *(lo for lo, _ in end)]),
+                np.concatenate([np.tile(stage_hi, n), *(hi for _, hi in end)]))
 
 
 def _key(robot: Robot, knots: int, model: str, torque: bool, goal: Lowered | None,
-         distances: ca.Function | None = None):
+         distances: ca.Function | None = None, free_time: bool = True,
+         effort_cost: bool = False):
     return (knots, model, torque, None if goal is None else goal.digest,
-            None if distances is None else id(distances))   # the cache keeps it alive
+            None if distances is None else id(distances), free_time, effort_cost)
 
 
 @built_once(key=_key)
 def transcription(robot: Robot, knots: int, model: str, torque: bool,
-                  goal: Lowered | None, distances: ca.Function | None = None) -> Transcription:
+                  goal: Lowered | None, distances: ca.Function | None = None,
+                  free_time: bool = True, effort_cost: bool = False) -> Transcription:
     """The robot's NLP for a knot count, model, torque rows, goal kind and collision model.
 
-    `distances` is a `CollisionModel.function` (q, obstacles) -> d, whose rows are imposed at
-    every knot; the NLP's parameters are then (weights, obstacles, target).
+    `effort_cost`: the cost has an effort term (its weight a parameter; without it the term
+    is left out, not weighted 0). `free_time`: the duration is free (h a state) or fixed (h a
+    parameter). `distances` is a
+    `CollisionModel.function` (q, obstacles) -> d, whose rows are imposed at every knot; the
+    NLP's parameters are (weights, h when the duration is fixed, obstacles, target).
     """
-    layout = Layout(robot.nq, knots, model)
-    n, nx, nz = layout.intervals, layout.nx, layout.nz
-    stage_sx = _stage(robot, layout, torque, distances)
-    end_sx = _terminal(robot, layout, torque, goal, distances)
-    stage, end = _compiled(stage_sx), _compiled(end_sx)
-    Z = [ca.MX.sym(f"z{k}", nz) for k in range(n)]
-    x_end = ca.MX.sym("x_end", nx)
+    layout = Layout(robot.nq, knots, model, free_time)
+    n = layout.intervals
+    stage_sx, stage_groups = _stage(robot, layout, torque, distances, effort_cost)
+    end_sx, end_groups = _terminal(robot, layout, torque, goal, distances)
+    compiled, pending = _compiled([stage_sx, end_sx])
+    stage, end = (stage_sx, end_sx) if compiled is None else (compiled[0][0], compiled[1][0])
     n_obstacles = 0 if distances is None else distances.size1_in(1)
-    weights = ca.MX.sym("weights", len(COSTS))
-    obstacles = ca.MX.sym("obstacles", n_obstacles)
-    target = ca.MX.sym("target", end_sx.size1_in(1) - n_obstacles)
-    C, L = stage.map(n)(ca.horzcat(*Z), ca.repmat(ca.vertcat(weights, obstacles), 1, n))
-    path_rows = stage_sx.size1_out(0) - nx
-    end_rows = end_sx.size1_out(0)
-    g, equality = [], []
-    for k in range(n):
-        following = Z[k + 1][:nx] if k + 1 < n else x_end
-        g += [following - C[:nx, k], C[nx:, k]]
-        equality += [True] * nx + [False] * path_rows
-    goal_rows = goal.rows.shape[0] if goal is not None else 0
-    g.append(end(x_end, ca.vertcat(obstacles, target)))
-    equality += [True] * goal_rows + [False] * (end_rows - goal_rows)
-    nlp = {"x": ca.vertcat(*Z, x_end), "p": ca.vertcat(weights, obstacles, target),
-           "f": ca.sum2(L), "g": ca.vertcat(*g)}
-    clearance = 0 if distances is None else distances.size1_out(0)
-    return Transcription(layout, torque, clearance, goal, path_rows, end_rows, nlp, equality,
-                         expand=not jit_enabled(), stage=stage, end=end)
+    nlp = _nlp(layout, stage, end, n_obstacles, end_sx.size1_in(1) - n_obstacles)
+    equality = [kind in ("dynamics", "goal") for kind, rows in stage_groups
+                for _ in range(rows)] * n
+    equality += [kind in ("dynamics", "goal") for kind, rows in end_groups for _ in range(rows)]
+    return Transcription(layout, torque, goal, stage_groups, end_groups, nlp, equality,
+                         expand=compiled is None, stage=stage, end=end, compiled=compiled,
+                         pending=pending, label=f"of {robot.name} ({knots} knots, {model} model"
+                                                f"{', torques' if torque else ''}"
+                                                f"{', effort' if effort_cost else ''}"
+                                                f"{', free time' if free_time else ''})")
