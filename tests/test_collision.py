@@ -355,7 +355,8 @@ def test_an_optimized_motion_goes_around_an_obstacle_on_its_straight_path():
     clear = trajectory.optimize(robot, q0, q1, duration=2.0, cost="jerk", collision=cm,
                                 min_distance=0.005)
     assert clear.converged, clear.attempts
-    assert min(cm.distances(q).min() for q in clear.q) >= 0.005 - 1e-6   # at every knot
+    dense = clear.sample(np.linspace(0.0, clear.duration, 2001))[0]   # between knots too
+    assert min(cm.distances(q).min() for q in dense) >= 0.005 - 1e-6
     assert np.allclose(clear.q[0], q0) and np.allclose(clear.q[-1], q1)
     assert (np.abs(clear.qd) <= robot.velocity_limit + 1e-6).all()
     # another placement of the same obstacle: the same NLP, new numbers
@@ -364,7 +365,8 @@ def test_an_optimized_motion_goes_around_an_obstacle_on_its_straight_path():
     again = trajectory.optimize(robot, q0, q1, duration=2.0, cost="jerk", collision=moved,
                                 min_distance=0.005)
     assert again.converged and len(robot.build_cache) == entries
-    assert min(moved.distances(q).min() for q in again.q) >= 0.005 - 1e-6
+    dense = again.sample(np.linspace(0.0, again.duration, 2001))[0]
+    assert min(moved.distances(q).min() for q in dense) >= 0.005 - 1e-6
     # a start inside the clearance: infeasible at once, with a warning that says why
     with pytest.warns(SolveWarning, match="closer than min_distance"):
         blocked = trajectory.optimize(robot, q0, q1, duration=2.0, cost="jerk", collision=cm,
@@ -517,3 +519,27 @@ def test_geometry_that_does_not_load_is_said_not_silently_empty(tmp_path):
     with pytest.warns(optarm.URDFWarning, match="r: its geometry did not load"):
         cm = CollisionModel(robot)
     assert cm.geometry == "none" and cm.uncovered == ["world", "a"] and not cm.pairs
+
+
+@pytest.mark.parametrize("name", ["ur5", "panda"])
+def test_the_distance_speed_bounds_hold_at_random_states(name):
+    """|ḋ_i| <= Σ_c ρ_ic |q̇_c| (what keeps a trajectory clear between its knots), checked with
+    the distances' exact Jacobian at seeded random states and rates; the bound is not vacuous:
+    some pairs come within a factor 3 of it (measured: UR5 0.72, Panda 0.47)."""
+    from optarm.collision.speed import speed_bounds
+
+    robot = cached_robot(name)
+    cm = CollisionModel(robot, obstacles=[Sphere([0.4, 0.1, 0.3], 0.05)])
+    rho = speed_bounds(cm)
+    assert rho.shape == (len(cm.pairs), robot.nq) and (rho >= 0).all()
+    rng = np.random.default_rng(3)
+    low = np.where(np.isfinite(robot.lower), robot.lower, -np.pi)
+    high = np.where(np.isfinite(robot.upper), robot.upper, np.pi)
+    tightest = 0.0
+    for _ in range(200):
+        q, qd = rng.uniform(low, high), rng.uniform(-1, 1, robot.nq)
+        _, J = cm.distances_and_jacobian(q)
+        rate, bound = np.abs(J @ qd), rho @ np.abs(qd)
+        assert (rate <= bound + 1e-12).all()
+        tightest = max(tightest, float(np.max(rate / bound)))
+    assert tightest > 1 / 3

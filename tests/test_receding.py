@@ -101,7 +101,8 @@ def test_bad_arguments_are_named(ur5, mpc):
         accel.solve(np.zeros(6), Q_GOAL, 1.0, start_acceleration=np.zeros(6))
     with pytest.raises(InputError, match="needs a 'duration' unless the cost includes 'time'"):
         mpc.solve(np.zeros(6), Q_GOAL)
-    with pytest.raises(InputError, match="The 'shift' option of trajectory.Optimizer.solve must be a float >= 0"):
+    with pytest.raises(InputError, match="The 'shift' option of trajectory.Optimizer.solve "
+                                         "must be a float >= 0"):
         mpc.solve(np.zeros(6), Q_GOAL, 1.0, warm_start=plan, shift=-1.0)
     with pytest.raises(InputError, match="'optimizer' of trajectory.receding_horizon"):
         trajectory.receding_horizon(None, np.zeros(6), Q_GOAL, steps=3, duration=1.0)
@@ -140,3 +141,27 @@ def test_each_constraint_group_owns_its_rows_and_bounds(ur5):
     lo, hi = group_bounds("clearance", 3, limits, 0.02)
     np.testing.assert_array_equal(lo, [0.02] * 3)
     assert np.isinf(hi).all()
+
+
+def test_a_first_solve_on_a_cold_cache_runs_in_the_vm_while_the_stages_compile(tmp_path,
+                                                                              monkeypatch):
+    """Issue 24, item 3: the first optimize on an empty cache does not wait for the compiler
+    (its NLP is expanded in CasADi's virtual machine, the compiled stages build in the
+    background); the next solve after the build uses them and finds the same motion."""
+    from optarm.compile import wait_for_builds
+    from optarm.robot.registry import URDF_DIR
+
+    monkeypatch.setenv("OPTARM_CACHE_DIR", str(tmp_path))
+    monkeypatch.setenv("OPTARM_JIT", "1")
+    robot = optarm.Robot.from_urdf(URDF_DIR / "ur4.urdf")   # (its own build cache)
+    q0, q1 = np.array([0.1, -0.5, 0.8, 0.2]), np.array([0.6, -0.3, 0.5, 0.4])
+    first = trajectory.optimize(robot, q0, q1, duration=2.0, cost="jerk", knots=12)
+    tr = transcription(robot, 12, "jerk", True, None, None, False, False)
+    assert first.converged
+    assert tr.compiled is None and tr.expand and tr.pending is not None
+    assert wait_for_builds(timeout=600)
+    second = trajectory.optimize(robot, q0, q1, duration=2.0, cost="jerk", knots=12)
+    assert tr.compiled is not None and not tr.expand and tr.pending is None
+    assert second.converged
+    np.testing.assert_allclose(second.q, first.q, rtol=0, atol=1e-7)
+    assert list(tmp_path.glob("trajopt_ur4_jerk_tau_*/trajopt_ur4_jerk_tau.so"))

@@ -59,7 +59,8 @@ def optimize(robot: Robot, q_start: ArrayLike, goal: ArrayLike | Task,
             (fatrop, fast on well-posed problems, fails on some with binding torque limits
             that IPOPT solves); `Trajectory.attempts` records both.
         collision: an `optarm.collision.CollisionModel`: its distances are kept >=
-            `min_distance` [m] at every knot (not between knots: use enough knots).
+            `min_distance` [m] at every instant, between knots too (each knot's distances less
+            a bound on how far they can shrink within half an interval).
         min_distance: the clearance [m].
 
     A one-shot `Optimizer(...).solve(q_start, goal, duration)`: hold an `Optimizer` to re-solve

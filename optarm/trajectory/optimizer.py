@@ -59,7 +59,7 @@ class Optimizer:
         tol: the solver's tolerance.
         fallback: when fatrop does not converge, solve again with IPOPT from the same guess.
         collision: an `optarm.collision.CollisionModel` whose distances stay >= `min_distance`
-            [m] at every knot.
+            [m] at every instant, between knots too.
         min_distance: the clearance [m].
 
     Raises:
@@ -152,8 +152,7 @@ class Optimizer:
                                       self.min_distance, where)
         problem = None if task is None else lower(robot, (task,), ())
         tr = transcription(robot, self.knots, self.model, self.torque, problem,
-                           None if self.collision is None else self.collision.function,
-                           duration is None, self.effort)
+                           self.collision, duration is None, self.effort)
         lbx, ubx = bounds(tr.layout, limits, start, None if task is not None else q_goal,
                           duration)
         if id(tr) not in self._rows:

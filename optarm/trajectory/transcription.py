@@ -34,7 +34,15 @@ from typing import TYPE_CHECKING
 import casadi as ca
 import numpy as np
 
-from optarm.compile import c_name, cached_library, jit_enabled, library_in_store
+from optarm.collision.speed import speed_bounds
+from optarm.compile import (
+    c_name,
+    cache_dir,
+    cache_key,
+    cached_library,
+    jit_enabled,
+    library_in_store,
+)
 from optarm.compile.background import Build, mode, submit
 from optarm.compile.store import slow_notice
 from optarm.robot import built_once
@@ -43,6 +51,7 @@ from optarm.trajectory.derivatives import assembled, derivative_functions
 from optarm.trajectory.limits import TrajectoryLimits
 
 if TYPE_CHECKING:
+    from optarm.collision import CollisionModel
     from optarm.ik.problem import Lowered
     from optarm.robot import Robot
 
@@ -119,9 +128,14 @@ def group_bounds(kind: str, size: int, limits: TrajectoryLimits,
     return np.tile(low, size // nq), np.tile(high, size // nq)
 
 
-def _stage(robot: Robot, layout: Layout, torque: bool, distances: ca.Function | None,
+def _stage(robot: Robot, layout: Layout, torque: bool, collision: CollisionModel | None,
            effort_cost: bool = False) -> tuple[ca.Function, tuple[tuple[str, int], ...]]:
-    """One interval: (z, [weights; h; obstacles]) -> ([x⁺; path rows; distances at q], cost).
+    """One interval: (z, [weights; h; obstacles]) -> ([x⁺; path rows; clearances], cost).
+
+    The clearance rows hold between the knots: d(q_k) and d(q_{k+1}) less h/2 times the bound
+    ρ·v̄ on how fast the distances can change (`optarm.collision.speed`), v̄_c ≥ |q̇_c(t)| over
+    the interval (the root sum of squares of q̇'s Bézier points): every instant is within h/2
+    of a knot.
 
     h is the last state when the time is free (no parameter then). The effort term of the cost
     is there only with `effort_cost` (its Hessian, second derivatives of the RNEA squared, is a
@@ -133,6 +147,7 @@ def _stage(robot: Robot, layout: Layout, torque: bool, distances: ca.Function | 
     """
     nq, nx = layout.nq, layout.nx
     z, wts = ca.SX.sym("z", layout.nz), ca.SX.sym("weights", len(COSTS))
+    distances = None if collision is None else collision.function
     obstacles = ca.SX.sym("obstacles", 0 if distances is None else distances.size1_in(1))
     step = ca.SX.sym("h", 0 if layout.free_time else 1)
     q, qd, u = z[:nq], z[nq:2 * nq], z[nx:]
@@ -147,10 +162,11 @@ def _stage(robot: Robot, layout: Layout, torque: bool, distances: ca.Function | 
             torque or effort_cost) else []
         effort = sum(ca.sumsqr(t) for t in taus) / 2
         acc, jerk = ca.sumsqr(u), 0
+        hull = [qd, qdn]
     else:
         qdd = z[2 * nq:3 * nq]
-        nxt = ca.vertcat(q + h * qd + h**2 / 2 * qdd + h**3 / 6 * u,
-                         qd + h * qdd + h**2 / 2 * u, qdd + h * u, *held)
+        qn, qdn = q + h * qd + h**2 / 2 * qdd + h**3 / 6 * u, qd + h * qdd + h**2 / 2 * u
+        nxt = ca.vertcat(qn, qdn, qdd + h * u, *held)
         groups = [("dynamics", nxt),
                   ("position", ca.vertcat(q + h * qd / 3, q + 2 * h * qd / 3 + h**2 * qdd / 6)),
                   ("velocity", qd + h * qdd / 2)]
@@ -158,12 +174,16 @@ def _stage(robot: Robot, layout: Layout, torque: bool, distances: ca.Function | 
         effort = sum(ca.sumsqr(t) for t in taus)
         acc = ca.sumsqr(qdd) + h * ca.dot(qdd, u) + h**2 * ca.sumsqr(u) / 3
         jerk = ca.sumsqr(u)
+        hull = [qd, qd + h * qdd / 2, qdn]
     if torque:
         groups.append(("effort", ca.vertcat(*taus)))
     if not effort_cost:
         effort = 0
     if distances is not None:
-        groups.append(("clearance", distances(q, obstacles)))
+        fastest = ca.sqrt(sum(v**2 for v in hull) + 1e-6)   # >= |q̇_c| on the interval
+        margin = h / 2 * (ca.DM(speed_bounds(collision)) @ fastest)
+        groups.append(("clearance", ca.vertcat(distances(q, obstacles) - margin,
+                                               distances(qn, obstacles) - margin)))
     cost = h * (wts[0] + wts[1] * effort + wts[2] * acc + wts[3] * jerk)
     name = f"trajopt_{c_name(robot.name)}_{layout.model}{'_tau' if torque else ''}" + (
         "_effort" if effort_cost else "") + ("_free" if layout.free_time else "") + (
@@ -175,12 +195,14 @@ def _stage(robot: Robot, layout: Layout, torque: bool, distances: ca.Function | 
 
 
 def _terminal(robot: Robot, layout: Layout, torque: bool, goal: Lowered | None,
-              distances: ca.Function | None) -> tuple[ca.Function, tuple[tuple[str, int], ...]]:
+              collision: CollisionModel | None) -> tuple[ca.Function,
+                                                          tuple[tuple[str, int], ...]]:
     """The last knot: (x_N, [obstacles; target]) -> [goal error; holding torque; distances].
 
     Returns:
         The function and its row groups, as `_stage`'s.
     """
+    distances = None if collision is None else collision.function
     x = ca.SX.sym("x", layout.nx)
     obstacles = ca.SX.sym("obstacles", 0 if distances is None else distances.size1_in(1))
     q = x[:layout.nq]
@@ -219,14 +241,14 @@ def _compiled(functions: list[ca.Function]):
         return lambda: [ca.external(part.name(), str(library)) for part in parts
                         for library in [cached_library(parts, name, flags=STAGE_FLAGS)]]
 
-    builders, stored = [], []
+    builders, stored, key = [], [], ["trajopt", str(cache_dir())]
     for function in functions:
         parts = derivative_functions(function)
         stored.append(library_in_store(parts, function.name(), STAGE_FLAGS) is not None)
         builders.append(builder(parts))
+        key.append(cache_key(*(part.serialize() for part in parts)))   # (one build per content)
     if mode() == "1" and not all(stored):
-        names = tuple(f.name() for f in functions)
-        return None, submit(("trajopt", *names), names[0],
+        return None, submit(tuple(key), functions[0].name(),
                             lambda: [build() for build in builders])
     return [build() for build in builders], None
 
@@ -339,31 +361,31 @@ class Transcription:
 
 
 def _key(robot: Robot, knots: int, model: str, torque: bool, goal: Lowered | None,
-         distances: ca.Function | None = None, free_time: bool = True,
-         effort_cost: bool = False):
+         collision: CollisionModel | None = None, free_time: bool = True,
+         effort_cost: bool = False):   # (one per distance function: with_obstacles shares it)
     return (knots, model, torque, None if goal is None else goal.digest,
-            None if distances is None else id(distances), free_time, effort_cost)
+            None if collision is None else id(collision.function), free_time, effort_cost)
 
 
 @built_once(key=_key)
 def transcription(robot: Robot, knots: int, model: str, torque: bool,
-                  goal: Lowered | None, distances: ca.Function | None = None,
+                  goal: Lowered | None, collision: CollisionModel | None = None,
                   free_time: bool = True, effort_cost: bool = False) -> Transcription:
     """The robot's NLP for a knot count, model, torque rows, goal kind and collision model.
 
     `effort_cost`: the cost has an effort term (its weight a parameter; without it the term
     is left out, not weighted 0). `free_time`: the duration is free (h a state) or fixed (h a
-    parameter). `distances` is a
-    `CollisionModel.function` (q, obstacles) -> d, whose rows are imposed at every knot; the
-    NLP's parameters are (weights, h when the duration is fixed, obstacles, target).
+    parameter). A `collision` model's distances stay above the clearance between knots too
+    (`_stage`); the NLP's parameters are (weights, h when the duration is fixed, obstacles,
+    target).
     """
     layout = Layout(robot.nq, knots, model, free_time)
     n = layout.intervals
-    stage_sx, stage_groups = _stage(robot, layout, torque, distances, effort_cost)
-    end_sx, end_groups = _terminal(robot, layout, torque, goal, distances)
+    stage_sx, stage_groups = _stage(robot, layout, torque, collision, effort_cost)
+    end_sx, end_groups = _terminal(robot, layout, torque, goal, collision)
     compiled, pending = _compiled([stage_sx, end_sx])
     stage, end = (stage_sx, end_sx) if compiled is None else (compiled[0][0], compiled[1][0])
-    n_obstacles = 0 if distances is None else distances.size1_in(1)
+    n_obstacles = 0 if collision is None else collision.function.size1_in(1)
     nlp = _nlp(layout, stage, end, n_obstacles, end_sx.size1_in(1) - n_obstacles)
     equality = [kind in ("dynamics", "goal") for kind, rows in stage_groups
                 for _ in range(rows)] * n
