@@ -165,3 +165,51 @@ def test_a_first_solve_on_a_cold_cache_runs_in_the_vm_while_the_stages_compile(t
     assert second.converged
     np.testing.assert_allclose(second.q, first.q, rtol=0, atol=1e-7)
     assert list(tmp_path.glob("trajopt_ur4_jerk_tau_*/trajopt_ur4_jerk_tau.so"))
+
+
+GOALS = ("configuration", "position", "position_roll", "pose")
+COSTS = {"time": {"acceleration_limit": 5.0}, "effort": {"duration": 2.0},
+         "acceleration": {"duration": 2.0}, "jerk": {"duration": 2.0}}
+STATUSES = {"converged", "infeasible", "max_iter", "solver_failed", "solver_error",
+            "constraint_violation"}
+
+
+@pytest.mark.parametrize("name", ["ur4", "ur5", "panda"])
+def test_every_goal_kind_and_cost_gives_a_status_never_an_exception(name):
+    """Issue 24's item 2 over the matrix: ur4, ur5 and Panda, each goal kind and each cost,
+    seeded random starts and goals (reachable: the fk of a random configuration): a status,
+    never an exception; a converged motion meets its goal at rest within its limits."""
+    import warnings
+
+    robot = optarm.load_robot(name)
+    rng = np.random.default_rng(17)
+    lo = np.where(np.isfinite(robot.lower), robot.lower, -np.pi)
+    hi = np.where(np.isfinite(robot.upper), robot.upper, np.pi)
+    converged = 0
+    for goal_kind in GOALS:
+        for cost, kwargs in COSTS.items():
+            q0, q1 = (lo + (hi - lo) * (0.3 + 0.4 * rng.random(robot.nq)) for _ in range(2))
+            T = robot.fk(q1)
+            goal = {"configuration": q1, "position": ik.Position(T[:3, 3]),
+                    "position_roll": ik.PositionRoll(np.r_[T[:3, 3],
+                                                           np.arctan2(T[2, 1], T[2, 2])]),
+                    "pose": ik.Pose(T)}[goal_kind]
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", optarm.SolveWarning)
+                traj = trajectory.optimize(robot, q0, goal, cost=cost, knots=8, **kwargs)
+            assert traj.status in STATUSES, (goal_kind, cost, traj.status)
+            if not traj.converged:
+                continue
+            converged += 1
+            q, qd, _ = traj.sample(np.linspace(0, traj.duration, 141))
+            assert (q >= robot.lower - 1e-6).all() and (q <= robot.upper + 1e-6).all()
+            assert (np.abs(qd) <= traj.limits.velocity * (1 + 1e-6)).all()
+            np.testing.assert_allclose(traj.qd[-1], 0, atol=1e-7)
+            if goal_kind == "configuration":
+                np.testing.assert_allclose(traj.q[-1], q1, atol=1e-7)
+            else:
+                reached = robot.fk(traj.q[-1])
+                np.testing.assert_allclose(reached[:3, 3], T[:3, 3], atol=1e-6)
+                if goal_kind == "pose":
+                    np.testing.assert_allclose(reached[:3, :3], T[:3, :3], atol=1e-6)
+    assert converged >= 14, converged   # (of 16; measured 16, 15 and 16)
