@@ -375,3 +375,52 @@ def test_the_limited_profiles_plot_shows_every_panel_against_its_limits(ur5, tmp
     assert np.abs(ratios).max() <= 1 + 1e-6
     assert (np.abs(traj.tau) / traj.limits.effort).max() == pytest.approx(
         np.abs(ratios).max(), rel=1e-9)
+
+
+def _overlapping_labels(fig) -> list[str]:
+    """Pairs of visible tick labels (on one axis, or on stacked panels) whose boxes overlap."""
+    from itertools import combinations
+
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    found, everything = [], []
+    for i, ax in enumerate(fig.axes):
+        for which, axis in (("x", ax.xaxis), ("y", ax.yaxis)):
+            lo, hi = sorted(axis.get_view_interval())
+            span = 1e-9 * max(1.0, hi - lo)
+            boxes = [(tick.label1.get_text(), tick.label1.get_window_extent(renderer))
+                     for tick in axis.get_major_ticks()
+                     if lo - span <= tick.get_loc() <= hi + span and tick.label1.get_visible()
+                     and tick.label1.get_text()]   # (the ones drawn: inside the view)
+            found += [f"panel {i} {which}: {a!r} and {b!r}"
+                      for (a, box_a), (b, box_b) in combinations(boxes, 2) if box_a.overlaps(box_b)]
+            everything += [(i, text, box) for text, box in boxes]
+    found += [f"panels {i} and {j}: {a!r} and {b!r}"
+              for (i, a, box_a), (j, b, box_b) in combinations(everything, 2)
+              if i != j and box_a.overlaps(box_b)]
+    return found
+
+
+@pytest.mark.parametrize("name", ["ur5", "panda"])
+def test_trajectory_plots_have_no_overlapping_tick_labels(name, request, tmp_path, monkeypatch):
+    """Issue 24, item 7: the limited profiles (torque panel normalised by the limits) and the
+    joint trajectories, drawn, with no two tick labels on top of each other."""
+    from optarm import plots
+
+    robot = request.getfixturevalue(name)
+    traj = trajectory.optimize(robot, robot.mid_limits, robot.mid_limits + 0.4, duration=2.0,
+                               cost="jerk")
+    figures = []   # as saved (laid out and written), kept open
+    monkeypatch.setattr(plots.pyplot(), "close", figures.append)
+    plots.limited_profiles(traj.t, traj.q, traj.qd, traj.qdd, traj.tau, traj.limits,
+                           tmp_path / "p.png", names=robot.joint_names)
+    plots.joint_trajectories(traj.t, traj.q, traj.qd, traj.qdd, tmp_path / "j.png",
+                             names=robot.joint_names)
+    assert len(figures) == 2
+    for fig in figures:
+        assert _overlapping_labels(fig) == []
+    # the check finds overlaps where there are: 40 ticks on a 2-inch axis
+    cramped, ax = plots.pyplot().subplots(figsize=(2, 2))
+    ax.plot(np.arange(40.0) * 1000.0)
+    ax.set_xticks(np.arange(40.0))
+    assert _overlapping_labels(cramped)
