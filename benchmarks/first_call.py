@@ -6,7 +6,9 @@
 Each robot runs in a fresh Python process with an empty cache directory (``OPTARM_CACHE_DIR``
 set to a new temporary folder): it loads the robot, then times the first `Robot.fk`, the first
 `Robot.mass_matrix`, the first Gauss-Newton IK and the first ``qp`` IK (a reachable pose from
-a seeded configuration, the guess another seeded configuration). It then waits for the
+a seeded configuration, the guess another seeded configuration) and, for arms of up to 12
+joints, the first `trajectory.optimize` (50 knots, the URDF's torque limits: minimum jerk in
+2 s, and minimum time under 5 rad/s²). It then waits for the
 compiled builds still running in the background (`optarm.compile.wait_for_builds`, when the
 version has it; the `Robot` calls are first warmed up, as they compile once hot) and times the
 same calls again (median of repeats): "later" is the speed once every build is done. A process
@@ -54,6 +56,14 @@ solves = {
     "gauss-newton": lambda: ik.solve(robot, target, guess, method="gauss-newton"),
     "qp": lambda: ik.solve(robot, target, guess, method="qp"),
 }
+if robot.nq <= 12:   # a trajectory NLP of a 60-joint chain is another benchmark's
+    from optarm import trajectory
+    mid = robot.mid_limits
+    start, goal = mid - 0.2 * (upper - lower) / 4, mid + 0.2 * (upper - lower) / 4
+    solves["optimize_jerk"] = lambda: trajectory.optimize(robot, start, goal, duration=2.0,
+                                                          cost="jerk")
+    solves["optimize_time"] = lambda: trajectory.optimize(robot, start, goal, cost="time",
+                                                          acceleration_limit=5.0)
 for name, solve in solves.items():
     t = time.perf_counter(); result = solve(); report(name, time.perf_counter() - t)
     report(name + "_status", result.status)
@@ -73,7 +83,9 @@ for name, call in {**calls, **solves}.items():
 """
 
 _ROWS = [("load", "load the robot"), ("fk", "first fk"), ("mass_matrix", "first mass_matrix"),
-         ("gauss-newton", "first Gauss-Newton IK"), ("qp", "first qp IK")]
+         ("gauss-newton", "first Gauss-Newton IK"), ("qp", "first qp IK"),
+         ("optimize_jerk", "first optimize, 50 knots, min jerk 2 s, torque limits"),
+         ("optimize_time", "first optimize, 50 knots, min time, 5 rad/s², torque limits")]
 
 
 def run(robot: str, timeout: float) -> tuple[dict, str]:
@@ -108,6 +120,8 @@ def main() -> None:
         got, note = run(robot, args.timeout)
         print(robot, got, note, file=sys.stderr)
         for key, label in _ROWS:
+            if key not in got and key.startswith("optimize"):
+                continue
             later = got.get(key + "_later") if key != "load" else None
             rows.append([robot, label, _cell(got.get(key)),
                          _cell(None if later is None else later * 1e3),
