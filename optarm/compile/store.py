@@ -218,17 +218,17 @@ def _notice(text: str) -> None:
 
 
 @contextlib.contextmanager
-def slow_notice(text: str, after: float = SLOW_BUILD):
+def slow_notice(text: str, after: float | None = None):
     """One line `text` on stderr if the block takes longer than `after` [s] (none otherwise).
 
     Args:
         text: the line.
-        after: the delay [s] before it is printed.
+        after: the delay [s] before it is printed (None: `SLOW_BUILD` as it is at the call).
 
     Yields:
         Nothing; the notice is cancelled when the block ends.
     """
-    notice = threading.Timer(after, _notice, (text,))
+    notice = threading.Timer(SLOW_BUILD if after is None else after, _notice, (text,))
     notice.daemon = True
     notice.start()
     try:
