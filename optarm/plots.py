@@ -261,6 +261,41 @@ def servo(log, path, limits=None, names=None, title: str = "") -> Path:
     return save(fig, path)
 
 
+def receding_horizon(log, tool, targets, path, title: str = "") -> Path:
+    """A model-predictive loop: the tool's path against its moving goal, and each re-solve.
+
+    Args:
+        log: a `trajectory.RecedingLog` (its solve times and iterations, bottom).
+        tool: (S + 1, 3) the tool's positions at the executed states [m] (top, x against y).
+        targets: (S, 3) the goal position of each re-solve [m].
+        path: the PNG file to write.
+        title: the figure's title.
+
+    Returns:
+        The path written.
+    """
+    plt = pyplot()
+    fig, (top, middle) = plt.subplots(2, 1, figsize=(8, 6.5))
+    top.plot(targets[:, 0], targets[:, 1], "k--", lw=1, label="goal (moves 1 cm per re-solve)")
+    top.plot(tool[:, 0], tool[:, 1], lw=1.5, label="tool, executed")
+    top.set_xlabel("x [m]")
+    top.set_ylabel("y [m]")
+    top.set_aspect("equal", adjustable="datalim")
+    top.grid(True, alpha=0.3)
+    top.legend(fontsize=7)
+    steps = np.arange(len(log.solve_times))
+    middle.semilogy(steps, log.solve_times * 1e3, ".", ms=3)
+    middle.set_xlabel("re-solve (the first builds the solver)")
+    middle.set_ylabel("wall time [ms]")
+    middle.grid(True, alpha=0.3)
+    twin = middle.twinx()
+    twin.step(steps, log.iterations, "C1", where="mid", lw=0.8)
+    twin.set_ylabel("iterations", color="C1")
+    twin.yaxis.get_major_locator().set_params(integer=True)
+    fig.suptitle(title)
+    return save(fig, path)
+
+
 def quintic_vs_ruckig(traj, report, path, title: str = "") -> Path:
     """The quintic against ruckig's trajectory of the same duration, per joint.
 
