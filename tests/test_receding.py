@@ -213,3 +213,18 @@ def test_every_goal_kind_and_cost_gives_a_status_never_an_exception(name):
                 if goal_kind == "pose":
                     np.testing.assert_allclose(reached[:3, :3], T[:3, :3], atol=1e-6)
     assert converged >= 14, converged   # (of 16; measured 16, 15 and 16)
+
+
+def test_warm_starts_of_another_shape_and_odd_shifts_are_named(ur5, mpc):
+    """(Review findings: a warm start of another robot raised NumPy's ValueError, a huge shift
+    an OverflowError, and a shift without a warm start was ignored.)"""
+    plan = mpc.solve(np.zeros(6), Q_GOAL, 1.0)
+    ur4 = optarm.load_robot("ur4")
+    other = trajectory.Optimizer(ur4, 20, "jerk", effort_limit=np.inf)
+    with pytest.raises(InputError, match="'warm_start' of .* is a motion of 6 joints; this "
+                                         "optimizer moves 4"):
+        other.solve(np.zeros(4), np.full(4, 0.3), 1.0, warm_start=plan)
+    far = mpc.solve(np.zeros(6), Q_GOAL, 1.0, warm_start=plan, shift=1e300)
+    assert far.converged   # (the last knot held: a guess at rest at the goal)
+    with pytest.raises(InputError, match="'shift' of .* applies to a warm_start"):
+        mpc.solve(np.zeros(6), Q_GOAL, 1.0, shift=0.1)

@@ -23,6 +23,16 @@ if TYPE_CHECKING:
 __all__ = ["speed_bounds"]
 
 
+def _travel(model, k: int) -> float:
+    """The largest |θ_k| of prismatic tree joint k, through its mimic map if it has one.
+
+    A mimic joint's own limits are not imposed: its coordinate's range is what bounds it.
+    """
+    source = model.joints[model.coordinates[model.coordinate_of[k]]]
+    reach = max(abs(source.lower), abs(source.upper))
+    return abs(model.multipliers[k]) * reach + abs(model.offsets[k])
+
+
 def _reach(cm: CollisionModel, link: str, shared: set[int] = frozenset()) -> np.ndarray:
     """(nq,) per coordinate, the bound on the speed of a point of `link`'s capsule per rate.
 
@@ -41,8 +51,7 @@ def _reach(cm: CollisionModel, link: str, shared: set[int] = frozenset()) -> np.
             continue
         below = chain[i + 1:]
         length = extent + sum(np.linalg.norm(model.joints[m].translation) for m in below) + sum(
-            max(abs(model.joints[m].lower), abs(model.joints[m].upper)) for m in below
-            if model.joints[m].kind == "prismatic")
+            _travel(model, m) for m in below if model.joints[m].kind == "prismatic")
         arm = 1.0 if model.joints[k].kind == "prismatic" else length
         out[model.coordinate_of[k]] += abs(model.multipliers[k]) * arm
     return out

@@ -4,10 +4,11 @@ A mimic joint moves as θ = multiplier · θ_joint + offset and has no coordinat
 (`optarm.symbolic.SymbolicModel`). The reference is Pinocchio's mimic model
 (``buildModelFromXML(text, mimic=True)``), which follows a mimic joint when the joint it names
 is an independent moving joint that comes before it in the tree, of the same configuration
-size. Published descriptions carry tags outside that (a tag on a fixed joint, a name of a
-joint that does not exist, a mimic of a mimic, Romeo's fingers following a joint further down
-the tree): those tags are set aside with one `URDFWarning` naming them, and their joints move
-independently, as every URDF tool that ignores ``<mimic>`` moves them.
+size. A tag on a fixed joint means nothing (the joint does not move) and is dropped silently.
+Published descriptions carry other tags outside that (a name of a joint that does not exist,
+a mimic of a mimic, Romeo's fingers following a joint further down the tree): those are set
+aside with one `URDFWarning` naming them, and their joints move independently, as every URDF
+tool that ignores ``<mimic>`` moves them.
 """
 
 from __future__ import annotations

@@ -33,7 +33,8 @@ class SymbolicModel:
     Attributes:
         q, qd: (nq,) SX symbols of joint positions and velocities.
         coordinates: (nq,) tree index of each coordinate's joint.
-        coordinate_of, multipliers: per tree joint, the coordinate that drives it and m_k.
+        coordinate_of, multipliers, offsets: per tree joint, the coordinate that drives it,
+            m_k and o_k.
         local_rotations, local_translations: joint k's frame in its parent's, as SX of θ_k.
         rotations, positions: joint k's frame in the world, as SX of q.
     """
@@ -70,7 +71,7 @@ class SymbolicModel:
 
     def _map_mimics(self) -> None:
         index = {self.joints[k].name: i for i, k in enumerate(self.coordinates)}
-        self.coordinate_of, self.multipliers, self._offsets = [], [], []
+        self.coordinate_of, self.multipliers, self.offsets = [], [], []
         for joint in self.joints:
             m = joint.mimic
             if m is not None and m.joint not in index:
@@ -78,15 +79,15 @@ class SymbolicModel:
                                  "independent joint of the tree")
             self.coordinate_of.append(index[joint.name if m is None else m.joint])
             self.multipliers.append(1.0 if m is None else float(m.multiplier))
-            self._offsets.append(0.0 if m is None else float(m.offset))
+            self.offsets.append(0.0 if m is None else float(m.offset))
         self.has_mimics = len(self.coordinates) < len(self.joints)
 
     def angle(self, k: int) -> ca.SX:
         """θ_k: tree joint k's position [rad or m] as SX of q."""
         q = self.q[self.coordinate_of[k]]
-        if self.multipliers[k] == 1.0 and self._offsets[k] == 0.0:
+        if self.multipliers[k] == 1.0 and self.offsets[k] == 0.0:
             return q
-        return self.multipliers[k] * q + self._offsets[k]
+        return self.multipliers[k] * q + self.offsets[k]
 
     def expand(self, v: ca.SX) -> ca.SX:
         """A v: (nq,) joint rates to (n_joints,) rates of every tree joint."""

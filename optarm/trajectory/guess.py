@@ -144,13 +144,17 @@ def shifted(tr: Transcription, previous: Trajectory, shift: float | None, where:
         InputError: `previous` has another knot count or model, or `shift` is not >= 0.
     """
     layout = tr.layout
-    if len(previous.t) != layout.knots or previous.model != layout.model:
+    if previous.q.ndim != 2 or previous.q.shape[1] != layout.nq:
+        raise InputError(f"The 'warm_start' of {where} is a motion of {previous.q.shape[-1]} "
+                         f"joints; this optimizer moves {layout.nq}.")
+    if len(previous.t) != layout.knots or previous.model != layout.model or \
+            previous.controls.shape != (layout.intervals, layout.nq):
         raise InputError(f"The 'warm_start' of {where} is a {len(previous.t)}-knot "
                          f"{previous.model} motion; this optimizer solves {layout.knots}-knot "
                          f"{layout.model} ones.")
     h = previous.t[1] - previous.t[0]
     shift = h if shift is None else as_float("shift", shift, where, 0.0)
-    s = int(round(shift / h)) if h > 0 else 0
+    s = int(round(min(shift / h, layout.intervals))) if h > 0 else 0
     n, nq = layout.intervals, layout.nq
     knots = np.minimum(np.arange(layout.knots) + s, layout.knots - 1)
     states = [previous.q, previous.qd] + ([previous.qdd] if layout.model == "jerk" else [])

@@ -95,7 +95,8 @@ class Optimizer:
         if collision is not None and not isinstance(collision, CollisionModel):
             raise InputError(f"The 'collision' argument of {where} must be an "
                              f"optarm.collision.CollisionModel or None. Got {collision!r}.")
-        if collision is not None and collision.robot.nq != robot.nq:
+        if collision is not None and (collision.robot.nq != robot.nq
+                                      or collision.robot.name != robot.name):
             raise InputError(f"The 'collision' model of {where} is of "
                              f"{collision.robot.name!r}, not of {robot.name!r}.")
         self.collision = collision
@@ -142,6 +143,8 @@ class Optimizer:
             raise InputError(f"The 'time' cost of {where} needs duration=None (free final "
                              "time).")
         start = self._start(q_start, start_velocity, start_acceleration, where)
+        if shift is not None and warm_start is None:
+            raise InputError(f"The 'shift' of {where} applies to a warm_start; none was given.")
         if warm_start is not None and not isinstance(warm_start, Trajectory):
             raise InputError(f"The 'warm_start' of {where} must be a Trajectory or None. Got "
                              f"{type(warm_start).__name__}.")

@@ -304,13 +304,17 @@ class Transcription:
     solvers: dict[tuple, ca.Function] = field(default_factory=dict)
     pending: Build | None = None
     """The background build of the compiled stage and end (None: none under way)."""
+    distances: ca.Function | None = None
+    """The collision model's distance function, held: the cache is keyed by its id."""
     label: str = ""
 
     def _upgrade(self) -> None:
         """Switch to the compiled stages once their background builds are done."""
-        if self.pending is None or not self.pending.done():
+        pending = self.pending
+        if pending is None or not pending.done():
             return
-        built, self.pending = self.pending.result(), None
+        self.pending = None
+        built = pending.result()
         if built is None:   # (a failed build warned; the VM stays)
             return
         stage, end = built[0][0], built[1][0]
@@ -392,7 +396,8 @@ def transcription(robot: Robot, knots: int, model: str, torque: bool,
     equality += [kind in ("dynamics", "goal") for kind, rows in end_groups for _ in range(rows)]
     return Transcription(layout, torque, goal, stage_groups, end_groups, nlp, equality,
                          expand=compiled is None, stage=stage, end=end, compiled=compiled,
-                         pending=pending, label=f"of {robot.name} ({knots} knots, {model} model"
+                         pending=pending, distances=None if collision is None else
+                         collision.function, label=f"of {robot.name} ({knots} knots, {model} model"
                                                 f"{', torques' if torque else ''}"
                                                 f"{', effort' if effort_cost else ''}"
                                                 f"{', free time' if free_time else ''})")
