@@ -127,12 +127,15 @@ def link_points(robot: Robot) -> tuple[dict[int, np.ndarray], str]:
 
 
 def body_names(robot: Robot) -> dict[int, str]:
-    """{joint index (-1: the base): the name of the link it moves} (the first body frame)."""
+    """{tree joint index (-1: the base): the name of the link it moves} (its first body frame).
+
+    Every moving joint of the tree, mimic joints too (`robot.joints`' order).
+    """
     names: dict[int, str] = {}
     model = robot.pinocchio_model
     for f in model.frames:
         if f.type == pin.FrameType.BODY and int(f.parentJoint) - 1 not in names:
             names[int(f.parentJoint) - 1] = f.name
-    for k in range(-1, robot.nq):   # a joint whose link has no frame: named by the joint
-        names.setdefault(k, "universe" if k < 0 else robot.joint_names[k])
+    for k in range(-1, len(robot.joints)):   # a joint whose link has no frame: its name
+        names.setdefault(k, "universe" if k < 0 else robot.joints[k].name)
     return dict(sorted(names.items()))
