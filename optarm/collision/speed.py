@@ -1,12 +1,12 @@
 """How fast a collision distance can change: bounds that hold in every configuration.
 
 A pair's signed distance d changes no faster than its two bodies' fastest points move:
-|ḋ| ≤ max‖ṗ_a‖ + max‖ṗ_b‖, velocities relative to any frame both share (the joints above
+``|ḋ| ≤ max‖ṗ_a‖ + max‖ṗ_b‖``, velocities relative to any frame both share (the joints above
 both links of a self pair move them rigidly together and count for nothing). A point p of a
 link moved by joints k (angles θ_k about axes through origins o_k) moves at
-‖ṗ‖ ≤ Σ_k |θ̇_k| ‖p − o_k‖ (revolute) + |θ̇_k| (prismatic), and ‖p − o_k‖ is at most the
+``‖ṗ‖ ≤ Σ_k |θ̇_k| ‖p − o_k‖`` (revolute; ``|θ̇_k|`` prismatic), and ‖p − o_k‖ is at most the
 length of the chain from o_k to the link's frame (the joints' offsets, a prismatic joint's
-largest travel) plus the link's capsule's farthest point and radius. So |ḋ_i| ≤ Σ_c ρ_ic |q̇_c|
+largest travel) plus the link's capsule's farthest point and radius. So ``|ḋ_i| ≤ Σ_c ρ_ic |q̇_c|``
 with a constant (P, nq) ρ, whatever q is: what a trajectory needs to keep its clearance
 *between* knots (`optarm.trajectory.transcription`).
 """
@@ -24,7 +24,7 @@ __all__ = ["speed_bounds"]
 
 
 def _travel(model, k: int) -> float:
-    """The largest |θ_k| of prismatic tree joint k, through its mimic map if it has one.
+    """The largest ``|θ_k|`` of prismatic tree joint k, through its mimic map if it has one.
 
     A mimic joint's own limits are not imposed: its coordinate's range is what bounds it.
     """
@@ -58,7 +58,7 @@ def _reach(cm: CollisionModel, link: str, shared: set[int] = frozenset()) -> np.
 
 
 def speed_bounds(cm: CollisionModel) -> np.ndarray:
-    """ρ (P, nq): |ḋ_i(q, q̇)| ≤ Σ_c ρ_ic |q̇_c| for each pair i of `cm`, at every q.
+    """ρ (P, nq): ``|ḋ_i(q, q̇)| ≤ Σ_c ρ_ic |q̇_c|`` for each pair i of `cm`, at every q.
 
     Args:
         cm: the collision model (obstacles are fixed: their side adds nothing; the joints

@@ -6,7 +6,7 @@ model-predictive loop; `retime` times a spline path in minimum time (TOPP-RA).
 """
 
 from optarm.trajectory.cartesian import DEFAULT_GAINS, LineTracking, distance_to_segment, track_line
-from optarm.trajectory.optimize import Trajectory, optimize
+from optarm.trajectory.optimize import optimize
 from optarm.trajectory.optimizer import Optimizer
 from optarm.trajectory.quintic import (
     REST_TO_REST_PEAKS,
@@ -15,6 +15,7 @@ from optarm.trajectory.quintic import (
     quintic_coefficients,
 )
 from optarm.trajectory.receding import RecedingLog, receding_horizon
+from optarm.trajectory.result import Trajectory
 from optarm.trajectory.retime import TimedPath, retime
 from optarm.trajectory.ruckig_check import RuckigComparison, compare_with_ruckig
 

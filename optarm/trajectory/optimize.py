@@ -21,7 +21,7 @@ from optarm.trajectory.result import Trajectory
 if TYPE_CHECKING:
     from optarm.robot import Robot
 
-__all__ = ["Trajectory", "optimize", "SOLVERS", "MAX_KNOTS"]
+__all__ = ["optimize", "SOLVERS", "MAX_KNOTS"]
 
 
 class _OneShot(Optimizer):

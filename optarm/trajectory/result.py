@@ -23,7 +23,6 @@ class Trajectory:
             next) or "constraint_violation" (the solver stopped on a point that breaks a
             limit). A goal task with more rows than joints (a pose on a 4-joint arm) goes to
             IPOPT at once (fatrop does not take it; `attempts` says "not_applicable").
-        converged: status == "converged".
         duration: [s]; solve_time: wall time of the solver call [s]; iterations.
         solver: "fatrop" or "ipopt"; model: "acceleration" or "jerk".
         t: (K,) knot times [s]; q, qd, qdd: (K, nq) at the knots (q̈ of the acceleration model
