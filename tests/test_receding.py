@@ -12,7 +12,8 @@ import optarm
 from optarm import ik, trajectory
 from optarm.errors import InputError
 from optarm.trajectory.outcome import status_of
-from optarm.trajectory.transcription import group_bounds, transcription
+from optarm.trajectory.rows import group_bounds
+from optarm.trajectory.transcription import transcription
 
 Q_GOAL = np.array([0.5, -0.5, 0.5, 0.2, 0.3, 0.1])
 

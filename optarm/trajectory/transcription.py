@@ -49,14 +49,14 @@ from optarm.robot import built_once
 from optarm.symbolic import GRAVITY
 from optarm.trajectory.derivatives import assembled, derivative_functions
 from optarm.trajectory.limits import TrajectoryLimits
+from optarm.trajectory.rows import EQUALITIES, group_bounds
 
 if TYPE_CHECKING:
     from optarm.collision import CollisionModel
     from optarm.ik.problem import Lowered
     from optarm.robot import Robot
 
-__all__ = ["Layout", "Transcription", "transcription", "group_bounds", "COSTS", "MODELS",
-           "GROUPS", "STAGE_FLAGS"]
+__all__ = ["Layout", "Transcription", "transcription", "COSTS", "MODELS", "STAGE_FLAGS"]
 
 MODELS = ("acceleration", "jerk")
 COSTS = ("time", "effort", "acceleration", "jerk")
@@ -103,29 +103,6 @@ class Layout:
     def join(self, X: np.ndarray, U: np.ndarray) -> np.ndarray:
         """The decision vector from X (knots, nx) and U (N, nq)."""
         return np.concatenate([np.hstack([X[:-1], U]).ravel(), X[-1]])
-
-
-GROUPS = ("dynamics", "position", "velocity", "effort", "goal", "clearance")
-"""The constraint groups, each owning its rows and their bounds (`group_bounds`): shooting
-continuity and the goal error are equalities; hull points of position and velocity within
-their limits, torques within the effort limits, distances at least the clearance."""
-
-
-def group_bounds(kind: str, size: int, limits: TrajectoryLimits,
-                 min_distance: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
-    """(lower, upper) (size,) bounds of `size` rows of the group `kind`.
-
-    Per-joint groups ("position", "velocity", "effort") are whole multiples of nq rows.
-    """
-    nq = len(limits.lower)
-    if kind in ("dynamics", "goal"):
-        return np.zeros(size), np.zeros(size)
-    if kind == "clearance":
-        return np.full(size, float(min_distance)), np.full(size, np.inf)
-    low, high = {"position": (limits.lower, limits.upper),
-                 "velocity": (-limits.velocity, limits.velocity),
-                 "effort": (-limits.effort, limits.effort)}[kind]
-    return np.tile(low, size // nq), np.tile(high, size // nq)
 
 
 def _stage(robot: Robot, layout: Layout, torque: bool, collision: CollisionModel | None,
@@ -285,7 +262,7 @@ class Transcription:
         torque: whether torque rows are present.
         goal: the goal task's lowered problem (None: a joint goal, held by bounds).
         stage_groups, end_groups: ((kind, rows), ...) of each interval's rows (shooting
-            continuity first) and of the last knot's, in their order (`GROUPS`).
+            continuity first) and of the last knot's, in their order (`rows.GROUPS`).
         nlp: the CasADi NLP {x, p, f, g}; equality: which rows of g are equalities.
     """
 
@@ -391,9 +368,8 @@ def transcription(robot: Robot, knots: int, model: str, torque: bool,
     stage, end = (stage_sx, end_sx) if compiled is None else (compiled[0][0], compiled[1][0])
     n_obstacles = 0 if collision is None else collision.function.size1_in(1)
     nlp = _nlp(layout, stage, end, n_obstacles, end_sx.size1_in(1) - n_obstacles)
-    equality = [kind in ("dynamics", "goal") for kind, rows in stage_groups
-                for _ in range(rows)] * n
-    equality += [kind in ("dynamics", "goal") for kind, rows in end_groups for _ in range(rows)]
+    equality = [kind in EQUALITIES for kind, rows in stage_groups for _ in range(rows)] * n
+    equality += [kind in EQUALITIES for kind, rows in end_groups for _ in range(rows)]
     return Transcription(layout, torque, goal, stage_groups, end_groups, nlp, equality,
                          expand=compiled is None, stage=stage, end=end, compiled=compiled,
                          pending=pending, distances=None if collision is None else
