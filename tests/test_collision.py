@@ -521,14 +521,17 @@ def test_geometry_that_does_not_load_is_said_not_silently_empty(tmp_path):
     assert cm.geometry == "none" and cm.uncovered == ["world", "a"] and not cm.pairs
 
 
-@pytest.mark.parametrize("name", ["ur5", "panda"])
+@pytest.mark.parametrize("name", ["ur5", "panda", "baxter"])
 def test_the_distance_speed_bounds_hold_at_random_states(name):
     """|ḋ_i| <= Σ_c ρ_ic |q̇_c| (what keeps a trajectory clear between its knots), checked with
     the distances' exact Jacobian at seeded random states and rates; the bound is not vacuous:
-    some pairs come within a factor 3 of it (measured: UR5 0.72, Panda 0.47)."""
+    some pairs come within a factor 3 of it (measured: UR5 0.72, Panda 0.47, Baxter 0.77, whose
+    fingers' mimic joints follow their sources)."""
     from optarm.collision.speed import speed_bounds
 
-    robot = cached_robot(name)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", optarm.URDFWarning)   # (Baxter's sensor inertias)
+        robot = cached_robot(name)
     cm = CollisionModel(robot, obstacles=[Sphere([0.4, 0.1, 0.3], 0.05)])
     rho = speed_bounds(cm)
     assert rho.shape == (len(cm.pairs), robot.nq) and (rho >= 0).all()
