@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import warnings
 import xml.etree.ElementTree as ET
-from collections.abc import Sequence
 
 import numpy as np
 
@@ -32,7 +31,7 @@ MAX_DISTANCE = 1e6
 products of the dynamics)."""
 
 
-def check_urdf_text(path: str, text: str, locked_joints: Sequence[str] = ()) -> None:
+def check_urdf_text(path: str, text: str) -> None:
     """Check a URDF before any parser builds from it.
 
     Refuses, naming the link or joint: malformed XML, more than `MAX_ELEMENTS` links or joints,

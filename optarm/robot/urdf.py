@@ -164,7 +164,7 @@ def read_urdf(source: str | os.PathLike, locked_joints: Sequence[str] = (),
             except (OSError, UnicodeDecodeError) as error:
                 raise URDFError(path, str(error)) from None
     text = text.lstrip("\ufeff")
-    check_urdf_text(path, text, locked_joints)
+    check_urdf_text(path, text)
     model = _parsed(path, "the URDF parser refused it", lambda: pin.buildModelFromXML(text))
     return _tree(path, model, locked_joints, text, _mimic_model(path, text, model, locked_joints))
 

@@ -35,6 +35,7 @@ class SymbolicModel:
         coordinates: (nq,) tree index of each coordinate's joint.
         coordinate_of, multipliers, offsets: per tree joint, the coordinate that drives it,
             m_k and o_k.
+        mimic_map: A (n_joints, nq), sparse: the tree's joint rates are A q̇.
         local_rotations, local_translations: joint k's frame in its parent's, as SX of θ_k.
         rotations, positions: joint k's frame in the world, as SX of q.
     """
@@ -81,6 +82,10 @@ class SymbolicModel:
             self.multipliers.append(1.0 if m is None else float(m.multiplier))
             self.offsets.append(0.0 if m is None else float(m.offset))
         self.has_mimics = len(self.coordinates) < len(self.joints)
+        A = ca.DM.zeros(len(self.joints), self.nq)
+        for k, (c, m) in enumerate(zip(self.coordinate_of, self.multipliers, strict=True)):
+            A[k, c] = m
+        self.mimic_map = ca.sparsify(A)   # (n_joints, nq): tree rates = A q̇
 
     def angle(self, k: int) -> ca.SX:
         """θ_k: tree joint k's position [rad or m] as SX of q."""
@@ -100,10 +105,7 @@ class SymbolicModel:
         """Aᵀ t: (n_joints,) torques (or (n_joints, n_joints) Aᵀ M A) to the coordinates'."""
         if not self.has_mimics:
             return tree
-        A = ca.DM.zeros(len(self.joints), self.nq)
-        for k, (c, m) in enumerate(zip(self.coordinate_of, self.multipliers, strict=True)):
-            A[k, c] = m
-        A = ca.sparsify(A)
+        A = self.mimic_map
         return A.T @ tree if tree.size2() == 1 else A.T @ tree @ A
 
     def ancestors(self, joint: int) -> list[int]:

@@ -162,8 +162,6 @@ def shifted(tr: Transcription, previous: Trajectory, shift: float | None, where:
     X = np.hstack([*(x[knots] for x in states), step])
     U = np.zeros((n, nq))
     U[:max(n - s, 0)] = previous.controls[min(s, n):]
-    if layout.model == "acceleration":   # q̈ is the control: the knots' states hold
-        U[max(n - s, 0):] = 0.0
     w0 = layout.join(X, U)
     lam_x, lam_g = previous.multipliers or (None, None)
     if lam_g is None or len(lam_x) != layout.size or len(lam_g) != tr.nlp["g"].size1():

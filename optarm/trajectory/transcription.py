@@ -218,14 +218,16 @@ def _compiled(functions: list[ca.Function]):
         return lambda: [ca.external(part.name(), str(library)) for part in parts
                         for library in [cached_library(parts, name, flags=STAGE_FLAGS)]]
 
-    builders, stored, key = [], [], ["trajopt", str(cache_dir())]
+    builders, stored, parts_of = [], [], []
     for function in functions:
         parts = derivative_functions(function)
         stored.append(library_in_store(parts, function.name(), STAGE_FLAGS) is not None)
         builders.append(builder(parts))
-        key.append(cache_key(*(part.serialize() for part in parts)))   # (one build per content)
+        parts_of.append(parts)
     if mode() == "1" and not all(stored):
-        return None, submit(tuple(key), functions[0].name(),
+        key = ("trajopt", str(cache_dir()), *(cache_key(*(p.serialize() for p in parts))
+                                              for parts in parts_of))   # one build per content
+        return None, submit(key, functions[0].name(),
                             lambda: [build() for build in builders])
     return [build() for build in builders], None
 
