@@ -5,6 +5,7 @@ from __future__ import annotations
 import warnings
 
 import numpy as np
+import pinocchio as pin
 import pytest
 from conftest import cached_robot, random_q
 
@@ -302,3 +303,77 @@ def test_compiled_and_interpreted_iterations_agree(monkeypatch):
     assert comp.iterations == vm.iterations
     assert np.abs(comp.q - vm.q).max() < 1e-9
     assert np.abs(comp.errors - vm.errors).max() < 1e-9
+
+
+def _turned_by_pi(robot, rng):
+    """A start q0 and a reachable target pose turned by π from its pose (the last joint's half
+    turn: a rotation of the tool by exactly π, in floating point)."""
+    while True:
+        q0 = random_q(robot, rng)
+        q_goal = q0.copy()
+        q_goal[-1] += np.pi if q0[-1] + np.pi <= robot.upper[-1] else -np.pi
+        if robot.lower[-1] <= q_goal[-1] <= robot.upper[-1]:
+            return q0, robot.fk(q_goal)
+
+
+def _angle(R_a, R_b) -> float:
+    return float(np.linalg.norm(pin.log3(R_a.T @ R_b)))
+
+
+@pytest.mark.parametrize("name", ["ur5", "panda"])
+@pytest.mark.parametrize("method", ["gauss-newton", "qp", "nlp"])
+def test_a_rotation_by_pi_is_a_rotation_not_none(name, method):
+    """A pose or orientation target turned π from the start is far, not reached at iteration 0
+    (log3 near π); the result reaches it, Pinocchio says so."""
+    robot = cached_robot(name)
+    rng = np.random.default_rng(31)
+    for _ in range(3):
+        q0, T = _turned_by_pi(robot, rng)
+        assert abs(_angle(robot.fk(q0)[:3, :3], T[:3, :3]) - np.pi) < 1e-9
+        options = {} if method == "nlp" else {"line_search": True}
+        res = _solve(robot, ik.Pose(T), q0, method=method, **options)
+        assert res.iterations > 0
+        assert res.converged, res.status
+        assert _angle(robot.fk(res.q)[:3, :3], T[:3, :3]) < 1e-5
+        assert np.abs(robot.fk(res.q)[:3, 3] - T[:3, 3]).max() < 1e-5
+    for axis in np.eye(3):   # "tool pointing down" from up: π about each tool axis
+        q0 = random_q(robot, rng)
+        R = robot.fk(q0)[:3, :3] @ pin.exp3(np.pi * axis)
+        res = _solve(robot, ik.Orientation(R), q0, method=method, **options)
+        assert res.converged and _angle(robot.fk(res.q)[:3, :3], R) < 1e-5
+
+
+def test_a_rotation_by_pi_on_the_python_path_the_tick_and_a_trajectory(monkeypatch):
+    from optarm import trajectory
+
+    rng = np.random.default_rng(32)
+    robot = cached_robot("ur5")
+    q0, T = _turned_by_pi(robot, rng)
+    monkeypatch.setenv("OPTARM_JIT", "0")   # the interpreted path of "qp"
+    interpreted = optarm.load_robot("ur5")
+    res = _solve(interpreted, ik.Pose(T), q0, method="qp")
+    assert res.converged and _angle(robot.fk(res.q)[:3, :3], T[:3, :3]) < 1e-5
+    monkeypatch.delenv("OPTARM_JIT")
+    controller = ik.VelocityController(robot, ik.Pose(T), 1e-3, gains=0.05)
+    first = controller.step(q0)
+    assert np.abs(first).max() > 1e-3   # it moves, and says how far it is
+    assert abs(controller.info.error - np.pi) < 0.01
+    log = ik.servo(controller, q0, 4.0)
+    assert _angle(robot.fk(log.q[-1])[:3, :3], T[:3, :3]) < 1e-4
+    plan = trajectory.Optimizer(robot, 20, "jerk").solve(q0, ik.Pose(T), 3.0)
+    assert plan.converged
+    end = robot.fk(plan.q[-1])
+    assert _angle(end[:3, :3], T[:3, :3]) < 1e-5 and np.abs(end[:3, 3] - T[:3, 3]).max() < 1e-5
+
+
+def test_a_rotation_by_pi_in_the_exported_c(tmp_path):
+    from optarm import codegen
+
+    robot = cached_robot("ur5")
+    lib = codegen.compile(robot, ("ik_pose",), directory=tmp_path, prefix="pi")
+    rng = np.random.default_rng(33)
+    for k in range(3):
+        q0, T = _turned_by_pi(robot, rng)
+        out = lib.ik_pose(T, q0, seed=k)
+        assert out.status == "converged" and out.iterations > 0
+        assert _angle(robot.fk(out.q)[:3, :3], T[:3, :3]) < 1e-5

@@ -149,3 +149,49 @@ def test_cholesky_solve_vector_and_matrix_right_hand_sides():
     for b in (rng.normal(size=5), rng.normal(size=(5, 3))):
         x = np.array(ca.evalf(cholesky_solve(ca.SX(M), ca.SX(b))))
         assert np.abs(x.reshape(b.shape) - np.linalg.solve(M, b)).max() < 1e-12
+
+
+def _jlog3(phi: np.ndarray) -> np.ndarray:
+    """The closed-form inverse right Jacobian of SO(3) at the rotation vector phi (θ in (0, π])."""
+    theta = np.linalg.norm(phi)
+    K = pin.skew(phi)
+    coefficient = 1 / theta**2 - (1 + np.cos(theta)) / (2 * theta * np.sin(theta)) \
+        if theta < np.pi else 1 / theta**2
+    return np.eye(3) + 0.5 * K + coefficient * K @ K
+
+
+@pytest.mark.parametrize("theta", [0.0, 1e-9, 1e-3, 1.0, np.pi / 2, 2.5, np.pi - 1e-3,
+                                   np.pi - 1e-6, np.pi - 1e-9, np.pi])
+def test_log3_is_the_rotation_vector_at_every_angle_up_to_pi(theta):
+    """log3 against Pinocchio's, and its derivative (right perturbations) against Jlog3 and the
+    closed form; at θ = π the axis's sign is a choice, so exp of the result is compared."""
+    from optarm.symbolic import log3, skew
+
+    R, w = ca.SX.sym("R", 3, 3), ca.SX.sym("w", 3)
+    K = skew(w)
+    exp = ca.SX.eye(3) + K + K @ K / 2 + K @ K @ K / 6   # exact to first order in w
+    f = ca.Function("f", [R, w], [log3(R @ exp), ca.jacobian(log3(R @ exp), w)])
+    rng = np.random.default_rng(5)
+    axes = [*np.eye(3), -np.eye(3)[1], *rng.normal(size=(12, 3))]
+    for axis in axes:
+        axis = axis / np.linalg.norm(axis)
+        rotation = pin.exp3(theta * axis)
+        value, jacobian = (np.array(x) for x in f(rotation, np.zeros(3)))
+        value = value.ravel()
+        assert abs(np.linalg.norm(value) - theta) < 1e-12
+        np.testing.assert_allclose(pin.exp3(value), rotation, atol=1e-12)
+        if theta < np.pi - 1e-7:   # Pinocchio's sign; here the same vector
+            np.testing.assert_allclose(value, pin.log3(rotation), atol=1e-12)
+        if theta > 0:
+            np.testing.assert_allclose(jacobian, _jlog3(value), atol=1e-9)
+        if 0 < theta < np.pi - 1e-7:
+            np.testing.assert_allclose(jacobian, pin.Jlog3(rotation), atol=1e-9)
+        else:
+            np.testing.assert_allclose(jacobian, np.eye(3) if theta == 0 else _jlog3(value),
+                                       atol=1e-9)
+        if 1e-3 <= theta < np.pi - 1e-6:   # and finite differences of the value itself
+            h = 1e-6
+            numeric = np.column_stack([
+                (np.array(f(rotation, h * e)[0]) - np.array(f(rotation, -h * e)[0])).ravel()
+                / (2 * h) for e in np.eye(3)])
+            np.testing.assert_allclose(jacobian, numeric, atol=1e-8)

@@ -156,17 +156,35 @@ def wrap_angle(angle: ca.SX) -> ca.SX:
 
 
 def log3(R: ca.SX) -> ca.SX:
-    """Rotation vector (axis · angle) of a rotation matrix, differentiable at the identity.
+    """Rotation vector (axis · angle) of a rotation matrix, right at every angle in [0, π].
+
+    Two forms of one function, each where it is accurate:
+
+    - cos θ >= 0: θ/sin θ · v, with v = ½(R − Rᵀ)^∨ = sin θ · axis (a series expansion of
+      θ/sin θ near the identity, so it is differentiable there);
+    - cos θ < 0 (next to π, where v vanishes and carries no axis): the axis from the symmetric
+      part, ½(R + Rᵀ) − cos θ·I = (1 − cos θ)·axis·axisᵀ (its column of the largest diagonal
+      entry, normalised), signed so that axis · v >= 0, and θ = atan2(axis · v, cos θ).
+
+    At θ = π exactly the axis's sign is a choice (+ along the chosen column); near π the result
+    and its derivative are those of the exact logarithm (the derivative of the rotation angle
+    stays finite, unlike that of ‖v‖).
 
     Args:
         R: (3, 3) rotation matrix (SX).
 
     Returns:
-        (3,) SX rotation vector [rad] (a series expansion of θ/sinθ near the identity).
+        (3,) SX rotation vector [rad], of norm θ in [0, π].
     """
     v = 0.5 * ca.vertcat(R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1])  # sinθ·axis
     c = 0.5 * (R[0, 0] + R[1, 1] + R[2, 2] - 1)  # cosθ
     s2 = ca.dot(v, v)
     s = ca.sqrt(ca.fmax(s2, _LOG3_SMALL))
     factor = ca.if_else(s2 < _LOG3_SMALL, 1 + s2 / 6 + 3 * s2**2 / 40, ca.atan2(s, c) / s)
-    return factor * v
+    near = 0.5 * (R + R.T) - c * ca.SX.eye(3)   # (1 − cosθ)·axis·axisᵀ
+    d0, d1, d2 = near[0, 0], near[1, 1], near[2, 2]
+    column = ca.if_else(ca.logic_and(d0 >= d1, d0 >= d2), near[:, 0],
+                        ca.if_else(d1 >= d2, near[:, 1], near[:, 2]))
+    axis = column / ca.norm_2(column)   # |column| >= (1 − cosθ)/√3 > 1/√3 where cosθ < 0
+    axis = ca.if_else(ca.dot(axis, v) >= 0, axis, -axis)
+    return ca.if_else(c >= 0, factor * v, ca.atan2(ca.dot(axis, v), c) * axis)
