@@ -25,6 +25,7 @@ from optarm._validate import all_finite, as_float, as_vector, per_joint, sample_
 from optarm.compile import Evaluator, fast_evaluator, register_exportable
 from optarm.errors import InputError, SolveWarning
 from optarm.robot import Robot, as_robot, built_once
+from optarm.status import Status
 
 __all__ = ["EndStops", "SimulationLog", "run", "step_function", "STEPS_PER_CALL"]
 
@@ -70,7 +71,7 @@ class SimulationLog:
     qdd: np.ndarray
     energy: np.ndarray
     run_time: float = field(default=0.0)
-    status: str = "ok"
+    status: Status = Status.OK
     diverged_at: float | None = None
 
 
@@ -262,7 +263,7 @@ def _finite_part(log: SimulationLog, dt: float, cut: bool, where: str) -> Simula
                   f"smaller dt, less damping or softer end-stops may help); the log ends there.",
                   SolveWarning, stacklevel=3)
     return SimulationLog(t=log.t[:m], q=log.q[:m], qd=log.qd[:m], qdd=log.qdd[:m],
-                         energy=log.energy[:m], run_time=log.run_time, status="diverged",
+                         energy=log.energy[:m], run_time=log.run_time, status=Status.DIVERGED,
                          diverged_at=at)
 
 

@@ -6,6 +6,7 @@ import os
 import shutil
 import subprocess
 import sys
+import time
 import warnings
 
 import casadi as ca
@@ -393,3 +394,24 @@ def test_a_foreign_library_under_a_matching_manifest_is_rebuilt(tmp_path, monkey
     assert cached_library([square_function("square_foreign")], "square_foreign") == library
     f = ca.external("square_foreign", str(library))
     np.testing.assert_allclose(np.asarray(f([1, 2, 3])).ravel(), [2, 5, 10])
+
+
+def test_entries_of_one_structure_are_replaced_not_piled_up(tmp_path, monkeypatch):
+    """A library whose name is one structure's keeps its `store.KEEP` newest entries; other
+    names (a robot's `fk` of another robot, say) are never touched."""
+    monkeypatch.setenv("OPTARM_CACHE_DIR", str(tmp_path))
+    old = time.time() - 3600
+    texts = [f"/* version {k} */" for k in range(4)]
+    built = []
+    for k, text in enumerate(texts):
+        library = cached_library([square_function("square_one")], "square_one", source=text,
+                                 replaces=True)
+        os.utime(library.parent, (old + k, old + k))   # settled builds, oldest first
+        built.append(library.parent)
+    other = cached_library([square_function("square_two")], "square_two")
+    os.utime(other.parent, (old, old))
+    cached_library([square_function("square_one")], "square_one", source="/* new */",
+                   replaces=True)
+    left = sorted(p.name for p in tmp_path.iterdir() if p.name.startswith("square_one_"))
+    assert len(left) == store.KEEP and built[-1].name in left
+    assert other.parent.exists() and store.verified(other)

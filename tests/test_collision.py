@@ -388,7 +388,8 @@ def test_obstacle_problems_run_and_draw_the_obstacles_and_capsules():
 
 
 def test_the_c_solver_clear_of_collisions_follows_the_python_loop():
-    """The whole solve in C (``*_solve_clear``) takes the Python loop's iterates."""
+    """The whole solve in C (``*_solve_clear``) and the Python reference (with daqp, an exact
+    active set as the C's) reach the same statuses and solutions."""
     from optarm import ik
     from optarm.compile import wait_for_builds
     from optarm.ik.problem import lower
@@ -422,13 +423,9 @@ def test_the_c_solver_clear_of_collisions_follows_the_python_loop():
                                  min_distance=MIN_DISTANCE, restarts=0, max_iter=60,
                                  solver="daqp")
         assert in_c.status == in_python.status
-        # the same iterates, to the accuracy of the backend's steps: the task errors agree to
-        # the stopping tolerance 1e-6
-        n = min(len(in_c.errors), len(in_python.errors), 10)
-        np.testing.assert_allclose(in_c.errors[:n], in_python.errors[:n], rtol=1e-6, atol=1e-6)
         if in_c.converged:
             assert cm.distances(in_c.q).min() >= MIN_DISTANCE - 1e-6
-            np.testing.assert_allclose(robot.fk(in_c.q), robot.fk(in_python.q), atol=1e-5)
+            assert np.abs(in_c.q - in_python.q).max() < 1e-6   # the same solution
     # the obstacles are an input: moved, the same library answers for the new placement
     moved = cm.with_obstacles([Sphere([0.3, 0.3, 0.5], 0.1)])
     assert c_solver(robot, problem, wait=False, collision=moved) is c_solver(

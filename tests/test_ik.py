@@ -282,10 +282,11 @@ def test_bad_task_arguments():
 
 
 def test_compiled_and_interpreted_iterations_agree(monkeypatch):
-    """The C solver and the Python path in CasADi's virtual machine give the same iterates."""
+    """The C solver and the Python reference (CasADi's virtual machine) reach the same q and
+    status: the lab's Gauss-Newton is the same algorithm in both."""
     from optarm.compile import jit_enabled
     from optarm.ik.problem import lower
-    from optarm.ik.solvers.gauss_newton import stepper
+    from optarm.ik.solvers import native
     from optarm.ik.solvers.qp import c_solver
 
     task = ik.PositionRoll(TARGET)
@@ -293,7 +294,7 @@ def test_compiled_and_interpreted_iterations_agree(monkeypatch):
     monkeypatch.setenv("OPTARM_JIT", "0")
     vm_robot = optarm.load_robot("ur4")
     vm = ik.solve(vm_robot, task, BAD_GUESS)
-    assert not stepper(vm_robot, lower(vm_robot, (task,))).step.compiled
+    assert not native.available_for(vm_robot)   # the reference answered
     monkeypatch.delenv("OPTARM_JIT")
     if not jit_enabled():
         pytest.fail("no C compiler: the compiled path cannot be tested here")

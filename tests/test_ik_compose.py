@@ -272,7 +272,10 @@ def _two_hands(robot, rng, count):
 
 
 def test_two_arms_are_two_independent_parts_solved_as_the_parts_alone():
+    import dataclasses
+
     from optarm.ik.solvers import METHODS
+    from optarm.ik.solvers.base import PART_SEED_STEP
 
     robot = cached_robot("baxter")
     rng = np.random.default_rng(5)
@@ -287,16 +290,21 @@ def test_two_arms_are_two_independent_parts_solved_as_the_parts_alone():
         c_solver(robot, p.problem, wait=True)
     qp = METHODS["qp"]
     options = qp.options_type.from_keywords(robot, "test")
-    for tasks in problems[:10]:
+    alone = [qp.prepare(robot, p.problem, dataclasses.replace(   # each part's own C solve,
+        options, seed=k * PART_SEED_STEP % 2**64)) for k, p in enumerate(lowered.parts)]
+    for tasks in problems[:10]:   # one after the other, the seed advanced per part
         whole = _quiet(robot, tasks, robot.mid_limits, "qp")   # the C solve of both parts
-        parts = qp.solve_parts(robot, lowered, lowered.parameters(tasks, ()), robot.mid_limits,
-                               options)                        # each part's own C solve
-        assert (whole.status, whole.iterations, whole.restarts) == (parts.status,
-                                                                    parts.iterations,
-                                                                    parts.restarts)
-        assert np.abs(whole.q - parts.q).max() <= 1e-12 and abs(whole.error - parts.error) \
-            < 1e-15
-        assert np.array_equal(whole.rows, parts.rows)
+        parameters, q = lowered.parameters(tasks, ()), robot.mid_limits
+        rows, iterations, errors = np.zeros(lowered.rows.shape[0]), 0, []
+        for part, ready in zip(lowered.parts, alone, strict=True):
+            result = ready.solve(parameters[part.parameters], q)
+            assert result.converged
+            q, rows[part.rows] = result.q, result.rows
+            iterations, errors = iterations + result.iterations, errors + [result.error]
+        assert whole.converged and whole.iterations == iterations
+        assert np.abs(whole.q - q).max() <= 1e-12
+        assert abs(whole.error - np.linalg.norm(errors)) < 1e-15
+        assert np.array_equal(whole.rows, rows)
     batch = ik.solve_batch(robot, problems, robot.mid_limits)
     assert batch.converged.mean() >= 0.95
     for q, tasks, ok in zip(batch.q, problems, batch.converged, strict=True):

@@ -11,8 +11,9 @@ from conftest import cached_robot
 import optarm
 from optarm import ik
 from optarm.ik.limits import LIMIT_TOLERANCE, Box
+from optarm.ik.options import QP_RESTARTS
 from optarm.ik.solvers.nlp import SOLVERS as NLP_SOLVERS
-from optarm.ik.solvers.qp import QP_RESTARTS, available_solvers
+from optarm.ik.solvers.qp import available_solvers
 from optarm.robot import random_configuration
 
 TARGET = [-0.5, -0.2, 0.5, np.pi / 3]

@@ -17,10 +17,9 @@ from conftest import cached_robot, pin_frame_id, random_q
 import optarm
 from optarm import codegen, ik
 from optarm.compile import compiler, jit_enabled
+from optarm.ik.options import IK_OPTIONS, QP_MAX_ITER, QP_RESTARTS
 from optarm.ik.problem import lower
-from optarm.ik.restarts import restart_guesses
-from optarm.ik.solvers import native
-from optarm.ik.solvers.qp import QP_MAX_ITER, QP_RESTARTS, c_solver
+from optarm.ik.solvers.qp import c_solver
 
 C_FLAGS = ("-std=c99", "-O2", "-Wall", "-Wextra", "-Werror")
 TOL_SAME = 1e-12  # the exported C and the Python-facing call: the same code
@@ -109,17 +108,31 @@ def test_the_standalone_build_and_the_c_example_solve_poses_pinocchio_agrees_wit
 
 
 def test_defaults_of_the_c_options_are_the_qp_methods(tmp_path):
+    """Every member of the C options struct defaults to the "qp" option it is generated from
+    (read back from the compiled ``<prefix>_ik_default_options``), the limits to the URDF's."""
+    import ctypes
+    import dataclasses
+
+    from optarm.ik.options import IK_OPTIONS, QPOptions
+
     robot = cached_robot("panda")
-    c = native.NativeSolver(robot, lower(robot, (ik.Pose(np.eye(4)),)), codegen.compile(
-        robot, ("ik_pose",), directory=tmp_path, prefix="d").path, "d_ik_pose")
-    make = c._lib.d_ik_default_options
-    make.restype = c.Options
+    library = ctypes.CDLL(str(codegen.compile(robot, ("ik_pose",), directory=tmp_path,
+                                              prefix="d").path))
+    make = library.d_ik_default_options
+    make.restype = IK_OPTIONS.ctypes("Options", {"nq": robot.nq})
     o = make()
-    assert (o.max_iter, o.restarts, o.line_search, o.seed) == (QP_MAX_ITER, QP_RESTARTS, 0, 0)
-    assert (o.tolerance, o.error_tolerance, o.damping, o.beta) == (1e-6, 1e-4, 1e-8, 0.5)
-    assert o.error_damping == 0.01 and o.time_budget == np.inf and o.weight == 0.0
-    assert np.array_equal(np.array(o.lower), robot.lower)
-    assert np.array_equal(np.array(o.upper), robot.upper)
+    defaults = {f.name: f.default for f in dataclasses.fields(QPOptions)}
+    checked = 0
+    for member in IK_OPTIONS.members:
+        value = getattr(o, member.name)
+        if member.python in ("lower", "upper"):
+            assert np.array_equal(np.array(value), getattr(robot, member.python))
+        elif member.python is not None:
+            assert value == defaults[member.python], member.name
+            checked += 1
+        else:
+            assert np.all(np.array(value) == member.default), member.name
+    assert checked == 10 and (o.max_iter, o.restarts) == (QP_MAX_ITER, QP_RESTARTS)
 
 
 @pytest.mark.parametrize("name", ["ur5", "panda", "odd"])
@@ -179,7 +192,28 @@ def test_concurrent_solves_in_threads_equal_serial_ones():
     assert np.array_equal(results[1].q, serial.q[1::2])
 
 
+def restart_guesses(seed: int, lower: np.ndarray, upper: np.ndarray, count: int) -> np.ndarray:
+    """The restart guesses as the README documents them (this test's own SplitMix64)."""
+    mask, state, out = (1 << 64) - 1, seed, []
+    lo = np.where(np.isfinite(lower), lower, np.where(np.isfinite(upper), upper - 2 * np.pi,
+                                                      -np.pi))
+    hi = np.where(np.isfinite(upper), upper, lo + 2 * np.pi)
+    for _ in range(count):
+        guess = []
+        for low, high in zip(lo, hi, strict=True):
+            state = (state + 0x9E3779B97F4A7C15) & mask
+            z = state
+            z = ((z ^ (z >> 30)) * 0xBF58476D1CE4E5B9) & mask
+            z = ((z ^ (z >> 27)) * 0x94D049BB133111EB) & mask
+            z ^= z >> 31
+            guess.append(low + (high - low) * (z >> 11) * 2.0**-53)
+        out.append(guess)
+    return np.array(out).reshape(count, len(lo))
+
+
 def test_restart_guesses_are_the_documented_splitmix64_sequence():
+    """The C draws the README's sequence: with no iteration, its best of 7 attempts is the
+    guess (or restart) nearest the unreachable target, among exactly these candidates."""
     robot = cached_robot("panda")
     far = ik.Position([3.0, 0.0, 0.0])
     res = _quiet_solve(robot, far, robot.mid_limits, method="qp", max_iter=0, restarts=6,
@@ -190,31 +224,31 @@ def test_restart_guesses_are_the_documented_splitmix64_sequence():
     candidates[1:, active] = restart_guesses(42, robot.lower[active], robot.upper[active], 6)
     errors = [np.linalg.norm(robot.fk(q)[:3, 3] - far.p) for q in candidates]
     assert res.restarts == 6 and np.abs(res.q - candidates[int(np.argmin(errors))]).max() == 0
-    assert restart_guesses(42, robot.lower, robot.upper, 2)[0].tolist() == \
-        restart_guesses(42, robot.lower, robot.upper, 1)[0].tolist()
-    assert restart_guesses(0, np.array([0.0, -np.inf]), np.array([1.0, np.inf]), 1)[0, 1] \
-        < np.pi
 
 
 def test_compiled_and_python_paths_agree(monkeypatch):
+    """The C solve and the Python reference reach the same statuses, and the same q where both
+    converge from the first guess (their restart guesses are their own)."""
     rng = np.random.default_rng(12)
     compiled = cached_robot("panda")
     monkeypatch.setenv("OPTARM_JIT", "0")
     interpreted = optarm.load_robot("panda")
     tasks = _tasks(compiled, "pose", random_q(compiled, rng, 12))
-    same = 0
+    same = first = 0
     for k, task in enumerate(tasks):
         a = _quiet_solve(interpreted, task, compiled.mid_limits, method="qp", seed=k)
         monkeypatch.delenv("OPTARM_JIT")
         b = _quiet_solve(compiled, task, compiled.mid_limits, method="qp", seed=k)
         monkeypatch.setenv("OPTARM_JIT", "0")
         assert a.converged and b.converged
-        same += a.restarts == b.restarts and np.abs(a.q - b.q).max() < 1e-8
-    assert same >= 10  # the box QPs differ in rounding only; a rare iterate may branch off
+        if a.restarts == b.restarts == 0:
+            first += 1
+            same += np.abs(a.q - b.q).max() < 1e-8
+    assert first >= 6 and same >= first - 1   # (the QPs differ in rounding only)
 
 
 def test_the_two_stages_of_a_secondary_task_agree_in_c_and_in_python(monkeypatch):
-    """`restarts.polished` (Python) and ``attempt_any`` (C): the same stages, seeds, results."""
+    """The reference's two stages and the C's ``attempt_any``: the same results."""
     rng = np.random.default_rng(13)
     compiled = cached_robot("panda")
     monkeypatch.setenv("OPTARM_JIT", "0")
@@ -228,7 +262,7 @@ def test_the_two_stages_of_a_secondary_task_agree_in_c_and_in_python(monkeypatch
         b = _quiet_solve(compiled, tasks, rest, method="qp", seed=k, error_tol=1e-7)
         monkeypatch.setenv("OPTARM_JIT", "0")
         assert a.converged and b.converged
-        same += (a.restarts, a.iterations) == (b.restarts, b.iterations) and np.abs(
+        same += a.restarts == b.restarts == 0 and a.iterations == b.iterations and np.abs(
             a.q - b.q).max() < 1e-8
     assert same >= 8  # the box QPs differ in rounding only; a rare iterate may branch off
 
@@ -236,7 +270,7 @@ def test_the_two_stages_of_a_secondary_task_agree_in_c_and_in_python(monkeypatch
 def test_bad_inputs_in_c_give_a_status_and_leave_q_out_alone(tmp_path):
     robot = cached_robot("ur5")
     _, lib = _export(robot, tmp_path, prefix="bad")
-    Options = native.options_type(robot.nq)
+    Options = IK_OPTIONS.ctypes("Options", {"nq": robot.nq})
     make = lib.bad_ik_default_options
     make.restype = Options
     solve = lib.bad_ik_pose
@@ -342,3 +376,23 @@ def test_the_python_call_compiled_with_a_solver_builds_under_werror(tmp_path):
                         f"-I{sysconfig.get_paths()['include']}", f"-I{np.get_include()}",
                         f"-I{folder}", "-c", str(source), "-o", str(tmp_path / "check.o")],
                        check=True)
+
+
+def test_one_structure_is_built_once_across_processes(tmp_path, monkeypatch):
+    """New targets, weights and tolerances in a new process use the library built before: no
+    number of theirs is in the generated text, which keys the cache."""
+    from optarm.compile import store
+
+    monkeypatch.setenv("OPTARM_CACHE_DIR", str(tmp_path))
+    code = ("import sys, numpy as np, optarm\nfrom optarm import ik\nfrom optarm.compile import "
+            "store\nstore.SLOW_BUILD = 0.0\nk = float(sys.argv[1])\n"
+            "r = optarm.load_robot('ur4')\n"
+            "task = ik.Position([0.3, 0.1 * k, 0.4], weight=1 + k, tolerance=1e-4 * k)\n"
+            "print(ik.solve(r, task, np.zeros(4), method='qp').status)\n")
+    for k in (1, 2, 3):
+        proc = subprocess.run([sys.executable, "-c", code, str(k)], capture_output=True,
+                              text=True, check=True)
+        built = [line for line in proc.stderr.splitlines() if "compiling the IK solver" in line]
+        assert len(built) == (k == 1), proc.stderr
+    solvers = [e for e in store.entries() if e["entry"].startswith("ik_")]
+    assert len(solvers) == 1, [e["entry"] for e in solvers]

@@ -10,12 +10,9 @@ from conftest import cached_robot
 
 import optarm
 from optarm import ik
-from optarm.ik.options import IKOptions
+from optarm.ik.options import QP_RESTARTS, GaussNewtonOptions, IKOptions, NLPOptions, QPOptions
 from optarm.ik.result import IKResult
 from optarm.ik.solvers import METHODS, Method, register
-from optarm.ik.solvers.gauss_newton import GaussNewtonOptions
-from optarm.ik.solvers.nlp import NLPOptions
-from optarm.ik.solvers.qp import QP_RESTARTS, QPOptions
 
 TARGET = [-0.5, -0.2, 0.5, np.pi / 3]
 Q0 = np.array([np.pi, -np.pi / 8, -np.pi / 6, 0.0])

@@ -280,12 +280,13 @@ def _every_built_in_task(robot):
 
 
 def test_built_in_tasks_set_only_their_declared_attributes():
-    from optarm.ik.tasks.base import _NUMBERS, _STRUCTURE  # the registry under test
+    from optarm.ik.tasks.base import _STRUCTURE  # the registry under test
+    from optarm.ik.tasks.numbers import NUMBERS
 
     for task in _every_built_in_task(cached_robot("ur5")):
-        undeclared = set(vars(task)) - set(_STRUCTURE[type(task)]) - _NUMBERS
+        undeclared = set(vars(task)) - set(_STRUCTURE[type(task)]) - NUMBERS
         assert not undeclared, (type(task).__name__, undeclared)
-        assert _NUMBERS <= set(vars(task))   # (the fingerprint counts on every one of them)
+        assert NUMBERS <= set(vars(task))   # (the fingerprint counts on every one of them)
 
 
 def test_an_attribute_set_on_a_task_from_outside_is_part_of_its_structure():

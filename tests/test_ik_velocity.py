@@ -332,8 +332,16 @@ def test_bad_inputs_are_named_errors():
     with pytest.raises(optarm.InputError, match="secondary"):
         ik.VelocityController(robot, [task, ik.Posture(robot.mid_limits, secondary=True)],
                               1e-3)
+    with pytest.raises(optarm.InputError, match="rotation"):   # checked at once
+        task.target = np.diag([2.0, 1.0, 1.0, 1.0]).tolist()
+    task.target = np.diag([2.0, 1.0, 1.0, 1.0])   # held: written in place, checked by the tick
     with pytest.raises(optarm.InputError, match="rotation"):
-        task.target = np.diag([2.0, 1.0, 1.0, 1.0])
+        controller.step(robot.mid_limits)
+    with pytest.raises(optarm.InputError, match=r"must have shape \(4, 4\)"):
+        task.target = np.eye(3)
+    with pytest.raises(optarm.InputError, match="'frame' of Pose"):
+        task.frame = "wrist_2_link"   # structure, fixed once held
+    task.target = robot.fk(robot.mid_limits)
     with pytest.raises(optarm.InputError, match="targets"):
         ik.servo(controller, robot.mid_limits, 0.01, targets=lambda t: [1, 2, 3])
     with pytest.raises(optarm.InputError, match="must return a list of one target per task"):

@@ -21,7 +21,7 @@ PACKAGE = ROOT / "optarm"
 # Layers from the bottom; a module may import modules of its own unit (its top-level module
 # or subpackage) or of a strictly lower layer.
 LAYERS = [
-    ["optarm.errors"],
+    ["optarm.errors", "optarm.status"],
     ["optarm._validate"],
     ["optarm.rotations"],
     ["optarm.symbolic"],
@@ -325,7 +325,7 @@ def test_the_wheel_finds_every_subpackage_and_data_file():
         "list packages with [tool.setuptools.packages.find], not by hand"
     assert config["packages"]["find"]["include"] == ["optarm*"]
     data = config["package-data"]["optarm"]
-    assert "py.typed" in data and "urdf/*.urdf" in data and "ik/solvers/c/*.in" in data
+    assert "py.typed" in data and "urdf/*.urdf" in data and "compile/c/*.in" in data
     files = [p.relative_to(PACKAGE).as_posix() for p in PACKAGE.rglob("*")
              if p.is_file() and p.suffix not in (".py", ".pyc") and "__pycache__" not in p.parts]
     missing = [f for f in files if not any(fnmatch.fnmatch(f, glob) for glob in data)]

@@ -40,6 +40,7 @@ derivatives, it compiles, and C exports take the obstacles as an input.
 from __future__ import annotations
 
 import copy
+import hashlib
 import os
 import xml.etree.ElementTree as ET
 from collections.abc import Iterable, Sequence
@@ -54,6 +55,7 @@ from optarm._validate import as_float, as_int, as_vector
 from optarm.collision.geometry import body_names, fit_capsule, link_points
 from optarm.collision.shapes import SIZES, Capsule, Obstacle, Sphere, checked_obstacles
 from optarm.compile import fast_checked, fast_evaluator, with_finite_flag
+from optarm.compile.constants import CLEARANCE_TOL
 from optarm.compile.native import fast_call
 from optarm.errors import FrameNotFound, InputError
 from optarm.robot import as_robot
@@ -142,6 +144,9 @@ class CollisionModel:
                                          ["d", "J"]).expand()
         self._call = self._jacobian_evaluator = None
         self.parameters = self.parameters_of(self.obstacles)
+        self.digest = hashlib.sha256(self.function.serialize().encode()).hexdigest()[:16]
+        """A digest of the distance function: what keys everything compiled with the model
+        (shared by its `with_obstacles` moves, whose numbers are parameters)."""
 
     # -- construction -------------------------------------------------------------------------
 
@@ -268,6 +273,11 @@ class CollisionModel:
         ev.inputs[1][:] = self.parameters
         ev.evaluate()
         return ev.outputs[0].copy(), ev.outputs[1].copy()
+
+    def is_clear(self, q: ArrayLike, min_distance: float) -> bool:
+        """Whether every distance at q is >= min_distance − `CLEARANCE_TOL` (a solver's test)."""
+        distances = self.distances(q)
+        return bool(distances.size == 0 or distances.min() >= min_distance - CLEARANCE_TOL)
 
     def with_obstacles(self, obstacles: Sequence[Obstacle]) -> CollisionModel:
         """The same model with other obstacles of the same kinds, in the same order.

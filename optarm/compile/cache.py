@@ -240,8 +240,8 @@ def _under_policy(function: ca.Function, compiled: bool, robot: str | None):
         return function, None
     if not in_background([function]):
         return jit(function, robot), None
-    return function, submit(("jit", id(function)), function.name(),
-                            lambda: jit(function, robot))
+    return function, submit(("jit", function.name(), cache_key(function.serialize())),
+                            function.name(), lambda: jit(function, robot))
 
 
 def jit(function: ca.Function, robot: str | None = None) -> ca.Function:
@@ -283,7 +283,8 @@ def jit(function: ca.Function, robot: str | None = None) -> ca.Function:
 def cached_library(functions: list[ca.Function], name: str, source: str = "",
                    header: str = "", flags: tuple[str, ...] = FLAGS,
                    label: str | None = None,
-                   companions: tuple[tuple[str, str], ...] = ()) -> Path:
+                   companions: tuple[tuple[str, str], ...] = (),
+                   replaces: bool = False) -> Path:
     """The shared library of `functions` and extra C `source`, built once and cached on disk.
 
     Keyed like `jit` (the serialized functions, the extra source and `companions` (see
@@ -299,6 +300,8 @@ def cached_library(functions: list[ca.Function], name: str, source: str = "",
         flags: the compiler's flags.
         label: the library's name in the manifest and the notice (default `name`).
         companions: more C files, (file name, text), compiled into the library.
+        replaces: `name` names one structure (a digest of it): its older entries are
+            replaced (`optarm.compile.store.entry`).
 
     Returns:
         The path of the cached ``name.so`` (in its entry of `cache_dir()`).
@@ -307,8 +310,8 @@ def cached_library(functions: list[ca.Function], name: str, source: str = "",
         CompilerError: no compiler, or the compilation failed.
     """
     key = _library_key(functions, source, header, flags, companions)
-    library, _ = stored_library(functions, name, store.entry(name, key), source, header, flags,
-                                label, companions)
+    library, _ = stored_library(functions, name, store.entry(name, key, replaces), source,
+                                header, flags, label, companions)
     return library
 
 

@@ -251,7 +251,8 @@ def fast_call(function: ca.Function, checked: Callable, install: Callable[[Calla
         if build is None:
             calls += 1
             if calls >= start_at:
-                build = submit(("extension", id(function)), f"{function.name()} (Python call)",
+                build = submit(("extension", *_location(function)[:2]),
+                               f"{function.name()} (Python call)",
                                lambda: extension(function, robot))
         elif build.done():
             ready = with_native(build.result(), checked, function.n_in())

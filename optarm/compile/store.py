@@ -32,7 +32,7 @@ from pathlib import Path
 
 from optarm.errors import CacheWarning, CompilerError
 
-__all__ = ["root", "entry", "ensure", "verified", "record", "entries", "clear", "MANIFEST",
+__all__ = ["root", "entry", "KEEP", "ensure", "verified", "record", "entries", "clear", "MANIFEST",
            "SLOW_BUILD", "private_directory", "remove", "loads", "invalidate", "digest",
            "is_entry"]
 
@@ -85,14 +85,45 @@ def root() -> Path:
     return _root(str(_configured()))
 
 
-def entry(name: str, key: str) -> Path:
+KEEP = 2
+"""Entries of one structure kept at most (`entry` with ``replaces=True``): its newest ones."""
+_SETTLED = 120.0
+"""An entry this old [s] is no longer being built, and may be replaced."""
+
+
+def entry(name: str, key: str, replaces: bool = False) -> Path:
     """The directory of one library (created 0700).
 
     What stands at its place and is not a directory of the user's (a symlink, a file, another
     user's directory) is removed first: the store never follows a link or writes elsewhere.
+
+    Args:
+        name: the library's name.
+        key: its content key (`optarm.compile.cache.cache_key`).
+        replaces: the name is that of one structure (it carries the structure's digest, as an
+            IK solver's or a tick's does): its other entries are the same program built from
+            another text (another compiler, CasADi or template), and only the `KEEP` newest
+            stay, so that the store never piles up entries of one structure.
     """
-    directory = root() / f"{name}_{key}"
-    return private_directory(directory)
+    directory = private_directory(root() / f"{name}_{key}")
+    if replaces:
+        _replace_older(name, directory)
+    return directory
+
+
+def _replace_older(name: str, newest: Path) -> None:
+    pattern = re.compile(re.escape(name) + r"_[0-9a-f]{20}")
+    try:
+        others = [d for d in root().iterdir() if d != newest and pattern.fullmatch(d.name)
+                  and is_entry(d)]
+        others.sort(key=lambda d: d.stat().st_mtime, reverse=True)
+    except OSError:
+        return
+    now = time.time()
+    for directory in others[KEEP - 1:]:
+        with contextlib.suppress(OSError):
+            if now - directory.stat().st_mtime > _SETTLED:
+                remove(directory)
 
 
 def private_directory(directory: Path) -> Path:

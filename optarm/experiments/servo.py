@@ -29,12 +29,13 @@ from pathlib import Path
 import numpy as np
 
 from optarm import ik, plots, viz
+from optarm.compile.constants import COLLISION_GAIN
 from optarm.errors import ProblemError
 from optarm.experiments.ik import COLLISION_KEYS, collision_options, draw_task
 from optarm.experiments.schema import Kind, Outcome, Problem
 from optarm.experiments.tasks import TASK_KEYS, problem_tasks
-from optarm.ik.velocity.native import COLLISION_GAIN
 from optarm.robot import Robot
+from optarm.status import Status
 
 __all__ = ["KIND", "controller_of", "run", "CONTROLLER_KEYS"]
 
@@ -98,7 +99,7 @@ def run(problem: Problem):
                "final_error": log.final_error, "limit_violation": violation,
                "speed_ratio": float(np.max(speed)) if speed.size else 0.0,
                "acceleration": float(np.max(acceleration)) if acceleration.size else 0.0,
-               "clamped_ticks": log.statuses().get("clamped", 0), "run_time": log.run_time,
+               "clamped_ticks": log.statuses().get(Status.CLAMPED, 0), "run_time": log.run_time,
                "q": log.q[-1].tolist()}
     if ctrl.collision is not None:
         step = max(1, len(log.q) // 2000)   # (the clearance on at most ~2000 states)

@@ -8,6 +8,7 @@ import numpy as np
 
 from optarm import plots, simulate, viz
 from optarm.experiments.schema import Kind, Outcome, Problem
+from optarm.status import Status
 
 EXPECT_KEYS = ("max_energy_drift", "min_energy_drift", "min_energy_loss", "max_energy_loss",
                "max_final_speed", "min_final_speed", "max_penetration", "min_penetration",
@@ -35,7 +36,7 @@ def run(problem: Problem):
         lower, upper = np.asarray(end_stops.lower), np.asarray(end_stops.upper)
         penetration = float(np.max(np.maximum(log.q - upper, 0) + np.maximum(lower - log.q, 0)))
     summary = {
-        "method": "euler", "status": "simulated" if log.status == "ok" else log.status,
+        "method": "euler", "status": "simulated" if log.status == Status.OK else log.status,
         "iterations": len(log.t) - 1,
         "energy_drift": float(np.abs(log.energy - log.energy[0]).max()),
         "energy_loss": float(log.energy[0] - log.energy[-1]),

@@ -9,14 +9,23 @@
 `tasks` defines what to reach (one module per family, and the `Task` base to write your own),
 `problem` lowers tasks and constraints onto the symbolic model (shared by every method),
 `layout` names its parameter vector, `kernels` are the CasADi functions the solvers evaluate,
-`options` the validated options, `limits` and `restarts` what the constrained methods share,
-`solvers` one module per method and the registry, `api` the `solve` entry points.
+`options` the options (each declared once), `limits` the joint limits the constrained methods
+keep, `solvers` one module per method and the registry, `solver` the `Solver` you hold, `api`
+the one-shot `solve` entry points.
 """
 
 from optarm.ik.api import solve, solve_batch, wrap_joints
+from optarm.ik.options import (
+    RESTARTS,
+    ConstrainedOptions,
+    GaussNewtonOptions,
+    IKOptions,
+    NLPOptions,
+    QPOptions,
+)
 from optarm.ik.problem import CONSTRAINT_TOLERANCE, Problem
-from optarm.ik.restarts import RESTARTS
 from optarm.ik.result import STATUSES, BatchResult, IKResult, IKWarning
+from optarm.ik.solver import Solver
 from optarm.ik.solvers import METHODS
 from optarm.ik.tasks import (
     Axis,
@@ -42,7 +51,9 @@ from optarm.ik.velocity import (
     velocity,
 )
 
-__all__ = ["solve", "solve_batch", "BatchResult", "METHODS", "Task", "SymbolicRobot",
+__all__ = ["solve", "solve_batch", "Solver", "IKOptions", "ConstrainedOptions",
+           "GaussNewtonOptions", "QPOptions", "NLPOptions", "BatchResult", "METHODS", "Task",
+           "SymbolicRobot",
            "Position", "Orientation", "Pose", "PositionRoll", "RelativePose", "Axis", "LookAt",
            "Com", "Posture", "JointCentering", "Problem", "IKResult", "IKWarning", "STATUSES",
            "wrap_joints", "RESTARTS", "CONSTRAINT_TOLERANCE", "VelocityController", "Limits",

@@ -17,6 +17,7 @@ from typing import TYPE_CHECKING
 
 import casadi as ca
 
+from optarm.compile import Evaluator, fast_evaluator
 from optarm.ik.problem import Lowered
 from optarm.robot import built_once
 from optarm.symbolic import cholesky_solve, gram
@@ -25,7 +26,8 @@ if TYPE_CHECKING:
     from optarm.robot import Robot
 
 __all__ = ["Symbols", "symbols", "eval_function", "cost_function", "step_function",
-           "EVAL_INPUTS", "COST_INPUTS"]
+           "gauss_newton_steps", "cost_evaluator", "EVAL_INPUTS", "COST_INPUTS",
+           "GAUSS_NEWTON_STEPS"]
 
 EVAL_INPUTS = ("x", "p", "q_posture", "weight", "damping", "lb", "ub", "error_damping")
 """The inputs of `eval_function` (x, the posture and the bounds over the active joints)."""
@@ -88,6 +90,19 @@ def cost_function(robot: Robot, lowered: Lowered) -> ca.Function:
 
 
 @built_once(key=lambda robot, lowered: lowered.digest)
+def cost_evaluator(robot: Robot, lowered: Lowered) -> Evaluator:
+    """An evaluator of `cost_function` without a posture (postures are tasks).
+
+    Set ``x`` and ``p``, evaluate, read ``cost``, ``error``, ``violation``, ``infeasibility``,
+    ``rows``.
+    """
+    evaluator = fast_evaluator(cost_function(robot, lowered))
+    evaluator.input["q_posture"][...] = 0.0
+    evaluator.input["weight"][...] = 0.0
+    return evaluator
+
+
+@built_once(key=lambda robot, lowered: lowered.digest)
 def eval_function(robot: Robot, lowered: Lowered) -> ca.Function:
     """One sequential-QP iteration's data at x, as a CasADi function.
 
@@ -143,3 +158,37 @@ def step_function(robot: Robot, lowered: Lowered) -> ca.Function:
     return ca.Function(_name("step", lowered), s.inputs(names),
                        [lowered.error, ca.densify(s.gradient), ca.densify(step), s.cost],
                        list(names), ["error", "gradient", "step", "cost"])
+
+
+GAUSS_NEWTON_STEPS = 4
+"""Gauss-Newton iterations in one `gauss_newton_steps` kernel (a Cartesian line's samples)."""
+
+
+@built_once(key=lambda robot, lowered, steps=GAUSS_NEWTON_STEPS: (lowered.digest, steps))
+def gauss_newton_steps(robot: Robot, lowered: Lowered,
+                       steps: int = GAUSS_NEWTON_STEPS) -> ca.Function:
+    """`steps` constant-step Gauss-Newton iterations as one CasADi function.
+
+    Inputs ``x, p, q_posture, weight, damping, tol, budget``; the iteration stops (and x
+    freezes) once ‖J̄ᵀē‖ < tol or `budget` steps were taken. Outputs ``x_next`` (the last
+    iterate), ``taken`` (steps taken), and ``error`` and ``gradient`` norms at each of the
+    `steps` iterates visited. Mapped over the samples of a Cartesian line
+    (`optarm.trajectory.cartesian`), it is that line's position-level IK in one call.
+    """
+    step = step_function(robot, lowered)
+    args = {step.name_in(i): ca.SX.sym(step.name_in(i), step.sparsity_in(i))
+            for i in range(step.n_in())}
+    tol, budget = ca.SX.sym("tol"), ca.SX.sym("budget")
+    x, taken, active = args["x"], ca.SX(0), ca.SX(1)
+    errors, gradients = [], []
+    for _ in range(steps):
+        out = step.call({**args, "x": x})
+        gnorm = ca.norm_2(out["gradient"])
+        errors.append(out["error"])
+        gradients.append(gnorm)
+        active = active * (gnorm >= tol) * (taken < budget)
+        x = x + active * out["step"]
+        taken = taken + active
+    return ca.Function(f"{step.name()}_chunk{steps}", [*args.values(), tol, budget],
+                       [x, taken, ca.vertcat(*errors), ca.vertcat(*gradients)],
+                       [*args, "tol", "budget"], ["x_next", "taken", "error", "gradient"])

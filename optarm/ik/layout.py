@@ -8,12 +8,15 @@ the vector (`Layout.c_pack`) and checks it (`Layout.c_check`), all generated fro
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import weakref
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
+from optarm.compile.tables import c_literal
 from optarm.errors import InputError
+from optarm.ik.tasks import Binding
 
 __all__ = ["Field", "Layout", "CHECKS", "c_literal"]
 
@@ -84,6 +87,27 @@ class Layout:
         f = self.field(name)
         vector[f.offset:f.offset + f.size] = np.asarray(value, dtype=float).ravel(order="F")
 
+    def bindings(self, vector: np.ndarray, owner: weakref.ref) -> Iterator[Binding]:
+        """Each item's `Binding` into `vector` (writable views of its slices), items in order.
+
+        Args:
+            vector: (size,) the parameter buffer of a program.
+            owner: a weak reference to its holder.
+        """
+        roles: dict[int, dict[str, Field]] = {}
+        for f in self.fields:
+            roles.setdefault(f.item, {})[f.role] = f
+
+        def view(f: Field) -> np.ndarray:
+            return vector[f.offset:f.offset + f.size]
+
+        for item in sorted(roles):
+            fields = roles[item]
+            target = fields["target"]
+            weight = fields.get("weight")
+            yield Binding(owner, view(target).reshape(target.shape, order="F"),
+                          None if weight is None else view(weight), view(fields["tolerance"]))
+
     # -- C ------------------------------------------------------------------------------------
 
     def c_struct(self, type_name: str) -> str:
@@ -128,12 +152,3 @@ class Layout:
         """A Markdown list of the fields (for the generated README)."""
         return "\n".join(f"- `{f.name}` ({f.size}: {f.doc}; {CHECKS[f.check]})"
                          for f in self.fields)
-
-
-def c_literal(x: float) -> str:
-    """A number as a C literal (±HUGE_VAL for ±inf)."""
-    if x == np.inf:
-        return "HUGE_VAL"
-    if x == -np.inf:
-        return "-HUGE_VAL"
-    return repr(float(x))

@@ -9,6 +9,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import ArrayLike
 
+from optarm.compile.constants import PERIODIC_SLACK
 from optarm.errors import InputError
 from optarm.ik.result import IKWarning
 
@@ -58,8 +59,6 @@ def resolve_limits(robot: Robot, limits: tuple[ArrayLike, ArrayLike] | None,
     return lower, upper
 
 
-PERIODIC_SLACK = 1e-6
-"""A revolute joint whose range spans at least 2π − this is periodic (see `Box`)."""
 
 
 @dataclass(frozen=True)

@@ -22,6 +22,7 @@ import casadi as ca
 import numpy as np
 
 from optarm.compile import c_name
+from optarm.compile.constants import CONSTRAINT_TOLERANCE
 from optarm.errors import InputError, OptarmError
 from optarm.ik.layout import Field, Layout
 from optarm.ik.lowered import Item, Lowered, Part
@@ -34,8 +35,6 @@ if TYPE_CHECKING:
 
 __all__ = ["Problem", "Lowered", "Item", "lower", "as_problem", "CONSTRAINT_TOLERANCE"]
 
-CONSTRAINT_TOLERANCE = 1e-9
-"""How far beyond its tolerance a converged result may leave a constraint row."""
 
 _TINY = 1e-24   # keeps |e| / |e| defined at e = 0 in a residual vector's dead zone
 
@@ -208,7 +207,8 @@ def _built(model, everything: list[Task], names: list[str], n_tasks: int):
         tolerance = ca.SX.sym(f"{name}_tolerance", rows)
         built.append((task, hard, weight, tolerance, e, J, v))
         parts = [(name, target, "target", _CHECK_OF.get(type(task), "finite"), shape,
-                  f"the target of {task!r}")]
+                  f"the target of the {type(task).__name__} task {name}")]   # no numbers:
+        # the text of generated code is a cache key (new numbers never rebuild anything)
         if not hard:
             parts.append((f"{name}_weight", weight, "weight", "weight", (rows,),
                           "weight per error row"))

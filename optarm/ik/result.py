@@ -7,21 +7,44 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["IKResult", "BatchResult", "IKWarning", "STATUSES"]
+from optarm.compile.tables import StatusRow, StatusTable
+from optarm.status import Status
 
-STATUSES = {
-    "converged": "the gradient vanished and the task error is within error_tol",
-    "local_minimum": "the gradient vanished but the task error is above error_tol "
-                     "(target out of reach, or a posture weight that pulls away)",
-    "max_iter": "max_iter iterations without meeting the stopping test",
-    "line_search_failed": "no step along the search direction decreased the error",
-    "diverged": "the iterate became non-finite",
-    "solver_failed": "the underlying NLP or QP solver reported a failure",
-    "in_collision": "the best q found is closer than min_distance to a collision (with a "
-                    "collision model: no collision-free solution found from these guesses)",
-    "infeasible": "no q found that keeps every constraint within its tolerance (from these "
-                  "guesses; the constraints may contradict each other or the limits)",
-}
+__all__ = ["IKResult", "BatchResult", "IKWarning", "STATUSES", "IK_STATUSES"]
+
+_TUNE = "try more max_iter, a larger damping, line_search=True or another q_init"
+
+IK_STATUSES = StatusTable([
+    StatusRow(Status.CONVERGED, 0, "SOLVED", "the gradient vanished (or the iterations ran "
+              "out) with the task error within error_tol: q solves it"),
+    StatusRow(Status.LOCAL_MINIMUM, 1, "LOCAL_MINIMUM", "the gradient vanished but the task "
+              "error is above error_tol (target out of reach, or a posture weight that pulls "
+              "away)", "the target may be out of reach; check it, or lower the posture weight"),
+    StatusRow(Status.MAX_ITER, 2, "MAX_ITER", "max_iter iterations (or the time budget) used "
+              "up without meeting the stopping test", _TUNE),
+    StatusRow(Status.LINE_SEARCH_FAILED, 3, "LINE_SEARCH_FAILED", "no step along the search "
+              "direction decreased the error", "try another q_init or a larger damping"),
+    StatusRow(Status.DIVERGED, 4, "DIVERGED", "the iterate became non-finite",
+              "try line_search=True or a larger damping"),
+    StatusRow(Status.SOLVER_FAILED, 5, "SOLVER_FAILED", "the underlying NLP or QP solver "
+              "reported a failure (a non-finite step)", _TUNE),
+    StatusRow(Status.IN_COLLISION, 6, "IN_COLLISION", "the best q found is closer than "
+              "min_distance to a collision (no collision-free solution found from these "
+              "guesses)", "try more restarts, a smaller min_distance or another q_init"),
+    StatusRow(Status.INFEASIBLE, 7, "INFEASIBLE", "no q found that keeps every constraint "
+              "within its tolerance (from these guesses; the constraints may contradict each "
+              "other or the limits)", "check that the constraints can hold together within the "
+              "limits, or try more restarts"),
+    StatusRow(Status.BAD_INPUT, -1, "BAD_INPUT", "refused: a NaN/inf target or guess, a pose "
+              "that is no rotation, a negative weight or tolerance, a bad count (q_out "
+              "untouched)"),
+    StatusRow(Status.BAD_OPTIONS, -2, "BAD_OPTIONS", "refused: lower > upper, NaN limits, a "
+              "negative budget, an unknown method, ... (q_out untouched)"),
+])
+"""The statuses of an IK solve (the compiled solvers' enum ``<prefix>_ik_status`` too)."""
+
+STATUSES = {row.status: row.meaning for row in IK_STATUSES if row.code >= 0}
+"""What each status of an `IKResult` means."""
 
 
 class IKWarning(UserWarning):
@@ -35,7 +58,7 @@ class IKResult:
     Attributes:
         q: (nq,) final joint positions [rad, m] (wrapped when asked).
         converged: True when the status is "converged".
-        status: one of `STATUSES`.
+        status: a `optarm.status.Status` of `STATUSES` (a str, equal to its name).
         iterations: steps taken (all restarts included for constrained solvers).
         error: final task-error norm ‖e‖.
         errors: (iterations + 1,) task-error norm at each iterate (the lab's plot data).
@@ -49,7 +72,7 @@ class IKResult:
 
     q: np.ndarray
     converged: bool
-    status: str
+    status: Status
     iterations: int
     error: float
     errors: np.ndarray = field(repr=False)
@@ -61,15 +84,13 @@ class IKResult:
     problem: Any = field(default=None, repr=False)
 
     @classmethod
-    def of(cls, q: np.ndarray, status: str, iterations: int, error: float, errors: np.ndarray,
-           gradients: np.ndarray, solve_time: float, method: str, restarts: int,
-           rows: np.ndarray | None, problem: Any) -> IKResult:
-        """A result, built without the frozen dataclass's per-field checks (hot paths)."""
+    def of(cls, **values: Any) -> IKResult:
+        """A result by keyword, without the frozen dataclass's per-field checks (hot paths).
+
+        `converged` follows from the status.
+        """
         result = object.__new__(cls)
-        result.__dict__.update(q=q, converged=status == "converged", status=status,
-                               iterations=iterations, error=error, errors=errors,
-                               gradients=gradients, solve_time=solve_time, method=method,
-                               restarts=restarts, rows=rows, problem=problem)
+        result.__dict__.update(values, converged=values["status"] == Status.CONVERGED)
         return result
 
     @property

@@ -31,8 +31,8 @@ from optarm._validate import as_float, as_vector, sample_count
 from optarm.compile import Evaluator, fast_evaluator
 from optarm.errors import InputError
 from optarm.ik import IKWarning, Pose, Position, PositionRoll, Task, solve
+from optarm.ik.kernels import GAUSS_NEWTON_STEPS, gauss_newton_steps
 from optarm.ik.problem import lower
-from optarm.ik.solvers.gauss_newton import STEPS_PER_CALL, chunk_function
 from optarm.ik.tasks import symbolic_robot
 from optarm.robot import Robot, as_robot, built_once
 from optarm.rotations import rpy_from_matrix
@@ -117,7 +117,7 @@ def _task_targets(kind: str, positions: np.ndarray, T_start: np.ndarray) -> np.n
 
 @built_once(key=lambda robot, task, n_samples: (task.fingerprint(), n_samples))
 def _position_evaluator(robot: Robot, task: Task, n_samples: int) -> Evaluator:
-    chunk = chunk_function(robot, lower(robot, (task,), ()))
+    chunk = gauss_newton_steps(robot, lower(robot, (task,), ()))
     return fast_evaluator(chunk.mapaccum(f"{chunk.name()}_track_{n_samples}", n_samples))
 
 
@@ -132,7 +132,7 @@ def _position_level(robot: Robot, task: Task, targets: np.ndarray, q0: np.ndarra
     ev.input["p"][...] = np.column_stack([targets, np.ones((len(targets), rows)),
                                           np.zeros((len(targets), rows))]).T
     for name, value in (("q_posture", q0[active]), ("weight", 0.0), ("damping", 1e-8),
-                        ("tol", tol), ("budget", STEPS_PER_CALL)):
+                        ("tol", tol), ("budget", GAUSS_NEWTON_STEPS)):
         ev.input[name][...] = np.reshape(value, (-1, 1)) if np.ndim(value) else value
     ev.evaluate()
     q = np.tile(q0, (len(targets), 1))

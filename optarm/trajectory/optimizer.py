@@ -21,6 +21,7 @@ from optarm.errors import InputError, SolveWarning
 from optarm.ik import Task
 from optarm.ik.problem import lower
 from optarm.robot import as_robot
+from optarm.status import Status
 from optarm.trajectory.guess import bounds, cold_guess, goal_guess, shifted, weights_of
 from optarm.trajectory.limits import trajectory_limits
 from optarm.trajectory.outcome import run
@@ -216,7 +217,7 @@ class Optimizer:
         if self.solver == "fatrop" and self.fallback and goal_rows > self.robot.nq:
             # fatrop refuses a last stage with more equalities than its tangent states (a
             # pose goal on a 4-joint arm): IPOPT, by design
-            attempts.append(("fatrop", "not_applicable", 0, 0.0))
+            attempts.append(("fatrop", Status.NOT_APPLICABLE, 0, 0.0))
             order = ["ipopt"]
         for name in order:
             options = self.options
@@ -226,14 +227,15 @@ class Optimizer:
                 call.update(lam_x0=lam_x, lam_g0=lam_g)
             outcome = run(tr.solver(name, options), name, call)
             attempts.append((name, outcome.status, outcome.iterations, outcome.time))
-            if outcome.status == "converged":
+            if outcome.status == Status.CONVERGED:
                 break
         return attempts, outcome
 
     def _result(self, tr, outcome, attempts, blocked, w0, duration, where) -> Trajectory:
         layout, robot = tr.layout, self.robot
         if outcome is None:
-            w, status, iterations, value, solver = w0, "infeasible", 0, float("nan"), self.solver
+            w, status, iterations, value = w0, Status.INFEASIBLE, 0, float("nan")
+            solver = self.solver
         else:
             w, status, iterations, value = outcome.w, outcome.status, outcome.iterations, \
                 outcome.cost

@@ -12,23 +12,26 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from optarm.status import Status
+
 __all__ = ["Outcome", "run", "status_of", "violation", "CONSTRAINT_TOL"]
 
 CONSTRAINT_TOL = 1e-6
 """The largest constraint violation of a converged result (relative above 1)."""
 
-_IPOPT = {"Solve_Succeeded": "converged", "Solved_To_Acceptable_Level": "converged",
-          "Infeasible_Problem_Detected": "infeasible",
-          "Maximum_Iterations_Exceeded": "max_iter", "Maximum_CpuTime_Exceeded": "max_iter",
-          "Maximum_WallTime_Exceeded": "max_iter"}
-_FATROP = {0: "converged", 1: "max_iter"}
+_IPOPT = {"Solve_Succeeded": Status.CONVERGED, "Solved_To_Acceptable_Level": Status.CONVERGED,
+          "Infeasible_Problem_Detected": Status.INFEASIBLE,
+          "Maximum_Iterations_Exceeded": Status.MAX_ITER,
+          "Maximum_CpuTime_Exceeded": Status.MAX_ITER,
+          "Maximum_WallTime_Exceeded": Status.MAX_ITER}
+_FATROP = {0: Status.CONVERGED, 1: Status.MAX_ITER}
 
 
 @dataclass
 class Outcome:
     """One solver call: status, primal point, multipliers, cost, time [s], iterations."""
 
-    status: str
+    status: Status
     w: np.ndarray
     lam_x: np.ndarray | None
     lam_g: np.ndarray | None
@@ -37,7 +40,7 @@ class Outcome:
     iterations: int
 
 
-def status_of(solver: str, stats: dict) -> str:
+def status_of(solver: str, stats: dict) -> Status:
     """"converged", "infeasible", "max_iter" or "solver_failed" from a solver's stats.
 
     Args:
@@ -48,9 +51,9 @@ def status_of(solver: str, stats: dict) -> str:
         The status its return status maps to (anything unknown: "solver_failed").
     """
     table = _FATROP if solver == "fatrop" else _IPOPT
-    status = table.get(stats.get("return_status"), "solver_failed")
-    if status == "converged" and not stats.get("success", False):
-        return "solver_failed"
+    status = table.get(stats.get("return_status"), Status.SOLVER_FAILED)
+    if status == Status.CONVERGED and not stats.get("success", False):
+        return Status.SOLVER_FAILED
     return status
 
 
@@ -82,15 +85,15 @@ def run(nlpsol, solver: str, arguments: dict[str, np.ndarray]) -> Outcome:
     try:
         out = nlpsol(**arguments)
     except RuntimeError:
-        return Outcome("solver_error", np.asarray(arguments["x0"], dtype=float).ravel(), None,
+        return Outcome(Status.SOLVER_ERROR, np.asarray(arguments["x0"], dtype=float).ravel(), None,
                        None, float("nan"), time.perf_counter() - start, 0)
     elapsed = time.perf_counter() - start
     stats = nlpsol.stats()
     status = status_of(solver, stats)
     w, g = np.asarray(out["x"]).ravel(), np.asarray(out["g"]).ravel()
-    if status == "converged" and max(violation(w, arguments["lbx"], arguments["ubx"]),
+    if status == Status.CONVERGED and max(violation(w, arguments["lbx"], arguments["ubx"]),
                                      violation(g, arguments["lbg"], arguments["ubg"])) \
             > CONSTRAINT_TOL:
-        status = "constraint_violation"
+        status = Status.CONSTRAINT_VIOLATION
     return Outcome(status, w, np.asarray(out["lam_x"]).ravel(), np.asarray(out["lam_g"]).ravel(),
                    float(out["f"]), elapsed, int(stats.get("iter_count", 0)))

@@ -19,6 +19,7 @@ from numpy.typing import ArrayLike
 from optarm._validate import as_float, as_int, as_vector
 from optarm.errors import InputError, SolveWarning
 from optarm.ik import Task
+from optarm.status import Status
 from optarm.trajectory.optimizer import Optimizer
 from optarm.trajectory.result import Trajectory
 
@@ -108,7 +109,7 @@ def receding_horizon(optimizer: Optimizer, q_start: ArrayLike,
             qdd = np.clip(qdd, -limits.acceleration, limits.acceleration)
             states.append((q, qd, qdd))
             clock.append(clock[-1] + dt)
-    failed = sum(s != "converged" for s in statuses)
+    failed = sum(s != Status.CONVERGED for s in statuses)
     if failed:
         warnings.warn(f"{where}: {failed} of {len(statuses)} re-solves did not converge (the "
                       "last plan kept running); see the log's statuses.", SolveWarning,

@@ -8,6 +8,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from optarm._validate import as_array
+from optarm.status import Status
 from optarm.trajectory.limits import TrajectoryLimits
 
 __all__ = ["Trajectory"]
@@ -55,7 +56,7 @@ class Trajectory:
     @property
     def converged(self) -> bool:
         """Whether the solve converged to a point within every limit."""
-        return self.status == "converged"
+        return self.status == Status.CONVERGED
 
     def sample(self, times: ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """q, q̇, q̈ (len(times), nq) of the represented motion at `times` (clamped to [0, T])."""

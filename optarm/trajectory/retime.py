@@ -24,7 +24,6 @@ import functools
 import time
 import warnings
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -32,8 +31,10 @@ from numpy.typing import ArrayLike
 
 from optarm._validate import as_array, as_int
 from optarm.compile import cached_library, jit_enabled
+from optarm.compile.templates import TEMPLATES
 from optarm.errors import InputError, MissingDependency, SolveWarning
 from optarm.robot import as_robot
+from optarm.status import Status
 from optarm.trajectory.limits import TrajectoryLimits, trajectory_limits
 
 if TYPE_CHECKING:
@@ -43,7 +44,7 @@ __all__ = ["TimedPath", "retime", "path_spline", "path_constraints", "with_end_r
            "interpolated_rows", "topp_passes", "TOPP_SOURCE", "CHECK_POINTS", "CHECK_TOLERANCE",
            "REFINEMENTS"]
 
-TOPP_SOURCE = Path(__file__).parent / "c" / "topp.c"
+TOPP_SOURCE = TEMPLATES / "topp.c"
 """The C of the two passes."""
 
 _MAX_GRID = 100_000
@@ -276,7 +277,7 @@ class TimedPath:
     @property
     def converged(self) -> bool:
         """Whether the path could be timed within the limits."""
-        return self.status == "converged"
+        return self.status == Status.CONVERGED
 
     def sample(self, times: ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """q, q̇, q̈ (len(times), nq) at `times` (clamped to [0, duration])."""
@@ -359,7 +360,7 @@ def retime(robot: Robot, waypoints: ArrayLike, velocity_limit: ArrayLike | None 
         nan = np.full(grid + 1, np.nan)
         warnings.warn(f"{where}: the path cannot be timed within the limits (grid point "
                       f"{passes} of {grid}).", SolveWarning, stacklevel=2)
-        return TimedPath("infeasible", float("nan"), time.perf_counter() - start, s, nan, nan,
+        return TimedPath(Status.INFEASIBLE, float("nan"), time.perf_counter() - start, s, nan, nan,
                          nan, q, nan[:, None] * qs, nan[:, None] * qs, nan[:, None] * qs,
                          limits, passes, spline)
     x, u, _, _ = passes
@@ -367,5 +368,5 @@ def retime(robot: Robot, waypoints: ArrayLike, velocity_limit: ArrayLike | None 
     t = np.concatenate([[0.0], np.cumsum(2 * np.diff(s) / (sd[:-1] + sd[1:]))])
     solve_time = time.perf_counter() - start
     qd, qdd = qs * sd[:, None], qs * u[:, None] + qss * x[:, None]
-    return TimedPath("converged", float(t[-1]), solve_time, s, t, sd, u, q, qd, qdd,
+    return TimedPath(Status.CONVERGED, float(t[-1]), solve_time, s, t, sd, u, q, qd, qdd,
                      robot.batch("rnea", q, qd, qdd), limits, None, spline)

@@ -283,8 +283,6 @@ class Transcription:
     solvers: dict[tuple, ca.Function] = field(default_factory=dict)
     pending: Build | None = None
     """The background build of the compiled stage and end (None: none under way)."""
-    distances: ca.Function | None = None
-    """The collision model's distance function, held: the cache is keyed by its id."""
     label: str = ""
 
     def _upgrade(self) -> None:
@@ -347,7 +345,7 @@ def _key(robot: Robot, knots: int, model: str, torque: bool, goal: Lowered | Non
          collision: CollisionModel | None = None, free_time: bool = True,
          effort_cost: bool = False):   # (one per distance function: with_obstacles shares it)
     return (knots, model, torque, None if goal is None else goal.digest,
-            None if collision is None else id(collision.function), free_time, effort_cost)
+            None if collision is None else collision.digest, free_time, effort_cost)
 
 
 @built_once(key=_key)
@@ -374,8 +372,7 @@ def transcription(robot: Robot, knots: int, model: str, torque: bool,
     equality += [kind in EQUALITIES for kind, rows in end_groups for _ in range(rows)]
     return Transcription(layout, torque, goal, stage_groups, end_groups, nlp, equality,
                          expand=compiled is None, stage=stage, end=end, compiled=compiled,
-                         pending=pending, distances=None if collision is None else
-                         collision.function, label=f"of {robot.name} ({knots} knots, {model} model"
+                         pending=pending, label=f"of {robot.name} ({knots} knots, {model} model"
                                                 f"{', torques' if torque else ''}"
                                                 f"{', effort' if effort_cost else ''}"
                                                 f"{', free time' if free_time else ''})")

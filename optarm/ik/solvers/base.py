@@ -1,13 +1,16 @@
 """The interface of an IK method, and the registry `ik.solve` looks methods up in.
 
 A method is a `Method` subclass with a `name`, an options class (a frozen `IKOptions`
-subclass, validated once by `IKOptions.from_keywords`) and `solve`. A new method joins by one
-file in `optarm/ik/solvers/` and one `register` entry in its ``__init__``.
+subclass, validated once by `IKOptions.from_keywords`) and `solve`. `prepare` makes what every
+solve of one problem with one options object reuses (a `Prepared` solve: the compiled program
+of "qp" and "gauss-newton", with its C options); the default prepares calls of `solve`. A new
+method joins by one file in `optarm/ik/solvers/` and one `register` entry in its ``__init__``.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
 import time
 from abc import ABC, abstractmethod
 from typing import TYPE_CHECKING, ClassVar
@@ -17,15 +20,41 @@ import numpy as np
 from optarm.errors import SolverNotFound
 from optarm.ik.options import IKOptions
 from optarm.ik.problem import Lowered
-from optarm.ik.result import BatchResult, IKResult
+from optarm.ik.result import IK_STATUSES, BatchResult, IKResult
+from optarm.status import Status
 
 if TYPE_CHECKING:
     from optarm.robot import Robot
 
-__all__ = ["Method", "METHODS", "register", "get_method", "PART_SEED_STEP"]
+__all__ = ["Method", "Prepared", "METHODS", "register", "get_method", "PART_SEED_STEP"]
 
 PART_SEED_STEP = 0x9E3779B97F4A7C15
-"""Part k of a problem in parts restarts from the seed + k times this (mod 2⁶⁴), as in C."""
+"""Part k of a problem in parts restarts from the seed + k times this (mod 2⁶⁴), as its C."""
+
+
+class Prepared:
+    """One problem and options object, ready to solve (what a held `ik.Solver` keeps).
+
+    The default calls its method's `solve` and `solve_batch`; a compiled method returns its
+    own, with the program and its C options made once.
+    """
+
+    checks_numbers = False
+    """Whether its solves check the parameter vector themselves (the C does; else the holder
+    checks its tasks' numbers first)."""
+
+    def __init__(self, method: Method, robot: Robot, problem: Lowered, options: IKOptions):
+        self.method, self.robot, self.problem, self.options = method, robot, problem, options
+
+    def solve(self, parameters: np.ndarray, q_init: np.ndarray) -> IKResult:
+        """One solve from `q_init` ((nq,), validated) with a parameter vector."""
+        return self.method.solve(self.robot, self.problem, parameters, q_init, self.options)
+
+    def solve_batch(self, parameters: np.ndarray, q_inits: np.ndarray,
+                    seeds: np.ndarray | None, workers: int) -> BatchResult:
+        """Solves of every row of `parameters` (N, P) from `q_inits` (N, nq)."""
+        return self.method.solve_batch(self.robot, self.problem, parameters, q_inits,
+                                       self.options, seeds, workers)
 
 
 class Method(ABC):
@@ -42,13 +71,17 @@ class Method(ABC):
         `options` are validated too.
         """
 
+    def prepare(self, robot: Robot, problem: Lowered, options: IKOptions) -> Prepared:
+        """What every solve of `problem` with `options` reuses (default: calls of `solve`)."""
+        return Prepared(self, robot, problem, options)
+
     def solve_parts(self, robot: Robot, problem: Lowered, parameters: np.ndarray,
                     q_init: np.ndarray, options: IKOptions) -> IKResult:
         """Solve a problem in independent parts (`Lowered.parts`) one after the other.
 
-        As its C solve does: part k from the joints the parts before it reached, with the
-        seed advanced by `PART_SEED_STEP` per part and the time budget they left; converged
-        when every part is; iterations and restarts add up, the error is the norm of all.
+        Part k from the joints the parts before it reached, with the seed advanced by
+        `PART_SEED_STEP` per part and the time budget they left; converged when every part
+        is; iterations and restarts add up, the error is the norm of all.
         """
         start = time.perf_counter()
         q, rows = q_init.copy(), np.zeros(sum(i.rows for i in problem.items))
@@ -57,7 +90,7 @@ class Method(ABC):
             changes = {}
             if hasattr(options, "seed"):
                 changes["seed"] = (options.seed + k * PART_SEED_STEP) % 2**64
-            if getattr(options, "time_budget", None) is not None and k:
+            if math.isfinite(getattr(options, "time_budget", math.inf)) and k:
                 changes["time_budget"] = max(options.time_budget
                                              - (time.perf_counter() - start), 0.0)
             o = dataclasses.replace(options, **changes) if changes else options
@@ -66,13 +99,14 @@ class Method(ABC):
             q = result.q
             results.append(result)
         failed = [r for r in results if not r.converged]
-        status = failed[0].status if failed else "converged"
-        return IKResult(q, not failed, status, sum(r.iterations for r in results),
-                        float(np.sqrt(sum(r.error**2 for r in results))),
-                        np.concatenate([r.errors for r in results]),
-                        np.concatenate([r.gradients for r in results]),
-                        time.perf_counter() - start, self.name,
-                        sum(r.restarts for r in results), rows, problem)
+        return IKResult.of(q=q, status=failed[0].status if failed else Status.CONVERGED,
+                           iterations=sum(r.iterations for r in results),
+                           error=float(np.sqrt(sum(r.error**2 for r in results))),
+                           errors=np.concatenate([r.errors for r in results]),
+                           gradients=np.concatenate([r.gradients for r in results]),
+                           solve_time=time.perf_counter() - start, method=self.name,
+                           restarts=sum(r.restarts for r in results), rows=rows,
+                           problem=problem)
 
     def check(self, problem: Lowered, tasks: tuple, options: IKOptions) -> None:  # noqa: B027
         """Refuse what this method cannot solve (`InputError` naming it); default: nothing."""
@@ -92,20 +126,9 @@ class Method(ABC):
             results.append(self.solve(robot, problem, p, q0, o))
         return BatchResult.of(results, self.name, time.perf_counter() - start)
 
-    def hint(self, status: str, options: IKOptions) -> str:
+    def hint(self, status: Status, options: IKOptions) -> str:
         """What to tune when a solve ends with `status` (for the warning)."""
-        if status == "local_minimum":
-            return "the target may be out of reach; check it, or lower the posture weight"
-        if status == "line_search_failed":
-            return "try another q_init or a larger damping"
-        if status == "diverged":
-            return "try line_search=True or a larger damping"
-        if status == "infeasible":
-            return "check that the constraints can hold together within the limits, or try " \
-                "more restarts"
-        if getattr(options, "line_search", True):
-            return "try a larger damping, more max_iter or another q_init"
-        return "try line_search=True, a larger damping, more max_iter or another q_init"
+        return IK_STATUSES.hint.get(status) or "try another q_init"
 
 
 METHODS: dict[str, Method] = {}

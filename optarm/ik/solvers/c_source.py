@@ -14,10 +14,7 @@ constant the C shares with Python is filled in from the Python constant.
 
 from __future__ import annotations
 
-import dataclasses
-import re
 from dataclasses import dataclass
-from pathlib import Path
 from typing import TYPE_CHECKING
 
 import casadi as ca
@@ -25,26 +22,20 @@ import numpy as np
 
 from optarm.collision import CollisionModel
 from optarm.compile import renamed
+from optarm.compile.constants import constant_values
+from optarm.compile.tables import c_literal
+from optarm.compile.templates import fill, helper_flags, slots, template
 from optarm.ik.kernels import cost_function, eval_function
-from optarm.ik.layout import c_literal
-from optarm.ik.limits import PERIODIC_SLACK
-from optarm.ik.line_search import ALPHA_MIN
-from optarm.ik.options import IKOptions
-from optarm.ik.problem import CONSTRAINT_TOLERANCE, Lowered, lower
-from optarm.ik.restarts import CLEARANCE_TOL
-from optarm.ik.solvers.qp_rows import DETECTION, ELASTIC, ESCAPE_DAMPING, GAIN, NOISE
+from optarm.ik.options import IK_INFO, IK_OPTIONS
+from optarm.ik.problem import Lowered, lower
+from optarm.ik.result import IK_STATUSES
 from optarm.ik.tasks import Pose, Position, PositionRoll, Task
-from optarm.ik.tasks.base import ROTATION_TOLERANCE
 
 if TYPE_CHECKING:
     from optarm.robot import Robot
 
 __all__ = ["ProblemCode", "problem_code", "ready_made", "common_source", "problem_source",
-           "ready_source", "composed_source", "ready_code", "option_defaults", "fill",
-           "TEMPLATES", "READY_MADE", "slots", "python_call"]
-
-TEMPLATES = Path(__file__).parent / "c"
-"""The C driver's templates."""
+           "ready_source", "composed_source", "ready_code", "READY_MADE", "python_call"]
 
 READY_MADE = {
     "position": (lambda: Position(np.zeros(3)), 3,
@@ -62,42 +53,9 @@ def ready_made(kind: str) -> Task:
     return READY_MADE[kind][0]()
 
 
-_PLACEHOLDER = re.compile(r"@[A-Za-z_][A-Za-z0-9_]*@")
-
-
-def fill(template: str, values: dict[str, object]) -> str:
-    """The template with every ``@KEY@`` replaced; a placeholder left unfilled is a bug."""
-    for key, value in values.items():
-        template = template.replace(f"@{key}@", str(value))
-    left = sorted(set(_PLACEHOLDER.findall(template)))
-    if left:
-        raise RuntimeError(f"unfilled placeholders in a C template: {left}")
-    return template
-
-
-def _template(name: str) -> str:
-    return (TEMPLATES / name).read_text()
-
-
-def slots(alias: str, f: ca.Function) -> dict[str, object]:
-    """``{alias}`` (the C name) and ``{alias}_IN_<name>``, ``{alias}_OUT_<name>`` indices."""
-    out: dict[str, object] = {alias: f.name(), f"{alias}_FN": f.name()}
-    out.update({f"{alias}_IN_{f.name_in(i)}": i for i in range(f.n_in())})
-    out.update({f"{alias}_OUT_{f.name_out(i)}": i for i in range(f.n_out())})
-    return out
-
-
 _VARIANT_OUTPUTS = ("A", "lo", "hi", "violation", "infeasibility", "step", "inside",
                     "cost_step")
 """Outputs of `kernels.eval_function` with constraints (A ... violation) or without."""
-
-_NOT_IN_C = {"collision", "min_distance"}   # inputs of *_solve_clear, not C options
-
-
-def option_defaults(options_type: type[IKOptions]) -> dict[str, object]:
-    """The plain defaults of an options class (e.g. `QPOptions`): those of the C options."""
-    return {f.name: f.default for f in dataclasses.fields(options_type)
-            if f.default is not dataclasses.MISSING and f.name not in _NOT_IN_C}
 
 
 @dataclass(frozen=True)
@@ -148,42 +106,35 @@ def problem_code(robot: Robot, lowered: Lowered, symbol: str,
     return ProblemCode(symbol, lowered, kernels, collision, description)
 
 
-def common_source(robot: Robot, prefix: str, defaults: dict[str, object],
-                  codes: list[ProblemCode]) -> tuple[str, str]:
+def common_source(robot: Robot, prefix: str, codes: list[ProblemCode]) -> tuple[str, str]:
     """What the problems `codes` of a file share: (source, header).
 
-    Only the helpers they use are written (the exported C builds with -Wall -Wextra -Werror;
-    so does the extension of `python_call`, with Python's headers).
+    The options struct, its defaults ("qp"'s, the robot's limits) and checks, the info struct
+    and the status enum are written from their tables (`IK_OPTIONS`, `IK_INFO`,
+    `IK_STATUSES`). Only the helpers the problems use are written (the exported C builds with
+    -Wall -Wextra -Werror; so does the extension of `python_call`, with Python's headers).
     """
     codes = [leaf for c in codes for leaf in c.leaves]
     checks = {f.check for c in codes for f in c.lowered.layout.fields if f.size}
     rows = max(c.rows for c in codes)
     with_rows = any(c.lowered.constrained or c.collision is not None for c in codes)
+    box = any(not c.lowered.constrained for c in codes)
+    sizes = {"nq": robot.nq}
     values = {
         "P": prefix, "PU": prefix.upper(), "ROBOT": robot.name, "NQ": robot.nq,
         "ANGULAR": ", ".join("0" if k == "prismatic" else "1" for k in robot.joint_types),
-        "LOWER": ", ".join(c_literal(x) for x in robot.lower),
-        "UPPER": ", ".join(c_literal(x) for x in robot.upper),
-        "TOLERANCE": repr(float(defaults["tol"])),
-        "ERROR_TOLERANCE": repr(float(defaults["error_tol"])),
-        "MAX_ITER": int(defaults["max_iter"]), "RESTARTS": int(defaults.get("restarts", 0)),
-        "LINE_SEARCH": int(bool(defaults.get("line_search", False))),
-        "DAMPING": repr(float(defaults.get("damping", 1e-8))),
-        "ERROR_DAMPING": repr(float(defaults.get("error_damping", 0.0))),
-        "BETA": repr(float(defaults.get("beta", 0.5))),
-        "ROWS": max(rows, 1), "CONSTRAINT_TOL": repr(CONSTRAINT_TOLERANCE),
-        "PERIODIC_SLACK": repr(PERIODIC_SLACK), "ALPHA_MIN": repr(ALPHA_MIN),
-        "ROTATION_TOL": repr(ROTATION_TOLERANCE),
-        "NEED_WEIGHTS": int("weight" in checks), "NEED_TOLERANCES": int("tolerance" in checks),
-        "NEED_ROTATION": int(bool(checks & {"pose", "rotation"})),
-        "NEED_POSE": int("pose" in checks), "NEED_DIRECTION": int("direction" in checks),
-        "NEED_BOX": int(any(not c.lowered.constrained for c in codes)),
-        "NEED_BOX_COLD": int(any(not c.lowered.constrained for c in codes)),
-        "NEED_ROWS": int(with_rows), "NEED_CONVEXIFY": int(with_rows),
+        "ROWS": max(rows, 1), **constant_values(),
+        **helper_flags(checks, box=box, box_cold=box, rows=with_rows, convexify=with_rows),
+        "STATUS_ENUM": IK_STATUSES.c_enum(f"{prefix}_ik_status", f"{prefix.upper()}_IK"),
+        "OPTIONS_STRUCT": IK_OPTIONS.c_typedef(f"{prefix}_ik_options", sizes),
+        "INFO_STRUCT": IK_INFO.c_typedef(f"{prefix}_ik_info", sizes),
+        "OPTIONS_DEFAULTS": IK_OPTIONS.c_defaults("o", sizes, {"lower": robot.lower,
+                                                               "upper": robot.upper}),
     }
-    source = "".join(fill(_template(name), values)
+    values["OPTIONS_CHECKS"] = fill(IK_OPTIONS.c_checks("o", sizes), values)
+    source = "".join(fill(template(name), values)
                      for name in ("base.c.in", "ik_common.c.in", "qp.c.in"))
-    return source, fill(_template("ik_header.h.in"), values)
+    return source, fill(template("ik_header.h.in"), values)
 
 
 def _parameter_doc(lowered: Lowered) -> str:
@@ -201,7 +152,7 @@ def _parts_source(robot: Robot, prefix: str, code: ProblemCode,
             tables.append(f"static const int {code.symbol}_{name}_{k}[{max(len(index), 1)}] "
                           f"= {{{', '.join(str(int(i)) for i in index) or '0'}}};")
     parts = code.lowered.parts
-    return source + fill(_template("ik_parts.c.in"), {
+    return source + fill(template("ik_parts.c.in"), {
         **values, "PARTS": len(parts), "TABLES": "\n".join(tables),
         "SOLVERS": ", ".join(f"{p.symbol}_solve" for p in code.parts),
         "PARAMETER_TABLES": ", ".join(f"{code.symbol}_parameters_{k}"
@@ -211,7 +162,7 @@ def _parts_source(robot: Robot, prefix: str, code: ProblemCode,
         "PART_NR": ", ".join(str(len(p.rows)) for p in parts),
         "PART_NP_MAX": max(max(len(p.parameters) for p in parts), 1),
         "PART_NR_MAX": max(max(len(p.rows) for p in parts), 1),
-        "BATCH": fill(_template("ik_batch.c.in"), values)})
+        "BATCH": fill(template("ik_batch.c.in"), values)})
 
 
 def problem_source(robot: Robot, prefix: str, code: ProblemCode) -> tuple[str, str]:
@@ -231,8 +182,7 @@ def problem_source(robot: Robot, prefix: str, code: ProblemCode) -> tuple[str, s
         "SZ_IW": max(f.sz_iw() for f in functions), "SZ_W": max(f.sz_w() for f in functions),
         "CHECK_PARAMETERS": lowered.layout.c_check("p", f"{prefix}_ik"),
         "PARAMETER_DOC": _parameter_doc(lowered),
-        "GAIN": repr(GAIN), "DETECTION": repr(DETECTION), "CLEAR_TOL": repr(CLEARANCE_TOL),
-        "ESCAPE_DAMPING": repr(ESCAPE_DAMPING), "ELASTIC": repr(ELASTIC), "NOISE": repr(NOISE),
+        **constant_values(),
         "SECONDARY": int(bool(lowered.polish)),
         "POLISH": "\n".join(f"  s.p_primary[{k}] = 0.0;" for k in lowered.polish),
     }
@@ -249,17 +199,17 @@ def problem_source(robot: Robot, prefix: str, code: ProblemCode) -> tuple[str, s
             values.update({f"{alias}_{d}_{n}": 0 for d, n in names})
         else:
             values[alias + "_FN"] = code.kernels[alias].name()
-    header = fill(_template("ik_problem_header.h.in"), values)
+    header = fill(template("ik_problem_header.h.in"), values)
     if code.parts:
         return _parts_source(robot, prefix, code, values), header
     rows = ""
     if lowered.constrained or cm is not None:
-        rows = fill(_template("ik_rows.c.in"), values)
-    source = fill(_template("ik_problem.c.in"), {**values, "ROWS_ATTEMPT": rows,
-                                                 "BATCH": fill(_template("ik_batch.c.in"),
+        rows = fill(template("ik_rows.c.in"), values)
+    source = fill(template("ik_problem.c.in"), {**values, "ROWS_ATTEMPT": rows,
+                                                 "BATCH": fill(template("ik_batch.c.in"),
                                                                values)})
     if cm is not None:
-        header += fill(_template("ik_problem_clear_header.h.in"), values)
+        header += fill(template("ik_problem_clear_header.h.in"), values)
     return source, header
 
 
@@ -274,7 +224,7 @@ def ready_source(robot: Robot, prefix: str, kind: str, code: ProblemCode) -> tup
               "NQ": robot.nq, "NP1": max(lowered.layout.size, 1), "TARGET_SIZE": size,
               "TARGET_OFFSET": target.offset, "TASK_DOC": doc,
               "DEFAULTS": ", ".join(c_literal(x) for x in defaults)}
-    return fill(_template("ik_ready.c.in"), values), fill(_template("ik_ready_header.h.in"),
+    return fill(template("ik_ready.c.in"), values), fill(template("ik_ready_header.h.in"),
                                                            values)
 
 
@@ -306,8 +256,8 @@ def composed_source(robot: Robot, prefix: str, code: ProblemCode,
               "NP1": max(layout.size, 1), "DEFAULTS": defaults,
               "PACK": layout.c_pack("params", "v"), "CALL": call, "STRUCT": struct,
               "STRUCT_DOC": _parameter_doc(code.lowered), "DESCRIPTION": code.description}
-    return fill(_template("ik_composed.c.in"), values), fill(
-        _template("ik_composed_header.h.in"), values)
+    return fill(template("ik_composed.c.in"), values), fill(
+        template("ik_composed_header.h.in"), values)
 
 
 def python_call(prefix: str, code: ProblemCode, header: str, module: str) -> str:
@@ -317,7 +267,7 @@ def python_call(prefix: str, code: ProblemCode, header: str, module: str) -> str
     model.
     """
     lowered, cm = code.lowered, code.collision
-    return fill(_template("ik_python.c.in"), {
+    return fill(template("ik_python.c.in"), {
         "P": prefix, "S": code.symbol, "NQ": lowered.robot.nq, "NR": lowered.rows.shape[0],
         "NP1": max(lowered.layout.size, 1), "HEADER": header, "MODULE": module,
         "CLEAR": int(cm is not None), "OBSTACLES": 0 if cm is None else len(cm.parameters)})

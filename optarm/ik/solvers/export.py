@@ -25,8 +25,9 @@ from optarm.compile import (
     register_source_export,
 )
 from optarm.errors import InputError
+from optarm.ik.options import IK_OPTIONS, QPOptions, c_options
 from optarm.ik.problem import Lowered, Problem, as_problem, lower
-from optarm.ik.result import IKResult
+from optarm.ik.result import IK_STATUSES, IKResult
 from optarm.ik.solvers import native
 from optarm.ik.solvers.c_source import (
     READY_MADE,
@@ -39,7 +40,6 @@ from optarm.ik.solvers.c_source import (
     ready_made,
     ready_source,
 )
-from optarm.ik.solvers.qp import C_DEFAULTS, QPOptions, from_outcome
 from optarm.robot import Robot  # (at run time: the API reference resolves the annotations)
 
 __all__ = ["generate_ready", "bind_ready", "generate_problem", "bind_problem", "readme"]
@@ -59,20 +59,26 @@ def generate_ready(robot: Robot, prefix: str, kinds: list[str],
                    collision: CollisionModel | None = None) -> GeneratedSource:
     """The C of the ready-made solvers `kinds` ("pose", ...) for a robot."""
     codes = [ready_code(robot, prefix, kind, collision) for kind in kinds]
-    defaults = dict(C_DEFAULTS)
-    source, header = common_source(robot, prefix, defaults, codes)
+    source, header = common_source(robot, prefix, codes)
     for kind, code in zip(kinds, codes, strict=True):
         for s, h in (problem_source(robot, prefix, code), ready_source(robot, prefix, kind,
                                                                        code)):
             source += s
             header += h
     return GeneratedSource(_functions(codes), header + source, header,
-                           readme(robot, prefix, kinds, defaults, codes, collision))
+                           readme(robot, prefix, kinds, codes, collision))
 
 
-def _options(robot: Robot, where: str, options: dict) -> QPOptions:
-    return QPOptions.from_keywords(robot, where,
-                                   **{k: v for k, v in options.items() if v is not None})
+def _solve(solver: native.NativeSolver, robot: Robot, where: str, parameters, q_init,
+           clear: tuple, options: dict, lowered: Lowered) -> IKResult:
+    """One solve of an exported library's problem with the options of ``ik.solve(method="qp")``."""
+    start = time.perf_counter()
+    q0 = as_vector("q_init", q_init, robot.nq, where)
+    o = QPOptions.from_keywords(robot, where, **{k: v for k, v in options.items()
+                                                 if v is not None})
+    out = solver.solve(parameters, q0, solver.options(c_options(o)), native.SQP,
+                       solver.log_capacity(o.max_iter), *clear)
+    return native.result_of(out, "qp", start, lowered)
 
 
 def _clear(collision: CollisionModel | None, obstacles, min_distance, where: str) -> tuple:
@@ -97,15 +103,10 @@ def bind_ready(robot: Robot, library: Path, prefix: str, kind: str,
 
     def solve(target: ArrayLike, q_init: ArrayLike, obstacles: ArrayLike | None = None,
               min_distance: float | None = None, **options: object) -> IKResult:
-        start = time.perf_counter()
         task = make()
         task.target = target
-        q0 = as_vector("q_init", q_init, robot.nq, where)
-        o = _options(robot, where, options)
-        out = solver.solve(lowered.parameters((task,), ()), q0, solver.options(
-            o, o.lower, o.upper, o.restarts, o.time_budget, o.seed), native.SQP,
-            *_clear(collision, obstacles, min_distance, where))
-        return from_outcome(out, "qp", start, lowered)
+        return _solve(solver, robot, where, lowered.parameters((task,), ()), q_init,
+                      _clear(collision, obstacles, min_distance, where), options, lowered)
     return solve
 
 
@@ -114,15 +115,14 @@ def generate_problem(robot: Robot, problem: Problem, prefix: str,
     """The C of a composed problem: ``<prefix>_params`` and ``<prefix>_solve`` (and more)."""
     lowered = problem.lowered(robot)
     code = problem_code(robot, lowered, f"{prefix}_ik", collision, _describe(lowered))
-    defaults = dict(C_DEFAULTS)
-    source, header = common_source(robot, prefix, defaults, [code])
+    source, header = common_source(robot, prefix, [code])
     for s, h in (problem_source(robot, prefix, code),
                  composed_source(robot, prefix, code,
                                  lowered.parameters(problem.tasks, problem.constraints))):
         source += s
         header += h
     return GeneratedSource(code.functions, header + source, header,
-                           _problem_readme(robot, prefix, lowered, defaults, collision))
+                           _problem_readme(robot, prefix, lowered, collision))
 
 
 def bind_problem(robot: Robot, library: Path, prefix: str, problem: Problem,
@@ -139,19 +139,14 @@ def bind_problem(robot: Robot, library: Path, prefix: str, problem: Problem,
     def solve(q_init: ArrayLike, tasks=None, constraints=None,
               obstacles: ArrayLike | None = None, min_distance: float | None = None,
               **options: object) -> IKResult:
-        start = time.perf_counter()
         given = problem if tasks is None else Problem(*as_problem(tasks, constraints or (),
                                                                    where))
         if given.lowered(robot).digest != lowered.digest:
             raise InputError(f"{where}: these tasks are not the problem the library was "
                              "generated for (another structure).")
-        q0 = as_vector("q_init", q_init, robot.nq, where)
-        o = _options(robot, where, options)
-        out = solver.solve(lowered.parameters(given.tasks, given.constraints), q0,
-                           solver.options(o, o.lower, o.upper, o.restarts, o.time_budget,
-                                          o.seed), native.SQP,
-                           *_clear(collision, obstacles, min_distance, where))
-        return from_outcome(out, "qp", start, lowered)
+        return _solve(solver, robot, where, lowered.parameters(given.tasks, given.constraints),
+                      q_init, _clear(collision, obstacles, min_distance, where), options,
+                      lowered)
     return solve
 
 
@@ -161,18 +156,16 @@ def _describe(lowered: Lowered) -> str:
     return ", ".join(parts)
 
 
-def _options_readme(prefix: str, defaults: dict[str, object]) -> str:
-    return f"""- `options` NULL means `{prefix}_ik_default_options()`: tolerance {defaults["tol"]},
-  error_tolerance {defaults["error_tol"]}, max_iter {defaults["max_iter"]}, restarts
-  {defaults.get("restarts", 0)}, line_search {int(bool(defaults.get("line_search")))}, damping
-  {defaults.get("damping")}, error_damping {defaults.get("error_damping")}, beta
-  {defaults.get("beta")}, no time budget (`HUGE_VAL`), seed 0, no posture, the URDF's limits.
-- Returns an `enum {prefix}_ik_status`: `{prefix.upper()}_IK_SOLVED` (0), `_LOCAL_MINIMUM`,
-  `_MAX_ITER` (iterations or time budget used up), `_LINE_SEARCH_FAILED`, `_DIVERGED`,
-  `_SOLVER_FAILED`, `_IN_COLLISION`, `_INFEASIBLE` (the constraints could not be met);
-  `_BAD_INPUT` (-1: a NaN/inf target or guess, a pose that is not a rotation, a negative
-  weight) and `_BAD_OPTIONS` (-2: NaN or crossed limits, a negative budget, an unknown
-  method, ...) leave q_out untouched. `info` may be NULL.
+def _options_readme(prefix: str) -> str:
+    return f"""- `options` NULL means `{prefix}_ik_default_options()` ("qp"'s defaults and the
+  URDF's limits). Its members:
+
+{IK_OPTIONS.describe()}
+
+- Returns an `enum {prefix}_ik_status`; `info` may be NULL:
+
+{IK_STATUSES.describe(prefix.upper() + "_IK")}
+
 - Restarts: guess k is, joint by joint over the joints the problem moves, `lo + (hi - lo) * u`
   with u the next number of SplitMix64 seeded with `seed` (the top 53 bits of its output over
   2^53) and [lo, hi] the limits (an unbounded joint: [-pi, pi)). A revolute joint whose range
@@ -202,8 +195,8 @@ calls; their kinds and number are those of the model.
 """
 
 
-def readme(robot: Robot, prefix: str, kinds: list[str], defaults: dict[str, object],
-           codes: list[ProblemCode], collision: CollisionModel | None = None) -> str:
+def readme(robot: Robot, prefix: str, kinds: list[str], codes: list[ProblemCode],
+           collision: CollisionModel | None = None) -> str:
     """The generated README's section on the ready-made IK solvers (and clear of collisions)."""
     calls = "\n".join(f"int {prefix}_ik_{k}(const double target[{READY_MADE[k][1]}], "
                       f"const double q_init[{robot.nq}], const {prefix}_ik_options *options, "
@@ -234,7 +227,7 @@ int status = {prefix}_ik_{first}(target, q_init, &opt, q, &info);
 ```
 
 - `target`: {"; ".join(f"`{k}`: {READY_MADE[k][2]}" for k in kinds)}
-{_options_readme(prefix, defaults)}
+{_options_readme(prefix)}
 `{code.symbol}_solve` takes the whole parameter vector ({code.lowered.layout.size} numbers:
 {", ".join(f"`{f.name}` [{f.offset}:{f.offset + f.size}]" for f in code.lowered.layout.fields)})
 and can log the error and gradient norms per iteration; `{code.symbol}_batch` solves many
@@ -242,7 +235,7 @@ parameter vectors in a loop.
 {"" if collision is None else _clear_readme(code.symbol, collision)}"""
 
 
-def _problem_readme(robot: Robot, prefix: str, lowered: Lowered, defaults: dict[str, object],
+def _problem_readme(robot: Robot, prefix: str, lowered: Lowered,
                     collision: CollisionModel | None) -> str:
     joints = ", ".join(robot.joint_names[k] for k in lowered.active)
     return f"""
@@ -269,7 +262,7 @@ The fields of `{prefix}_params` (one per target, weight and tolerance; matrices 
 
 {lowered.layout.describe()}
 
-{_options_readme(prefix, defaults)}
+{_options_readme(prefix)}
 `{prefix}_ik_solve` takes the same numbers as one vector and can log each iteration;
 `{prefix}_ik_batch` solves many of them in a loop.
 {"" if collision is None else _clear_readme(f"{prefix}_ik", collision)}"""

@@ -3,25 +3,27 @@
 For a robot and a lowered problem (`optarm.ik.problem.Lowered`), two CasADi kernels of the
 symbolic model — the iteration's data (`kernels.eval_function`) and the cost
 (`kernels.cost_function`), and with a collision model its distances and their Jacobian — are
-generated as C (`c_source`), and a C driver written once for every problem (``c/``: the
-iteration, optarm's box QP, the dual active-set QP for constraint and collision rows, the line
-search, restarts, time budget) runs the sequential QP within the joint limits (or the
-unconstrained Gauss-Newton iteration) around them. It uses only the C standard library and
-libm, keeps no mutable global state, and is the same code `optarm.codegen` exports.
+generated as C (`c_source`), and a C driver written once for every problem
+(``optarm/compile/c/ik_*.c.in``: the iteration, optarm's box QP, the dual active-set QP for
+constraint and collision rows, the line search, restarts, time budget) runs the sequential
+QP within the joint limits (or the unconstrained Gauss-Newton iteration) around them. It uses
+only the C standard library and libm, keeps no mutable global state, and is the same code
+`optarm.codegen` exports.
 
 Restart guesses come from SplitMix64 seeded with `seed`: guess k is, joint by joint over the
 problem's active joints, ``lo + (hi − lo)·u`` with u the next number of the generator (its top
-53 bits over 2⁵³) and [lo, hi] the limits (an unbounded side spans a full turn);
-`optarm.ik.restarts.restart_guesses` is the same sequence in Python.
+53 bits over 2⁵³) and [lo, hi] the limits (an unbounded side spans a full turn); the
+README documents the sequence and the tests check it.
 """
 
 from __future__ import annotations
 
 import ctypes
+import time
 import warnings
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -29,31 +31,24 @@ from optarm.collision import CollisionModel
 from optarm.compile import cached_library, jit_enabled
 from optarm.compile.background import Build, in_background, submit
 from optarm.compile.native import load_module, python_flags
-from optarm.errors import CacheWarning, CompilerError
-from optarm.ik.options import IKOptions
+from optarm.errors import CacheWarning, CompilerError, InputError
+from optarm.ik.limits import clip_guess
+from optarm.ik.options import IK_INFO, IK_OPTIONS, c_options
 from optarm.ik.problem import Lowered
-from optarm.ik.solvers.c_source import (
-    common_source,
-    option_defaults,
-    problem_code,
-    problem_source,
-    python_call,
-)
+from optarm.ik.result import IK_STATUSES, BatchResult, IKResult, IKWarning
+from optarm.ik.solvers.base import Prepared
+from optarm.ik.solvers.c_source import common_source, problem_code, problem_source, python_call
 from optarm.robot import built_once
+from optarm.status import Status
 
 if TYPE_CHECKING:
     from optarm.robot import Robot
 
-__all__ = ["NativeSolver", "native_solver", "available", "available_for", "option_defaults",
-           "C_STATUSES", "SQP", "GAUSS_NEWTON", "LOG_CAP", "PREFIX", "SYMBOL"]
+__all__ = ["NativeSolver", "CompiledSolve", "native_solver", "available", "available_for",
+           "result_of", "batch_result", "SQP", "GAUSS_NEWTON", "LOG_CAP", "PREFIX", "SYMBOL"]
 
 SQP, GAUSS_NEWTON = 0, 1
 """The `method` argument of the C solve: sequential QP in the limits, or Gauss-Newton."""
-
-C_STATUSES = {0: "converged", 1: "local_minimum", 2: "max_iter", 3: "line_search_failed",
-              4: "diverged", 5: "solver_failed", 6: "in_collision", 7: "infeasible",
-              -1: "bad_input", -2: "bad_options"}
-"""The C status codes and the `IKResult` statuses they stand for."""
 
 LOG_CAP = 100_000
 """At most this many iterates of the returned attempt are logged (errors, gradients)."""
@@ -61,40 +56,24 @@ LOG_CAP = 100_000
 PREFIX, SYMBOL = "optarm", "optarm_p"
 """The C prefix and problem symbol of the solvers optarm builds for itself."""
 
-
-class _Info(ctypes.Structure):
-    _fields_ = [("iterations", ctypes.c_int), ("restarts", ctypes.c_int),
-                ("error", ctypes.c_double), ("solve_time", ctypes.c_double)]
-
-
-def options_type(nq: int) -> type[ctypes.Structure]:
-    """The ctypes mirror of ``<prefix>_ik_options`` for nq joints."""
-    vector = ctypes.c_double * nq
-    return type(f"IKOptions{nq}", (ctypes.Structure,), {"_fields_": [
-        ("tolerance", ctypes.c_double), ("error_tolerance", ctypes.c_double),
-        ("max_iter", ctypes.c_int), ("restarts", ctypes.c_int),
-        ("time_budget", ctypes.c_double), ("seed", ctypes.c_uint64),
-        ("line_search", ctypes.c_int), ("damping", ctypes.c_double),
-        ("error_damping", ctypes.c_double), ("beta", ctypes.c_double),
-        ("weight", ctypes.c_double), ("q_posture", vector), ("lower", vector),
-        ("upper", vector)]})
-
+_REFUSED = (Status.BAD_INPUT, Status.BAD_OPTIONS)
 
 _P = ctypes.c_void_p
 
 
 class NativeSolver:
-    """The compiled solver of one lowered problem, called through ctypes.
+    """The compiled solver of one lowered problem: its library, its Python call, its structs.
 
-    `solve` is for one parameter vector (preallocated buffers: not thread-safe); `batch` runs
-    many, across threads (each thread its own buffers; ctypes releases the GIL during the call).
+    `solve` is for one parameter vector (preallocated buffers for the ctypes path: not
+    thread-safe); `batch` runs many, across threads (each thread its own buffers; the calls
+    release the GIL).
     """
 
     def __init__(self, robot: Robot, lowered: Lowered, library: Path, symbol: str,
                  module: str | None = None):
         self.nq, self.np = robot.nq, lowered.layout.size
         parts = lowered.parts or ()
-        self._log_factor = max(1, len(parts)) * (2 if lowered.polish or any(
+        self.log_factor = max(1, len(parts)) * (2 if lowered.polish or any(
             part.problem.polish for part in parts) else 1)
         """Logged runs of `max_iter` iterations a solve may hold: parts × stages."""
         self.library = library
@@ -115,101 +94,66 @@ class NativeSolver:
         self._batch.restype = ctypes.c_int
         self._batch.argtypes = [ctypes.c_int, _P, _P, ctypes.c_int, _P, _P, ctypes.c_int, _P, _P,
                                 _P]
-        self.Options = options_type(self.nq)
-        self._parameters = np.zeros(max(self.np, 1))
-        self._q_init = np.zeros(self.nq)
-        self._q_out = np.zeros(self.nq)
-        self._rows = np.zeros(lowered.rows.shape[0])
-        self._info = _Info()
-        self._count = ctypes.c_int()
-        self._recent: dict[tuple, tuple] = {}
-        self._log_capacity = 0
-        self._grow_log(256)
+        sizes = {"nq": self.nq}
+        self.Options = IK_OPTIONS.ctypes(f"IKOptions{self.nq}", sizes)
+        self.Info = IK_INFO.ctypes("IKInfo", sizes)
+        self._rows = lowered.rows.shape[0]
 
-    def _grow_log(self, capacity: int) -> None:
-        self._log_capacity = capacity
-        self._errors = np.zeros(2 * capacity)
-        self._gradients = np.zeros(2 * capacity)
-        self._pointers = (self._parameters.ctypes.data, self._q_init.ctypes.data,
-                          self._q_out.ctypes.data, ctypes.addressof(self._info),
-                          self._errors.ctypes.data, self._gradients.ctypes.data,
-                          ctypes.addressof(self._count), self._rows.ctypes.data)
+    def options(self, values: dict[str, Any]) -> ctypes.Structure:
+        """A ``<prefix>_ik_options`` with `values` by C member (`optarm.ik.options.c_options`)."""
+        return IK_OPTIONS.fill(self.Options(), values)
 
-    def options(self, o: IKOptions, lower: np.ndarray, upper: np.ndarray, restarts: int,
-                time_budget: float | None, seed: int) -> ctypes.Structure:
-        """The C options of validated `IKOptions` (and the limits and restart settings).
-
-        The last few are kept: the same options object gives the same structure at once.
-        """
-        key = (id(o), restarts, time_budget, seed, id(lower), id(upper))
-        hit = self._recent.get(key)
-        if hit is not None and hit[0] is o:
-            return hit[1]
-        c = self._fill(o, lower, upper, restarts, time_budget, seed)
-        if len(self._recent) > 8:
-            self._recent.clear()
-        self._recent[key] = (o, c, lower, upper)
-        return c
-
-    def _fill(self, o: IKOptions, lower: np.ndarray, upper: np.ndarray, restarts: int,
-              time_budget: float | None, seed: int) -> ctypes.Structure:
-        c = self.Options()
-        c.tolerance, c.error_tolerance, c.max_iter = o.tol, o.error_tol, o.max_iter
-        c.restarts = restarts
-        c.time_budget = np.inf if time_budget is None else time_budget
-        c.seed = seed
-        c.line_search = int(getattr(o, "line_search", False))
-        c.damping = getattr(o, "damping", 1e-8)
-        c.error_damping = getattr(o, "error_damping", 0.0)
-        c.beta = getattr(o, "beta", 0.5)
-        c.weight = 0.0   # postures are tasks in Python (the C options' own is for C users)
-        c.lower[:], c.upper[:] = lower, upper
-        return c
+    def log_capacity(self, max_iter: int) -> int:
+        """The log a solve of `max_iter` iterations per attempt needs (at most `LOG_CAP`)."""
+        return min((max_iter + 2) * self.log_factor, LOG_CAP)
 
     def solve(self, parameters: np.ndarray, q_init: np.ndarray, options: ctypes.Structure,
-              method: int, obstacles: np.ndarray | None = None,
-              min_distance: float = 0.0) -> tuple:
-        """One solve, with the log of the returned attempt.
+              method: int, capacity: int, obstacles: np.ndarray | None = None,
+              min_distance: float = 0.0) -> dict[str, Any]:
+        """One solve, with the log of the returned attempt: its outcome by name.
 
         With `obstacles` (the collision model's parameters; a library built with one), the
         sequential QP clear of collisions (``_solve_clear``).
 
-        Returns (status, q, iterations, restarts, error, solve_time, errors, gradients, rows).
+        Returns:
+            {"code", "q", "iterations", "restarts", "error", "solve_time", "errors",
+            "gradients", "rows"} (the C status code, the arrays new).
         """
-        needed = min((options.max_iter + 2) * self._log_factor, LOG_CAP)
         if obstacles is None and self._call is not None:   # one call, its outputs made in C
-            out = self._call(parameters, q_init, ctypes.addressof(options), method, needed)
+            out = self._call(parameters, q_init, ctypes.addressof(options), method, capacity)
             if out is not NotImplemented:
-                return (C_STATUSES[out[0]], *out[1:])
+                return out
         elif obstacles is not None and self._call_clear is not None:
             out = self._call_clear(parameters, obstacles, float(min_distance), q_init,
-                                   ctypes.addressof(options), needed)
+                                   ctypes.addressof(options), capacity)
             if out is not NotImplemented:
-                return (C_STATUSES[out[0]], *out[1:])
-        if needed > self._log_capacity:
-            self._grow_log(needed)
-        self._parameters[:self.np] = parameters
-        self._q_init[:] = q_init
-        p, q0, q_out, info, errors, gradients, count, rows = self._pointers
+                return out
+        p = np.zeros(max(self.np, 1))
+        p[:self.np] = parameters
+        q0 = np.ascontiguousarray(q_init, dtype=float)
+        q_out, rows = np.zeros(self.nq), np.zeros(self._rows)
+        errors, gradients = np.zeros(2 * capacity), np.zeros(2 * capacity)
+        info, count = self.Info(), ctypes.c_int()
+        logs = (errors.ctypes.data, gradients.ctypes.data, capacity, ctypes.addressof(count),
+                rows.ctypes.data)
         if obstacles is not None:
             obstacles = np.ascontiguousarray(obstacles, dtype=float)
-            code = self._solve_clear(p, obstacles.ctypes.data, float(min_distance), q0,
-                                     ctypes.addressof(options), q_out, info, errors, gradients,
-                                     self._log_capacity, count, rows)
+            code = self._solve_clear(p.ctypes.data, obstacles.ctypes.data, float(min_distance),
+                                     q0.ctypes.data, ctypes.addressof(options), q_out.ctypes.data,
+                                     ctypes.addressof(info), *logs)
         else:
-            code = self._solve(p, q0, ctypes.addressof(options), method, q_out, info, errors,
-                               gradients, self._log_capacity, count, rows)
-        count = self._count.value
-        info = self._info
-        return (C_STATUSES[code], self._q_out.copy(), info.iterations, info.restarts,
-                info.error, info.solve_time, self._errors[:count].copy(),
-                self._gradients[:count].copy(), self._rows.copy())
+            code = self._solve(p.ctypes.data, q0.ctypes.data, ctypes.addressof(options), method,
+                               q_out.ctypes.data, ctypes.addressof(info), *logs)
+        return {"code": code, "q": q_out, "iterations": info.iterations,
+                "restarts": info.restarts, "error": info.error, "solve_time": info.solve_time,
+                "errors": errors[:count.value].copy(),
+                "gradients": gradients[:count.value].copy(), "rows": rows}
 
     def batch(self, parameters: np.ndarray, q_init: np.ndarray, options: ctypes.Structure,
-              method: int, workers: int,
-              seeds: np.ndarray | None = None) -> tuple[np.ndarray, ...]:
-        """N solves: (codes (N,), q (N, nq), iterations, restarts, error, solve_time (N,)).
+              method: int, workers: int, seeds: np.ndarray | None = None) -> dict[str, Any]:
+        """N solves across `workers` threads.
 
+        Returns {"code", "q", "iterations", "restarts", "error", "solve_time"}, arrays (N, ...).
         `parameters` is (N, P); `q_init` (nq,) for all or (N, nq); `seeds` (N,) overrides the
         options' seed.
         """
@@ -221,9 +165,9 @@ class NativeSolver:
         stride = 0 if q_init.ndim == 1 else self.nq
         seeds = None if seeds is None else np.ascontiguousarray(seeds, dtype=np.uint64)
         q_out = np.zeros((count, self.nq))
-        infos = (_Info * max(count, 1))()
+        infos = (self.Info * max(count, 1))()
         codes = np.zeros(count, dtype=np.intc)
-        size = ctypes.sizeof(_Info)
+        size = ctypes.sizeof(self.Info)
 
         def run(start: int, stop: int) -> None:
             start, stop = int(start), int(stop)
@@ -240,10 +184,119 @@ class NativeSolver:
         else:
             with ThreadPoolExecutor(len(edges) - 1) as pool:
                 list(pool.map(run, edges[:-1], edges[1:]))
-        fields = np.array([(i.iterations, i.restarts, i.error, i.solve_time)
-                           for i in infos[:count]]).reshape(count, 4)
-        return (codes, q_out, fields[:, 0].astype(int), fields[:, 1].astype(int), fields[:, 2],
-                fields[:, 3])
+        records = infos[:count]
+        return {"code": codes, "q": q_out,
+                "iterations": np.array([i.iterations for i in records], dtype=int),
+                "restarts": np.array([i.restarts for i in records], dtype=int),
+                "error": np.array([i.error for i in records], dtype=float),
+                "solve_time": np.array([i.solve_time for i in records], dtype=float)}
+
+
+def result_of(out: dict[str, Any], method: str, start: float, lowered: Lowered) -> IKResult:
+    """The `IKResult` of a C solve's outcome (`NativeSolver.solve`) started at `start`.
+
+    Raises:
+        InputError: the C solver refused the inputs (bad_input, bad_options).
+    """
+    status = IK_STATUSES.status(out["code"])
+    if status in _REFUSED:
+        raise InputError(f"ik.solve ({method}): the C solver refused the inputs ({status}); "
+                         "check the targets, the limits (finite lower < +inf, upper > -inf) and "
+                         "the guess.")
+    return IKResult.of(q=out["q"], status=status, iterations=out["iterations"],
+                       error=out["error"], errors=out["errors"], gradients=out["gradients"],
+                       solve_time=time.perf_counter() - start, method=method,
+                       restarts=out["restarts"], rows=out["rows"], problem=lowered)
+
+
+def batch_result(out: dict[str, Any], method: str, start: float) -> BatchResult:
+    """The `BatchResult` of a C batch (`NativeSolver.batch`) started at `start`.
+
+    Raises:
+        InputError: the C solver refused the inputs of some problems.
+    """
+    status = np.array([IK_STATUSES.status(k) for k in out["code"]])
+    refused = int(np.isin(status, _REFUSED).sum())
+    if refused:
+        raise InputError(f"ik.solve_batch ({method}): the C solver refused the inputs of "
+                         f"{refused} tasks; check the targets, the limits and the guesses.")
+    return BatchResult(q=out["q"], converged=status == Status.CONVERGED, status=status,
+                       iterations=out["iterations"], error=out["error"],
+                       solve_time=out["solve_time"], restarts=out["restarts"], method=method,
+                       wall_time=time.perf_counter() - start)
+
+
+class CompiledSolve(Prepared):
+    """A problem and options object solved by its compiled program, made once.
+
+    The C options struct is filled once, from the options (`optarm.ik.options.c_options`) and
+    the method's `overrides`; while the program is compiled in the background (a large robot),
+    or if its build failed, the method's own `solve` (the Python reference) answers.
+
+    Args:
+        method, robot, problem, options: as `Prepared`.
+        code: `SQP` or `GAUSS_NEWTON`.
+        overrides: C option values by member that the method sets itself.
+        collision: the collision model whose pairs it keeps clear (None: none).
+    """
+
+    def __init__(self, method, robot: Robot, problem: Lowered, options, code: int,
+                 overrides: dict[str, Any], collision: CollisionModel | None = None):
+        super().__init__(method, robot, problem, options)
+        self.code, self.collision = code, collision
+        self.values = c_options(options, **overrides)
+        self.lower = self.values["lower"].tolist() if code == SQP else None
+        self.upper = self.values["upper"].tolist() if code == SQP else None
+        self.obstacles = () if collision is None else (collision.parameters,
+                                                       options.min_distance)
+        self._c: NativeSolver | None = None
+        self._struct = None
+        self._capacity = 0
+
+    @property
+    def checks_numbers(self) -> bool:
+        """Whether the compiled program answers (it checks the parameter vector in C)."""
+        return (self._c or self.program()) is not None
+
+    def program(self) -> NativeSolver | None:
+        """The compiled program (None while it is built in the background, or if it failed)."""
+        if self._c is None:
+            c = native_solver(self.robot, self.problem, wait=False, collision=self.collision)
+            if c is not None:
+                self._struct = c.options(self.values)
+                self._capacity = c.log_capacity(self.options.max_iter)
+                self._c = c
+        return self._c
+
+    def solve(self, parameters: np.ndarray, q_init: np.ndarray) -> IKResult:
+        """One compiled solve (the guess clipped into the limits, with a warning, first)."""
+        start = time.perf_counter()
+        c = self._c or self.program()
+        if c is None:
+            return super().solve(parameters, q_init)
+        if self.lower is not None and not all(lo <= x <= hi for lo, x, hi in zip(
+                self.lower, q_init.tolist(), self.upper, strict=True)):
+            q_init = clip_guess(self.robot, q_init, self.options.lower, self.options.upper,
+                                "ik.solve")
+        out = c.solve(parameters, q_init, self._struct, self.code, self._capacity,
+                      *self.obstacles)
+        return result_of(out, self.method.name, start, self.problem)
+
+    def solve_batch(self, parameters: np.ndarray, q_inits: np.ndarray,
+                    seeds: np.ndarray | None, workers: int) -> BatchResult:
+        """All problems in C across threads (without a collision model), else one by one."""
+        start = time.perf_counter()
+        c = self._c or self.program()
+        if c is None or self.collision is not None:
+            return super().solve_batch(parameters, q_inits, seeds, workers)
+        if self.lower is not None:
+            outside = ((q_inits < self.options.lower) | (q_inits > self.options.upper)).any(1)
+            if outside.any():
+                warnings.warn(IKWarning(
+                    f"ik.solve_batch: {int(outside.sum())} of {len(q_inits)} initial guesses "
+                    "are outside the limits; they were clipped into them."), stacklevel=4)
+        out = c.batch(parameters, q_inits, self._struct, self.code, workers, seeds)
+        return batch_result(out, self.method.name, start)
 
 
 def available() -> bool:
@@ -266,8 +319,6 @@ class _Slot:
     def __init__(self, robot: Robot, lowered: Lowered, library: Path | None,
                  build: Build | None, module: str | None, collision: CollisionModel | None):
         self.robot, self.lowered, self.module = robot, lowered, module
-        # the slot is keyed by id(collision.function): holding it keeps that id its own
-        self.distance_function = None if collision is None else collision.function
         self.build = build
         self.solver = None if library is None else NativeSolver(robot, lowered, library, SYMBOL,
                                                                  module)
@@ -282,19 +333,16 @@ class _Slot:
         return self.solver
 
 
-def _slot_key(robot, lowered, defaults, collision):
-    return (lowered.digest, defaults,
-            None if collision is None else id(collision.function))   # shared by its moves;
-    # the slot holds the function, so no other function can take its id while it is cached
+def _slot_key(robot, lowered, collision):
+    return (lowered.digest, None if collision is None else collision.digest)
 
 
 @built_once(key=_slot_key)
-def _slot(robot: Robot, lowered: Lowered, defaults: tuple[tuple[str, object], ...],
-          collision: CollisionModel | None) -> _Slot:
+def _slot(robot: Robot, lowered: Lowered, collision: CollisionModel | None) -> _Slot:
     name = f"ik_{lowered.digest[:16]}" + ("" if collision is None
-                                          else f"_{collision.function.name()}")
+                                          else f"_clear_{collision.digest[:12]}")
     code = problem_code(robot, lowered, SYMBOL, collision, f"{len(lowered.items)} tasks")
-    common, common_header = common_source(robot, PREFIX, dict(defaults), [code])
+    common, common_header = common_source(robot, PREFIX, [code])
     source, header = problem_source(robot, PREFIX, code)
     headers = common_header + header
     label = f"the IK solver of {', '.join(i.name for i in lowered.items)} for {robot.name}"
@@ -305,11 +353,11 @@ def _slot(robot: Robot, lowered: Lowered, defaults: tuple[tuple[str, object], ..
 
     def build() -> Path:
         return cached_library(code.functions, name, headers + common + source, headers,
-                              label=label, **({} if flags is None else {
+                              label=label, replaces=True, **({} if flags is None else {
                                   "flags": flags, "companions": companions}))
 
     if in_background(code.functions):
-        return _Slot(robot, lowered, None, submit(("ik", id(robot), name, defaults), label,
+        return _Slot(robot, lowered, None, submit(("ik", name), label,
                                                   build), module, collision)
     try:
         library = build()
@@ -320,16 +368,15 @@ def _slot(robot: Robot, lowered: Lowered, defaults: tuple[tuple[str, object], ..
     return _Slot(robot, lowered, library, None, module, collision)
 
 
-def native_solver(robot: Robot, lowered: Lowered, defaults: tuple[tuple[str, object], ...],
-                  wait: bool = True,
+def native_solver(robot: Robot, lowered: Lowered, wait: bool = True,
                   collision: CollisionModel | None = None) -> NativeSolver | None:
     """The robot's compiled solver of a lowered problem (built once, cached on disk).
 
-    `defaults` (the items of `option_defaults`) are written into its default options. A small
-    solver is compiled at the first call; a large one (`optarm.compile.background`) in the
+    Its default options are "qp"'s (`optarm.ik.options.IK_OPTIONS`). A small solver is
+    compiled at the first call; a large one (`optarm.compile.background`) in the
     background: with ``wait=False`` this returns None until that build is done (and for good
     if it failed), so the caller can run its Python path meanwhile. A build that takes longer
     than `optarm.compile.store.SLOW_BUILD` seconds says so on stderr. With a collision model
     the solver also solves clear of its collisions (`NativeSolver.solve` with obstacles).
     """
-    return _slot(robot, lowered, defaults, collision).get(wait)
+    return _slot(robot, lowered, collision).get(wait)

@@ -12,31 +12,31 @@ parameters, and reused by every call.
 
 from __future__ import annotations
 
+import dataclasses
 import time
-from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import casadi as ca
 import numpy as np
 
 from optarm.collision import CollisionModel
+from optarm.compile.constants import CONSTRAINT_TOLERANCE
 from optarm.errors import SolverNotFound
-from optarm.ik.kernels import symbols
-from optarm.ik.limits import Box
-from optarm.ik.line_search import line_search
-from optarm.ik.options import ConstrainedOptions
-from optarm.ik.problem import CONSTRAINT_TOLERANCE, Lowered
-from optarm.ik.restarts import Attempt, clear, polished, solve_with_restarts
+from optarm.ik.kernels import cost_evaluator, symbols
+from optarm.ik.limits import Box, clip_guess
+from optarm.ik.options import NLPOptions, QPOptions
+from optarm.ik.problem import Lowered
 from optarm.ik.result import IKResult
 from optarm.ik.solvers.base import Method
-from optarm.ik.solvers.qp import QPOptions, python_attempts
-from optarm.ik.solvers.qp_loop import qp_evaluator
+from optarm.ik.solvers.qp import SequentialQP
+from optarm.ik.solvers.reference import restarted
 from optarm.robot import built_once
+from optarm.status import Status
 
 if TYPE_CHECKING:
     from optarm.robot import Robot
 
-__all__ = ["NLP", "NLPOptions", "SOLVERS", "DEFAULT_SOLVER", "build_nlp"]
+__all__ = ["NLP", "SOLVERS", "DEFAULT_SOLVER", "build_nlp"]
 
 DEFAULT_SOLVER = "ipopt"
 
@@ -69,13 +69,6 @@ SOLVERS = {"ipopt": _ipopt, "sqpmethod": _sqpmethod, "fatrop": _fatrop}
 """nlpsol plugins that work here, with the options that keep them silent."""
 
 
-@dataclass(frozen=True, kw_only=True)
-class NLPOptions(ConstrainedOptions):
-    """Options of "nlp": those of every constrained method; `solver` is a key of `SOLVERS`."""
-
-    method = "nlp"
-
-
 def build_nlp(robot: Robot, lowered: Lowered, solver: str = DEFAULT_SOLVER,
               tol: float = 1e-10, max_iter: int = 200,
               collision: CollisionModel | None = None) -> ca.Function:
@@ -93,33 +86,31 @@ def build_nlp(robot: Robot, lowered: Lowered, solver: str = DEFAULT_SOLVER,
     """
     if solver not in SOLVERS:
         raise SolverNotFound("NLP solver", solver, sorted(SOLVERS))
-    return _nlp(robot, lowered, solver, tol, max_iter, None if collision is None else
-                collision.function)
+    return _nlp(robot, lowered, solver, tol, max_iter, collision)
 
 
-def _nlp_key(robot, lowered, solver, tol, max_iter, distances):
+def _nlp_key(robot, lowered, solver, tol, max_iter, collision):
     return (lowered.digest, solver, tol, max_iter,
-            None if distances is None else id(distances))   # the solver holds it (below)
+            None if collision is None else collision.digest)
 
 
 @built_once(key=_nlp_key)
 def _nlp(robot: Robot, lowered: Lowered, solver: str, tol: float, max_iter: int,
-         distances: ca.Function | None) -> ca.Function:
+         collision: CollisionModel | None) -> ca.Function:
     s = symbols(robot, lowered)
     q_fixed = ca.SX.sym("q_fixed", robot.nq)
     nlp = {"x": s.x, "p": ca.vertcat(s.p, s.q_posture, s.weight, q_fixed), "f": s.cost,
            "g": lowered.c}
-    if distances is not None:
+    if collision is not None:
+        distances = collision.function
         obstacles = ca.SX.sym("obstacles", distances.size1_in(1))
         position = {k: i for i, k in enumerate(lowered.active)}
         q = ca.vertcat(*[s.x[position[k]] if k in position else q_fixed[k]
                          for k in range(robot.nq)])
         nlp["p"] = ca.vertcat(nlp["p"], obstacles)
         nlp["g"] = ca.vertcat(nlp["g"], distances(q, obstacles))
-    out = ca.nlpsol(f"ik_nlp_{lowered.digest[:16]}", solver, nlp,
-                    SOLVERS[solver](tol, max_iter))
-    out.distances = distances   # keyed by its id: holding it keeps the id its own
-    return out
+    return ca.nlpsol(f"ik_nlp_{lowered.digest[:16]}", solver, nlp,
+                     SOLVERS[solver](tol, max_iter))
 
 
 def constraint_bounds(lowered: Lowered, parameters: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -139,83 +130,89 @@ class NLP(Method):
 
     def solve(self, robot: Robot, problem: Lowered, parameters: np.ndarray,
               q_init: np.ndarray, options: NLPOptions) -> IKResult:
-        """Solve the NLP from the clipped guess, then restart while it fails."""
+        """Solve the NLP from the clipped guess, then restart while it fails.
+
+        With secondary tasks, each attempt's second stage (the problem without them, from
+        where the NLP stopped) is "qp"'s: an interior-point NLP without them would drift along
+        their free directions, away from the bounds.
+        """
         start = time.perf_counter()
-        # The NLP's optimality tolerance is on its gradient like `tol`, but tighter: near a
-        # singular configuration a gradient of 1e-6 can leave a task error above error_tol.
         cm = options.collision if options.collision is not None and options.collision.pairs \
             else None
         if problem.parts and cm is None:   # independent groups, one after the other
             return self.solve_parts(robot, problem, parameters, q_init, options)
+        # The NLP's optimality tolerance is on its gradient like `tol`, but tighter: near a
+        # singular configuration a gradient of 1e-6 can leave a task error above error_tol.
         nlp = build_nlp(robot, problem, options.solver or DEFAULT_SOLVER, options.tol**2,
                         options.max_iter, cm)
         active = list(problem.active)
         box = Box.of(robot, options.lower, options.upper)
         lbx, ubx = box.solver_lower[active], box.solver_upper[active]
         inner = box.subset(active)
-        q_fixed = np.clip(q_init, options.lower, options.upper)
-        q_posture = np.zeros(problem.n)   # postures are tasks
-        measure = qp_evaluator(robot, problem, True)
-        search = line_search(robot, problem)
-        search.bind(parameters, q_posture, 0.0)
-        for name, value in (("p", parameters), ("q_posture", q_posture),
-                            ("weight", 0.0), ("damping", 0.0), ("lb", lbx),
-                            ("ub", ubx), ("error_damping", 0.0)):
-            measure.input[name][...] = value
-        obstacles = [] if cm is None else cm.parameters
+        q0 = clip_guess(robot, q_init, options.lower, options.upper, "ik.solve")
+        measure = cost_evaluator(robot, problem)
+        measure.input["p"][:] = parameters
         lbg, ubg = constraint_bounds(problem, parameters)
         if cm is not None:
             lbg = np.concatenate([lbg, np.full(len(cm.pairs), options.min_distance)])
             ubg = np.concatenate([ubg, np.full(len(cm.pairs), np.inf)])
         bounds = {"lbg": lbg, "ubg": ubg} if lbg.size else {}
+        p = np.concatenate([parameters, np.zeros(problem.n), [0.0], q0,
+                            [] if cm is None else cm.parameters])
+        polish = None if not problem.polish else SequentialQP().prepare(
+            robot, problem, dataclasses.replace(QPOptions.like(options), restarts=0))
 
-        def judge(x):
-            measure.input["x"][:] = x
+        def attempt(x0: np.ndarray, last: bool) -> dict:
+            measure.input["x"][:] = x0
             measure.evaluate()
-            return float(measure.output["error"][0]), float(measure.output["projected"][0])
-
-        def attempt_with(values: np.ndarray):
-            p = np.concatenate([values, q_posture, [0.0], q_fixed, obstacles])
-            return lambda guess: attempt(guess, p)
-
-        def attempt(guess: np.ndarray, p: np.ndarray) -> Attempt:
-            e0, g0 = judge(guess)
-            out = nlp(x0=guess, p=p, lbx=lbx, ubx=ubx, **bounds)
+            e0 = float(measure.output["error"][0])
+            out = nlp(x0=x0, p=p, lbx=lbx, ubx=ubx, **bounds)
             x = inner.into_range(np.array(out["x"]).ravel())
             stats = nlp.stats()
-            error, gnorm = judge(x)
-            final = search.evaluate(x)
-            violation = float(final["violation"][0])
-            q = q_fixed.copy()
+            iterations = int(stats.get("iter_count", 0))
+            if polish is not None:   # the second stage: without the secondary tasks
+                q = q0.copy()
+                q[active] = x
+                second = polish.solve(problem.primary(parameters), q)
+                x, iterations = second.q[active], iterations + second.iterations
+            measure.input["x"][:] = x
+            measure.evaluate()
+            error, violation = (float(measure.output[k][0]) for k in ("error", "violation"))
+            q = q0.copy()
             q[active] = x
-            if cm is not None and not clear(cm, q, options.min_distance):
-                status = "in_collision"
+            if cm is not None and not cm.is_clear(q, options.min_distance):
+                status = Status.IN_COLLISION
             elif violation > CONSTRAINT_TOLERANCE:
-                status = "infeasible"
+                status = Status.INFEASIBLE
             elif error <= options.error_tol and np.isfinite(error):
-                status = "converged"
+                status = Status.CONVERGED
             elif stats.get("success", False):
-                status = "local_minimum"
-            elif "Maximum_Iterations" in str(stats.get("return_status", "")):
-                status = "max_iter"
+                status = Status.LOCAL_MINIMUM
+            elif stats.get("return_status") in _MAX_ITER:
+                status = Status.MAX_ITER
             else:
-                status = "solver_failed"
-            return Attempt(x, error if np.isfinite(error) else np.inf, status,
-                           int(stats.get("iter_count", 0)), [e0, error], [g0, gnorm],
-                           violation=violation, rows=final["rows"].copy())
+                status = Status.SOLVER_FAILED
+            return {"x": x, "status": status, "iterations": iterations,
+                    "error": error if np.isfinite(error) else np.inf,
+                    "excess": violation if violation > CONSTRAINT_TOLERANCE else 0.0,
+                    "errors": [e0, error], "gradients": [np.nan, np.nan],
+                    "rows": measure.output["rows"].copy()}
 
-        # The polish (secondary tasks) is qp's Gauss-Newton: an interior-point NLP without
-        # them would drift along their free directions, away from the bounds.
-        deadline = np.inf if options.time_budget is None else start + options.time_budget
-        polish = python_attempts(robot, problem, QPOptions.like(options), deadline, q_init)
-        return solve_with_restarts(robot, problem, polished(attempt_with, problem, parameters,
-                                                            polish), q_init, options,
-                                   self.name, start)
+        best, used, total = restarted(attempt, q0[active], inner, options,
+                                      start + options.time_budget)
+        q = q0.copy()
+        q[active] = best["x"]
+        return IKResult.of(q=q, status=best["status"], iterations=total, error=best["error"],
+                           errors=np.array(best["errors"]), gradients=np.array(best["gradients"]),
+                           solve_time=time.perf_counter() - start, method=self.name,
+                           restarts=used, rows=best["rows"], problem=problem)
 
-    def hint(self, status: str, options: NLPOptions) -> str:
+    def hint(self, status: Status, options: NLPOptions) -> str:
         """What to tune when a solve ends with `status`."""
-        if status == "local_minimum":
-            return "the target may be out of reach; check it, or lower the posture weight"
-        if status == "infeasible":
-            return "check that the constraints can hold together within the limits"
+        if status in (Status.LOCAL_MINIMUM, Status.INFEASIBLE):
+            return super().hint(status, options)
         return "try more max_iter, more restarts, another solver or another q_init"
+
+
+_MAX_ITER = ("Maximum_Iterations_Exceeded", "Maximum_CpuTime_Exceeded")
+"""IPOPT's return statuses of a solve out of iterations (or time)."""

@@ -28,76 +28,26 @@ from __future__ import annotations
 
 import math
 from abc import ABC, abstractmethod
-from collections.abc import Sequence
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 import casadi as ca
 import numpy as np
 from numpy.typing import ArrayLike
 
 from optarm._validate import all_finite
+from optarm.compile.constants import ROTATION_TOLERANCE
 from optarm.errors import InputError
 from optarm.ik.tasks.model import SymbolicRobot
+from optarm.ik.tasks.numbers import NUMBERS, Binding, Structural, frozen, numbers_of
 
 if TYPE_CHECKING:
     from optarm.robot import Robot
 
-__all__ = ["Task", "frozen", "built_in", "vector_target", "is_rotation", "ROTATION_TOLERANCE"]
+__all__ = ["Task", "Binding", "frozen", "built_in", "is_built_in", "vector_target",
+           "is_rotation",
+           "ROTATION_TOLERANCE"]
 
-# What a task owns as numbers (parameters of the compiled code), not structure.
-_NUMBERS = frozenset({"_target", "_weight", "_tolerance", "_cache"})
-_TAILS: dict[tuple, np.ndarray] = {}   # scalar weights and tolerances as rows (shared, read-only)
-
-
-def frozen(value: Any) -> Any:
-    """A hashable stand-in for an attribute value (arrays by shape, type and bytes)."""
-    if isinstance(value, np.ndarray):
-        return ("array", value.shape, value.dtype.str, value.tobytes())
-    if isinstance(value, (list, tuple)):
-        return (type(value).__name__, *map(frozen, value))
-    if isinstance(value, dict):
-        return ("dict", *sorted((str(k), frozen(v)) for k, v in value.items()))
-    if value is None or isinstance(value, (bool, int, float, str, complex, np.generic)):
-        return value
-    try:   # the key holds the object (an id alone could be another object's later)
-        hash(value)
-    except TypeError:
-        raise InputError(f"An attribute of an IK task holds {type(value).__name__!r}, which "
-                         "is neither a number, an array, a list, a tuple, a dict nor hashable: "
-                         "a task's attributes are the structure of its problem and must be "
-                         "comparable.") from None
-    return ("object", type(value).__qualname__, value)
-
-
-_SCALARS = {}   # 0-d read-only arrays of the usual scalar weights and tolerances (shared)
-_SHARED_MAX = 1024   # entries of _SCALARS and _TAILS kept at most
-
-
-def _numbers(name: str, value: ArrayLike, where: str, *, infinite: bool) -> np.ndarray:
-    """A scalar or a vector of numbers >= 0 (inf allowed when `infinite`), never NaN."""
-    if type(value) in (float, int):   # the usual case, without NumPy's checks
-        number = float(value)
-        if number >= 0 and (infinite or number < math.inf):
-            shared = _SCALARS.get(number)
-            if shared is None:
-                if len(_SCALARS) >= _SHARED_MAX:   # (weights that change every call)
-                    _SCALARS.clear()
-                shared = _SCALARS[number] = np.array(number)
-                shared.setflags(write=False)
-            return shared
-    try:
-        array = np.array(value, dtype=float)
-    except (TypeError, ValueError):
-        raise InputError(f"The '{name}' argument of {where} must be a number >= 0 or one per "
-                         f"error row. Got {value!r}.") from None
-    ok = array.ndim <= 1 and not np.isnan(array).any() and (array >= 0).all() and (
-        infinite or np.isfinite(array).all())
-    if not ok:
-        kind = "numbers >= 0 (inf: the row is free)" if infinite else "finite numbers >= 0"
-        raise InputError(f"The '{name}' argument of {where} must be one or one per error row "
-                         f"of {kind}. Got {array.tolist()}.")
-    array.setflags(write=False)
-    return array
+_FLOAT = np.dtype(float)
 
 
 class Task(ABC):
@@ -125,9 +75,9 @@ class Task(ABC):
     goal = True
     """Whether the task's error counts towards convergence (False for regularising tasks)."""
 
-    assignments = 0
-    """How many times any task's target, weight or tolerance was assigned (a counter of the
-    class): what a caller built from tasks' numbers stays valid while it has not changed."""
+    frame = Structural()
+    name = Structural()
+    size = Structural()
 
     secondary = False
     """Whether the task only breaks the others' ties. Every attempt then has two stages: the
@@ -148,6 +98,7 @@ class Task(ABC):
         self.frame = frame
         self.name = name
         self.size = size
+        self._bindings: list[Binding] = []
         self.target = target
         self.weight = weight
         self.tolerance = tolerance
@@ -165,13 +116,28 @@ class Task(ABC):
 
     @target.setter
     def target(self, value: ArrayLike) -> None:
+        bindings = self._bindings
+        if (bindings and type(value) is np.ndarray and value.dtype == _FLOAT
+                and value.shape == self._target.shape):   # held: its numbers in place
+            for binding in bindings:   # (their values checked by the program, at its solve)
+                binding.target[...] = value
+            self._cache.clear()
+            return
         array = self.check_target(value)
+        if bindings:
+            if array.shape != self._target.shape:
+                raise InputError(f"The target of {self!r} is held by a solver or controller "
+                                 f"with shape {self._target.shape}; got shape {array.shape} "
+                                 "(its shape is structure: build a new one for another).")
+            for binding in bindings:
+                binding.target[...] = array
+            self._cache.clear()
+            return
         if array is value or not array.flags.owndata or array.dtype != float:
             array = np.array(array, dtype=float)   # our own copy
         array.setflags(write=False)
         self._target = array
         self._cache = {}
-        Task.assignments += 1
 
     @property
     def weight(self) -> np.ndarray:
@@ -180,9 +146,12 @@ class Task(ABC):
 
     @weight.setter
     def weight(self, value: ArrayLike) -> None:
-        self._weight = self._per_row("weight", value, infinite=False)
+        weight = self._per_row("weight", value, infinite=False)
+        for binding in self._live_bindings():
+            if binding.weight is not None:
+                binding.weight[...] = self._rows_of(weight, binding.weight.size, "weight")
+        self._weight = weight
         self._cache = {}
-        Task.assignments += 1
 
     @property
     def tolerance(self) -> np.ndarray:
@@ -191,12 +160,49 @@ class Task(ABC):
 
     @tolerance.setter
     def tolerance(self, value: ArrayLike) -> None:
-        self._tolerance = self._per_row("tolerance", value, infinite=True)
+        tolerance = self._per_row("tolerance", value, infinite=True)
+        for binding in self._live_bindings():
+            binding.tolerance[...] = self._rows_of(tolerance, binding.tolerance.size,
+                                                   "tolerance")
+        self._tolerance = tolerance
         self._cache = {}
-        Task.assignments += 1
+
+    def bind(self, binding: Binding) -> None:
+        """Hold the task's numbers in a program's buffer: assignments write there from now on.
+
+        The buffer's slices get the current numbers; the task's `target` then reads the first
+        holder's slice (read-only); its structure (frame, name, the attributes of its problem)
+        is fixed from now on.
+        """
+        rows = binding.tolerance.size
+        binding.target[...] = self._target
+        if binding.weight is not None:
+            binding.weight[...] = self.row_numbers("weight", rows)
+        binding.tolerance[...] = self.row_numbers("tolerance", rows)
+        live = self._live_bindings()
+        if not live:
+            view = binding.target.view()
+            view.setflags(write=False)
+            self._target = view
+        live.append(binding)
+        self._bindings = live
+
+    def _live_bindings(self) -> list[Binding]:
+        live = [b for b in self._bindings if b.owner() is not None]
+        if len(live) != len(self._bindings):
+            self._bindings[:] = live
+        return self._bindings
+
+    def _rows_of(self, value: np.ndarray, rows: int, name: str) -> np.ndarray:
+        if value.ndim == 0:
+            return np.full(rows, float(value))
+        if value.size != rows:
+            raise InputError(f"The '{name}' of {self!r} is held by a solver or controller with "
+                             f"{rows} rows; got {value.size} numbers.")
+        return value
 
     def _per_row(self, name: str, value: ArrayLike, infinite: bool) -> np.ndarray:
-        array = _numbers(name, value, self.where, infinite=infinite)
+        array = numbers_of(name, value, self.where, infinite=infinite)
         if self.size is not None and array.ndim == 1 and array.size != self.size:
             raise InputError(f"The '{name}' argument of {self.where} must be one number or "
                              f"{self.size} (one per error row). Got {array.size}.")
@@ -229,19 +235,11 @@ class Task(ABC):
         key = (rows, hard)
         out = self._cache.get(key)
         if out is None:
-            w, t = self._weight, self._tolerance
-            if w.ndim == 0 and t.ndim == 0:   # the usual case: one number each
-                tail_key = (rows, hard, float(w), float(t))
-                tail = _TAILS.get(tail_key)
-                if tail is None:
-                    tail = np.array(([] if hard else [float(w)] * rows) + [float(t)] * rows)
-                    if len(_TAILS) >= _SHARED_MAX:
-                        _TAILS.clear()
-                    _TAILS[tail_key] = tail
-            else:
-                tail = np.concatenate(([] if hard else [self.row_numbers("weight", rows)])
-                                      + [self.row_numbers("tolerance", rows)])
-            out = np.concatenate((self._target.ravel(order="F"), tail))
+            parts = [self._target.ravel(order="F")]
+            if not hard:
+                parts.append(self.row_numbers("weight", rows))
+            parts.append(self.row_numbers("tolerance", rows))
+            out = np.concatenate(parts)
             out.setflags(write=False)
             self._cache[key] = out
         return out
@@ -264,11 +262,11 @@ class Task(ABC):
         """
         names = _STRUCTURE.get(type(self))
         attributes = self.__dict__
-        if names is not None and len(attributes) == len(names) + len(_NUMBERS):
+        if names is not None and len(attributes) == len(names) + len(NUMBERS):
             # (its numbers and declared attributes only: none was set on it from outside)
             return (type(self), tuple([attributes[a] for a in names]), self._target.shape)
         items = tuple(sorted((k, frozen(v)) for k, v in self.__dict__.items()
-                             if k not in _NUMBERS))
+                             if k not in NUMBERS))
         return (type(self), items, self._target.shape)
 
     def check_target(self, value: ArrayLike, name: str = "target") -> np.ndarray:
@@ -349,8 +347,17 @@ def built_in(*structure: str):
     """
     def mark(cls: type) -> type:
         _STRUCTURE[cls] = (*_BASE_STRUCTURE, *structure)
+        for name in structure:   # fixed once a program holds the task
+            descriptor = Structural()
+            descriptor.__set_name__(cls, name)
+            setattr(cls, name, descriptor)
         return cls
     return mark
+
+
+def is_built_in(task: Task) -> bool:
+    """Whether a task is of one of optarm's own classes (its structure is declared)."""
+    return type(task) in _STRUCTURE
 
 
 def vector_target(task: Task, value: ArrayLike, size: int, what: str,
@@ -366,10 +373,6 @@ def vector_target(task: Task, value: ArrayLike, size: int, what: str,
     return array.reshape(size)
 
 
-ROTATION_TOLERANCE = 1e-6
-"""Largest entry of abs(R Rᵀ − I) (and abs(det R − 1)) of a rotation target."""
-
-
 def is_rotation(R: np.ndarray) -> bool:
     """Whether a (3, 3) array is a rotation to `ROTATION_TOLERANCE` (R Rᵀ = I, det R = 1).
 
@@ -380,12 +383,6 @@ def is_rotation(R: np.ndarray) -> bool:
     gram = (a * a + b * b + c * c - 1, d * d + e * e + f * f - 1, g * g + h * h + i * i - 1,
             a * d + b * e + c * f, a * g + b * h + c * i, d * g + e * h + f * i)
     return max(map(abs, gram)) <= ROTATION_TOLERANCE and abs(det - 1) <= ROTATION_TOLERANCE
-
-
-def check_frame_names(robot: Robot, names: Sequence[str | None]) -> None:
-    """Every name is a frame of the robot (`FrameNotFound` lists the valid ones)."""
-    for name in names:
-        robot.frame(name)
 
 
 def isclose_unit(v: np.ndarray) -> bool:

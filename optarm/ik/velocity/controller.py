@@ -13,15 +13,15 @@ from __future__ import annotations
 
 import ctypes
 import inspect
-import operator
 import warnings
+import weakref
 from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike
 
-from optarm._validate import all_finite, as_float, as_vector
+from optarm._validate import all_finite, as_vector
 from optarm.collision import CollisionModel
 from optarm.errors import CompilerError, InputError
 from optarm.ik.problem import Lowered, as_problem, lower
@@ -29,24 +29,18 @@ from optarm.ik.result import IKWarning
 from optarm.ik.solvers import native as ik_native
 from optarm.ik.tasks import Task
 from optarm.ik.velocity.limits import Limits, ResolvedLimits
-from optarm.ik.velocity.native import (
-    COLLISION_GAIN,
-    DETECTION,
-    STATUSES,
-    NativeTick,
-    native_tick,
-    options_type,
+from optarm.ik.velocity.native import NativeTick, native_tick, options_type
+from optarm.ik.velocity.options import (
+    TICK_OPTIONS,
+    TICK_STATUS_TABLE,
+    TICK_STATUSES,
+    default,
 )
-from optarm.ik.velocity.python_tick import PythonTick
+from optarm.ik.velocity.reference import ReferenceTick
 from optarm.robot import Robot, as_robot
+from optarm.status import Status
 
 __all__ = ["VelocityController", "TickInfo", "velocity", "TICK_STATUSES"]
-
-TICK_STATUSES = ("ok", "clamped", "infeasible", "solver_failed")
-"""What a tick reports: "ok"; "clamped" (some joint's limits did not intersect: the closest
-feasible velocity); "infeasible" (the collision rows and the limits cannot hold together: the
-pairs inside their clearance are only kept from closing, J_d q̇ >= 0, or, if even that fails, it
-stops); "solver_failed" (the QP failed, e.g. damping 0 at a singularity: it stops)."""
 
 MIN_DT, MAX_DT = 1e-9, 10.0
 """The control ticks a controller takes [s]."""
@@ -62,13 +56,13 @@ class TickInfo:
     """What the last tick did.
 
     Attributes:
-        status: one of `TICK_STATUSES`.
+        status: one of `TICK_STATUSES` (a `optarm.status.Status`).
         rows: collision rows in its QP.
         error: the tasks' goal-error norm at q, before the step.
         solve_time: its time in C [s] (0 on the Python path).
     """
 
-    status: str
+    status: Status
     rows: int
     error: float
     solve_time: float
@@ -104,9 +98,10 @@ class VelocityController:
 
     def __init__(self, robot: Robot, tasks: Task | Sequence[Task], dt: float,
                  limits: Limits | None = None, collision: CollisionModel | None = None,
-                 min_distance: float = 0.0, damping: float = 1e-12,
-                 gains: float | ArrayLike = 1.0, margin: float = 0.0,
-                 collision_gain: float = COLLISION_GAIN):
+                 min_distance: float = default("min_distance"),
+                 damping: float = default("damping"), gains: float | ArrayLike = 1.0,
+                 margin: float = default("margin"),
+                 collision_gain: float = default("collision_gain")):
         self.robot = robot = as_robot(robot, _WHERE)
         soft, hard = as_problem(tasks, (), _WHERE)
         if not soft:
@@ -117,7 +112,11 @@ class VelocityController:
                                  "a secondary task is a weighted one: give it a weight instead.")
         self.tasks = soft
         self.lowered: Lowered = lower(robot, soft, hard)
-        self.dt = as_float("dt", dt, _WHERE, 0.0, strict=True)
+        checked = {name: TICK_OPTIONS.member(name).check.python(name, value, _WHERE)
+                   for name, value in (("dt", dt), ("min_distance", min_distance),
+                                       ("margin", margin), ("damping", damping),
+                                       ("collision_gain", collision_gain))}
+        self.dt = checked["dt"]
         if not MIN_DT <= self.dt <= MAX_DT:   # (a denormal tick loses the velocity's digits)
             raise InputError(f"The 'dt' of {_WHERE} must be a control tick in "
                              f"[{MIN_DT:g}, {MAX_DT:g}] s. Got {self.dt!r}.")
@@ -131,14 +130,8 @@ class VelocityController:
             raise InputError(f"The collision model of {_WHERE} is of another robot "
                              f"({collision.robot.name}), not of {robot.name}.")
         self.collision = collision if collision is not None and collision.pairs else None
-        self.min_distance = as_float("min_distance", min_distance, _WHERE, 0.0)
-        self.margin = as_float("margin", margin, _WHERE, 0.0)
-        self.damping = as_float("damping", damping, _WHERE, 0.0)
-        self.collision_gain = as_float("collision_gain", collision_gain, _WHERE, 0.0,
-                                       strict=True)
-        if self.collision_gain > 1:
-            raise InputError(f"The 'collision_gain' of {_WHERE} must be in (0, 1]. "
-                             f"Got {self.collision_gain}.")
+        self.min_distance, self.margin = checked["min_distance"], checked["margin"]
+        self.damping, self.collision_gain = checked["damping"], checked["collision_gain"]
         self.gains = _gains(gains, len(soft))
         if self.collision is not None and self.min_distance + self.margin > self.collision.near:
             never = [p for p, why in self.collision.disabled.items() if why == "never"]
@@ -148,9 +141,16 @@ class VelocityController:
                               f"m): its pairs left out as never near ({len(never)}) may come "
                               "closer than that; build the model with a larger near.",
                               IKWarning, stacklevel=2)
+        self.parameters = self.lowered.parameters(soft, ()).copy()
+        """The tasks' numbers, in the layout of the tick (the tasks write into it)."""
+        owner = weakref.ref(self)
+        for task, binding in zip(soft, self.lowered.layout.bindings(self.parameters, owner),
+                                 strict=True):
+            task.bind(binding)
         self._options = self.c_options()
         self._native = self._build()
-        self._python = None if self._native is not None else PythonTick(self)
+        self._python = None if self._native is not None else ReferenceTick(
+            robot, self.lowered, self.option_values(), self.collision)
         # its own record of the C tick (the tick is shared by controllers of one structure)
         self._record = None if self._native is None else self._native.new_info()
         self._addresses = None if self._native is None else (
@@ -158,24 +158,21 @@ class VelocityController:
         self._obstacles = None if self.collision is None or not self.collision.parameters.size \
             else self.collision.parameters
         self._qd = np.zeros(robot.nq)
-        self._info = TickInfo("ok", 0, float("nan"), 0.0)   # (the Python path's)
-        self._rows = [(task, item.rows) for task, item in zip(soft, self.lowered.items,
-                                                              strict=True)]
-        self._parts: list[np.ndarray] = []
-        self._vector = np.zeros(0)
-        self._stamp = -1   # Task.assignments when the vector was last checked
+        self._info = TickInfo(Status.OK, 0, float("nan"), 0.0)   # (the Python path's)
+
+    def option_values(self) -> dict[str, object]:
+        """Its options by C member (`optarm.ik.velocity.options.TICK_OPTIONS`)."""
+        lim = self.limits
+        return {"dt": self.dt, "damping": self.damping, "gains": self.gains,
+                "configuration_gain": lim.configuration_gain, "lower": lim.lower,
+                "upper": lim.upper, "velocity": lim.velocity, "acceleration": lim.acceleration,
+                "min_distance": self.min_distance, "collision_gain": self.collision_gain,
+                "detection": default("detection"), "margin": self.margin}
 
     def c_options(self) -> ctypes.Structure:
         """Its options as the C tick's ``<prefix>_options`` (a ctypes structure, new each call)."""
-        lim = self.limits
-        o = options_type(self.robot, self.robot.nq, len(self.tasks))()
-        o.dt, o.damping, o.configuration_gain = self.dt, self.damping, lim.configuration_gain
-        o.gains[:len(self.gains)] = self.gains.tolist()
-        o.lower[:], o.upper[:] = lim.lower.tolist(), lim.upper.tolist()
-        o.velocity[:], o.acceleration[:] = lim.velocity.tolist(), lim.acceleration.tolist()
-        o.min_distance, o.collision_gain = self.min_distance, self.collision_gain
-        o.detection, o.margin = DETECTION, self.margin
-        return o
+        return TICK_OPTIONS.fill(options_type(self.robot, self.robot.nq, len(self.tasks))(),
+                                 self.option_values())
 
     def _build(self) -> NativeTick | None:
         if not ik_native.available_for(self.robot):
@@ -213,14 +210,15 @@ class VelocityController:
         elif (type(qd_prev) is not np.ndarray or qd_prev.shape != self._qd.shape
               or qd_prev.dtype != float):
             qd_prev = as_vector("qd_prev", qd_prev, self.robot.nq, _WHERE)
-        parameters = self._parameters()
         if self._native is None:
             if not (all_finite(q) and all_finite(qd_prev)):
                 self._raise(q, qd_prev)
-            qd, *record = self._python.step(parameters, q, qd_prev)
+            self._check_numbers()
+            qd, *record = self._python.step(self.parameters, q, qd_prev)
             self._info = TickInfo(*record)
         else:
-            qd = self._native.step(parameters, q, qd_prev, self._addresses, self._obstacles)
+            qd = self._native.step(self.parameters, q, qd_prev, self._addresses,
+                                   self._obstacles)
             if self._record.status < 0:
                 self._raise(q, qd_prev)
         self._qd = qd
@@ -249,30 +247,25 @@ class VelocityController:
         """
         if self._native is None:
             return None
-        code, q, qd, errors, statuses = self._native.servo(self._parameters(), q0, ticks,
+        code, q, qd, errors, statuses = self._native.servo(self.parameters, q0, ticks,
                                                           self._options, self.obstacles)
         if code < 0:
             self._raise(q0, np.zeros(self.robot.nq))
         self._qd = qd[-1].copy() if ticks else np.zeros(self.robot.nq)
         return q, qd, errors, statuses
 
-    def _parameters(self) -> np.ndarray:
-        """The parameter vector of the tasks' numbers, rebuilt only when one was assigned."""
-        if Task.assignments != self._stamp:
-            self._stamp = Task.assignments
-            parts = [task.numbers(rows, False) for task, rows in self._rows]
-            if len(parts) != len(self._parts) or not all(map(operator.is_, parts, self._parts)):
-                self._parts = parts
-                self._vector = np.concatenate(parts) if parts else np.zeros(0)
-        return self._vector
+    def _check_numbers(self) -> None:
+        for task in self.tasks:   # (names a target a fast assignment left unusable)
+            task.check_target(np.array(task.target))
 
     def _raise(self, q: np.ndarray, qd_prev: np.ndarray) -> None:
         for name, value in (("q", q), ("qd_prev", qd_prev)):
             if not all_finite(value):
                 raise InputError(f"The '{name}' argument of {_WHERE}.step must be finite. "
                                  f"Got {value.tolist()}.")
+        self._check_numbers()
         raise InputError(f"{_WHERE}.step: the C tick refused its inputs "
-                         f"({STATUSES.get(self._record.status)}).")
+                         f"({TICK_STATUS_TABLE.status(self._record.status)}).")
 
     @property
     def info(self) -> TickInfo:
@@ -280,7 +273,7 @@ class VelocityController:
         if self._native is None:
             return self._info
         i = self._record
-        return TickInfo(STATUSES.get(i.status, "solver_failed"), i.rows, i.error, i.solve_time)
+        return TickInfo(TICK_STATUS_TABLE.status(i.status), i.rows, i.error, i.solve_time)
 
 
 def _fixed(name: str) -> property:

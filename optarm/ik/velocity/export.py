@@ -20,7 +20,8 @@ from optarm.collision import CollisionModel
 from optarm.compile import GeneratedSource, ProblemExport, register_problem_export
 from optarm.errors import InputError
 from optarm.ik.velocity.controller import TickInfo, VelocityController
-from optarm.ik.velocity.native import STATUSES, info_type, params_source, tick_code, tick_source
+from optarm.ik.velocity.native import info_type, params_source, tick_code, tick_source
+from optarm.ik.velocity.options import TICK_OPTIONS, TICK_STATUS_TABLE
 from optarm.robot import Robot
 
 __all__ = ["generate_controller", "bind_controller"]
@@ -40,15 +41,8 @@ def generate_controller(robot: Robot, controller: VelocityController, prefix: st
         raise InputError(f"The controller is of {controller.robot.name}, not of {robot.name}.")
     cm = _collision(controller, collision)
     code = tick_code(robot, controller.lowered, prefix, cm)
-    lim = controller.limits
-    defaults = {"lower": lim.lower, "upper": lim.upper, "velocity": lim.velocity,
-                "acceleration": lim.acceleration, "gains": controller.gains,
-                "dt": controller.dt, "damping": controller.damping,
-                "configuration_gain": lim.configuration_gain,
-                "collision_gain": controller.collision_gain,
-                "min_distance": controller.min_distance, "margin": controller.margin}
-    source, header = tick_source(robot, code, defaults)
-    s, h = params_source(robot, code, controller.lowered.parameters(controller.tasks, ()))
+    source, header = tick_source(robot, code, controller.option_values())
+    s, h = params_source(robot, code, controller.parameters)
     return GeneratedSource(code.functions, header + h + source + s, header + h,
                            _readme(robot, prefix, controller))
 
@@ -73,7 +67,7 @@ def bind_controller(robot: Robot, library: Path, prefix: str, controller: Veloci
         q = np.ascontiguousarray(as_vector("q", q, robot.nq, "CompiledLibrary.step"))
         prev = last[0] if qd_prev is None else np.ascontiguousarray(
             as_vector("qd_prev", qd_prev, robot.nq, "CompiledLibrary.step"))
-        p = np.ascontiguousarray(controller.lowered.parameters(controller.tasks, ()))
+        p = controller.parameters
         out = np.zeros(robot.nq)
         obstacles = None if cm is None else np.ascontiguousarray(cm.parameters)
         code = fn(p.ctypes.data, q.ctypes.data, prev.ctypes.data, ctypes.addressof(options),
@@ -81,10 +75,10 @@ def bind_controller(robot: Robot, library: Path, prefix: str, controller: Veloci
                   ctypes.addressof(record))
         if code < 0:
             raise InputError(f"CompiledLibrary.step: the tick refused its inputs "
-                             f"({STATUSES.get(code)}).")
+                             f"({TICK_STATUS_TABLE.status(code)}).")
         last[0] = out
-        return out, TickInfo(STATUSES[record.status], record.rows, record.error,
-                             record.solve_time)
+        return out, TickInfo(TICK_STATUS_TABLE.status(record.status), record.rows,
+                             record.error, record.solve_time)
     return step
 
 
@@ -127,11 +121,15 @@ The fields of `{prefix}_params`:
 
 {lowered.layout.describe()}
 
-Statuses: `{prefix.upper()}_OK` (0), `_CLAMPED` (1: some joint's limits did not intersect —
-a q outside its range, a qd_prev beyond its velocity limit — the closest feasible velocity),
-`_INFEASIBLE` (2: the collision rows and the limits cannot hold together: the pairs inside
-their clearance are only kept from closing, J_d qd >= 0, or, if even that fails, qd stops),
-`_SOLVER_FAILED` (3); `_BAD_INPUT` (-1) and `_BAD_OPTIONS` (-2) leave qd_out untouched.
+The options (`{prefix}_options`; `{prefix}_default_options()` gives those it was exported
+with):
+
+{TICK_OPTIONS.describe()}
+
+Statuses (`enum {prefix}_status`; the negative ones leave qd_out untouched):
+
+{TICK_STATUS_TABLE.describe(prefix.upper())}
+
 `{prefix}_step_vector` takes the parameters as one vector; `{prefix}_servo_vector` runs a
 closed loop with fixed targets (q += qd dt).
 

@@ -1,4 +1,4 @@
-"""The CasADi kernel of a differential-IK tick: the QP's objective at q.
+"""The CasADi kernel of a differential-IK tick: the QP's objective and its bounds at q.
 
 For the tasks' weighted residual r = w ⊙ dz(e) with Jacobian J_r (`optarm.ik.problem`), gains
 g (one per task, repeated over its residual rows) and damping λ, one tick minimises
@@ -6,9 +6,10 @@ g (one per task, repeated over its residual rows) and damping λ, one tick minim
     ½‖J_r Δq + g ⊙ r‖² + ½λ‖Δq‖²  =  ½ΔqᵀHΔq + cᵀΔq + const,
     H = J_rᵀJ_r + λI,   c = J_rᵀ(g ⊙ r),
 
-over Δq = v·dt within the limits' bounds (`limits.tick_bounds`): each task's error shrinks by
-the fraction g of itself per tick where nothing else stands in the way (pink's and mink's
-first-order task dynamics, J Δq = −g e).
+over Δq = v·dt within per-joint bounds (`step_bounds`): each task's error shrinks by the
+fraction g of itself per tick where nothing else stands in the way (pink's and mink's
+first-order task dynamics, J Δq = −g e). The bounds are expressions of the kernel too, so the
+compiled tick and the Python one share them, written once.
 """
 
 from __future__ import annotations
@@ -24,13 +25,18 @@ from optarm.symbolic import gram
 if TYPE_CHECKING:
     from optarm.robot import Robot
 
-__all__ = ["TICK_INPUTS", "TICK_OUTPUTS", "tick_function", "gain_rows"]
+__all__ = ["TICK_INPUTS", "TICK_OUTPUTS", "LIMIT_INPUTS", "tick_function", "gain_rows",
+           "step_bounds"]
 
-TICK_INPUTS = ("x", "p", "gain", "damping")
+LIMIT_INPUTS = ("lower", "upper", "velocity", "acceleration")
+"""The per-joint limits among the kernel's inputs (of the active joints)."""
+TICK_INPUTS = ("x", "p", "gain", "damping", "v_prev", "dt", "configuration_gain", *LIMIT_INPUTS)
 """The tick kernel's inputs: the active joints, the parameter vector, the gain of every
-residual row, λ."""
-TICK_OUTPUTS = ("H", "c", "error", "rows")
-"""Its outputs: the QP's Hessian (n, n) and linear term (n,), the goal error, the raw rows."""
+residual row, λ, the last tick's velocity of the active joints, the tick, g_c, their limits."""
+TICK_OUTPUTS = ("H", "c", "lo", "hi", "crossed", "error", "rows")
+"""Its outputs: the QP's Hessian (n, n) and linear term (n,), the bounds of Δq (n,), whether
+some joint's limits did not intersect (crossed: the tick is then clamped), the goal error, the
+raw rows."""
 
 
 def gain_rows(lowered: Lowered) -> list[int]:
@@ -42,15 +48,75 @@ def gain_rows(lowered: Lowered) -> list[int]:
     return starts
 
 
+def step_bounds(q: ca.SX, v_prev: ca.SX, dt: ca.SX, gain: ca.SX, lower: ca.SX, upper: ca.SX,
+                velocity: ca.SX, acceleration: ca.SX) -> tuple[ca.SX, ca.SX, ca.SX]:
+    """The interval [lo, hi] of every joint's step Δq = v·dt, and whether one was clamped.
+
+    pink's and mink's formulation, joint by joint:
+
+    - configuration: g_c(q_min − q) ≤ Δq ≤ g_c(q_max − q), g_c in (0, 1]: at most that
+      fraction of the distance to a limit is covered in one tick, so q nears it geometrically
+      and never crosses it; with an acceleration limit also braking before it:
+      |v| ≤ −a_max·dt + √((a_max·dt)² + 2·a_max·d), d the distance left (moving at v for one
+      tick, then braking at a_max, it stops before the limit);
+    - velocity: −v_max·dt ≤ Δq ≤ v_max·dt;
+    - acceleration: (v_prev − a_max·dt)·dt ≤ Δq ≤ (v_prev + a_max·dt)·dt.
+
+    When they do not intersect (a start outside the limits, a previous velocity beyond the
+    velocity limit) the closest feasible interval is taken, and `clamped` says so: velocity and
+    acceleration first (what the motors can do), then the configuration limits — a joint
+    outside its range moves back towards it as fast as those allow. ±inf means no limit.
+
+    Args:
+        q: (n,) positions [rad, m].
+        v_prev: (n,) the last tick's velocities [rad/s, m/s].
+        dt: the tick [s].
+        gain: g_c.
+        lower: (n,) lower limits (−inf: none).
+        upper: (n,) upper limits (inf: none).
+        velocity: (n,) velocity limits (inf: none).
+        acceleration: (n,) acceleration limits (inf: none).
+
+    Returns:
+        (lo (n,), hi (n,), clamped: 1 when some joint's limits did not intersect).
+    """
+    step = velocity * dt
+    change = acceleration * dt
+    lo = ca.fmax(-step, (v_prev - change) * dt)
+    hi = ca.fmin(step, (v_prev + change) * dt)
+    crossed = lo > hi
+    nearest = ca.fmin(ca.fmax(v_prev * dt, -step), step)   # the motors' nearest velocity
+    lo, hi = ca.if_else(crossed, nearest, lo), ca.if_else(crossed, nearest, hi)
+    c_lo, c_hi = gain * (lower - q), gain * (upper - q)
+    braking = acceleration < ca.inf   # (no braking term without an acceleration limit)
+
+    def brake(distance: ca.SX) -> ca.SX:
+        a = ca.if_else(braking, acceleration, 1.0)
+        return (-a * dt + ca.sqrt((a * dt) ** 2 + 2 * a * ca.fmax(distance, 0))) * dt
+
+    c_hi = ca.if_else(braking, ca.fmin(c_hi, brake(upper - q)), c_hi)
+    c_lo = ca.if_else(braking, ca.fmax(c_lo, -brake(q - lower)), c_lo)
+    out_lo, out_hi = ca.fmax(lo, c_lo), ca.fmin(hi, c_hi)
+    empty = out_lo > out_hi
+    toward = ca.if_else(c_lo > hi, hi, lo)   # outside its range: back, as fast as allowed
+    clamped = ca.mmax(ca.vertcat(crossed, empty)) if q.shape[0] else ca.SX(0)
+    return ca.if_else(empty, toward, out_lo), ca.if_else(empty, toward, out_hi), clamped
+
+
 @built_once(key=lambda robot, lowered: lowered.digest)
 def tick_function(robot: Robot, lowered: Lowered) -> ca.Function:
-    """``(x, p, gain, damping) -> (H, c, error, rows)`` of one tick (the module docstring)."""
+    """One tick's QP data, `TICK_INPUTS` -> `TICK_OUTPUTS` (the module docstring)."""
     r, Jr = lowered.residual, lowered.residual_jacobian
     n, m = lowered.n, r.shape[0]
-    gain = ca.SX.sym("gain", m)
-    damping = ca.SX.sym("damping")
-    H = gram(Jr) + damping * ca.SX.eye(n)   # (each entry of JᵀJ once)
-    c = Jr.T @ (gain * r)
-    return ca.Function(f"ik_tick_{lowered.digest[:16]}", [lowered.x, lowered.p, gain, damping],
-                       [ca.densify(H), ca.densify(c), lowered.error, ca.densify(lowered.rows)],
-                       list(TICK_INPUTS), list(TICK_OUTPUTS))
+    symbols = {"x": lowered.x, "p": lowered.p, "gain": ca.SX.sym("gain", m),
+               "damping": ca.SX.sym("damping"), "v_prev": ca.SX.sym("v_prev", n),
+               "dt": ca.SX.sym("dt"), "configuration_gain": ca.SX.sym("configuration_gain"),
+               **{name: ca.SX.sym(name, n) for name in LIMIT_INPUTS}}
+    s = symbols
+    H = gram(Jr) + s["damping"] * ca.SX.eye(n)   # (each entry of JᵀJ once)
+    c = Jr.T @ (s["gain"] * r)
+    lo, hi, clamped = step_bounds(s["x"], s["v_prev"], s["dt"], s["configuration_gain"],
+                                  s["lower"], s["upper"], s["velocity"], s["acceleration"])
+    return ca.Function(f"ik_tick_{lowered.digest[:16]}", [s[k] for k in TICK_INPUTS],
+                       [ca.densify(H), ca.densify(c), lo, hi, clamped, lowered.error,
+                        ca.densify(lowered.rows)], list(TICK_INPUTS), list(TICK_OUTPUTS))

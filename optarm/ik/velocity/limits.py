@@ -1,21 +1,9 @@
 """The limits of a differential-IK tick: configuration, velocity and acceleration.
 
-A tick chooses Δq = v·dt. Each joint's limits become one interval of Δq (pink's and mink's
-formulation):
-
-- configuration: g_c(q_min − q) ≤ Δq ≤ g_c(q_max − q), g_c in (0, 1] the gain: at most that
-  fraction of the distance to a limit is covered in one tick, so q nears it geometrically and
-  never crosses it;
-- velocity: −v_max·dt ≤ Δq ≤ v_max·dt;
-- acceleration: (v_prev − a_max·dt)·dt ≤ Δq ≤ (v_prev + a_max·dt)·dt, v_prev the last tick's;
-  and with an acceleration limit, braking before a joint limit: |v| ≤ −a_max·dt +
-  √((a_max·dt)² + 2·a_max·d), d the distance left to the limit (moving at v for one tick, then
-  braking at a_max, it stops before it).
-
-When they do not intersect (a start outside the limits, a previous velocity beyond the
-velocity limit), the tick takes the closest feasible interval instead and says so (status
-"clamped"): velocity and acceleration first (what the motors can do), then the configuration
-limits — a joint outside its range moves back towards it as fast as those allow.
+`Limits` says what a tick must respect; `Limits.resolve` makes them (nq,) arrays for a robot.
+Each joint's limits become one interval of the step Δq = v·dt, written as CasADi expressions
+in the tick's kernel (`optarm.ik.velocity.kernel.step_bounds`, which the compiled tick and the
+Python one share).
 """
 
 from __future__ import annotations
@@ -28,11 +16,12 @@ from numpy.typing import ArrayLike
 
 from optarm._validate import as_float
 from optarm.errors import InputError
+from optarm.ik.velocity.options import default
 
 if TYPE_CHECKING:
     from optarm.robot import Robot
 
-__all__ = ["Limits", "ResolvedLimits", "tick_bounds"]
+__all__ = ["Limits", "ResolvedLimits"]
 
 
 @dataclass(frozen=True)
@@ -51,7 +40,7 @@ class Limits:
     """
 
     configuration: bool = True
-    configuration_gain: float = 0.5
+    configuration_gain: float = default("configuration_gain")
     velocity: bool | float | ArrayLike = True
     acceleration: float | ArrayLike | None = None
     lower: ArrayLike | None = None
@@ -134,33 +123,3 @@ class ResolvedLimits:
     configuration_gain: float
     velocity: np.ndarray
     acceleration: np.ndarray
-
-
-def tick_bounds(limits: ResolvedLimits, q: np.ndarray, v_prev: np.ndarray,
-                dt: float) -> tuple[np.ndarray, np.ndarray, bool]:
-    """The interval [lo, hi] of Δq = v·dt of every joint, and whether one was clamped.
-
-    The formulation of the module docstring, in NumPy (the C tick computes the same).
-    """
-    step = limits.velocity * dt
-    lo = np.maximum(-step, (v_prev - limits.acceleration * dt) * dt)
-    hi = np.minimum(step, (v_prev + limits.acceleration * dt) * dt)
-    clamped = bool(np.any(lo > hi))
-    # motors first: the velocity window's point nearest the acceleration window
-    nearest = np.clip(v_prev * dt, -step, step)
-    lo, hi = np.where(lo > hi, nearest, lo), np.where(lo > hi, nearest, hi)
-    g = limits.configuration_gain
-    c_lo, c_hi = g * (limits.lower - q), g * (limits.upper - q)   # (±inf without limits)
-    a = limits.acceleration
-    with np.errstate(invalid="ignore"):   # (inf − inf where a joint has neither limit)
-        brake_hi = (-a * dt + np.sqrt((a * dt) ** 2 + 2 * a * np.maximum(limits.upper - q, 0)))
-        brake_lo = (-a * dt + np.sqrt((a * dt) ** 2 + 2 * a * np.maximum(q - limits.lower, 0)))
-    finite = np.isfinite(a)
-    c_hi = np.where(finite, np.minimum(c_hi, brake_hi * dt), c_hi)
-    c_lo = np.where(finite, np.maximum(c_lo, -brake_lo * dt), c_lo)
-    out_lo, out_hi = np.maximum(lo, c_lo), np.minimum(hi, c_hi)
-    empty = out_lo > out_hi
-    clamped = clamped or bool(np.any(empty))
-    # outside its range: towards it, as fast as the motors allow
-    toward = np.where(c_lo > hi, hi, lo)
-    return np.where(empty, toward, out_lo), np.where(empty, toward, out_hi), clamped

@@ -20,37 +20,23 @@ import numpy as np
 
 from optarm.collision import CollisionModel
 from optarm.compile import cached_library, renamed
+from optarm.compile.constants import constant_values
 from optarm.compile.native import load_module, python_flags
-from optarm.ik.layout import c_literal
+from optarm.compile.templates import fill, helper_flags, slots, template
 from optarm.ik.problem import Lowered
-from optarm.ik.solvers.c_source import fill, slots
-from optarm.ik.solvers.qp_rows import DETECTION
-from optarm.ik.tasks.base import ROTATION_TOLERANCE
 from optarm.ik.velocity.kernel import gain_rows, tick_function
+from optarm.ik.velocity.options import TICK_INFO, TICK_OPTIONS, TICK_STATUS_TABLE
 from optarm.robot import built_once
 
 if TYPE_CHECKING:
     from optarm.robot import Robot
 
 __all__ = ["TickCode", "tick_code", "tick_source", "params_source", "python_source",
-           "options_type", "info_type", "NativeTick", "native_tick", "PREFIX", "STATUSES",
-           "COLLISION_GAIN", "DETECTION", "robot_defaults"]
+           "options_type", "info_type", "NativeTick", "native_tick", "robot_defaults",
+           "PREFIX"]
 
 PREFIX = "optarm_tick"
 """The C prefix of the in-process tick libraries."""
-COLLISION_GAIN = 0.5
-"""ξ of the collision rows: a pair may close at most this fraction of its gap (beyond
-min_distance and the margin) in one tick (mink's default 0.85 is less cautious)."""
-STATUSES = {0: "ok", 1: "clamped", 2: "infeasible", 3: "solver_failed", -1: "bad_input",
-            -2: "bad_options"}
-"""The C statuses by code (``<prefix>_status``)."""
-
-_TEMPLATES = Path(__file__).parent / "c"
-_SHARED = Path(__file__).parents[1] / "solvers" / "c"
-
-
-def _template(name: str) -> str:
-    return (_TEMPLATES / name).read_text()
 
 
 @dataclass(frozen=True)
@@ -79,12 +65,15 @@ def tick_code(robot: Robot, lowered: Lowered, prefix: str,
     return TickCode(prefix, lowered, kernels, collision, description)
 
 
-def _values(robot: Robot, code: TickCode, defaults: dict[str, float]) -> dict[str, object]:
+def _sizes(robot: Robot, lowered: Lowered) -> dict[str, int]:
+    return {"nq": robot.nq, "tasks": _tasks(lowered)}
+
+
+def _values(robot: Robot, code: TickCode, defaults: dict[str, object]) -> dict[str, object]:
     lowered, cm, p = code.lowered, code.collision, code.prefix
     tasks = _tasks(lowered)
     functions = code.functions
-    def numbers(key: str) -> str:
-        return ", ".join(c_literal(x) for x in np.atleast_1d(defaults[key]))
+    sizes = _sizes(robot, lowered)
     values = {
         "P": p, "PU": p.upper(), "ROBOT": robot.name, "NQ": robot.nq, "NV": lowered.n,
         "NP": lowered.layout.size, "NP1": max(lowered.layout.size, 1),
@@ -98,24 +87,16 @@ def _values(robot: Robot, code: TickCode, defaults: dict[str, float]) -> dict[st
         "OBSTACLES1": 1 if cm is None else max(len(cm.parameters), 1),
         "SZ_ARG": max(f.sz_arg() for f in functions), "SZ_RES": max(f.sz_res() for f in functions),
         "SZ_IW": max(f.sz_iw() for f in functions), "SZ_W": max(f.sz_w() for f in functions),
-        "LOWER": numbers("lower"), "UPPER": numbers("upper"), "VELOCITY": numbers("velocity"),
-        "ACCELERATION": numbers("acceleration"),
-        "GAINS": numbers("gains") if tasks else "1.0",
-        "DT": repr(float(defaults["dt"])), "DAMPING": repr(float(defaults["damping"])),
-        "CONFIGURATION_GAIN": repr(float(defaults["configuration_gain"])),
-        "COLLISION_GAIN": repr(float(defaults["collision_gain"])), "DETECTION": repr(DETECTION),
-        "MIN_DISTANCE": repr(float(defaults["min_distance"])),
-        "MARGIN": repr(float(defaults["margin"])),
         "CHECK_PARAMETERS": lowered.layout.c_check("p", f"{p}_ik"),
+        "STATUS_ENUM": TICK_STATUS_TABLE.c_enum(f"{p}_status", p.upper()),
+        "OPTIONS_STRUCT": TICK_OPTIONS.c_typedef(f"{p}_options", sizes),
+        "INFO_STRUCT": TICK_INFO.c_typedef(f"{p}_info", sizes),
+        "OPTIONS_DEFAULTS": TICK_OPTIONS.c_defaults("o", sizes, defaults),
+        **constant_values(),
+        **helper_flags({f.check for f in lowered.layout.fields if f.size}, box=True,
+                       box_cold=False, rows=cm is not None, convexify=False),
     }
-    checks = {f.check for f in lowered.layout.fields if f.size}
-    values.update({"NEED_WEIGHTS": int("weight" in checks),
-                   "NEED_TOLERANCES": int("tolerance" in checks),
-                   "NEED_ROTATION": int(bool(checks & {"pose", "rotation"})),
-                   "NEED_POSE": int("pose" in checks), "NEED_DIRECTION": int("direction" in checks),
-                   "NEED_BOX": 1, "NEED_BOX_COLD": 0,
-                   "NEED_ROWS": int(cm is not None), "NEED_CONVEXIFY": 0})
-    values["ROTATION_TOL"] = repr(ROTATION_TOLERANCE)
+    values["OPTIONS_CHECKS"] = fill(TICK_OPTIONS.c_checks("o", sizes), values)
     for alias, f in code.kernels.items():
         values.update(slots(alias, f))
     if cm is None:   # referenced only under #if CLEAR
@@ -126,25 +107,22 @@ def _values(robot: Robot, code: TickCode, defaults: dict[str, float]) -> dict[st
     return values
 
 
-def robot_defaults(robot: Robot, tasks: int) -> dict[str, object]:
-    """The C options' defaults from the robot alone: its limits, gains 1, dt 1 ms."""
+def robot_defaults(robot: Robot) -> dict[str, object]:
+    """The C options' defaults the robot gives (`TICK_OPTIONS` has the others): its limits."""
     return {"lower": robot.lower, "upper": robot.upper,
-            "velocity": np.where(robot.velocity_limit > 0, robot.velocity_limit, np.inf),
-            "acceleration": np.full(robot.nq, np.inf), "gains": np.ones(tasks), "dt": 1e-3,
-            "damping": 1e-12, "configuration_gain": 0.5, "collision_gain": COLLISION_GAIN,
-            "min_distance": 0.0, "margin": 0.0}
+            "velocity": np.where(robot.velocity_limit > 0, robot.velocity_limit, np.inf)}
 
 
 def tick_source(robot: Robot, code: TickCode, defaults: dict[str, object]) -> tuple[str, str]:
     """The C (after the kernels') and header of a tick: helpers, options, the step.
 
-    `defaults` (the keys of `robot_defaults`) are those of ``<prefix>_default_options()``.
+    `defaults` (C members by name: at least those of `robot_defaults`) override the table's in
+    ``<prefix>_default_options()``.
     """
     values = _values(robot, code, defaults)
-    source = "".join(fill((_SHARED / name).read_text(), values)
-                     for name in ("base.c.in", "qp.c.in"))
-    return source + fill(_template("tick.c.in"), values), fill(
-        _template("tick_header.h.in"), values)
+    source = "".join(fill(template(name), values) for name in ("base.c.in", "qp.c.in"))
+    return source + fill(template("tick.c.in"), values), fill(template("tick_header.h.in"),
+                                                              values)
 
 
 def params_source(robot: Robot, code: TickCode, parameters: np.ndarray) -> tuple[str, str]:
@@ -155,14 +133,14 @@ def params_source(robot: Robot, code: TickCode, parameters: np.ndarray) -> tuple
               "DEFAULTS": layout.c_defaults("p", parameters), "PACK": layout.c_pack("params", "v"),
               "STRUCT_DOC": "\n".join(f"     {f.name}: {f.doc}" for f in layout.fields)
               or "     (none)"}
-    return fill(_template("tick_params.c.in"), values), fill(
-        _template("tick_params_header.h.in"), values)
+    return fill(template("tick_params.c.in"), values), fill(
+        template("tick_params_header.h.in"), values)
 
 
 def python_source(robot: Robot, code: TickCode, header: str, module: str) -> str:
     """The C of the CPython extension `module` calling ``<prefix>_step_vector``."""
-    values = _values(robot, code, robot_defaults(robot, _tasks(code.lowered)))
-    return fill(_template("tick_python.c.in"), {**values, "HEADER": header, "MODULE": module})
+    values = _values(robot, code, robot_defaults(robot))
+    return fill(template("tick_python.c.in"), {**values, "HEADER": header, "MODULE": module})
 
 
 def _tasks(lowered: Lowered) -> int:
@@ -172,19 +150,13 @@ def _tasks(lowered: Lowered) -> int:
 @built_once(key=lambda robot, nq, tasks: (nq, tasks))
 def options_type(robot: Robot, nq: int, tasks: int) -> type[ctypes.Structure]:
     """The ctypes mirror of ``<prefix>_options`` for nq joints and `tasks` gains."""
-    d, vec = ctypes.c_double, ctypes.c_double * nq
-    return type("TickOptions", (ctypes.Structure,), {"_fields_": [
-        ("dt", d), ("damping", d), ("gains", d * max(tasks, 1)), ("configuration_gain", d),
-        ("lower", vec), ("upper", vec), ("velocity", vec), ("acceleration", vec),
-        ("min_distance", d), ("collision_gain", d), ("detection", d), ("margin", d)]})
+    return TICK_OPTIONS.ctypes("TickOptions", {"nq": nq, "tasks": tasks})
 
 
 @built_once(key=lambda robot, nq: nq)
 def info_type(robot: Robot, nq: int) -> type[ctypes.Structure]:
     """The ctypes mirror of ``<prefix>_info`` for nq joints."""
-    return type("CInfo", (ctypes.Structure,), {"_fields_": [
-        ("status", ctypes.c_int), ("rows", ctypes.c_int), ("error", ctypes.c_double),
-        ("solve_time", ctypes.c_double), ("active", ctypes.c_int * nq)]})
+    return TICK_INFO.ctypes("TickInfo", {"nq": nq})
 
 
 _P = ctypes.c_void_p
@@ -256,7 +228,7 @@ class NativeTick:
 
 
 def _key(robot, lowered, collision):
-    return (lowered.digest, None if collision is None else id(collision.function))
+    return (lowered.digest, None if collision is None else collision.digest)
 
 
 @built_once(key=_key)
@@ -268,9 +240,9 @@ def native_tick(robot: Robot, lowered: Lowered,
         CompilerError: no compiler, or the compilation failed.
     """
     code = tick_code(robot, lowered, PREFIX, collision)
-    source, header = tick_source(robot, code, robot_defaults(robot, _tasks(lowered)))
+    source, header = tick_source(robot, code, robot_defaults(robot))
     name = f"tick_{lowered.digest[:16]}" + ("" if collision is None
-                                            else f"_{collision.function.name()}")
+                                            else f"_clear_{collision.digest[:12]}")
     flags = python_flags()
     module = None if flags is None else f"_optarm_{name}"
     extra = {} if flags is None else {
@@ -278,7 +250,5 @@ def native_tick(robot: Robot, lowered: Lowered,
         "companions": ((f"{module}.c", python_source(robot, code, f"{name}.h", module)),)}
     library = cached_library(code.functions, name, header + source, header,
                              label=f"the differential-IK tick of {code.description} for "
-                                   f"{robot.name}", **extra)
-    tick = NativeTick(robot, lowered, library, module)
-    tick.distance_function = None if collision is None else collision.function   # (the id key)
-    return tick
+                                   f"{robot.name}", replaces=True, **extra)
+    return NativeTick(robot, lowered, library, module)

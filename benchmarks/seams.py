@@ -1,0 +1,199 @@
+"""What the seams between Python and the compiled programs cost, side by side in one run.
+
+1. Builds across processes: one IK structure (a UR5 pose, method "qp") solved in three fresh
+   processes with three different targets (then weights, then tolerances), on an empty cache:
+   how many libraries each process built and how many the cache holds after all three.
+2. A moving target per tick: `VelocityController.step(q)` with the target fixed, and with
+   ``ctrl.tasks[0].target = T_k`` assigned before every tick (a new pose each tick), the
+   benchmark problem of `diffik_tick.py` (pose + posture, UR5 and Panda): medians of the
+   assignment plus the tick, from Python.
+3. The Python around a solve: ``ik.solve(robot, ik.Pose(T), q)`` (a new task per call) and,
+   where it exists, a held ``ik.Solver``'s ``solver.tasks[0].target = T; solver.solve(q)``,
+   against the C time of the same solve (measured inside C, ``ik.solve_batch`` with one
+   worker): the median over targets of (wall time − C time).
+
+Run: ``python benchmarks/seams.py`` (results in ``benchmarks/results/seams.md``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import textwrap
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+from _common import machine, markdown_table
+
+import optarm
+from optarm import ik
+
+_PROCESS = textwrap.dedent("""
+    import json, sys, time, warnings
+    import numpy as np
+    import optarm
+    from optarm import ik
+    from optarm.compile import store
+    kind, k = sys.argv[1], int(sys.argv[2])
+    warnings.simplefilter("ignore")
+    robot = optarm.load_robot("ur5")
+    rng = np.random.default_rng(k)
+    T = robot.fk(rng.uniform(-2, 2, robot.nq))
+    options = {"target": {}, "weight": {"weight": 1.0 + k},
+               "tolerance": {"tolerance": 1e-4 * (k + 1)}}[kind]
+    before = len(store.entries())
+    start = time.perf_counter()
+    res = ik.solve(robot, ik.Pose(T, **options), robot.mid_limits, method="qp")
+    first = time.perf_counter() - start
+    start = time.perf_counter()
+    for _ in range(100):
+        ik.solve(robot, ik.Pose(T, **options), robot.mid_limits, method="qp")
+    print(json.dumps({"built": len(store.entries()) - before, "first_s": first,
+                      "next_us": 1e4 * (time.perf_counter() - start), "status": res.status}))
+""")
+
+
+def _processes(kind: str, count: int) -> dict:
+    with tempfile.TemporaryDirectory() as cache:
+        env = {**os.environ, "OPTARM_CACHE_DIR": cache}
+        runs = []
+        for k in range(count):
+            out = subprocess.run([sys.executable, "-c", _PROCESS, kind, str(k)], env=env,
+                                 capture_output=True, text=True, check=True)
+            runs.append(json.loads(out.stdout.strip().splitlines()[-1]))
+        env_entries = subprocess.run(
+            [sys.executable, "-c", "from optarm.compile import store; "
+             "print(sum(e['directory'].name.startswith(('ik_', 'optarm'))"
+             " or 'IK solver' in str(e) for e in store.entries()))"],
+            env=env, capture_output=True, text=True, check=True)
+        return {"runs": runs, "ik_entries": int(env_entries.stdout.strip())}
+
+
+def _tick_problem(robot: optarm.Robot, seed: int):
+    rng = np.random.default_rng(seed)
+    q_mid = robot.mid_limits
+    span = np.where(np.isfinite(robot.upper - robot.lower), robot.upper - robot.lower, 2 * np.pi)
+    q_target = np.clip(q_mid + 0.3 * span * rng.uniform(-0.5, 0.5, robot.nq), robot.lower,
+                       robot.upper)
+    q_start = q_mid + rng.uniform(-0.1, 0.1, robot.nq)
+    return q_start, robot.fk(q_target), q_mid
+
+
+def _ticks(name: str, ticks: int, seed: int) -> dict:
+    robot = optarm.load_robot(name)
+    q0, T, q_mid = _tick_problem(robot, seed)
+    angles = np.linspace(0, 2 * np.pi, ticks)
+    targets = []
+    for a in angles:   # the target circling 2 cm about its start
+        Tk = T.copy()
+        Tk[:3, 3] += 0.02 * np.array([np.cos(a), np.sin(a), 0.0])
+        targets.append(Tk)
+    out = {}
+    for label in ("fixed", "moving"):
+        controller = ik.VelocityController(
+            robot, [ik.Pose(T, weight=[1, 1, 1, 0.3, 0.3, 0.3]), ik.Posture(q_mid, 1e-2)],
+            1e-3, damping=1e-12)
+        q = q0.copy()
+        controller.step(q)
+        times = []
+        task = controller.tasks[0]
+        for k in range(ticks):
+            if label == "moving":
+                Tk = targets[k]
+                start = time.perf_counter()
+                task.target = Tk
+                qd = controller.step(q)
+            else:
+                start = time.perf_counter()
+                qd = controller.step(q)
+            times.append(time.perf_counter() - start)
+            q = q + qd * 1e-3
+        out[label] = 1e6 * float(np.median(times))
+    return out
+
+
+def _solves(name: str, count: int, seed: int) -> dict:
+    robot = optarm.load_robot(name)
+    rng = np.random.default_rng(seed)
+    qs = np.array([np.clip(robot.mid_limits + rng.uniform(-1, 1, robot.nq), robot.lower,
+                           robot.upper) for _ in range(count)])
+    Ts = robot.batch("fk", qs)
+    q0 = robot.mid_limits
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        ik.solve(robot, ik.Pose(Ts[0]), q0, method="qp")   # built
+        batch = ik.solve_batch(robot, [ik.Pose(T) for T in Ts], q0, method="qp", workers=1)
+        c = batch.solve_time
+        wall = []
+        for T in Ts:
+            start = time.perf_counter()
+            ik.solve(robot, ik.Pose(T), q0, method="qp")
+            wall.append(time.perf_counter() - start)
+        out = {"c_us": 1e6 * float(np.median(c)),
+               "solve_over_c_us": 1e6 * float(np.median(np.array(wall) - c))}
+        held = getattr(ik, "Solver", None)
+        if held is not None:
+            solver = held(robot, [ik.Pose(Ts[0])], method="qp")
+            solver.solve(q0)
+            wall = []
+            for T in Ts:
+                start = time.perf_counter()
+                solver.tasks[0].target = T
+                solver.solve(q0)
+                wall.append(time.perf_counter() - start)
+            out["held_over_c_us"] = 1e6 * float(np.median(np.array(wall) - c))
+    return out
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--robots", nargs="+", default=["ur5", "panda"])
+    parser.add_argument("--ticks", type=int, default=5000)
+    parser.add_argument("--solves", type=int, default=2000)
+    parser.add_argument("--processes", type=int, default=3)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--out", type=Path, default=Path("benchmarks/results/seams.md"))
+    args = parser.parse_args()
+    build_rows = []
+    for kind in ("target", "weight", "tolerance"):
+        result = _processes(kind, args.processes)
+        runs = result["runs"]
+        build_rows.append([f"new {kind}s", " / ".join(str(r["built"]) for r in runs),
+                           " / ".join(f"{r['first_s']:.2f}" for r in runs),
+                           " / ".join(f"{r['next_us']:.0f}" for r in runs),
+                           str(result["ik_entries"])])
+    tick_rows, solve_rows = [], []
+    for name in args.robots:
+        t = _ticks(name, args.ticks, args.seed)
+        tick_rows.append([name, f"{t['fixed']:.2f}", f"{t['moving']:.2f}",
+                          f"{t['moving'] / t['fixed']:.2f}"])
+        s = _solves(name, args.solves, args.seed)
+        solve_rows.append([name, f"{s['c_us']:.1f}", f"{s['solve_over_c_us']:.1f}",
+                           f"{s['held_over_c_us']:.1f}" if "held_over_c_us" in s else "n/a"])
+    text = "\n".join([
+        "# The seams between Python and the compiled programs", "", machine(), "",
+        f"Command: `python benchmarks/seams.py` (seed {args.seed})", "",
+        f"## One structure in {args.processes} fresh processes, one after the other, on an "
+        "empty cache (UR5 pose, \"qp\")", "",
+        markdown_table(["what changes", "libraries built per process", "first solve s",
+                        "next solves µs", "IK libraries in the cache after"], build_rows), "",
+        f"## A tick, the target fixed or a new pose assigned every tick ({args.ticks} ticks)",
+        "",
+        markdown_table(["robot", "fixed µs (median)", "assign + tick µs (median)", "ratio"],
+                       tick_rows), "",
+        f"## The Python around a solve ({args.solves} targets, \"qp\")", "",
+        markdown_table(["robot", "C solve µs (median)", "ik.solve − C µs (median)",
+                        "held Solver: assign + solve − C µs (median)"], solve_rows), ""])
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(text)
+    print(text)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,105 @@
+"""A task's numbers and structure, apart from the task.
+
+Checks of weights and tolerances, where a held task's numbers live (`Binding`), the attributes
+that are structure (`Structural`), and hashable stand-ins of attribute values for a task's
+fingerprint (`frozen`).
+"""
+
+from __future__ import annotations
+
+import math
+import weakref
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from optarm.errors import InputError
+
+__all__ = ["NUMBERS", "Binding", "Structural", "frozen", "numbers_of"]
+
+NUMBERS = frozenset({"_target", "_weight", "_tolerance", "_cache", "_bindings"})
+"""What a task owns as numbers (parameters of the compiled code), not structure."""
+
+
+def frozen(value: Any) -> Any:
+    """A hashable stand-in for an attribute value (arrays by shape, type and bytes)."""
+    if isinstance(value, np.ndarray):
+        return ("array", value.shape, value.dtype.str, value.tobytes())
+    if isinstance(value, (list, tuple)):
+        return (type(value).__name__, *map(frozen, value))
+    if isinstance(value, dict):
+        return ("dict", *sorted((str(k), frozen(v)) for k, v in value.items()))
+    if value is None or isinstance(value, (bool, int, float, str, complex, np.generic)):
+        return value
+    try:   # the key holds the object (an id alone could be another object's later)
+        hash(value)
+    except TypeError:
+        raise InputError(f"An attribute of an IK task holds {type(value).__name__!r}, which "
+                         "is neither a number, an array, a list, a tuple, a dict nor hashable: "
+                         "a task's attributes are the structure of its problem and must be "
+                         "comparable.") from None
+    return ("object", type(value).__qualname__, value)
+
+
+def numbers_of(name: str, value: ArrayLike, where: str, *, infinite: bool) -> np.ndarray:
+    """A scalar or a vector of numbers >= 0 (inf allowed when `infinite`), never NaN."""
+    if type(value) in (float, int):   # the usual case, without NumPy's checks
+        number = float(value)
+        if number >= 0 and (infinite or number < math.inf):
+            array = np.array(number)
+            array.setflags(write=False)
+            return array
+    try:
+        array = np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        raise InputError(f"The '{name}' argument of {where} must be a number >= 0 or one per "
+                         f"error row. Got {value!r}.") from None
+    ok = array.ndim <= 1 and not np.isnan(array).any() and (array >= 0).all() and (
+        infinite or np.isfinite(array).all())
+    if not ok:
+        kind = "numbers >= 0 (inf: the row is free)" if infinite else "finite numbers >= 0"
+        raise InputError(f"The '{name}' argument of {where} must be one or one per error row "
+                         f"of {kind}. Got {array.tolist()}.")
+    array.setflags(write=False)
+    return array
+
+
+@dataclass(frozen=True, eq=False)
+class Binding:
+    """A task's numbers in the parameter buffer of a program that holds it.
+
+    Attributes:
+        owner: a weak reference to the holder (a solver, a controller).
+        target: the writable view of the target's slice (the target's shape, column-major).
+        weight: the (rows,) view of its weights (None for a constraint).
+        tolerance: the (rows,) view of its tolerances.
+    """
+
+    owner: weakref.ref
+    target: np.ndarray
+    weight: np.ndarray | None
+    tolerance: np.ndarray
+
+
+class Structural:
+    """A structural attribute of a task: fixed once a program holds the task."""
+
+    def __set_name__(self, owner: type, name: str) -> None:
+        self.name = name
+
+    def __get__(self, task: Any, owner: type | None = None) -> Any:
+        if task is None:
+            return self
+        try:
+            return task.__dict__[self.name]
+        except KeyError:
+            raise AttributeError(self.name) from None
+
+    def __set__(self, task: Any, value: Any) -> None:
+        if task.__dict__.get("_bindings"):
+            raise InputError(f"The '{self.name}' of {task!r} is structure of the problem of a "
+                             "solver or controller that holds the task: it cannot change there. "
+                             "Build a new solver (or controller) with a new task for another.")
+        task.__dict__[self.name] = value
