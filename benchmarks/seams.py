@@ -9,8 +9,9 @@
    assignment plus the tick, from Python.
 3. The Python around a solve: ``ik.solve(robot, ik.Pose(T), q)`` (a new task per call) and,
    where it exists, a held ``ik.Solver``'s ``solver.tasks[0].target = T; solver.solve(q)``,
-   against the C time of the same solve (measured inside C, ``ik.solve_batch`` with one
-   worker): the median over targets of (wall time − C time).
+   against the C time of the same solve (measured inside C: of the held solver's own call
+   where there is one, else ``ik.solve_batch`` with one worker): per target the best of 3,
+   then the median over targets of (wall time − C time).
 
 Run: ``python benchmarks/seams.py`` (results in ``benchmarks/results/seams.md``).
 """
@@ -33,6 +34,7 @@ from _common import machine, markdown_table
 
 import optarm
 from optarm import ik
+from optarm.compile import wait_for_builds
 
 _PROCESS = textwrap.dedent("""
     import json, sys, time, warnings
@@ -47,14 +49,15 @@ _PROCESS = textwrap.dedent("""
     T = robot.fk(rng.uniform(-2, 2, robot.nq))
     options = {"target": {}, "weight": {"weight": 1.0 + k},
                "tolerance": {"tolerance": 1e-4 * (k + 1)}}[kind]
-    before = len(store.entries())
+    solvers = lambda: [e for e in store.entries() if e["entry"].startswith("ik_")]  # noqa: E731
+    before = len(solvers())
     start = time.perf_counter()
     res = ik.solve(robot, ik.Pose(T, **options), robot.mid_limits, method="qp")
     first = time.perf_counter() - start
     start = time.perf_counter()
     for _ in range(100):
         ik.solve(robot, ik.Pose(T, **options), robot.mid_limits, method="qp")
-    print(json.dumps({"built": len(store.entries()) - before, "first_s": first,
+    print(json.dumps({"built": len(solvers()) - before, "first_s": first,
                       "next_us": 1e4 * (time.perf_counter() - start), "status": res.status}))
 """)
 
@@ -68,9 +71,9 @@ def _processes(kind: str, count: int) -> dict:
                                  capture_output=True, text=True, check=True)
             runs.append(json.loads(out.stdout.strip().splitlines()[-1]))
         env_entries = subprocess.run(
-            [sys.executable, "-c", "from optarm.compile import store; "
-             "print(sum(e['directory'].name.startswith(('ik_', 'optarm'))"
-             " or 'IK solver' in str(e) for e in store.entries()))"],
+            [sys.executable, "-c", "import re; from optarm.compile import store; "
+             "print(sum(bool(re.fullmatch('ik_[0-9a-f]{16}_[0-9a-f]{20}', e['entry']))"
+             " for e in store.entries()))"],
             env=env, capture_output=True, text=True, check=True)
         return {"runs": runs, "ik_entries": int(env_entries.stdout.strip())}
 
@@ -118,36 +121,75 @@ def _ticks(name: str, ticks: int, seed: int) -> dict:
     return out
 
 
+def _raw_call(robot, solver):
+    """The compiled program's own call of a held solver's problem and options (no Python
+    around it but the bound call), or None without the Solver or a compiler."""
+    from optarm.ik.options import c_options
+    from optarm.ik.solvers import native
+
+    c = native.native_solver(robot, solver.problem)
+    if c is None:
+        return None
+    options = c.options(c_options(solver.options))
+    call = c.bound(options, native.SQP, c.log_capacity(solver.options.max_iter), "qp",
+                   solver.problem)
+    call.options = options   # (kept alive with the call)
+    return call
+
+
+def _best(call, repeats: int = 3) -> float:
+    best = float("inf")
+    for _ in range(repeats):
+        start = time.perf_counter()
+        call()
+        best = min(best, time.perf_counter() - start)
+    return best
+
+
 def _solves(name: str, count: int, seed: int) -> dict:
+    """Per target, the best of 3 of: ik.solve with a new Pose, a held Solver (assignment and
+    solve) and, where it is there, the compiled call alone; against the C time of that call
+    (measured inside C)."""
     robot = optarm.load_robot(name)
     rng = np.random.default_rng(seed)
     qs = np.array([np.clip(robot.mid_limits + rng.uniform(-1, 1, robot.nq), robot.lower,
                            robot.upper) for _ in range(count)])
     Ts = robot.batch("fk", qs)
     q0 = robot.mid_limits
+    held = getattr(ik, "Solver", None)
+    rows = {"c": [], "solve": [], "held": [], "call": []}
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
+        ik.solve(robot, ik.Pose(Ts[0]), q0, method="qp")
+        wait_for_builds()   # (a large robot's solver is compiled in the background)
         ik.solve(robot, ik.Pose(Ts[0]), q0, method="qp")   # built
-        batch = ik.solve_batch(robot, [ik.Pose(T) for T in Ts], q0, method="qp", workers=1)
-        c = batch.solve_time
-        wall = []
-        for T in Ts:
-            start = time.perf_counter()
-            ik.solve(robot, ik.Pose(T), q0, method="qp")
-            wall.append(time.perf_counter() - start)
-        out = {"c_us": 1e6 * float(np.median(c)),
-               "solve_over_c_us": 1e6 * float(np.median(np.array(wall) - c))}
-        held = getattr(ik, "Solver", None)
-        if held is not None:
-            solver = held(robot, [ik.Pose(Ts[0])], method="qp")
+        solver = None if held is None else held(robot, [ik.Pose(Ts[0])], method="qp")
+        if solver is not None:
             solver.solve(q0)
-            wall = []
-            for T in Ts:
-                start = time.perf_counter()
-                solver.tasks[0].target = T
-                solver.solve(q0)
-                wall.append(time.perf_counter() - start)
-            out["held_over_c_us"] = 1e6 * float(np.median(np.array(wall) - c))
+        call = None if solver is None else _raw_call(robot, solver)
+        batch = ik.solve_batch(robot, [ik.Pose(T) for T in Ts], q0, method="qp", workers=1)
+        for k, T in enumerate(Ts):
+            rows["c"].append(batch.solve_time[k])
+            rows["solve"].append(_best(lambda T=T: ik.solve(robot, ik.Pose(T), q0,
+                                                            method="qp")))
+            if solver is not None:
+                task = solver.tasks[0]
+
+                def held_solve(T=T, task=task):
+                    task.target = T
+                    solver.solve(q0)
+                rows["held"].append(_best(held_solve))
+                if call is not None:
+                    out = call(solver.parameters, q0)
+                    rows["c"][-1] = out["solve_time"]   # this call's own C time
+                    rows["call"].append(_best(lambda: call(solver.parameters, q0)))
+    c = np.array(rows["c"])
+    out = {"c_us": 1e6 * float(np.median(c)),
+           "solve_over_c_us": 1e6 * float(np.median(np.array(rows["solve"]) - c))}
+    if rows["held"]:
+        out["held_over_c_us"] = 1e6 * float(np.median(np.array(rows["held"]) - c))
+    if rows["call"]:
+        out["call_over_c_us"] = 1e6 * float(np.median(np.array(rows["call"]) - c))
     return out
 
 
@@ -175,13 +217,14 @@ def main() -> None:
                           f"{t['moving'] / t['fixed']:.2f}"])
         s = _solves(name, args.solves, args.seed)
         solve_rows.append([name, f"{s['c_us']:.1f}", f"{s['solve_over_c_us']:.1f}",
-                           f"{s['held_over_c_us']:.1f}" if "held_over_c_us" in s else "n/a"])
+                           f"{s['held_over_c_us']:.1f}" if "held_over_c_us" in s else "n/a",
+                           f"{s['call_over_c_us']:.1f}" if "call_over_c_us" in s else "n/a"])
     text = "\n".join([
         "# The seams between Python and the compiled programs", "", machine(), "",
         f"Command: `python benchmarks/seams.py` (seed {args.seed})", "",
         f"## One structure in {args.processes} fresh processes, one after the other, on an "
         "empty cache (UR5 pose, \"qp\")", "",
-        markdown_table(["what changes", "libraries built per process", "first solve s",
+        markdown_table(["what changes", "IK libraries built per process", "first solve s",
                         "next solves µs", "IK libraries in the cache after"], build_rows), "",
         f"## A tick, the target fixed or a new pose assigned every tick ({args.ticks} ticks)",
         "",
@@ -189,7 +232,8 @@ def main() -> None:
                        tick_rows), "",
         f"## The Python around a solve ({args.solves} targets, \"qp\")", "",
         markdown_table(["robot", "C solve µs (median)", "ik.solve − C µs (median)",
-                        "held Solver: assign + solve − C µs (median)"], solve_rows), ""])
+                        "held Solver: assign + solve − C µs (median)",
+                        "the compiled call alone − C µs"], solve_rows), ""])
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(text)
     print(text)

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import inspect
 from collections.abc import Sequence
+from pathlib import Path
 
 __all__ = [
     "OptarmError",
@@ -19,6 +21,7 @@ __all__ = [
     "URDFWarning",
     "SolveWarning",
     "CacheWarning",
+    "caller_level",
 ]
 
 
@@ -132,3 +135,17 @@ class SolveWarning(UserWarning):
 
 class CacheWarning(UserWarning):
     """The compile cache cannot be used as configured (optarm falls back and says how)."""
+
+
+_PACKAGE = str(Path(__file__).parent)
+
+
+def caller_level() -> int:
+    """The `warnings.warn` stacklevel of the first caller outside optarm (from the caller).
+
+    So that a warning points at the user's line whatever depth of optarm raised it.
+    """
+    frame, level = inspect.currentframe().f_back, 1
+    while frame is not None and frame.f_code.co_filename.startswith(_PACKAGE):
+        frame, level = frame.f_back, level + 1
+    return level

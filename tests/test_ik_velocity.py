@@ -395,3 +395,62 @@ def test_a_clearance_beyond_the_models_near_distance_warns():
     with pytest.warns(ik.IKWarning, match="beyond the collision model's near"):
         ik.VelocityController(robot, ik.Posture(robot.mid_limits), 1e-3, collision=cm,
                               min_distance=0.15)
+
+
+def _bounds_reference(lower, upper, gain, velocity, acceleration, q, v_prev, dt):
+    """The step bounds of pink's and mink's formulation, with braking, in NumPy (this test's
+    own): velocity and acceleration first, then the configuration limits."""
+    step = velocity * dt
+    lo = np.maximum(-step, (v_prev - acceleration * dt) * dt)
+    hi = np.minimum(step, (v_prev + acceleration * dt) * dt)
+    crossed = lo > hi
+    nearest = np.clip(v_prev * dt, -step, step)
+    lo, hi = np.where(crossed, nearest, lo), np.where(crossed, nearest, hi)
+    c_lo, c_hi = gain * (lower - q), gain * (upper - q)
+    a = acceleration
+    with np.errstate(invalid="ignore"):
+        brake_hi = -a * dt + np.sqrt((a * dt) ** 2 + 2 * a * np.maximum(upper - q, 0))
+        brake_lo = -a * dt + np.sqrt((a * dt) ** 2 + 2 * a * np.maximum(q - lower, 0))
+    finite = np.isfinite(a)
+    c_hi = np.where(finite, np.minimum(c_hi, brake_hi * dt), c_hi)
+    c_lo = np.where(finite, np.maximum(c_lo, -brake_lo * dt), c_lo)
+    out_lo, out_hi = np.maximum(lo, c_lo), np.minimum(hi, c_hi)
+    empty = out_lo > out_hi
+    toward = np.where(c_lo > hi, hi, lo)
+    return (np.where(empty, toward, out_lo), np.where(empty, toward, out_hi),
+            bool(crossed.any() or empty.any()))
+
+
+def test_the_step_bounds_are_pinks_and_minks_with_braking():
+    """The kernel's bounds (CasADi, the C tick's and the Python one's) against the closed form
+    at 5 000 seeded random states: limits or none, starts outside the range, velocities beyond
+    their limit, ticks from 0.1 ms to 0.1 s."""
+    import casadi as ca
+
+    from optarm.ik.velocity.kernel import step_bounds
+
+    n = 7
+    s = {k: ca.SX.sym(k, n) for k in ("q", "v", "lower", "upper", "velocity", "acceleration")}
+    dt, gain = ca.SX.sym("dt"), ca.SX.sym("gain")
+    f = ca.Function("bounds", [*s.values(), dt, gain], list(step_bounds(
+        s["q"], s["v"], dt, gain, s["lower"], s["upper"], s["velocity"], s["acceleration"])))
+    rng = np.random.default_rng(41)
+    clamped = 0
+    for _ in range(5000):
+        lower = rng.uniform(-3, 0, n)
+        upper = lower + rng.uniform(0, 4, n)
+        lower[rng.random(n) < 0.2], upper[rng.random(n) < 0.2] = -np.inf, np.inf
+        velocity, acceleration = rng.uniform(0.1, 3, n), rng.uniform(0.5, 30, n)
+        velocity[rng.random(n) < 0.2], acceleration[rng.random(n) < 0.4] = np.inf, np.inf
+        inside = rng.uniform(np.maximum(lower, -4), np.minimum(upper, 4))
+        q = np.where(rng.random(n) < 0.97, inside, rng.uniform(-4, 4, n))   # some outside
+        v, tick, g = rng.normal(0, 0.3, n), 10 ** rng.uniform(-4, -1), rng.uniform(0.05, 1)
+        lo, hi, flag = (np.array(x).ravel() for x in f(q, v, lower, upper, velocity,
+                                                       acceleration, tick, g))
+        ref_lo, ref_hi, ref_flag = _bounds_reference(lower, upper, g, velocity, acceleration, q,
+                                                     v, tick)
+        np.testing.assert_allclose(lo, ref_lo, rtol=1e-13, atol=1e-15)
+        np.testing.assert_allclose(hi, ref_hi, rtol=1e-13, atol=1e-15)
+        assert bool(flag[0]) == ref_flag
+        clamped += ref_flag
+    assert 500 < clamped < 4500   # both branches were exercised

@@ -41,6 +41,8 @@ OTHER_MEANINGS = {
     ("experiments/trajopt.py", "converged"): "the expectation key 'converged' (a bool)",
     ("cli.py", "ok"): "the key 'ok' of a check in the JSON report",
     ("trajectory/optimizer.py", "max_iter"): "the option max_iter of the trajectory solver",
+    ("ik/solvers/native.py", "converged"): "the field converged (a bool) of an IKResult",
+    ("ik/solvers/compiled.py", "converged"): "the field converged (a bool) of an IKResult",
 }
 
 

@@ -25,6 +25,7 @@ from optarm.ik.solver import (
     guesses,
     prepared,
     seeds_of,
+    solved,
     unmoved,
     warn_unconverged,
     workers_of,
@@ -88,16 +89,16 @@ def solve(robot: Robot, task: Task | Sequence[Task] | Problem, q_init: ArrayLike
         tasks, hard = as_problem(task, constraints, _WHERE)
     if posture is not None:
         tasks = (*tasks, posture_task(posture, _WHERE))
-    lowered = lower(robot, tasks, hard)
-    q_init = checked_guess(q_init, robot.nq, _WHERE)
+    q_init = checked_guess(q_init, robot.nq, _WHERE, finite=False)
     given = {k: v for k, v in options.items() if v is not None} if options else {}
-    chosen, validated, ready = prepared(robot, lowered, method, given, _WHERE)
+    lowered, chosen, validated, ready = prepared(robot, tasks, hard, method, given, _WHERE)
     chosen.check(lowered, tasks, validated)
     parameters = lowered.parameters(tasks, hard)
     if lowered.n:
-        result = ready.solve(parameters, q_init)
+        result = solved(ready, parameters, q_init, _WHERE, tasks + hard)
     else:   # no joint moves the problem's frames: q_init is the answer, good or not
-        result = unmoved(robot, lowered, parameters, q_init, validated, chosen.name)
+        result = unmoved(robot, lowered, parameters, checked_guess(q_init, robot.nq, _WHERE),
+                         validated, chosen.name)
     if wrap:
         result = dataclasses.replace(result, q=wrapped(robot, result.q, validated))
     if not result.converged:

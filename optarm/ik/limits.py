@@ -10,7 +10,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from optarm.compile.constants import PERIODIC_SLACK
-from optarm.errors import InputError
+from optarm.errors import InputError, caller_level
 from optarm.ik.result import IKWarning
 
 if TYPE_CHECKING:
@@ -121,5 +121,5 @@ def clip_guess(robot: Robot, q0: np.ndarray, lower: np.ndarray, upper: np.ndarra
         names = ", ".join(f"'{robot.joint_names[k]}' ({q0[k]:.4g} not in [{lower[k]:.4g}, "
                           f"{upper[k]:.4g}])" for k in outside)
         warnings.warn(IKWarning(f"{where}: the initial guess is outside the limits for {names}; "
-                                "it was clipped into them."), stacklevel=4)
+                                "it was clipped into them."), stacklevel=caller_level())
     return clipped

@@ -8,6 +8,7 @@ from it, and, for a problem whose items share no joint across groups, its `Part`
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
@@ -17,6 +18,7 @@ import numpy as np
 
 import optarm.ik.layout
 from optarm.ik.tasks import Task
+from optarm.ik.tasks.numbers import ONE, ZERO
 
 if TYPE_CHECKING:
     from optarm.robot import Robot
@@ -129,15 +131,35 @@ class Lowered:
         out[list(self.polish)] = 0.0
         return out
 
+    @functools.cached_property
+    def default_numbers(self) -> tuple[np.ndarray, ...]:
+        """Each item's weights and tolerances at their defaults (1 and 0).
+
+        Its numbers after the target in the parameter vector, for the tasks that keep them.
+        """
+        return tuple(np.array(([] if item.hard else [1.0] * item.rows) + [0.0] * item.rows)
+                     for item in self.items)
+
     def parameters(self, tasks: Sequence[Task], constraints: Sequence[Task]) -> np.ndarray:
-        """The parameter vector of tasks and constraints of this problem's structure."""
-        items = self.items
-        if len(items) == 1:
-            task = tasks[0] if tasks else constraints[0]
-            return task.numbers(items[0].rows, items[0].hard)
-        values = [*tasks, *constraints]
-        return np.concatenate([t.numbers(i.rows, i.hard) for t, i in
-                               zip(values, items, strict=True)])
+        """The parameter vector of tasks and constraints of this problem's structure.
+
+        [target (column-major), weight (rows), tolerance (rows)] per item, a constraint
+        without weights.
+
+        Raises:
+            InputError: a task's weights or tolerances of another number than its rows.
+        """
+        parts = []
+        for task, item, default in zip((*tasks, *constraints), self.items,
+                                       self.default_numbers, strict=True):
+            parts.append(task.target.ravel(order="F"))
+            if task.weight is ONE and task.tolerance is ZERO:
+                parts.append(default)
+            else:
+                if not item.hard:
+                    parts.append(task.row_numbers("weight", item.rows))
+                parts.append(task.row_numbers("tolerance", item.rows))
+        return np.concatenate(parts) if len(parts) > 1 else parts[0].copy()
 
     def split(self, rows: np.ndarray) -> tuple[list[np.ndarray], list[np.ndarray]]:
         """The stacked raw rows cut per item: (task errors, constraint errors)."""

@@ -330,7 +330,8 @@ IK_INFO = Struct((
     Member("iterations", "int", "iterations over all attempts"),
     Member("restarts", "int", "restarts used"),
     Member("error", "double", "task-error norm at q_out"),
-    Member("solve_time", "double", "wall time [s] (monotonic clock)")))
+    Member("solve_time", "double", "wall time [s] (monotonic clock)"),
+    Member("clipped", "int", "joints of q_init outside the limits, clipped into them (0: none)")))
 """``<prefix>_ik_info``: what a solve did."""
 
 

@@ -33,7 +33,8 @@ from optarm.ik.tasks.frames import Orientation, Pose, RelativePose
 if TYPE_CHECKING:
     from optarm.robot import Robot
 
-__all__ = ["Problem", "Lowered", "Item", "lower", "as_problem", "CONSTRAINT_TOLERANCE"]
+__all__ = ["Problem", "Lowered", "Item", "lower", "structure", "as_problem",
+           "CONSTRAINT_TOLERANCE"]
 
 
 _TINY = 1e-24   # keeps |e| / |e| defined at e = 0 in a residual vector's dead zone
@@ -96,11 +97,6 @@ def as_problem(tasks, constraints, where: str) -> tuple[tuple[Task, ...], tuple[
     return out
 
 
-_LOWERED: dict[tuple, Lowered] = {}
-"""(robot, fingerprints) -> the lowered problem: the look-up every solve makes, kept flat."""
-_LOWERED_MAX = 4096
-
-
 def lower(robot: Robot, tasks: Sequence[Task], constraints: Sequence[Task] = ()) -> Lowered:
     """The `Lowered` problem of tasks and constraints on a robot (built once per structure).
 
@@ -109,16 +105,15 @@ def lower(robot: Robot, tasks: Sequence[Task], constraints: Sequence[Task] = ())
         InputError: a task whose error or Jacobian cannot be built (names it and why), or
             weights or tolerances that do not match its rows.
     """
-    key = (robot, tuple([t.fingerprint() for t in tasks]),
-           tuple([c.fingerprint() for c in constraints]))
-    lowered = _LOWERED.get(key)
-    if lowered is None:
-        lowered = robot.build_cache.get(lower, key[1:], lambda: _lower(
-            robot, tuple(tasks), tuple(constraints)))
-        if len(_LOWERED) > _LOWERED_MAX:
-            _LOWERED.clear()
-        _LOWERED[key] = lowered
-    return lowered
+    key = structure(tasks, constraints)
+    return robot.build_cache.get(lower, key, lambda: _lower(robot, tuple(tasks),
+                                                            tuple(constraints)))
+
+
+def structure(tasks: Sequence[Task], constraints: Sequence[Task] = ()) -> tuple:
+    """The key of a problem's structure: its tasks' and constraints' fingerprints."""
+    return (tuple([t.fingerprint() for t in tasks]),
+            tuple([c.fingerprint() for c in constraints]))
 
 
 def _expressions(model, task: Task, target: ca.SX) -> tuple[ca.SX, ca.SX, ca.SX | None]:

@@ -29,10 +29,10 @@ from numpy.typing import ArrayLike
 import optarm.ik.problem  # (qualified in hints: the API reference has two Problems)
 from optarm._validate import all_finite, as_array, as_int, as_vector
 from optarm.compile.constants import CONSTRAINT_TOLERANCE
-from optarm.errors import InputError
+from optarm.errors import InputError, caller_level
 from optarm.ik.kernels import cost_evaluator
 from optarm.ik.options import IKOptions, posture_task
-from optarm.ik.problem import Lowered, Problem, as_problem, lower
+from optarm.ik.problem import Lowered, Problem, as_problem, lower, structure
 from optarm.ik.result import STATUSES, BatchResult, IKResult, IKWarning
 from optarm.ik.solvers import Method, Prepared, get_method
 from optarm.ik.tasks import Posture, Task, is_built_in
@@ -40,7 +40,8 @@ from optarm.robot import Robot, as_robot
 from optarm.rotations import wrap_angles
 from optarm.status import Status
 
-__all__ = ["Solver", "prepared", "wrap_joints", "warn_unconverged", "unmoved", "checked_guess",
+__all__ = ["Solver", "prepared", "solved", "wrap_joints", "warn_unconverged", "unmoved",
+           "checked_guess",
            "guesses", "seeds_of", "workers_of"]
 
 
@@ -67,14 +68,37 @@ def wrapped(robot: Robot, q: np.ndarray, options: IKOptions) -> np.ndarray:
     return np.where((out >= lower) & (out <= upper), out, q)
 
 
-def checked_guess(q_init: ArrayLike, nq: int, where: str) -> np.ndarray:
-    """`q_init` as (nq,) finite floats (the usual ndarray at once), or an `InputError`."""
+def checked_guess(q_init: ArrayLike, nq: int, where: str, finite: bool = True) -> np.ndarray:
+    """`q_init` as (nq,) floats (the usual ndarray at once), or an `InputError`.
+
+    `finite`: checked here too (else by the compiled program, whose refusal `solved` names).
+    """
     if type(q_init) is np.ndarray and q_init.shape == (nq,) and q_init.dtype == float:
-        if not all_finite(q_init):
+        if finite and not all_finite(q_init):
             raise InputError(f"The 'q_init' argument of {where} must be finite. "
                              f"Got {q_init.tolist()}.")
         return q_init
     return as_vector("q_init", q_init, nq, where)
+
+
+def solved(ready: Prepared, parameters: np.ndarray, q_init: np.ndarray, where: str,
+           tasks: Sequence[Task]) -> IKResult:
+    """``ready.solve(parameters, q_init)``; a refusal of the compiled program named.
+
+    A program that checks its numbers itself (the C) refuses a non-finite guess or an unusable
+    target with a status: the guess and then the tasks' numbers are checked here to name it.
+    """
+    if not ready.checks_numbers:
+        checked_guess(q_init, len(q_init), where)
+        for task in tasks:
+            task.check_target(np.array(task.target))
+    try:
+        return ready.solve(parameters, q_init)
+    except InputError:
+        checked_guess(q_init, len(q_init), where)
+        for task in tasks:
+            task.check_target(np.array(task.target))
+        raise
 
 
 def warn_unconverged(result: IKResult, method: Method, options: IKOptions, where: str) -> None:
@@ -82,7 +106,8 @@ def warn_unconverged(result: IKResult, method: Method, options: IKOptions, where
     warnings.warn(IKWarning(
         f"{where} ({result.method}) did not converge: status '{result.status}' "
         f"({STATUSES[result.status]}) after {result.iterations} iterations, task error "
-        f"{result.error:.3g}; {method.hint(result.status, options)}."), stacklevel=3)
+        f"{result.error:.3g}; {method.hint(result.status, options)}."),
+        stacklevel=caller_level())
 
 
 def unmoved(robot: Robot, lowered: Lowered, parameters: np.ndarray, q_init: np.ndarray,
@@ -108,31 +133,36 @@ _PREPARED_KEEP = 64
 
 
 def _options_key(method: str, given: dict[str, Any]) -> tuple | None:
+    if not given:
+        return (method,)
     items = tuple(sorted(given.items()))
     if not all(isinstance(v, (bool, int, float, str)) for _, v in items):
         return None   # (arrays, a collision model: validated and prepared per call)
     return (method, items, tuple(type(v) for _, v in items))   # (True is not 1)
 
 
-def prepared(robot: Robot, lowered: Lowered, method: str, given: dict[str, Any],
-             where: str) -> tuple[Method, IKOptions, Prepared]:
-    """The method, validated options and prepared solve of a problem and keywords.
+def prepared(robot: Robot, tasks: tuple[Task, ...], constraints: tuple[Task, ...],
+             method: str, given: dict[str, Any],
+             where: str) -> tuple[Lowered, Method, IKOptions, Prepared]:
+    """The lowered problem, method, validated options and prepared solve of a one-shot solve.
 
     Kept on the robot per structure and scalar options (the `_PREPARED_KEEP` most recent), so
-    that every `ik.solve` of one structure with the same options reuses them.
+    that every `ik.solve` of one structure with the same options reuses them: one look-up.
     """
-    key = _options_key(method, given)
+    options_key = _options_key(method, given)
     kept = robot.build_cache.get(prepared, (), dict)
-    entry = None if key is None else kept.get((lowered.digest, key))
-    if entry is not None and entry[0].name == method:
+    key = None if options_key is None else (structure(tasks, constraints), options_key)
+    entry = None if key is None else kept.get(key)
+    if entry is not None and get_method(method) is entry[1]:   # (not re-registered)
         return entry
+    lowered = lower(robot, tasks, constraints)
     chosen = get_method(method)
     options = chosen.options_type.from_keywords(robot, where, **given)
-    entry = (chosen, options, chosen.prepare(robot, lowered, options))
+    entry = (lowered, chosen, options, chosen.prepare(robot, lowered, options))
     if key is not None:
         if len(kept) >= _PREPARED_KEEP:
             kept.pop(next(iter(kept)))
-        kept[lowered.digest, key] = entry
+        kept[key] = entry
     return entry
 
 
@@ -196,7 +226,8 @@ class Solver:
         for task, binding in zip((*soft, *hard), problem.layout.bindings(self.parameters, owner),
                                  strict=True):
             task.bind(binding)
-        self._fingerprints = [(task, task.fingerprint()) for task in (*soft, *hard)
+        self._everything = (*soft, *hard)
+        self._fingerprints = [(task, task.fingerprint()) for task in self._everything
                               if not is_built_in(task)]
         self._prepared = self.method.prepare(robot, problem, options)
 
@@ -218,19 +249,16 @@ class Solver:
             InputError: a malformed guess, or a task's numbers that the program refuses
                 (named: a target that is not a pose, a NaN, ...).
         """
-        q_init = checked_guess(q_init, self.robot.nq, "ik.Solver.solve")
-        self._check_structure()
+        q_init = checked_guess(q_init, self.robot.nq, "ik.Solver.solve", finite=False)
+        if self._fingerprints:
+            self._check_structure()
         if not self.problem.n:
-            result = unmoved(self.robot, self.problem, self.parameters, q_init, self.options,
-                             self.method.name)
+            result = unmoved(self.robot, self.problem, self.parameters,
+                             checked_guess(q_init, self.robot.nq, "ik.Solver.solve"),
+                             self.options, self.method.name)
         else:
-            if not self._prepared.checks_numbers:
-                self._check_numbers()
-            try:
-                result = self._prepared.solve(self.parameters, q_init)
-            except InputError:
-                self._check_numbers()   # (names the task whose numbers were refused)
-                raise
+            result = solved(self._prepared, self.parameters, q_init, "ik.Solver.solve",
+                            self._everything)
         if self.wrap:
             result = dataclasses.replace(result, q=wrapped(self.robot, result.q, self.options))
         if not result.converged:
@@ -288,7 +316,7 @@ class Solver:
                                  "reads) after an ik.Solver took it: build a new solver.")
 
     def _check_numbers(self) -> None:
-        for task in (*self.tasks, *self.constraints):
+        for task in self._everything:
             task.check_target(np.array(task.target))
 
 

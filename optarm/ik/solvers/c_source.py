@@ -30,6 +30,7 @@ from optarm.ik.options import IK_INFO, IK_OPTIONS
 from optarm.ik.problem import Lowered, lower
 from optarm.ik.result import IK_STATUSES
 from optarm.ik.tasks import Pose, Position, PositionRoll, Task
+from optarm.status import Status
 
 if TYPE_CHECKING:
     from optarm.robot import Robot
@@ -268,6 +269,8 @@ def python_call(prefix: str, code: ProblemCode, header: str, module: str) -> str
     """
     lowered, cm = code.lowered, code.collision
     return fill(template("ik_python.c.in"), {
+        "MIN_CODE": min(IK_STATUSES.of_code),
+        "FAILED_CODE": IK_STATUSES.code[Status.SOLVER_FAILED],
         "P": prefix, "S": code.symbol, "NQ": lowered.robot.nq, "NR": lowered.rows.shape[0],
         "NP1": max(lowered.layout.size, 1), "HEADER": header, "MODULE": module,
         "CLEAR": int(cm is not None), "OBSTACLES": 0 if cm is None else len(cm.parameters)})

@@ -40,6 +40,7 @@ from optarm.ik.solvers.c_source import (
     ready_made,
     ready_source,
 )
+from optarm.ik.solvers.compiled import result_of
 from optarm.robot import Robot  # (at run time: the API reference resolves the annotations)
 
 __all__ = ["generate_ready", "bind_ready", "generate_problem", "bind_problem", "readme"]
@@ -76,9 +77,9 @@ def _solve(solver: native.NativeSolver, robot: Robot, where: str, parameters, q_
     q0 = as_vector("q_init", q_init, robot.nq, where)
     o = QPOptions.from_keywords(robot, where, **{k: v for k, v in options.items()
                                                  if v is not None})
-    out = solver.solve(parameters, q0, solver.options(c_options(o)), native.SQP,
-                       solver.log_capacity(o.max_iter), *clear)
-    return native.result_of(out, "qp", start, lowered)
+    call = solver.bound(solver.options(c_options(o)), native.SQP,
+                        solver.log_capacity(o.max_iter), "qp", lowered, *clear)
+    return result_of(call(parameters, q0), start)
 
 
 def _clear(collision: CollisionModel | None, obstacles, min_distance, where: str) -> tuple:

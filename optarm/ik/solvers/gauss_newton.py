@@ -20,7 +20,7 @@ from optarm.ik.kernels import step_function
 from optarm.ik.options import GaussNewtonOptions, IKOptions
 from optarm.ik.problem import Lowered, lower
 from optarm.ik.result import IKResult
-from optarm.ik.solvers import native, reference
+from optarm.ik.solvers import compiled, native, reference
 from optarm.ik.solvers.base import Method, Prepared
 from optarm.ik.solvers.c_source import READY_MADE, ready_made
 
@@ -55,7 +55,7 @@ class GaussNewton(Method):
         if not native.available_for(robot):
             return Prepared(self, robot, problem, options)
         unbounded = np.full(robot.nq, math.inf)
-        return native.CompiledSolve(self, robot, problem, options, native.GAUSS_NEWTON,
+        return compiled.CompiledSolve(self, robot, problem, options, native.GAUSS_NEWTON,
                                     {**_UNBOUNDED, "lower": -unbounded, "upper": unbounded})
 
     def solve(self, robot: Robot, problem: Lowered, parameters: np.ndarray,

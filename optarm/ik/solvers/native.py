@@ -19,8 +19,8 @@ README documents the sequence and the tests check it.
 from __future__ import annotations
 
 import ctypes
-import time
 import warnings
+from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -31,12 +31,10 @@ from optarm.collision import CollisionModel
 from optarm.compile import cached_library, jit_enabled
 from optarm.compile.background import Build, in_background, submit
 from optarm.compile.native import load_module, python_flags
-from optarm.errors import CacheWarning, CompilerError, InputError
-from optarm.ik.limits import clip_guess
-from optarm.ik.options import IK_INFO, IK_OPTIONS, c_options
+from optarm.errors import CacheWarning, CompilerError
+from optarm.ik.options import IK_INFO, IK_OPTIONS
 from optarm.ik.problem import Lowered
-from optarm.ik.result import IK_STATUSES, BatchResult, IKResult, IKWarning
-from optarm.ik.solvers.base import Prepared
+from optarm.ik.result import IK_STATUSES
 from optarm.ik.solvers.c_source import common_source, problem_code, problem_source, python_call
 from optarm.robot import built_once
 from optarm.status import Status
@@ -44,8 +42,8 @@ from optarm.status import Status
 if TYPE_CHECKING:
     from optarm.robot import Robot
 
-__all__ = ["NativeSolver", "CompiledSolve", "native_solver", "available", "available_for",
-           "result_of", "batch_result", "SQP", "GAUSS_NEWTON", "LOG_CAP", "PREFIX", "SYMBOL"]
+__all__ = ["NativeSolver", "native_solver", "available", "available_for", "REFUSED", "SQP",
+           "GAUSS_NEWTON", "LOG_CAP", "PREFIX", "SYMBOL"]
 
 SQP, GAUSS_NEWTON = 0, 1
 """The `method` argument of the C solve: sequential QP in the limits, or Gauss-Newton."""
@@ -56,7 +54,11 @@ LOG_CAP = 100_000
 PREFIX, SYMBOL = "optarm", "optarm_p"
 """The C prefix and problem symbol of the solvers optarm builds for itself."""
 
-_REFUSED = (Status.BAD_INPUT, Status.BAD_OPTIONS)
+REFUSED = (Status.BAD_INPUT, Status.BAD_OPTIONS)
+"""The statuses of inputs a compiled solve refuses (q_out untouched)."""
+_BY_CODE = tuple(IK_STATUSES.status(k) for k in range(min(IK_STATUSES.of_code),
+                                                      max(IK_STATUSES.of_code) + 1))
+"""The statuses by C code, from the smallest (what the Python call of a library maps with)."""
 
 _P = ctypes.c_void_p
 
@@ -107,27 +109,53 @@ class NativeSolver:
         """The log a solve of `max_iter` iterations per attempt needs (at most `LOG_CAP`)."""
         return min((max_iter + 2) * self.log_factor, LOG_CAP)
 
+    def bound(self, options: ctypes.Structure, method: int, capacity: int, name: str,
+              problem: Lowered, obstacles: np.ndarray | None = None,
+              min_distance: float = 0.0) -> Callable[[np.ndarray, np.ndarray], dict[str, Any]]:
+        """``solve(parameters, q_init) -> outcome`` with these options and method, bound once.
+
+        The outcome is a dict of the `IKResult` fields by name (the method's `name`, the
+        `problem`; ``solve_time`` the C's) and ``clipped`` (joints of the guess the C clipped
+        into the limits). The library's own Python call makes it where it has one (its context
+        tuple: the statuses by code, the name, the problem); ctypes otherwise, and for inputs
+        that call does not take.
+        """
+        address, context = ctypes.addressof(options), (_BY_CODE, name, problem)
+        call = self._call if obstacles is None else self._call_clear
+
+        def fallback(parameters: np.ndarray, q_init: np.ndarray) -> dict[str, Any]:
+            out = self.solve(parameters, q_init, options, method, capacity, obstacles,
+                             min_distance)
+            status = IK_STATUSES.status(out.pop("code"))
+            return {**out, "status": status, "converged": status is Status.CONVERGED,
+                    "method": name, "problem": problem}
+
+        if call is None:
+            return fallback
+        if obstacles is None:
+            def solve(parameters: np.ndarray, q_init: np.ndarray) -> dict[str, Any]:
+                out = call(parameters, q_init, address, method, capacity, context)
+                return fallback(parameters, q_init) if out is NotImplemented else out
+        else:
+            distance = float(min_distance)
+
+            def solve(parameters: np.ndarray, q_init: np.ndarray) -> dict[str, Any]:
+                out = call(parameters, obstacles, distance, q_init, address, capacity, context)
+                return fallback(parameters, q_init) if out is NotImplemented else out
+        return solve
+
     def solve(self, parameters: np.ndarray, q_init: np.ndarray, options: ctypes.Structure,
               method: int, capacity: int, obstacles: np.ndarray | None = None,
               min_distance: float = 0.0) -> dict[str, Any]:
-        """One solve, with the log of the returned attempt: its outcome by name.
+        """One solve through ctypes, with the log of the returned attempt.
 
         With `obstacles` (the collision model's parameters; a library built with one), the
         sequential QP clear of collisions (``_solve_clear``).
 
         Returns:
-            {"code", "q", "iterations", "restarts", "error", "solve_time", "errors",
+            {"code", "q", "iterations", "restarts", "error", "solve_time", "clipped", "errors",
             "gradients", "rows"} (the C status code, the arrays new).
         """
-        if obstacles is None and self._call is not None:   # one call, its outputs made in C
-            out = self._call(parameters, q_init, ctypes.addressof(options), method, capacity)
-            if out is not NotImplemented:
-                return out
-        elif obstacles is not None and self._call_clear is not None:
-            out = self._call_clear(parameters, obstacles, float(min_distance), q_init,
-                                   ctypes.addressof(options), capacity)
-            if out is not NotImplemented:
-                return out
         p = np.zeros(max(self.np, 1))
         p[:self.np] = parameters
         q0 = np.ascontiguousarray(q_init, dtype=float)
@@ -146,7 +174,7 @@ class NativeSolver:
                                q_out.ctypes.data, ctypes.addressof(info), *logs)
         return {"code": code, "q": q_out, "iterations": info.iterations,
                 "restarts": info.restarts, "error": info.error, "solve_time": info.solve_time,
-                "errors": errors[:count.value].copy(),
+                "clipped": info.clipped, "errors": errors[:count.value].copy(),
                 "gradients": gradients[:count.value].copy(), "rows": rows}
 
     def batch(self, parameters: np.ndarray, q_init: np.ndarray, options: ctypes.Structure,
@@ -190,113 +218,6 @@ class NativeSolver:
                 "restarts": np.array([i.restarts for i in records], dtype=int),
                 "error": np.array([i.error for i in records], dtype=float),
                 "solve_time": np.array([i.solve_time for i in records], dtype=float)}
-
-
-def result_of(out: dict[str, Any], method: str, start: float, lowered: Lowered) -> IKResult:
-    """The `IKResult` of a C solve's outcome (`NativeSolver.solve`) started at `start`.
-
-    Raises:
-        InputError: the C solver refused the inputs (bad_input, bad_options).
-    """
-    status = IK_STATUSES.status(out["code"])
-    if status in _REFUSED:
-        raise InputError(f"ik.solve ({method}): the C solver refused the inputs ({status}); "
-                         "check the targets, the limits (finite lower < +inf, upper > -inf) and "
-                         "the guess.")
-    return IKResult.of(q=out["q"], status=status, iterations=out["iterations"],
-                       error=out["error"], errors=out["errors"], gradients=out["gradients"],
-                       solve_time=time.perf_counter() - start, method=method,
-                       restarts=out["restarts"], rows=out["rows"], problem=lowered)
-
-
-def batch_result(out: dict[str, Any], method: str, start: float) -> BatchResult:
-    """The `BatchResult` of a C batch (`NativeSolver.batch`) started at `start`.
-
-    Raises:
-        InputError: the C solver refused the inputs of some problems.
-    """
-    status = np.array([IK_STATUSES.status(k) for k in out["code"]])
-    refused = int(np.isin(status, _REFUSED).sum())
-    if refused:
-        raise InputError(f"ik.solve_batch ({method}): the C solver refused the inputs of "
-                         f"{refused} tasks; check the targets, the limits and the guesses.")
-    return BatchResult(q=out["q"], converged=status == Status.CONVERGED, status=status,
-                       iterations=out["iterations"], error=out["error"],
-                       solve_time=out["solve_time"], restarts=out["restarts"], method=method,
-                       wall_time=time.perf_counter() - start)
-
-
-class CompiledSolve(Prepared):
-    """A problem and options object solved by its compiled program, made once.
-
-    The C options struct is filled once, from the options (`optarm.ik.options.c_options`) and
-    the method's `overrides`; while the program is compiled in the background (a large robot),
-    or if its build failed, the method's own `solve` (the Python reference) answers.
-
-    Args:
-        method, robot, problem, options: as `Prepared`.
-        code: `SQP` or `GAUSS_NEWTON`.
-        overrides: C option values by member that the method sets itself.
-        collision: the collision model whose pairs it keeps clear (None: none).
-    """
-
-    def __init__(self, method, robot: Robot, problem: Lowered, options, code: int,
-                 overrides: dict[str, Any], collision: CollisionModel | None = None):
-        super().__init__(method, robot, problem, options)
-        self.code, self.collision = code, collision
-        self.values = c_options(options, **overrides)
-        self.lower = self.values["lower"].tolist() if code == SQP else None
-        self.upper = self.values["upper"].tolist() if code == SQP else None
-        self.obstacles = () if collision is None else (collision.parameters,
-                                                       options.min_distance)
-        self._c: NativeSolver | None = None
-        self._struct = None
-        self._capacity = 0
-
-    @property
-    def checks_numbers(self) -> bool:
-        """Whether the compiled program answers (it checks the parameter vector in C)."""
-        return (self._c or self.program()) is not None
-
-    def program(self) -> NativeSolver | None:
-        """The compiled program (None while it is built in the background, or if it failed)."""
-        if self._c is None:
-            c = native_solver(self.robot, self.problem, wait=False, collision=self.collision)
-            if c is not None:
-                self._struct = c.options(self.values)
-                self._capacity = c.log_capacity(self.options.max_iter)
-                self._c = c
-        return self._c
-
-    def solve(self, parameters: np.ndarray, q_init: np.ndarray) -> IKResult:
-        """One compiled solve (the guess clipped into the limits, with a warning, first)."""
-        start = time.perf_counter()
-        c = self._c or self.program()
-        if c is None:
-            return super().solve(parameters, q_init)
-        if self.lower is not None and not all(lo <= x <= hi for lo, x, hi in zip(
-                self.lower, q_init.tolist(), self.upper, strict=True)):
-            q_init = clip_guess(self.robot, q_init, self.options.lower, self.options.upper,
-                                "ik.solve")
-        out = c.solve(parameters, q_init, self._struct, self.code, self._capacity,
-                      *self.obstacles)
-        return result_of(out, self.method.name, start, self.problem)
-
-    def solve_batch(self, parameters: np.ndarray, q_inits: np.ndarray,
-                    seeds: np.ndarray | None, workers: int) -> BatchResult:
-        """All problems in C across threads (without a collision model), else one by one."""
-        start = time.perf_counter()
-        c = self._c or self.program()
-        if c is None or self.collision is not None:
-            return super().solve_batch(parameters, q_inits, seeds, workers)
-        if self.lower is not None:
-            outside = ((q_inits < self.options.lower) | (q_inits > self.options.upper)).any(1)
-            if outside.any():
-                warnings.warn(IKWarning(
-                    f"ik.solve_batch: {int(outside.sum())} of {len(q_inits)} initial guesses "
-                    "are outside the limits; they were clipped into them."), stacklevel=4)
-        out = c.batch(parameters, q_inits, self._struct, self.code, workers, seeds)
-        return batch_result(out, self.method.name, start)
 
 
 def available() -> bool:

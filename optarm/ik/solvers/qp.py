@@ -24,7 +24,7 @@ from optarm.ik.backends import qp_backends
 from optarm.ik.options import BOX, QPOptions
 from optarm.ik.problem import Lowered
 from optarm.ik.result import IKResult
-from optarm.ik.solvers import native, reference
+from optarm.ik.solvers import compiled, native, reference
 from optarm.ik.solvers.base import Method, Prepared
 
 if TYPE_CHECKING:
@@ -61,7 +61,7 @@ class SequentialQP(Method):
         if solver != BOX and solver not in available_solvers():
             raise SolverNotFound("QP solver", solver, available_solvers())
         if solver == BOX and native.available_for(robot):
-            return native.CompiledSolve(self, robot, problem, options, native.SQP, {},
+            return compiled.CompiledSolve(self, robot, problem, options, native.SQP, {},
                                         _collision(options))
         return Prepared(self, robot, problem, options)
 

@@ -38,13 +38,13 @@ from optarm._validate import all_finite
 from optarm.compile.constants import ROTATION_TOLERANCE
 from optarm.errors import InputError
 from optarm.ik.tasks.model import SymbolicRobot
-from optarm.ik.tasks.numbers import NUMBERS, Binding, Structural, frozen, numbers_of
+from optarm.ik.tasks.numbers import NUMBERS, ONE, ZERO, Binding, Structural, frozen, numbers_of
 
 if TYPE_CHECKING:
     from optarm.robot import Robot
 
 __all__ = ["Task", "Binding", "frozen", "built_in", "is_built_in", "vector_target",
-           "is_rotation",
+           "is_rotation", "rotation_entries",
            "ROTATION_TOLERANCE"]
 
 _FLOAT = np.dtype(float)
@@ -95,13 +95,17 @@ class Task(ABC):
         if name is not None and (not isinstance(name, str) or not name.strip()):
             raise InputError(f"The 'name' of {self.where} must be a non-empty string. "
                              f"Got {name!r}.")
-        self.frame = frame
-        self.name = name
-        self.size = size
-        self._bindings: list[Binding] = []
+        numbers = vars(self)
+        numbers.update(frame=frame, name=name, size=size, _bindings=[])   # (none holds it)
         self.target = target
-        self.weight = weight
-        self.tolerance = tolerance
+        if type(weight) is float and weight == 1.0:   # the defaults, as they are
+            numbers["_weight"] = ONE
+        else:
+            self.weight = weight
+        if type(tolerance) is float and tolerance == 0.0:
+            numbers["_tolerance"] = ZERO
+        else:
+            self.tolerance = tolerance
 
     # -- numbers ------------------------------------------------------------------------------
 
@@ -121,7 +125,6 @@ class Task(ABC):
                 and value.shape == self._target.shape):   # held: its numbers in place
             for binding in bindings:   # (their values checked by the program, at its solve)
                 binding.target[...] = value
-            self._cache.clear()
             return
         array = self.check_target(value)
         if bindings:
@@ -131,13 +134,11 @@ class Task(ABC):
                                  "(its shape is structure: build a new one for another).")
             for binding in bindings:
                 binding.target[...] = array
-            self._cache.clear()
             return
         if array is value or not array.flags.owndata or array.dtype != float:
             array = np.array(array, dtype=float)   # our own copy
         array.setflags(write=False)
         self._target = array
-        self._cache = {}
 
     @property
     def weight(self) -> np.ndarray:
@@ -147,11 +148,10 @@ class Task(ABC):
     @weight.setter
     def weight(self, value: ArrayLike) -> None:
         weight = self._per_row("weight", value, infinite=False)
-        for binding in self._live_bindings():
+        for binding in self._live_bindings() if self._bindings else ():
             if binding.weight is not None:
                 binding.weight[...] = self._rows_of(weight, binding.weight.size, "weight")
         self._weight = weight
-        self._cache = {}
 
     @property
     def tolerance(self) -> np.ndarray:
@@ -161,11 +161,10 @@ class Task(ABC):
     @tolerance.setter
     def tolerance(self, value: ArrayLike) -> None:
         tolerance = self._per_row("tolerance", value, infinite=True)
-        for binding in self._live_bindings():
+        for binding in self._live_bindings() if self._bindings else ():
             binding.tolerance[...] = self._rows_of(tolerance, binding.tolerance.size,
                                                    "tolerance")
         self._tolerance = tolerance
-        self._cache = {}
 
     def bind(self, binding: Binding) -> None:
         """Hold the task's numbers in a program's buffer: assignments write there from now on.
@@ -226,24 +225,6 @@ class Task(ABC):
         """The target as a flat vector (column-major), as the compiled problem holds it."""
         return self._target.ravel(order="F")
 
-    def numbers(self, rows: int, hard: bool) -> np.ndarray:
-        """The task's numbers in the problem's parameter vector.
-
-        [target (column-major), weight (rows), tolerance (rows)]; a constraint (`hard`) has no
-        weight. Cached until one of them is assigned again.
-        """
-        key = (rows, hard)
-        out = self._cache.get(key)
-        if out is None:
-            parts = [self._target.ravel(order="F")]
-            if not hard:
-                parts.append(self.row_numbers("weight", rows))
-            parts.append(self.row_numbers("tolerance", rows))
-            out = np.concatenate(parts)
-            out.setflags(write=False)
-            self._cache[key] = out
-        return out
-
     @property
     def has_tolerance(self) -> bool:
         """Whether any row has a tolerance (a dead zone, or a free row)."""
@@ -273,13 +254,13 @@ class Task(ABC):
         """The target as a finite float array (subclasses check its shape and meaning).
 
         Raises:
-            InputError: not numbers, or not finite (naming the argument `name`).
+            InputError: not real numbers (complex ones, a masked array, dates and text are
+                refused, not coerced), or not finite (naming the argument `name`).
         """
-        try:
-            array = np.asarray(value, dtype=float)
-        except (TypeError, ValueError):
-            raise InputError(f"The '{name}' argument of {self.where} must be numbers. "
-                             f"Got {value!r}.") from None
+        if type(value) is np.ndarray and value.dtype == _FLOAT:   # the usual case
+            array = value
+        else:
+            array = _real_numbers(value, f"The '{name}' argument of {self.where}")
         if array.ndim > 2 or not all_finite(array):
             raise InputError(f"The '{name}' argument of {self.where} must be finite numbers "
                              f"(a number, a vector or a matrix). Got {array.tolist()}.")
@@ -360,6 +341,23 @@ def is_built_in(task: Task) -> bool:
     return type(task) in _STRUCTURE
 
 
+def _real_numbers(value: ArrayLike, what: str) -> np.ndarray:
+    """`value` as a float array of real numbers, or an `InputError` beginning with `what`."""
+    if isinstance(value, np.ma.MaskedArray):
+        raise InputError(f"{what} must be numbers, not a masked array (its mask would be "
+                         "ignored).")
+    try:
+        array = np.asarray(value)
+        if array.dtype.kind == "O":   # (numbers of mixed types)
+            array = array.astype(float)
+    except (TypeError, ValueError):
+        raise InputError(f"{what} must be numbers. Got {value!r}.") from None
+    if array.dtype.kind not in "iuf":
+        raise InputError(f"{what} must be real numbers. Got {array.dtype} values "
+                         f"({np.ravel(array)[:8].tolist()}).")
+    return array.astype(float, copy=False)
+
+
 def vector_target(task: Task, value: ArrayLike, size: int, what: str,
                   name: str = "target") -> np.ndarray:
     """A target that must be `size` finite numbers.
@@ -378,7 +376,12 @@ def is_rotation(R: np.ndarray) -> bool:
 
     In plain Python on the nine numbers: NumPy's per-call cost is larger than the work.
     """
-    (a, b, c), (d, e, f), (g, h, i) = R.tolist()
+    return rotation_entries(*R.ravel().tolist())
+
+
+def rotation_entries(a: float, b: float, c: float, d: float, e: float, f: float, g: float,
+                     h: float, i: float) -> bool:
+    """`is_rotation` of the rows (a, b, c), (d, e, f), (g, h, i) (NaN or inf: False)."""
     det = a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)
     gram = (a * a + b * b + c * c - 1, d * d + e * e + f * f - 1, g * g + h * h + i * i - 1,
             a * d + b * e + c * f, a * g + b * h + c * i, d * g + e * h + f * i)

@@ -5,16 +5,22 @@ And the placement of one frame in another (`RelativePose`).
 
 from __future__ import annotations
 
+import math
+
 import casadi as ca
 import numpy as np
 from numpy.typing import ArrayLike
 
 from optarm.errors import InputError
-from optarm.ik.tasks.base import Task, built_in, is_rotation, vector_target
+from optarm.ik.tasks.base import Task, built_in, is_rotation, rotation_entries, vector_target
 from optarm.ik.tasks.model import SymbolicRobot
 from optarm.symbolic import log3, rpy_rates_from_omega, wrap_angle
 
 __all__ = ["Position", "Orientation", "Pose", "PositionRoll", "RelativePose", "pose_error"]
+
+
+_FLOAT = np.dtype(float)
+_BOTTOM = [0.0, 0.0, 0.0, 1.0]
 
 
 def pose_error(R: ca.SX, p: ca.SX, T_target: ca.SX) -> ca.SX:
@@ -28,6 +34,11 @@ def pose_error(R: ca.SX, p: ca.SX, T_target: ca.SX) -> ca.SX:
 
 
 def _pose_target(task: Task, value: ArrayLike, name: str) -> np.ndarray:
+    if type(value) is np.ndarray and value.shape == (4, 4) and value.dtype == _FLOAT:
+        (a, b, c, x), (d, e, f, y), (g, h, i, z), bottom = value.tolist()   # the usual case
+        if bottom == _BOTTOM and math.isfinite(x + y + z) and rotation_entries(a, b, c, d, e, f,
+                                                                               g, h, i):
+            return value
     T = Task.check_target(task, value, name)
     if T.shape != (4, 4):
         raise InputError(f"The '{name}' argument of {task.where} must have shape (4, 4): a "

@@ -17,10 +17,15 @@ from numpy.typing import ArrayLike
 
 from optarm.errors import InputError
 
-__all__ = ["NUMBERS", "Binding", "Structural", "frozen", "numbers_of"]
+__all__ = ["NUMBERS", "Binding", "Structural", "frozen", "numbers_of", "ZERO", "ONE"]
 
-NUMBERS = frozenset({"_target", "_weight", "_tolerance", "_cache", "_bindings"})
+NUMBERS = frozenset({"_target", "_weight", "_tolerance", "_bindings"})
 """What a task owns as numbers (parameters of the compiled code), not structure."""
+
+ZERO, ONE = np.array(0.0), np.array(1.0)
+"""The default tolerance and weight (read-only constants, shared by the tasks that take them)."""
+ZERO.setflags(write=False)
+ONE.setflags(write=False)
 
 
 def frozen(value: Any) -> Any:
@@ -47,6 +52,8 @@ def numbers_of(name: str, value: ArrayLike, where: str, *, infinite: bool) -> np
     """A scalar or a vector of numbers >= 0 (inf allowed when `infinite`), never NaN."""
     if type(value) in (float, int):   # the usual case, without NumPy's checks
         number = float(value)
+        if number == 0.0 or number == 1.0:   # the defaults
+            return ZERO if number == 0.0 else ONE
         if number >= 0 and (infinite or number < math.inf):
             array = np.array(number)
             array.setflags(write=False)

@@ -87,15 +87,14 @@ def step_bounds(q: ca.SX, v_prev: ca.SX, dt: ca.SX, gain: ca.SX, lower: ca.SX, u
     crossed = lo > hi
     nearest = ca.fmin(ca.fmax(v_prev * dt, -step), step)   # the motors' nearest velocity
     lo, hi = ca.if_else(crossed, nearest, lo), ca.if_else(crossed, nearest, hi)
-    c_lo, c_hi = gain * (lower - q), gain * (upper - q)
-    braking = acceleration < ca.inf   # (no braking term without an acceleration limit)
-
     def brake(distance: ca.SX) -> ca.SX:
-        a = ca.if_else(braking, acceleration, 1.0)
-        return (-a * dt + ca.sqrt((a * dt) ** 2 + 2 * a * ca.fmax(distance, 0))) * dt
+        # (−a·dt + √((a·dt)² + 2·a·d))·dt, rationalised: exact for a = inf (then d) and
+        # free of cancellation; NaN for d = inf (no limit), which fmin/fmax then drop
+        d = ca.fmax(distance, 0)
+        return 2 * d * dt / (dt + ca.sqrt(dt**2 + 2 * d / acceleration))
 
-    c_hi = ca.if_else(braking, ca.fmin(c_hi, brake(upper - q)), c_hi)
-    c_lo = ca.if_else(braking, ca.fmax(c_lo, -brake(q - lower)), c_lo)
+    c_hi = ca.fmin(gain * (upper - q), brake(upper - q))
+    c_lo = ca.fmax(gain * (lower - q), -brake(q - lower))
     out_lo, out_hi = ca.fmax(lo, c_lo), ca.fmin(hi, c_hi)
     empty = out_lo > out_hi
     toward = ca.if_else(c_lo > hi, hi, lo)   # outside its range: back, as fast as allowed
