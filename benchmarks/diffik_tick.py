@@ -9,9 +9,13 @@ a closed loop of `--ticks` ticks (q += v·dt), each peer configured as its autho
 own kinematics update (pink, mink: ``integrate_inplace``; placo: ``update_kinematics``; optarm's
 tick evaluates its kinematics inside the call). optarm's C time is measured inside C.
 
-Also: optarm with the UR5's 13 self-collision pairs (min_distance 5 mm), and a 10 s closed
-loop at 1 kHz (10 000 ticks) from Python, with fixed targets (the loop in C) and with a
-targets callable (the loop in Python).
+Also: optarm with the UR5's 13 self-collision pairs (min_distance 5 mm); optarm with the same
+pose assigned before every tick (what an assignment costs) and with a new pose every tick (the
+target circling 2 cm once over the run, `common.moving_target`; placo too, its
+``frame_task.T_world_frame = T`` inside the timing as optarm's ``task.target = T``); and a 10
+s closed loop at 1 kHz (10 000 ticks) from Python, with fixed targets (the loop in C) and with
+a targets callable (the loop in Python). Every optarm row warms up 1 000 ticks first (a
+separate controller of the same structure).
 
 Run: ``python benchmarks/diffik_tick.py --placo PLACO_VENV/bin/python --mink
 MINK_VENV/bin/python`` (placo and mink each in their own virtual environment: ``pip install
@@ -41,7 +45,10 @@ import common  # noqa: E402  (the peers' shared problem)
 import make_urdfs  # noqa: E402
 
 
-def _optarm_tick(name: str, ticks: int, seed: int, collision: bool) -> dict:
+def _optarm_tick(name: str, ticks: int, seed: int, collision: bool,
+                 moving: str | None = None) -> dict:
+    """optarm's closed loop; `moving`: "circle" (a new pose every tick, common.moving_target)
+    or "same" (the same pose assigned every tick: the assignment's own cost)."""
     robot = optarm.load_robot(name)
     p = common.problem(name, seed)
     order = [p.joint_names.index(j) for j in robot.joint_names]
@@ -51,10 +58,24 @@ def _optarm_tick(name: str, ticks: int, seed: int, collision: bool) -> dict:
     controller = ik.VelocityController(
         robot, [ik.Pose(T, weight=[1, 1, 1, 0.3, 0.3, 0.3]), ik.Posture(p.q_mid[order], 1e-2)],
         common.DT, damping=common.DAMPING, collision=cm, min_distance=0.005 if cm else 0.0)
+    warm = ik.VelocityController(robot, [ik.Pose(T), ik.Posture(p.q_mid[order], 1e-2)],
+                                 common.DT, damping=common.DAMPING, collision=cm,
+                                 min_distance=0.005 if cm else 0.0)
+    for _ in range(1000):   # (the first ticks of a process run slower: caches, clocks)
+        warm.step(q)
     controller.step(q)
     python, c = [], []
-    for _ in range(ticks):
+    task = controller.tasks[0]
+    for tick in range(ticks):
+        target = None
+        if moving == "circle":   # (prepared outside the timing, as for the peers)
+            target = T.copy()
+            target[:3, 3] = common.moving_target(T[:3, 3], tick, ticks)
+        elif moving == "same":
+            target = T
         start = time.perf_counter()
+        if target is not None:
+            task.target = target
         qd = controller.step(q)
         python.append(time.perf_counter() - start)
         c.append(controller.info.solve_time)
@@ -65,11 +86,13 @@ def _optarm_tick(name: str, ticks: int, seed: int, collision: bool) -> dict:
         "pairs": 0 if cm is None else len(cm.pairs)}
 
 
-def _peer(python: str | None, script: str, name: str, ticks: int, seed: int) -> dict | str:
+def _peer(python: str | None, script: str, name: str, ticks: int, seed: int,
+          moving: bool = False) -> dict | str:
     if python is None:
         return "not run (no environment given)"
     out = subprocess.run([python, str(PEERS / script), "--robot", name, "--ticks", str(ticks),
-                          "--seed", str(seed), "--json"], capture_output=True, text=True)
+                          "--seed", str(seed), "--json", *(["--moving"] if moving else [])],
+                         capture_output=True, text=True)
     if out.returncode != 0:
         return f"failed: {out.stderr.strip().splitlines()[-1] if out.stderr else out.returncode}"
     return json.loads(out.stdout.strip().splitlines()[-1])
@@ -110,10 +133,17 @@ def main() -> None:
             pairs = len(CollisionModel(optarm.load_robot(name)).pairs)
             results[f"optarm + {pairs} self pairs"] = _optarm_tick(name, args.ticks, args.seed,
                                                                    True)
+        results["optarm, the same pose assigned every tick"] = _optarm_tick(
+            name, args.ticks, args.seed, False, "same")
+        results["optarm, a new pose every tick"] = _optarm_tick(name, args.ticks, args.seed,
+                                                                False, "circle")
         for peer, python, script in (("placo", args.placo, "tick_placo.py"),
                                      ("pink", sys.executable, "tick_pink.py"),
                                      ("mink", args.mink, "tick_mink.py")):
             results[peer] = _peer(python, script, name, args.ticks, args.seed)
+            if peer == "placo":
+                results["placo, a new pose every tick"] = _peer(python, script, name,
+                                                                args.ticks, args.seed, True)
         placo = results["placo"]
         reference = None if isinstance(placo, str) else placo["median_us"] + placo.get(
             "update_median_us", 0.0)

@@ -88,37 +88,40 @@ def _tick_problem(robot: optarm.Robot, seed: int):
     return q_start, robot.fk(q_target), q_mid
 
 
-def _ticks(name: str, ticks: int, seed: int) -> dict:
+def _ticks(name: str, ticks: int, seed: int, rounds: int = 5) -> dict:
+    """Medians of the tick from Python and in C: the target fixed, the same pose assigned
+    before every tick, and a new pose every tick (circling 2 cm); the three interleaved over
+    `rounds` rounds, the best round's median of each (the machine is shared)."""
     robot = optarm.load_robot(name)
     q0, T, q_mid = _tick_problem(robot, seed)
-    angles = np.linspace(0, 2 * np.pi, ticks)
     targets = []
-    for a in angles:   # the target circling 2 cm about its start
+    for a in np.linspace(0, 2 * np.pi, ticks):   # the target circling 2 cm about its start
         Tk = T.copy()
         Tk[:3, 3] += 0.02 * np.array([np.cos(a), np.sin(a), 0.0])
         targets.append(Tk)
-    out = {}
-    for label in ("fixed", "moving"):
-        controller = ik.VelocityController(
-            robot, [ik.Pose(T, weight=[1, 1, 1, 0.3, 0.3, 0.3]), ik.Posture(q_mid, 1e-2)],
-            1e-3, damping=1e-12)
-        q = q0.copy()
-        controller.step(q)
-        times = []
-        task = controller.tasks[0]
-        for k in range(ticks):
-            if label == "moving":
-                Tk = targets[k]
+    best = {}
+    for _ in range(rounds):
+        for label in ("fixed", "same", "moving"):
+            controller = ik.VelocityController(
+                robot, [ik.Pose(T, weight=[1, 1, 1, 0.3, 0.3, 0.3]), ik.Posture(q_mid, 1e-2)],
+                1e-3, damping=1e-12)
+            q = q0.copy()
+            for _ in range(200):
+                controller.step(q)
+            wall, c = [], []
+            task = controller.tasks[0]
+            for k in range(ticks):
+                target = targets[k] if label == "moving" else T
                 start = time.perf_counter()
-                task.target = Tk
+                if label != "fixed":
+                    task.target = target
                 qd = controller.step(q)
-            else:
-                start = time.perf_counter()
-                qd = controller.step(q)
-            times.append(time.perf_counter() - start)
-            q = q + qd * 1e-3
-        out[label] = 1e6 * float(np.median(times))
-    return out
+                wall.append(time.perf_counter() - start)
+                c.append(controller.info.solve_time)
+                q = q + qd * 1e-3
+            here = (1e6 * float(np.median(wall)), 1e6 * float(np.median(c)))
+            best[label] = min(best.get(label, here), here)
+    return best
 
 
 def _raw_call(robot, solver):
@@ -196,7 +199,7 @@ def _solves(name: str, count: int, seed: int) -> dict:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--robots", nargs="+", default=["ur5", "panda"])
-    parser.add_argument("--ticks", type=int, default=5000)
+    parser.add_argument("--ticks", type=int, default=2000)
     parser.add_argument("--solves", type=int, default=2000)
     parser.add_argument("--processes", type=int, default=3)
     parser.add_argument("--seed", type=int, default=0)
@@ -213,8 +216,10 @@ def main() -> None:
     tick_rows, solve_rows = [], []
     for name in args.robots:
         t = _ticks(name, args.ticks, args.seed)
-        tick_rows.append([name, f"{t['fixed']:.2f}", f"{t['moving']:.2f}",
-                          f"{t['moving'] / t['fixed']:.2f}"])
+        tick_rows.append([name, *(f"{t[k][0]:.2f} ({t[k][1]:.2f})"
+                                  for k in ("fixed", "same", "moving")),
+                          f"{t['same'][0] / t['fixed'][0]:.2f}",
+                          f"{t['moving'][0] / t['fixed'][0]:.2f}"])
         s = _solves(name, args.solves, args.seed)
         solve_rows.append([name, f"{s['c_us']:.1f}", f"{s['solve_over_c_us']:.1f}",
                            f"{s['held_over_c_us']:.1f}" if "held_over_c_us" in s else "n/a",
@@ -226,10 +231,12 @@ def main() -> None:
         "empty cache (UR5 pose, \"qp\")", "",
         markdown_table(["what changes", "IK libraries built per process", "first solve s",
                         "next solves µs", "IK libraries in the cache after"], build_rows), "",
-        f"## A tick, the target fixed or a new pose assigned every tick ({args.ticks} ticks)",
+        f"## A tick, the target fixed or assigned every tick ({args.ticks} ticks, medians, the "
+        "best of 5 interleaved rounds)",
         "",
-        markdown_table(["robot", "fixed µs (median)", "assign + tick µs (median)", "ratio"],
-                       tick_rows), "",
+        markdown_table(["robot", "fixed: tick µs (in C)", "the same pose assigned: assign + "
+                        "tick µs (in C)", "a new pose: assign + tick µs (in C)",
+                        "same / fixed", "new / fixed"], tick_rows), "",
         f"## The Python around a solve ({args.solves} targets, \"qp\")", "",
         markdown_table(["robot", "C solve µs (median)", "ik.solve − C µs (median)",
                         "held Solver: assign + solve − C µs (median)",

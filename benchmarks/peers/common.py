@@ -55,6 +55,8 @@ def parse_args(peer: str, *extra) -> argparse.Namespace:
     parser.add_argument("--ticks", type=int, default=300)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--json", action="store_true", help="print one JSON line only")
+    parser.add_argument("--moving", action="store_true",
+                        help="a new target every tick: the pose circling 2 cm (moving_target)")
     for flag, kwargs in extra:
         parser.add_argument(flag, **kwargs)
     return parser.parse_args()
@@ -79,6 +81,16 @@ def problem(robot: str, seed: int) -> Problem:
                       lower, upper)
     return Problem(robot, URDF_DIR / urdf, URDF_DIR / urdf_mujoco, ee, names, lower, upper,
                    velocity, q_target, q_start, q_mid)
+
+
+MOVING_RADIUS = 0.02   # the moving target circles this far about its pose (m), once per run
+
+
+def moving_target(position: np.ndarray, tick: int, ticks: int) -> np.ndarray:
+    """The target's position at `tick` of a run of `ticks`: one turn of a 2 cm circle in the
+    world's x-y plane about `position` (the same numbers for every peer)."""
+    angle = 2 * np.pi * tick / max(ticks, 1)
+    return position + MOVING_RADIUS * np.array([np.cos(angle), np.sin(angle), 0.0])
 
 
 def rotation_angle(R: np.ndarray) -> float:
@@ -106,6 +118,7 @@ def report(args, *, peer: str, version: str, solve_s: list[float], update_s: lis
         "settings": settings,
         # extras (not part of the agreed schema; ignore if unneeded)
         "ticks": args.ticks,
+        "moving": bool(args.moving),
         "seed": args.seed,
         "nv": len(prob.joint_names),
         "min_us": round(float(np.min(us)), 3),

@@ -60,8 +60,13 @@ def main() -> None:
 
     solve_s, update_s, q_path = [], [], [configuration.q[idx].copy()]
     clock = time.perf_counter
-    for _ in range(args.ticks):
+    for tick in range(args.ticks):
+        if args.moving:   # a new pose to reach every tick (prepared outside the timing)
+            target = mink.SE3.from_rotation_and_translation(
+                T_target.rotation(), c.moving_target(T_target.translation(), tick, args.ticks))
         t0 = clock()
+        if args.moving:
+            frame_task.set_target(target)
         v = mink.solve_ik(configuration, tasks, c.DT, solver=args.solver, damping=c.DAMPING,
                           limits=limits)
         t1 = clock()

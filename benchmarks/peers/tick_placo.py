@@ -78,8 +78,13 @@ def main() -> None:
 
     solve_s, update_s, q_path = [], [], [get_q()]
     clock = time.perf_counter
-    for _ in range(args.ticks):
+    for tick in range(args.ticks):
+        if args.moving:   # a new pose to reach every tick (prepared outside the timing)
+            target = T_target.copy()
+            target[:3, 3] = c.moving_target(T_target[:3, 3], tick, args.ticks)
         t0 = clock()
+        if args.moving:
+            frame_task.T_world_frame = target
         solver.solve(True)          # dq = v dt, applied: q <- integrate(q, dq)
         t1 = clock()
         robot.update_kinematics()   # FK + frame Jacobians for the next tick

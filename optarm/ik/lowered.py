@@ -23,7 +23,7 @@ from optarm.ik.tasks.numbers import ONE, ZERO
 if TYPE_CHECKING:
     from optarm.robot import Robot
 
-__all__ = ["Item", "Part", "Lowered"]
+__all__ = ["Item", "Part", "Lowered", "EXPRESSIONS", "problem_function"]
 
 
 @dataclass(frozen=True)
@@ -183,10 +183,16 @@ class Lowered:
 
     def function(self, name: str) -> ca.Function:
         """The problem's expressions as one function of (x, p)."""
-        return ca.Function(name, [self.x, self.p],
-                           [self.residual, self.residual_jacobian, self.error, self.rows,
-                            self.c, self.c_jacobian, self.c_tolerance, self.violation,
-                            self.infeasibility],
-                           ["x", "p"], ["residual", "residual_jacobian", "error", "rows", "c",
-                                        "c_jacobian", "c_tolerance", "violation",
-                                        "infeasibility"])
+        return problem_function(name, {k: getattr(self, k) for k in EXPRESSIONS})
+
+
+EXPRESSIONS = ("x", "p", "residual", "residual_jacobian", "error", "rows", "c", "c_jacobian",
+               "c_tolerance", "violation", "infeasibility")
+"""The expressions of a lowered problem, by name (the fields of `Lowered` they are)."""
+
+
+def problem_function(name: str, expressions: dict[str, ca.SX]) -> ca.Function:
+    """``(x, p) -> (residual, ..., infeasibility)``: a lowered problem's expressions by name."""
+    outputs = EXPRESSIONS[2:]
+    return ca.Function(name, [expressions["x"], expressions["p"]],
+                       [expressions[k] for k in outputs], ["x", "p"], list(outputs))

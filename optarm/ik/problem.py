@@ -14,8 +14,10 @@ expressions are the same.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import casadi as ca
@@ -25,7 +27,7 @@ from optarm.compile import c_name
 from optarm.compile.constants import CONSTRAINT_TOLERANCE
 from optarm.errors import InputError, OptarmError
 from optarm.ik.layout import Field, Layout
-from optarm.ik.lowered import Item, Lowered, Part
+from optarm.ik.lowered import Item, Lowered, Part, problem_function
 from optarm.ik.tasks import Task, symbolic_robot
 from optarm.ik.tasks.directions import Axis
 from optarm.ik.tasks.frames import Orientation, Pose, RelativePose
@@ -186,8 +188,28 @@ def _names(tasks: list[Task], robot: Robot) -> list[str]:
     return out
 
 
-def _built(model, everything: list[Task], names: list[str], n_tasks: int):
-    """Each item's symbols and expressions, and the parameter layout's fields."""
+@dataclass(frozen=True)
+class Built:
+    """One item's symbols and expressions on the symbolic model.
+
+    Attributes:
+        task: the task; hard: a constraint.
+        weight, tolerance: its symbols (a constraint's weight has no rows).
+        e: (m,) its error rows; J: (m, nq) their Jacobian; v: its residual vector or None.
+    """
+
+    task: Task
+    hard: bool
+    weight: ca.SX
+    tolerance: ca.SX
+    e: ca.SX
+    J: ca.SX
+    v: ca.SX | None
+
+
+def _built(model, everything: list[Task], names: list[str],
+           n_tasks: int) -> tuple[list[Built], list[ca.SX], list[Field]]:
+    """Each item's `Built`, the parameter vector's symbols and the layout's fields."""
     built, symbols, fields, offset = [], [], [], 0
     for index, (task, name) in enumerate(zip(everything, names, strict=True)):
         hard = index >= n_tasks
@@ -200,24 +222,28 @@ def _built(model, everything: list[Task], names: list[str], n_tasks: int):
             task.row_numbers(role, rows)
         weight = ca.SX.sym(f"{name}_weight", 0 if hard else rows)
         tolerance = ca.SX.sym(f"{name}_tolerance", rows)
-        built.append((task, hard, weight, tolerance, e, J, v))
-        parts = [(name, target, "target", _CHECK_OF.get(type(task), "finite"), shape,
-                  f"the target of the {type(task).__name__} task {name}")]   # no numbers:
-        # the text of generated code is a cache key (new numbers never rebuild anything)
+        built.append(Built(task=task, hard=hard, weight=weight, tolerance=tolerance, e=e, J=J,
+                           v=v))
+        roles = [(target, Field(name=name, offset=0, size=0, shape=shape, item=index,
+                                check=_CHECK_OF.get(type(task), "finite"), role="target",
+                                doc=f"the target of the {type(task).__name__} task {name}"))]
+        # (no numbers in the doc: the text of generated code is a cache key)
         if not hard:
-            parts.append((f"{name}_weight", weight, "weight", "weight", (rows,),
-                          "weight per error row"))
-        parts.append((f"{name}_tolerance", tolerance, "tolerance", "tolerance", (rows,),
-                      "tolerance per error row"))
-        for field_name, symbol, role, check, fshape, doc in parts:
+            roles.append((weight, Field(name=f"{name}_weight", offset=0, size=0, shape=(rows,),
+                                        check="weight", item=index, role="weight",
+                                        doc="weight per error row")))
+        roles.append((tolerance, Field(name=f"{name}_tolerance", offset=0, size=0,
+                                       shape=(rows,), check="tolerance", item=index,
+                                       role="tolerance", doc="tolerance per error row")))
+        for symbol, field in roles:
             size = symbol.numel()
             symbols.append(ca.vec(symbol))
-            fields.append(Field(field_name, offset, size, tuple(fshape), check, index, role, doc))
+            fields.append(dataclasses.replace(field, offset=offset, size=size))
             offset += size
     return built, symbols, fields
 
 
-def _residual(soft: list, x: ca.SX, columns: list[int],
+def _residual(soft: list[Built], x: ca.SX, columns: list[int],
               n: int) -> tuple[ca.SX, ca.SX, ca.SX]:
     """(r, J_r, goal error) of the soft items: weighted dead zones of their tolerances.
 
@@ -225,17 +251,18 @@ def _residual(soft: list, x: ca.SX, columns: list[int],
     for the last stage of every attempt.
     """
     residual, residual_jacobian, goal_rows = [], [], []
-    for task, _, weight, tolerance, e, J, v in soft:
+    for b in soft:
+        e, weight, tolerance = b.e, b.weight, b.tolerance
         inside = e - ca.fmin(ca.fmax(e, -tolerance), tolerance)   # the dead zone
-        if task.goal:
+        if b.task.goal:
             goal_rows.append(ca.if_else(weight > 0, inside, 0))
-        if v is None:
+        if b.v is None:
             counted = ca.fabs(e) >= tolerance
             residual.append(weight * inside)
-            residual_jacobian.append(ca.diag(weight * counted) @ J[:, columns])
+            residual_jacobian.append(ca.diag(weight * counted) @ b.J[:, columns])
         else:   # the vector of length |e|, shortened by the tolerance (exactly 1 at t = 0)
             shrink = 1 - ca.fmin(ca.fabs(e), tolerance) / ca.sqrt(e**2 + _TINY)
-            r = weight * shrink * v
+            r = weight * shrink * b.v
             residual.append(r)
             residual_jacobian.append(ca.jacobian(r, x))
     r = ca.vertcat(*residual) if residual else ca.SX(0, 1)
@@ -244,21 +271,21 @@ def _residual(soft: list, x: ca.SX, columns: list[int],
     return r, Jr, ca.norm_2(goal) if goal.shape[0] else ca.SX(0)
 
 
-def _constraint_rows(hard: list, columns: list[int], n: int) -> tuple[ca.SX, ...]:
+def _constraint_rows(hard: list[Built], columns: list[int], n: int) -> tuple[ca.SX, ...]:
     """(c, J_c, tolerances, violation, infeasibility) of the constraint items."""
     if not hard:
         return ca.SX(0, 1), ca.SX(0, n), ca.SX(0, 1), ca.SX(0), ca.SX(0)
-    c = ca.vertcat(*[b[4] for b in hard])
-    tc = ca.vertcat(*[b[3] for b in hard])
+    c = ca.vertcat(*[b.e for b in hard])
+    tc = ca.vertcat(*[b.tolerance for b in hard])
     excess = ca.fabs(c) - tc
-    return (c, ca.vertcat(*[b[5][:, columns] for b in hard]), tc,
+    return (c, ca.vertcat(*[b.J[:, columns] for b in hard]), tc,
             ca.fmax(0, ca.mmax(excess)), ca.sum1(ca.fmax(0, excess)))
 
 
-def _groups(built: list, nq: int, q: ca.SX) -> list[list[int]]:
+def _groups(built: list[Built], nq: int, q: ca.SX) -> list[list[int]]:
     """The items in groups that share no joint (items of no joint join the first group)."""
     joints = [frozenset(k for k, d in enumerate(ca.which_depends(
-        ca.vertcat(b[4], ca.vec(b[5])), q, 1, False)) if d) for b in built]
+        ca.vertcat(b.e, ca.vec(b.J)), q, 1, False)) if d) for b in built]
     parent = list(range(len(built)))
 
     def find(i: int) -> int:
@@ -284,7 +311,7 @@ def _groups(built: list, nq: int, q: ca.SX) -> list[list[int]]:
 
 
 def _parts(robot: Robot, tasks: tuple[Task, ...], constraints: tuple[Task, ...],
-           built: list, fields: list[Field], sizes: list[int]) -> tuple[Part, ...]:
+           built: list[Built], fields: list[Field], sizes: list[int]) -> tuple[Part, ...]:
     """The independent groups as `Part` s (none when there is one group)."""
     groups = _groups(built, robot.nq, robot.symbolic.q)
     if len(groups) < 2:
@@ -299,7 +326,7 @@ def _parts(robot: Robot, tasks: tuple[Task, ...], constraints: tuple[Task, ...],
         parameters = np.concatenate([np.arange(starts[i], starts[i] + item.size)
                                      for i, item in zip(group, sub.items, strict=True)])
         rows = np.concatenate([np.arange(row_starts[i], row_starts[i + 1]) for i in group])
-        out.append(Part(sub, parameters, rows))
+        out.append(Part(problem=sub, parameters=parameters, rows=rows))
     return tuple(out)
 
 
@@ -312,31 +339,33 @@ def _lower(robot: Robot, tasks: tuple[Task, ...], constraints: tuple[Task, ...])
     names = _names(everything, robot)
     built, symbols, fields = _built(model, everything, names, len(tasks))
     p = ca.vertcat(*symbols) if symbols else ca.SX(0, 1)
-    everything_rows = ca.vertcat(*[b[4] for b in built])
-    jacobians = ca.vertcat(*[b[5] for b in built])
+    everything_rows = ca.vertcat(*[b.e for b in built])
+    jacobians = ca.vertcat(*[b.J for b in built])
     depends = ca.which_depends(ca.vertcat(everything_rows, ca.vec(jacobians)), model.q, 1,
                                False)
     active = tuple(k for k in range(robot.nq) if depends[k])   # may be none: nothing moves
     x = ca.vertcat(*[model.q[k] for k in active]) if active else ca.SX(0, 1)
     columns = list(active)
-    r, Jr, error = _residual([b for b in built if not b[1]], x, columns, len(active))
-    c, Jc, tc, violation, infeasibility = _constraint_rows([b for b in built if b[1]], columns,
-                                                          len(active))
-    items = tuple(Item(name, t.kind(), i >= len(tasks), b[4].shape[0], bool(t.goal),
-                       b[2].numel() + b[3].numel() + t.target.size,
-                       tuple(robot.frame(f).name for f in t.frames()),
-                       0 if i >= len(tasks) else b[4].shape[0] if b[6] is None
-                       else b[6].shape[0])
-                  for i, (t, name, b) in enumerate(zip(everything, names, built, strict=True)))
+    r, Jr, error = _residual([b for b in built if not b.hard], x, columns, len(active))
+    c, Jc, tc, violation, infeasibility = _constraint_rows([b for b in built if b.hard],
+                                                          columns, len(active))
+    items = tuple(Item(name=name, kind=b.task.kind(), hard=b.hard, rows=b.e.shape[0],
+                       goal=bool(b.task.goal),
+                       size=b.weight.numel() + b.tolerance.numel() + b.task.target.size,
+                       frames=tuple(robot.frame(f).name for f in b.task.frames()),
+                       residual_rows=0 if b.hard else b.e.shape[0] if b.v is None
+                       else b.v.shape[0])
+                  for name, b in zip(names, built, strict=True))
     parts = _parts(robot, tasks, constraints, built, fields, [i.rows for i in items])
     polish = tuple(k for f in fields if f.role == "weight"
                    and getattr(everything[f.item], "secondary", False)
                    for k in range(f.offset, f.offset + f.size))
-    lowered = Lowered(robot, items, active, Layout(fields), x, p, r, Jr, error,
-                      everything_rows, c, Jc, tc, violation, infeasibility, "", parts, polish)
+    expressions = {"x": x, "p": p, "residual": r, "residual_jacobian": Jr, "error": error,
+                   "rows": everything_rows, "c": c, "c_jacobian": Jc, "c_tolerance": tc,
+                   "violation": violation, "infeasibility": infeasibility}
     digest = hashlib.sha256()
-    digest.update(lowered.function("ik_problem").serialize().encode())
+    digest.update(problem_function("ik_problem", expressions).serialize().encode())
     digest.update(repr((robot.nq, active, [(list(q.parameters), list(q.rows))
                                            for q in parts], polish)).encode())
-    object.__setattr__(lowered, "digest", digest.hexdigest()[:24])
-    return lowered
+    return Lowered(robot=robot, items=items, active=active, layout=Layout(fields),
+                   digest=digest.hexdigest()[:24], parts=parts, polish=polish, **expressions)

@@ -96,7 +96,7 @@ class Task(ABC):
             raise InputError(f"The 'name' of {self.where} must be a non-empty string. "
                              f"Got {name!r}.")
         numbers = vars(self)
-        numbers.update(frame=frame, name=name, size=size, _bindings=[])   # (none holds it)
+        numbers.update(frame=frame, name=name, size=size, _bindings=[], _views=())   # (unheld)
         self.target = target
         if type(weight) is float and weight == 1.0:   # the defaults, as they are
             numbers["_weight"] = ONE
@@ -120,13 +120,14 @@ class Task(ABC):
 
     @target.setter
     def target(self, value: ArrayLike) -> None:
-        bindings = self._bindings
-        if (bindings and type(value) is np.ndarray and value.dtype == _FLOAT
-                and value.shape == self._target.shape):   # held: its numbers in place
-            for binding in bindings:   # (their values checked by the program, at its solve)
-                binding.target[...] = value
+        views = self._views   # (the held target's slices; their values checked by the program)
+        if views and type(value) is np.ndarray and value.dtype is _FLOAT \
+                and value.shape == self._target.shape:   # held: its numbers in place
+            for view in views:
+                view[...] = value
             return
         array = self.check_target(value)
+        bindings = self._live_bindings() if self._bindings else ()
         if bindings:
             if array.shape != self._target.shape:
                 raise InputError(f"The target of {self!r} is held by a solver or controller "
@@ -185,11 +186,13 @@ class Task(ABC):
             self._target = view
         live.append(binding)
         self._bindings = live
+        self._views = tuple(b.target for b in live)
 
     def _live_bindings(self) -> list[Binding]:
         live = [b for b in self._bindings if b.owner() is not None]
         if len(live) != len(self._bindings):
             self._bindings[:] = live
+            self._views = tuple(b.target for b in live)
         return self._bindings
 
     def _rows_of(self, value: np.ndarray, rows: int, name: str) -> np.ndarray:

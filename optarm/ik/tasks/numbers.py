@@ -19,7 +19,7 @@ from optarm.errors import InputError
 
 __all__ = ["NUMBERS", "Binding", "Structural", "frozen", "numbers_of", "ZERO", "ONE"]
 
-NUMBERS = frozenset({"_target", "_weight", "_tolerance", "_bindings"})
+NUMBERS = frozenset({"_target", "_weight", "_tolerance", "_bindings", "_views"})
 """What a task owns as numbers (parameters of the compiled code), not structure."""
 
 ZERO, ONE = np.array(0.0), np.array(1.0)
