@@ -141,13 +141,15 @@ def scan(name: str, path: Path) -> tuple[ast.Module, list[Import]]:
 SCANS = {name: scan(name, path) for name, path in MODULES.items()}
 
 
-def edges() -> dict[str, set[str]]:
-    """Runtime import edges among optarm's modules (TYPE_CHECKING imports excluded, and a
-    package's __init__ importing its own descendants, which is re-exporting)."""
+def edges(type_checking: bool = False) -> dict[str, set[str]]:
+    """Import edges among optarm's modules (TYPE_CHECKING imports only with `type_checking`;
+    never a package's __init__ importing its own descendants, which is re-exporting)."""
     graph: dict[str, set[str]] = {name: set() for name in MODULES}
     for name, (_, imports) in SCANS.items():
         for imp in imports:
-            if imp.type_checking or imp.target not in MODULES or imp.target == name:
+            if imp.type_checking and not type_checking:
+                continue
+            if imp.target not in MODULES or imp.target == name:
                 continue
             if is_package(name) and imp.target.startswith(name + "."):
                 continue
@@ -202,6 +204,11 @@ def test_the_scanner_sees_function_level_imports_and_cycles():
 
 def test_no_import_cycles_with_function_level_imports_counted():
     assert cycles(edges()) == []
+
+
+def test_no_import_cycles_even_through_type_checking_imports():
+    # a type named only for hints still ties two modules: each would need the other to be read
+    assert cycles(edges(type_checking=True)) == []
 
 
 def test_every_module_belongs_to_a_layer():

@@ -20,8 +20,8 @@ from optarm.errors import ProblemError
 from optarm.experiments.ik import KIND as IK
 from optarm.experiments.ik import make_task
 from optarm.experiments.schema import Kind, Outcome, Problem, Reader
+from optarm.trajectory.layout import COSTS
 from optarm.trajectory.optimize import SOLVERS
-from optarm.trajectory.transcription import COSTS
 
 EXPECT_KEYS = ("status", "converged", "max_duration", "min_duration", "max_torque_ratio",
                "max_solve_time", "max_goal_error", "max_line_deviation")

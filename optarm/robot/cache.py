@@ -11,10 +11,7 @@ from __future__ import annotations
 
 import functools
 from collections.abc import Callable, Hashable
-from typing import TYPE_CHECKING, Any, TypeVar
-
-if TYPE_CHECKING:
-    from optarm.robot.robot import Robot
+from typing import Any, Protocol, TypeVar
 
 __all__ = ["BuildCache", "built_once"]
 
@@ -38,6 +35,12 @@ class BuildCache:
         return len(self._entries)
 
 
+class HasBuildCache(Protocol):
+    """What `built_once` needs of a robot: its `BuildCache`."""
+
+    build_cache: BuildCache
+
+
 def built_once(key: Callable[..., Hashable] | None = None):
     """Decorate ``build(robot, *args)`` so that it runs once per robot and key.
 
@@ -47,7 +50,7 @@ def built_once(key: Callable[..., Hashable] | None = None):
     """
     def decorate(build: Callable[..., T]) -> Callable[..., T]:
         @functools.wraps(build)
-        def cached(robot: Robot, *args: Any) -> T:
+        def cached(robot: HasBuildCache, *args: Any) -> T:
             k = key(robot, *args) if key is not None else args
             return robot.build_cache.get(cached, k, lambda: build(robot, *args))
         return cached

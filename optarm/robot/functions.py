@@ -9,9 +9,7 @@ validating evaluator (`CheckedEvaluator`), which converts other array-likes or r
 
 from __future__ import annotations
 
-import functools
 from collections.abc import Callable, Sequence
-from typing import TYPE_CHECKING
 
 import casadi as ca
 import numpy as np
@@ -24,15 +22,11 @@ from optarm.compile import (
     c_name,
     fast_checked,
     fast_evaluator,
-    register_exportable,
     with_finite_flag,
 )
 from optarm.compile.native import extension_possible, fast_call
 from optarm.errors import InputError
 from optarm.symbolic import GRAVITY, Body, Frame, SymbolicModel, dynamics_functions
-
-if TYPE_CHECKING:
-    from optarm.robot.robot import Robot
 
 __all__ = ["FunctionTable", "KINEMATIC", "DYNAMIC", "BATCH", "MODEL_FUNCTIONS"]
 
@@ -187,12 +181,3 @@ class FunctionTable:
             mapped = f.map(f"{f.name()}_batch{BATCH}", "serial", BATCH, [], [], {})
             self._batch[key] = fast_evaluator(mapped, robot=self.robot)
         return self._batch[key]
-
-
-def model_function(robot: Robot, name: str) -> ca.Function:
-    """The robot's model function `name` (an exportable of `optarm.codegen`)."""
-    return robot.functions[name]
-
-
-for _name in MODEL_FUNCTIONS:
-    register_exportable(_name, functools.partial(model_function, name=_name))

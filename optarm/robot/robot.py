@@ -7,6 +7,7 @@ solvers build from the model.
 
 from __future__ import annotations
 
+import functools
 import os
 from collections.abc import Mapping, Sequence
 from functools import cached_property
@@ -16,9 +17,10 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from optarm._validate import as_vector
+from optarm.compile import register_exportable
 from optarm.errors import FrameNotFound, InputError
 from optarm.robot.cache import BuildCache
-from optarm.robot.functions import RNEA_DEFAULT, FunctionTable
+from optarm.robot.functions import MODEL_FUNCTIONS, RNEA_DEFAULT, FunctionTable
 from optarm.robot.urdf import is_urdf_text, read_mjcf, read_urdf
 from optarm.symbolic import GRAVITY, Body, Frame, Joint, SymbolicModel
 
@@ -325,3 +327,12 @@ def as_robot(value: object, where: str) -> Robot:
         raise InputError(f"The 'robot' argument of {where} must be an optarm.Robot "
                          f"(optarm.load_robot or Robot.from_urdf). Got {value!r}.")
     return value
+
+
+def model_function(robot: Robot, name: str) -> ca.Function:
+    """The robot's model function `name` (an exportable of `optarm.codegen`)."""
+    return robot.functions[name]
+
+
+for _name in MODEL_FUNCTIONS:
+    register_exportable(_name, functools.partial(model_function, name=_name))

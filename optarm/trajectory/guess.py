@@ -8,6 +8,7 @@ previous end, as a model-predictive controller re-solves.
 from __future__ import annotations
 
 import warnings
+from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -15,9 +16,9 @@ import numpy as np
 from optarm._validate import as_float, as_vector
 from optarm.errors import InputError
 from optarm.ik import Task, solve
+from optarm.trajectory.layout import COSTS, Layout
 from optarm.trajectory.limits import TrajectoryLimits
 from optarm.trajectory.quintic import Quintic
-from optarm.trajectory.transcription import COSTS, Layout
 
 if TYPE_CHECKING:
     from optarm.collision import CollisionModel
@@ -25,15 +26,29 @@ if TYPE_CHECKING:
     from optarm.trajectory.result import Trajectory
     from optarm.trajectory.transcription import Transcription
 
-__all__ = ["weights_of", "goal_guess", "guess_duration", "cold_guess", "bounds", "shifted",
-           "MIN_STEP", "MAX_DURATION"]
+__all__ = ["CostWeights", "weights_of", "goal_guess", "guess_duration", "cold_guess", "bounds",
+           "shifted", "MIN_STEP", "MAX_DURATION"]
 
 MIN_STEP = 1e-5         # the smallest interval length [s] of a free-time motion
 MAX_DURATION = 1e4      # the longest free-time motion [s]
 
 
-def weights_of(cost: str | dict[str, float], where: str) -> np.ndarray:
-    """(4,) weights over `COSTS` from a cost name or a dict of weights.
+@dataclass(frozen=True)
+class CostWeights:
+    """The weight of each term of a trajectory's cost (`COSTS`), each >= 0, not all 0."""
+
+    time: float
+    effort: float
+    acceleration: float
+    jerk: float
+
+    def vector(self) -> np.ndarray:
+        """(4,) the weights in the order of `COSTS` (the NLP's weight parameters)."""
+        return np.array([getattr(self, k) for k in COSTS])
+
+
+def weights_of(cost: str | dict[str, float], where: str) -> CostWeights:
+    """The `CostWeights` of a cost name or a dict of weights.
 
     Raises:
         InputError: an unknown cost, a weight that is not a number >= 0, or all zero.
@@ -46,8 +61,9 @@ def weights_of(cost: str | dict[str, float], where: str) -> np.ndarray:
     unknown = [k for k in cost if k not in COSTS]
     if unknown:
         raise InputError(f"Unknown cost {unknown} in {where}; the costs are {list(COSTS)}.")
-    weights = np.array([as_float(f"cost['{k}']", cost.get(k, 0.0), where, 0.0) for k in COSTS])
-    if not weights.any():
+    weights = CostWeights(**{k: as_float(f"cost['{k}']", cost.get(k, 0.0), where, 0.0)
+                             for k in COSTS})
+    if not weights.vector().any():
         raise InputError(f"The cost weights of {where} must not all be zero.")
     return weights
 

@@ -102,11 +102,11 @@ class Optimizer:
                              f"{collision.robot.name!r}, not of {robot.name!r}.")
         self.collision = collision
         self.min_distance = as_float("min_distance", min_distance, where, 0.0)
-        self.model = ("jerk" if self.weights[3] > 0 or np.isfinite(self.limits.jerk).any()
+        self.model = ("jerk" if self.weights.jerk > 0 or np.isfinite(self.limits.jerk).any()
                       else "acceleration")
         self.torque = bool(np.isfinite(self.limits.effort).any())   # torque rows
-        self.effort = bool(self.weights[1] > 0)   # an effort term in the cost
-        self._rows: dict[int, tuple] = {}   # row bounds per transcription (kept alive here)
+        self.effort = bool(self.weights.effort > 0)   # an effort term in the cost
+        self._rows: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}   # by the rows' structure
 
     def solve(self, q_start: ArrayLike, goal: ArrayLike | Task, duration: float | None = None,
               start_velocity: ArrayLike | None = None,
@@ -138,9 +138,9 @@ class Optimizer:
         robot, limits = self.robot, self.limits
         if duration is not None:
             duration = as_float("duration", duration, where, 0.0, strict=True)
-        if duration is None and self.weights[0] == 0:
+        if duration is None and self.weights.time == 0:
             raise InputError(f"{where} needs a 'duration' unless the cost includes 'time'.")
-        if duration is not None and self.weights[0] > 0:
+        if duration is not None and self.weights.time > 0:
             raise InputError(f"The 'time' cost of {where} needs duration=None (free final "
                              "time).")
         start = self._start(q_start, start_velocity, start_acceleration, where)
@@ -159,9 +159,10 @@ class Optimizer:
                            self.collision, duration is None, self.effort)
         lbx, ubx = bounds(tr.layout, limits, start, None if task is not None else q_goal,
                           duration)
-        if id(tr) not in self._rows:
-            self._rows[id(tr)] = (tr, tr.row_bounds(limits, self.min_distance))
-        lbg, ubg = self._rows[id(tr)][1]
+        rows = (tr.layout, tr.stage_groups, tr.end_groups)
+        if rows not in self._rows:
+            self._rows[rows] = tr.row_bounds(limits, self.min_distance)
+        lbg, ubg = self._rows[rows]
         if warm_start is not None:
             w0, lam_x, lam_g = shifted(tr, warm_start, shift, where)
         else:
@@ -170,8 +171,9 @@ class Optimizer:
         target = np.zeros(0) if task is None else problem.parameters((task,), ())
         obstacles = np.zeros(0) if self.collision is None else self.collision.parameters
         arguments = {"x0": w0, "lbx": lbx, "ubx": ubx, "lbg": lbg, "ubg": ubg,
-                     "p": np.concatenate([self.weights, [] if duration is None else
-                                          [duration / tr.layout.intervals], obstacles, target])}
+                     "p": tr.parameters.vector(
+                         weights=self.weights.vector(), obstacles=obstacles, target=target,
+                         step=[] if duration is None else [duration / tr.layout.intervals])}
         blocked = self._blocked(start[0], None if task is not None else q_goal)
         attempts, outcome = self._attempts(tr, arguments, lam_x, lam_g, blocked)
         return self._result(tr, outcome, attempts, blocked, w0, duration, where)

@@ -48,6 +48,7 @@ from optarm.compile.store import slow_notice
 from optarm.robot import built_once
 from optarm.symbolic import GRAVITY
 from optarm.trajectory.derivatives import assembled, derivative_functions
+from optarm.trajectory.layout import COSTS, Layout, Parameters
 from optarm.trajectory.limits import TrajectoryLimits
 from optarm.trajectory.rows import EQUALITIES, group_bounds
 
@@ -56,53 +57,10 @@ if TYPE_CHECKING:
     from optarm.ik.problem import Lowered
     from optarm.robot import Robot
 
-__all__ = ["Layout", "Transcription", "transcription", "COSTS", "MODELS", "STAGE_FLAGS"]
+__all__ = ["Transcription", "transcription", "STAGE_FLAGS"]
 
-MODELS = ("acceleration", "jerk")
-COSTS = ("time", "effort", "acceleration", "jerk")
 STAGE_FLAGS = ("-O1", "-fPIC", "-shared")
 """Compiler flags of the stage derivatives (large code: -O1 compiles ~3x faster than -O3)."""
-
-
-@dataclass(frozen=True)
-class Layout:
-    """Where each quantity sits in the decision vector w = (z_0, ..., z_{N-1}, x_N), z = (x, u)."""
-
-    nq: int
-    knots: int
-    model: str
-    free_time: bool = True
-
-    @property
-    def nx(self) -> int:
-        """State size: q, q̇ (and q̈ with the jerk model), and h when the time is free."""
-        return (3 if self.model == "jerk" else 2) * self.nq + (1 if self.free_time else 0)
-
-    @property
-    def nz(self) -> int:
-        """State and control of one interval."""
-        return self.nx + self.nq
-
-    @property
-    def intervals(self) -> int:
-        """N = knots − 1."""
-        return self.knots - 1
-
-    @property
-    def size(self) -> int:
-        """Length of w."""
-        return self.intervals * self.nz + self.nx
-
-    def split(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(X (knots, nx), U (N, nq)) from w."""
-        n, nx, nz = self.intervals, self.nx, self.nz
-        body = np.asarray(w[:n * nz]).reshape(n, nz)
-        X = np.vstack([body[:, :nx], np.asarray(w[n * nz:]).reshape(1, nx)])
-        return X, body[:, nx:]
-
-    def join(self, X: np.ndarray, U: np.ndarray) -> np.ndarray:
-        """The decision vector from X (knots, nx) and U (N, nq)."""
-        return np.concatenate([np.hstack([X[:-1], U]).ravel(), X[-1]])
 
 
 def _stage(robot: Robot, layout: Layout, torque: bool, collision: CollisionModel | None,
@@ -161,7 +119,8 @@ def _stage(robot: Robot, layout: Layout, torque: bool, collision: CollisionModel
         margin = h / 2 * (ca.DM(speed_bounds(collision)) @ fastest)
         groups.append(("clearance", ca.vertcat(distances(q, obstacles) - margin,
                                                distances(qn, obstacles) - margin)))
-    cost = h * (wts[0] + wts[1] * effort + wts[2] * acc + wts[3] * jerk)
+    w = dict(zip(COSTS, ca.vertsplit(wts), strict=True))
+    cost = h * (w["time"] + w["effort"] * effort + w["acceleration"] * acc + w["jerk"] * jerk)
     name = f"trajopt_{c_name(robot.name)}_{layout.model}{'_tau' if torque else ''}" + (
         "_effort" if effort_cost else "") + ("_free" if layout.free_time else "") + (
         "" if distances is None else f"_{distances.name()}")
@@ -232,26 +191,21 @@ def _compiled(functions: list[ca.Function]):
     return [build() for build in builders], None
 
 
-def _nlp(layout: Layout, stage: ca.Function, end: ca.Function, n_obstacles: int,
-         n_target: int) -> dict:
-    """The NLP {x, p, f, g}: the stages mapped over the intervals, then the last knot.
-
-    p = [weights; h (a fixed duration's interval); obstacles; target].
-    """
+def _nlp(layout: Layout, stage: ca.Function, end: ca.Function,
+         parameters: Parameters) -> dict:
+    """The NLP {x, p, f, g}: the stages mapped over the intervals, then the last knot."""
     n, nx, nz = layout.intervals, layout.nx, layout.nz
     Z = [ca.MX.sym(f"z{k}", nz) for k in range(n)]
     x_end = ca.MX.sym("x_end", nx)
-    weights = ca.MX.sym("weights", len(COSTS))
-    step = ca.MX.sym("h", 0 if layout.free_time else 1)
-    obstacles = ca.MX.sym("obstacles", n_obstacles)
-    target = ca.MX.sym("target", n_target)
-    C, L = stage.map(n)(ca.horzcat(*Z), ca.repmat(ca.vertcat(weights, step, obstacles), 1, n))
+    p = parameters.symbols()
+    C, L = stage.map(n)(ca.horzcat(*Z), ca.repmat(ca.vertcat(p["weights"], p["step"],
+                                                             p["obstacles"]), 1, n))
     g = []
     for k in range(n):
         following = Z[k + 1][:nx] if k + 1 < n else x_end
         g += [following - C[:nx, k], C[nx:, k]]
-    g.append(end(x_end, ca.vertcat(obstacles, target)))
-    return {"x": ca.vertcat(*Z, x_end), "p": ca.vertcat(weights, step, obstacles, target),
+    g.append(end(x_end, ca.vertcat(p["obstacles"], p["target"])))
+    return {"x": ca.vertcat(*Z, x_end), "p": ca.vertcat(*p.values()),
             "f": ca.sum2(L), "g": ca.vertcat(*g)}
 
 
@@ -260,7 +214,7 @@ class Transcription:
     """The NLP of one robot, knot count, model, torque rows and goal kind, with its solvers.
 
     Attributes:
-        layout: the decision vector's layout.
+        layout: the decision vector's layout; parameters: the parameter vector's.
         torque: whether torque rows are present.
         goal: the goal task's lowered problem (None: a joint goal, held by bounds).
         stage_groups, end_groups: ((kind, rows), ...) of each interval's rows (shooting
@@ -269,6 +223,7 @@ class Transcription:
     """
 
     layout: Layout
+    parameters: Parameters
     torque: bool
     goal: Lowered | None
     stage_groups: tuple[tuple[str, int], ...]
@@ -295,8 +250,7 @@ class Transcription:
         if built is None:   # (a failed build warned; the VM stays)
             return
         stage, end = built[0][0], built[1][0]
-        n_obstacles = stage.size1_in(1) - len(COSTS) - (0 if self.layout.free_time else 1)
-        self.nlp = _nlp(self.layout, stage, end, n_obstacles, end.size1_in(1) - n_obstacles)
+        self.nlp = _nlp(self.layout, stage, end, self.parameters)
         self.stage, self.end, self.compiled, self.expand = stage, end, built, False
         self.solvers.clear()
 
@@ -320,8 +274,7 @@ class Transcription:
             if not self.expand:   # compiled stages: the block-structured derivatives
                 opts["cache"] = assembled(name, self.nlp, *self.compiled,
                                           self.layout.intervals, self.layout.nx,
-                                          self.stage.size1_in(1),
-                                          len(COSTS) + (0 if self.layout.free_time else 1))
+                                          self.parameters.stage, self.parameters.end_from)
             with slow_notice(f"optarm: preparing the trajectory NLP {self.label} in CasADi's "
                              "virtual machine" + (" (compiled in the background)"
                                                   if self.pending else "") + "..."):
@@ -357,8 +310,7 @@ def transcription(robot: Robot, knots: int, model: str, torque: bool,
     `effort_cost`: the cost has an effort term (its weight a parameter; without it the term
     is left out, not weighted 0). `free_time`: the duration is free (h a state) or fixed (h a
     parameter). A `collision` model's distances stay above the clearance between knots too
-    (`_stage`); the NLP's parameters are (weights, h when the duration is fixed, obstacles,
-    target).
+    (`_stage`); the NLP's parameters are laid out by `Parameters`.
     """
     layout = Layout(robot.nq, knots, model, free_time)
     n = layout.intervals
@@ -366,12 +318,16 @@ def transcription(robot: Robot, knots: int, model: str, torque: bool,
     end_sx, end_groups = _terminal(robot, layout, torque, goal, collision)
     compiled, pending = _compiled([stage_sx, end_sx])
     stage, end = (stage_sx, end_sx) if compiled is None else (compiled[0][0], compiled[1][0])
-    n_obstacles = 0 if collision is None else collision.function.size1_in(1)
-    nlp = _nlp(layout, stage, end, n_obstacles, end_sx.size1_in(1) - n_obstacles)
+    parameters = Parameters(step=0 if free_time else 1,
+                            obstacles=0 if collision is None else collision.function.size1_in(1),
+                            target=0 if goal is None else goal.layout.size)
+    nlp = _nlp(layout, stage, end, parameters)
     equality = [kind in EQUALITIES for kind, rows in stage_groups for _ in range(rows)] * n
     equality += [kind in EQUALITIES for kind, rows in end_groups for _ in range(rows)]
-    return Transcription(layout, torque, goal, stage_groups, end_groups, nlp, equality,
-                         expand=compiled is None, stage=stage, end=end, compiled=compiled,
+    return Transcription(layout=layout, parameters=parameters, torque=torque, goal=goal,
+                         stage_groups=stage_groups, end_groups=end_groups, nlp=nlp,
+                         equality=equality, expand=compiled is None, stage=stage, end=end,
+                         compiled=compiled,
                          pending=pending, label=f"of {robot.name} ({knots} knots, {model} model"
                                                 f"{', torques' if torque else ''}"
                                                 f"{', effort' if effort_cost else ''}"

@@ -22,7 +22,6 @@ from optarm.rotations import matrix_from_rpy
 
 if TYPE_CHECKING:
     from optarm.robot import Robot
-    from optarm.viz.scene import Scene
 
 __all__ = ["RobotDrawing", "resolve_mesh", "meshcat_module", "cylinder_between", "LINK_RADIUS",
            "CAMERA"]
@@ -113,10 +112,16 @@ def _urdf_color(element) -> int:
 
 
 class RobotDrawing:
-    """A robot in a `Scene`: its visuals, attached to frames, posed by the robot's own FK."""
+    """A robot in a scene: its visuals, attached to frames, posed by the robot's own FK.
 
-    def __init__(self, scene: Scene, robot: Robot, name: str, color: int | None = None):
-        self.scene, self.robot, self.name = scene, robot, name
+    Args:
+        vis: the scene's ``meshcat.Visualizer`` (`Scene.vis`).
+        robot: the robot drawn; name: its path in the scene; color: 0xRRGGBB (None: the
+            description's colors).
+    """
+
+    def __init__(self, vis, robot: Robot, name: str, color: int | None = None):
+        self.vis, self.robot, self.name = vis, robot, name
         self.visuals: list[_Visual] = []
         self.from_meshes = self._add_meshes(color)
         if not self.from_meshes:
@@ -148,7 +153,7 @@ class RobotDrawing:
             return False
         for frame, i, geom, offset, c in visuals:
             path = f"{self.name}/{frame}/{i}"
-            self.scene.vis[path].set_object(geom, mc.geometry.MeshLambertMaterial(color=c))
+            self.vis[path].set_object(geom, mc.geometry.MeshLambertMaterial(color=c))
             self.visuals.append(_Visual(frame, path, offset))
         return True
 
@@ -199,7 +204,7 @@ class RobotDrawing:
 
     def _attach(self, label, frame, geom, offset, material):
         path = f"{self.name}/{label}"
-        self.scene.vis[path].set_object(geom, material)
+        self.vis[path].set_object(geom, material)
         self.visuals.append(_Visual(frame, path, offset))
 
     def poses(self, q: np.ndarray) -> list[np.ndarray]:
@@ -216,4 +221,4 @@ class RobotDrawing:
         """Pose the drawing at q."""
         q = as_vector("q", q, self.robot.nq, "RobotDrawing.set_q")
         for v, T in zip(self.visuals, self.poses(q), strict=True):
-            self.scene.vis[v.path].set_transform(T)
+            self.vis[v.path].set_transform(T)

@@ -60,7 +60,7 @@ class Scene:
     def add_robot(self, robot: Robot, q: ArrayLike | None = None, name: str = "robot",
                   color: int | None = None) -> RobotDrawing:
         """Draw a robot (at q, default zeros)."""
-        drawing = RobotDrawing(self, robot, name, color)
+        drawing = RobotDrawing(self.vis, robot, name, color)
         drawing.set_q(np.zeros(robot.nq) if q is None else q)
         self.drawings.append(drawing)
         return drawing
