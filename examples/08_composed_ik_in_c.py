@@ -20,7 +20,7 @@ import numpy as np
 
 import optarm
 from optarm import codegen, ik
-from optarm.compile import compiler, wait_for_builds
+from optarm.compile import compiler
 from optarm.robot import random_configuration
 
 PROGRAM = Path(__file__).parent / "c" / "two_hands.c"
@@ -45,17 +45,17 @@ def main() -> None:
                           for a, b in zip(left, right, strict=True))
         output = subprocess.run([str(exe)], input=lines, check=True, capture_output=True,
                                 text=True).stdout
-    ik.solve_batch(robot, [problem], robot.mid_limits)   # the same solver, in this process:
-    wait_for_builds(timeout=600)                         # compiled now, not interpreted
+    # the same solver in this process, held: compiled now (not interpreted), new targets in place
+    solver = ik.Solver(robot, problem, method="qp", options=ik.QPOptions(time_budget=0.005))
+    assert solver.compiled(wait=True)
     solved, worst, same = 0, 0.0, 0
     for a, b, line in zip(left, right, output.splitlines(), strict=True):
         fields = line.split()
         q = np.array(fields[4:], dtype=float)
+        solver.tasks[0].target, solver.tasks[1].target = a, b
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", ik.IKWarning)
-            ours = ik.solve(robot, [ik.Pose(a, frame="left_gripper"),
-                                    ik.Pose(b, frame="right_gripper")], robot.mid_limits,
-                            method="qp", time_budget=0.005)
+            ours = solver.solve(robot.mid_limits)
         same += (ours.status == "converged") == (fields[0] == "0") and \
             np.abs(ours.q - q).max() < 1e-9
         if fields[0] == "0":

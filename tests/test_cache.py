@@ -216,6 +216,48 @@ def test_robot_calls_and_ik_answer_while_building_then_run_compiled(everything_i
                for e in entries)
 
 
+def test_a_build_asked_for_runs_at_once_not_behind_the_queue():
+    """The build thread busy with a build nobody waits for, a caller that needs another
+    build's result builds it itself, at once."""
+    import threading
+    import uuid
+
+    from optarm.compile import background
+
+    gate, tag = threading.Event(), uuid.uuid4().hex
+    slow = background.submit(("test", "slow", tag), "a slow build",
+                             lambda: "slow" if gate.wait(60) else "timed out")
+    needed = background.submit(("test", "needed", tag), "a needed build",
+                               lambda: threading.current_thread().name)
+    try:
+        assert not needed.done()   # (queued behind the slow one)
+        assert needed.result() == threading.current_thread().name   # built here, now
+        assert not slow.done()
+    finally:
+        gate.set()
+    assert slow.result() == "slow"
+
+
+def test_a_held_solver_waits_for_its_own_build_and_then_runs_compiled(
+        everything_in_background):
+    import optarm
+    from optarm import ik
+
+    robot = optarm.Robot.from_urdf(optarm.robot.registry.URDF_DIR / "ur5.urdf",
+                                   ee_frame="ee_link", name="ur5_held_background")
+    q = np.random.default_rng(4).uniform(-2, 2, 6)
+    solver = ik.Solver(robot, ik.Pose(robot.fk(q)), options=ik.QPOptions(max_iter=30))
+    keywords = ik.Solver(robot, ik.Pose(robot.fk(q)), max_iter=30)
+    for side in ("lower", "upper"):   # an options object without limits: the robot's
+        np.testing.assert_array_equal(getattr(solver.options, side),
+                                      getattr(keywords.options, side))
+    assert solver.compiled(wait=True)
+    assert solver.compiled(wait=False)   # (and stays so)
+    result = solver.solve(q + 0.3)
+    assert result.converged and result.solve_time > 0
+    assert not ik.Solver(robot, ik.Pose(robot.fk(q)), method="nlp").compiled()
+
+
 def test_a_build_running_at_exit_does_not_hold_the_process(tmp_path):
     """The compiler child of an unfinished background build is stopped when Python exits."""
     slow = tmp_path / "slow-cc"

@@ -391,7 +391,6 @@ def test_the_c_solver_clear_of_collisions_follows_the_python_loop():
     """The whole solve in C (``*_solve_clear``) and the Python reference (with daqp, an exact
     active set as the C's) reach the same statuses and solutions."""
     from optarm import ik
-    from optarm.compile import wait_for_builds
     from optarm.ik.problem import lower
     from optarm.ik.solvers.qp import c_solver
 
@@ -401,7 +400,7 @@ def test_the_c_solver_clear_of_collisions_follows_the_python_loop():
     task = ik.Pose(candidates[0][0])
     problem = lower(robot, (task,))
     c_solver(robot, problem, wait=True, collision=cm)   # built now, not in the background
-    wait_for_builds()
+    c_solver(robot, problem, wait=True)                 # (and the plain one)
     assert c_solver(robot, problem, wait=False, collision=cm) is not None
     # the plain attempt comes first: the targets whose plain solution is in collision are the
     # ones that compare the rows loops; four of them and four others

@@ -12,8 +12,10 @@ chain's mass matrix, 33 000 instructions: 31 s). The policy (``OPTARM_JIT``):
 - "0": nothing is compiled.
 
 Builds run one at a time, in order, in a daemon thread (the compiler is a child process, so the
-interpreter keeps running); a build still running when the process exits is stopped and
-started again by the next process that needs it. `wait_for_builds` waits for them.
+interpreter keeps running), except one whose result a caller asks for before that thread
+reached it (`Build.result`): the caller builds it at once. A build still running when the
+process exits is stopped and started again by the next process that needs it.
+`wait_for_builds` waits for them.
 """
 
 from __future__ import annotations
@@ -88,11 +90,18 @@ class Build:
         self.label = label
         self._work = work
         self._event = threading.Event()
+        self._claimed = threading.Lock()   # held by whoever runs the work (once)
         self._value: Any = None
         self._error: str | None = None
 
     def run(self) -> None:
-        """Do the work (in the build thread)."""
+        """Do the work, unless another thread has taken it.
+
+        (The build thread, or a caller that needed the value before the build thread reached
+        it.)
+        """
+        if not self._claimed.acquire(blocking=False):
+            return
         try:
             self._value = self._work()
         except Exception as error:   # recorded and warned: the build thread must not die
@@ -110,7 +119,12 @@ class Build:
         return self._event.wait(timeout)
 
     def result(self) -> Any:
-        """The build's value once done (None when it failed; it then warned once)."""
+        """The build's value once done (None when it failed; it then warned once).
+
+        A build the build thread has not started yet runs at once in the calling thread: what
+        a caller needs now does not queue behind builds nobody waits for.
+        """
+        self.run()
         self._event.wait()
         if self._error is not None:
             error, self._error = self._error, None

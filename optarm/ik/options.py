@@ -236,10 +236,12 @@ class GaussNewtonModel:
 class ConstrainedOptions(IKOptions):
     """The options of the methods that keep q within joint limits ("nlp", "qp")."""
 
-    lower: np.ndarray = option(check=_limits, c="lower",
-                               doc="(nq,) joint limits every returned q satisfies (keyword "
-                                   "`limits`: (lower, upper); default the robot's)")
-    upper: np.ndarray = option(check=_limits, c="upper", doc="(nq,) the upper limits")
+    lower: np.ndarray | None = option(None, check=_limits, c="lower",
+                                      doc="(nq,) joint limits every returned q satisfies "
+                                          "(keyword `limits`: (lower, upper); None: the "
+                                          "robot's)")
+    upper: np.ndarray | None = option(None, check=_limits, c="upper",
+                                      doc="(nq,) the upper limits (None: the robot's)")
     solver: str | None = option(None, check=_solver, doc="the backend (None: the method's)")
     restarts: int = option(RESTARTS, check=COUNT, c="restarts",
                            doc="restarts from seeded random guesses within the limits when a "
@@ -307,7 +309,7 @@ def _member(name: str, c_type: str, size: str | None = None) -> Member:
     default = QPOptions.__dataclass_fields__[name].default
     check = meta["check"] if isinstance(meta["check"], Check) else FINITE
     return Member(meta["c"], c_type, meta["doc"], size,
-                  None if default is dataclasses.MISSING else float(default),
+                  None if default is dataclasses.MISSING or default is None else float(default),
                   check if size is None else Check("float", infinite=True), name)
 
 

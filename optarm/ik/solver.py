@@ -235,6 +235,16 @@ class Solver:
         return (f"Solver({self.robot.name!r}, {len(self.tasks)} tasks, {len(self.constraints)} "
                 f"constraints, method={self.method.name!r})")
 
+    def compiled(self, wait: bool = True) -> bool:
+        """Whether its solves run its compiled program (not the Python reference).
+
+        A large robot's program is compiled in the background while the reference answers;
+        with `wait`, this waits for that build (this program's only: one nobody has started
+        yet is built at once). False without a compiler, for a method without a program
+        ("nlp"), or when its build failed (it warned).
+        """
+        return self._prepared.compiled(wait)
+
     def solve(self, q_init: ArrayLike) -> IKResult:
         """Solve from `q_init` with the tasks' current numbers.
 

@@ -46,6 +46,10 @@ class Prepared:
     def __init__(self, method: Method, robot: Robot, problem: Lowered, options: IKOptions):
         self.method, self.robot, self.problem, self.options = method, robot, problem, options
 
+    def compiled(self, wait: bool) -> bool:
+        """Whether a compiled program answers (`wait`: for its build first); here never."""
+        return False
+
     def solve(self, parameters: np.ndarray, q_init: np.ndarray) -> IKResult:
         """One solve from `q_init` ((nq,), validated) with a parameter vector."""
         return self.method.solve(self.robot, self.problem, parameters, q_init, self.options)

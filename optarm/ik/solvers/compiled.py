@@ -92,10 +92,14 @@ class CompiledSolve(Prepared):
         self.checks_numbers = False
         """Whether the compiled program answers (it checks the parameter vector in C)."""
 
-    def program(self) -> NativeSolver | None:
+    def compiled(self, wait: bool) -> bool:
+        """Whether the compiled program answers (`wait`: for its background build first)."""
+        return (self._c or self.program(wait)) is not None
+
+    def program(self, wait: bool = False) -> NativeSolver | None:
         """The compiled program (None while it is built in the background, or if it failed)."""
         if self._c is None:
-            c = native_solver(self.robot, self.problem, wait=False, collision=self.collision)
+            c = native_solver(self.robot, self.problem, wait=wait, collision=self.collision)
             if c is not None:
                 self._struct = c.options(self.values)
                 self._call = c.bound(self._struct, self.code, c.log_capacity(
