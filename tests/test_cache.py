@@ -152,7 +152,8 @@ def everything_in_background(tmp_path, monkeypatch):
     monkeypatch.setenv("OPTARM_CACHE_DIR", str(tmp_path))
     monkeypatch.setattr(background, "SYNC_LIMIT", 0)
     yield background
-    background.wait_for_builds()
+    for built_here in ("square_", "ur5_background", "(Python call)"):   # (not other tests')
+        background.wait_for_builds(matching=built_here)
 
 
 def test_a_large_function_answers_at_once_and_switches_to_compiled(everything_in_background):
@@ -162,7 +163,7 @@ def test_a_large_function_answers_at_once_and_switches_to_compiled(everything_in
     ev = fast_evaluator(f)
     assert not ev.compiled
     np.testing.assert_allclose(ev(np.array([1.0, 2, 3])), [2, 5, 10])  # virtual machine
-    assert wait_for_builds(timeout=600)
+    assert wait_for_builds(timeout=600, matching="square_later")
     np.testing.assert_allclose(ev(np.array([1.0, 2, 3])), [2, 5, 10])  # this call switched
     assert ev.compiled
     np.testing.assert_allclose(ev(np.array([2.0, 0, 1])), [5, 1, 2])
@@ -177,7 +178,7 @@ def test_a_failed_background_build_warns_once_and_stays_interpreted(
     broken.chmod(0o755)
     monkeypatch.setenv("CC", str(broken))
     ev = fast_evaluator(square_function("square_broken_cc"))
-    assert wait_for_builds(timeout=600)
+    assert wait_for_builds(timeout=600, matching="square_broken_cc")
     with pytest.warns(CacheWarning, match="background build of square_broken_cc failed"):
         np.testing.assert_allclose(ev(np.array([1.0, 2, 3])), [2, 5, 10])
     with warnings.catch_warnings():
@@ -204,7 +205,8 @@ def test_robot_calls_and_ik_answer_while_building_then_run_compiled(everything_i
     guess = q + 0.3
     before = ik.solve(robot, target, guess, method="qp")
     assert before.converged
-    assert wait_for_builds(timeout=600)
+    assert wait_for_builds(timeout=600, matching="ur5_background")   # its IK solver
+    assert wait_for_builds(timeout=600, matching="(Python call)")    # its extensions
     assert c_solver(robot, lower(robot, (target,)), wait=False) is not None
     after = ik.solve(robot, target, guess, method="qp")   # now one call of the C solver
     assert after.converged

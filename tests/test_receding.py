@@ -160,7 +160,7 @@ def test_a_first_solve_on_a_cold_cache_runs_in_the_vm_while_the_stages_compile(t
     tr = transcription(robot, 12, "jerk", True, None, None, False, False)
     assert first.converged
     assert tr.compiled is None and tr.expand and tr.pending is not None
-    assert wait_for_builds(timeout=600)
+    assert wait_for_builds(timeout=600, matching=tr.pending.label)   # (its own build only)
     second = trajectory.optimize(robot, q0, q1, duration=2.0, cost="jerk", knots=12)
     assert tr.compiled is not None and not tr.expand and tr.pending is None
     assert second.converged

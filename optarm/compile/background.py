@@ -162,19 +162,24 @@ def submit(key: object, label: str, work: Callable[[], Any]) -> Build:
     return build
 
 
-def wait_for_builds(timeout: float | None = None) -> bool:
-    """Wait for every background build submitted so far; False if `timeout` [s] ran out.
+def wait_for_builds(timeout: float | None = None, matching: str | None = None) -> bool:
+    """Wait for the background builds submitted so far; False if `timeout` [s] ran out.
+
+    A build the build thread has not started yet is built by the caller at once (waiting for
+    it is needing it), so two compilers run; `timeout` bounds the waits for builds under way.
 
     Args:
         timeout: the longest wait over all builds [s] (None: no limit).
+        matching: only the builds whose label contains this text (None: every build).
 
     Returns:
-        True when every build is done, False when the timeout ran out first.
+        True when every build waited for is done, False when the timeout ran out first.
     """
     with _lock:
-        pending = list(_builds.values())
+        pending = [b for b in _builds.values() if matching is None or matching in b.label]
     deadline = None if timeout is None else time.monotonic() + timeout
     for build in pending:
+        build.run()   # (returns at once when another thread has it)
         left = None if deadline is None else max(0.0, deadline - time.monotonic())
         if not build.wait(left):
             return False
