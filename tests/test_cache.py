@@ -152,7 +152,7 @@ def everything_in_background(tmp_path, monkeypatch):
     monkeypatch.setenv("OPTARM_CACHE_DIR", str(tmp_path))
     monkeypatch.setattr(background, "SYNC_LIMIT", 0)
     yield background
-    for built_here in ("square_", "ur5_background", "(Python call)"):   # (not other tests')
+    for built_here in ("square_", "_background"):   # (its own builds, not other tests')
         background.wait_for_builds(matching=built_here)
 
 
@@ -205,8 +205,7 @@ def test_robot_calls_and_ik_answer_while_building_then_run_compiled(everything_i
     guess = q + 0.3
     before = ik.solve(robot, target, guess, method="qp")
     assert before.converged
-    assert wait_for_builds(timeout=600, matching="ur5_background")   # its IK solver
-    assert wait_for_builds(timeout=600, matching="(Python call)")    # its extensions
+    assert wait_for_builds(timeout=600, matching="ur5_background")   # its solver, extensions
     assert c_solver(robot, lower(robot, (target,)), wait=False) is not None
     after = ik.solve(robot, target, guess, method="qp")   # now one call of the C solver
     assert after.converged

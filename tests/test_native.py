@@ -23,7 +23,7 @@ def test_numeric_methods_take_the_native_path_and_agree_with_the_evaluator():
         T = robot.fk(q)
         for method, _, args in calls:
             getattr(robot, method)(*args)
-    wait_for_builds(matching="(Python call)")   # (its extensions, not every queued build)
+    wait_for_builds(matching=f"of {robot.name} (Python call)")   # (its own extensions)
     assert np.array_equal(T, robot.fk(q))
     call = robot.calls.call("fk", None)
     closed = [cell.cell_contents for cell in call.__closure__ or ()]

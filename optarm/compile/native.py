@@ -252,7 +252,8 @@ def fast_call(function: ca.Function, checked: Callable, install: Callable[[Calla
             calls += 1
             if calls >= start_at:
                 build = submit(("extension", *_location(function)[:2]),
-                               f"{function.name()} (Python call)",
+                               f"{function.name()}{'' if robot is None else ' of ' + robot}"
+                               " (Python call)",
                                lambda: extension(function, robot))
         elif build.done():
             ready = with_native(build.result(), checked, function.n_in())
