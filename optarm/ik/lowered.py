@@ -149,6 +149,10 @@ class Lowered:
         Raises:
             InputError: a task's weights or tolerances of another number than its rows.
         """
+        if len(self.items) == 1 and len(tasks) + len(constraints) == 1:   # the usual one-shot
+            task = tasks[0] if tasks else constraints[0]
+            if task.weight is ONE and task.tolerance is ZERO:
+                return np.concatenate((task.target.ravel(order="F"), self.default_numbers[0]))
         parts = []
         for task, item, default in zip((*tasks, *constraints), self.items,
                                        self.default_numbers, strict=True):

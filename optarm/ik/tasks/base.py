@@ -97,7 +97,7 @@ class Task(ABC):
                              f"Got {name!r}.")
         numbers = vars(self)
         numbers.update(frame=frame, name=name, size=size, _bindings=[], _views=())   # (unheld)
-        self.target = target
+        numbers["_target"] = _owned(self.check_target(target), target)
         if type(weight) is float and weight == 1.0:   # the defaults, as they are
             numbers["_weight"] = ONE
         else:
@@ -136,10 +136,7 @@ class Task(ABC):
             for binding in bindings:
                 binding.target[...] = array
             return
-        if array is value or not array.flags.owndata or array.dtype != float:
-            array = np.array(array, dtype=float)   # our own copy
-        array.setflags(write=False)
-        self._target = array
+        self._target = _owned(array, value)
 
     @property
     def weight(self) -> np.ndarray:
@@ -372,6 +369,14 @@ def vector_target(task: Task, value: ArrayLike, size: int, what: str,
         raise InputError(f"The '{name}' argument of {task.where} must have shape ({size},): "
                          f"{what}. Got shape {array.shape}.")
     return array.reshape(size)
+
+
+def _owned(array: np.ndarray, given: object) -> np.ndarray:
+    """A checked target as the task's own read-only float array (a copy unless it is one)."""
+    if array is given or not array.flags.owndata or array.dtype != float:
+        array = np.array(array, dtype=float)
+    array.setflags(write=False)
+    return array
 
 
 def is_rotation(R: np.ndarray) -> bool:
