@@ -16,7 +16,7 @@ import numpy as np
 from optarm._validate import as_float, as_vector
 from optarm.errors import InputError
 from optarm.ik import Task, solve
-from optarm.trajectory.layout import COSTS, Layout
+from optarm.trajectory.layout import COSTS, KnotLayout
 from optarm.trajectory.limits import TrajectoryLimits
 from optarm.trajectory.quintic import Quintic
 
@@ -109,7 +109,7 @@ def guess_duration(move: np.ndarray, limits: TrajectoryLimits) -> float:
     return float(np.max(T)) or 1.0
 
 
-def cold_guess(layout: Layout, start, q_goal: np.ndarray, duration: float | None,
+def cold_guess(layout: KnotLayout, start, q_goal: np.ndarray, duration: float | None,
                limits: TrajectoryLimits) -> np.ndarray:
     """The decision vector of the quintic from the start state (q, q̇, q̈) to rest at q_goal."""
     q0, qd0, qdd0 = start
@@ -125,7 +125,7 @@ def cold_guess(layout: Layout, start, q_goal: np.ndarray, duration: float | None
     return layout.join(X, U)
 
 
-def bounds(layout: Layout, limits: TrajectoryLimits, start, q_goal: np.ndarray | None,
+def bounds(layout: KnotLayout, limits: TrajectoryLimits, start, q_goal: np.ndarray | None,
            duration: float | None) -> tuple[np.ndarray, np.ndarray]:
     """(lbx, ubx) of the decision vector: the limits, the start state, rest at the end."""
     n, nq = layout.intervals, layout.nq

@@ -1,6 +1,6 @@
 """Where each number of the trajectory NLP sits: the decision vector and the parameters.
 
-`Layout` places the states and controls of every knot in the decision vector w;
+`KnotLayout` places the states and controls of every knot in the decision vector w;
 `Parameters` places the cost weights, a fixed duration's interval, the obstacles and the goal
 task's target in the parameter vector p. Both are records of sizes, built by keyword, so no
 size is recovered by subtraction and no weight is read by position.
@@ -13,12 +13,14 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-__all__ = ["Layout", "Parameters", "COSTS", "MODELS"]
+__all__ = ["KnotLayout", "Parameters", "COSTS", "MODELS"]
 
 MODELS = ("acceleration", "jerk")
 COSTS = ("time", "effort", "acceleration", "jerk")
+
+
 @dataclass(frozen=True)
-class Layout:
+class KnotLayout:
     """Where each quantity sits in the decision vector w = (z_0, ..., z_{N-1}, x_N), z = (x, u)."""
 
     nq: int

@@ -48,7 +48,7 @@ from optarm.compile.store import slow_notice
 from optarm.robot import built_once
 from optarm.symbolic import GRAVITY
 from optarm.trajectory.derivatives import assembled, derivative_functions
-from optarm.trajectory.layout import COSTS, Layout, Parameters
+from optarm.trajectory.layout import COSTS, KnotLayout, Parameters
 from optarm.trajectory.limits import TrajectoryLimits
 from optarm.trajectory.rows import EQUALITIES, group_bounds
 
@@ -63,7 +63,7 @@ STAGE_FLAGS = ("-O1", "-fPIC", "-shared")
 """Compiler flags of the stage derivatives (large code: -O1 compiles ~3x faster than -O3)."""
 
 
-def _stage(robot: Robot, layout: Layout, torque: bool, collision: CollisionModel | None,
+def _stage(robot: Robot, layout: KnotLayout, torque: bool, collision: CollisionModel | None,
            effort_cost: bool = False) -> tuple[ca.Function, tuple[tuple[str, int], ...]]:
     """One interval: (z, [weights; h; obstacles]) -> ([x⁺; path rows; clearances], cost).
 
@@ -130,7 +130,7 @@ def _stage(robot: Robot, layout: Layout, torque: bool, collision: CollisionModel
     return function, tuple((kind, rows.size1()) for kind, rows in groups)
 
 
-def _terminal(robot: Robot, layout: Layout, torque: bool, goal: Lowered | None,
+def _terminal(robot: Robot, layout: KnotLayout, torque: bool, goal: Lowered | None,
               collision: CollisionModel | None) -> tuple[ca.Function,
                                                           tuple[tuple[str, int], ...]]:
     """The last knot: (x_N, [obstacles; target]) -> [goal error; holding torque; distances].
@@ -191,7 +191,7 @@ def _compiled(functions: list[ca.Function]):
     return [build() for build in builders], None
 
 
-def _nlp(layout: Layout, stage: ca.Function, end: ca.Function,
+def _nlp(layout: KnotLayout, stage: ca.Function, end: ca.Function,
          parameters: Parameters) -> dict:
     """The NLP {x, p, f, g}: the stages mapped over the intervals, then the last knot."""
     n, nx, nz = layout.intervals, layout.nx, layout.nz
@@ -222,7 +222,7 @@ class Transcription:
         nlp: the CasADi NLP {x, p, f, g}; equality: which rows of g are equalities.
     """
 
-    layout: Layout
+    layout: KnotLayout
     parameters: Parameters
     torque: bool
     goal: Lowered | None
@@ -312,7 +312,7 @@ def transcription(robot: Robot, knots: int, model: str, torque: bool,
     parameter). A `collision` model's distances stay above the clearance between knots too
     (`_stage`); the NLP's parameters are laid out by `Parameters`.
     """
-    layout = Layout(robot.nq, knots, model, free_time)
+    layout = KnotLayout(robot.nq, knots, model, free_time)
     n = layout.intervals
     stage_sx, stage_groups = _stage(robot, layout, torque, collision, effort_cost)
     end_sx, end_groups = _terminal(robot, layout, torque, goal, collision)
