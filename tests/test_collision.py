@@ -198,7 +198,10 @@ def test_the_collision_matrix_leaves_out_what_sampling_finds_and_says_why(name):
         clear = np.mean([cm.distances(q).min() > 0.01 for q in Q])
         clear_before = np.mean((d[:, [column[p] for p in full.pairs
                                       if cm.disabled.get(p) != "default"]] > 0.02).all(axis=1))
-        assert clear > 0.4 and clear_before < 0.01   # (47 % at 1 cm, README; was 0 % at 2 cm)
+        # the README's figures: 12 pairs, 47 % clear at 1 cm (1 000 samples: ±1.6 % one sigma,
+        # so ±6 % is four), none clear at 2 cm before the matrix
+        assert len(cm.pairs) == 12, cm.pairs
+        assert abs(clear - 0.47) < 0.06 and clear_before < 0.01, clear
 
 
 @pytest.mark.parametrize("bad, message", [

@@ -21,7 +21,7 @@ from optarm.ik.tasks import symbolic_robot
 ROBOTS = ["ur5", "panda", "odd"]
 STATES = 20
 TOL = 1e-9          # against Pinocchio
-TOL_FD = 1e-6       # against central differences (step 1e-6)
+TOL_FD = 1e-9       # against Richardson's central differences (h 1e-4: error ~1e-11)
 
 
 def _frames(robot) -> tuple[str, str]:
@@ -52,13 +52,16 @@ def _placement(robot, q, frame):
     return M, J_world, J_local
 
 
-def _finite_differences(f, q, h=1e-6):
-    columns = []
-    for k in range(len(q)):
-        dq = np.zeros(len(q))
-        dq[k] = h
-        columns.append((f(q + dq)[0] - f(q - dq)[0]).ravel() / (2 * h))
-    return np.column_stack(columns)
+def _finite_differences(f, q, h=1e-4):
+    """Central differences, Richardson-extrapolated: (4 D(h/2) − D(h)) / 3, error O(h⁴)."""
+    def central(step):
+        columns = []
+        for k in range(len(q)):
+            dq = np.zeros(len(q))
+            dq[k] = step
+            columns.append((f(q + dq)[0] - f(q - dq)[0]).ravel() / (2 * step))
+        return np.column_stack(columns)
+    return (4 * central(h / 2) - central(h)) / 3
 
 
 def _random_pose(rng):
@@ -266,7 +269,8 @@ def test_a_look_at_task_with_a_posture_converges_on_every_method():
                (("qp", {"restarts": 0}), ("nlp", {"restarts": 0}),
                 ("gauss-newton", {"line_search": True}))]
     assert all(r.converged and r.iterations <= 20 for r in results)
-    assert max(np.abs(r.q - results[1].q).max() for r in results) < 1e-4
+    spread = max(np.abs(r.q - results[1].q).max() for r in results)
+    assert spread < 2e-5   # (measured 5.5e-6: each method stops at its own tolerance)
 
 
 def _every_built_in_task(robot):

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
+
 README = Path(__file__).parents[1] / "README.md"
 
 
@@ -12,9 +14,17 @@ def test_readme_use_block_runs(tmp_path, monkeypatch):
     block = text[text.index("## Use"):]
     start = block.index("```python") + len("```python")
     code = block[start:block.index("```", start)]
-    monkeypatch.chdir(tmp_path)  # it writes out/ur4.c
-    exec(compile(code, "README.md", "exec"), {})
-    assert (tmp_path / "out" / "ur4.c").exists()
+    monkeypatch.chdir(tmp_path)  # it writes out/ur4.c and out/ur4_ik.c
+    names: dict = {}
+    exec(compile(code, "README.md", "exec"), names)
+    assert names["res"].converged and names["batch"].converged.mean() > 0.99
+    assert names["log"].status == "ok" and names["lib"].fk(names["q0"]).shape == (4, 4)
+    np.testing.assert_allclose(names["lib"].fk(names["q0"]), names["robot"].fk(names["q0"]),
+                               atol=1e-12)
+    header, solver = (tmp_path / "out" / "ur4.h").read_text(), \
+        (tmp_path / "out" / "ur4_ik.h").read_text()
+    assert all(f"ur4_{f}(" in header for f in ("fk", "jacobian", "rnea"))   # (not replaced)
+    assert "int ur4_ik_ik_position_roll_solve(" in solver
 
 
 def test_readme_quick_start_has_two_commands_and_ci_runs_the_second():
