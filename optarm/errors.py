@@ -22,6 +22,7 @@ __all__ = [
     "SolveWarning",
     "CacheWarning",
     "caller_level",
+    "brief",
 ]
 
 
@@ -53,6 +54,17 @@ class UnsupportedJointError(URDFError):
         )
 
 
+def brief(value: object, limit: int = 80) -> str:
+    """``repr(value)`` for a message, cut to about `limit` characters (its length said).
+
+    So that a message never echoes a huge value (a 100 000-character name) whole.
+    """
+    text = repr(value)
+    if len(text) <= limit:
+        return text
+    return f"{text[:limit]}... ({len(text)} characters)"
+
+
 def _listing(names: Sequence[str], limit: int = 40) -> str:
     shown = ", ".join(f"'{n}'" for n in names[:limit])
     more = len(names) - limit
@@ -65,7 +77,8 @@ class FrameNotFound(OptarmError):
     def __init__(self, frame: str, valid: Sequence[str]):
         self.frame = frame
         self.valid = list(valid)
-        super().__init__(f"The robot has no frame '{frame}'. Valid frames: {_listing(self.valid)}.")
+        super().__init__(f"The robot has no frame {brief(frame)}. Valid frames: "
+                         f"{_listing(self.valid)}.")
 
 
 class RobotNotFound(OptarmError):
@@ -75,7 +88,7 @@ class RobotNotFound(OptarmError):
         self.name = name
         self.known = list(known)
         super().__init__(
-            f"Unknown robot '{name}'. Known robots: {_listing(self.known)}.{hint}"
+            f"Unknown robot {brief(name)}. Known robots: {_listing(self.known)}.{hint}"
         )
 
 
@@ -95,7 +108,7 @@ class SolverNotFound(OptarmError):
         self.name = name
         self.available = list(available)
         super().__init__(
-            f"Unknown {kind} '{name}'. Available: {_listing(self.available)}."
+            f"Unknown {kind} {brief(name)}. Available: {_listing(self.available)}."
         )
 
 

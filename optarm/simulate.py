@@ -23,7 +23,7 @@ from numpy.typing import ArrayLike
 
 from optarm._validate import all_finite, as_float, as_vector, per_joint, sample_count
 from optarm.compile import Evaluator, fast_evaluator, register_exportable
-from optarm.errors import InputError, SolveWarning
+from optarm.errors import InputError, SolveWarning, brief
 from optarm.robot import Robot, as_robot, built_once
 from optarm.status import Status
 
@@ -165,7 +165,8 @@ def run(robot: Robot, q0: ArrayLike, qd0: ArrayLike, duration: float, dt: float 
         A `SimulationLog` with N + 1 samples.
 
     Raises:
-        InputError: a malformed argument, or a torque callback returning the wrong shape.
+        InputError: a malformed argument, a torque callback returning the wrong shape, or a
+            start state whose dynamics are not finite (a velocity whose energy overflows).
     """
     where = "simulate.run"
     robot = as_robot(robot, where)
@@ -258,6 +259,10 @@ def _finite_part(log: SimulationLog, dt: float, cut: bool, where: str) -> Simula
     if finite.all() and not cut:
         return log
     m = len(finite) if finite.all() else int(np.argmin(finite))
+    if m == 0:   # (not one finite sample: the start itself)
+        raise InputError(f"The start state of {where} has no finite dynamics (its energy or "
+                         f"acceleration overflows: q0 = {brief(log.q[0].tolist())}, qd0 = "
+                         f"{brief(log.qd[0].tolist())}); give a smaller velocity.")
     at = m * dt
     warnings.warn(f"{where} diverged at t = {at:.6g} s (a state stopped being finite; a "
                   f"smaller dt, less damping or softer end-stops may help); the log ends there.",

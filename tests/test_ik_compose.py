@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import warnings
 
+import casadi as ca
 import numpy as np
 import pytest
 from conftest import cached_robot, random_q
@@ -361,12 +362,51 @@ def test_exported_problems_of_every_flag_combination_build_under_werror(case, tm
         problem, collision = ik.Problem(tasks), None
     else:
         T = robot.fk(rest)
-        tasks = [ik.Pose(T)] + ([ik.Posture(rest, 1e-3, secondary=True)]
-                                if "secondary" in case else [])
+        tasks = [ik.Pose(T, name="double")] + ([ik.Posture(rest, 1e-3, secondary=True,
+                                                           name="int")]
+                                               if "secondary" in case else [])
         constraints = [ik.Axis(None, [0, 0, 1], T[:3, 2], tolerance=0.1)] \
             if "constrained" in case else []
         problem = ik.Problem(tasks, constraints)
         collision = _with_collision(robot) if "collision" in case else None
     code = codegen.generate(robot, problem, tmp_path, prefix="flags", collision=collision)
-    subprocess.run([compiler(), "-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-c",
-                    str(code.source), "-o", str(tmp_path / "flags.o")], check=True)
+    # at every -O level (issue 32: -O1 warned of a maybe-uninitialized array in the dual QP),
+    # and with tasks named as C keywords (issue 32: `double double[3];`), mangled
+    levels = ("-O0", "-O1", "-O2", "-O3", "-Os") if case == "secondary+collision" else \
+        ("-O1", "-O2")
+    for level in levels:
+        subprocess.run([compiler(), "-std=c99", level, "-Wall", "-Wextra", "-Werror", "-c",
+                        str(code.source), "-o", str(tmp_path / "flags.o")], check=True)
+    if not case.startswith("parts"):
+        source = code.source.read_text()
+        assert "double double[" not in source and "double double_2ce06a9e[16];" in source
+
+
+class _NaNRow(ik.Task):
+    """A user task whose error is NaN at every q (a bug in the user's maths)."""
+
+    def __init__(self):
+        super().__init__(np.zeros(1))
+
+    def error(self, model, target):
+        return model.q[0] * 0 + ca.SX(float("nan")) + target[0]
+
+
+@pytest.mark.parametrize("method", ["qp", "nlp", "gauss-newton"])
+@pytest.mark.parametrize("path", ["compiled", "reference"])
+def test_a_row_whose_error_is_nan_is_never_converged(method, path, monkeypatch):
+    """(Issue 32, item 2: qp reported a NaN constraint "converged", its row NaN; fmax drops a
+    NaN, so the violation read 0.) As a constraint ("qp", "nlp") or a task ("gauss-newton")."""
+    if path == "reference":
+        monkeypatch.setenv("OPTARM_JIT", "0")
+    robot = optarm.load_robot("ur4")   # (a fresh one: the environment decides its path)
+    target = robot.fk(robot.mid_limits + 0.2)[:3, 3]
+    tasks, constraints = ([ik.Position(target)], [_NaNRow()]) if method != "gauss-newton" \
+        else ([ik.Position(target), _NaNRow()], [])
+    solver = ik.Solver(robot, tasks, constraints, method=method)
+    if path == "compiled" and method != "nlp":
+        assert solver.compiled(wait=True)
+    with pytest.warns(ik.IKWarning, match="did not converge"):
+        result = solver.solve(robot.mid_limits)
+    assert not result.converged and result.status != "converged"
+    assert np.isnan(result.rows[-1])

@@ -179,6 +179,35 @@ def test_mimic_numbers_that_are_not_finite_are_refused_by_name(attribute, value)
         optarm.Robot.from_urdf(text)
 
 
+@pytest.mark.parametrize("value", ["1e300", "-2e6"])
+def test_mimic_multipliers_whose_dynamics_overflow_are_refused_by_name(value):
+    """(Issue 32, item 6: multiplier 1e300 loaded silently, its mass matrix not finite.)"""
+    text = _retag(random_mimic_tree(np.random.default_rng(1)), "j5", multiplier=value)
+    with pytest.raises(optarm.URDFError, match=re.escape(
+            f"the <mimic> of joint 'j5' has multiplier {float(value):g}") + ".* within ±1e\\+06"):
+        optarm.Robot.from_urdf(text)
+    robot = optarm.Robot.from_urdf(_retag(text, "j5", multiplier="1e5"))   # (a geared joint)
+    assert np.isfinite(robot.mass_matrix(np.full(robot.nq, 0.1))).all()
+
+
+def test_mimic_limits_the_sources_range_exceeds_are_warned_of_by_name():
+    """(Issue 32, item 5: j = 10·q2 reached 5.96 beyond its URDF limits [-0.2, 0.2], silently.)
+    Their limits are not imposed (see `check_mimics`): the warning names the joint and both
+    ranges; a tree without such a joint loads without it."""
+    text = _retag(random_mimic_tree(np.random.default_rng(1)), "j5", multiplier="10",
+                  offset="0")
+    text = re.sub(r'(<joint name="j5".*?<limit) lower="-2" upper="2"',
+                  r'\1 lower="-0.2" upper="0.2"', text, flags=re.S)
+    with pytest.warns(optarm.URDFWarning, match=r"limits of mimic joints are not imposed "
+                      r"\(only their sources' are\): 'j5' = 10·'j(\d)' \+ 0 reaches \[-20, 20\], "
+                      r"its own limits \[-0.2, 0.2\]"):
+        robot = optarm.Robot.from_urdf(text)
+    assert "j5" in robot.mimic_joints   # (followed, so its limits are the ones not imposed)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", optarm.URDFWarning)
+        optarm.Robot.from_urdf(random_mimic_tree(np.random.default_rng(1), mimics=0))
+
+
 def test_locking_a_joint_that_another_follows_is_refused_and_locking_the_follower_works():
     text = _retag(random_mimic_tree(np.random.default_rng(2)), "j5", joint="j1")
     with pytest.raises(optarm.URDFError, match="joint 'j5' mimics 'j1', which is locked: "

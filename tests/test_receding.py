@@ -102,6 +102,9 @@ def test_bad_arguments_are_named(ur5, mpc):
         accel.solve(np.zeros(6), Q_GOAL, 1.0, start_acceleration=np.zeros(6))
     with pytest.raises(InputError, match="needs a 'duration' unless the cost includes 'time'"):
         mpc.solve(np.zeros(6), Q_GOAL)
+    with pytest.raises(InputError, match=r"'duration' of trajectory.Optimizer.solve must be in "
+                                         r"\[0.00019, 10000\] s \(20 knots"):
+        mpc.solve(np.zeros(6), Q_GOAL, 1e-12)   # (issue 32: it spoke of "a quintic")
     with pytest.raises(InputError, match="The 'shift' option of trajectory.Optimizer.solve "
                                          "must be a float >= 0"):
         mpc.solve(np.zeros(6), Q_GOAL, 1.0, warm_start=plan, shift=-1.0)
@@ -225,6 +228,8 @@ def test_warm_starts_of_another_shape_and_odd_shifts_are_named(ur5, mpc):
     with pytest.raises(InputError, match="'warm_start' of .* is a motion of 6 joints; this "
                                          "optimizer moves 4"):
         other.solve(np.zeros(4), np.full(4, 0.3), 1.0, warm_start=plan)
+    with pytest.raises(InputError, match="moves 4 \\(ur4's\\): another robot's plan"):
+        other.solve(np.zeros(4), ik.Position([0.3, 0.1, 0.4]), 1.0, warm_start=plan)
     far = mpc.solve(np.zeros(6), Q_GOAL, 1.0, warm_start=plan, shift=1e300)
     assert far.converged   # (the last knot held: a guess at rest at the goal)
     with pytest.raises(InputError, match="'shift' of .* applies to a warm_start"):

@@ -351,3 +351,69 @@ def test_random_configurations_within_huge_limits_do_not_overflow():
                              np.array([1e308, 1.0]), size=100)
     assert np.isfinite(q).all() and (np.abs(q[:, 0]) <= 1e308).all()
     assert (q[:, 1] >= 0).all() and (q[:, 1] <= 1).all()
+
+
+ONE_JOINT = ('<link name="world"/>' + '<link name="a"><inertial><origin xyz="0.4 0.1 0"/>'
+             '<mass value="2"/><inertia ixx="0.01" ixy="0" ixz="0" iyy="0.02" iyz="0" '
+             'izz="0.03"/></inertial></link>' + _joint("j1", "world", "a", axis="0 1 1"))
+
+
+def test_a_robot_of_one_coordinate_keeps_its_matrices_matrices(tmp_path):
+    """(Issue 32: mass_matrix was (1,) and jacobian (6,) for nq = 1.) Against Pinocchio."""
+    robot = optarm.Robot.from_urdf(_urdf(tmp_path, ONE_JOINT))
+    model = robot.pinocchio_model
+    data = model.createData()
+    q = np.array([0.37])
+    M, J = robot.mass_matrix(q), robot.jacobian(q, "a")
+    assert M.shape == (1, 1) and J.shape == (6, 1) and robot.analytic_jacobian(q, "a").shape \
+        == (6, 1)
+    np.testing.assert_allclose(M, pin.crba(model, data, q), atol=1e-12)
+    pin.computeJointJacobians(model, data, q)
+    pin.updateFramePlacements(model, data)
+    pin_J = pin.getFrameJacobian(model, data, pin_frame_id(robot, "a"), pin.LOCAL_WORLD_ALIGNED)
+    np.testing.assert_allclose(J, pin_J.reshape(6, 1), atol=1e-12)   # (eigenpy gives (6,))
+    assert np.abs(J).max() > 0.5   # (the axis 0 1 1 moves the frame: not a zero column)
+    qs = np.array([[0.1], [0.37], [-0.2]])
+    assert robot.batch("mass_matrix", qs).shape == (3, 1, 1)
+    assert robot.batch("jacobian", qs, frame="a").shape == (3, 6, 1)
+    assert robot.batch("gravity", qs).shape == (3, 1)   # (vectors stay vectors)
+    np.testing.assert_allclose(robot.batch("jacobian", qs, frame="a")[1], J, atol=1e-12)
+
+
+@pytest.mark.parametrize("tail", ["\0", "\n\0\0  \n", "\r\n\t"])
+def test_urdf_files_ending_in_nul_bytes_and_whitespace_load(tmp_path, tail):
+    """(Issue 32: pybullet's humanoid.urdf ends in a NUL byte; pybullet loads it.)"""
+    path = tmp_path / "tail.urdf"
+    path.write_text(f'<robot name="r">{_arm()}</robot>{tail}')
+    assert optarm.Robot.from_urdf(path).nq == 2
+
+
+def test_escapes_of_the_hostile_input_pass_are_named_errors():
+    """(Issue 32, items 9-11 and 16: each was a raw Python error or an unhelpful message.)"""
+    robot = cached_robot("ur4")
+    T = robot.fk(robot.mid_limits)
+    with pytest.raises(optarm.InputError, match="takes tasks only .* constraints .*are not "
+                                                "imposed per tick"):
+        ik.VelocityController(robot, ik.Problem([ik.Position(T[:3, 3])],
+                                                [ik.Position(T[:3, 3])]), 1e-3)
+
+    class Skipped(ik.Task):
+        def __init__(self, p):   # (no super().__init__)
+            self.p = p
+
+        def error(self, model, target):
+            return model.placement(None)[1] - target
+
+    with pytest.raises(optarm.InputError, match=r"Skipped has no '_target': its __init__ must "
+                                                r"call super\(\).__init__"):
+        ik.solve(robot, Skipped([0.1, 0.2, 0.3]), robot.mid_limits)
+    with pytest.raises(optarm.InputError, match="must be finite numbers .*Got None"):
+        ik.Position(None)
+    huge = "x" * 100_000
+    with pytest.raises(optarm.FrameNotFound) as raised:
+        ik.solve(robot, ik.Position([0.1, 0.2, 0.3], frame=huge), robot.mid_limits)
+    assert len(str(raised.value)) < 2_000 and "(100002 characters)" in str(raised.value)
+    assert len(repr(ik.Position([0.1, 0.2, 0.3], frame=huge))) < 200
+    with pytest.raises(optarm.InputError, match="start state of simulate.run has no finite "
+                                                "dynamics"):
+        optarm.simulate.run(robot, robot.mid_limits, [0, 0, 1e308, 0], 0.1)

@@ -17,6 +17,15 @@ __all__ = ["c_name", "check_identifier", "is_identifier"]
 _PIECE = re.compile(r"^[A-Za-z][A-Za-z0-9]*(?:_[A-Za-z0-9]+)*$")
 _KEYWORDS = {"null", "jac", "hess"}
 _LONGEST = 48  # longer names are cut, with a hash that keeps them apart
+_C_RESERVED = frozenset("""
+    auto break case char const continue default do double else enum extern float for goto if
+    inline int long register restrict return short signed sizeof static struct switch typedef
+    union unsigned void volatile while bool true false NULL EOF NAN INFINITY HUGE_VAL errno
+    stdin stdout stderr asm class delete new operator private protected public template this
+    throw try catch virtual namespace using friend explicit mutable typename
+""".split())
+"""Words a C99 compiler (or C++, reading the exported header) or the standard headers the
+generated C includes reserve: a name piece that is one is mangled by `c_name`."""
 
 
 def is_identifier(name: object) -> bool:
@@ -34,13 +43,15 @@ def c_name(name: str) -> str:
         name: any string.
 
     Returns:
-        `name` itself when it is a valid piece of at most 48 characters, else its cleaned
+        `name` itself when it is a valid piece of at most 48 characters and no reserved word
+        of C (`_C_RESERVED`) or CasADi, else its cleaned
         piece (cut to 48 characters) with ``_<8 hex digits>``.
     """
     piece = re.sub(r"[^A-Za-z0-9]+", "_", name).strip("_")
     if not piece or not piece[0].isalpha():
         piece = "n_" + piece if piece else "n"
-    if piece == name and len(piece) <= _LONGEST and name not in _KEYWORDS:
+    if piece == name and len(piece) <= _LONGEST and name not in _KEYWORDS \
+            and name not in _C_RESERVED:
         return piece
     digest = hashlib.sha256(name.encode()).hexdigest()[:8]
     return f"{piece[:_LONGEST]}_{digest}"

@@ -278,8 +278,10 @@ def _constraint_rows(hard: list[Built], columns: list[int], n: int) -> tuple[ca.
     c = ca.vertcat(*[b.e for b in hard])
     tc = ca.vertcat(*[b.tolerance for b in hard])
     excess = ca.fabs(c) - tc
+    finite = ca.sum1(ca.fabs(c)) < ca.inf   # (fmax drops a NaN: a row not finite is not met)
     return (c, ca.vertcat(*[b.J[:, columns] for b in hard]), tc,
-            ca.fmax(0, ca.mmax(excess)), ca.sum1(ca.fmax(0, excess)))
+            ca.if_else(finite, ca.fmax(0, ca.mmax(excess)), ca.inf),
+            ca.if_else(finite, ca.sum1(ca.fmax(0, excess)), ca.inf))
 
 
 def _groups(built: list[Built], nq: int, q: ca.SX) -> list[list[int]]:

@@ -28,11 +28,13 @@ from optarm.compile.native import extension_possible, fast_call
 from optarm.errors import InputError
 from optarm.symbolic import GRAVITY, Body, Frame, SymbolicModel, dynamics_functions
 
-__all__ = ["FunctionTable", "KINEMATIC", "DYNAMIC", "BATCH", "MODEL_FUNCTIONS"]
+__all__ = ["FunctionTable", "KINEMATIC", "DYNAMIC", "MATRICES", "BATCH", "MODEL_FUNCTIONS"]
 
 KINEMATIC = ("fk", "jacobian", "analytic_jacobian", "jdot_qdot")
 """Functions of a frame (default the ee frame)."""
 DYNAMIC = ("rnea", "gravity", "mass_matrix", "coriolis", "forward_dynamics", "energy")
+MATRICES = ("fk", "jacobian", "analytic_jacobian", "mass_matrix")
+"""The functions whose output is a matrix, kept (rows, cols) even with one column (nv = 1)."""
 """Functions of the whole robot."""
 MODEL_FUNCTIONS = (*KINEMATIC, *DYNAMIC)
 """Every function of `Robot.functions`, in export order."""
@@ -172,7 +174,7 @@ class FunctionTable:
             ev.evaluate()
             out[start:start + k] = ev.outputs[0].reshape(rows, BATCH, per_call)[:, :k] \
                 .transpose(1, 0, 2)
-        return out[:, :, 0] if per_call == 1 else out
+        return out[:, :, 0] if per_call == 1 and name not in MATRICES else out
 
     def _batch_evaluator(self, name: str, frame: str | None) -> Evaluator:
         key = (name, frame)

@@ -13,6 +13,7 @@ tool that ignores ``<mimic>`` moves them.
 
 from __future__ import annotations
 
+import math
 import warnings
 import xml.etree.ElementTree as ET
 from collections.abc import Sequence
@@ -20,8 +21,13 @@ from collections.abc import Sequence
 import pinocchio as pin
 
 from optarm.errors import URDFError, URDFWarning
+from optarm.symbolic import Joint
 
-__all__ = ["mimic_text"]
+__all__ = ["mimic_text", "check_mimics", "MAX_MULTIPLIER"]
+
+MAX_MULTIPLIER = 1e6
+"""The largest |multiplier| (and |offset|) of a followed ``<mimic>``: beyond it the mass matrix
+(AᵀMA, multiplier squared) and the torques lose their digits or overflow."""
 
 
 def mimic_text(path: str, text: str, model: pin.Model,
@@ -90,3 +96,45 @@ def _reason(path: str, name: str, mimic, elements: dict, mimics: dict, model: pi
     if model.getJointId(source) > model.getJointId(name):
         return f"it follows '{source}', which comes after it in the tree"
     return None
+
+
+def check_mimics(path: str, joints: Sequence[Joint]) -> None:
+    """Refuse mimic multipliers that overflow; warn of mimic limits the model does not impose.
+
+    A mimic joint θ = k·θ_s + b has no coordinate of its own, and its own limits are not
+    imposed (as in Pinocchio): IK, the tick and trajectories keep its source θ_s within the
+    source's limits only. Where those carry the mimic joint beyond its own limits, one
+    `URDFWarning` names the joints and both ranges. (Imposing them on the source instead would
+    freeze published grippers whose mimic limits contradict their sources', e.g. the PR2's
+    parallel finger joints: multiplier −1, both ranges [0, 0.548].)
+
+    Raises:
+        URDFError: a multiplier or offset that is not finite or beyond `MAX_MULTIPLIER`.
+    """
+    by_name = {j.name: j for j in joints}
+    beyond = []
+    for joint in joints:
+        mimic = joint.mimic
+        if mimic is None:
+            continue
+        k, b = mimic.multiplier, mimic.offset
+        if not (math.isfinite(k) and math.isfinite(b)) or abs(k) > MAX_MULTIPLIER \
+                or abs(b) > MAX_MULTIPLIER:
+            raise URDFError(path, f"the <mimic> of joint '{joint.name}' has multiplier {k:g} "
+                            f"and offset {b:g}; optarm follows multipliers and offsets within "
+                            f"±{MAX_MULTIPLIER:g} (beyond, the dynamics overflow)")
+        source = by_name[mimic.joint]
+        if not joint.lower < joint.upper or not math.isfinite(source.upper - source.lower):
+            continue   # (no limits written, or a continuous source)
+        reach = sorted((k * source.lower + b, k * source.upper + b))
+        slack = 1e-9 * max(1.0, joint.upper - joint.lower)
+        if reach[0] < joint.lower - slack or reach[1] > joint.upper + slack:
+            sign = "+" if b >= 0 else "−"
+            beyond.append(f"'{joint.name}' = {k:g}·'{source.name}' {sign} {abs(b):g} reaches "
+                          f"[{reach[0]:.6g}, {reach[1]:.6g}], its own limits [{joint.lower:g}, "
+                          f"{joint.upper:g}]")
+    if beyond:
+        shown = "; ".join(beyond[:3]) + (f"; and {len(beyond) - 3} more" if len(beyond) > 3
+                                         else "")
+        warnings.warn(URDFWarning(f"{path}: the limits of mimic joints are not imposed (only "
+                                  f"their sources' are): {shown}."), stacklevel=4)

@@ -198,7 +198,8 @@ class Robot:
         Returns:
             (6, nv) Jacobian, the same numbers as Pinocchio's LOCAL_WORLD_ALIGNED frame Jacobian.
         """
-        return self._call("jacobian", frame)(q)
+        out = self._call("jacobian", frame)(q)
+        return out if self.nv > 1 else out.reshape(6, 1)   # (one coordinate: a column)
 
     def analytic_jacobian(self, q: ArrayLike, frame: str | None = None) -> np.ndarray:
         """Analytic Jacobian: linear rows as `jacobian`, angular rows roll, pitch, yaw rates.
@@ -210,7 +211,8 @@ class Robot:
         Returns:
             (6, nv) ``blockdiag(I, T⁻¹) @ J`` (singular at pitch = ±π/2).
         """
-        return self._call("analytic_jacobian", frame)(q)
+        out = self._call("analytic_jacobian", frame)(q)
+        return out if self.nv > 1 else out.reshape(6, 1)   # (one coordinate: a column)
 
     def jdot_qdot(self, q: ArrayLike, qd: ArrayLike, frame: str | None = None) -> np.ndarray:
         """J̇·q̇ of a frame: its classical acceleration at q̈ = 0.
@@ -254,7 +256,8 @@ class Robot:
 
     def mass_matrix(self, q: ArrayLike) -> np.ndarray:
         """Joint-space inertia matrix M(q) (nv, nv), symmetric positive definite."""
-        return self._call("mass_matrix")(q)
+        out = self._call("mass_matrix")(q)
+        return out if self.nv > 1 else out.reshape(1, 1)   # (one coordinate: 1 x 1)
 
     def coriolis(self, q: ArrayLike, qd: ArrayLike) -> np.ndarray:
         """Coriolis and centrifugal torques c(q, q̇) (nv,), gravity excluded."""

@@ -27,7 +27,7 @@ from optarm.robot.checks import (
     check_urdf_text,
 )
 from optarm.robot.console import parser_console, parser_reason
-from optarm.robot.mimic import mimic_text
+from optarm.robot.mimic import check_mimics, mimic_text
 from optarm.symbolic import Body, Frame, Joint, Mimic
 
 __all__ = ["JointTree", "read_urdf", "read_mjcf", "check_urdf_text", "read_tree",
@@ -164,6 +164,9 @@ def read_urdf(source: str | os.PathLike, locked_joints: Sequence[str] = (),
             except (OSError, UnicodeDecodeError) as error:
                 raise URDFError(path, str(error)) from None
     text = text.lstrip("\ufeff")
+    end = text.rstrip("\x00 \t\r\n")
+    if "\x00" in text[len(end):]:   # (trailing NUL bytes, as pybullet's files have: dropped)
+        text = end
     check_urdf_text(path, text)
     model = _parsed(path, "the URDF parser refused it", lambda: pin.buildModelFromXML(text))
     return _tree(path, model, locked_joints, text, _mimic_model(path, text, model, locked_joints))
@@ -232,6 +235,7 @@ def _tree(path: str, model: pin.Model, locked_joints: Sequence[str], urdf: str |
     joints, bodies, frames = read_tree(model, path)
     if mimic_model is not None:
         joints = _with_mimics(joints, mimic_model)
+        check_mimics(path, joints)
     _warn_massless(path, joints, bodies)
     return JointTree(model.name, tuple(joints), tuple(bodies), tuple(frames),
                      model if mimic_model is None else mimic_model, urdf)

@@ -22,7 +22,15 @@ from optarm.ik import Task
 from optarm.ik.problem import lower
 from optarm.robot import as_robot
 from optarm.status import Status
-from optarm.trajectory.guess import bounds, cold_guess, goal_guess, shifted, weights_of
+from optarm.trajectory.guess import (
+    MAX_DURATION,
+    MIN_STEP,
+    bounds,
+    cold_guess,
+    goal_guess,
+    shifted,
+    weights_of,
+)
 from optarm.trajectory.limits import trajectory_limits
 from optarm.trajectory.outcome import run
 from optarm.trajectory.result import Trajectory
@@ -138,6 +146,11 @@ class Optimizer:
         robot, limits = self.robot, self.limits
         if duration is not None:
             duration = as_float("duration", duration, where, 0.0, strict=True)
+            shortest = MIN_STEP * (self.knots - 1)
+            if not shortest <= duration <= MAX_DURATION:
+                raise InputError(f"The 'duration' of {where} must be in [{shortest:g}, "
+                                 f"{MAX_DURATION:g}] s ({self.knots} knots, each interval at "
+                                 f"least {MIN_STEP:g} s). Got {duration:g}.")
         if duration is None and self.weights.time == 0:
             raise InputError(f"{where} needs a 'duration' unless the cost includes 'time'.")
         if duration is not None and self.weights.time > 0:
@@ -149,6 +162,11 @@ class Optimizer:
         if warm_start is not None and not isinstance(warm_start, Trajectory):
             raise InputError(f"The 'warm_start' of {where} must be a Trajectory or None. Got "
                              f"{type(warm_start).__name__}.")
+        if warm_start is not None and (warm_start.q.ndim != 2 or
+                                       warm_start.q.shape[1] != robot.nq):
+            raise InputError(f"The 'warm_start' of {where} is a motion of "
+                             f"{warm_start.q.shape[-1]} joints; this optimizer moves {robot.nq} "
+                             f"({robot.name}'s): another robot's plan.")
         if warm_start is not None and isinstance(goal, Task):
             q_goal, task = warm_start.q[-1], goal   # (the guess is the last plan's)
         else:

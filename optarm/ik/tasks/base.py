@@ -26,7 +26,6 @@ of the problem's structure, and a change to it builds new kernels.
 
 from __future__ import annotations
 
-import math
 from abc import ABC, abstractmethod
 from typing import TYPE_CHECKING
 
@@ -35,10 +34,22 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from optarm._validate import all_finite
-from optarm.compile.constants import ROTATION_TOLERANCE
-from optarm.errors import InputError
+from optarm.errors import InputError, brief
 from optarm.ik.tasks.model import SymbolicRobot
-from optarm.ik.tasks.numbers import NUMBERS, ONE, ZERO, Binding, Structural, frozen, numbers_of
+from optarm.ik.tasks.numbers import (
+    NUMBERS,
+    ONE,
+    ROTATION_TOLERANCE,
+    ZERO,
+    Binding,
+    Structural,
+    frozen,
+    is_rotation,
+    numbers_of,
+    owned,
+    real_numbers,
+    rotation_entries,
+)
 
 if TYPE_CHECKING:
     from optarm.robot import Robot
@@ -97,7 +108,7 @@ class Task(ABC):
                              f"Got {name!r}.")
         numbers = vars(self)
         numbers.update(frame=frame, name=name, size=size, _bindings=[], _views=())   # (unheld)
-        numbers["_target"] = _owned(self.check_target(target), target)
+        numbers["_target"] = owned(self.check_target(target), target)
         if type(weight) is float and weight == 1.0:   # the defaults, as they are
             numbers["_weight"] = ONE
         else:
@@ -108,6 +119,14 @@ class Task(ABC):
             self.tolerance = tolerance
 
     # -- numbers ------------------------------------------------------------------------------
+
+    def __getattr__(self, name: str):
+        # (only reached for a missing attribute: a subclass whose __init__ skipped Task's)
+        if name in NUMBERS or name in _BASE_STRUCTURE:
+            raise InputError(f"The task {type(self).__name__} has no {name!r}: its __init__ must "
+                             "call super().__init__(target, frame=..., weight=..., "
+                             "tolerance=...), which every ik.Task needs.")
+        raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
 
     @property
     def where(self) -> str:
@@ -136,7 +155,7 @@ class Task(ABC):
             for binding in bindings:
                 binding.target[...] = array
             return
-        self._target = _owned(array, value)
+        self._target = owned(array, value)
 
     @property
     def weight(self) -> np.ndarray:
@@ -260,10 +279,10 @@ class Task(ABC):
         if type(value) is np.ndarray and value.dtype == _FLOAT:   # the usual case
             array = value
         else:
-            array = _real_numbers(value, f"The '{name}' argument of {self.where}")
+            array = real_numbers(value, f"The '{name}' argument of {self.where}")
         if array.ndim > 2 or not all_finite(array):
             raise InputError(f"The '{name}' argument of {self.where} must be finite numbers "
-                             f"(a number, a vector or a matrix). Got {array.tolist()}.")
+                             f"(a number, a vector or a matrix). Got {brief(value, 200)}.")
         return array
 
     def frames(self) -> tuple[str | None, ...]:
@@ -305,7 +324,7 @@ class Task(ABC):
         return f"{robot.frame(frames[0]).name}_{self.kind()}"
 
     def __repr__(self) -> str:
-        frame = "" if self.frame is None else f", frame={self.frame!r}"
+        frame = "" if self.frame is None else f", frame={brief(self.frame)}"
         return f"{type(self).__name__}({_short(self._target)}{frame})"
 
 
@@ -341,23 +360,6 @@ def is_built_in(task: Task) -> bool:
     return type(task) in _STRUCTURE
 
 
-def _real_numbers(value: ArrayLike, what: str) -> np.ndarray:
-    """`value` as a float array of real numbers, or an `InputError` beginning with `what`."""
-    if isinstance(value, np.ma.MaskedArray):
-        raise InputError(f"{what} must be numbers, not a masked array (its mask would be "
-                         "ignored).")
-    try:
-        array = np.asarray(value)
-        if array.dtype.kind == "O":   # (numbers of mixed types)
-            array = array.astype(float)
-    except (TypeError, ValueError):
-        raise InputError(f"{what} must be numbers. Got {value!r}.") from None
-    if array.dtype.kind not in "iuf":
-        raise InputError(f"{what} must be real numbers. Got {array.dtype} values "
-                         f"({np.ravel(array)[:8].tolist()}).")
-    return array.astype(float, copy=False)
-
-
 def vector_target(task: Task, value: ArrayLike, size: int, what: str,
                   name: str = "target") -> np.ndarray:
     """A target that must be `size` finite numbers.
@@ -369,33 +371,3 @@ def vector_target(task: Task, value: ArrayLike, size: int, what: str,
         raise InputError(f"The '{name}' argument of {task.where} must have shape ({size},): "
                          f"{what}. Got shape {array.shape}.")
     return array.reshape(size)
-
-
-def _owned(array: np.ndarray, given: object) -> np.ndarray:
-    """A checked target as the task's own read-only float array (a copy unless it is one)."""
-    if array is given or not array.flags.owndata or array.dtype != float:
-        array = np.array(array, dtype=float)
-    array.setflags(write=False)
-    return array
-
-
-def is_rotation(R: np.ndarray) -> bool:
-    """Whether a (3, 3) array is a rotation to `ROTATION_TOLERANCE` (R Rᵀ = I, det R = 1).
-
-    In plain Python on the nine numbers: NumPy's per-call cost is larger than the work.
-    """
-    return rotation_entries(*R.ravel().tolist())
-
-
-def rotation_entries(a: float, b: float, c: float, d: float, e: float, f: float, g: float,
-                     h: float, i: float) -> bool:
-    """`is_rotation` of the rows (a, b, c), (d, e, f), (g, h, i) (NaN or inf: False)."""
-    det = a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)
-    gram = (a * a + b * b + c * c - 1, d * d + e * e + f * f - 1, g * g + h * h + i * i - 1,
-            a * d + b * e + c * f, a * g + b * h + c * i, d * g + e * h + f * i)
-    return max(map(abs, gram)) <= ROTATION_TOLERANCE and abs(det - 1) <= ROTATION_TOLERANCE
-
-
-def isclose_unit(v: np.ndarray) -> bool:
-    """Whether a vector has a usable length (not ~0) for a direction."""
-    return bool(math.isfinite(float(np.linalg.norm(v))) and np.linalg.norm(v) > 1e-12)

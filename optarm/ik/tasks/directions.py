@@ -7,7 +7,8 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from optarm.errors import InputError
-from optarm.ik.tasks.base import Task, built_in, isclose_unit, vector_target
+from optarm.ik.tasks.base import Task, built_in, vector_target
+from optarm.ik.tasks.numbers import isclose_unit
 
 __all__ = ["Axis", "LookAt", "angle_between", "rotation_between", "ANGLE_EPSILON"]
 

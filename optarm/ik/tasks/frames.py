@@ -12,8 +12,9 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from optarm.errors import InputError
-from optarm.ik.tasks.base import Task, built_in, is_rotation, rotation_entries, vector_target
+from optarm.ik.tasks.base import Task, built_in, vector_target
 from optarm.ik.tasks.model import SymbolicRobot
+from optarm.ik.tasks.numbers import is_rotation, rotation_entries
 from optarm.symbolic import log3, rpy_rates_from_omega, wrap_angle
 
 __all__ = ["Position", "Orientation", "Pose", "PositionRoll", "RelativePose", "pose_error"]

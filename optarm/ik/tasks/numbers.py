@@ -1,8 +1,8 @@
 """A task's numbers and structure, apart from the task.
 
-Checks of weights and tolerances, where a held task's numbers live (`Binding`), the attributes
-that are structure (`Structural`), and hashable stand-ins of attribute values for a task's
-fingerprint (`frozen`).
+Checks of targets (real numbers, rotations), weights and tolerances, where a held task's
+numbers live (`Binding`), the attributes that are structure (`Structural`), and hashable
+stand-ins of attribute values for a task's fingerprint (`frozen`).
 """
 
 from __future__ import annotations
@@ -15,9 +15,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
+from optarm.compile.constants import ROTATION_TOLERANCE
 from optarm.errors import InputError
 
-__all__ = ["NUMBERS", "Binding", "Structural", "frozen", "numbers_of", "ZERO", "ONE"]
+__all__ = ["NUMBERS", "Binding", "Structural", "frozen", "numbers_of", "real_numbers", "owned",
+           "is_rotation", "rotation_entries", "isclose_unit", "ROTATION_TOLERANCE", "ZERO", "ONE"]
 
 NUMBERS = frozenset({"_target", "_weight", "_tolerance", "_bindings", "_views"})
 """What a task owns as numbers (parameters of the compiled code), not structure."""
@@ -110,3 +112,50 @@ class Structural:
                              "solver or controller that holds the task: it cannot change there. "
                              "Build a new solver (or controller) with a new task for another.")
         task.__dict__[self.name] = value
+
+
+def real_numbers(value: ArrayLike, what: str) -> np.ndarray:
+    """`value` as a float array of real numbers, or an `InputError` beginning with `what`."""
+    if isinstance(value, np.ma.MaskedArray):
+        raise InputError(f"{what} must be numbers, not a masked array (its mask would be "
+                         "ignored).")
+    try:
+        array = np.asarray(value)
+        if array.dtype.kind == "O":   # (numbers of mixed types)
+            array = array.astype(float)
+    except (TypeError, ValueError):
+        raise InputError(f"{what} must be numbers. Got {value!r}.") from None
+    if array.dtype.kind not in "iuf":
+        raise InputError(f"{what} must be real numbers. Got {array.dtype} values "
+                         f"({np.ravel(array)[:8].tolist()}).")
+    return array.astype(float, copy=False)
+
+
+def owned(array: np.ndarray, given: object) -> np.ndarray:
+    """A checked target as the task's own read-only float array (a copy unless it is one)."""
+    if array is given or not array.flags.owndata or array.dtype != float:
+        array = np.array(array, dtype=float)
+    array.setflags(write=False)
+    return array
+
+
+def is_rotation(R: np.ndarray) -> bool:
+    """Whether a (3, 3) array is a rotation to `ROTATION_TOLERANCE` (R Rᵀ = I, det R = 1).
+
+    In plain Python on the nine numbers: NumPy's per-call cost is larger than the work.
+    """
+    return rotation_entries(*R.ravel().tolist())
+
+
+def rotation_entries(a: float, b: float, c: float, d: float, e: float, f: float, g: float,
+                     h: float, i: float) -> bool:
+    """`is_rotation` of the rows (a, b, c), (d, e, f), (g, h, i) (NaN or inf: False)."""
+    det = a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)
+    gram = (a * a + b * b + c * c - 1, d * d + e * e + f * f - 1, g * g + h * h + i * i - 1,
+            a * d + b * e + c * f, a * g + b * h + c * i, d * g + e * h + f * i)
+    return max(map(abs, gram)) <= ROTATION_TOLERANCE and abs(det - 1) <= ROTATION_TOLERANCE
+
+
+def isclose_unit(v: np.ndarray) -> bool:
+    """Whether a vector has a usable length (not ~0) for a direction."""
+    return bool(math.isfinite(float(np.linalg.norm(v))) and np.linalg.norm(v) > 1e-12)

@@ -23,7 +23,7 @@ from numpy.typing import ArrayLike
 
 from optarm._validate import all_finite, as_vector
 from optarm.collision import CollisionModel
-from optarm.errors import CompilerError, InputError
+from optarm.errors import CompilerError, InputError, brief
 from optarm.ik.problem import Lowered, as_problem, lower
 from optarm.ik.result import IKWarning
 from optarm.ik.solvers import native as ik_native
@@ -104,6 +104,11 @@ class VelocityController:
                  collision_gain: float = default("collision_gain")):
         self.robot = robot = as_robot(robot, _WHERE)
         soft, hard = as_problem(tasks, (), _WHERE)
+        if hard:
+            raise InputError(f"{_WHERE} takes tasks only (each tick is one least-squares QP); "
+                             f"the ik.Problem's constraints ({brief(hard[0])}"
+                             f"{', ...' if len(hard) > 1 else ''}) are not imposed per tick: "
+                             "give them as tasks, with a large weight.")
         if not soft:
             raise InputError(f"{_WHERE} needs at least one task.")
         for task in soft:
