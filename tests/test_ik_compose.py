@@ -410,3 +410,45 @@ def test_a_row_whose_error_is_nan_is_never_converged(method, path, monkeypatch):
         result = solver.solve(robot.mid_limits)
     assert not result.converged and result.status != "converged"
     assert np.isnan(result.rows[-1])
+
+
+def test_a_relative_pose_depends_on_the_joints_between_its_frames_only():
+    """Composed from the frames' common ancestor down: the joints above both drop out
+    structurally, so they do not take part (checked against Pinocchio's placements)."""
+    import pinocchio as pin
+
+    robot = cached_robot("panda")
+    q = random_q(robot, np.random.default_rng(5))
+    T = robot.fk(q, "panda_link4")
+    T_rel = np.linalg.solve(T, robot.fk(q, "panda_link7"))
+    task = ik.RelativePose(T_rel, "panda_link7", "panda_link4")
+    lowered = lower(robot, (task,))
+    assert lowered.active == (4, 5, 6)   # (joints 5, 6, 7: below link4, above link7)
+    model, data = robot.pinocchio_model, robot.pinocchio_model.createData()
+    pin.framesForwardKinematics(model, data, robot.pinocchio_configuration(q))
+    ids = [model.getFrameId(f) for f in ("panda_link4", "panda_link7")]
+    relative = data.oMf[ids[0]].actInv(data.oMf[ids[1]])
+    np.testing.assert_allclose(T_rel, relative.homogeneous, atol=1e-12)
+    assert np.abs(ik.solve(robot, task, q).rows).max() < 1e-12
+
+
+def test_a_constraint_no_joint_moves_is_met_or_infeasible_at_once():
+    """(Issue 32, item 7: wrist_3_link in ee_link, two rigidly joined frames, took 2
+    iterations in 40-51 s for a 3 s budget.) Violated, the solve stops at iteration 0 and
+    says why; met, it does not get in the way."""
+    robot = cached_robot("ur5")
+    q0 = robot.mid_limits
+    T_fixed = np.linalg.solve(robot.fk(q0, "ee_link"), robot.fk(q0, "wrist_3_link"))
+    target = robot.fk(q0 + 0.2)[:3, 3]
+    met = ik.RelativePose(T_fixed, "wrist_3_link", "ee_link", tolerance=1e-9)
+    assert lower(robot, [ik.Position(target)], [met]).fixed == ("wrist_3_link_in_ee_link_pose",)
+    for method in ("qp", "nlp"):
+        res = ik.solve(robot, ik.Position(target), q0, method, constraints=[met])
+        assert res.converged, (method, res.status)
+        off = T_fixed.copy()
+        off[0, 3] += 0.01
+        with pytest.warns(ik.IKWarning, match=r"\['wrist_3_link_in_ee_link_pose'\] depend on "
+                                              "no joint and are violated as they stand"):
+            res = ik.solve(robot, ik.Position(target), q0, method, time_budget=3.0,
+                           constraints=[ik.RelativePose(off, "wrist_3_link", "ee_link")])
+        assert res.status == "infeasible" and res.iterations == 0

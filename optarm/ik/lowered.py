@@ -89,6 +89,9 @@ class Lowered:
             (`Task.secondary`). When there are any, every attempt of every solver has two
             stages: the weighted problem, then, from where it stopped, the same problem with
             these weights at zero (`primary`), whose end decides the status.
+        fixed: the names of the constraints no joint moves (met or not as they stand,
+            whatever q: a solve checks them first); fixed_violation: ``(p) -> violation``
+            of them (None without such ones).
     """
 
     robot: Robot
@@ -109,6 +112,8 @@ class Lowered:
     digest: str
     parts: tuple[Part, ...] = ()
     polish: tuple[int, ...] = ()
+    fixed: tuple[str, ...] = ()
+    fixed_violation: ca.Function | None = None
 
     @property
     def n(self) -> int:

@@ -370,4 +370,16 @@ def _lower(robot: Robot, tasks: tuple[Task, ...], constraints: tuple[Task, ...])
     digest.update(repr((robot.nq, active, [(list(q.parameters), list(q.rows))
                                            for q in parts], polish)).encode())
     return Lowered(robot=robot, items=items, active=active, layout=Layout(fields),
-                   digest=digest.hexdigest()[:24], parts=parts, polish=polish, **expressions)
+                   digest=digest.hexdigest()[:24], parts=parts, polish=polish,
+                   **_fixed(model, built, names, p), **expressions)
+
+
+def _fixed(model, built: list[Built], names: list[str], p: ca.SX) -> dict:
+    """The names and ``(p) -> violation`` of the constraints that depend on no joint."""
+    fixed = [(b, name) for b, name in zip(built, names, strict=True)
+             if b.hard and not ca.depends_on(b.e, model.q)]
+    if not fixed:
+        return {}
+    violation = _constraint_rows([b for b, _ in fixed], [], 0)[3]
+    return {"fixed": tuple(name for _, name in fixed),
+            "fixed_violation": ca.Function("fixed_violation", [p], [violation])}

@@ -92,6 +92,11 @@ def solved(ready: Prepared, parameters: np.ndarray, q_init: np.ndarray, where: s
         checked_guess(q_init, len(q_init), where)
         for task in tasks:
             task.check_target(np.array(task.target))
+    fixed = ready.problem.fixed_violation
+    if fixed is not None and not float(fixed(parameters)) <= CONSTRAINT_TOLERANCE:
+        # a constraint no joint moves is violated as it stands: infeasible at once
+        return unmoved(ready.robot, ready.problem, parameters, checked_guess(
+            q_init, len(q_init), where), ready.options, ready.method.name)
     try:
         return ready.solve(parameters, q_init)
     except InputError:
@@ -103,11 +108,16 @@ def solved(ready: Prepared, parameters: np.ndarray, q_init: np.ndarray, where: s
 
 def warn_unconverged(result: IKResult, method: Method, options: IKOptions, where: str) -> None:
     """The `IKWarning` of a result that did not converge: its status, what it means, a hint."""
+    hint = method.hint(result.status, options)
+    fixed = getattr(result.problem, "fixed", ())
+    if fixed and result.status == Status.INFEASIBLE and result.iterations == 0:
+        hint = (f"the constraints {list(fixed)} depend on no joint and are violated as they "
+                "stand, whatever q (two frames joined rigidly, say): change their targets "
+                "or tolerances")
     warnings.warn(IKWarning(
         f"{where} ({result.method}) did not converge: status '{result.status}' "
         f"({STATUSES[result.status]}) after {result.iterations} iterations, task error "
-        f"{result.error:.3g}; {method.hint(result.status, options)}."),
-        stacklevel=caller_level())
+        f"{result.error:.3g}; {hint}."), stacklevel=caller_level())
 
 
 def unmoved(robot: Robot, lowered: Lowered, parameters: np.ndarray, q_init: np.ndarray,

@@ -124,6 +124,26 @@ class SymbolicModel:
         R, p = self.rotations[frame.joint], self.positions[frame.joint]
         return R @ R_f, p + R @ p_f
 
+    def relative_placement(self, frame: Frame, reference: Frame) -> tuple[ca.SX, ca.SX]:
+        """Rotation (3, 3) and position (3,) of `frame` in `reference`, as SX of q.
+
+        Composed from their common ancestor down, so that it depends on the joints between
+        the two frames only (the joints above both drop out, not just cancel numerically).
+        """
+        chains = [self.ancestors(f.joint) if f.joint >= 0 else [] for f in (frame, reference)]
+        common = 0
+        while common < min(map(len, chains)) and chains[0][common] == chains[1][common]:
+            common += 1
+
+        def below(f: Frame, chain: list[int]) -> tuple[ca.SX, ca.SX]:
+            R, p = ca.SX.eye(3), ca.SX.zeros(3)
+            for k in chain[common:]:
+                R, p = R @ self.local_rotations[k], p + R @ self.local_translations[k]
+            return R @ ca.DM(f.rotation), p + R @ ca.DM(f.translation)
+
+        (R_a, p_a), (R_b, p_b) = below(frame, chains[0]), below(reference, chains[1])
+        return R_b.T @ R_a, R_b.T @ (p_a - p_b)
+
     def world_axis(self, joint: int) -> ca.SX:
         """Joint axis z_k in world coordinates."""
         return self.rotations[joint] @ ca.DM(self.joints[joint].axis)

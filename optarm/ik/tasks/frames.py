@@ -211,9 +211,7 @@ class RelativePose(Task):
         return (self.frame, self.relative_to)
 
     def error(self, model, target):
-        R_w_f, p_w_f = model.placement(self.frame)
-        R_w_r, p_w_r = model.placement(self.relative_to)
-        return pose_error(R_w_r.T @ R_w_f, R_w_r.T @ (p_w_f - p_w_r), target)
+        return pose_error(*model.relative_placement(self.frame, self.relative_to), target)
 
     def default_name(self, robot) -> str:
         if self.name is not None:

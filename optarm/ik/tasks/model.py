@@ -36,6 +36,15 @@ class SymbolicRobot:
         """World rotation (3, 3) and position (3,) [m] of a frame (None: the ee frame)."""
         return self.robot.symbolic.placement(self.robot.frame(frame))
 
+    def relative_placement(self, frame: str | None,
+                           reference: str | None) -> tuple[ca.SX, ca.SX]:
+        """Rotation (3, 3) and position (3,) [m] of `frame` in `reference` (None: ee frame).
+
+        It depends on the joints between the two frames only.
+        """
+        robot = self.robot
+        return robot.symbolic.relative_placement(robot.frame(frame), robot.frame(reference))
+
     def pose(self, frame: str | None = None) -> ca.SX:
         """The (4, 4) homogeneous transform T_world_frame."""
         R, p = self.placement(frame)
