@@ -29,6 +29,7 @@ class Status(StrEnum):
     BAD_OPTIONS = "bad_options"
     OK = "ok"
     CLAMPED = "clamped"
+    OUTSIDE_LIMITS = "outside_limits"
     SOLVER_ERROR = "solver_error"
     CONSTRAINT_VIOLATION = "constraint_violation"
     NOT_APPLICABLE = "not_applicable"

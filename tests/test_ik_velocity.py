@@ -131,6 +131,30 @@ def test_a_start_outside_the_limits_is_clamped_and_heads_back():
     assert qd[1] == pytest.approx(robot.velocity_limit[1])   # back, as fast as allowed
 
 
+@pytest.mark.parametrize("path", ["compiled", "python"])
+def test_a_loop_moving_back_inside_its_limits_says_so_until_it_is_in(path, monkeypatch):
+    """(Issue 32: 1 mrad outside, where the limits still intersect, the ticks said "ok".)"""
+    if path == "python":
+        monkeypatch.setenv("OPTARM_JIT", "0")
+    robot = optarm.load_robot("ur5")
+    lower = robot.mid_limits - 0.5
+    controller = ik.VelocityController(robot, ik.Posture(robot.mid_limits - 0.4), 1e-3,
+                                       limits=ik.Limits(lower=lower, upper=robot.upper))
+    assert (controller._native is None) == (path == "python")
+    q = robot.mid_limits.copy()
+    q[1] = lower[1] - 1e-3
+    statuses = []
+    for _ in range(50):
+        qd = controller.step(q)
+        statuses.append(controller.info.status)
+        if statuses[-1] == "outside_limits":
+            assert qd[1] > 0   # back in
+        q = q + qd * 1e-3
+    inside = statuses.index("ok")
+    assert inside > 0 and set(statuses[:inside]) == {"outside_limits"}
+    assert q[1] >= lower[1] and set(statuses[inside:]) == {"ok"}
+
+
 def test_clear_of_an_obstacle_in_closed_loop():
     """The free loop would run through the ball; the guarded one keeps its clearance and still
     arrives. (min_distance stays below the UR5's wrist capsules' own 12.9 mm at rest.)"""

@@ -99,7 +99,9 @@ def run(problem: Problem):
                "final_error": log.final_error, "limit_violation": violation,
                "speed_ratio": float(np.max(speed)) if speed.size else 0.0,
                "acceleration": float(np.max(acceleration)) if acceleration.size else 0.0,
-               "clamped_ticks": log.statuses().get(Status.CLAMPED, 0), "run_time": log.run_time,
+               "clamped_ticks": log.statuses().get(Status.CLAMPED, 0),
+               "outside_ticks": log.statuses().get(Status.OUTSIDE_LIMITS, 0),
+               "run_time": log.run_time,
                "q": log.q[-1].tolist()}
     if ctrl.collision is not None:
         step = max(1, len(log.q) // 2000)   # (the clearance on at most ~2000 states)

@@ -33,10 +33,10 @@ LIMIT_INPUTS = ("lower", "upper", "velocity", "acceleration")
 TICK_INPUTS = ("x", "p", "gain", "damping", "v_prev", "dt", "configuration_gain", *LIMIT_INPUTS)
 """The tick kernel's inputs: the active joints, the parameter vector, the gain of every
 residual row, λ, the last tick's velocity of the active joints, the tick, g_c, their limits."""
-TICK_OUTPUTS = ("H", "c", "lo", "hi", "crossed", "error", "rows")
+TICK_OUTPUTS = ("H", "c", "lo", "hi", "crossed", "outside", "error", "rows")
 """Its outputs: the QP's Hessian (n, n) and linear term (n,), the bounds of Δq (n,), whether
-some joint's limits did not intersect (crossed: the tick is then clamped), the goal error, the
-raw rows."""
+some joint's limits did not intersect (crossed: the tick is then clamped), whether some joint
+is outside its configuration limits, the goal error, the raw rows."""
 
 
 def gain_rows(lowered: Lowered) -> list[int]:
@@ -102,6 +102,14 @@ def step_bounds(q: ca.SX, v_prev: ca.SX, dt: ca.SX, gain: ca.SX, lower: ca.SX, u
     return ca.if_else(empty, toward, out_lo), ca.if_else(empty, toward, out_hi), clamped
 
 
+def _outside(s: dict[str, ca.SX]) -> ca.SX:
+    """1 when some active joint is outside its configuration limits, else 0."""
+    x = s["x"]
+    if not x.shape[0]:
+        return ca.SX(0)
+    return ca.mmax(ca.vertcat(x < s["lower"], x > s["upper"]))
+
+
 @built_once(key=lambda robot, lowered: lowered.digest)
 def tick_function(robot: Robot, lowered: Lowered) -> ca.Function:
     """One tick's QP data, `TICK_INPUTS` -> `TICK_OUTPUTS` (the module docstring)."""
@@ -117,5 +125,6 @@ def tick_function(robot: Robot, lowered: Lowered) -> ca.Function:
     lo, hi, clamped = step_bounds(s["x"], s["v_prev"], s["dt"], s["configuration_gain"],
                                   s["lower"], s["upper"], s["velocity"], s["acceleration"])
     return ca.Function(f"ik_tick_{lowered.digest[:16]}", [s[k] for k in TICK_INPUTS],
-                       [ca.densify(H), ca.densify(c), lo, hi, clamped, lowered.error,
+                       [ca.densify(H), ca.densify(c), lo, hi, clamped, _outside(s),
+                        lowered.error,
                         ca.densify(lowered.rows)], list(TICK_INPUTS), list(TICK_OUTPUTS))

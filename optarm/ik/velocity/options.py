@@ -73,6 +73,9 @@ TICK_STATUS_TABLE = StatusTable([
               "zero)"),
     StatusRow(Status.SOLVER_FAILED, 3, "SOLVER_FAILED", "the QP failed (e.g. damping 0 at a "
               "singularity): qd_out stops"),
+    StatusRow(Status.OUTSIDE_LIMITS, 4, "OUTSIDE_LIMITS", "q is outside some joint's "
+              "configuration limits (while its limits intersect): qd_out, the QP's solution "
+              "within them, moves it back in"),
     StatusRow(Status.BAD_INPUT, -1, "BAD_INPUT", "a NaN/inf q or qd_prev, a target that is no "
               "rotation, a negative weight or tolerance, no obstacles for a collision model: "
               "qd_out untouched"),

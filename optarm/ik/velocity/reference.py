@@ -66,7 +66,8 @@ class ReferenceTick:
             clearance = v["min_distance"] + v["margin"]
             near = d < clearance + v["detection"]
             A, lo_rows = J[near][:, a], -v["collision_gain"] * (d[near] - clearance)
-        status = Status.CLAMPED if out["crossed"][0] else Status.OK
+        status = Status.CLAMPED if out["crossed"][0] else \
+            Status.OUTSIDE_LIMITS if out["outside"][0] else Status.OK
         rows = len(lo_rows)
         H, c = out["H"], out["c"]
         solved = self.qp(H, c, lo, hi, A, lo_rows, np.full(rows, math.inf))
