@@ -151,14 +151,22 @@ def _cmd_solve(args: argparse.Namespace) -> int:
 
 
 def _progress(items, label: str):
-    """Iterate, showing a one-line progress counter on a terminal (stderr)."""
+    """Iterate, showing progress on stderr: a counter on a terminal, else one line per item.
+
+    (A log, where stdout is a file or a pipe, sees each item start, not only the final table.)
+    """
     items = list(items)
-    show = sys.stderr.isatty() and len(items) > 1
+    terminal = sys.stderr.isatty()
+    show = len(items) > 1
     for i, item in enumerate(items):
-        if show:
+        if show and terminal:
             print(f"\r{label} {i + 1}/{len(items)}", end="", file=sys.stderr, flush=True)
+        elif show:
+            name = getattr(item, "name", "")
+            print(f"{label} {i + 1}/{len(items)}{': ' + name if name else ''}",
+                  file=sys.stderr, flush=True)
         yield item
-    if show:
+    if show and terminal:
         print("\r" + " " * (len(label) + 12) + "\r", end="", file=sys.stderr, flush=True)
 
 

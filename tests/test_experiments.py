@@ -78,6 +78,16 @@ def test_cli_table_and_exit_status(tmp_path, capsys):
     assert "FAIL max_iterations: expected 3.0, got 10" in capsys.readouterr().out
 
 
+def test_a_log_sees_each_problem_start(tmp_path, capsys):
+    """(Issue 32: off a terminal `optarm solve` printed nothing until the end.)"""
+    for name in ("first", "second"):
+        _write(tmp_path, GOOD, f"{name}.toml")
+    assert main(["solve", str(tmp_path)]) == 0
+    err = capsys.readouterr().err.splitlines()
+    assert [line for line in err if line.startswith("solving")] == [
+        "solving 1/2: first", "solving 2/2: second"]
+
+
 def test_cli_json(tmp_path, capsys):
     good = _write(tmp_path, GOOD, "good.toml")
     assert main(["solve", str(good), "--json"]) == 0
