@@ -478,3 +478,21 @@ def test_the_step_bounds_are_pinks_and_minks_with_braking():
         assert bool(flag[0]) == ref_flag
         clamped += ref_flag
     assert 500 < clamped < 4500   # both branches were exercised
+
+
+def test_a_build_of_many_tasks_names_a_few_of_them(tmp_path, monkeypatch):
+    """(Issue 32: the progress line of a 400-task servo listed every task name.) The label
+    a build is announced and recorded under names four."""
+    from optarm.compile.store import entries
+
+    monkeypatch.setenv("OPTARM_CACHE_DIR", str(tmp_path))   # (a cold cache: it is built)
+    robot = optarm.load_robot("ur4")
+    rng = np.random.default_rng(8)
+    tasks = [ik.Position(robot.fk(q)[:3, 3], weight=0.1, name=f"p{k}")
+             for k, q in enumerate(rng.uniform(robot.lower, robot.upper, (10, robot.nq)))]
+    controller = ik.VelocityController(robot, tasks, 1e-3)
+    assert controller.lowered.named() == "p0, p1, p2, p3 and 6 more"
+    if controller._native is None:
+        pytest.skip("no C compiler: nothing is built")
+    labels = [e.get("function", "") for e in entries()]
+    assert "the differential-IK tick of p0, p1, p2, p3 and 6 more for ur4" in labels, labels

@@ -115,6 +115,12 @@ class Lowered:
     fixed: tuple[str, ...] = ()
     fixed_violation: ca.Function | None = None
 
+    def named(self, shown: int = 4) -> str:
+        """Its items' names for a message: the first `shown`, then how many more."""
+        names = [item.name for item in self.items]
+        more = len(names) - shown
+        return ", ".join(names[:shown]) + (f" and {more} more" if more > 0 else "")
+
     @property
     def n(self) -> int:
         """The number of active joints."""

@@ -266,7 +266,7 @@ def _slot(robot: Robot, lowered: Lowered, collision: CollisionModel | None) -> _
     common, common_header = common_source(robot, PREFIX, [code])
     source, header = problem_source(robot, PREFIX, code)
     headers = common_header + header
-    label = f"the IK solver of {', '.join(i.name for i in lowered.items)} for {robot.name}"
+    label = f"the IK solver of {lowered.named()} for {robot.name}"
     flags = python_flags()   # with the Python call compiled in, when it can be
     module = None if flags is None else f"_optarm_{name}"
     companions = () if module is None else (

@@ -249,6 +249,6 @@ def native_tick(robot: Robot, lowered: Lowered,
         "flags": flags,
         "companions": ((f"{module}.c", python_source(robot, code, f"{name}.h", module)),)}
     library = cached_library(code.functions, name, header + source, header,
-                             label=f"the differential-IK tick of {code.description} for "
+                             label=f"the differential-IK tick of {lowered.named()} for "
                                    f"{robot.name}", replaces=True, **extra)
     return NativeTick(robot, lowered, library, module)
