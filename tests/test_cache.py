@@ -458,3 +458,31 @@ def test_entries_of_one_structure_are_replaced_not_piled_up(tmp_path, monkeypatc
     left = sorted(p.name for p in tmp_path.iterdir() if p.name.startswith("square_one_"))
     assert len(left) == store.KEEP and built[-1].name in left
     assert other.parent.exists() and store.verified(other)
+
+
+_SOLVE_ONE = """
+import sys, numpy as np, optarm
+from optarm import ik
+from optarm.compile.store import entries
+robot = optarm.load_robot("ur4")
+k = int(sys.argv[1])
+target = robot.fk(robot.mid_limits + 0.1 * k)[:3, 3]
+task = ik.Position(target, weight=[1.0, 1.0, 1.0 + k], tolerance=1e-4 * k)
+solver = ik.Solver(robot, [task], method="qp")
+assert solver.compiled(wait=True)
+assert solver.solve(robot.mid_limits).converged
+print(sorted(e["entry"] for e in entries() if e["entry"].startswith("ik_")))
+"""
+
+
+def test_one_structure_is_built_once_across_processes(tmp_path):
+    """(Issue 31: the C source carried the first target, so every process rebuilt.) Three
+    processes, three targets, weights and tolerances of one structure: one build."""
+    env = {**os.environ, "OPTARM_CACHE_DIR": str(tmp_path)}
+    seen = []
+    for k in range(3):
+        proc = subprocess.run([sys.executable, "-c", _SOLVE_ONE, str(k)], capture_output=True,
+                              text=True, env=env, timeout=600)
+        assert proc.returncode == 0, proc.stderr
+        seen.append(proc.stdout.strip())
+    assert len(set(seen)) == 1 and seen[0].count("ik_") == 1, seen
