@@ -191,11 +191,31 @@ def ik_call(draw: Draw, folder: Path) -> None:
     if method in ("qp", "nlp"):
         options.setdefault("time_budget", 0.5)   # restarts from an unreachable target
     result = ik.solve(robot, task, q_init, method=method, **options)
+    assert isinstance(result, optarm.ik.IKResult)
     if result.converged and method in ("qp", "nlp"):
         lower, upper = options.get("limits", (robot.lower, robot.upper))
         assert (result.q >= np.asarray(lower) - 1e-9).all()
         assert (result.q <= np.asarray(upper) + 1e-9).all()
-    assert isinstance(result, optarm.ik.IKResult)
+    if result.converged:   # on its target, by FK (not the solver's own error)
+        assert _task_error(robot, task, result.q) <= options.get("error_tol", 1e-4) + 1e-9, (
+            task, result)
+
+
+def _task_error(robot, task, q) -> float:
+    """The error of a fuzzed task at q from FK alone: position, rotation angle, roll."""
+    import optarm
+    from optarm import ik
+
+    T = robot.fk(q)
+    if isinstance(task, ik.Pose):
+        R = task.target[:3, :3].T @ T[:3, :3]
+        angle = np.arccos(np.clip((np.trace(R) - 1) / 2, -1, 1))
+        return float(np.hypot(np.linalg.norm(T[:3, 3] - task.target[:3, 3]), angle))
+    position = np.linalg.norm(T[:3, 3] - task.target[:3])
+    if isinstance(task, ik.PositionRoll):
+        roll = optarm.wrap_angles(optarm.rpy_from_matrix(T[:3, :3])[0] - task.target[3])
+        return float(np.hypot(position, roll))
+    return float(position)
 
 
 def _ik_values(robot, key: str) -> list:
