@@ -39,6 +39,7 @@ def test_a_tick_is_pinks_qp_on_com_and_posture_tasks(name, gain):
     model, data = robot.pinocchio_model, robot.pinocchio_model.createData()
     rng = np.random.default_rng(21)
     dt = 1e-3
+    limited = 0
     for _ in range(6):
         q = np.clip(robot.mid_limits + rng.uniform(-0.6, 0.6, robot.nq), robot.lower,
                     robot.upper)
@@ -55,6 +56,9 @@ def test_a_tick_is_pinks_qp_on_com_and_posture_tasks(name, gain):
         ours = controller.step(q)
         assert controller.info.status == "ok"
         np.testing.assert_allclose(ours, theirs, rtol=0, atol=1e-6)
+        limited += np.isclose(np.abs(ours), controller.limits.velocity, rtol=0, atol=1e-9).any()
+    if gain == 1.0:   # (the claim: a velocity limit was active, so the agreement covers it)
+        assert limited >= 3, limited
 
 
 def test_a_frame_task_reaches_the_static_target_pinks_frame_task_reaches():
