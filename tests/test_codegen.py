@@ -176,3 +176,12 @@ def test_cli_codegen(tmp_path, capsys):
                           text=True)
     assert proc.returncode == 2 and "not a C identifier" in proc.stderr
     assert not (tmp_path / "no").exists()
+
+
+def test_huge_generated_units_compile_unoptimized_others_as_asked():
+    """(Issue 32, item 8: a 300-constraint problem's C took 14 GB in the compiler at -O3.)"""
+    from optarm.compile.cache import FLAGS, HUGE_SOURCE, sized_flags
+
+    assert sized_flags(FLAGS, HUGE_SOURCE) == FLAGS
+    assert sized_flags(FLAGS, HUGE_SOURCE + 1) == ("-O0", "-fPIC", "-shared")
+    assert sized_flags(("-O1", "-fPIC"), 10 * HUGE_SOURCE) == ("-O0", "-fPIC")

@@ -56,9 +56,9 @@ def test_each_re_solve_starts_at_the_measured_state_and_ends_at_rest(mpc):
 
 
 def test_warm_re_solves_take_fewer_iterations_than_cold_ones(ur5, mpc):
-    """A goal moving 1 cm per re-solve in Cartesian space: the warm re-solves (the last plan
-    shifted, with its multipliers) take fewer iterations in total than the same re-solves from
-    the quintic guess."""
+    """A goal moving 1 cm per re-solve in Cartesian space: every warm re-solve (the last plan
+    shifted, with its multipliers) takes fewer iterations than the same re-solve from the
+    quintic guess."""
     target = ur5.fk(Q_GOAL)[:3, 3]
     plan = mpc.solve(np.zeros(6), ik.Position(target), 1.0)
     warm, cold = [], []
@@ -72,7 +72,8 @@ def test_warm_re_solves_take_fewer_iterations_than_cold_ones(ur5, mpc):
         np.testing.assert_allclose(ur5.fk(plan.q[-1])[:3, 3], goal.target, atol=1e-6)
         warm.append(plan.iterations)
         cold.append(again.iterations)
-    assert sum(warm) < sum(cold), (warm, cold)
+    # each re-solve, not only their sum (measured: 4 warm against 6-7 cold, every one)
+    assert all(w < c for w, c in zip(warm, cold, strict=True)), (warm, cold)
 
 
 def test_the_loop_reaches_a_static_goal_and_holds_its_limits(ur5):
@@ -178,6 +179,9 @@ STATUSES = {"converged", "infeasible", "max_iter", "solver_failed", "solver_erro
             "constraint_violation"}
 
 
+KNOWN_FAILURES = {"ur5": [("position_roll", "jerk", "max_iter")]}
+
+
 @pytest.mark.parametrize("name", ["ur4", "ur5", "panda"])
 def test_every_goal_kind_and_cost_gives_a_status_never_an_exception(name):
     """Issue 24's item 2 over the matrix: ur4, ur5 and Panda, each goal kind and each cost,
@@ -189,7 +193,7 @@ def test_every_goal_kind_and_cost_gives_a_status_never_an_exception(name):
     rng = np.random.default_rng(17)
     lo = np.where(np.isfinite(robot.lower), robot.lower, -np.pi)
     hi = np.where(np.isfinite(robot.upper), robot.upper, np.pi)
-    converged = 0
+    failed = []
     for goal_kind in GOALS:
         for cost, kwargs in COSTS.items():
             q0, q1 = (lo + (hi - lo) * (0.3 + 0.4 * rng.random(robot.nq)) for _ in range(2))
@@ -203,8 +207,8 @@ def test_every_goal_kind_and_cost_gives_a_status_never_an_exception(name):
                 traj = trajectory.optimize(robot, q0, goal, cost=cost, knots=8, **kwargs)
             assert traj.status in STATUSES, (goal_kind, cost, traj.status)
             if not traj.converged:
+                failed.append((goal_kind, cost, traj.status))
                 continue
-            converged += 1
             q, qd, _ = traj.sample(np.linspace(0, traj.duration, 141))
             assert (q >= robot.lower - 1e-6).all() and (q <= robot.upper + 1e-6).all()
             assert (np.abs(qd) <= traj.limits.velocity * (1 + 1e-6)).all()
@@ -216,7 +220,9 @@ def test_every_goal_kind_and_cost_gives_a_status_never_an_exception(name):
                 np.testing.assert_allclose(reached[:3, 3], T[:3, 3], atol=1e-6)
                 if goal_kind == "pose":
                     np.testing.assert_allclose(reached[:3, :3], T[:3, :3], atol=1e-6)
-    assert converged >= 14, converged   # (of 16; measured 16, 15 and 16)
+    # the one case of the 48 that does not converge, by name (was "at least 14 of 16"): the
+    # UR5's roll goal under the jerk cost at 8 knots runs out of iterations from this start
+    assert failed == KNOWN_FAILURES.get(name, []), failed
 
 
 def test_warm_starts_of_another_shape_and_odd_shifts_are_named(ur5, mpc):

@@ -23,7 +23,7 @@ import numpy as np
 
 from optarm.compile import store
 from optarm.compile.background import HOT_CALLS, in_background, mode, run_compiler, submit
-from optarm.compile.cache import FLAGS, cache_key, compiler, jit_enabled
+from optarm.compile.cache import FLAGS, cache_key, compiler, jit_enabled, sized_flags
 from optarm.errors import CompilerError
 
 __all__ = ["extension", "extension_possible", "extension_cached", "fast_call", "with_native",
@@ -201,7 +201,8 @@ def _build(f: ca.Function, module: str, directory: Path, library: Path, include:
         sz_arg=max(f.sz_arg(), 1), sz_res=max(f.sz_res(), 1), sz_iw=f.sz_iw(), sz_w=f.sz_w()))
     fd, tmp = tempfile.mkstemp(suffix=".so", dir=directory)
     os.close(fd)
-    proc = run_compiler([compiler(), *FLAGS, f"-I{include}", f"-I{np.get_include()}",
+    flags = sized_flags(FLAGS, (directory / f"{name}.c").stat().st_size)
+    proc = run_compiler([compiler(), *flags, f"-I{include}", f"-I{np.get_include()}",
                          f"-I{directory}", str(wrapper), "-o", tmp, "-lm"])
     if proc.returncode != 0:
         os.unlink(tmp)
