@@ -46,7 +46,7 @@ def main() -> None:
         output = subprocess.run([str(exe)], input=lines, check=True, capture_output=True,
                                 text=True).stdout
     # the same solver in this process, held: compiled now (not interpreted), new targets in place
-    solver = ik.Solver(robot, problem, method="qp", options=ik.QPOptions(time_budget=0.005))
+    solver = ik.Solver(robot, problem, method="qp", options=ik.QPOptions(restarts=10))
     assert solver.compiled(wait=True)
     solved, worst, same = 0, 0.0, 0
     for a, b, line in zip(left, right, output.splitlines(), strict=True):
@@ -62,7 +62,8 @@ def main() -> None:
             solved += 1
             worst = max(worst, float(np.abs(robot.fk(q, "left_gripper") - a).max()),
                         float(np.abs(robot.fk(q, "right_gripper") - b).max()))
-    assert solved >= 18 and worst < 1e-4 and same >= 18   # a 5 ms budget may cut one short
+    # no time budget (restarts counted): C and Python take the same steps on any machine
+    assert solved >= 18 and worst < 1e-4 and same == len(left), (solved, same)
     print(f"C solved {solved} of {len(left)} pose pairs; largest pose difference {worst:.1e} "
           f"(Robot.fk of the C solutions); {same} of {len(left)} equal ik.solve's q to 1e-9")
 

@@ -65,3 +65,21 @@ def pin_frame_id(robot: optarm.Robot, frame: str) -> int:
     ids = [i for i, f in enumerate(model.frames) if f.name == frame]
     body = [i for i in ids if model.frames[i].type == pin.FrameType.BODY]
     return (body or ids)[0]
+
+
+def writable_symbols(object_file) -> list[str]:
+    """The symbols of a compiled object in writable sections (.data, .bss, common): global
+    state. Tables in .rodata or .data.rel.ro (const, relocated once at load) are not."""
+    import subprocess
+
+    table = subprocess.run(["objdump", "-t", str(object_file)], capture_output=True, text=True,
+                           check=True).stdout.splitlines()
+    assert any("SYMBOL TABLE" in line for line in table), table[:5]
+    out = []
+    for line in table:
+        fields = line.split()
+        section = next((f for f in fields if f.startswith((".", "*COM"))), "")
+        if section.startswith((".data", ".bss", "*COM")) and not section.startswith(
+                ".data.rel.ro") and fields[-1] != section:
+            out.append(line)
+    return out

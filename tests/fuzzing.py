@@ -284,6 +284,52 @@ def trajectory_call(draw: Draw, folder: Path) -> None:
                                                          {"kp": -1}, {"zz": 1}, "g"]), "gains"))
 
 
+def trajopt_call(draw: Draw, folder: Path) -> None:
+    """trajectory.optimize, retime, Optimizer.solve and receding_horizon with hostile goals,
+    durations, costs, limits and knots (small: bounded costs) on the ur4; a converged motion
+    is within its limits on a dense resampling and ends at rest."""
+    from optarm import ik, trajectory
+
+    robot = _robot("ur4")
+    q0 = np.array([0.3, -0.5, 0.8, 0.2])
+    reach = robot.fk(q0 + 0.3)
+    entry = draw(["optimize", "retime", "optimizer", "receding"], "entry")
+    goal = draw(mostly([q0 + 0.3, ik.Position(reach[:3, 3]), ik.Pose(reach)],
+                       [q0 + 100.0, [np.nan] * 4, "goal", ik.Position([5.0, 0, 0]), None,
+                        np.zeros(3)]), "goal")
+    cost = draw(mostly(["time", "jerk", "acceleration", "effort"],
+                       ["nope", {"jerk": -1.0}, {"time": math.nan}, 3]), "cost")
+    duration = draw(mostly([None] if cost == "time" else [1.0, 2.0],   # (mostly consistent)
+                           [None, 1.0, 0.0, -1.0, 1e-12, 1e9, math.nan, "d"]), "duration")
+    limit = draw(mostly([None, 2.0], [0.0, -1.0, math.nan, [1.0, 2.0], "v"]), "limit")
+    knots = draw(mostly([6, 8], [2, 0, 10**9, 3.5, "k"]), "knots")
+    if entry == "optimize":
+        traj = trajectory.optimize(robot, q0, goal, duration, cost, knots=knots,
+                                   velocity_limit=limit, max_iter=60)
+    elif entry == "retime":
+        path = draw(mostly([np.linspace(q0, q0 + 0.5, 5)], [np.zeros((1, 4)), [[np.nan] * 4] * 3,
+                                                           np.zeros((3, 3)), "w"]), "waypoints")
+        timed = trajectory.retime(robot, path, velocity_limit=limit,
+                                  grid=draw(mostly([50], [1, 0, 10**9]), "grid"))
+        assert np.isfinite(timed.duration)
+        return
+    else:
+        optimizer = trajectory.Optimizer(robot, knots, cost if isinstance(cost, str) else "jerk",
+                                         velocity_limit=limit)
+        if entry == "optimizer":
+            traj = optimizer.solve(q0, goal, duration)
+        else:
+            log = trajectory.receding_horizon(optimizer, q0, goal, steps=draw([1, 3], "steps"),
+                                              duration=duration)
+            assert len(log.q) >= 1
+            return
+    if traj.converged:
+        q, qd, _ = traj.sample(np.linspace(0, traj.duration, 101))
+        assert (q >= robot.lower - 1e-6).all() and (q <= robot.upper + 1e-6).all()
+        assert (np.abs(qd) <= traj.limits.velocity * (1 + 1e-6)).all()
+        np.testing.assert_allclose(traj.qd[-1], 0, atol=1e-7)
+
+
 # -- the other public entry points -------------------------------------------------------------
 
 def robot_call(draw: Draw, folder: Path) -> None:
@@ -397,6 +443,7 @@ def _robot(name: str):
 TARGETS: dict[str, Callable[[Draw, Path], None]] = {
     "problem files": problem_file, "study files": study_file, "URDF text": urdf_text,
     "ik.solve": ik_call, "trajectories and simulation": trajectory_call,
+    "trajectory optimization": trajopt_call,
     "Robot methods": robot_call, "CollisionModel": collision_call,
     "VelocityController": controller_call, "solve_batch and codegen": batch_and_codegen_call,
 }

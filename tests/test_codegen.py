@@ -180,7 +180,8 @@ def test_cli_codegen(tmp_path, capsys):
 
 def test_huge_generated_units_compile_unoptimized_others_as_asked():
     """(Issue 32, item 8: a 300-constraint problem's C took 14 GB in the compiler at -O3.)"""
-    from optarm.compile.cache import FLAGS, HUGE_SOURCE, sized_flags
+    from optarm.compile.background import HUGE_SOURCE, sized_flags
+    from optarm.compile.cache import FLAGS
 
     assert sized_flags(FLAGS, HUGE_SOURCE) == FLAGS
     assert sized_flags(FLAGS, HUGE_SOURCE + 1) == ("-O0", "-fPIC", "-shared")

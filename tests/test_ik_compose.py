@@ -8,7 +8,7 @@ import warnings
 import casadi as ca
 import numpy as np
 import pytest
-from conftest import cached_robot, random_q
+from conftest import cached_robot, random_q, writable_symbols
 
 import optarm
 from optarm import codegen, ik
@@ -377,6 +377,8 @@ def test_exported_problems_of_every_flag_combination_build_under_werror(case, tm
     for level in levels:
         subprocess.run([compiler(), "-std=c99", level, "-Wall", "-Wextra", "-Werror", "-c",
                         str(code.source), "-o", str(tmp_path / "flags.o")], check=True)
+    # no global state (the README's claim: re-entrant): no symbol in a writable section
+    assert not writable_symbols(tmp_path / "flags.o")
     if not case.startswith("parts"):
         source = code.source.read_text()
         assert "double double[" not in source and "double double_2ce06a9e[16];" in source

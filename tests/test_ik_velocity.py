@@ -8,7 +8,7 @@ import ctypes
 import numpy as np
 import pinocchio as pin
 import pytest
-from conftest import PROBLEMS_DIR, cached_robot
+from conftest import PROBLEMS_DIR, cached_robot, writable_symbols
 
 import optarm
 from optarm import codegen, ik
@@ -321,6 +321,7 @@ def test_the_exported_tick_equals_the_controller_over_a_loop_and_builds_standalo
     code = codegen.generate(robot, controller, tmp_path / "src", prefix="tick")
     subprocess.run([compiler(), "-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-c",
                     str(code.source), "-o", str(tmp_path / "tick.o")], check=True)
+    assert not writable_symbols(tmp_path / "tick.o")   # no global state: re-entrant
     lib = codegen.compile(robot, controller, directory=tmp_path / "lib", prefix="tick")
     q, previous = robot.mid_limits.copy(), np.zeros(robot.nq)
     for k in range(1000):

@@ -230,3 +230,20 @@ def test_info_shows_how_a_mimic_joint_follows_and_posture_names_its_source(tmp_p
     posture = optarm.ik.Posture(np.zeros(1), joints=["j5"])
     with pytest.raises(optarm.InputError, match=f"'j5' mimics '{mimic.joint}': name that joint"):
         optarm.ik.solve(robot, [optarm.ik.Position(np.zeros(3)), posture], np.zeros(4))
+
+
+@pytest.mark.parametrize("path, joint, source", [
+    ("romeo_description/urdf/romeo.urdf", "LFinger21", "LHand"),
+    ("talos_data/robots/talos_full_v2.urdf", "gripper_left_inner_double_joint",
+     "gripper_left_joint")])
+def test_published_fingers_that_follow_a_joint_further_down_warn_by_name(path, joint, source):
+    """The README's claim: Romeo's and TALOS's fingers follow a joint further down the tree;
+    they warn by name and move independently."""
+    from optarm.robot.registry import example_robot_data_share
+
+    share = example_robot_data_share()
+    with pytest.warns(optarm.URDFWarning, match=rf"cannot follow the <mimic> of joints .*"
+                      rf"'{joint}' \(it follows '{source}', which comes after it in the tree\)"):
+        robot = optarm.Robot.from_urdf(share / "example-robot-data" / "robots" / path,
+                                       package_dirs=[share])
+    assert joint in robot.joint_names and joint not in robot.mimic_joints

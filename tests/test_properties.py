@@ -25,7 +25,8 @@ from hypothesis import strategies as st
 from optarm.errors import OptarmError
 
 EXAMPLES = {"problem files": 80, "study files": 40, "URDF text": 80, "ik.solve": 100,
-            "trajectories and simulation": 100, "Robot methods": 80, "CollisionModel": 60,
+            "trajectories and simulation": 100, "trajectory optimization": 60,
+            "Robot methods": 80, "CollisionModel": 60,
             "VelocityController": 80, "solve_batch and codegen": 60}
 
 

@@ -19,7 +19,7 @@ int main(void) {
   two_hands_ik_options options = two_hands_ik_default_options();
   double q_init[TWO_HANDS_IK_NQ], q[TWO_HANDS_IK_NQ];
   int j;
-  options.time_budget = 0.005; /* seconds */
+  options.restarts = 10; /* no time budget: a count of restarts, the same on any machine */
   for (j = 0; j < TWO_HANDS_IK_NQ; ++j) /* the middle of the joint range */
     q_init[j] = 0.5 * (options.lower[j] + options.upper[j]);
   for (;;) {

@@ -36,7 +36,7 @@ from optarm.compile.store import BUILD_THREAD
 from optarm.errors import CacheWarning
 
 __all__ = ["SYNC_LIMIT", "Build", "build_cost", "in_background", "submit", "wait_for_builds",
-           "run_compiler", "mode"]
+           "run_compiler", "sized_flags", "HUGE_SOURCE", "mode"]
 
 SYNC_LIMIT = 4000
 """Functions with more scalar instructions than this compile in the background (default
@@ -184,6 +184,20 @@ def wait_for_builds(timeout: float | None = None, matching: str | None = None) -
         if not build.wait(left):
             return False
     return True
+
+
+HUGE_SOURCE = 1_000_000
+"""Generated C beyond this many bytes compiles at -O0 (`sized_flags`): GCC's optimizers grow
+faster than linearly on one huge straight-line function. Measured on the exported solver of a
+UR5 problem with 300 constraints (1.8 MB): -O0 8.4 s and 0.47 GB, -O1 198 s and 11.4 GB (-O3
+more: the 14 GB of issue 32); with 100 (0.64 MB): -O0 2.3 s, -O1 and -O3 14 s."""
+
+
+def sized_flags(flags: tuple[str, ...], source_bytes: int) -> tuple[str, ...]:
+    """`flags`, with -O0 for its optimization level when the source exceeds `HUGE_SOURCE`."""
+    if source_bytes <= HUGE_SOURCE:
+        return flags
+    return tuple("-O0" if f.startswith("-O") else f for f in flags)
 
 
 def run_compiler(args: list[str]) -> subprocess.CompletedProcess:

@@ -19,13 +19,12 @@ from pathlib import Path
 import casadi as ca
 
 from optarm.compile import store
-from optarm.compile.background import in_background, run_compiler, submit
+from optarm.compile.background import in_background, run_compiler, sized_flags, submit
 from optarm.compile.evaluator import CheckedEvaluator, Evaluator
 from optarm.compile.names import check_identifier
 from optarm.errors import CacheWarning, CompilerError
 
-__all__ = ["FLAGS", "HUGE_SOURCE", "sized_flags", "compiler", "jit_enabled", "cache_dir",
-           "cache_key", "build_library", "jit",
+__all__ = ["FLAGS", "compiler", "jit_enabled", "cache_dir", "cache_key", "build_library", "jit",
            "fast", "fast_evaluator", "fast_checked", "write_c", "cached_library", "stored_library",
            "library_in_store",
            "C_PRELUDE"]
@@ -39,20 +38,6 @@ C_PRELUDE = """#define _POSIX_C_SOURCE 199309L  /* clock_gettime */
 
 FLAGS = ("-O3", "-fPIC", "-shared")
 """Flags of every shared library optarm compiles."""
-
-HUGE_SOURCE = 1_000_000
-"""Generated C beyond this many bytes compiles at -O0 (`sized_flags`): GCC's optimizers grow
-faster than linearly on one huge straight-line function. Measured on the exported solver of a
-UR5 problem with 300 constraints (1.8 MB): -O0 8.4 s and 0.47 GB, -O1 198 s and 11.4 GB (-O3
-more: the 14 GB of issue 32); with 100 (0.64 MB): -O0 2.3 s, -O1 and -O3 14 s."""
-
-
-def sized_flags(flags: tuple[str, ...], source_bytes: int) -> tuple[str, ...]:
-    """`flags`, with -O0 for its optimization level when the source exceeds `HUGE_SOURCE`."""
-    if source_bytes <= HUGE_SOURCE:
-        return flags
-    return tuple("-O0" if f.startswith("-O") else f for f in flags)
-
 
 def compiler() -> str:
     """Path of the C compiler: $CC, else cc.

@@ -22,8 +22,15 @@ import casadi as ca
 import numpy as np
 
 from optarm.compile import store
-from optarm.compile.background import HOT_CALLS, in_background, mode, run_compiler, submit
-from optarm.compile.cache import FLAGS, cache_key, compiler, jit_enabled, sized_flags
+from optarm.compile.background import (
+    HOT_CALLS,
+    in_background,
+    mode,
+    run_compiler,
+    sized_flags,
+    submit,
+)
+from optarm.compile.cache import FLAGS, cache_key, compiler, jit_enabled
 from optarm.errors import CompilerError
 
 __all__ = ["extension", "extension_possible", "extension_cached", "fast_call", "with_native",

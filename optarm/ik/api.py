@@ -16,22 +16,18 @@ from typing import Any
 from numpy.typing import ArrayLike
 
 from optarm.errors import InputError
-from optarm.ik.options import posture_task, rules
-from optarm.ik.problem import Problem, as_problem, lower
-from optarm.ik.result import BatchResult, IKResult
-from optarm.ik.solver import (
-    Solver,
+from optarm.ik.arguments import (
     checked_guess,
     guesses,
-    prepared,
     seeds_of,
-    solved,
-    unmoved,
-    warn_unconverged,
     workers_of,
     wrap_joints,
     wrapped,
 )
+from optarm.ik.options import posture_task, rules
+from optarm.ik.problem import Problem, as_problem, lower
+from optarm.ik.result import BatchResult, IKResult
+from optarm.ik.solver import Solver, prepared, solved, unmoved, warn_unconverged
 from optarm.ik.solvers import METHODS, get_method
 from optarm.ik.tasks import Posture, Task
 from optarm.robot import Robot, as_robot

@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import os
 import time
 import warnings
 import weakref
@@ -27,9 +26,15 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 import optarm.ik.problem  # (qualified in hints: the API reference has two Problems)
-from optarm._validate import all_finite, as_array, as_int, as_vector
 from optarm.compile.constants import CONSTRAINT_TOLERANCE
 from optarm.errors import InputError, caller_level
+from optarm.ik.arguments import (
+    checked_guess,
+    guesses,
+    seeds_of,
+    workers_of,
+    wrapped,
+)
 from optarm.ik.kernels import cost_evaluator
 from optarm.ik.options import IKOptions, posture_task
 from optarm.ik.problem import Lowered, Problem, as_problem, lower, structure
@@ -37,48 +42,9 @@ from optarm.ik.result import STATUSES, BatchResult, IKResult, IKWarning
 from optarm.ik.solvers import Method, Prepared, get_method
 from optarm.ik.tasks import Posture, Task, is_built_in
 from optarm.robot import Robot, as_robot
-from optarm.rotations import wrap_angles
 from optarm.status import Status
 
-__all__ = ["Solver", "prepared", "solved", "wrap_joints", "warn_unconverged", "unmoved",
-           "checked_guess",
-           "guesses", "seeds_of", "workers_of"]
-
-
-def wrap_joints(robot: Robot, q: np.ndarray) -> np.ndarray:
-    """Wrap the angles of revolute and continuous joints into [−π, π) (prismatic untouched).
-
-    Args:
-        robot: the `optarm.Robot` (its ``joint_types``).
-        q: (nq,) joint positions [rad, m].
-
-    Returns:
-        (nq,) q with every non-prismatic joint wrapped [rad, m].
-    """
-    angular = np.array([kind != "prismatic" for kind in robot.joint_types])
-    return np.where(angular, wrap_angles(q), q)
-
-
-def wrapped(robot: Robot, q: np.ndarray, options: IKOptions) -> np.ndarray:
-    """The wrapped q (into [−π, π)), except joints that wrapping would move out of limits."""
-    out = wrap_joints(robot, q)
-    lower, upper = getattr(options, "lower", None), getattr(options, "upper", None)
-    if lower is None:
-        return out
-    return np.where((out >= lower) & (out <= upper), out, q)
-
-
-def checked_guess(q_init: ArrayLike, nq: int, where: str, finite: bool = True) -> np.ndarray:
-    """`q_init` as (nq,) floats (the usual ndarray at once), or an `InputError`.
-
-    `finite`: checked here too (else by the compiled program, whose refusal `solved` names).
-    """
-    if type(q_init) is np.ndarray and q_init.shape == (nq,) and q_init.dtype == float:
-        if finite and not all_finite(q_init):
-            raise InputError(f"The 'q_init' argument of {where} must be finite. "
-                             f"Got {q_init.tolist()}.")
-        return q_init
-    return as_vector("q_init", q_init, nq, where)
+__all__ = ["Solver", "prepared", "solved", "warn_unconverged", "unmoved"]
 
 
 def solved(ready: Prepared, parameters: np.ndarray, q_init: np.ndarray, where: str,
@@ -378,33 +344,3 @@ def _parameters_of(robot: Robot, problem: Lowered, problems, constraints, where:
                              "task kinds, frames and rows) with the solver's.")
     return np.array([problem.parameters(soft, hard) for soft, hard in items]).reshape(
         len(items), problem.layout.size)
-
-
-def guesses(q_init: ArrayLike, nq: int, count: int, where: str) -> np.ndarray:
-    """(count, nq) initial guesses from one (nq,) guess or (count, nq) ones (`InputError`)."""
-    array = as_array("q_init", q_init, where)
-    if array.shape == (nq,):
-        return np.tile(array, (count, 1))
-    if array.shape != (count, nq):
-        raise InputError(f"The 'q_init' argument of {where} must have shape ({nq},) or "
-                         f"({count}, {nq}). Got shape {array.shape}.")
-    return array
-
-
-def seeds_of(seeds: ArrayLike | None, count: int, where: str) -> np.ndarray | None:
-    """(count,) restart seeds >= 0, or None (`InputError`)."""
-    if seeds is None:
-        return None
-    array = np.asarray(seeds)
-    if array.shape != (count,) or not np.issubdtype(array.dtype, np.integer) \
-            or (array < 0).any():
-        raise InputError(f"The 'seeds' option of {where} must be {count} integers >= 0.")
-    return array
-
-
-def workers_of(workers: int | None, where: str) -> int:
-    """The threads of a batch: given (>= 1), else the cores this process may use."""
-    if workers is None:
-        return max(1, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity")
-                   else os.cpu_count() or 1)
-    return as_int("workers", workers, where, minimum=1)
