@@ -63,7 +63,7 @@ def main() -> None:
             worst = max(worst, float(np.abs(robot.fk(q, "left_gripper") - a).max()),
                         float(np.abs(robot.fk(q, "right_gripper") - b).max()))
     # no time budget (restarts counted): C and Python take the same steps on any machine
-    assert solved >= 18 and worst < 1e-4 and same == len(left), (solved, same)
+    assert solved == same == len(left) and worst < 1e-4, (solved, same)
     print(f"C solved {solved} of {len(left)} pose pairs; largest pose difference {worst:.1e} "
           f"(Robot.fk of the C solutions); {same} of {len(left)} equal ik.solve's q to 1e-9")
 
