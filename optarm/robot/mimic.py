@@ -26,8 +26,8 @@ from optarm.symbolic import Joint
 __all__ = ["mimic_text", "check_mimics", "MAX_MULTIPLIER"]
 
 MAX_MULTIPLIER = 1e6
-"""The largest |multiplier| (and |offset|) of a followed ``<mimic>``: beyond it the mass matrix
-(AᵀMA, multiplier squared) and the torques lose their digits or overflow."""
+"""The largest multiplier (and offset), in absolute value, of a followed ``<mimic>``: beyond
+it the mass matrix (AᵀMA, multiplier squared) and the torques lose their digits or overflow."""
 
 
 def mimic_text(path: str, text: str, model: pin.Model,
