@@ -22,8 +22,7 @@ from typing import Any
 import numpy as np
 
 ROOT = Path(__file__).parents[1]
-PROBLEM_FILES = sorted(p for p in (ROOT / "problems").glob("*.toml")
-                       if not p.name.startswith(("trajopt", "retime")))  # the solver kinds: slower
+PROBLEM_FILES = sorted((ROOT / "problems").glob("*.toml"))   # (trajopt and retime ones too)
 STUDY_FILES = sorted((ROOT / "problems" / "studies").glob("*.toml"))
 UR4_URDF = ROOT / "optarm" / "urdf" / "ur4.urdf"
 

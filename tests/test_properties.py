@@ -48,7 +48,7 @@ def test_hostile_inputs_give_a_result_or_an_optarm_error(tmp_path, target):
     run()
 
 
-def test_the_mutations_cover_every_cheap_kind_and_every_study():
+def test_the_mutations_cover_every_kind_and_every_study():
     kinds = {tomllib.loads(p.read_text())["problem"].get("kind", "ik") for p in PROBLEM_FILES}
-    assert kinds == {"ik", "servo", "simulation", "trajectory"}, kinds
+    assert kinds == {"ik", "servo", "simulation", "trajectory", "trajopt", "retime"}, kinds
     assert len(PROBLEM_FILES) >= 40 and len(STUDY_FILES) >= 3
