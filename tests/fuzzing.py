@@ -196,8 +196,20 @@ def ik_call(draw: Draw, folder: Path) -> None:
         assert (result.q >= np.asarray(lower) - 1e-9).all()
         assert (result.q <= np.asarray(upper) + 1e-9).all()
     if result.converged:   # on its target, by FK (not the solver's own error)
-        assert _task_error(robot, task, result.q) <= options.get("error_tol", 1e-4) + 1e-9, (
-            task, result)
+        tolerance = options.get("error_tol", _default("error_tol"))
+        assert _task_error(robot, task, result.q) <= tolerance + 1e-9, (task, result)
+
+
+def _default(option: str) -> float:
+    """An option's default, read from the options classes (the same for every method)."""
+    import dataclasses
+
+    from optarm import ik
+
+    defaults = {f.default for cls in (ik.QPOptions, ik.NLPOptions, ik.GaussNewtonOptions)
+                for f in dataclasses.fields(cls) if f.name == option}
+    assert len(defaults) == 1, defaults
+    return defaults.pop()
 
 
 def _task_error(robot, task, q) -> float:

@@ -454,3 +454,6 @@ def test_a_constraint_no_joint_moves_is_met_or_infeasible_at_once():
             res = ik.solve(robot, ik.Position(target), q0, method, time_budget=3.0,
                            constraints=[ik.RelativePose(off, "wrist_3_link", "ee_link")])
         assert res.status == "infeasible" and res.iterations == 0
+        # its errors are those at the guess (the task's distance there, by FK)
+        assert res.error == pytest.approx(np.linalg.norm(robot.fk(q0)[:3, 3] - target),
+                                          rel=1e-9)

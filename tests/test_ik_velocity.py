@@ -497,7 +497,6 @@ def test_a_build_of_many_tasks_names_a_few_of_them(tmp_path, monkeypatch):
              for k, q in enumerate(rng.uniform(robot.lower, robot.upper, (10, robot.nq)))]
     controller = ik.VelocityController(robot, tasks, 1e-3)
     assert controller.lowered.named() == "p0, p1, p2, p3 and 6 more"
-    if controller._native is None:
-        pytest.skip("no C compiler: nothing is built")
+    assert controller._native is not None, "no C compiler: the build under test cannot run"
     labels = [e.get("function", "") for e in entries()]
     assert "the differential-IK tick of p0, p1, p2, p3 and 6 more for ur4" in labels, labels

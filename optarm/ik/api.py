@@ -27,7 +27,7 @@ from optarm.ik.arguments import (
 from optarm.ik.options import posture_task, rules
 from optarm.ik.problem import Problem, as_problem, lower
 from optarm.ik.result import BatchResult, IKResult
-from optarm.ik.solver import Solver, prepared, solved, unmoved, warn_unconverged
+from optarm.ik.solver import Solver, prepared, solved, warn_unconverged
 from optarm.ik.solvers import METHODS, get_method
 from optarm.ik.tasks import Posture, Task
 from optarm.robot import Robot, as_robot
@@ -90,11 +90,7 @@ def solve(robot: Robot, task: Task | Sequence[Task] | Problem, q_init: ArrayLike
     lowered, chosen, validated, ready = prepared(robot, tasks, hard, method, given, _WHERE)
     chosen.check(lowered, tasks, validated)
     parameters = lowered.parameters(tasks, hard)
-    if lowered.n:
-        result = solved(ready, parameters, q_init, _WHERE, tasks + hard)
-    else:   # no joint moves the problem's frames: q_init is the answer, good or not
-        result = unmoved(robot, lowered, parameters, checked_guess(q_init, robot.nq, _WHERE),
-                         validated, chosen.name)
+    result = solved(ready, parameters, q_init, _WHERE, tasks + hard)
     if wrap:
         result = dataclasses.replace(result, q=wrapped(robot, result.q, validated))
     if not result.converged:

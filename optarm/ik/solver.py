@@ -53,16 +53,20 @@ def solved(ready: Prepared, parameters: np.ndarray, q_init: np.ndarray, where: s
 
     A program that checks its numbers itself (the C) refuses a non-finite guess or an unusable
     target with a status: the guess and then the tasks' numbers are checked here to name it.
+    Without a solve: a problem no joint moves (q_init is the answer, good or not), or one
+    whose constraints of no joint are violated as they stand (infeasible at once).
     """
+    problem = ready.problem
+    fixed = problem.fixed_violation
+    if not problem.n or (fixed is not None
+                         and not float(fixed(parameters)) <= CONSTRAINT_TOLERANCE):
+        return unmoved(ready.robot, problem, parameters, checked_guess(q_init, len(q_init),
+                                                                       where),
+                       ready.options, ready.method.name)
     if not ready.checks_numbers:
         checked_guess(q_init, len(q_init), where)
         for task in tasks:
             task.check_target(np.array(task.target))
-    fixed = ready.problem.fixed_violation
-    if fixed is not None and not float(fixed(parameters)) <= CONSTRAINT_TOLERANCE:
-        # a constraint no joint moves is violated as it stands: infeasible at once
-        return unmoved(ready.robot, ready.problem, parameters, checked_guess(
-            q_init, len(q_init), where), ready.options, ready.method.name)
     try:
         return ready.solve(parameters, q_init)
     except InputError:
@@ -88,12 +92,15 @@ def warn_unconverged(result: IKResult, method: Method, options: IKOptions, where
 
 def unmoved(robot: Robot, lowered: Lowered, parameters: np.ndarray, q_init: np.ndarray,
             options: IKOptions, method: str) -> IKResult:
-    """The result of a problem no joint can change: its errors at q_init (clipped)."""
+    """The result of q_init (clipped) without a solve: its errors there.
+
+    (A problem no joint can change, or one infeasible as it stands.)
+    """
     start = time.perf_counter()
     lower_, upper = getattr(options, "lower", None), getattr(options, "upper", None)
     q = q_init.copy() if lower_ is None else np.clip(q_init, lower_, upper)
     ev = cost_evaluator(robot, lowered)
-    ev.input["p"][:] = parameters
+    ev.input["x"][:], ev.input["p"][:] = q[list(lowered.active)], parameters
     ev.evaluate()
     error, violation = float(ev.output["error"][0]), float(ev.output["violation"][0])
     status = (Status.INFEASIBLE if violation > CONSTRAINT_TOLERANCE else
@@ -238,13 +245,8 @@ class Solver:
         q_init = checked_guess(q_init, self.robot.nq, "ik.Solver.solve", finite=False)
         if self._fingerprints:
             self._check_structure()
-        if not self.problem.n:
-            result = unmoved(self.robot, self.problem, self.parameters,
-                             checked_guess(q_init, self.robot.nq, "ik.Solver.solve"),
-                             self.options, self.method.name)
-        else:
-            result = solved(self._prepared, self.parameters, q_init, "ik.Solver.solve",
-                            self._everything)
+        result = solved(self._prepared, self.parameters, q_init, "ik.Solver.solve",
+                        self._everything)
         if self.wrap:
             result = dataclasses.replace(result, q=wrapped(self.robot, result.q, self.options))
         if not result.converged:
