@@ -315,16 +315,37 @@ def test_trajopt_and_retime_problems_run_plot_and_animate(tmp_path):
         run_problem(load_problem(bad))
 
 
-def test_a_pose_goal_on_a_four_joint_arm_goes_to_ipopt_and_converges():
-    """fatrop does not take a last stage with more equalities than joints: IPOPT by design,
-    said in the attempts, and the pose is reached (before: fatrop's assertion escaped)."""
+@pytest.mark.parametrize("cost", ["effort", "jerk", "acceleration"])
+def test_a_pose_goal_on_a_four_joint_arm_ends_at_its_ik_and_converges_on_fatrop(cost):
+    """6 goal rows, 4 joints: the pose's solutions are isolated, the IK's is the end state (a
+    joint goal). As 6 equalities of the last knot they were linearly dependent: IPOPT stopped
+    with "search direction too small" (issue 34's case, effort cost, below) and fatrop did not
+    take them."""
     robot = load_robot("ur4")
+    T = robot.fk(robot.mid_limits - 0.3)
+    traj = trajectory.optimize(robot, robot.mid_limits + 0.2, ik.Pose(T), duration=2.0,
+                               cost=cost, knots=30)
+    assert traj.converged and traj.solver == "fatrop", traj.attempts
+    np.testing.assert_allclose(robot.fk(traj.q[-1]), T, rtol=0, atol=1e-8)
+    np.testing.assert_allclose(traj.qd[-1], 0, atol=1e-9)
     q0 = np.array([0.1, -0.5, 0.8, 0.2])
     T = robot.fk(np.array([0.6, -0.3, 0.5, 0.4]))
-    traj = trajectory.optimize(robot, q0, ik.Pose(T), duration=2.0, cost="jerk")
-    assert traj.converged and traj.solver == "ipopt"
-    assert traj.attempts[0][:2] == ("fatrop", "not_applicable")
+    traj = trajectory.optimize(robot, q0, ik.Pose(T), duration=2.0, cost=cost)
+    assert traj.converged and traj.solver == "fatrop", traj.attempts
     np.testing.assert_allclose(robot.fk(traj.q[-1]), T, rtol=0, atol=1e-8)
+
+
+def test_an_unreachable_pose_goal_on_a_four_joint_arm_goes_to_ipopt_and_fails_honestly():
+    """The IK finds no end state: the 6 rows stay equalities of the last knot, which fatrop does
+    not take (IPOPT by design, said in the attempts); the motion does not converge."""
+    robot = load_robot("ur4")
+    T = robot.fk(np.array([0.6, -0.3, 0.5, 0.4]))
+    T[:3, 3] = [3.0, 0.0, 0.5]   # out of reach
+    with pytest.warns(SolveWarning, match="did not converge"):
+        traj = trajectory.optimize(robot, np.array([0.1, -0.5, 0.8, 0.2]), ik.Pose(T),
+                                   duration=2.0, cost="jerk")
+    assert not traj.converged and traj.solver == "ipopt"
+    assert traj.attempts[0][:2] == ("fatrop", "not_applicable")
 
 
 def test_a_solver_that_raises_is_a_status_and_the_fallback_runs(ur5, monkeypatch):
@@ -424,3 +445,22 @@ def test_trajectory_plots_have_no_overlapping_tick_labels(name, request, tmp_pat
     ax.plot(np.arange(40.0) * 1000.0)
     ax.set_xticks(np.arange(40.0))
     assert _overlapping_labels(cramped)
+
+
+def test_auto_gives_fatrop_up_to_its_knot_limit_and_ipopt_above_which_solves_a_long_plan():
+    # CasADi's fatrop interface prepares in time quadratic in the knots (FATROP_KNOTS): above
+    # it "auto" is IPOPT, whose preparation is linear; an explicit "fatrop" is kept
+    from optarm.trajectory import FATROP_KNOTS
+    ur4 = load_robot("ur4")
+    assert trajectory.Optimizer(ur4, knots=FATROP_KNOTS).solver == "fatrop"
+    assert trajectory.Optimizer(ur4, knots=FATROP_KNOTS + 1).solver == "ipopt"
+    assert trajectory.Optimizer(ur4, knots=FATROP_KNOTS + 1, solver="fatrop").solver == "fatrop"
+    q0, q1 = ur4.mid_limits - 0.4, ur4.mid_limits + 0.4
+    traj = trajectory.optimize(ur4, q0, q1, duration=6.0, cost="acceleration",
+                               knots=FATROP_KNOTS + 100, effort_limit=np.inf)
+    assert traj.converged and traj.solver == "ipopt", traj.attempts
+    assert [a[0] for a in traj.attempts] == ["ipopt"]
+    q, qd, _ = dense(traj, per_interval=4)
+    assert (np.abs(qd) <= ur4.velocity_limit + 1e-6).all()
+    assert (q >= ur4.lower - 1e-6).all() and (q <= ur4.upper + 1e-6).all()
+    np.testing.assert_allclose(traj.q[[0, -1]], [q0, q1], atol=1e-9)

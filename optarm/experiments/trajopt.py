@@ -71,7 +71,7 @@ def run_trajopt(problem: Problem):
         acceleration_limit=_limit(table, "acceleration_limit", nq, None),
         jerk_limit=_limit(table, "jerk_limit", nq, None),
         effort_limit=_limit(table, "effort_limit", nq, robot.effort_limit),
-        solver=table.string("solver", "fatrop", choices=SOLVERS))
+        solver=table.string("solver", "auto", choices=SOLVERS))
     summary = _summary(result)
     summary.update(method=f"trajopt/{result.solver}", iterations=result.iterations,
                    q=result.q[-1].tolist())

@@ -7,7 +7,7 @@ model-predictive loop; `retime` times a spline path in minimum time (TOPP-RA).
 
 from optarm.trajectory.cartesian import DEFAULT_GAINS, LineTracking, distance_to_segment, track_line
 from optarm.trajectory.optimize import optimize
-from optarm.trajectory.optimizer import Optimizer
+from optarm.trajectory.optimizer import FATROP_KNOTS, MAX_KNOTS, SOLVERS, Optimizer
 from optarm.trajectory.quintic import (
     REST_TO_REST_PEAKS,
     Quintic,
@@ -23,4 +23,4 @@ __all__ = ["quintic_coefficients", "Quintic", "minimum_quintic_duration", "REST_
            "compare_with_ruckig", "RuckigComparison", "track_line", "LineTracking",
            "DEFAULT_GAINS", "distance_to_segment", "optimize", "Optimizer", "Trajectory",
            "receding_horizon", "RecedingLog", "retime",
-           "TimedPath"]
+           "TimedPath", "SOLVERS", "MAX_KNOTS", "FATROP_KNOTS"]

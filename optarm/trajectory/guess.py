@@ -16,6 +16,7 @@ import numpy as np
 from optarm._validate import as_float, as_vector
 from optarm.errors import InputError
 from optarm.ik import Task, solve
+from optarm.ik.problem import lower
 from optarm.trajectory.layout import COSTS, KnotLayout
 from optarm.trajectory.limits import TrajectoryLimits
 from optarm.trajectory.quintic import Quintic
@@ -73,7 +74,11 @@ def goal_guess(robot: Robot, goal, seed: np.ndarray, limits: TrajectoryLimits,
     """(q_goal guess, task or None) of a goal configuration or task.
 
     A task goal's guess comes from constrained IK from `seed` (clear of the collision model's
-    obstacles when there is one): the NLP decides the end state.
+    obstacles when there is one): the NLP decides the end state. A task with more error rows
+    than the joints that move its frame (a pose on a 4-joint arm) has isolated solutions: the
+    IK's, when it converged, is the end state, held by bounds as a joint goal (task None). Its
+    rows as equalities of the last knot would be linearly dependent, where IPOPT stalls
+    ("search direction too small" with an effort cost) and which fatrop does not take.
 
     Raises:
         InputError: a configuration goal of the wrong size or outside the joint limits.
@@ -85,11 +90,19 @@ def goal_guess(robot: Robot, goal, seed: np.ndarray, limits: TrajectoryLimits,
             warnings.simplefilter("ignore")
             result = solve(robot, goal, seed, method="qp", limits=(limits.lower, limits.upper),
                            **clear)
+        if result.converged and overdetermined(robot, goal):
+            return result.q, None
         return result.q, goal
     q_goal = as_vector("goal", goal, robot.nq, where)
     if (q_goal < limits.lower).any() or (q_goal > limits.upper).any():
         raise InputError(f"The 'goal' of {where} is outside the joint limits.")
     return q_goal, None
+
+
+def overdetermined(robot: Robot, goal: Task) -> bool:
+    """Whether a goal task has more error rows than the joints that move its frame."""
+    problem = lower(robot, (goal,), ())
+    return sum(item.rows for item in problem.items) > len(problem.active)
 
 
 def guess_duration(move: np.ndarray, limits: TrajectoryLimits) -> float:

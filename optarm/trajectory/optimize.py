@@ -15,13 +15,13 @@ from numpy.typing import ArrayLike
 
 from optarm.collision import CollisionModel
 from optarm.ik import Task
-from optarm.trajectory.optimizer import MAX_KNOTS, SOLVERS, Optimizer
+from optarm.trajectory.optimizer import FATROP_KNOTS, MAX_KNOTS, SOLVERS, Optimizer
 from optarm.trajectory.result import Trajectory
 
 if TYPE_CHECKING:
     from optarm.robot import Robot
 
-__all__ = ["optimize", "SOLVERS", "MAX_KNOTS"]
+__all__ = ["optimize", "SOLVERS", "MAX_KNOTS", "FATROP_KNOTS"]
 
 
 class _OneShot(Optimizer):
@@ -32,7 +32,7 @@ def optimize(robot: Robot, q_start: ArrayLike, goal: ArrayLike | Task,
              duration: float | None = None, cost: str | dict[str, float] = "time",
              knots: int = 50, velocity_limit: ArrayLike | None = None,
              acceleration_limit: ArrayLike | None = None, jerk_limit: ArrayLike | None = None,
-             effort_limit: ArrayLike | None = None, solver: str = "fatrop",
+             effort_limit: ArrayLike | None = None, solver: str = "auto",
              max_iter: int = 500, tol: float = 1e-8, fallback: bool = True,
              collision: CollisionModel | None = None,
              min_distance: float = 0.0) -> Trajectory:
@@ -52,7 +52,9 @@ def optimize(robot: Robot, q_start: ArrayLike, goal: ArrayLike | Task,
         jerk_limit: scalar or (nq,) [rad/s³]; None: unlimited. A finite jerk limit or a jerk
             cost selects the jerk model (continuous q̈).
         effort_limit: scalar or (nq,) [N·m]; None: the URDF's.
-        solver: "fatrop" (default) or "ipopt".
+        solver: "auto" (default: fatrop up to `FATROP_KNOTS` knots, IPOPT above: CasADi's
+            fatrop interface prepares an NLP in time quadratic in the knots), "fatrop" or
+            "ipopt".
         max_iter: iteration limit of the solver.
         tol: the solver's tolerance.
         fallback: when fatrop does not converge, solve again with IPOPT from the same guess

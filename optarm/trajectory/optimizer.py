@@ -28,6 +28,7 @@ from optarm.trajectory.guess import (
     bounds,
     cold_guess,
     goal_guess,
+    overdetermined,
     shifted,
     weights_of,
 )
@@ -39,10 +40,15 @@ from optarm.trajectory.transcription import transcription
 if TYPE_CHECKING:
     from optarm.robot import Robot
 
-__all__ = ["Optimizer", "SOLVERS", "MAX_KNOTS"]
+__all__ = ["Optimizer", "SOLVERS", "MAX_KNOTS", "FATROP_KNOTS"]
 
-SOLVERS = ("fatrop", "ipopt")
+SOLVERS = ("auto", "fatrop", "ipopt")
 MAX_KNOTS = 2000
+FATROP_KNOTS = 400
+"""The most knots "auto" gives fatrop; IPOPT above. CasADi's fatrop interface prepares an NLP in
+time quadratic in the knots (its block sparsity is assembled one block at a time: UR5, jerk
+model with torques, 0.4 s at 100 knots, 3.2 s at 400, 16 s at 800, about 130 s at 2000), IPOPT's
+in linear time (0.02 s at 400); fatrop re-solves about 3x faster (300 knots: 0.11 s vs 0.38 s)."""
 _WARM = {"ipopt": (("warm_start_init_point", "yes"), ("warm_start_bound_push", 1e-9),
                    ("warm_start_mult_bound_push", 1e-9), ("mu_init", 1e-6)),
          "fatrop": (("mu_init", 1e-6),)}
@@ -63,7 +69,8 @@ class Optimizer:
         jerk_limit: scalar or (nq,) [rad/s³]; None: unlimited. A finite jerk limit or a jerk
             cost selects the jerk model (continuous q̈).
         effort_limit: scalar or (nq,) [N·m]; None: the URDF's.
-        solver: "fatrop" (default) or "ipopt".
+        solver: "auto" (default: fatrop up to `FATROP_KNOTS` knots, IPOPT above), "fatrop" or
+            "ipopt".
         max_iter: iteration limit of the solver.
         tol: the solver's tolerance.
         fallback: when fatrop does not converge, solve again with IPOPT from the same guess.
@@ -83,7 +90,7 @@ class Optimizer:
                  velocity_limit: ArrayLike | None = None,
                  acceleration_limit: ArrayLike | None = None,
                  jerk_limit: ArrayLike | None = None, effort_limit: ArrayLike | None = None,
-                 solver: str = "fatrop", max_iter: int = 500, tol: float = 1e-8,
+                 solver: str = "auto", max_iter: int = 500, tol: float = 1e-8,
                  fallback: bool = True, collision: CollisionModel | None = None,
                  min_distance: float = 0.0):
         where = self.where
@@ -95,6 +102,8 @@ class Optimizer:
         if solver not in SOLVERS:
             raise InputError(f"The 'solver' of {where} must be one of {list(SOLVERS)}. "
                              f"Got {solver!r}.")
+        if solver == "auto":   # (the solver of the first attempt, resolved by the knot count)
+            solver = "fatrop" if self.knots <= FATROP_KNOTS else "ipopt"
         self.solver, self.fallback = solver, bool(fallback)
         self.options = (("max_iter", as_int("max_iter", max_iter, where, 1)),
                         ("tol", as_float("tol", tol, where, 0.0, strict=True)))
@@ -167,10 +176,11 @@ class Optimizer:
             raise InputError(f"The 'warm_start' of {where} is a motion of "
                              f"{warm_start.q.shape[-1]} joints; this optimizer moves {robot.nq} "
                              f"({robot.name}'s): another robot's plan.")
-        if warm_start is not None and isinstance(goal, Task):
+        if warm_start is not None and isinstance(goal, Task) and not overdetermined(robot, goal):
             q_goal, task = warm_start.q[-1], goal   # (the guess is the last plan's)
-        else:
-            q_goal, task = goal_guess(robot, goal, start[0], limits, self.collision,
+        else:   # (an over-determined goal's end state is its IK's, on the last plan's branch)
+            seed = start[0] if warm_start is None else warm_start.q[-1]
+            q_goal, task = goal_guess(robot, goal, seed, limits, self.collision,
                                       self.min_distance, where)
         problem = None if task is None else lower(robot, (task,), ())
         tr = transcription(robot, self.knots, self.model, self.torque, problem,

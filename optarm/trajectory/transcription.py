@@ -200,13 +200,13 @@ def _nlp(layout: KnotLayout, stage: ca.Function, end: ca.Function,
     p = parameters.symbols()
     C, L = stage.map(n)(ca.horzcat(*Z), ca.repmat(ca.vertcat(p["weights"], p["step"],
                                                              p["obstacles"]), 1, n))
-    g = []
-    for k in range(n):
-        following = Z[k + 1][:nx] if k + 1 < n else x_end
-        g += [following - C[:nx, k], C[nx:, k]]
-    g.append(end(x_end, ca.vertcat(p["obstacles"], p["target"])))
+    # whole-matrix operations, not a slice of C per interval: each slice's adjoint is as big
+    # as C, which made preparing the NLP quadratic in the knots (800 knots: 17 s, not 1 s)
+    following = ca.horzcat(*(z[:nx] for z in Z[1:]), x_end)
+    rows = ca.vertcat(following - C[:nx, :], C[nx:, :])
+    g = ca.vertcat(ca.vec(rows), end(x_end, ca.vertcat(p["obstacles"], p["target"])))
     return {"x": ca.vertcat(*Z, x_end), "p": ca.vertcat(*p.values()),
-            "f": ca.sum2(L), "g": ca.vertcat(*g)}
+            "f": ca.sum2(L), "g": g}
 
 
 @dataclass
@@ -275,9 +275,14 @@ class Transcription:
                 opts["cache"] = assembled(name, self.nlp, *self.compiled,
                                           self.layout.intervals, self.layout.nx,
                                           self.parameters.stage, self.parameters.end_from)
-            with slow_notice(f"optarm: preparing the trajectory NLP {self.label} in CasADi's "
-                             "virtual machine" + (" (compiled in the background)"
-                                                  if self.pending else "") + "..."):
+            if self.expand:
+                where = " in CasADi's virtual machine" + (
+                    " (compiled in the background)" if self.pending else "")
+            elif name == "fatrop":   # (CasADi's fatrop interface: time quadratic in the knots)
+                where = " for fatrop (solver='ipopt' prepares in linear time)"
+            else:
+                where = ""
+            with slow_notice(f"optarm: preparing the trajectory NLP {self.label}{where}..."):
                 self.solvers[key] = ca.nlpsol(f"trajopt_{name}", name, self.nlp, opts)
         return self.solvers[key]
 
