@@ -186,3 +186,18 @@ def test_constrained_error_paths():
         ik.solve(robot, task, Q0, method="qp", restarts=-1)
     with pytest.raises(optarm.InputError, match="do not apply to method 'gauss-newton'"):
         ik.solve(robot, task, Q0, restarts=3)
+
+
+@pytest.mark.parametrize("method", ["qp", "nlp"])
+def test_the_budget_is_the_solves_not_the_first_calls_preparation(method, monkeypatch):
+    # a first solve of a new problem prepares its evaluators (here in Python: OPTARM_JIT=0,
+    # or CasADi's NLP), which can take longer than a small budget; the budget starts after
+    # that, so the first attempt is made (it used to stop at iteration 0, "max_iter")
+    monkeypatch.setenv("OPTARM_JIT", "0")
+    robot = optarm.load_robot("ur5")   # (a fresh one: nothing of it prepared yet)
+    q_true = robot.mid_limits + 0.3
+    tasks = [ik.Position(robot.fk(q_true)[:3, 3]), ik.Posture(robot.mid_limits, 1e-3)]
+    res = _solve(robot, tasks, robot.mid_limits, method=method, time_budget=1e-3, restarts=0,
+                 constraints=[ik.Axis(None, [0, 0, 1], robot.fk(q_true)[:3, 2],
+                                      tolerance=0.2)])
+    assert res.iterations >= 1, res   # (then the budget may stop it: "budget plus one step")

@@ -157,6 +157,7 @@ class NLP(Method):
             lbg = np.concatenate([lbg, np.full(len(cm.pairs), options.min_distance)])
             ubg = np.concatenate([ubg, np.full(len(cm.pairs), np.inf)])
         bounds = {"lbg": lbg, "ubg": ubg} if lbg.size else {}
+        ready = time.perf_counter()   # (the budget is the solve's, not the preparation's)
         p = np.concatenate([parameters, np.zeros(problem.n), [0.0], q0,
                             [] if cm is None else cm.parameters])
         polish = None if not problem.polish else SequentialQP().prepare(
@@ -199,7 +200,7 @@ class NLP(Method):
                     "rows": measure.output["rows"].copy()}
 
         best, used, total = restarted(attempt, q0[active], inner, options,
-                                      start + options.time_budget)
+                                      ready + options.time_budget)
         q = q0.copy()
         q[active] = best["x"]
         return IKResult.of(q=q, status=best["status"], iterations=total, error=best["error"],

@@ -326,8 +326,10 @@ def solve(robot: Robot, lowered: Lowered, parameters: np.ndarray, q_init: np.nda
         q0 = clip_guess(robot, q_init, options.lower, options.upper, "ik.solve")
         box = Box.of(robot, options.lower, options.upper).subset(active)
         lb, ub = box.solver_lower, box.solver_upper
-    deadline = start + getattr(options, "time_budget", math.inf)
-    attempts = _Attempts(robot, lowered, options, q0, deadline, lb, ub)
+    attempts = _Attempts(robot, lowered, options, q0, math.inf, lb, ub)
+    # the budget is the solve's, not the one-time preparation of the problem's evaluators
+    deadline = attempts.deadline = time.perf_counter() + getattr(options, "time_budget",
+                                                                 math.inf)
     stages = [parameters, lowered.primary(parameters)] if lowered.polish else [parameters]
     plain_first = attempts.cm is not None and not lowered.constrained and not lowered.polish
     tries = [0]   # attempts whose plain solution was in collision
