@@ -212,6 +212,13 @@ def _default(option: str) -> float:
     return defaults.pop()
 
 
+def _angle(R: np.ndarray) -> float:
+    """The angle [rad] of a rotation matrix, accurate near 0 (arccos of the trace is not: its
+    error there is ~1.5e-8) and near π."""
+    sine = np.linalg.norm([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]]) / 2
+    return float(np.arctan2(sine, (np.trace(R) - 1) / 2))
+
+
 def _task_error(robot, task, q) -> float:
     """The error of a fuzzed task at q from FK alone: position, rotation angle, roll."""
     import optarm
@@ -220,7 +227,7 @@ def _task_error(robot, task, q) -> float:
     T = robot.fk(q)
     if isinstance(task, ik.Pose):
         R = task.target[:3, :3].T @ T[:3, :3]
-        angle = np.arccos(np.clip((np.trace(R) - 1) / 2, -1, 1))
+        angle = _angle(R)
         return float(np.hypot(np.linalg.norm(T[:3, 3] - task.target[:3, 3]), angle))
     position = np.linalg.norm(T[:3, 3] - task.target[:3])
     if isinstance(task, ik.PositionRoll):
@@ -243,6 +250,89 @@ def _ik_values(robot, key: str) -> list:
         "restarts": [0, 2], "seed": [0, 7], "beta": [0.5, 0.9], "time_budget": [0.01, 0.0],
     }.get(key, [1e-6, 1e-3, 0.1])
 
+
+
+COMPOSED_ROBOTS = {"ur4": "forearm_link", "ur5": "forearm_link", "panda": "panda_link4"}
+"""The robots of the composed target, each with a frame in mid-chain (a second task's frame)."""
+
+
+def composed_call(draw: Draw, folder: Path) -> None:
+    """Composed IK on several robots: 1–3 tasks (weights, tolerances, frames along the chain)
+    and 0–2 constraints, on every method, from hostile guesses and options. A converged result
+    is within the limits, every constraint within its tolerance and the goal tasks' error
+    within error_tol — each error recomputed from FK here, not read from the solver."""
+    from optarm import ik
+
+    name = draw(list(COMPOSED_ROBOTS), "robot")
+    robot, middle = _robot(name), COMPOSED_ROBOTS[name]
+    q_true = [robot.mid_limits + 0.3 * np.sin(np.arange(robot.nq) + k) for k in range(3)][
+        draw([0, 1, 2], "pose")]
+    T, M = robot.fk(q_true), robot.fk(q_true, middle)
+    rest = robot.mid_limits
+    tolerance = draw(mostly([0.0, 0.0, 0.02, [0.0, 0.0, 0.05]], HOSTILE[:8]), "tolerance")
+    weight = draw(mostly([1.0, 1.0, 0.1, [1.0, 2.0, 0.5]], HOSTILE[:8]), "weight")
+    menu = {
+        "position": lambda: ik.Position(T[:3, 3], tolerance=tolerance, weight=weight),
+        "pose": lambda: ik.Pose(T),
+        "axis": lambda: ik.Axis(None, [0, 0, 1], T[:3, 2], tolerance=0.05),
+        "middle": lambda: ik.Position(M[:3, 3], middle, weight=0.5),
+        "posture": lambda: ik.Posture(rest, 0.01),
+        "secondary": lambda: ik.Posture(rest, 0.1, secondary=True),
+        "unreachable": lambda: ik.Position([5.0, 0.0, 0.0]),
+        "hostile": lambda: ik.Position(draw(HOSTILE[:14], "target")),
+    }
+    tasks = [menu[draw(mostly(["position", "pose", "axis", "middle", "posture", "secondary",
+                                "unreachable"], ["hostile"]), "task")]()
+             for _ in range(draw([1, 1, 2, 3], "task count"))]
+    hard = {
+        "cone": lambda: ik.Axis(None, [0, 0, 1], T[:3, 2], tolerance=0.1),
+        "band": lambda: ik.Position([0, 0, M[2, 3]], middle, tolerance=[np.inf, np.inf, 0.05]),
+        "rigid": lambda: ik.RelativePose(np.linalg.inv(M) @ T, robot.ee_frame, middle),
+        "exact": lambda: ik.Position(M[:3, 3], middle),
+    }
+    constraints = [hard[draw(list(hard), "constraint")]()
+                   for _ in range(draw([0, 0, 1, 2], "constraint count"))]
+    method = draw(mostly(["qp", "qp", "nlp", "gauss-newton"], ["newton", None, 3]), "method")
+    q_init = draw(mostly([rest, q_true + 0.2, rest - 0.3],
+                         [np.full(robot.nq, np.nan), np.zeros(robot.nq + 1), "q"]), "q_init")
+    options = {"time_budget": 0.5, "restarts": draw([0, 2], "restarts")}
+    for _ in range(draw([0, 1], "option count")):
+        key = draw(["error_tol", "max_iter", "seed", "tol", "solver"], "option")
+        options[key] = draw(mostly(_ik_values(robot, key), HOSTILE), key)
+    result = ik.solve(robot, tasks, q_init, method=method, constraints=constraints, **options)
+    if not result.converged:
+        return
+    q = result.q
+    assert (q >= robot.lower - 1e-9).all() and (q <= robot.upper + 1e-9).all(), q
+    for c in constraints:
+        assert _composed_rows(robot, c, q) <= ik.CONSTRAINT_TOLERANCE + 1e-9, (c, result)
+    goal = [_composed_rows(robot, t, q) for t in tasks if t.goal]
+    error_tol = options.get("error_tol", _default("error_tol"))
+    assert float(np.linalg.norm(goal)) <= error_tol + 1e-9, (tasks, result)
+
+
+def _composed_rows(robot, task, q) -> float:
+    """|the dead-zoned error rows| of a composed target's task at q, from FK alone (rows whose
+    weight is 0 do not count, as in the solvers' goal error; the target's poses have tolerance
+    0)."""
+    from optarm import ik
+
+    T = robot.fk(q, task.frame)
+    if isinstance(task, ik.RelativePose):
+        T = np.linalg.inv(robot.fk(q, task.relative_to)) @ T
+    if isinstance(task, (ik.Pose, ik.RelativePose)):
+        target = task.target.reshape(4, 4)
+        R = target[:3, :3].T @ T[:3, :3]
+        angle = _angle(R)
+        return float(np.hypot(np.linalg.norm(T[:3, 3] - target[:3, 3]), angle))   # (tol. 0)
+    if isinstance(task, ik.Axis):
+        axis = T[:3, :3] @ np.asarray(task.axis)
+        angle = np.arctan2(np.linalg.norm(np.cross(axis, task.direction)), axis @ task.direction)
+        return max(0.0, float(angle) - float(task.tolerance))
+    e = T[:3, 3] - task.target
+    t = np.broadcast_to(task.tolerance, 3)
+    inside = np.where(np.broadcast_to(task.weight, 3) > 0, np.maximum(np.abs(e) - t, 0), 0)
+    return float(np.linalg.norm(inside))
 
 # -- trajectories and simulation ------------------------------------------------------------------
 
@@ -453,7 +543,8 @@ def _robot(name: str):
 
 TARGETS: dict[str, Callable[[Draw, Path], None]] = {
     "problem files": problem_file, "study files": study_file, "URDF text": urdf_text,
-    "ik.solve": ik_call, "trajectories and simulation": trajectory_call,
+    "ik.solve": ik_call, "composed IK": composed_call,
+    "trajectories and simulation": trajectory_call,
     "trajectory optimization": trajopt_call,
     "Robot methods": robot_call, "CollisionModel": collision_call,
     "VelocityController": controller_call, "solve_batch and codegen": batch_and_codegen_call,

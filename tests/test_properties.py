@@ -4,7 +4,8 @@ Deterministic (hypothesis derandomized, bounded examples) so that CI stays fast.
 (`fuzzing`): shipped problem and study files with one value replaced by one a careless or
 hostile user writes (huge or negative integers, NaN and infinities, tiny numbers, strings where
 numbers go, lists of the wrong length or depth, a key removed); the shipped ur4 URDF with one
-attribute, element or joint end changed; `ik.solve`, the trajectory and simulation entry points,
+attribute, element or joint end changed; `ik.solve`, composed IK (tasks, weights, tolerances
+and constraints on the ur4, the UR5 and the Panda), the trajectory and simulation entry points,
 the `Robot` methods, `CollisionModel`, `ik.VelocityController`, `ik.solve_batch` and
 `codegen.generate` with such arguments; every refusal carries a message. What they return is
 checked too (finite kinematics of a robot that loads, limits of a converged constrained IK,
@@ -25,7 +26,7 @@ from hypothesis import strategies as st
 from optarm.errors import OptarmError
 
 EXAMPLES = {"problem files": 80, "study files": 40, "URDF text": 80, "ik.solve": 100,
-            "trajectories and simulation": 100, "trajectory optimization": 60,
+            "composed IK": 60, "trajectories and simulation": 100, "trajectory optimization": 60,
             "Robot methods": 80, "CollisionModel": 60,
             "VelocityController": 80, "solve_batch and codegen": 60}
 
