@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from optarm import codegen, viz
+from optarm import codegen, ik, viz
 from optarm._validate import output_directory, output_file
 from optarm.benchmark import FUNCTIONS, machine, markdown_table, python_calls
 from optarm.compile import c_name, store
@@ -60,6 +60,8 @@ def info_text(robot: Robot) -> str:
                      + ", ".join(idle) + " (IK on that frame keeps them as given)")
     T = robot.fk(np.zeros(robot.nq))
     lines.append("ee position at q = 0 [m]: " + " ".join(f"{v:.5f}" for v in T[:3, 3]))
+    lines.append(f"IK of '{robot.ee_frame}' in closed form (ik.all_solutions): "
+                 f"{ik.decomposition(robot)}")
     return "\n".join(lines)
 
 

@@ -33,6 +33,8 @@ class Status(StrEnum):
     SOLVER_ERROR = "solver_error"
     CONSTRAINT_VIOLATION = "constraint_violation"
     NOT_APPLICABLE = "not_applicable"
+    SINGULAR = "singular"
+    UNREACHABLE = "unreachable"
 
     def __repr__(self) -> str:
         return repr(self.value)

@@ -36,6 +36,7 @@ from optarm.ik.problem import lower
 from optarm.ik.tasks import symbolic_robot
 from optarm.robot import Robot, as_robot, built_once
 from optarm.rotations import rpy_from_matrix
+from optarm.status import Status
 from optarm.symbolic import cholesky_solve
 from optarm.trajectory.quintic import Quintic
 
@@ -282,6 +283,6 @@ def track_line(robot: Robot, start_point: ArrayLike, end_point: ArrayLike, durat
     return LineTracking(
         t=t, q=q, qd=qd, qdd=qdd, positions=positions, desired=desired,
         max_deviation=float(distance_to_segment(positions, p0, p1).max()),
-        max_error=float(errors.max()), status="tracked" if off.size == 0 else "unreachable",
+        max_error=float(errors.max()), status="tracked" if off.size == 0 else Status.UNREACHABLE,
         failed_at=None if off.size == 0 else float(t[off[0]]), level=level,
         run_time=time.perf_counter() - start)

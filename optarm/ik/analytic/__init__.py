@@ -1,0 +1,48 @@
+"""Every IK branch in closed form, for chains whose axes decompose (issue 33).
+
+`decomposition(robot)` says which class a frame's chain falls in (or why none), from the
+joint screws of the symbolic model (`decompose`); `all_solutions(robot, T)` returns every
+branch of a pose by the Paden–Kahan subproblems (`subproblems`, `solutions`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import TYPE_CHECKING
+
+from optarm.ik.analytic.decompose import Decomposition, chain, decompose
+from optarm.ik.analytic.solutions import RESIDUAL, AnalyticSolutions, all_solutions
+
+if TYPE_CHECKING:
+    from optarm.robot import Robot
+
+__all__ = ["all_solutions", "AnalyticSolutions", "decomposition", "Decomposition", "RESIDUAL"]
+
+
+def decomposition(robot: Robot, frame: str | None = None,
+                  free: dict[str, float] | None = None) -> Decomposition:
+    """The closed-form class of a frame's chain, or why it has none (never raises for that).
+
+    Args:
+        robot: the robot.
+        frame: the frame (None: the ee frame).
+        free: {joint name: value [rad]} of joints held (a 7-joint arm's redundant joint).
+
+    Returns:
+        A `Decomposition`; ``str()`` of it reads e.g. "analytic: three parallel axes (2, 3, 4;
+        axes 5 and 6 meet); up to 8 solutions" or "not decomposable: axes 4 and 5 neither
+        intersect nor are parallel (0.012 m apart) ...".
+
+    Raises:
+        FrameNotFound: no such frame; InputError: a bad free joint.
+    """
+    c = chain(robot, frame, free)
+    found = decompose(c)
+    if found.kind is None and len(c.coordinates) == 7:   # which joint to hold, if any
+        held = [name for name in c.names
+                if decompose(chain(robot, frame, {**(free or {}), name: 0.0})).kind]
+        hint = (f"hold one of {held} (free={{name: value}}; found at value 0)" if held else
+                "holding any one of them leaves a chain that does not decompose either")
+        found = dataclasses.replace(found, reason=found.reason.split(" (hold")[0] + "; "
+                                    + hint)
+    return found

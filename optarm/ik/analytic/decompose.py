@@ -1,0 +1,246 @@
+"""Which closed-form class a chain falls in, from its joint screws.
+
+The chain of a frame is the joints that move it, base first. At a reference configuration
+q_ref (0 for the joints solved, the given value for the `free` ones) each joint's screw is its
+world axis ω_i and a point p_i on it (from the symbolic model's placements), and
+
+    T(q) = exp(ξ_1 q_1) ⋯ exp(ξ_6 q_6) · T(q_ref)
+
+over the six solved joints (product of exponentials; a free joint is constant). The classes,
+tested on the lines (ω_i, p_i) with tolerances relative to the chain's size:
+
+- "spherical wrist": axes 4, 5, 6 meet in one point (Pieper), with axes 1 and 2 meeting or
+  axes 2 and 3 parallel for the position: up to 8 solutions;
+- "three parallel axes": axes 2, 3, 4 parallel and axes 5 and 6 meeting (UR): up to 8.
+
+Anything else is "not decomposable", with the first reason found (e.g. "axes 4 and 5 neither
+intersect nor are parallel (0.012 m apart)").
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from optarm.errors import InputError
+
+if TYPE_CHECKING:
+    from optarm.robot import Robot
+
+__all__ = ["Chain", "Decomposition", "chain", "decompose", "ANGLE_TOL", "SIZE_TOL"]
+
+ANGLE_TOL = 1e-9
+"""Two axes are parallel when the sine of their angle is below this."""
+
+SIZE_TOL = 1e-9
+"""Lines meet when their distance is below this times the chain's size (its reach at q_ref)."""
+
+
+@dataclass(frozen=True)
+class Chain:
+    """The solved joints of a frame's chain and their screws at q_ref.
+
+    Attributes:
+        robot: the robot; frame: the frame solved for.
+        coordinates: (6,) indices in q of the solved joints, base first.
+        names: their joint names.
+        axes, points: (6, 3) world axes (unit) and a point on each at q_ref [m].
+        home: (4, 4) the frame's pose at q_ref.
+        q_ref: (nq,) the reference configuration (0 but the free joints).
+        size: the chain's size [m] (the largest distance of a joint point or the frame from
+            the first axis point; ≥ 1 mm), the unit of the tolerances.
+        reason: why the chain cannot be solved at all ("" if it can be classified).
+    """
+
+    robot: Robot
+    frame: str
+    coordinates: tuple[int, ...]
+    names: tuple[str, ...]
+    axes: np.ndarray
+    points: np.ndarray
+    home: np.ndarray
+    q_ref: np.ndarray
+    size: float
+    reason: str = ""
+
+    @property
+    def tol(self) -> float:
+        """The length tolerance [m]."""
+        return SIZE_TOL * self.size
+
+
+@dataclass(frozen=True)
+class Decomposition:
+    """What `decompose` found.
+
+    Attributes:
+        kind: "spherical wrist", "three parallel axes", or None (not decomposable).
+        axes: the axes that define the class (1-based along the chain), e.g. (4, 5, 6).
+        position: how the position part is solved ("axes 1 and 2 meet", "axes 2 and 3
+            parallel", "axes 5 and 6 meet").
+        max_solutions: the most branches of a pose (0 when not decomposable).
+        reason: why not, when not decomposable ("" otherwise).
+        center: the point where the defining axes meet at q_ref (spherical wrist), else None.
+    """
+
+    kind: str | None
+    axes: tuple[int, ...] = ()
+    position: str = ""
+    max_solutions: int = 0
+    reason: str = ""
+    center: np.ndarray | None = None
+
+    def __str__(self) -> str:
+        if self.kind is None:
+            return f"not decomposable: {self.reason}"
+        axes = ", ".join(map(str, self.axes))
+        return (f"analytic: {self.kind} ({axes}; {self.position}); up to {self.max_solutions} "
+                "solutions")
+
+
+def chain(robot: Robot, frame: str | None = None,
+          free: dict[str, float] | None = None) -> Chain:
+    """The chain of `frame` with its screws at q_ref (see the module docstring).
+
+    Args:
+        robot: the robot.
+        frame: the frame (None: the ee frame).
+        free: {joint name: value [rad]} of joints held at a value (a 7-joint arm's redundant
+            joint); the others of the chain are solved.
+
+    Raises:
+        FrameNotFound: no such frame.
+        InputError: a free joint that is not a coordinate of the robot, or a value that is
+            not a finite number.
+    """
+    target = robot.frame(frame)
+    free = dict(free or {})
+    q_ref = np.zeros(robot.nq)
+    for name, value in free.items():
+        if name not in robot.joint_names:
+            raise InputError(f"The free joint {name!r} of ik.all_solutions is not a joint of "
+                             f"{robot.name!r} with a coordinate; its joints are "
+                             f"{robot.joint_names}.")
+        if isinstance(value, bool) or not isinstance(value, (int, float, np.floating)) or \
+                not math.isfinite(value):
+            raise InputError(f"The value of free joint {name!r} of ik.all_solutions must be a "
+                             f"finite number [rad]. Got {value!r}.")
+        q_ref[robot.joint_names.index(name)] = float(value)
+    model = robot.symbolic
+    tree = model.ancestors(target.joint) if target.joint >= 0 else []
+    reason = ""
+    solved = []
+    for k in tree:
+        joint = robot.joints[k]
+        if joint.mimic is not None:
+            reason = reason or (f"joint {joint.name!r} follows {joint.mimic.joint!r} (a mimic "
+                                "joint): its axis is not an independent coordinate")
+            continue
+        if joint.name in free:
+            continue
+        if joint.kind == "prismatic":
+            reason = reason or f"joint {joint.name!r} is prismatic (revolute joints only)"
+        solved.append(k)
+    home = robot.fk(q_ref, target.name)
+    axes, points = [], []
+    for k in solved:
+        joint = robot.joints[k]
+        T = robot.fk(q_ref, joint.name)
+        axes.append(T[:3, :3] @ joint.axis)
+        points.append(T[:3, 3].copy())
+    if not reason and len(solved) != 6:
+        reason = (f"{len(solved)} joints move {target.name!r}"
+                  + (f" besides the free ones {sorted(free)}" if free else "")
+                  + "; the closed forms take 6 (hold the others with free={name: value})")
+    axes_arr = np.array(axes).reshape(-1, 3)
+    points_arr = np.array(points).reshape(-1, 3)
+    origin = points_arr[0] if len(points_arr) else home[:3, 3]
+    reach = [np.linalg.norm(p - origin) for p in points_arr] + [np.linalg.norm(home[:3, 3]
+                                                                               - origin)]
+    return Chain(robot=robot, frame=target.name,
+                 coordinates=tuple(model.coordinate_of[k] for k in solved),
+                 names=tuple(robot.joints[k].name for k in solved), axes=axes_arr,
+                 points=points_arr, home=home, q_ref=q_ref, size=max(max(reach), 1e-3),
+                 reason=reason)
+
+
+def _parallel(c: Chain, i: int, j: int) -> bool:
+    return float(np.linalg.norm(np.cross(c.axes[i], c.axes[j]))) <= ANGLE_TOL
+
+
+def line_distance(c: Chain, i: int, j: int) -> float:
+    """The distance [m] between the lines of axes i and j (0-based)."""
+    d = c.points[j] - c.points[i]
+    n = np.cross(c.axes[i], c.axes[j])
+    s = float(np.linalg.norm(n))
+    if s <= ANGLE_TOL:
+        return float(np.linalg.norm(d - (d @ c.axes[i]) * c.axes[i]))
+    return abs(float(d @ n)) / s
+
+
+def _meet(c: Chain, i: int, j: int) -> bool:
+    return not _parallel(c, i, j) and line_distance(c, i, j) <= c.tol
+
+
+def meeting_point(c: Chain, i: int, j: int) -> np.ndarray:
+    """The point where the (meeting, not parallel) lines of axes i and j cross."""
+    a, b = c.axes[i], c.axes[j]
+    d = c.points[j] - c.points[i]
+    ab = float(a @ b)
+    t = (float(d @ a) - ab * float(d @ b)) / (1.0 - ab * ab)
+    s = (ab * float(d @ a) - float(d @ b)) / (1.0 - ab * ab)
+    return 0.5 * ((c.points[i] + t * a) + (c.points[j] + s * b))
+
+
+def _why(c: Chain, i: int, j: int, wanted: str) -> str:
+    if wanted == "parallel":
+        angle = math.degrees(math.asin(min(1.0, float(np.linalg.norm(
+            np.cross(c.axes[i], c.axes[j]))))))
+        return f"axes {i + 1} and {j + 1} are not parallel ({angle:.3g}° apart)"
+    if _parallel(c, i, j):
+        return (f"axes {i + 1} and {j + 1} are parallel, not meeting "
+                f"({line_distance(c, i, j):.3g} m apart)")
+    return (f"axes {i + 1} and {j + 1} neither intersect nor are parallel "
+            f"({line_distance(c, i, j):.3g} m apart)")
+
+
+def decompose(c: Chain) -> Decomposition:
+    """The closed-form class of a chain, or why it has none (the module docstring)."""
+    if c.reason:
+        return Decomposition(None, reason=c.reason)
+    reasons = []
+    pair = next(((i, j) for i, j in ((3, 4), (4, 5), (3, 5)) if _meet(c, i, j)), None)
+    if pair is not None:
+        center = meeting_point(c, *pair)
+        if all(line_distance_to_point(c, k, center) <= c.tol for k in (3, 4, 5)):
+            if _meet(c, 0, 1):
+                return Decomposition("spherical wrist", (4, 5, 6), "axes 1 and 2 meet", 8,
+                                     center=center)
+            if _parallel(c, 1, 2):
+                return Decomposition("spherical wrist", (4, 5, 6), "axes 2 and 3 parallel", 8,
+                                     center=center)
+            reasons.append(f"a spherical wrist, but {_why(c, 0, 1, 'meet')} and "
+                           f"{_why(c, 1, 2, 'parallel')}")
+    if _parallel(c, 1, 2) and _parallel(c, 2, 3):
+        if _meet(c, 4, 5):
+            return Decomposition("three parallel axes", (2, 3, 4), "axes 5 and 6 meet", 8)
+        reasons.append(f"axes 2, 3 and 4 are parallel, but {_why(c, 4, 5, 'meet')}")
+    if not reasons:
+        for i, j in ((3, 4), (4, 5), (3, 5)):
+            if not _meet(c, i, j):
+                reasons.append(_why(c, i, j, "meet") + " (no spherical wrist)")
+                break
+        for i, j in ((1, 2), (2, 3)):
+            if not _parallel(c, i, j):
+                reasons.append(_why(c, i, j, "parallel") + " (no three parallel axes)")
+                break
+    return Decomposition(None, reason="; ".join(reasons))
+
+
+def line_distance_to_point(c: Chain, i: int, x: np.ndarray) -> float:
+    """The distance [m] of point x from the line of axis i."""
+    d = x - c.points[i]
+    return float(np.linalg.norm(d - (d @ c.axes[i]) * c.axes[i]))

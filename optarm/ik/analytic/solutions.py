@@ -1,0 +1,371 @@
+"""`all_solutions`: every IK branch of a pose, in closed form, for a chain that decomposes.
+
+The chain's screws at q_ref (`decompose.chain`) give T(q) T(q_ref)⁻¹ = exp(ξ_1 q_1) ⋯
+exp(ξ_6 q_6) =: G, solved by the subproblems (`subproblems`):
+
+- spherical wrist, centre c: the centre moves with joints 1–3 only, G c = e1 e2 e3 c.
+  Axes 1 and 2 meeting at r: ‖e3 c − r‖ = ‖G c − r‖ gives q3 (subproblem 3), then (q1, q2)
+  (subproblem 2). Axes 2 and 3 parallel (ω): ωᵀ(e1⁻¹ G c − p2) = ωᵀ(c − p2) gives q1
+  (subproblem 4), the distance from axis 2 q3 (3), then q2 (1). Then R4 R5 R6 = (R1 R2 R3)ᵀ G_R:
+  (q4, q5) moving ω6 (2), q6 (1);
+- three parallel axes 2, 3, 4 (ω), axes 5 and 6 meeting at w: ωᵀ(e1⁻¹ G w − p2) = ωᵀ(w − p2)
+  gives q1 (4); ωᵀ R1ᵀ G_R ω6 = ωᵀ R5 ω6 gives q5 (4); R5ᵀ ω = R6 G_Rᵀ R1 ω gives q6 (1); what is
+  left, e2 e3 e4, is a planar 3R: q3 (3), q2 (1), q4 (1).
+
+An angle a subproblem leaves undetermined (a wrist at a singularity, the centre on the first
+axis) is sampled: the result is a family, status "singular". Every branch is checked by
+forward kinematics; only those within `RESIDUAL` of the pose are returned.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import time
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from optarm._validate import as_int
+from optarm.errors import InputError
+from optarm.ik.analytic.decompose import (
+    Chain,
+    Decomposition,
+    chain,
+    decompose,
+    meeting_point,
+)
+from optarm.ik.analytic.subproblems import (
+    rotate_onto,
+    rotation,
+    to_distance,
+    to_plane,
+    two_axes,
+)
+from optarm.status import Status
+
+if TYPE_CHECKING:
+    from optarm.robot import Robot
+
+__all__ = ["all_solutions", "AnalyticSolutions", "RESIDUAL", "MAX_EQUIVALENTS"]
+
+RESIDUAL = 1e-8
+"""A branch is returned when its FK is within this of the pose: position error over the
+chain's size plus the rotation angle [rad] (relative to a 1 m arm: 10 nm, 10 nrad)."""
+
+POLISH_FROM = 1e-3
+"""Branches within this residual are polished (`_polished`); those further are dropped."""
+
+POLISH_STEPS = 6
+"""Gauss–Newton steps of the polish at most."""
+
+MAX_EQUIVALENTS = 4096
+"""At most this many 2π-equivalents per branch (wide revolute ranges multiply)."""
+
+
+@dataclass(frozen=True)
+class AnalyticSolutions:
+    """Every branch of a pose.
+
+    Attributes:
+        q: (n, nq) the branches, each revolute angle wrapped into [−π, π) where that stays
+            within its limits [rad]; the free joints at their values, joints outside the
+            chain at 0.
+        within: (n,) whether each branch is inside the joint limits (modulo 2π for revolute
+            joints: see `equivalents`).
+        residual: (n,) FK error of each: ‖Δp‖ / size + angle.
+        equivalents: per branch, (m, nq) every 2π-equivalent inside the limits (m = 0 when
+            none is).
+        status: "ok" (every branch, isolated), "singular" (a family, sampled), "unreachable"
+            (no branch reaches the pose).
+        decomposition: the class used (`Decomposition`; its `str` says which).
+        solve_time: [s].
+    """
+
+    q: np.ndarray
+    within: np.ndarray
+    residual: np.ndarray
+    equivalents: tuple[np.ndarray, ...]
+    status: Status
+    decomposition: Decomposition
+    solve_time: float
+
+    def __len__(self) -> int:
+        return len(self.q)
+
+    def inside(self) -> np.ndarray:
+        """(m, nq) every solution inside the limits, 2π-equivalents included."""
+        rows = [e for e in self.equivalents if len(e)]
+        return np.vstack(rows) if rows else np.zeros((0, self.q.shape[1]))
+
+
+class _Problem:
+    """The screws of one chain and the target G = T T(q_ref)⁻¹, with the subproblems' moves."""
+
+    def __init__(self, c: Chain, G: np.ndarray, samples: int):
+        self.c, self.G, self.tol = c, G, c.tol
+        self.w, self.p = c.axes, c.points
+        self.samples = samples
+        self.singular = False
+
+    def rot(self, i: int, theta: float) -> np.ndarray:
+        return rotation(self.w[i], theta)
+
+    def move(self, i: int, theta: float, x: np.ndarray) -> np.ndarray:
+        """exp(ξ_i θ) applied to the point x."""
+        return self.rot(i, theta) @ (x - self.p[i]) + self.p[i]
+
+    def screw(self, i: int, theta: float) -> np.ndarray:
+        """(4, 4) exp(ξ_i θ)."""
+        R = self.rot(i, theta)
+        out = np.eye(4)
+        out[:3, :3], out[:3, 3] = R, self.p[i] - R @ self.p[i]
+        return out
+
+    def angles(self, found: list) -> list[float]:
+        """The exact angles of a subproblem's answer; an undetermined one sampled."""
+        out = []
+        for theta, exact in found:
+            if not exact:
+                continue
+            if theta is None:
+                self.singular = True
+                out.extend(np.linspace(-math.pi, math.pi, self.samples, endpoint=False))
+            else:
+                out.append(theta)
+        return out
+
+    def wrist(self, R123: np.ndarray, i: int = 3) -> list[tuple[float, float, float]]:
+        """(q4, q5, q6) with R4 R5 R6 = R123ᵀ G_R, the axes i, i+1, i+2 meeting."""
+        rest = R123.T @ self.G[:3, :3]
+        w4, w5, w6 = self.w[i], self.w[i + 1], self.w[i + 2]
+        out = []
+        for t4, t5, exact in two_axes(w6, rest @ w6, w4, w5, 1e-9):
+            if not exact:
+                continue
+            for a4 in self.angles([(t4, True)]):
+                for a5 in self.angles([(t5, True)]):
+                    R45 = rotation(w4, a4) @ rotation(w5, a5)
+                    v = _perpendicular(w6)
+                    for a6 in self.angles([rotate_onto(v, R45.T @ rest @ v, w6, 1e-9)]):
+                        out.append((a4, a5, a6))
+        return out
+
+
+def _perpendicular(k: np.ndarray) -> np.ndarray:
+    v = np.cross(k, [1.0, 0.0, 0.0])
+    if np.linalg.norm(v) < 0.5:
+        v = np.cross(k, [0.0, 1.0, 0.0])
+    return v / np.linalg.norm(v)
+
+
+def _spherical(P: _Problem, d: Decomposition) -> list[np.ndarray]:
+    w, p, G, tol = P.w, P.p, P.G, P.tol
+    center = d.center
+    ct = G[:3, :3] @ center + G[:3, 3]
+    branches = []
+    if d.position == "axes 1 and 2 meet":
+        r = meeting_point(P.c, 0, 1)
+        delta = float(np.linalg.norm(ct - r))
+        for q3 in P.angles(to_distance(center - p[2], r - p[2], w[2], delta, tol)):
+            c3 = P.move(2, q3, center)
+            for t1, t2, exact in two_axes(c3 - r, ct - r, w[0], w[1], tol):
+                if not exact:
+                    continue
+                for q1 in P.angles([(t1, True)]):
+                    for q2 in P.angles([(t2, True)]):
+                        R123 = P.rot(0, q1) @ P.rot(1, q2) @ P.rot(2, q3)
+                        branches += [np.array([q1, q2, q3, *t]) for t in P.wrist(R123)]
+    else:   # axes 2 and 3 parallel
+        axis = w[1]
+        for minus in P.angles(to_plane(ct - p[0], w[0], axis, float(axis @ (center - p[0])),
+                                       tol)):
+            q1 = -minus
+            c1 = P.move(0, -q1, ct)
+            for q3 in P.angles(to_distance(center - p[2], p[1] - p[2], w[2],
+                                           float(np.linalg.norm(c1 - p[1])), tol)):
+                c3 = P.move(2, q3, center)
+                for q2 in P.angles([rotate_onto(c3 - p[1], c1 - p[1], w[1], tol)]):
+                    R123 = P.rot(0, q1) @ P.rot(1, q2) @ P.rot(2, q3)
+                    branches += [np.array([q1, q2, q3, *t]) for t in P.wrist(R123)]
+    return branches
+
+
+def _parallel(P: _Problem, d: Decomposition) -> list[np.ndarray]:
+    w, p, G, tol = P.w, P.p, P.G, P.tol
+    axis = w[1]
+    wp = meeting_point(P.c, 4, 5)
+    gw = G[:3, :3] @ wp + G[:3, 3]
+    branches = []
+    for minus in P.angles(to_plane(gw - p[0], w[0], axis, float(axis @ (wp - p[0])), tol)):
+        q1 = -minus
+        R1 = P.rot(0, q1)
+        target = float(axis @ (R1.T @ G[:3, :3] @ w[5]))
+        for q5 in P.angles(to_plane(w[5], w[4], axis, target, 1e-9)):
+            R5 = P.rot(4, q5)
+            u = G[:3, :3].T @ R1 @ axis
+            for q6 in P.angles([rotate_onto(u, R5.T @ axis, w[5], 1e-9)]):
+                H = (np.linalg.inv(P.screw(0, q1)) @ G @ np.linalg.inv(P.screw(5, q6))
+                     @ np.linalg.inv(P.screw(4, q5)))
+                h4 = H[:3, :3] @ p[3] + H[:3, 3]
+                for q3 in P.angles(to_distance(p[3] - p[2], p[1] - p[2], w[2],
+                                               float(np.linalg.norm(h4 - p[1])), tol)):
+                    e3 = P.move(2, q3, p[3])
+                    for q2 in P.angles([rotate_onto(e3 - p[1], h4 - p[1], w[1], tol)]):
+                        R23 = P.rot(1, q2) @ P.rot(2, q3)
+                        v = _perpendicular(w[3])
+                        for q4 in P.angles([rotate_onto(v, R23.T @ H[:3, :3] @ v, w[3],
+                                                        1e-9)]):
+                            branches.append(np.array([q1, q2, q3, q4, q5, q6]))
+    return branches
+
+
+def _wrapped(robot: Robot, q: np.ndarray, solved: tuple[int, ...]) -> np.ndarray:
+    """The solved revolute angles into [−π, π) where that stays within the limits.
+
+    The free joints keep their values exactly.
+    """
+    out = q.copy()
+    for k in solved:
+        kind = robot.joint_types[k]
+        if kind == "prismatic":
+            continue
+        a = (q[k] + math.pi) % (2 * math.pi) - math.pi
+        if kind == "continuous" or robot.lower[k] <= a <= robot.upper[k]:
+            out[k] = a
+    return out
+
+
+def _equivalents(robot: Robot, q: np.ndarray) -> np.ndarray:
+    """(m, nq) every 2π-equivalent of q inside the limits (continuous joints: q's value)."""
+    options = []
+    for k, kind in enumerate(robot.joint_types):
+        lo, hi = robot.lower[k], robot.upper[k]
+        if kind != "revolute" or not (math.isfinite(lo) and math.isfinite(hi)):
+            ok = kind == "continuous" or lo <= q[k] <= hi
+            options.append([q[k]] if ok else [])
+            continue
+        first = math.ceil((lo - q[k]) / (2 * math.pi) - 1e-12)
+        last = math.floor((hi - q[k]) / (2 * math.pi) + 1e-12)
+        options.append([min(max(q[k] + 2 * math.pi * n, lo), hi)
+                        for n in range(first, last + 1)])
+    count = math.prod(len(o) for o in options)
+    if count == 0:
+        return np.zeros((0, robot.nq))
+    rows = itertools.islice(itertools.product(*options), MAX_EQUIVALENTS)
+    return np.array(list(rows))
+
+
+def _error(robot: Robot, c: Chain, q: np.ndarray, T: np.ndarray) -> np.ndarray:
+    """(6,) [p_T − p(q); the rotation vector of R_T R(q)ᵀ] (world axes)."""
+    F = robot.fk(q, c.frame)
+    R = T[:3, :3] @ F[:3, :3].T
+    v = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]]) / 2
+    sine = float(np.linalg.norm(v))
+    angle = math.atan2(sine, (np.trace(R) - 1) / 2)
+    axis = v / sine if sine > 1e-300 else v
+    if angle > 3.0:   # (near π the axis from the symmetric part)
+        w, vecs = np.linalg.eigh((R + R.T) / 2)
+        axis = vecs[:, -1] * (1.0 if axis @ vecs[:, -1] >= 0 else -1.0)
+    return np.r_[T[:3, 3] - F[:3, 3], angle * axis if sine > 1e-300 or angle > 3.0 else v]
+
+
+def _residual(robot: Robot, c: Chain, q: np.ndarray, T: np.ndarray) -> float:
+    e = _error(robot, c, q, T)
+    return float(np.linalg.norm(e[:3]) / c.size + np.linalg.norm(e[3:]))
+
+
+def _polished(robot: Robot, c: Chain, q: np.ndarray, T: np.ndarray) -> np.ndarray:
+    """A branch after Gauss–Newton steps on the solved joints.
+
+    A branch built from an ill-conditioned subproblem near a singularity is within ~1e-6 of
+    the pose; a few steps bring it to 1e-15.
+    """
+    cols = list(c.coordinates)
+    for _ in range(POLISH_STEPS):
+        if _residual(robot, c, q, T) <= RESIDUAL * 1e-3:
+            break
+        J = robot.jacobian(q, c.frame)[:, cols]
+        q = q.copy()
+        q[cols] += np.linalg.lstsq(J, _error(robot, c, q, T), rcond=1e-10)[0]
+    return q
+
+
+def _pose(T: ArrayLike) -> np.ndarray:
+    where = "ik.all_solutions"
+    try:
+        T = np.array(T, dtype=float)
+    except (TypeError, ValueError):
+        raise InputError(f"The pose 'T' of {where} must be a (4, 4) homogeneous transform. "
+                         f"Got {type(T).__name__}.") from None
+    if T.shape != (4, 4) or not np.isfinite(T).all():
+        raise InputError(f"The pose 'T' of {where} must be a finite (4, 4) homogeneous "
+                         f"transform. Got shape {T.shape}.")
+    R = T[:3, :3]
+    if np.abs(R.T @ R - np.eye(3)).max() > 1e-6 or np.linalg.det(R) < 0 or \
+            np.abs(T[3] - [0, 0, 0, 1]).max() > 1e-12:
+        raise InputError(f"The pose 'T' of {where} must be a rigid transform: a rotation "
+                         "(orthonormal, det +1, within 1e-6) and a last row [0, 0, 0, 1].")
+    return T
+
+
+def all_solutions(robot: Robot, T: ArrayLike, frame: str | None = None,
+                  free: dict[str, float] | None = None,
+                  samples: int = 8) -> AnalyticSolutions:
+    """Every IK solution of a pose of a frame, in closed form (see the module docstring).
+
+    Args:
+        robot: the robot.
+        T: (4, 4) the pose of `frame` in the world.
+        frame: the frame (None: the ee frame).
+        free: {joint name: value [rad]} of joints held at a value, so that six are solved
+            (a 7-joint arm's redundant joint).
+        samples: how many values of an undetermined angle a singular pose's family has.
+
+    Returns:
+        `AnalyticSolutions`: the branches (n, nq), their limit flags, residuals,
+        2π-equivalents and a status; never a branch off the pose.
+
+    Raises:
+        InputError: the chain does not decompose (the message says why: `decompose`), a bad
+            pose, a bad free joint or sample count.
+        FrameNotFound: no such frame.
+    """
+    start = time.perf_counter()
+    T = _pose(T)
+    samples = as_int("samples", samples, "ik.all_solutions", 1)
+    c = chain(robot, frame, free)
+    d = decompose(c)
+    if d.kind is None:
+        raise InputError(f"ik.all_solutions: the chain of {c.frame!r} of {robot.name!r} is "
+                         f"{d}.")
+    P = _Problem(c, T @ np.linalg.inv(c.home), samples)
+    found = _spherical(P, d) if d.kind == "spherical wrist" else _parallel(P, d)
+    rows, residuals = [], []
+    for angles in found:
+        q = c.q_ref.copy()
+        q[list(c.coordinates)] = angles
+        r = _residual(robot, c, q, T)
+        if RESIDUAL < r <= POLISH_FROM:
+            q = _polished(robot, c, q, T)
+        q = _wrapped(robot, q, c.coordinates)
+        r = _residual(robot, c, q, T)
+        if r > RESIDUAL or any(np.abs(_angle_gap(q, o)).max() < 1e-9 for o in rows):
+            continue
+        rows.append(q)
+        residuals.append(r)
+    q = np.array(rows).reshape(-1, robot.nq)
+    equivalents = tuple(_equivalents(robot, x) for x in q)
+    within = np.array([((x >= robot.lower) & (x <= robot.upper)).all() for x in q], bool)
+    status = (Status.UNREACHABLE if not len(q) else
+              Status.SINGULAR if P.singular else Status.OK)
+    return AnalyticSolutions(q=q, within=within, residual=np.array(residuals),
+                             equivalents=equivalents, status=status, decomposition=d,
+                             solve_time=time.perf_counter() - start)
+
+
+def _angle_gap(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    d = a - b
+    return (d + math.pi) % (2 * math.pi) - math.pi
