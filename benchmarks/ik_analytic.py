@@ -5,7 +5,7 @@ by its own forward kinematics (optarm's ee_link; eaik's end frame) and returns e
 the joint-angle sets are compared modulo 2π (eaik's least-squares branches, `is_LS`, are left
 out: they do not reach the pose). Reported: poses whose sets agree, branches per pose, the
 true q among them, the worst FK residual of optarm's branches, and the time per pose (eaik's
-C++ from Python; optarm's NumPy subproblems from Python: no generated C yet).
+C++ from Python; optarm's generated C from Python, and its NumPy reference).
 
 eaik runs in its own environment (``--eaik-python``, default ``/work/venvs/eaik/bin/python``;
 ``pip install eaik numpy`` there); without it only optarm's rows are printed.
@@ -28,6 +28,9 @@ from _common import machine, markdown_table
 
 import optarm
 from optarm import ik
+from optarm.ik.analytic.api import decomposed
+from optarm.ik.analytic.export import compiled_solver
+from optarm.ik.analytic.solutions import reference_solutions
 
 _EAIK = textwrap.dedent("""
     import json, sys, time
@@ -68,19 +71,30 @@ def main() -> None:
     rng = np.random.default_rng(args.seed)
     qs = rng.uniform(-math.pi, math.pi, (args.poses, robot.nq))
     poses = robot.batch("fk", qs)
-    ours = [ik.all_solutions(robot, T) for T in poses]
-    best = math.inf
-    for _ in range(3):
-        start = time.perf_counter()
-        for T in poses:
-            ik.all_solutions(robot, T)
-        best = min(best, (time.perf_counter() - start) / len(poses))
-    counts = np.array([len(s) for s in ours])
-    true_found = sum(any(np.abs((q - x + math.pi) % (2 * math.pi) - math.pi).max() < 1e-6
-                         for x in s.q) for q, s in zip(qs, ours, strict=True))
-    worst = max(float(s.residual.max()) for s in ours if len(s))
-    rows = [["optarm `ik.all_solutions` (NumPy)", f"{best * 1e6:.0f}", f"{counts.mean():.2f}",
-             f"{true_found}/{len(qs)}", f"{worst:.1e}", "–"]]
+    c, d = decomposed(robot, robot.ee_frame)
+    solvers = {"optarm `ik.all_solutions` (generated C, from Python)":
+               lambda T: ik.all_solutions(robot, T),
+               "optarm's NumPy reference (no compiler)":
+               lambda T: reference_solutions(robot, T, c, d, 8, 0.0)}
+    assert compiled_solver(robot, robot.ee_frame) is not None, "no C compiler"
+    rows, results = [], {}
+    for label, solve in solvers.items():
+        found = results[label] = [solve(T) for T in poses]
+        best = math.inf
+        for _ in range(3):
+            start = time.perf_counter()
+            for T in poses:
+                solve(T)
+            best = min(best, (time.perf_counter() - start) / len(poses))
+        counts = np.array([len(s) for s in found])
+        true_found = sum(any(np.abs((q - x + math.pi) % (2 * math.pi) - math.pi).max() < 1e-6
+                             for x in s.q) for q, s in zip(qs, found, strict=True))
+        worst = max(float(s.residual.max()) for s in found if len(s))
+        same = sum(_same_set(a.q, b.q) for a, b in zip(found, next(iter(results.values())),
+                                                       strict=True))
+        rows.append([label, f"{best * 1e6:.1f}", f"{counts.mean():.2f}",
+                     f"{true_found}/{len(qs)}", f"{worst:.1e}", f"{same}/{len(qs)}"])
+    ours = next(iter(results.values()))
     try:
         proc = subprocess.run([args.eaik_python, "-c", _EAIK, str(robot.urdf_path)],
                               input=json.dumps(qs.tolist()), capture_output=True, text=True,

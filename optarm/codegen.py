@@ -229,7 +229,8 @@ class CompiledLibrary:
     Methods mirror `Robot`'s numeric ones (``lib.fk(q)``, ``lib.rnea(q, qd, qdd)``, ...) for
     the functions it was built with; `call(name, *args)` calls any of them, batched ones too.
     The whole IK solvers it was built with are ``lib.ik_pose(T, q_init, **options)`` (likewise
-    `ik_position`, `ik_position_roll`), taking the options of ``ik.solve(method="qp")``.
+    `ik_position`, `ik_position_roll`), taking the options of ``ik.solve(method="qp")``, and
+    ``lib.ik_all(T)``: every branch in closed form (`optarm.ik.analytic`).
 
     Attributes:
         path: the shared library.
@@ -301,6 +302,10 @@ class CompiledLibrary:
     def ik_pose(self, T_world_ee, q_init, **options):
         """`ik.solve(robot, ik.Pose(T_world_ee), q_init, method="qp", **options)` in C."""
         return self._solver("ik_pose")(T_world_ee, q_init, **options)
+
+    def ik_all(self, T_world_ee, samples: int = 8):
+        """`ik.all_solutions(robot, T_world_ee)` by the library's ``<prefix>_ik_all``."""
+        return self._solver("ik_all")(T_world_ee, samples)
 
     def ik_position(self, p, q_init, **options):
         """`ik.solve(robot, ik.Position(p), q_init, method="qp", **options)` in C."""

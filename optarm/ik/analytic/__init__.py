@@ -2,7 +2,9 @@
 
 `decomposition(robot)` says which class a frame's chain falls in (or why none), from the
 joint screws of the symbolic model (`decompose`); `all_solutions(robot, T)` returns every
-branch of a pose by the Paden–Kahan subproblems (`subproblems`, `solutions`).
+branch of a pose by the Paden–Kahan subproblems, in generated C (`export`: also
+``codegen.generate(robot, ("ik_all",), ...)``) or, without a compiler, in NumPy
+(`subproblems`, `solutions`).
 """
 
 from __future__ import annotations
@@ -10,8 +12,9 @@ from __future__ import annotations
 import dataclasses
 from typing import TYPE_CHECKING
 
+from optarm.ik.analytic.api import all_solutions
 from optarm.ik.analytic.decompose import Decomposition, chain, decompose
-from optarm.ik.analytic.solutions import RESIDUAL, AnalyticSolutions, all_solutions
+from optarm.ik.analytic.solutions import RESIDUAL, AnalyticSolutions
 
 if TYPE_CHECKING:
     from optarm.robot import Robot

@@ -1,4 +1,4 @@
-"""`all_solutions`: every IK branch of a pose, in closed form, for a chain that decomposes.
+"""Every IK branch of a pose by NumPy subproblems (the reference of the generated C).
 
 The chain's screws at q_ref (`decompose.chain`) give T(q) T(q_ref)⁻¹ = exp(ξ_1 q_1) ⋯
 exp(ξ_6 q_6) =: G, solved by the subproblems (`subproblems`):
@@ -19,24 +19,18 @@ forward kinematics; only those within `RESIDUAL` of the pose are returned.
 
 from __future__ import annotations
 
+import functools
 import itertools
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import ArrayLike
 
-from optarm._validate import as_int
 from optarm.errors import InputError
-from optarm.ik.analytic.decompose import (
-    Chain,
-    Decomposition,
-    chain,
-    decompose,
-    meeting_point,
-)
+from optarm.ik.analytic.decompose import Chain, Decomposition, meeting_point
 from optarm.ik.analytic.subproblems import (
     rotate_onto,
     rotation,
@@ -49,7 +43,8 @@ from optarm.status import Status
 if TYPE_CHECKING:
     from optarm.robot import Robot
 
-__all__ = ["all_solutions", "AnalyticSolutions", "RESIDUAL", "MAX_EQUIVALENTS"]
+__all__ = ["reference_solutions", "AnalyticSolutions", "RESIDUAL", "MAX_EQUIVALENTS",
+           "finish", "pose_of", "POLISH_FROM", "POLISH_STEPS", "MAX_SAMPLES"]
 
 RESIDUAL = 1e-8
 """A branch is returned when its FK is within this of the pose: position error over the
@@ -60,6 +55,9 @@ POLISH_FROM = 1e-3
 
 POLISH_STEPS = 6
 """Gauss–Newton steps of the polish at most."""
+
+MAX_SAMPLES = 64
+"""The most samples of an undetermined angle the compiled solver takes (more: NumPy's)."""
 
 MAX_EQUIVALENTS = 4096
 """At most this many 2π-equivalents per branch (wide revolute ranges multiply)."""
@@ -76,24 +74,28 @@ class AnalyticSolutions:
         within: (n,) whether each branch is inside the joint limits (modulo 2π for revolute
             joints: see `equivalents`).
         residual: (n,) FK error of each: ‖Δp‖ / size + angle.
-        equivalents: per branch, (m, nq) every 2π-equivalent inside the limits (m = 0 when
-            none is).
         status: "ok" (every branch, isolated), "singular" (a family, sampled), "unreachable"
             (no branch reaches the pose).
         decomposition: the class used (`Decomposition`; its `str` says which).
-        solve_time: [s].
+        solve_time: [s] (the 2π-equivalents, computed when first read, not included).
+        robot: the robot (its limits give the equivalents).
     """
 
     q: np.ndarray
     within: np.ndarray
     residual: np.ndarray
-    equivalents: tuple[np.ndarray, ...]
     status: Status
     decomposition: Decomposition
     solve_time: float
+    robot: Robot = field(repr=False)
 
     def __len__(self) -> int:
         return len(self.q)
+
+    @functools.cached_property
+    def equivalents(self) -> tuple[np.ndarray, ...]:
+        """Per branch, (m, nq) every 2π-equivalent inside the limits (m = 0 when none is)."""
+        return tuple(_equivalents(self.robot, x) for x in self.q)
 
     def inside(self) -> np.ndarray:
         """(m, nq) every solution inside the limits, 2π-equivalents included."""
@@ -293,8 +295,12 @@ def _polished(robot: Robot, c: Chain, q: np.ndarray, T: np.ndarray) -> np.ndarra
     return q
 
 
-def _pose(T: ArrayLike) -> np.ndarray:
-    where = "ik.all_solutions"
+def pose_of(T: ArrayLike, where: str) -> np.ndarray:
+    """T as a (4, 4) array, checked: finite, a rotation, a last row [0, 0, 0, 1].
+
+    Raises:
+        InputError: anything else (named, with what was expected).
+    """
     try:
         T = np.array(T, dtype=float)
     except (TypeError, ValueError):
@@ -311,36 +317,13 @@ def _pose(T: ArrayLike) -> np.ndarray:
     return T
 
 
-def all_solutions(robot: Robot, T: ArrayLike, frame: str | None = None,
-                  free: dict[str, float] | None = None,
-                  samples: int = 8) -> AnalyticSolutions:
-    """Every IK solution of a pose of a frame, in closed form (see the module docstring).
+def reference_solutions(robot: Robot, T: np.ndarray, c: Chain, d: Decomposition,
+                        samples: int, start: float) -> AnalyticSolutions:
+    """Every branch by the NumPy subproblems.
 
-    Args:
-        robot: the robot.
-        T: (4, 4) the pose of `frame` in the world.
-        frame: the frame (None: the ee frame).
-        free: {joint name: value [rad]} of joints held at a value, so that six are solved
-            (a 7-joint arm's redundant joint).
-        samples: how many values of an undetermined angle a singular pose's family has.
-
-    Returns:
-        `AnalyticSolutions`: the branches (n, nq), their limit flags, residuals,
-        2π-equivalents and a status; never a branch off the pose.
-
-    Raises:
-        InputError: the chain does not decompose (the message says why: `decompose`), a bad
-            pose, a bad free joint or sample count.
-        FrameNotFound: no such frame.
+    What `all_solutions` runs without a compiler, or with a free joint: the pose T checked,
+    the chain c of class d (decomposable).
     """
-    start = time.perf_counter()
-    T = _pose(T)
-    samples = as_int("samples", samples, "ik.all_solutions", 1)
-    c = chain(robot, frame, free)
-    d = decompose(c)
-    if d.kind is None:
-        raise InputError(f"ik.all_solutions: the chain of {c.frame!r} of {robot.name!r} is "
-                         f"{d}.")
     P = _Problem(c, T @ np.linalg.inv(c.home), samples)
     found = _spherical(P, d) if d.kind == "spherical wrist" else _parallel(P, d)
     rows, residuals = [], []
@@ -357,13 +340,20 @@ def all_solutions(robot: Robot, T: ArrayLike, frame: str | None = None,
         rows.append(q)
         residuals.append(r)
     q = np.array(rows).reshape(-1, robot.nq)
-    equivalents = tuple(_equivalents(robot, x) for x in q)
-    within = np.array([((x >= robot.lower) & (x <= robot.upper)).all() for x in q], bool)
     status = (Status.UNREACHABLE if not len(q) else
               Status.SINGULAR if P.singular else Status.OK)
-    return AnalyticSolutions(q=q, within=within, residual=np.array(residuals),
-                             equivalents=equivalents, status=status, decomposition=d,
-                             solve_time=time.perf_counter() - start)
+    return finish(robot, q, np.array(residuals), status, d, start)
+
+
+def finish(robot: Robot, q: np.ndarray, residual: np.ndarray, status: Status,
+           d: Decomposition, start: float) -> AnalyticSolutions:
+    """The `AnalyticSolutions` of branches q (n, nq): limit flags and 2π-equivalents added."""
+    q = q.reshape(-1, robot.nq)
+    within = ((q >= robot.lower) & (q <= robot.upper)).all(axis=1)
+    return AnalyticSolutions(q=q, within=within, residual=np.asarray(residual, float),
+                             status=Status.UNREACHABLE if not len(q) else status,
+                             decomposition=d, solve_time=time.perf_counter() - start,
+                             robot=robot)
 
 
 def _angle_gap(a: np.ndarray, b: np.ndarray) -> np.ndarray:
