@@ -10,7 +10,7 @@ import warnings
 import numpy as np
 import pinocchio as pin
 import pytest
-from conftest import cached_robot, pin_frame_id
+from conftest import cached_robot, pin_frame_id, writable_symbols
 
 import optarm
 from optarm import InputError, ik
@@ -204,3 +204,136 @@ def test_bad_inputs_are_named(T, free, match):
 def test_a_chain_that_does_not_decompose_is_refused_with_the_reason():
     with pytest.raises(InputError, match="neither intersect nor are parallel"):
         ik.all_solutions(_robot("offset_wrist"), np.eye(4))
+
+
+@pytest.mark.parametrize("method", ["qp", "nlp"])
+def test_analytic_seeds_start_from_the_nearest_branch_inside_the_limits(method):
+    robot = _robot("ur5")
+    T = robot.fk(np.array([0.4, -1.0, 1.2, -0.8, 1.1, 0.2]))
+    q_init = robot.mid_limits + 0.1
+    res = ik.solve(robot, ik.Pose(T), q_init, method=method, seeds="analytic")
+    assert res.converged and res.restarts == 0
+    sols = ik.all_solutions(robot, T)
+    nearest = min(sols.inside(), key=lambda q: np.linalg.norm(q - q_init))
+    np.testing.assert_allclose(res.q, nearest, atol=1e-6)
+    assert np.abs(robot.fk(res.q) - T).max() < 1e-6
+
+
+def test_analytic_seeds_go_past_a_branch_a_constraint_excludes():
+    robot = _robot("ur5")
+    T = robot.fk(np.array([0.4, -1.0, 1.2, -0.8, 1.1, 0.2]))
+    q_init = robot.mid_limits
+    sols = ik.all_solutions(robot, T)
+    order = sorted(sols.inside(), key=lambda q: np.linalg.norm(q - q_init))
+    elbow = [robot.fk(q, "forearm_link")[2, 3] for q in order]
+    # the forearm's origin kept 5 cm above where the nearest branch puts it
+    band = ik.Position([0, 0, elbow[0] + 0.05 + 1.0], "forearm_link",
+                       tolerance=[np.inf, np.inf, 1.0])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ik.IKWarning)
+        res = ik.solve(robot, ik.Pose(T), q_init, method="qp", constraints=[band],
+                       seeds="analytic", restarts=0)
+    assert res.converged, res.status
+    assert not np.allclose(res.q, order[0], atol=1e-3)
+    assert robot.fk(res.q, "forearm_link")[2, 3] >= elbow[0] + 0.05 - 1e-6
+    assert np.abs(robot.fk(res.q) - T).max() < 1e-6
+
+
+def test_analytic_seeds_without_a_pose_goal_are_the_random_restarts():
+    robot = _robot("ur5")
+    p = robot.fk(np.array([0.4, -1.0, 1.2, -0.8, 1.1, 0.2]))[:3, 3]
+    a = ik.solve(robot, ik.Position(p), robot.mid_limits, method="qp", seeds="analytic")
+    b = ik.solve(robot, ik.Position(p), robot.mid_limits, method="qp")
+    assert a.converged and np.array_equal(a.q, b.q) and a.restarts == b.restarts
+
+
+def test_the_seeds_option_is_checked():
+    robot = _robot("ur5")
+    with pytest.raises(InputError, match="'seeds' option .* must be one of"):
+        ik.solve(robot, ik.Position([0.3, 0.1, 0.4]), robot.mid_limits, method="qp",
+                 seeds="nearest")
+    with pytest.raises(InputError, match="does not take seeds='analytic' yet"):
+        ik.solve_batch(robot, [[ik.Position([0.3, 0.1, 0.4])]] * 2, robot.mid_limits,
+                       method="qp", seeds="analytic")
+    solver = ik.Solver(robot, [ik.Position([0.3, 0.1, 0.4])], seeds="analytic")
+    with pytest.raises(InputError, match="does not take seeds='analytic' yet"):
+        solver.solve_batch(np.zeros((2, 6)))
+
+
+@pytest.mark.parametrize("name", ["ur5", "z1", "kinova", "puma", "abb"])
+def test_the_generated_c_gives_the_branches_of_the_numpy_reference(name):
+    from optarm.ik.analytic.api import decomposed
+    from optarm.ik.analytic.export import compiled_solver
+    from optarm.ik.analytic.solutions import reference_solutions
+
+    robot = _robot(name)
+    assert compiled_solver(robot, robot.ee_frame) is not None, "no C compiler"
+    c, d = decomposed(robot, robot.ee_frame)
+    rng = np.random.default_rng(9)
+    singular = np.array([0.3, -1.2, 1.1, -0.4, 0.0, 0.7]) if name == "ur5" else None
+    for k in range(30):
+        q = singular if k == 0 and singular is not None else _random_q(robot, rng)
+        T = robot.fk(q)
+        ours = ik.all_solutions(robot, T)   # (the C)
+        ref = reference_solutions(robot, T, c, d, 8, 0.0)
+        assert ours.status == ref.status and len(ours) == len(ref), (ours.status, ref.status)
+        for x in ref.q:
+            assert any(_same(x, y, 1e-9) for y in ours.q)
+        assert np.all(ours.residual <= 1e-8)
+
+
+def test_ik_all_is_exported_as_c_that_builds_standalone_and_returns_a_status(tmp_path):
+    import subprocess
+
+    from optarm import codegen
+    from optarm.compile import compiler
+
+    robot = _robot("ur5")
+    code = codegen.generate(robot, ("ik_all", "fk"), tmp_path, prefix="ur5")
+    assert "ur5_ik_all" in code.symbols
+    for level in ("-O0", "-O1", "-O2", "-O3"):
+        subprocess.run([compiler(), "-std=c99", level, "-Wall", "-Wextra", "-Werror", "-c",
+                        str(code.source), "-o", str(tmp_path / "ur5.o")], check=True)
+    assert not writable_symbols(tmp_path / "ur5.o")   # no global state
+    T = robot.fk(np.array([0.4, -1.0, 1.2, -0.8, 1.1, 0.2]))
+    main = tmp_path / "main.c"
+    main.write_text(
+        '#include <stdio.h>\n#include <math.h>\n#include "ur5.h"\n'
+        "int main(void) {\n"
+        f"  double T[16] = {{{', '.join(repr(float(v)) for v in T.ravel(order='F'))}}};\n"
+        "  double q[8 * 6], r[8], bad[16] = {0};\n  int n = -1, m = -1, k, j;\n"
+        "  int status = ur5_ik_all(T, 8, 8, q, r, &n);\n"
+        "  printf(\"%d %d\\n\", status, n);\n"
+        "  for (k = 0; k < n; ++k) { for (j = 0; j < 6; ++j) printf(\"%.17g \", q[6 * k + j]);"
+        " printf(\"\\n\"); }\n"
+        "  bad[0] = NAN;\n  status = ur5_ik_all(bad, 8, 8, q, r, &m);\n"
+        "  printf(\"%d %d\\n\", status, m);\n"
+        "  printf(\"%d\\n\", ur5_ik_all(T, 8, 3, q, r, &m));\n"
+        "  return 0;\n}\n")
+    subprocess.run([compiler(), "-std=c99", "-O2", "-Wall", "-Wextra", "-Werror",
+                    str(main), str(code.source), "-I", str(tmp_path), "-lm", "-o",
+                    str(tmp_path / "main")], check=True)
+    out = subprocess.run([str(tmp_path / "main")], capture_output=True, text=True,
+                         check=True).stdout.splitlines()
+    status, n = map(int, out[0].split())
+    assert (status, n) == (0, 8)
+    branches = np.array([[float(v) for v in line.split()] for line in out[1:1 + n]])
+    for q in ik.all_solutions(robot, T).q:
+        assert any(_same(q, b, 1e-12) for b in branches)
+    assert out[1 + n] == "3 0"   # bad input: a status, no branch
+    assert out[2 + n] == "4"     # more branches than the room given
+    lib = codegen.compile(robot, ("ik_all",), tmp_path / "lib", prefix="ur5all")
+    sols = lib.ik_all(T)
+    assert sols.status == "ok" and len(sols) == 8
+
+
+def test_optarm_codegen_exports_ik_all_or_says_in_one_line_why_not(tmp_path, capsys):
+    from optarm.cli import main
+
+    assert main(["codegen", "ur5", "--functions", "ik_all", "--out", str(tmp_path / "a")]) == 0
+    assert "ur5_ik_all" in capsys.readouterr().out
+    assert main(["codegen", "ur4", "--functions", "ik_all", "--out", str(tmp_path / "b")]) != 0
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "4 joints move 'ee_link'" in err
+    info = main(["info", "ur5"])
+    assert info == 0 and "analytic: three parallel axes" in capsys.readouterr().out

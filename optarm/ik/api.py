@@ -159,6 +159,10 @@ def solve_batch(robot: Robot, tasks: Sequence[Task | Sequence[Task] | Problem],
         raise InputError(f"The problems of {where} must share one structure (the same task "
                          f"kinds, frames and rows); got {len(digests)} structures.")
     start = time.perf_counter()
+    if isinstance(seeds, str) and seeds == "analytic":   # (ik.solve's option, not the seeds)
+        raise InputError(f"{where} does not take seeds='analytic' yet (each solve would leave "
+                         "the compiled batch for Python): solve one by one with ik.solve or "
+                         "Solver.solve; its 'seeds' are the restart seeds, (N,) integers.")
     q_init = guesses(q_init, robot.nq, len(problems), where)
     seeds, workers = seeds_of(seeds, len(problems), where), workers_of(workers, where)
     chosen = get_method(method)

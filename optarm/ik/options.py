@@ -111,6 +111,17 @@ def _collision(robot: Robot, name: str, value: Any, where: str) -> dict[str, Any
     return {name: value}
 
 
+SEEDS = ("random", "analytic")
+"""The values of the `seeds` option (`optarm.ik.seeding`)."""
+
+
+def _seeds(robot: Robot, name: str, value: Any, where: str) -> dict[str, Any]:
+    if not isinstance(value, str) or value not in SEEDS:
+        raise InputError(f"The 'seeds' option of {where} must be one of {list(SEEDS)}. "
+                         f"Got {value!r}.")
+    return {name: value}
+
+
 def posture_task(value: Any, where: str) -> Posture:
     """The `posture` keyword of `ik.solve`: an `ik.Posture`, appended to the tasks."""
     if not isinstance(value, Posture):
@@ -249,6 +260,11 @@ class ConstrainedOptions(IKOptions):
     time_budget: float = option(math.inf, check=BUDGET, c="time_budget",
                                 doc="stop restarting after this many seconds (inf: no limit)")
     seed: int = option(0, check=SEED, c="seed", doc="seed of the restart guesses")
+    seeds: str = option("random", check=_seeds,
+                        doc="the guesses: 'random' (restarts from seeded random guesses) or "
+                            "'analytic' (first every closed-form branch of the first goal "
+                            "Pose, nearest q_init first, each polished once; then random: "
+                            "`optarm.ik.seeding`)")
     collision: CollisionModel | None = option(
         None, check=_collision, doc="a `CollisionModel` whose distances every converged q keeps "
                                     ">= min_distance (None: no collision avoidance)")

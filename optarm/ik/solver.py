@@ -39,6 +39,7 @@ from optarm.ik.kernels import cost_evaluator
 from optarm.ik.options import IKOptions, posture_task
 from optarm.ik.problem import Lowered, Problem, as_problem, lower, structure
 from optarm.ik.result import STATUSES, BatchResult, IKResult, IKWarning
+from optarm.ik.seeding import seeded
 from optarm.ik.solvers import Method, Prepared, get_method
 from optarm.ik.tasks import Posture, Task, is_built_in
 from optarm.robot import Robot, as_robot
@@ -67,13 +68,20 @@ def solved(ready: Prepared, parameters: np.ndarray, q_init: np.ndarray, where: s
         checked_guess(q_init, len(q_init), where)
         for task in tasks:
             task.check_target(np.array(task.target))
-    try:
-        return ready.solve(parameters, q_init)
-    except InputError:
+
+    def once(prepared: Prepared, parameters: np.ndarray, q: np.ndarray) -> IKResult:
+        try:
+            return prepared.solve(parameters, q)
+        except InputError:
+            checked_guess(q_init, len(q_init), where)
+            for task in tasks:
+                task.check_target(np.array(task.target))
+            raise
+
+    if getattr(ready.options, "seeds", "random") == "analytic":
         checked_guess(q_init, len(q_init), where)
-        for task in tasks:
-            task.check_target(np.array(task.target))
-        raise
+        return seeded(ready, parameters, q_init, tasks, once)
+    return once(ready, parameters, q_init)
 
 
 def warn_unconverged(result: IKResult, method: Method, options: IKOptions, where: str) -> None:
@@ -279,6 +287,10 @@ class Solver:
                                         where)
             count = len(parameters)
         self._check_structure()
+        if getattr(self.options, "seeds", "random") == "analytic":
+            raise InputError(f"{where} does not take seeds='analytic' yet (each solve would "
+                             "leave the compiled batch for Python): solve one by one with "
+                             "ik.solve or Solver.solve, or use seeds='random'.")
         if not self._prepared.checks_numbers:
             self._check_numbers()
         q_inits = guesses(q_inits, self.robot.nq, count, where)
