@@ -10,7 +10,9 @@ extras; a missing one raises `MissingDependency` naming what to install.
 - ``tracik``: TRAC-IK (the ``pytracik`` wheel), the field's reference;
 - ``pinocchio-dls``: the damped-least-squares loop of Pinocchio's inverse-kinematics example;
 - ``pink``: pink's QP differential IK (``pin-pink``) iterated to convergence;
-- ``rtb-lm``: roboticstoolbox-python's C++ Levenberg-Marquardt ``ik_LM``.
+- ``rtb-lm``: roboticstoolbox-python's C++ Levenberg-Marquardt ``ik_LM``;
+- ``analytic``: optarm's own closed form (`optarm.ik.analytic`), the branch nearest the seed
+  (for arms whose axes decompose).
 """
 
 from __future__ import annotations
@@ -30,6 +32,7 @@ import numpy as np
 import pinocchio as pin
 
 from optarm.errors import MissingDependency, PeerError, SolverNotFound
+from optarm.ik.analytic import all_solutions, decomposition
 
 if TYPE_CHECKING:
     from optarm.robot import Robot
@@ -265,8 +268,24 @@ def rtb_lm(robot: Robot, tolerance: float, budget: float) -> Peer:
                  "tol": 0.5 * tolerance**2, "joint_limits": True}, solve)
 
 
+def analytic(robot: Robot, tolerance: float, budget: float) -> Peer:
+    """optarm's closed form (`ik.all_solutions`): of every branch inside the limits, the one
+    nearest the seed; no branch inside, the seed and no claim."""
+    found = decomposition(robot)
+    if found.kind is None:
+        raise PeerError("analytic", robot.name, str(found))
+
+    def solve(T_target, seed):
+        inside = all_solutions(robot, T_target).inside()
+        if not len(inside):
+            return seed.copy(), False
+        return inside[np.argmin(np.linalg.norm(inside - seed, axis=1))].copy(), True
+    return Peer("analytic", "optarm", {"class": str(found), "pick": "nearest the seed"}, solve)
+
+
 PEERS: dict[str, Callable[[Robot, float, float], Peer]] = {
     "tracik": tracik, "pinocchio-dls": pinocchio_dls, "pink": pink, "rtb-lm": rtb_lm,
+    "analytic": analytic,
 }
 """Peer IK solvers by name."""
 

@@ -337,3 +337,15 @@ def test_optarm_codegen_exports_ik_all_or_says_in_one_line_why_not(tmp_path, cap
     assert len(err.splitlines()) == 1 and "4 joints move 'ee_link'" in err
     info = main(["info", "ur5"])
     assert info == 0 and "analytic: three parallel axes" in capsys.readouterr().out
+
+
+def test_a_held_solver_takes_its_new_pose_as_the_analytic_seeds():
+    robot = _robot("ur5")
+    T = robot.fk(np.array([0.4, -1.0, 1.2, -0.8, 1.1, 0.2]))
+    T2 = robot.fk(np.array([0.1, -1.3, 1.0, -0.5, 1.4, 0.6]))
+    solver = ik.Solver(robot, [ik.Pose(T)], seeds="analytic")
+    assert np.abs(robot.fk(solver.solve(robot.mid_limits).q) - T).max() < 1e-9
+    solver.tasks[0].target = T2
+    res = solver.solve(robot.mid_limits)
+    assert res.converged and res.iterations == 0   # it starts on a branch of T2
+    assert np.abs(robot.fk(res.q) - T2).max() < 1e-9

@@ -372,3 +372,18 @@ def test_studies_take_composed_problems(tmp_path):
     bad = COMPOSED.replace('type = "posture"', 'type = "spin"')
     with pytest.raises(optarm.ProblemError, match=r"\[tasks\[0\]\] type must be one of"):
         run_study(_study(tmp_path, text=bad), tmp_path / "bad", progress=False)
+
+
+def test_the_closed_form_is_a_solver_of_studies_and_solves_every_reachable_pose(tmp_path):
+    text = STUDY.format(regime="tracik", task="pose").replace(
+        'methods = ["gauss-newton", "qp", "nlp"]', 'methods = ["qp", "analytic"]')
+    text = text.replace('robots = ["ur4", "ur5"]', 'robots = ["ur5"]')
+    rows = run_study(_study(tmp_path, text=text), tmp_path / "out", progress=False)
+    summary = {s["method"]: s for s in summarize(rows)}
+    # every target is the pose of a configuration within the limits: a branch is inside
+    assert summary["analytic"]["success_rate"] == 1.0
+    assert summary["analytic"]["claimed_not_solved"] == 0
+    text = text.replace('robots = ["ur5"]', 'robots = ["ur4"]')   # refused before a sample
+    with pytest.raises(ProblemError, match="'analytic' peer cannot solve for ur4: not "
+                                           "decomposable: 4 joints move"):
+        run_study(_study(tmp_path, text=text), tmp_path / "out4", progress=False)

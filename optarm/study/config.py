@@ -14,7 +14,7 @@ from optarm.experiments import Reader, read_toml
 __all__ = ["Study", "load_study", "METHODS", "OPTARM_METHODS", "STUDY_KEYS", "METHOD_KEYS"]
 
 OPTARM_METHODS = ("gauss-newton", "nlp", "qp")
-METHODS = (*OPTARM_METHODS, "tracik", "pinocchio-dls", "pink", "rtb-lm")
+METHODS = (*OPTARM_METHODS, "tracik", "pinocchio-dls", "pink", "rtb-lm", "analytic")
 """Method names a study may list."""
 
 STUDY_KEYS = ("name", "seed", "samples", "regime", "tolerance", "time_budget", "robots",
