@@ -269,8 +269,10 @@ def rtb_lm(robot: Robot, tolerance: float, budget: float) -> Peer:
 
 
 def analytic(robot: Robot, tolerance: float, budget: float) -> Peer:
-    """optarm's closed form (`ik.all_solutions`): of every branch inside the limits, the one
-    nearest the seed; no branch inside, the seed and no claim."""
+    """The closed form of `ik.all_solutions`: the branch inside the limits nearest the seed.
+
+    No branch inside the limits: the seed, and no claim of success.
+    """
     found = decomposition(robot)
     if found.kind is None:
         raise PeerError("analytic", robot.name, str(found))
