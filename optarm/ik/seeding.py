@@ -19,7 +19,8 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from optarm.ik.analytic import all_solutions, decomposition
+from optarm.ik.analytic import all_solutions
+from optarm.ik.analytic.api import decomposed
 from optarm.ik.result import IKResult
 from optarm.ik.solvers import Prepared
 from optarm.ik.tasks import Pose, Task
@@ -38,7 +39,7 @@ def branch_guesses(ready: Prepared, tasks: Sequence[Task], q_init: np.ndarray) -
     """
     robot = ready.robot
     pose = next((t for t in tasks if isinstance(t, Pose) and t.goal), None)
-    if pose is None or decomposition(robot, pose.frame).kind is None:
+    if pose is None or decomposed(robot, robot.frame(pose.frame).name)[1].kind is None:
         return np.zeros((0, robot.nq))
     sols = all_solutions(robot, pose.target.reshape(4, 4), pose.frame)
     lower = getattr(ready.options, "lower", None)
