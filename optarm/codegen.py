@@ -2,9 +2,8 @@
 
 `generate` writes C sources that compile on their own (CasADi's standard C API, no CasADi
 needed); `compile` builds and loads a shared library whose methods match `Robot`'s. What can
-be exported is the table `EXPORTABLE` (`optarm.compile.exports`): the robot's model functions
-and the solver steps their modules register; codegen looks names up there and imports no
-solver. The JIT cache the solvers use internally is `optarm.compile`.
+be exported is the table `EXPORTABLE` (`optarm.compile.exports`): the model functions and the
+solvers their modules register; codegen looks names up there and imports no solver.
 """
 
 from __future__ import annotations
@@ -228,9 +227,8 @@ class CompiledLibrary:
 
     Methods mirror `Robot`'s numeric ones (``lib.fk(q)``, ``lib.rnea(q, qd, qdd)``, ...) for
     the functions it was built with; `call(name, *args)` calls any of them, batched ones too.
-    The whole IK solvers it was built with are ``lib.ik_pose(T, q_init, **options)`` (likewise
-    `ik_position`, `ik_position_roll`), taking the options of ``ik.solve(method="qp")``, and
-    ``lib.ik_all(T)``: every branch in closed form (`optarm.ik.analytic`).
+    The whole IK solvers it was built with are ``lib.ik_pose(T, q_init, **options)`` (also
+    `ik_position`, `ik_position_roll`; the options of ``ik.solve(method="qp")``), `ik_all`.
 
     Attributes:
         path: the shared library.
@@ -304,7 +302,7 @@ class CompiledLibrary:
         return self._solver("ik_pose")(T_world_ee, q_init, **options)
 
     def ik_all(self, T_world_ee, samples: int = 8):
-        """`ik.all_solutions(robot, T_world_ee)` by the library's ``<prefix>_ik_all``."""
+        """`ik.all_solutions(robot, T_world_ee)` by ``<prefix>_ik_all``."""
         return self._solver("ik_all")(T_world_ee, samples)
 
     def ik_position(self, p, q_init, **options):

@@ -294,7 +294,8 @@ def test_a_missing_peer_says_what_to_install(tmp_path, monkeypatch):
 def test_an_unknown_peer_lists_the_known_ones_and_a_mismatch_is_a_peer_error():
     from optarm import peers
 
-    with pytest.raises(optarm.SolverNotFound, match="Unknown peer 'kdl'. Available: 'pink'"):
+    with pytest.raises(optarm.SolverNotFound,
+                       match="Unknown peer 'kdl'. Available: 'analytic', 'pink'"):
         peers.make_peer("kdl", cached_robot("ur5"), 1e-5, 0.005)
     error = optarm.PeerError("rtb-lm", "ur5", "rtb found 5 joints instead of 6")
     assert isinstance(error, optarm.OptarmError) and not isinstance(error, ImportError)
