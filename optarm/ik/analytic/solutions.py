@@ -38,6 +38,7 @@ from optarm.ik.analytic.subproblems import (
     to_plane,
     two_axes,
 )
+from optarm.ik.tasks.numbers import ROTATION_TOLERANCE, rotation_entries
 from optarm.status import Status
 
 if TYPE_CHECKING:
@@ -306,14 +307,15 @@ def pose_of(T: ArrayLike, where: str) -> np.ndarray:
     except (TypeError, ValueError):
         raise InputError(f"The pose 'T' of {where} must be a (4, 4) homogeneous transform. "
                          f"Got {type(T).__name__}.") from None
-    if T.shape != (4, 4) or not np.isfinite(T).all():
+    rows = T.tolist() if T.shape == (4, 4) else None   # (plain Python: NumPy costs more)
+    if rows is None or not math.isfinite(sum(rows[0] + rows[1] + rows[2] + rows[3])):
         raise InputError(f"The pose 'T' of {where} must be a finite (4, 4) homogeneous "
                          f"transform. Got shape {T.shape}.")
-    R = T[:3, :3]
-    if np.abs(R.T @ R - np.eye(3)).max() > 1e-6 or np.linalg.det(R) < 0 or \
-            np.abs(T[3] - [0, 0, 0, 1]).max() > 1e-12:
+    (a, b, c, _), (d, e, f, _), (g, h, i, _), bottom = rows
+    if bottom != [0.0, 0.0, 0.0, 1.0] or not rotation_entries(a, b, c, d, e, f, g, h, i):
         raise InputError(f"The pose 'T' of {where} must be a rigid transform: a rotation "
-                         "(orthonormal, det +1, within 1e-6) and a last row [0, 0, 0, 1].")
+                         f"(orthonormal, det +1, within {ROTATION_TOLERANCE:g}) and a last row "
+                         "[0, 0, 0, 1].")
     return T
 
 
@@ -333,8 +335,8 @@ def reference_solutions(robot: Robot, T: np.ndarray, c: Chain, d: Decomposition,
         r = _residual(robot, c, q, T)
         if RESIDUAL < r <= POLISH_FROM:
             q = _polished(robot, c, q, T)
-        q = _wrapped(robot, q, c.coordinates)
-        r = _residual(robot, c, q, T)
+            r = _residual(robot, c, q, T)
+        q = _wrapped(robot, q, c.coordinates)   # (whole turns: the same pose and residual)
         if r > RESIDUAL or any(np.abs(_angle_gap(q, o)).max() < 1e-9 for o in rows):
             continue
         rows.append(q)
