@@ -1,16 +1,19 @@
 """Every IK branch in closed form: optarm's `ik.all_solutions` against eaik, side by side.
 
-For seeded random configurations q_k of the UR5 (within ±π), each solver gets the pose of q_k
-by its own forward kinematics (optarm's ee_link; eaik's end frame) and returns every branch;
+For seeded random configurations q_k of the UR5 and the UR10 (within the limits and ±π), each
+solver gets the pose of q_k by its own forward kinematics (optarm's ee frame; eaik's end frame)
+and returns every branch;
 the joint-angle sets are compared modulo 2π (eaik's least-squares branches, `is_LS`, are left
 out: they do not reach the pose). Reported: poses whose sets agree, branches per pose, the
 true q among them, the worst FK residual of optarm's branches, and the time per pose (eaik's
-C++ from Python; optarm's generated C from Python, and its NumPy reference).
+C++ from Python; optarm's generated C from Python and timed in C, and its NumPy reference on
+the first `--reference-poses`).
 
 eaik runs in its own environment (``--eaik-python``, default ``/work/venvs/eaik/bin/python``;
 ``pip install eaik numpy`` there); without it only optarm's rows are printed.
 
-Run: ``python benchmarks/ik_analytic.py`` (results in ``benchmarks/results/ik_analytic.md``).
+Run: ``python benchmarks/ik_analytic.py`` (results in ``benchmarks/results/ik_analytic.md``;
+``--robots ur5 --poses 200`` for a short run).
 """
 
 from __future__ import annotations
@@ -19,6 +22,7 @@ import argparse
 import json
 import math
 import subprocess
+import tempfile
 import textwrap
 import time
 from pathlib import Path
@@ -27,7 +31,8 @@ import numpy as np
 from _common import machine, markdown_table
 
 import optarm
-from optarm import ik
+from optarm import codegen, ik
+from optarm.compile import FLAGS, compiler
 from optarm.ik.analytic.api import decomposed
 from optarm.ik.analytic.export import compiled_solver
 from optarm.ik.analytic.solutions import reference_solutions
@@ -61,63 +66,128 @@ def _same_set(a: np.ndarray, b: np.ndarray, atol: float = 1e-6) -> bool:
     return len(a) == len(b) and covered(a, b) and covered(b, a)
 
 
+_TIMER = textwrap.dedent("""
+    #define _POSIX_C_SOURCE 199309L
+    #include <stdio.h>
+    #include <stdlib.h>
+    #include <time.h>
+    #include "bench.h"
+    int main(int argc, char **argv) {
+      int n = atoi(argv[2]), k, r, count, total = 0;
+      double *T = malloc(sizeof(double) * 16 * n), q[8 * 64 * 64 * NQ], best = 1e300;
+      FILE *f = fopen(argv[1], "rb");
+      if (!f || fread(T, sizeof(double), 16 * (size_t)n, f) != 16 * (size_t)n) return 1;
+      fclose(f);
+      for (r = 0; r < 5; ++r) {
+        struct timespec a, b;
+        double t;
+        total = 0;
+        clock_gettime(CLOCK_MONOTONIC, &a);
+        for (k = 0; k < n; ++k) {
+          bench_ik_all(T + 16 * k, 8, 8 * 64 * 64, q, NULL, &count);
+          total += count;
+        }
+        clock_gettime(CLOCK_MONOTONIC, &b);
+        t = (b.tv_sec - a.tv_sec) + 1e-9 * (b.tv_nsec - a.tv_nsec);
+        if (t < best) best = t;
+      }
+      printf("%.6f %d\\n", best / n * 1e6, total);
+      free(T);
+      return 0;
+    }
+""")
+
+
+def _c_time(robot, poses: np.ndarray) -> float:
+    """µs per pose of the generated <prefix>_ik_all timed in C (-O3, best of 5 loops)."""
+    with tempfile.TemporaryDirectory() as folder:
+        folder = Path(folder)
+        code = codegen.generate(robot, ("ik_all",), folder, prefix="bench")
+        (folder / "main.c").write_text(_TIMER.replace("NQ", str(robot.nq)))
+        np.ascontiguousarray(np.transpose(poses, (0, 2, 1))).tofile(folder / "poses.bin")
+        subprocess.run([compiler(), "-std=c99", *FLAGS[:1], str(folder / "main.c"),
+                        str(code.source), "-I", str(folder), "-lm", "-o",
+                        str(folder / "timer")], check=True)
+        out = subprocess.run([str(folder / "timer"), str(folder / "poses.bin"),
+                              str(len(poses))], capture_output=True, text=True, check=True)
+        return float(out.stdout.split()[0])
+
+
+def _true_found(qs, sets) -> int:
+    return sum(any(np.abs((q - x + math.pi) % (2 * math.pi) - math.pi).max() < 1e-6
+                   for x in found) for q, found in zip(qs, sets, strict=True))
+
+
+def _rows(robot, qs, reference_poses, eaik_python):
+    poses = robot.batch("fk", qs)
+    c, d = decomposed(robot, robot.ee_frame)
+    assert compiled_solver(robot, robot.ee_frame) is not None, "no C compiler"
+    ours = [ik.all_solutions(robot, T) for T in poses]
+    best = math.inf
+    for _ in range(3):
+        start = time.perf_counter()
+        for T in poses:
+            ik.all_solutions(robot, T)
+        best = min(best, (time.perf_counter() - start) / len(poses))
+    worst_fk = max(float(np.abs(robot.batch("fk", s.q) - T).max())
+                   for s, T in zip(ours, poses, strict=True) if len(s))
+    rows = [[robot.name, "optarm, generated C from Python", f"{best * 1e6:.1f}",
+             f"{np.mean([len(s) for s in ours]):.2f}",
+             f"{_true_found(qs, [s.q for s in ours])}/{len(qs)}", f"{worst_fk:.1e}", "–"],
+            [robot.name, "optarm, generated C timed in C", f"{_c_time(robot, poses):.2f}",
+             "", "", "", ""]]
+    m = min(reference_poses, len(poses))
+    start = time.perf_counter()
+    ref = [reference_solutions(robot, T, c, d, 8, 0.0) for T in poses[:m]]
+    per = (time.perf_counter() - start) / m
+    same = sum(_same_set(a.q, b.q, 1e-9) for a, b in zip(ours[:m], ref, strict=True))
+    rows.append([robot.name, f"optarm, NumPy reference (first {m})", f"{per * 1e6:.0f}",
+                 f"{np.mean([len(s) for s in ref]):.2f}", "", "", f"{same}/{m}"])
+    try:
+        proc = subprocess.run([eaik_python, "-c", _EAIK, str(robot.urdf_path)],
+                              input=json.dumps(qs.tolist()), capture_output=True, text=True,
+                              check=True, timeout=1200)
+        eaik = json.loads(proc.stdout)
+    except (OSError, subprocess.SubprocessError) as error:
+        reason = getattr(error, "stderr", None) or str(error)
+        rows.append([robot.name, "eaik 1.2", "–", "–", "–", "–",
+                     f"not run: {reason.strip().splitlines()[-1][:80]}"])
+        return rows, d
+    theirs = [np.array(t).reshape(-1, robot.nq) for t in eaik["solutions"]]
+    agree = sum(_same_set(s.q, t, 1e-9) for s, t in zip(ours, theirs, strict=True))
+    rows.append([robot.name, f"eaik 1.2 ({eaik['family']}), from Python",
+                 f"{eaik['per_pose_us']:.1f}", f"{np.mean([len(t) for t in theirs]):.2f}",
+                 f"{_true_found(qs, theirs)}/{len(qs)}", "–", f"{agree}/{len(qs)}"])
+    return rows, d
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--poses", type=int, default=200)
+    parser.add_argument("--robots", nargs="+", default=["ur5", "ur10"])
+    parser.add_argument("--poses", type=int, default=10000)
+    parser.add_argument("--reference-poses", type=int, default=300)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--eaik-python", default="/work/venvs/eaik/bin/python")
     args = parser.parse_args()
-    robot = optarm.load_robot("ur5")
-    rng = np.random.default_rng(args.seed)
-    qs = rng.uniform(-math.pi, math.pi, (args.poses, robot.nq))
-    poses = robot.batch("fk", qs)
-    c, d = decomposed(robot, robot.ee_frame)
-    solvers = {"optarm `ik.all_solutions` (generated C, from Python)":
-               lambda T: ik.all_solutions(robot, T),
-               "optarm's NumPy reference (no compiler)":
-               lambda T: reference_solutions(robot, T, c, d, 8, 0.0)}
-    assert compiled_solver(robot, robot.ee_frame) is not None, "no C compiler"
-    rows, results = [], {}
-    for label, solve in solvers.items():
-        found = results[label] = [solve(T) for T in poses]
-        best = math.inf
-        for _ in range(3):
-            start = time.perf_counter()
-            for T in poses:
-                solve(T)
-            best = min(best, (time.perf_counter() - start) / len(poses))
-        counts = np.array([len(s) for s in found])
-        true_found = sum(any(np.abs((q - x + math.pi) % (2 * math.pi) - math.pi).max() < 1e-6
-                             for x in s.q) for q, s in zip(qs, found, strict=True))
-        worst = max(float(s.residual.max()) for s in found if len(s))
-        same = sum(_same_set(a.q, b.q) for a, b in zip(found, next(iter(results.values())),
-                                                       strict=True))
-        rows.append([label, f"{best * 1e6:.1f}", f"{counts.mean():.2f}",
-                     f"{true_found}/{len(qs)}", f"{worst:.1e}", f"{same}/{len(qs)}"])
-    ours = next(iter(results.values()))
-    try:
-        proc = subprocess.run([args.eaik_python, "-c", _EAIK, str(robot.urdf_path)],
-                              input=json.dumps(qs.tolist()), capture_output=True, text=True,
-                              check=True, timeout=600)
-        eaik = json.loads(proc.stdout)
-    except (OSError, subprocess.SubprocessError) as error:
-        print(f"eaik not run ({error}); optarm only")
-        eaik = None
-    if eaik is not None:
-        theirs = [np.array(s).reshape(-1, robot.nq) for s in eaik["solutions"]]
-        agree = sum(_same_set(s.q, t) for s, t in zip(ours, theirs, strict=True))
-        found = sum(any(np.abs((q - x + math.pi) % (2 * math.pi) - math.pi).max() < 1e-6
-                        for x in t) for q, t in zip(qs, theirs, strict=True))
-        rows.append([f"eaik 1.2 ({eaik['family']})", f"{eaik['per_pose_us']:.1f}",
-                     f"{np.mean([len(t) for t in theirs]):.2f}", f"{found}/{len(qs)}", "–",
-                     f"{agree}/{len(qs)}"])
+    rows, classes = [], []
+    for name in args.robots:
+        robot = optarm.load_robot(name)
+        rng = np.random.default_rng(args.seed)
+        qs = rng.uniform(np.maximum(robot.lower, -math.pi), np.minimum(robot.upper, math.pi),
+                         (args.poses, robot.nq))
+        found, d = _rows(robot, qs, args.reference_poses, args.eaik_python)
+        rows += found
+        classes.append(f"{name}: {d}")
+        for row in found:
+            print(" | ".join(row), flush=True)
     text = "\n".join([
         "# Every IK branch in closed form: optarm against eaik", "", machine(), "",
-        f"Command: `python benchmarks/ik_analytic.py --poses {args.poses} --seed {args.seed}` "
-        f"(UR5, {args.poses} random configurations in ±π; optarm: "
-        f"{ik.decomposition(robot)})", "",
-        markdown_table(["solver", "µs per pose", "branches per pose", "true q found",
-                        "worst residual", "same set as optarm"], rows), ""])
+        f"Command: `python benchmarks/ik_analytic.py --robots {' '.join(args.robots)} --poses "
+        f"{args.poses} --seed {args.seed}` (random configurations within the limits and ±π; "
+        "the same sets: every branch of one found by the other within 1e-9 rad, modulo 2π)",
+        "", *(f"- {c}" for c in classes), "",
+        markdown_table(["robot", "solver", "µs per pose", "branches per pose", "true q found",
+                        "worst FK error", "same set as optarm's C"], rows), ""])
     out = Path(__file__).parent / "results" / "ik_analytic.md"
     out.write_text(text)
     print(text)

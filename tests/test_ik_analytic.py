@@ -32,20 +32,21 @@ SEVEN = [*PUMA[:3], ((0.02, 0, 0.2), (0, 0, 0), (1, 0, 0)), ((0, 0, 0.23), (0, 0
 TOOL = (0.05, 0.02, 0.12)
 
 
-def _urdf(name: str, joints, tool=TOOL) -> str:
-    links = "".join(f'<link name="l{k}"><inertial><mass value="1"/><inertia ixx="0.01" ixy="0" '
-                    f'ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial></link>'
-                    for k in range(len(joints) + 1))
-    body = "".join(
-        f'<joint name="j{k + 1}" type="revolute"><parent link="l{k}"/><child link="l{k + 1}"/>'
+def _urdf(name: str, joints, tool=TOOL, links=None) -> str:
+    links = links or [f"l{k}" for k in range(len(joints) + 1)]
+    inertial = ('<inertial><mass value="1"/><inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" '
+                'iyz="0" izz="0.01"/></inertial>')
+    body = "".join(f'<link name="{link}">{inertial}</link>' for link in links) + "".join(
+        f'<joint name="j{k + 1}" type="revolute"><parent link="{links[k]}"/>'
+        f'<child link="{links[k + 1]}"/>'
         f'<origin xyz="{" ".join(map(str, xyz))}" rpy="{" ".join(map(str, rpy))}"/>'
         f'<axis xyz="{" ".join(map(str, axis))}"/>'
         f'<limit lower="-3.1" upper="3.1" effort="10" velocity="2"/></joint>'
         for k, (xyz, rpy, axis) in enumerate(joints))
     tip = (f'<link name="tool"/><joint name="tool_joint" type="fixed"><parent '
-           f'link="l{len(joints)}"/><child link="tool"/><origin xyz="{" ".join(map(str, tool))}"'
+           f'link="{links[-1]}"/><child link="tool"/><origin xyz="{" ".join(map(str, tool))}"'
            ' rpy="0.3 -0.2 0.1"/></joint>')
-    return f'<robot name="{name}">{links}{body}{tip}</robot>'
+    return f'<robot name="{name}">{body}{tip}</robot>'
 
 
 def _synthetic(name: str) -> optarm.Robot:
@@ -349,3 +350,17 @@ def test_a_held_solver_takes_its_new_pose_as_the_analytic_seeds():
     res = solver.solve(robot.mid_limits)
     assert res.converged and res.iterations == 0   # it starts on a branch of T2
     assert np.abs(robot.fk(res.q) - T2).max() < 1e-9
+
+
+def test_links_named_like_the_joints_do_not_change_the_screws():
+    """(The SO-100 of example-robot-data names the link after joint k like joint k + 1: the
+    screws were read from the frames by name, took the link's, and the classified chain had no
+    branch at all.) Here the link after joint k is named j(k + 2)."""
+    links = ["base", *(f"j{k + 2}" for k in range(6))]
+    robot = optarm.Robot.from_urdf(_urdf("puma_names", PUMA, links=links), ee_frame="tool")
+    assert ik.decomposition(robot).kind == "spherical wrist"
+    rng = np.random.default_rng(4)
+    for _ in range(5):
+        q = _random_q(robot, rng)
+        sols = ik.all_solutions(robot, robot.fk(q))
+        assert any(_same(x, q) for x in sols.q), sols.status

@@ -160,17 +160,20 @@ def test_the_urdf_parsers_console_output_becomes_one_line(tmp_path):
     assert "the URDF parser refused it: joint [j]: limit has no effort" in lines[0]
 
 
-def test_every_description_of_example_robot_data_loads_and_agrees_with_pinocchio():
+def test_every_description_of_example_robot_data_loads_and_agrees_with_pinocchio(monkeypatch):
     """Every URDF of example-robot-data with a moving joint loads (arms, mobile manipulators,
     hands, legged robots as trees from their base; finite but inconsistent inertias warn) and
     its kinematics equal Pinocchio's at seeded states: the default end-effector frame and the
-    body of the last joint. The three files without a moving joint are refused by name."""
+    body of the last joint. The three files without a moving joint are refused by name. Every
+    one gets the closed-form class of its end-effector chain or why not, never an exception;
+    where there is one, the branches of a pose include the configuration it came from."""
+    from optarm import ik
     from optarm.robot.registry import example_robot_data_share
 
     share = example_robot_data_share()
     files = sorted((share / "example-robot-data" / "robots").rglob("*.urdf"))
     assert len(files) >= 60
-    refused, loaded = {}, 0
+    refused, loaded, decomposed = {}, 0, []
     rng = np.random.default_rng(5)
     for path in files:
         with warnings.catch_warnings():
@@ -194,6 +197,22 @@ def test_every_description_of_example_robot_data_loads_and_agrees_with_pinocchio
                 reference = data.oMf[model.getFrameId(frame)].homogeneous
                 np.testing.assert_allclose(robot.fk(q, frame=frame), reference, rtol=0,
                                            atol=1e-12, err_msg=f"{path.name} {frame}")
+        found = ik.decomposition(robot)
+        assert str(found).startswith(("analytic: ", "not decomposable: ")), path.name
+        if found.kind is not None:
+            with monkeypatch.context() as env:   # (the NumPy path: the C is tested elsewhere)
+                env.setenv("OPTARM_JIT", "0")
+                sols = ik.all_solutions(robot, robot.fk(q))
+            moving = list(ik.analytic.chain(robot).coordinates)
+            gaps = [np.abs((x[moving] - q[moving] + np.pi) % (2 * np.pi) - np.pi).max()
+                    for x in sols.q]
+            assert gaps and min(gaps) < 1e-6, (path.name, sols.status)
+            decomposed.append(path.name)
+    # the UR family (8 files), Kinova's j2s6s200 and TALOS's left arm (the SO-100 was
+    # classified, and returned no branch, while its joint screws were read from frames by
+    # name: its links share its joints' names)
+    assert len(decomposed) == 10, decomposed
+    assert not any("so100" in name for name in decomposed)
     assert set(refused) == {"quadrotor_base.urdf", "iris_simple.urdf", "ur3.urdf"}, refused
     assert "no moving joint" in refused["iris_simple.urdf"]
     assert "it defines no link" in refused["ur3.urdf"]

@@ -23,6 +23,7 @@ import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
+import casadi as ca
 import numpy as np
 
 from optarm.errors import InputError
@@ -145,12 +146,7 @@ def chain(robot: Robot, frame: str | None = None,
             reason = reason or f"joint {joint.name!r} is prismatic (revolute joints only)"
         solved.append(k)
     home = robot.fk(q_ref, target.name)
-    axes, points = [], []
-    for k in solved:
-        joint = robot.joints[k]
-        T = robot.fk(q_ref, joint.name)
-        axes.append(T[:3, :3] @ joint.axis)
-        points.append(T[:3, 3].copy())
+    axes, points = _screws(robot, tuple(solved), q_ref)
     if not reason and len(solved) != 6:
         reason = (f"{len(solved)} joints move {target.name!r}"
                   + (f" besides the free ones {sorted(free)}" if free else "")
@@ -165,6 +161,19 @@ def chain(robot: Robot, frame: str | None = None,
                  names=tuple(robot.joints[k].name for k in solved), axes=axes_arr,
                  points=points_arr, home=home, q_ref=q_ref, size=max(max(reach), 1e-3),
                  reason=reason)
+
+
+def _screws(robot: Robot, joints: tuple[int, ...], q_ref: np.ndarray) -> tuple[list, list]:
+    """The world axes and origins of tree joints at q_ref, from the symbolic model's joint
+    placements (not from frames by name: a link may share a joint's name)."""
+    model = robot.symbolic
+    outputs = [model.rotations[k] @ ca.DM(robot.joints[k].axis) for k in joints] + [
+        model.positions[k] for k in joints]
+    values = ca.Function("screws", [model.q], outputs)(q_ref) if joints else []
+    values = [values] if len(outputs) == 1 else list(values)
+    axes = [np.array(v).ravel() for v in values[:len(joints)]]
+    points = [np.array(v).ravel() for v in values[len(joints):]]
+    return axes, points
 
 
 def _parallel(c: Chain, i: int, j: int) -> bool:
