@@ -164,8 +164,11 @@ def chain(robot: Robot, frame: str | None = None,
 
 
 def _screws(robot: Robot, joints: tuple[int, ...], q_ref: np.ndarray) -> tuple[list, list]:
-    """The world axes and origins of tree joints at q_ref, from the symbolic model's joint
-    placements (not from frames by name: a link may share a joint's name)."""
+    """The world axes and origins of tree joints at q_ref.
+
+    From the symbolic model's joint placements, not from frames by name: a link may share a
+    joint's name (the SO-100's do).
+    """
     model = robot.symbolic
     outputs = [model.rotations[k] @ ca.DM(robot.joints[k].axis) for k in joints] + [
         model.positions[k] for k in joints]
