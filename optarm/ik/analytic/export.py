@@ -2,7 +2,7 @@
 
 The C (``compile/c/ik_all.c.in``) is filled with the chain's screws at q_ref, its limits and
 the class found (`decompose`), and calls the frame's forward kinematics and Jacobian generated
-by CasADi from the symbolic model (for the check of every branch and the polish):
+by CasADi from the symbolic model (for the check of every branch and the polish)::
 
     int <prefix>_ik_all(const double T[16] /* column-major */, int samples, int capacity,
                         double *q_out /* capacity x nq, row by row */,
