@@ -364,3 +364,18 @@ def test_links_named_like_the_joints_do_not_change_the_screws():
         q = _random_q(robot, rng)
         sols = ik.all_solutions(robot, robot.fk(q))
         assert any(_same(x, q) for x in sols.q), sols.status
+
+
+def test_a_failed_build_of_ik_all_warns_and_numpy_answers(monkeypatch):
+    from optarm.errors import CacheWarning, CompilerError
+    from optarm.ik.analytic import export
+
+    def broken(*args, **kwargs):
+        raise CompilerError("cc: not today")
+
+    monkeypatch.setattr(export, "cached_library", broken)
+    robot = optarm.load_robot("ur5")   # (a fresh one: nothing of it built yet)
+    T = robot.fk(np.array([0.4, -1.0, 1.2, -0.8, 1.1, 0.2]))
+    with pytest.warns(CacheWarning, match="ik_all C of 'ur5'.*not today.*NumPy"):
+        sols = ik.all_solutions(robot, T)
+    assert sols.status == "ok" and len(sols) == 8

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import ctypes
 import time
+import warnings
 from collections.abc import Callable
 from pathlib import Path
 
@@ -35,7 +36,7 @@ from optarm.compile import (
     renamed,
 )
 from optarm.compile.templates import fill, template
-from optarm.errors import CompilerError, InputError
+from optarm.errors import CacheWarning, CompilerError, InputError
 from optarm.ik.analytic.decompose import Chain, Decomposition, chain, decompose, meeting_point
 from optarm.ik.analytic.solutions import (
     POLISH_FROM,
@@ -177,7 +178,8 @@ def bind(robot: Robot, library: Path, prefix: str, member: str,
 def compiled_solver(robot: Robot, frame: str) -> Callable[..., tuple] | None:
     """The compiled ``ik_all`` of a frame's chain (no free joint), built once.
 
-    None without a compiler or when its build fails (the NumPy subproblems answer then).
+    None without a compiler or when its build fails (with a `CacheWarning`; the NumPy
+    subproblems answer then).
     """
     if not jit_enabled():
         return None
@@ -186,7 +188,11 @@ def compiled_solver(robot: Robot, frame: str) -> Callable[..., tuple] | None:
         code = _source(robot, prefix, frame)
         library = cached_library(code.functions, prefix, code.source, code.header,
                                  label=f"ik_all of {robot.name}")
-    except (CompilerError, InputError, OSError):
+    except (CompilerError, InputError, OSError) as error:
+        reason = " ".join(str(error).split())[:200]
+        warnings.warn(f"optarm: the ik_all C of {robot.name!r} ({frame!r}) did not build "
+                      f"({reason}); the NumPy subproblems answer instead.", CacheWarning,
+                      stacklevel=3)
         return None
     return _binding(robot, library, prefix)
 
