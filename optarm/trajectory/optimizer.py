@@ -61,7 +61,9 @@ class Optimizer:
 
     Args:
         robot: the robot.
-        knots: K ≥ 3 knots (K − 1 intervals of one length).
+        knots: K ≥ 3 knots (K − 1 intervals of one length), at most `MAX_KNOTS`. (Minimum
+            time with torque limits needs many iterations as K grows: UR5, 127–331 IPOPT
+            iterations at 200 knots, `max_iter` reached at 1000; smooth costs take 6–24.)
         cost: "time", "effort" (∫‖τ‖² dt), "acceleration" (∫‖q̈‖² dt), "jerk" (∫‖q⃛‖² dt), or a
             dict of weights over them.
         velocity_limit: scalar or (nq,) [rad/s]; None: the URDF's; inf allowed.
