@@ -135,12 +135,13 @@ def _binding(robot: Robot, library: Path, prefix: str) -> Callable[[np.ndarray, 
     residual = np.zeros(CAPACITY)
     count = ctypes.c_int(0)
     T_col = np.zeros(16)
+    T_rows = T_col.reshape(4, 4)   # (a view: T_rows[:] = T.T writes T column-major)
+    pointers = [T_col.ctypes.data_as(double_p), q_out.ctypes.data_as(double_p),
+                residual.ctypes.data_as(double_p), ctypes.byref(count)]   # (made once)
 
     def run(T: np.ndarray, samples: int) -> tuple[int, np.ndarray, np.ndarray]:
-        T_col[:] = T.ravel(order="F")
-        code = call(T_col.ctypes.data_as(double_p), samples, CAPACITY,
-                    q_out.ctypes.data_as(double_p), residual.ctypes.data_as(double_p),
-                    ctypes.byref(count))
+        T_rows[:] = T.T
+        code = call(pointers[0], samples, CAPACITY, pointers[1], pointers[2], pointers[3])
         n = count.value
         return code, q_out[:n].copy(), residual[:n].copy()
     run.library = lib   # (kept alive with the closure)
