@@ -201,7 +201,8 @@ def _nlp(layout: KnotLayout, stage: ca.Function, end: ca.Function,
     C, L = stage.map(n)(ca.horzcat(*Z), ca.repmat(ca.vertcat(p["weights"], p["step"],
                                                              p["obstacles"]), 1, n))
     # whole-matrix operations, not a slice of C per interval: each slice's adjoint is as big
-    # as C, which made preparing the NLP quadratic in the knots (800 knots: 17 s, not 1 s)
+    # as C, which made preparing the NLP quadratic in the knots (IPOPT's, UR5 jerk model with
+    # torques: 0.86 s at 800 knots and 5.0 s at 2000 that way, 0.20 s and 0.48 s this way)
     following = ca.horzcat(*(z[:nx] for z in Z[1:]), x_end)
     rows = ca.vertcat(following - C[:nx, :], C[nx:, :])
     g = ca.vertcat(ca.vec(rows), end(x_end, ca.vertcat(p["obstacles"], p["target"])))
