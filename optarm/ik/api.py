@@ -27,6 +27,7 @@ from optarm.ik.arguments import (
 from optarm.ik.options import posture_task, rules
 from optarm.ik.problem import Problem, as_problem, lower
 from optarm.ik.result import BatchResult, IKResult
+from optarm.ik.seeding import NOT_IN_BATCHES
 from optarm.ik.solver import Solver, prepared, solved, warn_unconverged
 from optarm.ik.solvers import METHODS, get_method
 from optarm.ik.tasks import Posture, Task
@@ -160,9 +161,8 @@ def solve_batch(robot: Robot, tasks: Sequence[Task | Sequence[Task] | Problem],
                          f"kinds, frames and rows); got {len(digests)} structures.")
     start = time.perf_counter()
     if isinstance(seeds, str) and seeds == "analytic":   # (ik.solve's option, not the seeds)
-        raise InputError(f"{where} does not take seeds='analytic' yet (each solve would leave "
-                         "the compiled batch for Python): solve one by one with ik.solve or "
-                         "Solver.solve; its 'seeds' are the restart seeds, (N,) integers.")
+        raise InputError(f"{where} {NOT_IN_BATCHES}; its 'seeds' are the restart seeds, "
+                         "(N,) integers.")
     q_init = guesses(q_init, robot.nq, len(problems), where)
     seeds, workers = seeds_of(seeds, len(problems), where), workers_of(workers, where)
     chosen = get_method(method)

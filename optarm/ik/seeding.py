@@ -25,7 +25,11 @@ from optarm.ik.result import IKResult
 from optarm.ik.solvers import Prepared
 from optarm.ik.tasks import Pose, Task
 
-__all__ = ["branch_guesses", "seeded"]
+__all__ = ["branch_guesses", "seeded", "NOT_IN_BATCHES"]
+
+NOT_IN_BATCHES = ("does not take seeds='analytic' yet (each solve would leave the compiled "
+                  "batch for Python): solve one by one with ik.solve or Solver.solve")
+"""What the batch solves say of analytic seeds (after their name)."""
 
 _SINGLE: weakref.WeakKeyDictionary[Prepared, Prepared] = weakref.WeakKeyDictionary()
 """Per prepared solve, its twin without random restarts (one attempt per branch)."""

@@ -39,7 +39,7 @@ from optarm.ik.kernels import cost_evaluator
 from optarm.ik.options import IKOptions, posture_task
 from optarm.ik.problem import Lowered, Problem, as_problem, lower, structure
 from optarm.ik.result import STATUSES, BatchResult, IKResult, IKWarning
-from optarm.ik.seeding import seeded
+from optarm.ik.seeding import NOT_IN_BATCHES, seeded
 from optarm.ik.solvers import Method, Prepared, get_method
 from optarm.ik.tasks import Posture, Task, is_built_in
 from optarm.robot import Robot, as_robot
@@ -288,9 +288,7 @@ class Solver:
             count = len(parameters)
         self._check_structure()
         if getattr(self.options, "seeds", "random") == "analytic":
-            raise InputError(f"{where} does not take seeds='analytic' yet (each solve would "
-                             "leave the compiled batch for Python): solve one by one with "
-                             "ik.solve or Solver.solve, or use seeds='random'.")
+            raise InputError(f"{where} {NOT_IN_BATCHES}, or use seeds='random'.")
         if not self._prepared.checks_numbers:
             self._check_numbers()
         q_inits = guesses(q_inits, self.robot.nq, count, where)

@@ -47,8 +47,9 @@ MAX_KNOTS = 2000
 FATROP_KNOTS = 400
 """The most knots "auto" gives fatrop; IPOPT above. CasADi's fatrop interface prepares an NLP in
 time quadratic in the knots (its block sparsity is assembled one block at a time: UR5, jerk
-model with torques, 0.4 s at 100 knots, 3.2 s at 400, 16 s at 800, about 130 s at 2000), IPOPT's
-in linear time (0.02 s at 400); fatrop re-solves about 3x faster (300 knots: 0.11 s vs 0.38 s)."""
+model with torques, 0.20 s at 100 knots, 2.8 s at 400, 12.3 s at 800), IPOPT's in linear time
+(0.15 s at 400, 0.79 s at 2000; `benchmarks/trajopt_knots.py`); fatrop re-solves about 3x
+faster (300 knots: 0.11 s vs 0.38 s)."""
 _WARM = {"ipopt": (("warm_start_init_point", "yes"), ("warm_start_bound_push", 1e-9),
                    ("warm_start_mult_bound_push", 1e-9), ("mu_init", 1e-6)),
          "fatrop": (("mu_init", 1e-6),)}

@@ -10,16 +10,14 @@ from numpy.typing import ArrayLike
 from optarm._validate import as_int
 from optarm.errors import InputError
 from optarm.ik.analytic.decompose import Chain, Decomposition, chain, decompose
-from optarm.ik.analytic.export import STATUS_CODES, compiled_solver
+from optarm.ik.analytic.export import compiled_solver, result_of
 from optarm.ik.analytic.solutions import (
     MAX_SAMPLES,
     AnalyticSolutions,
-    finish,
     pose_of,
     reference_solutions,
 )
 from optarm.robot import built_once
-from optarm.status import Status
 
 if TYPE_CHECKING:
     from optarm.robot import Robot
@@ -73,7 +71,4 @@ def all_solutions(robot: Robot, T: ArrayLike, frame: str | None = None,
     run = compiled_solver(robot, c.frame) if not free and samples <= MAX_SAMPLES else None
     if run is None:
         return reference_solutions(robot, T, c, d, samples, start)
-    code, q, residual = run(T, samples)
-    status = STATUS_CODES.get(code, Status.SOLVER_ERROR)
-    return finish(robot, q, residual, Status.SINGULAR if status == "capacity" else status, d,
-                  start)
+    return result_of(robot, d, *run(T, samples), start)

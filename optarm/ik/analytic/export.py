@@ -50,7 +50,7 @@ from optarm.ik.analytic.subproblems import TANGENT
 from optarm.robot import Robot, built_once
 from optarm.status import Status
 
-__all__ = ["STATUS_CODES", "generate", "bind", "compiled_solver", "CAPACITY"]
+__all__ = ["STATUS_CODES", "generate", "bind", "compiled_solver", "result_of", "CAPACITY"]
 
 STATUS_CODES = {0: Status.OK, 1: Status.SINGULAR, 2: Status.UNREACHABLE, 3: Status.BAD_INPUT,
                 4: "capacity"}
@@ -148,8 +148,13 @@ def _binding(robot: Robot, library: Path, prefix: str) -> Callable[[np.ndarray, 
     return run
 
 
-def _result(robot: Robot, c: Chain, d: Decomposition, code: int, q: np.ndarray,
-            residual: np.ndarray, start: float) -> AnalyticSolutions:
+def result_of(robot: Robot, d: Decomposition, code: int, q: np.ndarray,
+              residual: np.ndarray, start: float) -> AnalyticSolutions:
+    """The `AnalyticSolutions` of one call of the C: its code, branches and residuals.
+
+    Raises:
+        InputError: code 3 (the C refused the pose).
+    """
     if code == 3:
         raise InputError("ik_all: the pose must be a finite (4, 4) rigid transform.")
     status = STATUS_CODES.get(code, Status.SOLVER_ERROR)
@@ -161,7 +166,7 @@ def _result(robot: Robot, c: Chain, d: Decomposition, code: int, q: np.ndarray,
 def bind(robot: Robot, library: Path, prefix: str, member: str,
          collision: object = None) -> Callable[..., AnalyticSolutions]:
     """``ik_all(T, samples=8)`` -> `AnalyticSolutions` on a compiled library."""
-    c, d = _checked(robot, None)
+    _, d = _checked(robot, None)
     run = _binding(robot, library, prefix)
 
     def ik_all(T: ArrayLike, samples: int = 8) -> AnalyticSolutions:
@@ -171,7 +176,7 @@ def bind(robot: Robot, library: Path, prefix: str, member: str,
         if samples > 64:
             raise InputError(f"The 'samples' of CompiledLibrary.ik_all must be <= 64. Got "
                              f"{samples}.")
-        return _result(robot, c, d, *run(pose, samples), start)
+        return result_of(robot, d, *run(pose, samples), start)
     return ik_all
 
 

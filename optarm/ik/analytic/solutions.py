@@ -196,7 +196,7 @@ def _spherical(P: _Problem, d: Decomposition) -> list[np.ndarray]:
     return branches
 
 
-def _parallel(P: _Problem, d: Decomposition) -> list[np.ndarray]:
+def _three_parallel(P: _Problem, d: Decomposition) -> list[np.ndarray]:
     w, p, G, tol = P.w, P.p, P.G, P.tol
     axis = w[1]
     wp = meeting_point(P.c, 4, 5)
@@ -327,7 +327,7 @@ def reference_solutions(robot: Robot, T: np.ndarray, c: Chain, d: Decomposition,
     the chain c of class d (decomposable).
     """
     P = _Problem(c, T @ np.linalg.inv(c.home), samples)
-    found = _spherical(P, d) if d.kind == "spherical wrist" else _parallel(P, d)
+    found = _spherical(P, d) if d.kind == "spherical wrist" else _three_parallel(P, d)
     rows, residuals = [], []
     for angles in found:
         q = c.q_ref.copy()
