@@ -1,8 +1,10 @@
 """Every IK branch in closed form: optarm's `ik.all_solutions` against eaik, side by side.
 
-For seeded random configurations q_k of the UR5 and the UR10 (within the limits and ±π), each
-solver gets the pose of q_k by its own forward kinematics (optarm's ee frame; eaik's end frame)
-and returns every branch;
+For seeded random configurations q_k (within the limits and ±π; a 7-joint arm's held joint at
+0.3 rad) of the UR5 and the UR10 (example-robot-data), a Puma 560, a KUKA iiwa 14 (joint 1
+held), the Panda (joint 7 held) and an xArm 6 (robotics-toolbox-python's rtbdata
+descriptions), each solver gets the pose of q_k by its own forward kinematics (optarm's ee
+frame; eaik's end frame) and returns every branch;
 the joint-angle sets are compared modulo 2π (eaik's least-squares branches, `is_LS`, are left
 out: they do not reach the pose). Reported: poses whose sets agree, branches per pose, the
 true q among them, the worst FK residual of optarm's branches, and the time per pose (eaik's
@@ -10,10 +12,14 @@ C++ from Python; optarm's generated C from Python and timed in C, and its NumPy 
 the first `--reference-poses`).
 
 eaik runs in its own environment (``--eaik-python``, default ``/work/venvs/eaik/bin/python``;
-``pip install eaik numpy`` there); without it only optarm's rows are printed.
+``pip install eaik numpy`` there); without it only optarm's rows are printed. eaik reads the
+URDF itself where its reader loads it (UR5, UR10, Puma, iiwa: an independent model); the Panda
+(its xacro-made URDF) and the xArm 6 (a xacro) are given to eaik's ``HPRobot`` as the joint
+axes and offsets of optarm's model at q = 0 — its forward kinematics of them is checked
+against optarm's (the positions agree to the printed digits).
 
 Run: ``python benchmarks/ik_analytic.py`` (results in ``benchmarks/results/ik_analytic.md``;
-``--robots ur5 --poses 200`` for a short run).
+``--robots ur5 panda --poses 200`` for a short run).
 """
 
 from __future__ import annotations
@@ -33,16 +39,25 @@ from _common import machine, markdown_table
 import optarm
 from optarm import codegen, ik
 from optarm.compile import FLAGS, compiler
-from optarm.ik.analytic.api import decomposed
+from optarm.ik.analytic.decompose import chain
 from optarm.ik.analytic.export import compiled_solver
 from optarm.ik.analytic.solutions import reference_solutions
 
 _EAIK = textwrap.dedent("""
     import json, sys, time
     import numpy as np
-    from eaik.IK_URDF import UrdfRobot
-    urdf, qs = sys.argv[1], np.array(json.loads(sys.stdin.read()))
-    robot = UrdfRobot(urdf)
+    spec = json.loads(sys.argv[1])
+    qs = np.array(json.loads(sys.stdin.read()))
+    fixed = [tuple(f) for f in spec["fixed"]]
+    if "urdf" in spec:
+        from eaik.IK_URDF import UrdfRobot
+        robot = UrdfRobot(spec["urdf"], fixed)
+    else:
+        from eaik.IK_HP import HPRobot
+        robot = HPRobot(np.array(spec["H"]), np.array(spec["P"]), fixed)
+    if not robot.hasKnownDecomposition():
+        print(json.dumps({"family": str(robot.getKinematicFamily())}))
+        sys.exit(0)
     poses = [robot.fwdKin(q) for q in qs]
     out = []
     for T in poses:
@@ -55,8 +70,43 @@ _EAIK = textwrap.dedent("""
             robot.IK(T)
         best = min(best, (time.perf_counter() - start) / len(poses))
     print(json.dumps({"solutions": out, "per_pose_us": best * 1e6,
-                      "family": str(robot.getKinematicFamily())}))
+                      "family": str(robot.getKinematicFamily()),
+                      "positions": [list(map(float, T[:3, 3])) for T in poses[:20]]}))
 """)
+
+HELD = 0.3
+"""The value [rad] of a 7-joint arm's held joint."""
+
+
+def _rtb(relative: str) -> Path:
+    import importlib.util
+    spec = importlib.util.find_spec("rtbdata")
+    if spec is None or not spec.submodule_search_locations:
+        raise FileNotFoundError("rtbdata (pip install roboticstoolbox-python) is not installed")
+    return Path(list(spec.submodule_search_locations)[0]) / relative
+
+
+ROBOTS = {
+    "ur5": (lambda: optarm.load_robot("ur5"), None, "urdf"),
+    "ur10": (lambda: optarm.load_robot("ur10"), None, "urdf"),
+    "puma560": (lambda: optarm.Robot.from_urdf(_rtb(
+        "xacro/unimation_puma560_description/urdf/puma560_robot.urdf")), None, "urdf"),
+    "iiwa14": (lambda: optarm.Robot.from_urdf(_rtb(
+        "xacro/kuka_description/kuka_lbr_iiwa/urdf/lbr_iiwa_14_r820.urdf")), "joint_a1", "urdf"),
+    "panda": (lambda: optarm.load_robot("panda"), "panda_joint7", "hp"),
+    "xarm6": (lambda: optarm.Robot.from_urdf(_rtb(
+        "armer_xarm/data/xacro/robots/xarm6/xarm6.xacro")), None, "hp"),
+}
+"""name: (loader, the joint held at `HELD` or None, how eaik reads it)."""
+
+
+def _eaik_spec(robot, held: str | None, how: str) -> dict:
+    fixed = [[robot.joint_names.index(held), HELD]] if held else []
+    if how == "urdf":
+        return {"urdf": str(robot.urdf_path), "fixed": fixed}
+    c = chain(robot)
+    offsets = [c.points[0], *np.diff(c.points, axis=0), c.home[:3, 3] - c.points[-1]]
+    return {"H": c.axes.tolist(), "P": np.array(offsets).tolist(), "fixed": fixed}
 
 
 def _same_set(a: np.ndarray, b: np.ndarray, atol: float = 1e-6) -> bool:
@@ -74,6 +124,7 @@ _TIMER = textwrap.dedent("""
     #include "bench.h"
     int main(int argc, char **argv) {
       int n = atoi(argv[2]), k, r, count, total = 0;
+      const double held[1] = {HELD};
       double *T = malloc(sizeof(double) * 16 * n), q[8 * 64 * 64 * NQ], best = 1e300;
       FILE *f = fopen(argv[1], "rb");
       if (!f || fread(T, sizeof(double), 16 * (size_t)n, f) != 16 * (size_t)n) return 1;
@@ -84,7 +135,7 @@ _TIMER = textwrap.dedent("""
         total = 0;
         clock_gettime(CLOCK_MONOTONIC, &a);
         for (k = 0; k < n; ++k) {
-          bench_ik_all(T + 16 * k, 8, 8 * 64 * 64, q, NULL, &count);
+          bench_ik_all(T + 16 * k, held, 8, 8 * 64 * 64, q, NULL, &count);
           total += count;
         }
         clock_gettime(CLOCK_MONOTONIC, &b);
@@ -99,11 +150,13 @@ _TIMER = textwrap.dedent("""
 
 
 def _c_time(robot, poses: np.ndarray) -> float:
-    """µs per pose of the generated <prefix>_ik_all timed in C (-O3, best of 5 loops)."""
+    """µs per pose of the generated <prefix>_ik_all timed in C (-O3, best of 5 loops; a held
+    joint at `HELD`)."""
     with tempfile.TemporaryDirectory() as folder:
         folder = Path(folder)
         code = codegen.generate(robot, ("ik_all",), folder, prefix="bench")
-        (folder / "main.c").write_text(_TIMER.replace("NQ", str(robot.nq)))
+        (folder / "main.c").write_text(_TIMER.replace("NQ", str(robot.nq)).replace(
+            "HELD", repr(HELD)))
         np.ascontiguousarray(np.transpose(poses, (0, 2, 1))).tofile(folder / "poses.bin")
         subprocess.run([compiler(), "-std=c99", *FLAGS[:1], str(folder / "main.c"),
                         str(code.source), "-I", str(folder), "-lm", "-o",
@@ -118,33 +171,42 @@ def _true_found(qs, sets) -> int:
                    for x in found) for q, found in zip(qs, sets, strict=True))
 
 
-def _rows(robot, qs, reference_poses, eaik_python):
+def _rows(robot, qs, reference_poses, eaik_python, held, how):
+    free = {held: HELD} if held else None
     poses = robot.batch("fk", qs)
-    c, d = decomposed(robot, robot.ee_frame)
-    assert compiled_solver(robot, robot.ee_frame) is not None, "no C compiler"
-    ours = [ik.all_solutions(robot, T) for T in poses]
-    best = math.inf
-    for _ in range(3):
+    d = ik.decomposition(robot, free=free)
+    spec = _eaik_spec(robot, held, how)
+    rows = []
+    if d.kind is None:
+        rows.append([robot.name, "optarm", "–", "–", "–", "–", f"{d}"])
+    else:
+        c = chain(robot, None, free)
+        assert compiled_solver(robot, robot.ee_frame, (held,) if held else ()) is not None, \
+            "no C compiler"
+        ours = [ik.all_solutions(robot, T, free=free) for T in poses]
+        best = math.inf
+        for _ in range(3):
+            start = time.perf_counter()
+            for T in poses:
+                ik.all_solutions(robot, T, free=free)
+            best = min(best, (time.perf_counter() - start) / len(poses))
+        worst_fk = max(float(np.abs(robot.batch("fk", s.q) - T).max())
+                       for s, T in zip(ours, poses, strict=True) if len(s))
+        rows += [[robot.name, "optarm, generated C from Python", f"{best * 1e6:.1f}",
+                  f"{np.mean([len(s) for s in ours]):.2f}",
+                  f"{_true_found(qs, [s.q for s in ours])}/{len(qs)}", f"{worst_fk:.1e}", "–"],
+                 [robot.name, "optarm, generated C timed in C", f"{_c_time(robot, poses):.2f}",
+                  "", "", "", ""]]
+        m = min(reference_poses, len(poses))
         start = time.perf_counter()
-        for T in poses:
-            ik.all_solutions(robot, T)
-        best = min(best, (time.perf_counter() - start) / len(poses))
-    worst_fk = max(float(np.abs(robot.batch("fk", s.q) - T).max())
-                   for s, T in zip(ours, poses, strict=True) if len(s))
-    rows = [[robot.name, "optarm, generated C from Python", f"{best * 1e6:.1f}",
-             f"{np.mean([len(s) for s in ours]):.2f}",
-             f"{_true_found(qs, [s.q for s in ours])}/{len(qs)}", f"{worst_fk:.1e}", "–"],
-            [robot.name, "optarm, generated C timed in C", f"{_c_time(robot, poses):.2f}",
-             "", "", "", ""]]
-    m = min(reference_poses, len(poses))
-    start = time.perf_counter()
-    ref = [reference_solutions(robot, T, c, d, 8, 0.0) for T in poses[:m]]
-    per = (time.perf_counter() - start) / m
-    same = sum(_same_set(a.q, b.q, 1e-9) for a, b in zip(ours[:m], ref, strict=True))
-    rows.append([robot.name, f"optarm, NumPy reference (first {m})", f"{per * 1e6:.0f}",
-                 f"{np.mean([len(s) for s in ref]):.2f}", "", "", f"{same}/{m}"])
+        ref = [reference_solutions(robot, T, c, d, 8, 0.0) for T in poses[:m]]
+        per = (time.perf_counter() - start) / m
+        same = sum(_same_set(a.q, b.q, 1e-9) for a, b in zip(ours[:m], ref, strict=True))
+        rows.append([robot.name, f"optarm, NumPy reference (first {m})", f"{per * 1e6:.0f}",
+                     f"{np.mean([len(s) for s in ref]):.2f}", "", "", f"{same}/{m}"])
+    reader = "its URDF reader" if how == "urdf" else "HPRobot of optarm's axes"
     try:
-        proc = subprocess.run([eaik_python, "-c", _EAIK, str(robot.urdf_path)],
+        proc = subprocess.run([eaik_python, "-c", _EAIK, json.dumps(spec)],
                               input=json.dumps(qs.tolist()), capture_output=True, text=True,
                               check=True, timeout=1200)
         eaik = json.loads(proc.stdout)
@@ -153,17 +215,23 @@ def _rows(robot, qs, reference_poses, eaik_python):
         rows.append([robot.name, "eaik 1.2", "–", "–", "–", "–",
                      f"not run: {reason.strip().splitlines()[-1][:80]}"])
         return rows, d
+    if "solutions" not in eaik:
+        rows.append([robot.name, f"eaik 1.2 ({reader})", "–", "–", "–", "–",
+                     f"no decomposition: {eaik['family']}"])
+        return rows, d
+    gap = float(np.abs(np.array(eaik["positions"]) - poses[:20, :3, 3]).max())
     theirs = [np.array(t).reshape(-1, robot.nq) for t in eaik["solutions"]]
     agree = sum(_same_set(s.q, t, 1e-9) for s, t in zip(ours, theirs, strict=True))
-    rows.append([robot.name, f"eaik 1.2 ({eaik['family']}), from Python",
+    rows.append([robot.name, f"eaik 1.2 ({eaik['family']}; {reader}), from Python",
                  f"{eaik['per_pose_us']:.1f}", f"{np.mean([len(t) for t in theirs]):.2f}",
-                 f"{_true_found(qs, theirs)}/{len(qs)}", "–", f"{agree}/{len(qs)}"])
+                 f"{_true_found(qs, theirs)}/{len(qs)}", f"positions vs optarm's {gap:.0e}",
+                 f"{agree}/{len(qs)}"])
     return rows, d
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--robots", nargs="+", default=["ur5", "ur10"])
+    parser.add_argument("--robots", nargs="+", default=list(ROBOTS), choices=list(ROBOTS))
     parser.add_argument("--poses", type=int, default=10000)
     parser.add_argument("--reference-poses", type=int, default=300)
     parser.add_argument("--seed", type=int, default=0)
@@ -171,13 +239,16 @@ def main() -> None:
     args = parser.parse_args()
     rows, classes = [], []
     for name in args.robots:
-        robot = optarm.load_robot(name)
+        load, held, how = ROBOTS[name]
+        robot = load()
         rng = np.random.default_rng(args.seed)
         qs = rng.uniform(np.maximum(robot.lower, -math.pi), np.minimum(robot.upper, math.pi),
                          (args.poses, robot.nq))
-        found, d = _rows(robot, qs, args.reference_poses, args.eaik_python)
+        if held:
+            qs[:, robot.joint_names.index(held)] = HELD
+        found, d = _rows(robot, qs, args.reference_poses, args.eaik_python, held, how)
         rows += found
-        classes.append(f"{name}: {d}")
+        classes.append(f"{name}" + (f" ({held} held at {HELD})" if held else "") + f": {d}")
         for row in found:
             print(" | ".join(row), flush=True)
     text = "\n".join([
@@ -185,6 +256,7 @@ def main() -> None:
         f"Command: `python benchmarks/ik_analytic.py --robots {' '.join(args.robots)} --poses "
         f"{args.poses} --seed {args.seed}` (random configurations within the limits and ±π; "
         "the same sets: every branch of one found by the other within 1e-9 rad, modulo 2π)",
+        "", "Class found by each:",
         "", *(f"- {c}" for c in classes), "",
         markdown_table(["robot", "solver", "µs per pose", "branches per pose", "true q found",
                         "worst FK error", "same set as optarm's C"], rows), ""])

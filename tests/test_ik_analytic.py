@@ -29,6 +29,13 @@ OFFSET_WRIST = [*ABB[:4], ((0.4, 0, 0.012), (0, 0, 0), (0, 1, 0)), ABB[5]]
 SEVEN = [*PUMA[:3], ((0.02, 0, 0.2), (0, 0, 0), (1, 0, 0)), ((0, 0, 0.23), (0, 0, 0), (0, 0, 1)),
          *PUMA[4:]]
 """PUMA with an extra joint in the forearm (7 joints): solved with it free."""
+SHOULDER = [((0, 0, 0.4), (0, 0, 0), (0, 0, 1)), ((0, 0, 0), (0, 0, 0), (0, 1, 0)),
+            ((0, 0, 0), (0, 0, 0), (1, 0, 0)), ((0.35, 0, 0.04), (0, 0, 0), (0, 1, 0)),
+            ((0.3, 0, -0.03), (0, 0, 0), (1, 0, 0)), ((0, 0, 0), (0, 0, 0), (0, 0, 1))]
+"""Axes 1, 2, 3 meeting (a spherical shoulder), 5 and 6 meeting: solved read from the tool."""
+BASE_SEVEN = [((0, 0, 0.1), (0, 0, 0), (1, 0, 0)), ((0, 0, 0.5), (0, 0, 0), (0, 0, 1)),
+              *PUMA[1:]]
+"""PUMA on a joint about x at its base (7 joints): solved with j1 held, in C."""
 TOOL = (0.05, 0.02, 0.12)
 
 
@@ -50,13 +57,14 @@ def _urdf(name: str, joints, tool=TOOL, links=None) -> str:
 
 
 def _synthetic(name: str) -> optarm.Robot:
-    joints = {"puma": PUMA, "abb": ABB, "offset_wrist": OFFSET_WRIST, "seven": SEVEN}[name]
+    joints = {"puma": PUMA, "abb": ABB, "offset_wrist": OFFSET_WRIST, "seven": SEVEN,
+              "shoulder": SHOULDER, "base_seven": BASE_SEVEN}[name]
     return optarm.Robot.from_urdf(_urdf(name, joints), ee_frame="tool", name=name)
 
 
 def _robot(name: str) -> optarm.Robot:
-    return _synthetic(name) if name in ("puma", "abb", "offset_wrist", "seven") else \
-        cached_robot(name)
+    return _synthetic(name) if name in ("puma", "abb", "offset_wrist", "seven", "shoulder",
+                                        "base_seven") else cached_robot(name)
 
 
 def _pin_pose(robot: optarm.Robot, q: np.ndarray, frame: str) -> np.ndarray:
@@ -83,6 +91,8 @@ def _same(a: np.ndarray, b: np.ndarray, atol: float = 1e-6) -> bool:
     ("kinova", "analytic: spherical wrist (4, 5, 6; axes 1 and 2 meet); up to 8 solutions"),
     ("puma", "analytic: spherical wrist (4, 5, 6; axes 1 and 2 meet); up to 8 solutions"),
     ("abb", "analytic: spherical wrist (4, 5, 6; axes 2 and 3 parallel); up to 8 solutions"),
+    ("shoulder", "analytic: spherical shoulder (1, 2, 3; axes 5 and 6 meet); up to 8 "
+                 "solutions"),
     ("offset_wrist", "not decomposable: axes 4 and 5 neither intersect nor are parallel "
                      "(0.012 m apart) (no spherical wrist); axes 3 and 4 are not parallel (90° "
                      "apart) (no three parallel axes)"),
@@ -93,7 +103,7 @@ def test_the_decomposition_is_found_from_the_model_or_named(name, expected):
     assert str(ik.decomposition(_robot(name))) == expected
 
 
-@pytest.mark.parametrize("name", ["ur5", "ur10", "z1", "kinova", "puma", "abb"])
+@pytest.mark.parametrize("name", ["ur5", "ur10", "z1", "kinova", "puma", "abb", "shoulder"])
 def test_every_branch_reaches_the_pose_by_pinocchio_and_the_true_one_is_among_them(name):
     robot = _robot(name)
     frame = robot.ee_frame
@@ -147,6 +157,75 @@ def test_a_redundant_arm_is_solved_with_its_free_joint_held():
         for q in sols.q:
             assert np.abs(_pin_pose(robot, q, "tool") - T).max() < 1e-8
     assert "7 joints move 'tool'" in str(ik.decomposition(robot))
+
+
+def test_a_seven_joint_arm_names_the_joints_to_hold():
+    found = str(ik.decomposition(_robot("panda")))
+    assert "hold one of ['panda_joint7']" in found, found   # (joint 5 decomposes at 0 only)
+    assert str(ik.decomposition(_robot("panda"), free={"panda_joint7": 0.3})) == (
+        "analytic: spherical shoulder (1, 2, 3; axes 5 and 6 meet); up to 8 solutions")
+    assert "hold one of ['j1'" in str(ik.decomposition(_robot("base_seven")))
+
+
+@pytest.mark.parametrize("name, held", [("panda", "panda_joint7"), ("base_seven", "j1")])
+def test_a_joint_held_before_or_after_the_six_is_solved_in_c_as_in_numpy(name, held):
+    from optarm.ik.analytic.export import compiled_solver
+    from optarm.ik.analytic.solutions import reference_solutions
+
+    robot = _robot(name)
+    k = robot.joint_names.index(held)
+    assert compiled_solver(robot, robot.ee_frame, (held,)) is not None, "no C compiler"
+    rng = np.random.default_rng(12)
+    for _ in range(20):
+        q_true = _random_q(robot, rng)
+        T = _pin_pose(robot, q_true, robot.ee_frame)
+        ours = ik.all_solutions(robot, T, free={held: q_true[k]})   # (the C)
+        c = ik.analytic.chain(robot, None, {held: q_true[k]})
+        ref = reference_solutions(robot, T, c, ik.analytic.decompose(c), 8, 0.0)
+        assert ours.status == ref.status == "ok" and len(ours) == len(ref)
+        for x in ref.q:
+            assert any(_same(x, y, 1e-9) for y in ours.q)
+        assert np.all(ours.q[:, k] == q_true[k])
+        assert any(_same(x, q_true) for x in ours.q)
+        for x in ours.q:
+            assert np.abs(_pin_pose(robot, x, robot.ee_frame) - T).max() < 1e-8
+
+
+def test_a_swept_joint_takes_samples_values_over_its_limits_each_with_every_branch():
+    from optarm.ik.analytic.api import sweep_values
+
+    robot = _robot("panda")
+    k = 6
+    values = sweep_values(robot, "panda_joint7", 5)
+    np.testing.assert_allclose(values, np.linspace(robot.lower[k], robot.upper[k], 5))
+    q_true = np.array([0.3, -0.4, 0.5, -2.0, 0.4, 1.6, values[3]])
+    T = _pin_pose(robot, q_true, robot.ee_frame)
+    sols = ik.all_solutions(robot, T, free={"panda_joint7": None}, samples=5)
+    assert sols.status == "ok"
+    assert any(_same(x, q_true) for x in sols.q)
+    for v in values:   # each value's branches, all of them
+        at = ik.all_solutions(robot, T, free={"panda_joint7": float(v)})
+        assert int(np.sum(sols.q[:, k] == v)) == len(at)
+    assert int(np.isin(sols.q[:, k], values).sum()) == len(sols)
+    for x in sols.q:
+        assert np.abs(_pin_pose(robot, x, robot.ee_frame) - T).max() < 1e-8
+    with pytest.raises(InputError, match="one free joint at a time"):
+        ik.all_solutions(robot, T, free={"panda_joint7": None, "panda_joint1": None})
+    with pytest.raises(InputError, match="must be a dict"):
+        ik.all_solutions(robot, T, free=["panda_joint7"])
+    with pytest.raises(InputError, match="'nope'.*is not a joint"):
+        ik.all_solutions(robot, T, free={"nope": None})
+
+
+def test_a_joint_held_between_the_solved_ones_is_solved_in_numpy_when_it_decomposes():
+    robot = _robot("panda")   # joint 5 held: a chain that decomposes at 0 only
+    T = robot.fk(np.array([0.3, -0.4, 0.5, -2.0, 0.0, 1.6, 0.2]))
+    sols = ik.all_solutions(robot, T, free={"panda_joint5": 0.0})
+    assert sols.status == "ok" and len(sols)
+    for x in sols.q:
+        assert np.abs(_pin_pose(robot, x, robot.ee_frame) - T).max() < 1e-8
+    with pytest.raises(InputError, match="neither intersect nor are parallel"):
+        ik.all_solutions(robot, T, free={"panda_joint5": 0.7})
 
 
 def test_a_wrist_singularity_is_a_sampled_family_every_member_on_the_pose():
@@ -261,7 +340,7 @@ def test_the_seeds_option_is_checked():
         solver.solve_batch(np.zeros((2, 6)))
 
 
-@pytest.mark.parametrize("name", ["ur5", "z1", "kinova", "puma", "abb"])
+@pytest.mark.parametrize("name", ["ur5", "z1", "kinova", "puma", "abb", "shoulder"])
 def test_the_generated_c_gives_the_branches_of_the_numpy_reference(name):
     from optarm.ik.analytic.api import decomposed
     from optarm.ik.analytic.export import compiled_solver
@@ -303,13 +382,13 @@ def test_ik_all_is_exported_as_c_that_builds_standalone_and_returns_a_status(tmp
         "int main(void) {\n"
         f"  double T[16] = {{{', '.join(repr(float(v)) for v in T.ravel(order='F'))}}};\n"
         "  double q[8 * 6], r[8], bad[16] = {0};\n  int n = -1, m = -1, k, j;\n"
-        "  int status = ur5_ik_all(T, 8, 8, q, r, &n);\n"
+        "  int status = ur5_ik_all(T, NULL, 8, 8, q, r, &n);\n"
         "  printf(\"%d %d\\n\", status, n);\n"
         "  for (k = 0; k < n; ++k) { for (j = 0; j < 6; ++j) printf(\"%.17g \", q[6 * k + j]);"
         " printf(\"\\n\"); }\n"
-        "  bad[0] = NAN;\n  status = ur5_ik_all(bad, 8, 8, q, r, &m);\n"
+        "  bad[0] = NAN;\n  status = ur5_ik_all(bad, NULL, 8, 8, q, r, &m);\n"
         "  printf(\"%d %d\\n\", status, m);\n"
-        "  printf(\"%d\\n\", ur5_ik_all(T, 8, 3, q, r, &m));\n"
+        "  printf(\"%d\\n\", ur5_ik_all(T, NULL, 8, 3, q, r, &m));\n"
         "  return 0;\n}\n")
     subprocess.run([compiler(), "-std=c99", "-O2", "-Wall", "-Wextra", "-Werror",
                     str(main), str(code.source), "-I", str(tmp_path), "-lm", "-o",
@@ -326,6 +405,24 @@ def test_ik_all_is_exported_as_c_that_builds_standalone_and_returns_a_status(tmp
     lib = codegen.compile(robot, ("ik_all",), tmp_path / "lib", prefix="ur5all")
     sols = lib.ik_all(T)
     assert sols.status == "ok" and len(sols) == 8
+
+
+def test_a_seven_joint_export_holds_a_joint_whose_value_is_an_argument(tmp_path):
+    from optarm import codegen
+
+    robot = _robot("panda")
+    codegen.generate(robot, ("ik_all",), tmp_path / "src", prefix="panda_all")
+    header = (tmp_path / "src" / "panda_all.h").read_text()
+    lib = codegen.compile(robot, ("ik_all",), tmp_path / "lib", prefix="panda_all")
+    assert "panda_joint7" in header and "PANDA_ALL_IK_ALL_NFREE 1" in header
+    q = np.array([0.3, -0.4, 0.5, -2.0, 0.4, 1.6, -0.8])
+    T = robot.fk(q)
+    sols = lib.ik_all(T, free={"panda_joint7": -0.8})
+    same = ik.all_solutions(robot, T, free={"panda_joint7": -0.8})
+    assert len(sols) == len(same) > 0 and any(_same(x, q) for x in sols.q)
+    with pytest.raises(InputError, match=r"must give the joints this export holds, "
+                                         r"\['panda_joint7'\]"):
+        lib.ik_all(T)
 
 
 def test_optarm_codegen_exports_ik_all_or_says_in_one_line_why_not(tmp_path, capsys):

@@ -22,6 +22,11 @@ if TYPE_CHECKING:
 __all__ = ["all_solutions", "AnalyticSolutions", "decomposition", "Decomposition", "RESIDUAL"]
 
 
+_TRIAL_VALUES = (0.0, 0.7, -1.3)
+"""A held joint is proposed when the rest decomposes at each of these values [rad] (a joint
+between the solved ones may leave a chain that decomposes at 0 only: the Panda's joint 5)."""
+
+
 def decomposition(robot: Robot, frame: str | None = None,
                   free: dict[str, float] | None = None) -> Decomposition:
     """The closed-form class of a frame's chain, or why it has none (never raises for that).
@@ -42,9 +47,10 @@ def decomposition(robot: Robot, frame: str | None = None,
     c = chain(robot, frame, free)
     found = decompose(c)
     if found.kind is None and len(c.coordinates) == 7:   # which joint to hold, if any
-        held = [name for name in c.names
-                if decompose(chain(robot, frame, {**(free or {}), name: 0.0})).kind]
-        hint = (f"hold one of {held} (free={{name: value}}; found at value 0)" if held else
+        held = [name for name in c.names if all(
+            decompose(chain(robot, frame, {**(free or {}), name: value})).kind
+            for value in _TRIAL_VALUES)]
+        hint = (f"hold one of {held} (free={{name: value}})" if held else
                 "holding any one of them leaves a chain that does not decompose either")
         found = dataclasses.replace(found, reason=found.reason.split(" (hold")[0] + "; "
                                     + hint)

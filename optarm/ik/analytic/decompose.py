@@ -11,7 +11,10 @@ tested on the lines (ω_i, p_i) with tolerances relative to the chain's size:
 
 - "spherical wrist": axes 4, 5, 6 meet in one point (Pieper), with axes 1 and 2 meeting or
   axes 2 and 3 parallel for the position: up to 8 solutions;
-- "three parallel axes": axes 2, 3, 4 parallel and axes 5 and 6 meeting (UR): up to 8.
+- "three parallel axes": axes 2, 3, 4 parallel and axes 5 and 6 meeting (UR): up to 8;
+- the same read from the frame back (`reversed_chain`): "spherical shoulder", axes 1, 2, 3
+  meeting with axes 5 and 6 meeting or axes 4 and 5 parallel (the Panda with joint 7 held),
+  and three parallel axes 3, 4, 5 with axes 1 and 2 meeting.
 
 Anything else is "not decomposable", with the first reason found (e.g. "axes 4 and 5 neither
 intersect nor are parallel (0.012 m apart)").
@@ -19,7 +22,9 @@ intersect nor are parallel (0.012 m apart)").
 
 from __future__ import annotations
 
+import dataclasses
 import math
+import re
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -31,7 +36,9 @@ from optarm.errors import InputError
 if TYPE_CHECKING:
     from optarm.robot import Robot
 
-__all__ = ["Chain", "Decomposition", "chain", "decompose", "ANGLE_TOL", "SIZE_TOL"]
+__all__ = ["Chain", "Decomposition", "chain", "decompose", "reversed_chain", "solved_chain",
+           "FORMS", "screws", "checked_free",
+           "ANGLE_TOL", "SIZE_TOL"]
 
 ANGLE_TOL = 1e-9
 """Two axes are parallel when the sine of their angle is below this."""
@@ -54,6 +61,9 @@ class Chain:
         size: the chain's size [m] (the largest distance of a joint point or the frame from
             the first axis point; ≥ 1 mm), the unit of the tolerances.
         reason: why the chain cannot be solved at all ("" if it can be classified).
+        held: the free joints that move the frame, base first, as (tree joint index, where):
+            where is "before" or "after" the solved joints (their screws then move the whole
+            solved chain rigidly: its class holds at every value) or "between".
     """
 
     robot: Robot
@@ -66,6 +76,7 @@ class Chain:
     q_ref: np.ndarray
     size: float
     reason: str = ""
+    held: tuple[tuple[int, str], ...] = ()
 
     @property
     def tol(self) -> float:
@@ -78,13 +89,17 @@ class Decomposition:
     """What `decompose` found.
 
     Attributes:
-        kind: "spherical wrist", "three parallel axes", or None (not decomposable).
+        kind: "spherical wrist", "spherical shoulder", "three parallel axes", or None (not
+            decomposable).
         axes: the axes that define the class (1-based along the chain), e.g. (4, 5, 6).
         position: how the position part is solved ("axes 1 and 2 meet", "axes 2 and 3
             parallel", "axes 5 and 6 meet").
         max_solutions: the most branches of a pose (0 when not decomposable).
         reason: why not, when not decomposable ("" otherwise).
-        center: the point where the defining axes meet at q_ref (spherical wrist), else None.
+        center: the point where the defining axes meet at q_ref (spherical wrist or
+            shoulder), else None.
+        form: the solver (`FORMS`) of the chain in the order solved; -1 when not decomposable.
+        reversed: the chain is solved read from the frame back (`reversed_chain`).
     """
 
     kind: str | None
@@ -93,6 +108,8 @@ class Decomposition:
     max_solutions: int = 0
     reason: str = ""
     center: np.ndarray | None = None
+    form: int = -1
+    reversed: bool = False
 
     def __str__(self) -> str:
         if self.kind is None:
@@ -118,22 +135,14 @@ def chain(robot: Robot, frame: str | None = None,
             not a finite number.
     """
     target = robot.frame(frame)
-    free = dict(free or {})
+    free = checked_free(robot, free, "ik.all_solutions")
     q_ref = np.zeros(robot.nq)
     for name, value in free.items():
-        if name not in robot.joint_names:
-            raise InputError(f"The free joint {name!r} of ik.all_solutions is not a joint of "
-                             f"{robot.name!r} with a coordinate; its joints are "
-                             f"{robot.joint_names}.")
-        if isinstance(value, bool) or not isinstance(value, (int, float, np.floating)) or \
-                not math.isfinite(value):
-            raise InputError(f"The value of free joint {name!r} of ik.all_solutions must be a "
-                             f"finite number [rad]. Got {value!r}.")
-        q_ref[robot.joint_names.index(name)] = float(value)
+        q_ref[robot.joint_names.index(name)] = value
     model = robot.symbolic
     tree = model.ancestors(target.joint) if target.joint >= 0 else []
     reason = ""
-    solved = []
+    solved, held = [], []
     for k in tree:
         joint = robot.joints[k]
         if joint.mimic is not None:
@@ -141,12 +150,17 @@ def chain(robot: Robot, frame: str | None = None,
                                 "joint): its axis is not an independent coordinate")
             continue
         if joint.name in free:
+            held.append(k)
             continue
         if joint.kind == "prismatic":
             reason = reason or f"joint {joint.name!r} is prismatic (revolute joints only)"
         solved.append(k)
     home = robot.fk(q_ref, target.name)
-    axes, points = _screws(robot, tuple(solved), q_ref)
+    axes, points = screws(robot, tuple(solved), q_ref)
+    order = {k: i for i, k in enumerate(tree)}
+    where = tuple((k, "before" if solved and order[k] < order[solved[0]] else
+                   "after" if solved and order[k] > order[solved[-1]] else "between")
+                  for k in held)
     if not reason and len(solved) != 6:
         reason = (f"{len(solved)} joints move {target.name!r}"
                   + (f" besides the free ones {sorted(free)}" if free else "")
@@ -160,11 +174,37 @@ def chain(robot: Robot, frame: str | None = None,
                  coordinates=tuple(model.coordinate_of[k] for k in solved),
                  names=tuple(robot.joints[k].name for k in solved), axes=axes_arr,
                  points=points_arr, home=home, q_ref=q_ref, size=max(max(reach), 1e-3),
-                 reason=reason)
+                 reason=reason, held=where)
 
 
-def _screws(robot: Robot, joints: tuple[int, ...], q_ref: np.ndarray) -> tuple[list, list]:
-    """The world axes and origins of tree joints at q_ref.
+def checked_free(robot: Robot, free: dict[str, float] | None, where: str) -> dict[str, float]:
+    """The held joints {name: value [rad]}, checked.
+
+    Raises:
+        InputError: not a mapping, a name that is not a joint with a coordinate, or a value
+            that is not a finite number.
+    """
+    if free is None:
+        return {}
+    if not isinstance(free, dict):
+        raise InputError(f"The 'free' of {where} must be a dict {{joint name: value [rad]}}. "
+                         f"Got {type(free).__name__}.")
+    out = {}
+    for name, value in free.items():
+        if name not in robot.joint_names:
+            raise InputError(f"The free joint {name!r} of {where} is not a joint of "
+                             f"{robot.name!r} with a coordinate; its joints are "
+                             f"{robot.joint_names}.")
+        if isinstance(value, bool) or not isinstance(value, (int, float, np.floating)) or \
+                not math.isfinite(value):
+            raise InputError(f"The value of free joint {name!r} of {where} must be a finite "
+                             f"number [rad]. Got {value!r}.")
+        out[name] = float(value)
+    return out
+
+
+def screws(robot: Robot, joints: tuple[int, ...], q_ref: np.ndarray) -> tuple[list, list]:
+    """The world axes and origins [m] of tree joints at q_ref, as two lists of (3,) arrays.
 
     From the symbolic model's joint placements, not from frames by name: a link may share a
     joint's name (the SO-100's do).
@@ -219,10 +259,28 @@ def _why(c: Chain, i: int, j: int, wanted: str) -> str:
             f"({line_distance(c, i, j):.3g} m apart)")
 
 
-def decompose(c: Chain) -> Decomposition:
-    """The closed-form class of a chain, or why it has none (the module docstring)."""
-    if c.reason:
-        return Decomposition(None, reason=c.reason)
+FORMS = ("spherical wrist, axes 1 and 2 meet", "spherical wrist, axes 2 and 3 parallel",
+         "three parallel axes, axes 5 and 6 meet")
+"""The solvers, by `Decomposition.form` (the chain read in the order it is solved)."""
+
+
+def reversed_chain(c: Chain) -> Chain:
+    """The chain read from the frame to the base (axes and points in reverse order).
+
+    With G = exp(ξ_1 q_1) ⋯ exp(ξ_6 q_6), G⁻¹ = exp(ξ_6 (−q_6)) ⋯ exp(ξ_1 (−q_1)): the same
+    screws backwards, the angles negated.
+    """
+    return dataclasses.replace(c, axes=c.axes[::-1].copy(), points=c.points[::-1].copy(),
+                               coordinates=c.coordinates[::-1], names=c.names[::-1])
+
+
+def solved_chain(c: Chain, d: Decomposition) -> Chain:
+    """The chain in the order its class solves it (reversed for a spherical shoulder)."""
+    return reversed_chain(c) if d.reversed else c
+
+
+def _classify(c: Chain) -> tuple[Decomposition | None, list[str]]:
+    """The class of the chain read base first, or the reasons it has none."""
     reasons = []
     pair = next(((i, j) for i, j in ((3, 4), (4, 5), (3, 5)) if _meet(c, i, j)), None)
     if pair is not None:
@@ -230,15 +288,16 @@ def decompose(c: Chain) -> Decomposition:
         if all(line_distance_to_point(c, k, center) <= c.tol for k in (3, 4, 5)):
             if _meet(c, 0, 1):
                 return Decomposition("spherical wrist", (4, 5, 6), "axes 1 and 2 meet", 8,
-                                     center=center)
+                                     center=center, form=0), []
             if _parallel(c, 1, 2):
                 return Decomposition("spherical wrist", (4, 5, 6), "axes 2 and 3 parallel", 8,
-                                     center=center)
+                                     center=center, form=1), []
             reasons.append(f"a spherical wrist, but {_why(c, 0, 1, 'meet')} and "
                            f"{_why(c, 1, 2, 'parallel')}")
     if _parallel(c, 1, 2) and _parallel(c, 2, 3):
         if _meet(c, 4, 5):
-            return Decomposition("three parallel axes", (2, 3, 4), "axes 5 and 6 meet", 8)
+            return Decomposition("three parallel axes", (2, 3, 4), "axes 5 and 6 meet", 8,
+                                 form=2), []
         reasons.append(f"axes 2, 3 and 4 are parallel, but {_why(c, 4, 5, 'meet')}")
     if not reasons:
         for i, j in ((3, 4), (4, 5), (3, 5)):
@@ -249,6 +308,34 @@ def decompose(c: Chain) -> Decomposition:
             if not _parallel(c, i, j):
                 reasons.append(_why(c, i, j, "parallel") + " (no three parallel axes)")
                 break
+    return None, reasons
+
+
+def _renumbered(text: str) -> str:
+    """"axes i and j" of the reversed chain as the chain's own (k -> 7 - k, ascending)."""
+    return re.sub(r"axes (\d) and (\d)", lambda m: "axes {} and {}".format(
+        *sorted(7 - int(k) for k in m.groups())), text)
+
+
+def decompose(c: Chain) -> Decomposition:
+    """The closed-form class of a chain, or why it has none (the module docstring).
+
+    The chain is read base first, then from the frame back (`reversed_chain`): axes 1, 2, 3
+    meeting (a spherical shoulder: the Panda with joint 7 held) is a spherical wrist of the
+    reversed chain.
+    """
+    if c.reason:
+        return Decomposition(None, reason=c.reason)
+    found, reasons = _classify(c)
+    if found is not None:
+        return found
+    back, _ = _classify(reversed_chain(c))
+    if back is not None:
+        axes = tuple(sorted(7 - k for k in back.axes))
+        position = _renumbered(back.position)
+        kind = "spherical shoulder" if back.kind == "spherical wrist" else back.kind
+        return dataclasses.replace(back, kind=kind, axes=axes, position=position,
+                                   reversed=True)
     return Decomposition(None, reason="; ".join(reasons))
 
 

@@ -10,7 +10,9 @@ exp(ξ_6 q_6) =: G, solved by the subproblems (`subproblems`):
   (q4, q5) moving ω6 (2), q6 (1);
 - three parallel axes 2, 3, 4 (ω), axes 5 and 6 meeting at w: ωᵀ(e1⁻¹ G w − p2) = ωᵀ(w − p2)
   gives q1 (4); ωᵀ R1ᵀ G_R ω6 = ωᵀ R5 ω6 gives q5 (4); R5ᵀ ω = R6 G_Rᵀ R1 ω gives q6 (1); what is
-  left, e2 e3 e4, is a planar 3R: q3 (3), q2 (1), q4 (1).
+  left, e2 e3 e4, is a planar 3R: q3 (3), q2 (1), q4 (1);
+- a class found on the chain read from the frame back (`Decomposition.reversed`: a spherical
+  shoulder) solves G⁻¹ on the reversed screws, and its angles negated are the chain's.
 
 An angle a subproblem leaves undetermined (a wrist at a singularity, the centre on the first
 axis) is sampled: the result is a family, status "singular". Every branch is checked by
@@ -30,7 +32,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from optarm.errors import InputError
-from optarm.ik.analytic.decompose import Chain, Decomposition, meeting_point
+from optarm.ik.analytic.decompose import Chain, Decomposition, meeting_point, solved_chain
 from optarm.ik.analytic.subproblems import (
     rotate_onto,
     rotation,
@@ -164,12 +166,20 @@ def _perpendicular(k: np.ndarray) -> np.ndarray:
     return v / np.linalg.norm(v)
 
 
+def _inverse(G: np.ndarray) -> np.ndarray:
+    """The inverse of a rigid (4, 4) transform."""
+    out = np.eye(4)
+    out[:3, :3] = G[:3, :3].T
+    out[:3, 3] = -G[:3, :3].T @ G[:3, 3]
+    return out
+
+
 def _spherical(P: _Problem, d: Decomposition) -> list[np.ndarray]:
     w, p, G, tol = P.w, P.p, P.G, P.tol
     center = d.center
     ct = G[:3, :3] @ center + G[:3, 3]
     branches = []
-    if d.position == "axes 1 and 2 meet":
+    if d.form == 0:   # axes 1 and 2 meet
         r = meeting_point(P.c, 0, 1)
         delta = float(np.linalg.norm(ct - r))
         for q3 in P.angles(to_distance(center - p[2], r - p[2], w[2], delta, tol)):
@@ -196,7 +206,7 @@ def _spherical(P: _Problem, d: Decomposition) -> list[np.ndarray]:
     return branches
 
 
-def _three_parallel(P: _Problem, d: Decomposition) -> list[np.ndarray]:
+def _three_parallel(P: _Problem) -> list[np.ndarray]:
     w, p, G, tol = P.w, P.p, P.G, P.tol
     axis = w[1]
     wp = meeting_point(P.c, 4, 5)
@@ -326,12 +336,14 @@ def reference_solutions(robot: Robot, T: np.ndarray, c: Chain, d: Decomposition,
     What `all_solutions` runs without a compiler, or with a free joint: the pose T checked,
     the chain c of class d (decomposable).
     """
-    P = _Problem(c, T @ np.linalg.inv(c.home), samples)
-    found = _spherical(P, d) if d.kind == "spherical wrist" else _three_parallel(P, d)
+    G = T @ np.linalg.inv(c.home)
+    solved = solved_chain(c, d)
+    P = _Problem(solved, _inverse(G) if d.reversed else G, samples)
+    found = _three_parallel(P) if d.form == 2 else _spherical(P, d)
     rows, residuals = [], []
     for angles in found:
         q = c.q_ref.copy()
-        q[list(c.coordinates)] = angles
+        q[list(solved.coordinates)] = -angles if d.reversed else angles
         r = _residual(robot, c, q, T)
         if RESIDUAL < r <= POLISH_FROM:
             q = _polished(robot, c, q, T)
