@@ -407,6 +407,23 @@ def test_ik_all_is_exported_as_c_that_builds_standalone_and_returns_a_status(tmp
     assert sols.status == "ok" and len(sols) == 8
 
 
+@pytest.mark.parametrize("name", ["kinova", "abb", "shoulder", "panda", "base_seven"])
+def test_every_class_of_ik_all_builds_without_a_warning_or_global_state(name, tmp_path):
+    """(Axes 1 and 2 meeting, 2 and 3 parallel, a chain read from the tool, a joint held
+    after and before the six: each leaves different helpers out of the C.)"""
+    import subprocess
+
+    from optarm import codegen
+    from optarm.compile import compiler
+
+    code = codegen.generate(_robot(name), ("ik_all",), tmp_path, prefix="c")
+    for level in ("-O0", "-O3"):
+        subprocess.run([compiler(), "-std=c99", level, "-Wall", "-Wextra", "-Werror",
+                        "-pedantic", "-c", str(code.source), "-o", str(tmp_path / "c.o")],
+                       check=True)
+    assert not writable_symbols(tmp_path / "c.o")
+
+
 def test_a_seven_joint_export_holds_a_joint_whose_value_is_an_argument(tmp_path):
     from optarm import codegen
 

@@ -40,7 +40,7 @@ from optarm.compile import (
     renamed,
 )
 from optarm.compile.templates import fill, template
-from optarm.errors import CacheWarning, CompilerError, InputError
+from optarm.errors import CacheWarning, CompilerError, InputError, OptarmError
 from optarm.ik.analytic.decompose import (
     Chain,
     Decomposition,
@@ -59,7 +59,7 @@ from optarm.ik.analytic.solutions import (
     finish,
     pose_of,
 )
-from optarm.ik.analytic.subproblems import TANGENT
+from optarm.ik.analytic.subproblems import TANGENT, rotation
 from optarm.robot import Robot, built_once
 from optarm.status import Status
 
@@ -128,6 +128,7 @@ def _source(robot: Robot, prefix: str, frame: str | None,
     c = solved_chain(held_chain, d)   # (reversed for a spherical shoulder: the C solves G^-1)
     held = [k for k, _ in held_chain.held]
     free_axes, free_points = screws(robot, tuple(held), held_chain.q_ref)
+    _check_screws(robot, held_chain, free_axes, free_points)
     names = [robot.joints[k].name for k in held]
     functions = robot.frame_functions(c.frame)
     fk = renamed(functions["fk"], f"{prefix}_ia_fk")
@@ -145,7 +146,8 @@ def _source(robot: Robot, prefix: str, frame: str | None,
         "NFREE": len(held),
         "FREE_JOINTS": ", ".join(str(robot.symbolic.coordinate_of[k]) for k in held),
         "FREE_AFTER": ", ".join(str(int(w == "after")) for _, w in held_chain.held),
-        "HOME_INV": _numbers(np.linalg.inv(c.home)), "Q_REF": _numbers(c.q_ref),
+        "HOME_INV": _numbers(np.linalg.inv(c.home)), "HOME_P": _numbers(c.home[:3, 3]),
+        "Q_REF": _numbers(c.q_ref),
         "LOWER": _numbers(np.nan_to_num(robot.lower, neginf=-1e300)),
         "UPPER": _numbers(np.nan_to_num(robot.upper, posinf=1e300)),
         "KINDS": ", ".join(map(str, kinds)), "MEET": _numbers(meet),
@@ -170,6 +172,35 @@ def _source(robot: Robot, prefix: str, frame: str | None,
               "input) or 4 (more than `capacity`: the first `capacity`). C99, libm only, no "
               "allocation.\n")
     return GeneratedSource([fk, jac], source, header, readme)
+
+
+def _check_screws(robot: Robot, c: Chain, free_axes: list, free_points: list) -> None:
+    """The product of the screws' exponentials is the model's FK (the C checks branches by it).
+
+    At three seeded configurations; the screws come from the same model, so a mismatch is a
+    bug of optarm's, reported as such.
+    """
+    solved = {k: (w, p) for k, w, p in zip(c.coordinates, c.axes, c.points, strict=True)}
+    coordinate = robot.symbolic.coordinate_of
+    before = [(coordinate[k], w, p) for (k, where), w, p in
+              zip(c.held, free_axes, free_points, strict=True) if where == "before"]
+    after = [(coordinate[k], w, p) for (k, where), w, p in
+             zip(c.held, free_axes, free_points, strict=True) if where == "after"]
+    order = [*before, *((k, *solved[k]) for k in c.coordinates), *after]
+    rng = np.random.default_rng(0)
+    for _ in range(3):
+        q = c.q_ref + rng.uniform(-1.0, 1.0, robot.nq)
+        P = np.eye(4)
+        for k, w, p in order:
+            E = np.eye(4)
+            E[:3, :3] = rotation(w, q[k])
+            E[:3, 3] = p - E[:3, :3] @ p
+            P = P @ E
+        gap = float(np.abs(P @ c.home - robot.fk(q, c.frame)).max())
+        if not gap <= 1e-9 * max(c.size, 1.0):
+            raise OptarmError(f"ik_all: the joint screws of {c.frame!r} of {robot.name!r} do "
+                              f"not reproduce its forward kinematics ({gap:.2g} apart): a bug "
+                              "of optarm's; please report it.")
 
 
 def _binding(robot: Robot, library: Path, prefix: str,
