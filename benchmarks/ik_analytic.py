@@ -8,8 +8,9 @@ frame; eaik's end frame) and returns every branch;
 the joint-angle sets are compared modulo 2π (eaik's least-squares branches, `is_LS`, are left
 out: they do not reach the pose). Reported: poses whose sets agree, branches per pose, the
 true q among them, the worst FK residual of optarm's branches, and the time per pose (eaik's
-C++ from Python; optarm's generated C from Python and timed in C, and its NumPy reference on
-the first `--reference-poses`).
+C++ from Python, one pose a call and batched on one thread; optarm's generated C from Python,
+one pose a call (`ik.all_solutions`) and batched (`ik.all_solutions_batch`), and timed in C,
+and its NumPy reference on the first `--reference-poses`; best of 5 loops over the poses).
 
 eaik runs in its own environment (``--eaik-python``, default ``/work/venvs/eaik/bin/python``;
 ``pip install eaik numpy`` there); without it only optarm's rows are printed. eaik reads the
@@ -63,13 +64,17 @@ _EAIK = textwrap.dedent("""
     for T in poses:
         s = robot.IK(T)
         out.append([list(map(float, q)) for q, ls in zip(s.Q, s.is_LS) if not ls])
-    best = float("inf")
+    best = batched = float("inf")
     for _ in range(5):
         start = time.perf_counter()
         for T in poses:
             robot.IK(T)
         best = min(best, (time.perf_counter() - start) / len(poses))
+        start = time.perf_counter()
+        robot.IK_batched(poses, 1)
+        batched = min(batched, (time.perf_counter() - start) / len(poses))
     print(json.dumps({"solutions": out, "per_pose_us": best * 1e6,
+                      "batched_us": batched * 1e6,
                       "family": str(robot.getKinematicFamily()),
                       "positions": [list(map(float, T[:3, 3])) for T in poses[:20]]}))
 """)
@@ -184,17 +189,22 @@ def _rows(robot, qs, reference_poses, eaik_python, held, how):
         assert compiled_solver(robot, robot.ee_frame, (held,) if held else ()) is not None, \
             "no C compiler"
         ours = [ik.all_solutions(robot, T, free=free) for T in poses]
-        best = math.inf
-        for _ in range(3):
+        best = batched = math.inf
+        for _ in range(5):
             start = time.perf_counter()
             for T in poses:
                 ik.all_solutions(robot, T, free=free)
             best = min(best, (time.perf_counter() - start) / len(poses))
+            start = time.perf_counter()
+            ik.all_solutions_batch(robot, poses, free=free)
+            batched = min(batched, (time.perf_counter() - start) / len(poses))
         worst_fk = max(float(np.abs(robot.batch("fk", s.q) - T).max())
                        for s, T in zip(ours, poses, strict=True) if len(s))
-        rows += [[robot.name, "optarm, generated C from Python", f"{best * 1e6:.1f}",
-                  f"{np.mean([len(s) for s in ours]):.2f}",
+        rows += [[robot.name, "optarm, generated C from Python (all_solutions)",
+                  f"{best * 1e6:.1f}", f"{np.mean([len(s) for s in ours]):.2f}",
                   f"{_true_found(qs, [s.q for s in ours])}/{len(qs)}", f"{worst_fk:.1e}", "–"],
+                 [robot.name, "optarm, generated C from Python (all_solutions_batch)",
+                  f"{batched * 1e6:.1f}", "", "", "", ""],
                  [robot.name, "optarm, generated C timed in C", f"{_c_time(robot, poses):.2f}",
                   "", "", "", ""]]
         m = min(reference_poses, len(poses))
@@ -222,10 +232,12 @@ def _rows(robot, qs, reference_poses, eaik_python, held, how):
     gap = float(np.abs(np.array(eaik["positions"]) - poses[:20, :3, 3]).max())
     theirs = [np.array(t).reshape(-1, robot.nq) for t in eaik["solutions"]]
     agree = sum(_same_set(s.q, t, 1e-9) for s, t in zip(ours, theirs, strict=True))
-    rows.append([robot.name, f"eaik 1.2 ({eaik['family']}; {reader}), from Python",
-                 f"{eaik['per_pose_us']:.1f}", f"{np.mean([len(t) for t in theirs]):.2f}",
-                 f"{_true_found(qs, theirs)}/{len(qs)}", f"positions vs optarm's {gap:.0e}",
-                 f"{agree}/{len(qs)}"])
+    rows += [[robot.name, f"eaik 1.2 ({eaik['family']}; {reader}), from Python (IK)",
+              f"{eaik['per_pose_us']:.1f}", f"{np.mean([len(t) for t in theirs]):.2f}",
+              f"{_true_found(qs, theirs)}/{len(qs)}",
+              f"positions vs optarm's {gap:.0e}" if how == "hp" else "–", f"{agree}/{len(qs)}"],
+             [robot.name, "eaik 1.2, from Python (IK_batched, 1 thread)",
+              f"{eaik['batched_us']:.1f}", "", "", "", ""]]
     return rows, d
 
 

@@ -228,6 +228,38 @@ def test_a_joint_held_between_the_solved_ones_is_solved_in_numpy_when_it_decompo
         ik.all_solutions(robot, T, free={"panda_joint5": 0.7})
 
 
+@pytest.mark.parametrize("name, free", [("ur5", None), ("panda", {"panda_joint7": 0.4}),
+                                        ("seven", {"j4": 0.3})])
+def test_a_batch_of_poses_gives_each_pose_what_all_solutions_gives(name, free):
+    robot = _robot(name)
+    rng = np.random.default_rng(21)
+    qs = np.array([_random_q(robot, rng) for _ in range(12)])
+    for k, v in (free or {}).items():
+        qs[:, robot.joint_names.index(k)] = v
+    poses = np.array([robot.fk(q) for q in qs])
+    poses[3, :3, 3] = [5.0, 0.0, 0.0]   # unreachable
+    if name == "ur5":
+        poses[5] = robot.fk(np.array([0.3, -1.2, 1.1, -0.4, 0.0, 0.7]))   # singular
+    batch = ik.all_solutions_batch(robot, poses, free=free)
+    assert len(batch) == 12 and batch.first[0] == 0 and batch.first[-1] == len(batch.q)
+    for k in range(12):
+        one = ik.all_solutions(robot, poses[k], free=free)
+        assert batch.status[k] == one.status and batch.counts[k] == len(one)
+        np.testing.assert_array_equal(batch[k].q, one.q)
+        assert np.all(batch.pose[batch.first[k]:batch.first[k + 1]] == k)
+    assert batch.status[3] == "unreachable" and batch.counts[3] == 0
+    if name == "ur5":
+        assert batch.status[5] == "singular"
+    np.testing.assert_array_equal(
+        batch.within, ((batch.q >= robot.lower) & (batch.q <= robot.upper)).all(axis=1))
+    bad = poses.copy()
+    bad[7, :3, :3] *= 1.1
+    with pytest.raises(InputError, match=r"pose 7.*rigid transform"):
+        ik.all_solutions_batch(robot, bad, free=free)
+    with pytest.raises(InputError, match=r"\(N, 4, 4\)"):
+        ik.all_solutions_batch(robot, poses[0], free=free)
+
+
 def test_a_wrist_singularity_is_a_sampled_family_every_member_on_the_pose():
     robot = _robot("ur5")
     q = np.array([0.3, -1.2, 1.1, -0.4, 0.0, 0.7])   # q5 = 0: axes 4 and 6 parallel

@@ -14,7 +14,14 @@ keep, `solvers` one module per method and the registry, `solver` the `Solver` yo
 the one-shot `solve` entry points.
 """
 
-from optarm.ik.analytic import AnalyticSolutions, Decomposition, all_solutions, decomposition
+from optarm.ik.analytic import (
+    AnalyticBatch,
+    AnalyticSolutions,
+    Decomposition,
+    all_solutions,
+    all_solutions_batch,
+    decomposition,
+)
 from optarm.ik.api import solve, solve_batch, wrap_joints
 from optarm.ik.options import (
     RESTARTS,
@@ -59,4 +66,5 @@ __all__ = ["solve", "solve_batch", "Solver", "IKOptions", "ConstrainedOptions",
            "Com", "Posture", "JointCentering", "Problem", "IKResult", "IKWarning", "STATUSES",
            "wrap_joints", "RESTARTS", "CONSTRAINT_TOLERANCE", "VelocityController", "Limits",
            "TickInfo", "velocity", "TICK_STATUSES", "servo", "ServoLog", "all_solutions",
-           "AnalyticSolutions", "decomposition", "Decomposition"]
+           "all_solutions_batch", "AnalyticSolutions", "AnalyticBatch", "decomposition",
+           "Decomposition"]

@@ -2,7 +2,8 @@
 
 `decomposition(robot)` says which class a frame's chain falls in (or why none), from the
 joint screws of the symbolic model (`decompose`); `all_solutions(robot, T)` returns every
-branch of a pose by the Paden–Kahan subproblems, in generated C (`export`: also
+branch of a pose by the Paden–Kahan subproblems (`all_solutions_batch`: of many poses at
+once), in generated C (`export`: also
 ``codegen.generate(robot, ("ik_all",), ...)``) or, without a compiler, in NumPy
 (`subproblems`, `solutions`).
 """
@@ -12,14 +13,15 @@ from __future__ import annotations
 import dataclasses
 from typing import TYPE_CHECKING
 
-from optarm.ik.analytic.api import all_solutions
+from optarm.ik.analytic.api import all_solutions, all_solutions_batch
 from optarm.ik.analytic.decompose import Decomposition, chain, decompose
-from optarm.ik.analytic.solutions import RESIDUAL, AnalyticSolutions
+from optarm.ik.analytic.solutions import RESIDUAL, AnalyticBatch, AnalyticSolutions
 
 if TYPE_CHECKING:
     from optarm.robot import Robot
 
-__all__ = ["all_solutions", "AnalyticSolutions", "decomposition", "Decomposition", "RESIDUAL"]
+__all__ = ["all_solutions", "all_solutions_batch", "AnalyticSolutions", "AnalyticBatch",
+           "decomposition", "Decomposition", "RESIDUAL"]
 
 
 _TRIAL_VALUES = (0.0, 0.7, -1.3)

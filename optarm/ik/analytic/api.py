@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -12,9 +13,10 @@ from numpy.typing import ArrayLike
 from optarm._validate import as_int
 from optarm.errors import InputError
 from optarm.ik.analytic.decompose import Chain, Decomposition, chain, checked_free, decompose
-from optarm.ik.analytic.export import compiled_solver, result_of
+from optarm.ik.analytic.export import STATUS_CODES, compiled_solver, result_of
 from optarm.ik.analytic.solutions import (
     MAX_SAMPLES,
+    AnalyticBatch,
     AnalyticSolutions,
     finish,
     pose_of,
@@ -26,7 +28,7 @@ from optarm.status import Status
 if TYPE_CHECKING:
     from optarm.robot import Robot
 
-__all__ = ["all_solutions", "decomposed", "sweep_values"]
+__all__ = ["all_solutions", "all_solutions_batch", "decomposed", "sweep_values"]
 
 
 @built_once(key=lambda robot, frame: frame)
@@ -34,6 +36,34 @@ def decomposed(robot: Robot, frame: str) -> tuple[Chain, Decomposition]:
     """A frame's chain without free joints and its class, found once per robot."""
     c = chain(robot, frame)
     return c, decompose(c)
+
+
+@built_once(key=lambda robot, frame: frame)
+def _entry(robot: Robot, frame: str | None) -> tuple[Decomposition, Callable[..., tuple] | None]:
+    """A frame's class and compiled solver (None: not decomposable, or no compiler)."""
+    c, d = decomposed(robot, robot.frame(frame).name)
+    return d, compiled_solver(robot, c.frame) if d.kind is not None else None
+
+
+@built_once(key=lambda robot, frame, names: (frame, names))
+def _held_entry(robot: Robot, frame: str | None, names: tuple[str, ...]) -> tuple | None:
+    """What the C needs for a frame with joints `names` held, when the C solves it.
+
+    (held joints base first, class, compiled solver, [(index, name)] of held joints that do
+    not move the frame); None when the C does not solve it (the checked path then says why,
+    or answers in NumPy).
+    """
+    if not all(n in robot.joint_names for n in names) or len(set(names)) != len(names):
+        return None
+    name = robot.frame(frame).name
+    order, d = _held(robot, name, tuple(sorted(names)))
+    run = compiled_solver(robot, name, order) if d is not None and d.kind is not None else None
+    if run is None:
+        return None
+    moving = {robot.joint_names.index(n) for n in order}
+    others = [(robot.joint_names.index(n), n) for n in names
+              if robot.joint_names.index(n) not in moving]
+    return order, d, run, others
 
 
 @built_once(key=lambda robot, frame, names: (frame, names))
@@ -95,6 +125,33 @@ def all_solutions(robot: Robot, T: ArrayLike, frame: str | None = None,
         FrameNotFound: no such frame.
     """
     start = time.perf_counter()
+    if free is None and type(samples) is int and 1 <= samples <= MAX_SAMPLES:
+        d, run = _entry(robot, frame)   # (the common call: one lookup, the pose checked in C)
+        if run is not None:
+            try:
+                pose = np.asarray(T, dtype=float)
+            except (TypeError, ValueError):
+                pose = None
+            if pose is not None and pose.shape == (4, 4):
+                code, q, residual = run(pose, _NONE, samples)
+                if code != 3:
+                    return result_of(robot, d, code, q, residual, start)
+    elif type(free) is dict and type(samples) is int and 1 <= samples <= MAX_SAMPLES:
+        held = _held_entry(robot, frame, tuple(free))   # (the same with joints held)
+        if held is not None:
+            order, d, run, others = held
+            values = [free[n] for n in order]
+            if all(type(v) is float and math.isfinite(v) for v in values):
+                try:
+                    pose = np.asarray(T, dtype=float)
+                except (TypeError, ValueError):
+                    pose = None
+                if pose is not None and pose.shape == (4, 4):
+                    code, q, residual = run(pose, values, samples)
+                    for k, n in others:
+                        q[:, k] = free[n]
+                    if code != 3:
+                        return result_of(robot, d, code, q, residual, start)
     T = pose_of(T, "ik.all_solutions")
     samples = as_int("samples", samples, "ik.all_solutions", 1)
     name = robot.frame(frame).name
@@ -135,6 +192,77 @@ def all_solutions(robot: Robot, T: ArrayLike, frame: str | None = None,
 
 
 _NONE = np.zeros(0)
+
+
+def all_solutions_batch(robot: Robot, poses: ArrayLike, frame: str | None = None,
+                        free: dict[str, float] | None = None,
+                        samples: int = 8) -> AnalyticBatch:
+    """Every IK solution of each of N poses, packed: `all_solutions` for many at once.
+
+    One call of the generated C (``<prefix>_ik_all_many``) for all of them when a compiler is
+    present (and the held joints are before or after the six solved), else `all_solutions`
+    pose by pose; per pose, the same branches as `all_solutions`.
+
+    Args:
+        robot: the robot.
+        poses: (N, 4, 4) poses of `frame` in the world.
+        frame: the frame (None: the ee frame).
+        free: {joint name: value [rad]} of joints held at a value (no sweep: one value each).
+        samples: how many values of an undetermined angle a singular pose's family has.
+
+    Returns:
+        `AnalyticBatch`: the branches (M, nq), pose by pose (``first``), their residuals and
+        each pose's status; ``batch[k]`` is pose k's `AnalyticSolutions`.
+
+    Raises:
+        InputError: poses not (N, 4, 4), one that is not a finite rigid transform (named by
+            its index), a swept joint, what `all_solutions` refuses.
+        FrameNotFound: no such frame.
+    """
+    start = time.perf_counter()
+    where = "ik.all_solutions_batch"
+    try:
+        P = np.asarray(poses, dtype=float)
+    except (TypeError, ValueError):
+        raise InputError(f"The 'poses' of {where} must be (N, 4, 4) homogeneous transforms. "
+                         f"Got {type(poses).__name__}.") from None
+    if P.ndim != 3 or P.shape[1:] != (4, 4):
+        raise InputError(f"The 'poses' of {where} must be (N, 4, 4) homogeneous transforms. "
+                         f"Got shape {P.shape}.")
+    samples = as_int("samples", samples, where, 1)
+    if isinstance(free, dict) and any(v is None for v in free.values()):
+        raise InputError(f"{where} sweeps no joint (a value None): give each free joint a "
+                         "value, or sweep with ik.all_solutions pose by pose.")
+    values = checked_free(robot, free, where)
+    name = robot.frame(frame).name
+    if values:
+        order, d = _held(robot, name, tuple(sorted(values)))
+        run = (compiled_solver(robot, name, order) if d is not None and d.kind is not None
+               else None)
+    else:
+        order = ()
+        d, run = _entry(robot, name)
+    if run is None or samples > MAX_SAMPLES:
+        parts = [all_solutions(robot, pose_of(T, f"{where} (pose {k})"), name, values or None,
+                               samples) for k, T in enumerate(P)]
+        first = np.concatenate([[0], np.cumsum([len(p) for p in parts])]).astype(int)
+        return AnalyticBatch(
+            q=np.vstack([p.q for p in parts]) if parts else np.zeros((0, robot.nq)),
+            residual=np.concatenate([p.residual for p in parts]) if parts else np.zeros(0),
+            first=first, status=tuple(p.status for p in parts),
+            decomposition=parts[0].decomposition if parts else decomposed(robot, name)[1],
+            solve_time=time.perf_counter() - start, robot=robot)
+    q, residual, first, codes = run.many(P, np.array([values[n] for n in order]), samples)
+    bad = np.flatnonzero(codes == 3)
+    if len(bad):
+        pose_of(P[bad[0]], f"{where} (pose {int(bad[0])})")   # (raises, naming what is wrong)
+        raise InputError(f"The pose {int(bad[0])} of {where} must be a finite rigid transform.")
+    for n, v in values.items():   # (joints that do not move the frame keep their values)
+        q[:, robot.joint_names.index(n)] = v
+    return AnalyticBatch(q=q, residual=residual, first=first,
+                         status=tuple(STATUS_CODES.get(int(c), Status.SOLVER_ERROR)
+                                      for c in codes),
+                         decomposition=d, solve_time=time.perf_counter() - start, robot=robot)
 
 
 def _refuse(robot: Robot, c: Chain, d: Decomposition) -> None:

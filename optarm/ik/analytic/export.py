@@ -39,6 +39,7 @@ from optarm.compile import (
     register_source_export,
     renamed,
 )
+from optarm.compile.constants import ROTATION_TOLERANCE
 from optarm.compile.templates import fill, template
 from optarm.errors import CacheWarning, CompilerError, InputError, OptarmError
 from optarm.ik.analytic.decompose import (
@@ -56,7 +57,6 @@ from optarm.ik.analytic.solutions import (
     POLISH_STEPS,
     RESIDUAL,
     AnalyticSolutions,
-    finish,
     pose_of,
 )
 from optarm.ik.analytic.subproblems import TANGENT, rotation
@@ -140,6 +140,7 @@ def _source(robot: Robot, prefix: str, frame: str | None,
         "P": prefix, "PU": prefix.upper(), "FRAME": c.frame, "KIND": str(d), "NQ": robot.nq,
         "TOL": repr(float(c.tol)), "SIZE": repr(float(c.size)), "TANGENT": repr(TANGENT),
         "RESIDUAL": repr(RESIDUAL), "POLISH_FROM": repr(POLISH_FROM),
+        "ROTATION_TOLERANCE": repr(ROTATION_TOLERANCE),
         "POLISH_STEPS": POLISH_STEPS, "JOINTS": ", ".join(map(str, c.coordinates)),
         "AXES": ", ".join("{" + _numbers(a) + "}" for a in [*c.axes, *free_axes]),
         "POINTS": ", ".join("{" + _numbers(p) + "}" for p in [*c.points, *free_points]),
@@ -162,15 +163,22 @@ def _source(robot: Robot, prefix: str, frame: str | None,
     header = (f"\n/* every IK branch of a pose of {c.frame} ({d}); {held_text} */\n{codes}"
               f"#define {prefix.upper()}_IK_ALL_NFREE {len(names)}\n"
               f"int {prefix}_ik_all(const double T[16], const double *free, int samples, "
-              "int capacity, double *q_out, double *residual_out, int *n);\n")
+              "int capacity, double *q_out, double *residual_out, int *n);\n"
+              f"int {prefix}_ik_all_many(const double *T, int count, const double *free, "
+              "int samples, int capacity, double *q_out, double *residual_out, int *first, "
+              "int *status_out);\n")
     source = codes + fill(template("ik_all.c.in"), values)
     readme = (f"\n## Every IK branch\n\n`{prefix}_ik_all(T, free, samples, capacity, q_out, "
               f"residual_out, &n)` writes every IK solution of the pose `T` (4x4, "
               f"column-major) of `{c.frame}`, {robot.nq} numbers each, into `q_out` ({d}); "
               f"{held_text}. It returns 0 (every branch), 1 (a singular pose: a family, "
               "`samples` values of each undetermined angle), 2 (unreachable: n = 0), 3 (bad "
-              "input) or 4 (more than `capacity`: the first `capacity`). C99, libm only, no "
-              "allocation.\n")
+              "input: not a finite rigid transform, a NULL pointer, `samples` outside 1..64) "
+              "or 4 (more than `capacity`: the first `capacity`). "
+              f"`{prefix}_ik_all_many(T, count, free, samples, capacity, q_out, "
+              "residual_out, first, status_out)` does `count` poses (16 numbers each) into one "
+              "`q_out`: pose k's branches are rows `first[k]` to `first[k + 1] - 1`, its status "
+              "`status_out[k]`. C99, libm only, no allocation.\n")
     return GeneratedSource([fk, jac], source, header, readme)
 
 
@@ -207,44 +215,87 @@ def _binding(robot: Robot, library: Path, prefix: str,
              nfree: int) -> Callable[[np.ndarray, np.ndarray, int], tuple]:
     lib = ctypes.CDLL(str(library))
     call = getattr(lib, f"{prefix}_ik_all")
-    double_p = ctypes.POINTER(ctypes.c_double)
-    call.argtypes = [double_p, double_p, ctypes.c_int, ctypes.c_int, double_p, double_p,
-                     ctypes.POINTER(ctypes.c_int)]
-    call.restype = ctypes.c_int
+    call.restype = ctypes.c_int   # (no argtypes: the pointers are made once, as c_void_p,
+    # which ctypes passes without a conversion: 0.7 us a call against 2 us with argtypes)
     q_out = np.zeros((CAPACITY, robot.nq))
     residual = np.zeros(CAPACITY)
     held = np.zeros(max(nfree, 1))
     count = ctypes.c_int(0)
     T_col = np.zeros(16)
     T_rows = T_col.reshape(4, 4)   # (a view: T_rows[:] = T.T writes T column-major)
-    pointers = [T_col.ctypes.data_as(double_p), held.ctypes.data_as(double_p),
-                q_out.ctypes.data_as(double_p), residual.ctypes.data_as(double_p),
-                ctypes.byref(count)]   # (made once)
+    pointer = ctypes.c_void_p
+    arguments = {"T": pointer(T_col.ctypes.data), "free": pointer(held.ctypes.data),
+                 "capacity": ctypes.c_int(CAPACITY), "q": pointer(q_out.ctypes.data),
+                 "residual": pointer(residual.ctypes.data),
+                 "n": pointer(ctypes.addressof(count))}   # (made once)
+    samples_of = {k: ctypes.c_int(k) for k in range(1, 65)}
 
     def run(T: np.ndarray, free: np.ndarray, samples: int) -> tuple[int, np.ndarray, np.ndarray]:
         T_rows[:] = T.T
-        held[:nfree] = free
-        code = call(pointers[0], pointers[1], samples, CAPACITY, pointers[2], pointers[3],
-                    pointers[4])
+        if nfree:
+            held[:nfree] = free
+        code = call(arguments["T"], arguments["free"], samples_of[samples],
+                    arguments["capacity"], arguments["q"], arguments["residual"],
+                    arguments["n"])
         n = count.value
         return code, q_out[:n].copy(), residual[:n].copy()
-    run.library = lib   # (kept alive with the closure)
+    many = getattr(lib, f"{prefix}_ik_all_many")
+    many.restype = ctypes.c_int
+
+    def run_many(poses: np.ndarray, free: np.ndarray,
+                 samples: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(q (M, nq), residual (M,), first (N + 1,), status codes (N,)) of poses (N, 4, 4)."""
+        count = len(poses)
+        columns = np.ascontiguousarray(np.transpose(poses, (0, 2, 1)))
+        if nfree:
+            held[:nfree] = free
+        qs, residuals, firsts, codes = [], [], [0], np.zeros(count, np.int32)
+        start = 0
+        while start < count:   # (in rounds when a round's room runs out)
+            left = count - start
+            room = max(8 * left, CAPACITY)
+            q = np.empty((room, robot.nq))
+            r = np.empty(room)
+            first = np.empty(left + 1, np.int32)
+            status = np.empty(left, np.int32)
+            code = many(pointer(columns[start:].ctypes.data), ctypes.c_int(left),
+                        arguments["free"], samples_of[samples], ctypes.c_int(room),
+                        pointer(q.ctypes.data), pointer(r.ctypes.data),
+                        pointer(first.ctypes.data), pointer(status.ctypes.data))
+            done = left if code != 4 else int(np.argmax(status == 4))
+            if done == 0:   # (one pose's family beyond any room: reported, not looped on)
+                codes[start:] = 4
+                firsts.extend([firsts[-1]] * left)
+                break
+            qs.append(q[:first[done]])
+            residuals.append(r[:first[done]])
+            firsts.extend((first[1:done + 1] + firsts[-1]).tolist())
+            codes[start:start + done] = status[:done]
+            start += done
+        return (np.concatenate(qs), np.concatenate(residuals), np.array(firsts), codes)
+    run.many = run_many
+    run.library = lib   # (kept alive with the closure, as are the arrays)
     return run
+
+
+_RESULT = (Status.OK, Status.SINGULAR, Status.UNREACHABLE, Status.BAD_INPUT, Status.SINGULAR)
+"""The status of a result by the C's code (4, more than the room: the family's first rows)."""
 
 
 def result_of(robot: Robot, d: Decomposition, code: int, q: np.ndarray,
               residual: np.ndarray, start: float) -> AnalyticSolutions:
-    """The `AnalyticSolutions` of one call of the C: its code, branches and residuals.
+    """The `AnalyticSolutions` of one call of the C: its code, branches (n, nq), residuals.
 
     Raises:
         InputError: code 3 (the C refused the pose).
     """
     if code == 3:
-        raise InputError("ik_all: the pose must be a finite (4, 4) rigid transform.")
-    status = STATUS_CODES.get(code, Status.SOLVER_ERROR)
-    if status == "capacity":
-        status = Status.SINGULAR
-    return finish(robot, q, residual, status, d, start)
+        raise InputError("ik_all: the pose must be a finite (4, 4) rigid transform: a rotation "
+                         f"(orthonormal, det +1, within {ROTATION_TOLERANCE:g}) and a last row "
+                         "[0, 0, 0, 1].")
+    status = _RESULT[code] if 0 <= code < 5 and len(q) else (
+        Status.UNREACHABLE if not len(q) else Status.SOLVER_ERROR)
+    return AnalyticSolutions.made(q, residual, status, d, time.perf_counter() - start, robot)
 
 
 def bind(robot: Robot, library: Path, prefix: str, member: str,

@@ -46,8 +46,8 @@ from optarm.status import Status
 if TYPE_CHECKING:
     from optarm.robot import Robot
 
-__all__ = ["reference_solutions", "AnalyticSolutions", "RESIDUAL", "MAX_EQUIVALENTS",
-           "finish", "pose_of", "POLISH_FROM", "POLISH_STEPS", "MAX_SAMPLES"]
+__all__ = ["reference_solutions", "AnalyticSolutions", "AnalyticBatch", "RESIDUAL",
+           "MAX_EQUIVALENTS", "finish", "pose_of", "POLISH_FROM", "POLISH_STEPS", "MAX_SAMPLES"]
 
 RESIDUAL = 1e-8
 """A branch is returned when its FK is within this of the pose: position error over the
@@ -74,18 +74,16 @@ class AnalyticSolutions:
         q: (n, nq) the branches, each revolute angle wrapped into [−π, π) where that stays
             within its limits [rad]; the free joints at their values, joints outside the
             chain at 0.
-        within: (n,) whether each branch is inside the joint limits (modulo 2π for revolute
-            joints: see `equivalents`).
         residual: (n,) FK error of each: ‖Δp‖ / size + angle.
         status: "ok" (every branch, isolated), "singular" (a family, sampled), "unreachable"
             (no branch reaches the pose).
         decomposition: the class used (`Decomposition`; its `str` says which).
-        solve_time: [s] (the 2π-equivalents, computed when first read, not included).
+        solve_time: [s] (the limit flags and 2π-equivalents, computed when first read, not
+            included).
         robot: the robot (its limits give the equivalents).
     """
 
     q: np.ndarray
-    within: np.ndarray
     residual: np.ndarray
     status: Status
     decomposition: Decomposition
@@ -94,6 +92,28 @@ class AnalyticSolutions:
 
     def __len__(self) -> int:
         return len(self.q)
+
+    @classmethod
+    def made(cls, q: np.ndarray, residual: np.ndarray, status: Status,
+             decomposition: Decomposition, solve_time: float,
+             robot: Robot) -> AnalyticSolutions:
+        """The same record as the constructor's, made faster.
+
+        Without the frozen dataclass's checked setattr per field (1.8 -> 1.0 us a record:
+        the hot path of `all_solutions`).
+        """
+        out = object.__new__(cls)
+        out.__dict__.update(q=q, residual=residual, status=status, decomposition=decomposition,
+                            solve_time=solve_time, robot=robot)
+        return out
+
+    @functools.cached_property
+    def within(self) -> np.ndarray:
+        """(n,) whether each branch is inside the joint limits.
+
+        Modulo 2π for revolute joints: see `equivalents`.
+        """
+        return ((self.q >= self.robot.lower) & (self.q <= self.robot.upper)).all(axis=1)
 
     @functools.cached_property
     def equivalents(self) -> tuple[np.ndarray, ...]:
@@ -104,6 +124,56 @@ class AnalyticSolutions:
         """(m, nq) every solution inside the limits, 2π-equivalents included."""
         rows = [e for e in self.equivalents if len(e)]
         return np.vstack(rows) if rows else np.zeros((0, self.q.shape[1]))
+
+
+@dataclass(frozen=True)
+class AnalyticBatch:
+    """Every branch of each of N poses, packed (`all_solutions_batch`).
+
+    Attributes:
+        q: (M, nq) the branches of every pose, pose by pose [rad].
+        residual: (M,) FK error of each (as `AnalyticSolutions.residual`).
+        first: (N + 1,) pose k's branches are rows ``first[k]:first[k + 1]``.
+        status: (N,) each pose's status ("ok", "singular", "unreachable"; "capacity" for a
+            pose whose family exceeded every room).
+        decomposition: the class used.
+        solve_time: [s] for all N.
+        robot: the robot.
+    """
+
+    q: np.ndarray
+    residual: np.ndarray
+    first: np.ndarray
+    status: tuple[Status | str, ...]
+    decomposition: Decomposition
+    solve_time: float
+    robot: Robot = field(repr=False)
+
+    def __len__(self) -> int:
+        return len(self.status)
+
+    def __getitem__(self, k: int) -> AnalyticSolutions:
+        """The `AnalyticSolutions` of pose k."""
+        a, b = int(self.first[k]), int(self.first[k + 1])
+        return AnalyticSolutions(q=self.q[a:b], residual=self.residual[a:b],
+                                 status=self.status[k], decomposition=self.decomposition,
+                                 solve_time=self.solve_time / max(len(self), 1),
+                                 robot=self.robot)
+
+    @property
+    def counts(self) -> np.ndarray:
+        """(N,) the branches of each pose."""
+        return np.diff(self.first)
+
+    @functools.cached_property
+    def pose(self) -> np.ndarray:
+        """(M,) the index of each branch's pose."""
+        return np.repeat(np.arange(len(self)), self.counts)
+
+    @functools.cached_property
+    def within(self) -> np.ndarray:
+        """(M,) whether each branch is inside the joint limits (see `AnalyticSolutions`)."""
+        return ((self.q >= self.robot.lower) & (self.q <= self.robot.upper)).all(axis=1)
 
 
 class _Problem:
@@ -361,10 +431,12 @@ def reference_solutions(robot: Robot, T: np.ndarray, c: Chain, d: Decomposition,
 
 def finish(robot: Robot, q: np.ndarray, residual: np.ndarray, status: Status,
            d: Decomposition, start: float) -> AnalyticSolutions:
-    """The `AnalyticSolutions` of branches q (n, nq): limit flags and 2π-equivalents added."""
+    """The `AnalyticSolutions` of branches q (n, nq).
+
+    (Its limit flags and 2π-equivalents are computed when first read.)
+    """
     q = q.reshape(-1, robot.nq)
-    within = ((q >= robot.lower) & (q <= robot.upper)).all(axis=1)
-    return AnalyticSolutions(q=q, within=within, residual=np.asarray(residual, float),
+    return AnalyticSolutions(q=q, residual=residual,
                              status=Status.UNREACHABLE if not len(q) else status,
                              decomposition=d, solve_time=time.perf_counter() - start,
                              robot=robot)
