@@ -302,10 +302,7 @@ class CompiledLibrary:
         return self._solver("ik_pose")(T_world_ee, q_init, **options)
 
     def ik_all(self, T_world_ee, free=None, samples: int = 8):
-        """`ik.all_solutions(robot, T_world_ee, free=free)` by ``<prefix>_ik_all``.
-
-        `free`: {name: value} of the joints a 7-joint export holds.
-        """
+        """`ik.all_solutions(robot, T_world_ee, free=free)` by ``<prefix>_ik_all``."""
         return self._solver("ik_all")(T_world_ee, free, samples)
 
     def ik_position(self, p, q_init, **options):

@@ -12,7 +12,10 @@ extras; a missing one raises `MissingDependency` naming what to install.
 - ``pink``: pink's QP differential IK (``pin-pink``) iterated to convergence;
 - ``rtb-lm``: roboticstoolbox-python's C++ Levenberg-Marquardt ``ik_LM``;
 - ``analytic``: optarm's own closed form (`optarm.ik.analytic`), the branch nearest the seed
-  (for arms whose axes decompose).
+  (for arms whose axes decompose);
+- ``eaik``: eaik's closed form (subproblem decomposition, C++), given optarm's joint axes and
+  offsets at q = 0 (its ``HPRobot``: its URDF reader fails on some real descriptions), the
+  branch nearest the seed, picked as for ``analytic``.
 """
 
 from __future__ import annotations
@@ -32,12 +35,13 @@ import numpy as np
 import pinocchio as pin
 
 from optarm.errors import MissingDependency, PeerError, SolverNotFound
-from optarm.ik.analytic import all_solutions, decomposition
+from optarm.ik.analytic import all_solutions, chain, decomposition
+from optarm.ik.seeding import nearest_equivalents
 
 if TYPE_CHECKING:
     from optarm.robot import Robot
 
-__all__ = ["PEERS", "Peer", "make_peer", "package_version"]
+__all__ = ["PEERS", "Peer", "make_peer", "package_version", "nearest_branch"]
 
 Solve = Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, bool]]
 
@@ -268,6 +272,18 @@ def rtb_lm(robot: Robot, tolerance: float, budget: float) -> Peer:
                  "tol": 0.5 * tolerance**2, "joint_limits": True}, solve)
 
 
+def nearest_branch(robot: Robot, branches: np.ndarray, seed: np.ndarray) -> np.ndarray | None:
+    """The branch of `branches` (n, nq) nearest `seed` (nq,), inside the limits.
+
+    Each branch is taken as its 2π-equivalent inside the limits nearest the seed; None when
+    no branch has one inside.
+    """
+    near, ok = nearest_equivalents(robot, branches, np.broadcast_to(seed, branches.shape),
+                                   robot.lower, robot.upper)
+    near = near[ok]
+    return near[np.argmin(np.linalg.norm(near - seed, axis=1))].copy() if len(near) else None
+
+
 def analytic(robot: Robot, tolerance: float, budget: float) -> Peer:
     """The closed form of `ik.all_solutions`: the branch inside the limits nearest the seed.
 
@@ -278,16 +294,55 @@ def analytic(robot: Robot, tolerance: float, budget: float) -> Peer:
         raise PeerError("analytic", robot.name, str(found))
 
     def solve(T_target, seed):
-        inside = all_solutions(robot, T_target).inside()
-        if not len(inside):
-            return seed.copy(), False
-        return inside[np.argmin(np.linalg.norm(inside - seed, axis=1))].copy(), True
+        q = nearest_branch(robot, all_solutions(robot, T_target).q, seed)
+        return (seed.copy(), False) if q is None else (q, True)
     return Peer("analytic", "optarm", {"class": str(found), "pick": "nearest the seed"}, solve)
+
+
+def eaik(robot: Robot, tolerance: float, budget: float) -> Peer:
+    """The eaik peer: every branch by eaik, the one inside the limits nearest the seed.
+
+    ``HPRobot(H, P).IK``.
+
+    H, P: the ee frame's joint axes and the offsets between their points at q = 0 from
+    optarm's model (eaik's end frame keeps the world's orientation at q = 0, so the target's
+    rotation is taken times the home rotation's transpose). Its least-squares answers
+    (``is_LS``) are not solutions and are left out. No branch: the seed, no claim.
+    """
+    try:
+        from eaik.IK_HP import HPRobot
+    except ImportError:
+        raise MissingDependency("eaik", "peers", "The 'eaik' peer") from None
+    c = chain(robot)
+    if c.reason:
+        raise PeerError("eaik", robot.name, c.reason)
+    offsets = [c.points[0], *np.diff(c.points, axis=0), c.home[:3, 3] - c.points[-1]]
+    model = HPRobot(c.axes.copy(), np.array(offsets))
+    family = str(model.getKinematicFamily())
+    if not model.hasKnownDecomposition():
+        raise PeerError("eaik", robot.name, f"eaik finds no decomposition ({family})")
+    home_rotation = c.home[:3, :3].copy()
+    columns = list(c.coordinates)
+
+    def solve(T_target, seed):
+        T = np.array(T_target, dtype=float)
+        T[:3, :3] = T[:3, :3] @ home_rotation.T
+        found = model.IK(T)
+        exact = [q for q, least_squares in zip(found.Q, found.is_LS, strict=True)
+                 if not least_squares]
+        if not exact:
+            return seed.copy(), False
+        branches = np.tile(seed, (len(exact), 1))
+        branches[:, columns] = exact
+        q = nearest_branch(robot, branches, seed)
+        return (seed.copy(), False) if q is None else (q, True)
+    return Peer("eaik", "eaik", {"model": "HPRobot(H, P) of optarm's joint axes",
+                                 "family": family, "pick": "nearest the seed"}, solve)
 
 
 PEERS: dict[str, Callable[[Robot, float, float], Peer]] = {
     "tracik": tracik, "pinocchio-dls": pinocchio_dls, "pink": pink, "rtb-lm": rtb_lm,
-    "analytic": analytic,
+    "analytic": analytic, "eaik": eaik,
 }
 """Peer IK solvers by name."""
 

@@ -364,12 +364,38 @@ def test_the_seeds_option_is_checked():
     with pytest.raises(InputError, match="'seeds' option .* must be one of"):
         ik.solve(robot, ik.Position([0.3, 0.1, 0.4]), robot.mid_limits, method="qp",
                  seeds="nearest")
-    with pytest.raises(InputError, match="does not take seeds='analytic' yet"):
-        ik.solve_batch(robot, [[ik.Position([0.3, 0.1, 0.4])]] * 2, robot.mid_limits,
-                       method="qp", seeds="analytic")
-    solver = ik.Solver(robot, [ik.Position([0.3, 0.1, 0.4])], seeds="analytic")
-    with pytest.raises(InputError, match="does not take seeds='analytic' yet"):
-        solver.solve_batch(np.zeros((2, 6)))
+
+
+@pytest.mark.parametrize("method", ["qp", "nlp"])
+def test_a_batch_with_analytic_seeds_solves_each_problem_as_one_solve_does(method):
+    robot = _robot("ur5")
+    rng = np.random.default_rng(31)
+    targets = [robot.fk(_random_q(robot, rng)) for _ in range(10)]
+    q_init = robot.mid_limits + 0.1
+    # the forearm's origin kept above 0.25 m: the nearest branch of some poses breaks it, all
+    # branches of others (those fall back to the random restarts)
+    band = ik.Position([0, 0, 1.25], "forearm_link", tolerance=[np.inf, np.inf, 1.0])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ik.IKWarning)
+        batch = ik.solve_batch(robot, [[ik.Pose(T)] for T in targets], q_init, method=method,
+                               constraints=[band], seeds="analytic", restarts=2)
+        ones = [ik.solve(robot, ik.Pose(T), q_init, method=method, constraints=[band],
+                         seeds="analytic", restarts=2) for T in targets]
+    assert batch.restarts.max() >= 1   # (past a branch the band excludes)
+    for k, one in enumerate(ones):
+        assert batch.status[k] == one.status and batch.restarts[k] == one.restarts, k
+        assert batch.iterations[k] == one.iterations, k
+        np.testing.assert_allclose(batch.q[k], one.q, atol=1e-9)
+        if one.converged:
+            assert np.abs(robot.fk(batch.q[k]) - targets[k]).max() < 1e-6
+            assert robot.fk(batch.q[k], "forearm_link")[2, 3] >= 0.25 - 1e-6
+    solver = ik.Solver(robot, [ik.Pose(targets[0])], method=method, seeds="analytic")
+    held = solver.solve_batch(np.tile(q_init, (3, 1)))
+    np.testing.assert_allclose(held.q, np.tile(solver.solve(q_init).q, (3, 1)), atol=1e-9)
+    p = targets[0][:3, 3]   # (no Pose goal: the random restarts, as without the option)
+    a = ik.solve_batch(robot, [[ik.Position(p)]] * 2, q_init, method=method, seeds="analytic")
+    b = ik.solve_batch(robot, [[ik.Position(p)]] * 2, q_init, method=method)
+    np.testing.assert_array_equal(a.q, b.q)
 
 
 @pytest.mark.parametrize("name", ["ur5", "z1", "kinova", "puma", "abb", "shoulder"])

@@ -295,7 +295,7 @@ def test_an_unknown_peer_lists_the_known_ones_and_a_mismatch_is_a_peer_error():
     from optarm import peers
 
     with pytest.raises(optarm.SolverNotFound,
-                       match="Unknown peer 'kdl'. Available: 'analytic', 'pink'"):
+                       match="Unknown peer 'kdl'. Available: 'analytic', 'eaik', 'pink'"):
         peers.make_peer("kdl", cached_robot("ur5"), 1e-5, 0.005)
     error = optarm.PeerError("rtb-lm", "ur5", "rtb found 5 joints instead of 6")
     assert isinstance(error, optarm.OptarmError) and not isinstance(error, ImportError)
@@ -388,3 +388,29 @@ def test_the_closed_form_is_a_solver_of_studies_and_solves_every_reachable_pose(
     with pytest.raises(ProblemError, match="'analytic' peer cannot solve for ur4: not "
                                            "decomposable: 4 joints move"):
         run_study(_study(tmp_path, text=text), tmp_path / "out4", progress=False)
+
+
+def test_eaik_is_a_peer_with_the_closed_form_and_each_success_names_the_branch_it_reached(
+        tmp_path):
+    """eaik (given optarm's axes) solves every pose, on the branch nearest the seed, as
+    optarm's closed form does; the numerical solvers' successes are judged by the branch they
+    reached (from random seeds a local solver often lands on another)."""
+    text = STUDY.format(regime="random", task="pose").replace(
+        'methods = ["gauss-newton", "qp", "nlp"]', 'methods = ["qp", "analytic", "eaik"]').replace('robots = ["ur4", "ur5"]', 'robots = ["ur5"]').replace(
+        "samples = 12", "samples = 30")
+    rows = run_study(_study(tmp_path, text=text), tmp_path / "out", progress=False)
+    by = {m: [r for r in rows if r["method"] == m] for m in ("qp", "analytic", "eaik")}
+    for method in ("analytic", "eaik"):
+        assert all(r["success"] and r["branch"] == "nearest" for r in by[method]), method
+    for a, b in zip(by["analytic"], by["eaik"], strict=True):   # the same pick, the same q
+        assert a["position_error"] < 1e-9 and b["position_error"] < 1e-9
+    numerical = [r["branch"] for r in by["qp"] if r["success"]]
+    assert numerical and set(numerical) <= {"nearest", "other"}
+    assert "other" in numerical   # (a random seed is often nearer another branch's basin)
+    assert all(r["branch"] == "" for r in by["qp"] if not r["success"])
+    summary = (tmp_path / "out" / "summary.md").read_text()
+    assert "| ur5 | eaik | 30 | 0 | 100.0 % |" in summary
+    from optarm import peers
+
+    with pytest.raises(optarm.PeerError, match="4 joints move"):
+        peers.make_peer("eaik", cached_robot("ur4"), 1e-5, 0.005)

@@ -27,7 +27,6 @@ from optarm.ik.arguments import (
 from optarm.ik.options import posture_task, rules
 from optarm.ik.problem import Problem, as_problem, lower
 from optarm.ik.result import BatchResult, IKResult
-from optarm.ik.seeding import NOT_IN_BATCHES
 from optarm.ik.solver import Solver, prepared, solved, warn_unconverged
 from optarm.ik.solvers import METHODS, get_method
 from optarm.ik.tasks import Posture, Task
@@ -137,7 +136,9 @@ def solve_batch(robot: Robot, tasks: Sequence[Task | Sequence[Task] | Problem],
         constraints: constraints shared by every problem (with tasks or lists of tasks).
         workers: threads (default: the cores this process may use).
         wrap: wrap revolute joints of the results into [−π, π).
-        seeds: optional (N,) restart seeds, one per problem (default: the `seed` option).
+        seeds: optional (N,) restart seeds, one per problem (default: the `seed` option), or
+            "analytic": start each from its first goal `Pose`'s closed-form branches
+            (`optarm.ik.seeding.seeded_batch`; the option of `solve`).
         **options: the options of `solve` (`line_search`, `max_iter`, `limits`, `posture`...).
 
     Returns:
@@ -160,9 +161,8 @@ def solve_batch(robot: Robot, tasks: Sequence[Task | Sequence[Task] | Problem],
         raise InputError(f"The problems of {where} must share one structure (the same task "
                          f"kinds, frames and rows); got {len(digests)} structures.")
     start = time.perf_counter()
-    if isinstance(seeds, str) and seeds == "analytic":   # (ik.solve's option, not the seeds)
-        raise InputError(f"{where} {NOT_IN_BATCHES}; its 'seeds' are the restart seeds, "
-                         "(N,) integers.")
+    if isinstance(seeds, str) and seeds == "analytic":   # (ik.solve's option, not (N,) seeds)
+        options["seeds"], seeds = "analytic", None
     q_init = guesses(q_init, robot.nq, len(problems), where)
     seeds, workers = seeds_of(seeds, len(problems), where), workers_of(workers, where)
     chosen = get_method(method)

@@ -7,6 +7,11 @@ method (no random restarts: the limits, constraints, obstacles and other tasks d
 the first that converges is the answer. When none does (or there is no such task), the solve
 from `q_init` with the method's random restarts follows, within what is left of the time
 budget. The result counts the branch attempts in ``restarts`` and every iteration.
+
+A batch (`seeded_batch`) does the same in rounds that stay in the compiled batch solver: the
+branches of every pose in one call (`all_solutions_batch`), then round r solves, for every
+problem not yet converged, its r-th nearest branch; the problems left are solved from their
+`q_init` with the random restarts. (The time budget then bounds each attempt, not the sum.)
 """
 
 from __future__ import annotations
@@ -16,23 +21,65 @@ import math
 import time
 import weakref
 from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from optarm.ik.analytic import all_solutions
+from optarm.ik.analytic import all_solutions, all_solutions_batch
 from optarm.ik.analytic.api import decomposed
-from optarm.ik.result import IKResult
+from optarm.ik.result import BatchResult, IKResult
 from optarm.ik.solvers import Prepared
 from optarm.ik.tasks import Pose, Task
+from optarm.status import Status
 
-__all__ = ["branch_guesses", "seeded", "NOT_IN_BATCHES"]
+if TYPE_CHECKING:
+    from optarm.robot import Robot
 
-NOT_IN_BATCHES = ("does not take seeds='analytic' yet (each solve would leave the compiled "
-                  "batch for Python): solve one by one with ik.solve or Solver.solve")
-"""What the batch solves say of analytic seeds (after their name)."""
+__all__ = ["branch_guesses", "seeded", "seeded_batch", "nearest_equivalents", "goal_pose"]
 
 _SINGLE: weakref.WeakKeyDictionary[Prepared, Prepared] = weakref.WeakKeyDictionary()
 """Per prepared solve, its twin without random restarts (one attempt per branch)."""
+
+
+def goal_pose(robot: Robot, tasks: Sequence[Task]) -> Pose | None:
+    """The first goal `Pose` of tasks when its frame's chain decomposes, else None."""
+    pose = next((t for t in tasks if isinstance(t, Pose) and t.goal), None)
+    if pose is None or decomposed(robot, robot.frame(pose.frame).name)[1].kind is None:
+        return None
+    return pose
+
+
+def _limits(ready: Prepared) -> tuple[np.ndarray, np.ndarray]:
+    lower = getattr(ready.options, "lower", None)
+    upper = getattr(ready.options, "upper", None)
+    robot = ready.robot
+    return (robot.lower if lower is None else lower), (robot.upper if upper is None else upper)
+
+
+def nearest_equivalents(robot: Robot, q: np.ndarray, q_init: np.ndarray, lower: np.ndarray,
+                        upper: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per row, the 2π-equivalent of q inside [lower, upper] nearest q_init, joint by joint.
+
+    Args:
+        robot: the robot (its joint kinds).
+        q: (m, nq) branches [rad].
+        q_init: (m, nq) the guesses they are brought near [rad].
+        lower: (nq,) the lower limits.
+        upper: (nq,) the upper limits.
+
+    Returns:
+        ((m, nq) the equivalents, (m,) whether each row has one inside the limits).
+    """
+    revolute = np.array([k in ("revolute", "continuous") for k in robot.joint_types])
+    turns = np.where(revolute, np.round((q_init - q) / (2 * np.pi)), 0.0)
+    best, gap = q.copy(), np.full(q.shape, np.inf)
+    for step in (-1.0, 0.0, 1.0):   # (the nearest inside is within a turn of the nearest)
+        x = q + 2 * np.pi * np.where(revolute, turns + step, 0.0)
+        inside = (x >= lower) & (x <= upper)
+        d = np.where(inside, np.abs(x - q_init), np.inf)
+        better = d < gap
+        best, gap = np.where(better, x, best), np.where(better, d, gap)
+    return best, np.isfinite(gap).all(axis=1)
 
 
 def branch_guesses(ready: Prepared, tasks: Sequence[Task], q_init: np.ndarray) -> np.ndarray:
@@ -42,22 +89,18 @@ def branch_guesses(ready: Prepared, tasks: Sequence[Task], q_init: np.ndarray) -
     none inside is left out.
     """
     robot = ready.robot
-    pose = next((t for t in tasks if isinstance(t, Pose) and t.goal), None)
-    if pose is None or decomposed(robot, robot.frame(pose.frame).name)[1].kind is None:
+    pose = goal_pose(robot, tasks)
+    if pose is None:
         return np.zeros((0, robot.nq))
     sols = all_solutions(robot, pose.target.reshape(4, 4), pose.frame)
-    lower = getattr(ready.options, "lower", None)
-    upper = getattr(ready.options, "upper", None)
-    guesses = []
-    for equivalents in sols.equivalents:
-        inside = equivalents if lower is None else equivalents[
-            ((equivalents >= lower) & (equivalents <= upper)).all(axis=1)]
-        if len(inside):
-            guesses.append(inside[np.argmin(np.linalg.norm(inside - q_init, axis=1))])
-    if not guesses:
-        return np.zeros((0, robot.nq))
-    guesses_arr = np.array(guesses)
-    return guesses_arr[np.argsort(np.linalg.norm(guesses_arr - q_init, axis=1), kind="stable")]
+    return _ordered(robot, sols.q, q_init, *_limits(ready))
+
+
+def _ordered(robot: Robot, q: np.ndarray, q_init: np.ndarray, lower: np.ndarray,
+             upper: np.ndarray) -> np.ndarray:
+    near, ok = nearest_equivalents(robot, q, np.broadcast_to(q_init, q.shape), lower, upper)
+    near = near[ok]
+    return near[np.argsort(np.linalg.norm(near - q_init, axis=1), kind="stable")]
 
 
 def _single(ready: Prepared) -> Prepared:
@@ -99,3 +142,57 @@ def seeded(ready: Prepared, parameters: np.ndarray, q_init: np.ndarray, tasks: S
     return dataclasses.replace(result, iterations=iterations + result.iterations,
                                restarts=attempts + result.restarts,
                                solve_time=time.perf_counter() - start)
+
+
+def seeded_batch(ready: Prepared, parameters: np.ndarray, q_inits: np.ndarray,
+                 seeds: np.ndarray | None, workers: int,
+                 poses: np.ndarray | None, frame: str | None) -> BatchResult:
+    """The batch solves of `ready` from the analytic branches first (the module docstring).
+
+    Args:
+        ready: the prepared solve (its options' `seeds` is "analytic").
+        parameters: (N, P) the problems' parameter vectors.
+        q_inits: (N, nq) the guesses.
+        seeds: (N,) restart seeds or None.
+        workers: threads.
+        poses: (N, 4, 4) each problem's first goal `Pose` target, or None (no such task).
+        frame: that task's frame.
+    """
+    start = time.perf_counter()
+    if poses is None:
+        return ready.solve_batch(parameters, q_inits, seeds, workers)
+    robot, count = ready.robot, len(q_inits)
+    found = all_solutions_batch(robot, poses, frame)
+    lower, upper = _limits(ready)
+    order = [_ordered(robot, found[k].q, q_inits[k], lower, upper) for k in range(count)]
+    q, error = q_inits.copy(), np.full(count, np.inf)
+    status = np.array([Status.MAX_ITER] * count, dtype=object)   # (each row is set below)
+    iterations, attempts = np.zeros(count, int), np.zeros(count, int)
+    solve_time, done = np.zeros(count), np.zeros(count, bool)
+    single = _single(ready)
+    for r in range(max((len(o) for o in order), default=0)):
+        rows = np.array([k for k in range(count) if not done[k] and r < len(order[k])], int)
+        if not len(rows):
+            break
+        res = single.solve_batch(parameters[rows], np.array([order[k][r] for k in rows]),
+                                 None if seeds is None else seeds[rows], workers)
+        iterations[rows] += res.iterations
+        solve_time[rows] += res.solve_time
+        attempts[rows] += 1
+        won = rows[res.converged]
+        q[won], error[won], status[won] = res.q[res.converged], res.error[res.converged], \
+            res.status[res.converged]
+        done[won] = True
+    restarts = np.maximum(attempts - 1, 0)
+    rest = np.flatnonzero(~done)
+    if len(rest):
+        res = ready.solve_batch(parameters[rest], q_inits[rest],
+                                None if seeds is None else seeds[rest], workers)
+        q[rest], error[rest], status[rest] = res.q, res.error, res.status
+        iterations[rest] += res.iterations
+        solve_time[rest] += res.solve_time
+        restarts[rest] = attempts[rest] + res.restarts
+    return BatchResult(q=q, converged=status == Status.CONVERGED, status=status.astype(str),
+                       iterations=iterations, error=error, solve_time=solve_time,
+                       restarts=restarts, method=ready.method.name,
+                       wall_time=time.perf_counter() - start)

@@ -39,7 +39,7 @@ from optarm.ik.kernels import cost_evaluator
 from optarm.ik.options import IKOptions, posture_task
 from optarm.ik.problem import Lowered, Problem, as_problem, lower, structure
 from optarm.ik.result import STATUSES, BatchResult, IKResult, IKWarning
-from optarm.ik.seeding import NOT_IN_BATCHES, seeded
+from optarm.ik.seeding import goal_pose, seeded, seeded_batch
 from optarm.ik.solvers import Method, Prepared, get_method
 from optarm.ik.tasks import Posture, Task, is_built_in
 from optarm.robot import Robot, as_robot
@@ -282,13 +282,14 @@ class Solver:
         if problems is None:
             count = 1 if np.ndim(q_inits) == 1 else len(np.asarray(q_inits))
             parameters = np.tile(self.parameters, (count, 1))
+            soft_tasks = [self._everything] * count
         else:
-            parameters = _parameters_of(self.robot, self.problem, problems, self.constraints,
-                                        where)
+            parameters, items = _parameters_of(self.robot, self.problem, problems,
+                                               self.constraints, where)
             count = len(parameters)
+            soft_tasks = [soft for soft, _ in items]
         self._check_structure()
-        if getattr(self.options, "seeds", "random") == "analytic":
-            raise InputError(f"{where} {NOT_IN_BATCHES}, or use seeds='random'.")
+        analytic = getattr(self.options, "seeds", "random") == "analytic"
         if not self._prepared.checks_numbers:
             self._check_numbers()
         q_inits = guesses(q_inits, self.robot.nq, count, where)
@@ -300,6 +301,12 @@ class Solver:
                                              self.method.name)
                                      for p, q in zip(parameters, q_inits, strict=True)],
                                     self.method.name, time.perf_counter() - start)
+        elif analytic:
+            goals = [goal_pose(self.robot, tasks) for tasks in soft_tasks]
+            poses = None if goals[0] is None else np.array(
+                [g.target.reshape(4, 4) for g in goals])
+            result = seeded_batch(self._prepared, parameters, q_inits, seeds, workers, poses,
+                                  None if goals[0] is None else goals[0].frame)
         else:
             result = self._prepared.solve_batch(parameters, q_inits, seeds, workers)
         if self.wrap:
@@ -355,4 +362,4 @@ def _parameters_of(robot: Robot, problem: Lowered, problems, constraints, where:
             raise InputError(f"The problems of {where} must share one structure (the same "
                              "task kinds, frames and rows) with the solver's.")
     return np.array([problem.parameters(soft, hard) for soft, hard in items]).reshape(
-        len(items), problem.layout.size)
+        len(items), problem.layout.size), items

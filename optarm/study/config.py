@@ -10,11 +10,12 @@ import numpy as np
 
 from optarm.errors import ProblemError
 from optarm.experiments import Reader, read_toml
+from optarm.peers import PEERS
 
 __all__ = ["Study", "load_study", "METHODS", "OPTARM_METHODS", "STUDY_KEYS", "METHOD_KEYS"]
 
 OPTARM_METHODS = ("gauss-newton", "nlp", "qp")
-METHODS = (*OPTARM_METHODS, "tracik", "pinocchio-dls", "pink", "rtb-lm", "analytic")
+METHODS = (*OPTARM_METHODS, *PEERS)
 """Method names a study may list."""
 
 STUDY_KEYS = ("name", "seed", "samples", "regime", "tolerance", "time_budget", "robots",

@@ -7,16 +7,22 @@ own test), the joint limits with one float32 ulp of slack (`within_limits`), the
 
 from __future__ import annotations
 
+import math
 from typing import TYPE_CHECKING
 
 import numpy as np
 import pinocchio as pin
 
+from optarm.ik.analytic import all_solutions
+from optarm.ik.analytic.api import decomposed
+from optarm.ik.seeding import nearest_equivalents
+
 if TYPE_CHECKING:
     from optarm.robot import Robot
     from optarm.study.config import Study
 
-__all__ = ["pose_errors", "within_limits", "failure", "LIMIT_SLACK"]
+__all__ = ["pose_errors", "within_limits", "failure", "branch_reached", "LIMIT_SLACK",
+           "ON_BRANCH", "UNAMBIGUOUS"]
 
 
 def pose_errors(T_reached: np.ndarray, T_target: np.ndarray,
@@ -64,3 +70,48 @@ def within_limits(robot: Robot, q: np.ndarray) -> bool:
     lower = robot.lower - (np.abs(robot.lower) * LIMIT_SLACK + 1e-12)
     upper = robot.upper + (np.abs(robot.upper) * LIMIT_SLACK + 1e-12)
     return bool((q >= lower).all() and (q <= upper).all())
+
+
+ON_BRANCH = 1e-4
+"""A solution lies on an analytic branch when every joint is within this [rad] of it (modulo
+2π): the study's pose tolerances leave joint errors far below it away from singularities."""
+
+UNAMBIGUOUS = 0.25
+"""Near a singularity (two branches close, a pose error that allows larger joint errors): a
+solution lies on the branch it is nearest when it is within this fraction of its distance to
+the next one."""
+
+
+def branch_reached(robot: Robot, q: np.ndarray, seed: np.ndarray, T_target: np.ndarray) -> str:
+    """Whether a solution is the closed-form branch nearest the seed.
+
+    The branches of the target (`ik.all_solutions` of the ee frame), each as its
+    2π-equivalent inside the limits nearest the seed: "nearest" when q lies on
+    (`ON_BRANCH`, `UNAMBIGUOUS`) the one nearest the seed, "other" when on another, "" when
+    the chain does not decompose, no branch is inside the limits, or q lies on none (not a
+    solution, or between two branches near a singularity).
+
+    Args:
+        robot: the robot.
+        q: (nq,) a solution.
+        seed: (nq,) the guess it was solved from.
+        T_target: (4, 4) the ee frame's target.
+    """
+    if decomposed(robot, robot.ee_frame)[1].kind is None:
+        return ""
+    branches = all_solutions(robot, T_target).q
+    if not len(branches):
+        return ""
+    anywhere = np.full(robot.nq, np.inf)
+    to_q, _ = nearest_equivalents(robot, branches, np.broadcast_to(q, branches.shape),
+                                  -anywhere, anywhere)
+    gaps = np.abs(to_q - q).max(axis=1)
+    order = np.argsort(gaps)
+    mine = int(order[0])
+    second = float(gaps[order[1]]) if len(gaps) > 1 else math.inf
+    to_seed, inside = nearest_equivalents(robot, branches, np.broadcast_to(seed, branches.shape),
+                                          robot.lower, robot.upper)
+    if not (gaps[mine] <= ON_BRANCH or gaps[mine] <= UNAMBIGUOUS * second) or not inside.any():
+        return ""
+    distance = np.where(inside, np.linalg.norm(to_seed - seed, axis=1), np.inf)
+    return "nearest" if mine == int(np.argmin(distance)) else "other"

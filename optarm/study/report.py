@@ -18,11 +18,13 @@ __all__ = ["COLUMNS", "summarize", "write_results", "summary_markdown"]
 
 COLUMNS = ("robot", "method", "sample", "success", "failure", "time_s", "charged_time_s",
            "iterations", "position_error", "orientation_error", "within_limits", "within_budget",
-           "claimed", "message")
+           "claimed", "branch", "message")
 """Columns of results.csv. success: within the tolerance and the limits (deterministic for
 optarm's methods); failure: empty on success, else why (`FAILURES`: tolerance, limits, budget,
 error); within_budget: time_s <= time_budget (timing-dependent); charged_time_s: time_s for a
-success, at least the budget for a failure; position_error, orientation_error: for pose tasks
+success, at least the budget for a failure; branch: for a solved plain pose study, "nearest"
+when the solution is the closed-form branch nearest the seed, "other" when another ("" not
+judged: the chain does not decompose); position_error, orientation_error: for pose tasks
 the largest component of the error twist in the target's frame (`runner.pose_errors`, TRAC-IK's
 own test), else the largest world-axis position error and the roll error (position_roll) or 0;
 claimed: the solver's own verdict of success (optarm: status converged; TRAC-IK: a solution
@@ -49,7 +51,8 @@ def summarize(rows: list[dict]) -> list[dict]:
     Returns:
         One dict per (robot, method), in the order first seen: samples, success rates, mean,
         median, p95 and p99 times [ms] (failures charged the budget), p98 errors [mm, rad],
-        failure counts per reason and the disagreements with the solvers' own verdicts.
+        failure counts per reason, the disagreements with the solvers' own verdicts, and the
+        successes on the closed-form branch nearest the seed and on another.
     """
     groups: dict[tuple[str, str], list[dict]] = {}
     for row in rows:
@@ -74,6 +77,8 @@ def summarize(rows: list[dict]) -> list[dict]:
                for reason in FAILURES},
             "claimed_not_solved": sum(r["claimed"] and not r["success"] for r in group),
             "solved_not_claimed": sum(r["success"] and not r["claimed"] for r in group),
+            "nearest_branch": sum(r.get("branch") == "nearest" for r in group),
+            "other_branch": sum(r.get("branch") == "other" for r in group),
         })
     return summary
 
@@ -147,6 +152,17 @@ def summary_markdown(study: Study, summary: list[dict],
         counts = " | ".join(str(s[f"failures_{reason}"]) for reason in FAILURES)
         lines.append(f"| {s['robot']} | {s['method']} | {counts} | {s['claimed_not_solved']} | "
                      f"{s['solved_not_claimed']} |")
+    judged = [s for s in summary if s["nearest_branch"] + s["other_branch"]]
+    if judged:
+        lines += ["", "Which closed-form branch each success reached (`ik.all_solutions` of the "
+                  "target, each branch as its equivalent inside the limits nearest the seed): "
+                  "the one nearest the seed, or another:", "",
+                  "| robot | method | nearest the seed | another | share nearest |",
+                  "|---|---|---|---|---|"]
+        for s in judged:
+            total = s["nearest_branch"] + s["other_branch"]
+            lines.append(f"| {s['robot']} | {s['method']} | {s['nearest_branch']} | "
+                         f"{s['other_branch']} | {100 * s['nearest_branch'] / total:.1f} % |")
     if solvers:
         lines += ["", "Solvers (package version; settings):", ""]
         lines += [f"- {method}: {text}" for method, text in solvers.items()]

@@ -35,7 +35,7 @@ from optarm.peers import make_peer, package_version
 from optarm.robot import Robot, random_configuration, shared_robot
 from optarm.rotations import matrix_from_rpy, rpy_from_matrix, wrap_angles
 from optarm.study.config import MAX_STUDY_RESTARTS, OPTARM_METHODS, Study
-from optarm.study.judge import failure, pose_errors, within_limits
+from optarm.study.judge import branch_reached, failure, pose_errors, within_limits
 from optarm.study.report import write_results
 
 __all__ = ["run_study", "run_chunk", "pose_errors", "within_limits", "failure", "extra_tasks"]
@@ -182,21 +182,25 @@ def run_chunk(study: Study, robot_name: str, method: str, indices: list[int]) ->
     Returns:
         One dict per sample: robot, method, sample, success, failure (a reason of `FAILURES`
         or ""), time_s, charged_time_s, iterations, position_error [m],
-        orientation_error [rad], within_limits, within_budget, claimed, message.
+        orientation_error [rad], within_limits, within_budget, claimed, branch ("nearest"
+        when a success is the closed-form branch nearest the seed, "other" when another, ""
+        when not judged: `branch_reached`, for plain pose studies), message.
     """
     robot = shared_robot(robot_name)
     solve = _solver(study, robot_name, method)
     samples = [(index, *_task_and_target(study, robot, index), _guess(study, robot, index))
                for index in indices]
+    branches = study.task == "pose" and study.task_tolerance is None and not study.tasks
     rows = []
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         solved = solve(samples)
-        for (index, task, T, _), (q, iterations, elapsed, claimed, message) in zip(
+        for (index, task, T, seed), (q, iterations, elapsed, claimed, message) in zip(
                 samples, solved, strict=True):
             position, orientation = _errors(study, robot, q, task, T)
             inside = within_limits(robot, q)
             reason = failure(position, orientation, inside, elapsed, study, message)
+            branch = branch_reached(robot, q, seed, T) if branches and not reason else ""
             rows.append({
                 "robot": robot_name, "method": method, "sample": index,
                 "success": not reason, "failure": reason, "time_s": elapsed,
@@ -204,7 +208,7 @@ def run_chunk(study: Study, robot_name: str, method: str, indices: list[int]) ->
                 "iterations": iterations, "position_error": position,
                 "orientation_error": orientation, "within_limits": inside,
                 "within_budget": elapsed <= study.time_budget, "claimed": claimed,
-                "message": message,
+                "branch": branch, "message": message,
             })
     return rows
 

@@ -15,7 +15,8 @@ from typing import TYPE_CHECKING
 
 from optarm.ik.analytic.api import all_solutions, all_solutions_batch
 from optarm.ik.analytic.decompose import Decomposition, chain, decompose
-from optarm.ik.analytic.solutions import RESIDUAL, AnalyticBatch, AnalyticSolutions
+from optarm.ik.analytic.records import AnalyticBatch, AnalyticSolutions
+from optarm.ik.analytic.solutions import RESIDUAL
 
 if TYPE_CHECKING:
     from optarm.robot import Robot

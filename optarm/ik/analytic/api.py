@@ -14,14 +14,8 @@ from optarm._validate import as_int
 from optarm.errors import InputError
 from optarm.ik.analytic.decompose import Chain, Decomposition, chain, checked_free, decompose
 from optarm.ik.analytic.export import STATUS_CODES, compiled_solver, result_of
-from optarm.ik.analytic.solutions import (
-    MAX_SAMPLES,
-    AnalyticBatch,
-    AnalyticSolutions,
-    finish,
-    pose_of,
-    reference_solutions,
-)
+from optarm.ik.analytic.records import AnalyticBatch, AnalyticSolutions, finish
+from optarm.ik.analytic.solutions import MAX_SAMPLES, pose_of, reference_solutions
 from optarm.robot import built_once
 from optarm.status import Status
 

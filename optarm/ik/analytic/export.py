@@ -52,13 +52,8 @@ from optarm.ik.analytic.decompose import (
     screws,
     solved_chain,
 )
-from optarm.ik.analytic.solutions import (
-    POLISH_FROM,
-    POLISH_STEPS,
-    RESIDUAL,
-    AnalyticSolutions,
-    pose_of,
-)
+from optarm.ik.analytic.records import AnalyticSolutions
+from optarm.ik.analytic.solutions import POLISH_FROM, POLISH_STEPS, RESIDUAL, pose_of
 from optarm.ik.analytic.subproblems import TANGENT, rotation
 from optarm.robot import Robot, built_once
 from optarm.status import Status
