@@ -1,17 +1,20 @@
 """What analytic seeds change in constrained IK: ``seeds="analytic"`` against random restarts.
 
-UR5, method "qp", from the middle of the limits, each case solved with ``seeds="random"`` (the
+The UR5 and the Panda (its joint 7 held by the closed form: at q_init's value and swept),
+method "qp", from the middle of the limits, each case solved with ``seeds="random"`` (the
 default: restarts from seeded random guesses) and ``seeds="analytic"`` (every closed-form
 branch, nearest first, then the random restarts), with the same restart count and budget:
 
 1. targets near the joint limits: random configurations with two joints within 0.05 rad of a
    limit (the pose of each);
 2. an obstacle on the nearest branch: a 10 cm sphere where the nearest branch puts its
-   forearm's origin (a pose kept only when another branch is clear of it), with the
-   collision model (the sphere and the robot's own pairs, 1 cm clearance).
+   elbow (the UR5's forearm_link, the Panda's panda_link4 origin; a pose kept only when
+   another branch is clear of it), with the collision model (the sphere and the robot's own
+   pairs, 1 cm clearance).
 
 Success: converged, the pose within 1e-6 by FK and, with the obstacle, clear by the model's
-distances. Time: the mean solve time of the successes (a failure counts its own time).
+distances. Time: mean and median solve time over all cases (a failure counts its own time);
+the near-limit targets also as one `ik.solve_batch` (per problem).
 
 Run: ``python benchmarks/ik_analytic_seeds.py`` (results in
 ``benchmarks/results/ik_analytic_seeds.md``).
@@ -46,17 +49,22 @@ def _near_limits(robot, rng, count):
     return out
 
 
-def _blocked(robot, cm, rng, count):
-    """(pose, model with the sphere on the nearest branch's forearm) pairs."""
+ROBOTS = {"ur5": ("forearm_link", None), "panda": ("panda_link4", "panda_joint7")}
+"""name: (the link whose origin the sphere covers, the joint the closed form holds)."""
+
+
+def _blocked(robot, cm, rng, count, elbow, held):
+    """(pose, model with the sphere on the nearest branch's elbow) pairs."""
     cases = []
     while len(cases) < count:
         q = rng.uniform(np.maximum(robot.lower, -np.pi), np.minimum(robot.upper, np.pi))
         T = robot.fk(q)
-        branches = ik.all_solutions(robot, T).inside()
+        free = {held: float(robot.mid_limits[robot.joint_names.index(held)])} if held else None
+        branches = ik.all_solutions(robot, T, free=free).inside()
         if not len(branches):
             continue
         nearest = branches[np.argmin(np.linalg.norm(branches - robot.mid_limits, axis=1))]
-        model = cm.with_obstacles([Sphere(robot.fk(nearest, "forearm_link")[:3, 3], 0.1)])
+        model = cm.with_obstacles([Sphere(robot.fk(nearest, elbow)[:3, 3], 0.1)])
         clear = [b for b in branches if model.distances(b).min() >= MIN_DISTANCE]
         if clear and model.distances(nearest).min() < MIN_DISTANCE:
             cases.append((T, model))
@@ -75,40 +83,66 @@ def _run(robot, cases, seeds, restarts, budget):
             model is None or model.distances(res.q).min() >= MIN_DISTANCE - 1e-6)
         ok += good
         times.append(res.solve_time)
-    return ok, float(np.mean(times))
+    return ok, times
+
+
+def _batch(robot, cases, seeds, restarts, budget):
+    targets = [T for T, _ in cases]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        res = ik.solve_batch(robot, [[ik.Pose(T)] for T in targets], robot.mid_limits,
+                             method="qp", seeds=seeds, restarts=restarts, time_budget=budget)
+    ok = sum(bool(c) and np.abs(robot.fk(q) - T).max() <= 1e-6
+             for c, q, T in zip(res.converged, res.q, targets, strict=True))
+    return ok, res.wall_time / len(targets)
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--poses", type=int, default=100)
+    parser.add_argument("--poses", type=int, default=200)
     parser.add_argument("--restarts", type=int, default=10)
     parser.add_argument("--budget", type=float, default=0.2)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--robots", nargs="+", default=list(ROBOTS), choices=list(ROBOTS))
     args = parser.parse_args()
-    robot = optarm.load_robot("ur5")
-    rng = np.random.default_rng(args.seed)
-    cm = CollisionModel(robot, obstacles=[Sphere([2.0, 2.0, 2.0], 0.1)])
-    near = [(robot.fk(q), None) for q in _near_limits(robot, rng, args.poses)]
-    blocked = _blocked(robot, cm, rng, args.poses)
-    for T, model in (near[0], blocked[0]):   # the compiled programs first
-        options = {} if model is None else {"collision": model, "min_distance": MIN_DISTANCE}
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            ik.solve(robot, ik.Pose(T), robot.mid_limits, method="qp", **options)
-    wait_for_builds(timeout=1200)
     rows = []
-    for label, cases in (("targets near the joint limits", near),
-                         ("a sphere on the nearest branch", blocked)):
+    for name in args.robots:
+        robot = optarm.load_robot(name)
+        elbow, held = ROBOTS[name]
+        rng = np.random.default_rng(args.seed)
+        cm = CollisionModel(robot, obstacles=[Sphere([2.0, 2.0, 2.0], 0.1)])
+        near = [(robot.fk(q), None) for q in _near_limits(robot, rng, args.poses)]
+        blocked = _blocked(robot, cm, rng, args.poses, elbow, held)
+        for T, model in (near[0], blocked[0]):   # the compiled programs first
+            options = {} if model is None else {"collision": model,
+                                                "min_distance": MIN_DISTANCE}
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                for seeds in ("random", "analytic"):
+                    ik.solve(robot, ik.Pose(T), robot.mid_limits, method="qp", seeds=seeds,
+                             **options)
+        _batch(robot, near[:2], "analytic", args.restarts, args.budget)
+        wait_for_builds(timeout=1200)
+        for label, cases in (("targets near the joint limits", near),
+                             ("a sphere on the nearest branch", blocked)):
+            for seeds in ("random", "analytic"):
+                ok, times = _run(robot, cases, seeds, args.restarts, args.budget)
+                rows.append([name, label, seeds, f"{ok}/{len(cases)}",
+                             f"{np.mean(times) * 1e3:.2f}", f"{np.median(times) * 1e3:.2f}"])
+                print(" | ".join(rows[-1]), flush=True)
         for seeds in ("random", "analytic"):
-            ok, mean = _run(robot, cases, seeds, args.restarts, args.budget)
-            rows.append([label, seeds, f"{ok}/{len(cases)}", f"{mean * 1e3:.2f}"])
+            ok, per = _batch(robot, near, seeds, args.restarts, args.budget)
+            rows.append([name, "near the limits, ik.solve_batch", seeds, f"{ok}/{len(near)}",
+                         f"{per * 1e3:.2f} (wall / problem)", ""])
             print(" | ".join(rows[-1]), flush=True)
     text = "\n".join([
-        "# Analytic seeds against random restarts (UR5, method qp)", "", machine(), "",
+        "# Analytic seeds against random restarts (method qp)", "", machine(), "",
         f"Command: `python benchmarks/ik_analytic_seeds.py --poses {args.poses} --restarts "
-        f"{args.restarts} --budget {args.budget} --seed {args.seed}` (from the middle of the "
-        f"limits; with the obstacle, {MIN_DISTANCE * 100:.0f} cm clearance)", "",
-        markdown_table(["case", "seeds", "solved", "mean solve time [ms]"], rows), ""])
+        f"{args.restarts} --budget {args.budget} --seed {args.seed} --robots "
+        f"{' '.join(args.robots)}` (from the middle of the limits; with the obstacle, "
+        f"{MIN_DISTANCE * 100:.0f} cm clearance)", "",
+        markdown_table(["robot", "case", "seeds", "solved", "mean solve time [ms]",
+                        "median [ms]"], rows), ""])
     out = Path(__file__).parent / "results" / "ik_analytic_seeds.md"
     out.write_text(text)
     print(text)

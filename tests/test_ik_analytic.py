@@ -159,6 +159,26 @@ def test_a_redundant_arm_is_solved_with_its_free_joint_held():
     assert "7 joints move 'tool'" in str(ik.decomposition(robot))
 
 
+def test_the_python_call_and_the_ctypes_call_of_the_c_give_the_same_branches():
+    """(A (4, 4) float64 C-ordered pose goes through the CPython call compiled with the C;
+    anything else, as a Fortran-ordered array or a list, through ctypes.)"""
+    robot = _robot("ur5")
+    T = robot.fk(np.array([0.4, -1.0, 1.2, -0.8, 1.1, 0.2]))
+    a = ik.all_solutions(robot, T)
+    b = ik.all_solutions(robot, np.asfortranarray(T))
+    c = ik.all_solutions(robot, T.tolist())
+    assert len(a) == 8 and a.status == b.status == c.status == "ok"
+    np.testing.assert_array_equal(a.q, b.q)
+    np.testing.assert_array_equal(a.q, c.q)
+    from optarm.ik.analytic.api import _entry
+    run = _entry(robot, None)[1]
+    assert run(T, [], 8)[0] == 0 and run(np.asfortranarray(T), [], 8)[0] == 0
+    family = ik.all_solutions(robot, robot.fk(np.array([0.3, -1.2, 1.1, -0.4, 0.0, 0.7])),
+                              samples=64)   # (more than the call's stack room: the heap)
+    assert family.status == "singular" and len(family) > 64
+    assert np.all(family.residual <= 1e-8)
+
+
 def test_a_seven_joint_arm_names_the_joints_to_hold():
     found = str(ik.decomposition(_robot("panda")))
     assert "hold one of ['panda_joint7']" in found, found   # (joint 5 decomposes at 0 only)
@@ -364,6 +384,35 @@ def test_the_seeds_option_is_checked():
     with pytest.raises(InputError, match="'seeds' option .* must be one of"):
         ik.solve(robot, ik.Position([0.3, 0.1, 0.4]), robot.mid_limits, method="qp",
                  seeds="nearest")
+
+
+def test_a_seven_joint_arm_is_seeded_with_its_held_joint_at_q_init_and_swept():
+    from optarm.ik.seeding import SWEEP, branch_guesses
+
+    robot = _robot("panda")
+    rng = np.random.default_rng(41)
+    q_init = robot.mid_limits
+    qs = np.array([_random_q(robot, rng) for _ in range(6)])
+    qs[0, 6] = q_init[6]   # (a branch at q_init's joint 7 is inside the limits: qs[0] itself)
+    targets = [robot.fk(q) for q in qs]
+    solver = ik.Solver(robot, [ik.Pose(targets[0])], method="qp", seeds="analytic")
+    guesses = branch_guesses(solver._prepared, [ik.Pose(targets[0])], q_init)
+    assert 0 < len(guesses) <= 8 * (1 + SWEEP)
+    assert np.any(np.isclose(guesses[:, 6], q_init[6]))   # (held at q_init's value)
+    gaps = np.linalg.norm(guesses - q_init, axis=1)
+    assert np.all(np.diff(gaps) >= 0)   # nearest first
+    for T in targets:   # every guess a solution of the pose, inside the limits
+        for g in branch_guesses(solver._prepared, [ik.Pose(T)], q_init):
+            assert np.abs(robot.fk(g) - T).max() < 1e-8
+            assert np.all((g >= robot.lower) & (g <= robot.upper))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ik.IKWarning)
+        batch = ik.solve_batch(robot, [[ik.Pose(T)] for T in targets], q_init, method="qp",
+                               seeds="analytic")
+        for k, T in enumerate(targets):
+            one = ik.solve(robot, ik.Pose(T), q_init, method="qp", seeds="analytic")
+            assert one.converged and batch.status[k] == one.status
+            np.testing.assert_allclose(batch.q[k], one.q, atol=1e-9)
 
 
 @pytest.mark.parametrize("method", ["qp", "nlp"])

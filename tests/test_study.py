@@ -396,8 +396,9 @@ def test_eaik_is_a_peer_with_the_closed_form_and_each_success_names_the_branch_i
     optarm's closed form does; the numerical solvers' successes are judged by the branch they
     reached (from random seeds a local solver often lands on another)."""
     text = STUDY.format(regime="random", task="pose").replace(
-        'methods = ["gauss-newton", "qp", "nlp"]', 'methods = ["qp", "analytic", "eaik"]').replace('robots = ["ur4", "ur5"]', 'robots = ["ur5"]').replace(
-        "samples = 12", "samples = 30")
+        'methods = ["gauss-newton", "qp", "nlp"]', 'methods = ["qp", "analytic", "eaik"]'
+    ).replace('robots = ["ur4", "ur5"]', 'robots = ["ur5"]').replace("samples = 12",
+                                                                   "samples = 30")
     rows = run_study(_study(tmp_path, text=text), tmp_path / "out", progress=False)
     by = {m: [r for r in rows if r["method"] == m] for m in ("qp", "analytic", "eaik")}
     for method in ("analytic", "eaik"):

@@ -26,7 +26,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from optarm.ik.analytic import all_solutions, all_solutions_batch
-from optarm.ik.analytic.api import decomposed
+from optarm.ik.analytic.api import held_joints
 from optarm.ik.result import BatchResult, IKResult
 from optarm.ik.solvers import Prepared
 from optarm.ik.tasks import Pose, Task
@@ -41,12 +41,31 @@ _SINGLE: weakref.WeakKeyDictionary[Prepared, Prepared] = weakref.WeakKeyDictiona
 """Per prepared solve, its twin without random restarts (one attempt per branch)."""
 
 
+SWEEP = 8
+"""A 7-joint chain's held joint is taken at q_init's value and at this many values across
+its limits (`ik.analytic.api.sweep_values`): every branch of each is a guess."""
+
+
 def goal_pose(robot: Robot, tasks: Sequence[Task]) -> Pose | None:
-    """The first goal `Pose` of tasks when its frame's chain decomposes, else None."""
+    """The first goal `Pose` of tasks when its frame's chain has a closed form, else None.
+
+    (Six joints that decompose, or seven of which one held leaves six that do: the Panda.)
+    """
     pose = next((t for t in tasks if isinstance(t, Pose) and t.goal), None)
-    if pose is None or decomposed(robot, robot.frame(pose.frame).name)[1].kind is None:
+    if pose is None or held_joints(robot, robot.frame(pose.frame).name) is None:
         return None
     return pose
+
+
+def _branches(robot: Robot, pose: Pose, q_init: np.ndarray) -> np.ndarray:
+    """(m, nq) every branch of a goal Pose; a held joint at q_init's value and swept."""
+    T = pose.target.reshape(4, 4)
+    held = held_joints(robot, robot.frame(pose.frame).name)
+    if not held:
+        return all_solutions(robot, T, pose.frame).q
+    k = robot.joint_names.index(held[0])
+    return np.vstack([all_solutions(robot, T, pose.frame, {held[0]: float(q_init[k])}).q,
+                      all_solutions(robot, T, pose.frame, {held[0]: None}, SWEEP).q])
 
 
 def _limits(ready: Prepared) -> tuple[np.ndarray, np.ndarray]:
@@ -92,8 +111,7 @@ def branch_guesses(ready: Prepared, tasks: Sequence[Task], q_init: np.ndarray) -
     pose = goal_pose(robot, tasks)
     if pose is None:
         return np.zeros((0, robot.nq))
-    sols = all_solutions(robot, pose.target.reshape(4, 4), pose.frame)
-    return _ordered(robot, sols.q, q_init, *_limits(ready))
+    return _ordered(robot, _branches(robot, pose, q_init), q_init, *_limits(ready))
 
 
 def _ordered(robot: Robot, q: np.ndarray, q_init: np.ndarray, lower: np.ndarray,
@@ -146,7 +164,7 @@ def seeded(ready: Prepared, parameters: np.ndarray, q_init: np.ndarray, tasks: S
 
 def seeded_batch(ready: Prepared, parameters: np.ndarray, q_inits: np.ndarray,
                  seeds: np.ndarray | None, workers: int,
-                 poses: np.ndarray | None, frame: str | None) -> BatchResult:
+                 goals: Sequence[Pose] | None) -> BatchResult:
     """The batch solves of `ready` from the analytic branches first (the module docstring).
 
     Args:
@@ -155,16 +173,21 @@ def seeded_batch(ready: Prepared, parameters: np.ndarray, q_inits: np.ndarray,
         q_inits: (N, nq) the guesses.
         seeds: (N,) restart seeds or None.
         workers: threads.
-        poses: (N, 4, 4) each problem's first goal `Pose` target, or None (no such task).
-        frame: that task's frame.
+        goals: each problem's first goal `Pose` (`goal_pose`), or None (no such task).
     """
     start = time.perf_counter()
-    if poses is None:
+    if goals is None:
         return ready.solve_batch(parameters, q_inits, seeds, workers)
     robot, count = ready.robot, len(q_inits)
-    found = all_solutions_batch(robot, poses, frame)
+    frame = goals[0].frame
+    if held_joints(robot, robot.frame(frame).name):   # (a held joint: pose by pose)
+        branches = [_branches(robot, g, q) for g, q in zip(goals, q_inits, strict=True)]
+    else:
+        found = all_solutions_batch(robot, np.array([g.target.reshape(4, 4) for g in goals]),
+                                    frame)
+        branches = [found[k].q for k in range(count)]
     lower, upper = _limits(ready)
-    order = [_ordered(robot, found[k].q, q_inits[k], lower, upper) for k in range(count)]
+    order = [_ordered(robot, b, q, lower, upper) for b, q in zip(branches, q_inits, strict=True)]
     q, error = q_inits.copy(), np.full(count, np.inf)
     status = np.array([Status.MAX_ITER] * count, dtype=object)   # (each row is set below)
     iterations, attempts = np.zeros(count, int), np.zeros(count, int)

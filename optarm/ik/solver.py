@@ -303,10 +303,8 @@ class Solver:
                                     self.method.name, time.perf_counter() - start)
         elif analytic:
             goals = [goal_pose(self.robot, tasks) for tasks in soft_tasks]
-            poses = None if goals[0] is None else np.array(
-                [g.target.reshape(4, 4) for g in goals])
-            result = seeded_batch(self._prepared, parameters, q_inits, seeds, workers, poses,
-                                  None if goals[0] is None else goals[0].frame)
+            result = seeded_batch(self._prepared, parameters, q_inits, seeds, workers,
+                                  None if goals[0] is None else goals)
         else:
             result = self._prepared.solve_batch(parameters, q_inits, seeds, workers)
         if self.wrap:

@@ -13,7 +13,7 @@ from numpy.typing import ArrayLike
 from optarm._validate import as_int
 from optarm.errors import InputError
 from optarm.ik.analytic.decompose import Chain, Decomposition, chain, checked_free, decompose
-from optarm.ik.analytic.export import STATUS_CODES, compiled_solver, result_of
+from optarm.ik.analytic.export import STATUS_CODES, compiled_solver, default_free, result_of
 from optarm.ik.analytic.records import AnalyticBatch, AnalyticSolutions, finish
 from optarm.ik.analytic.solutions import MAX_SAMPLES, pose_of, reference_solutions
 from optarm.robot import built_once
@@ -22,7 +22,7 @@ from optarm.status import Status
 if TYPE_CHECKING:
     from optarm.robot import Robot
 
-__all__ = ["all_solutions", "all_solutions_batch", "decomposed", "sweep_values"]
+__all__ = ["all_solutions", "all_solutions_batch", "decomposed", "sweep_values", "held_joints"]
 
 
 @built_once(key=lambda robot, frame: frame)
@@ -30,6 +30,18 @@ def decomposed(robot: Robot, frame: str) -> tuple[Chain, Decomposition]:
     """A frame's chain without free joints and its class, found once per robot."""
     c = chain(robot, frame)
     return c, decompose(c)
+
+
+@built_once(key=lambda robot, frame: frame)
+def held_joints(robot: Robot, frame: str) -> tuple[str, ...] | None:
+    """The joints the closed form holds for a frame.
+
+    () when six move it and decompose, one of seven (`export.default_free`: the last, else
+    the first), None when neither.
+    """
+    if decomposed(robot, frame)[1].kind is not None:
+        return ()
+    return default_free(robot, frame) or None
 
 
 @built_once(key=lambda robot, frame: frame)

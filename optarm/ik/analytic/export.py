@@ -39,7 +39,9 @@ from optarm.compile import (
     register_source_export,
     renamed,
 )
+from optarm.compile.cache import cache_key
 from optarm.compile.constants import ROTATION_TOLERANCE
+from optarm.compile.native import load_module, python_flags
 from optarm.compile.templates import fill, template
 from optarm.errors import CacheWarning, CompilerError, InputError, OptarmError
 from optarm.ik.analytic.decompose import (
@@ -206,8 +208,10 @@ def _check_screws(robot: Robot, c: Chain, free_axes: list, free_points: list) ->
                               "of optarm's; please report it.")
 
 
-def _binding(robot: Robot, library: Path, prefix: str,
-             nfree: int) -> Callable[[np.ndarray, np.ndarray, int], tuple]:
+def _binding(robot: Robot, library: Path, prefix: str, nfree: int,
+             module: str | None = None) -> Callable[[np.ndarray, np.ndarray, int], tuple]:
+    loaded = None if module is None else load_module(library, module)
+    fast = None if loaded is None else loaded.ik_all   # (the CPython call, when compiled in)
     lib = ctypes.CDLL(str(library))
     call = getattr(lib, f"{prefix}_ik_all")
     call.restype = ctypes.c_int   # (no argtypes: the pointers are made once, as c_void_p,
@@ -225,7 +229,12 @@ def _binding(robot: Robot, library: Path, prefix: str,
                  "n": pointer(ctypes.addressof(count))}   # (made once)
     samples_of = {k: ctypes.c_int(k) for k in range(1, 65)}
 
-    def run(T: np.ndarray, free: np.ndarray, samples: int) -> tuple[int, np.ndarray, np.ndarray]:
+    def run(T: np.ndarray, free: np.ndarray | list, samples: int) -> tuple[int, np.ndarray,
+                                                                           np.ndarray]:
+        if fast is not None:
+            out = fast(T, list(free) if nfree else None, samples)
+            if out is not NotImplemented:
+                return out
         T_rows[:] = T.T
         if nfree:
             held[:nfree] = free
@@ -337,16 +346,22 @@ def compiled_solver(robot: Robot, frame: str,
         code = _source(robot, prefix, frame, free)
     except InputError:
         return None
+    flags = python_flags()   # with the CPython call compiled in, when it can be
+    module = None if flags is None else f"_optarm_ik_all_{cache_key(code.source)[:16]}"
+    extra = {} if module is None else {"flags": flags, "companions": ((
+        f"{module}.c", fill(template("ik_all_python.c.in"), {
+            "P": prefix, "PU": prefix.upper(), "NQ": robot.nq, "NFREE": len(free),
+            "CAPACITY": CAPACITY, "HEADER": f"{prefix}.h", "MODULE": module})),)}
     try:
         library = cached_library(code.functions, prefix, code.source, code.header,
-                                 label=f"ik_all of {robot.name}")
+                                 label=f"ik_all of {robot.name}", **extra)
     except (CompilerError, OSError) as error:
         reason = " ".join(str(error).split())[:200]
         warnings.warn(f"optarm: the ik_all C of {robot.name!r} ({frame!r}) did not build "
                       f"({reason}); the NumPy subproblems answer instead.", CacheWarning,
                       stacklevel=3)
         return None
-    return _binding(robot, library, prefix, len(free))
+    return _binding(robot, library, prefix, len(free), module)
 
 
 register_source_export("ik_all", SourceExport("ik_all", "all", generate, bind))
