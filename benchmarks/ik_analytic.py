@@ -114,6 +114,32 @@ def _eaik_spec(robot, held: str | None, how: str) -> dict:
     return {"H": c.axes.tolist(), "P": np.array(offsets).tolist(), "fixed": fixed}
 
 
+def _set_gap(a: np.ndarray, b: np.ndarray) -> float:
+    """The largest distance [rad, modulo 2π, max over joints] from a branch of one set to the
+    nearest of the other (inf when the counts differ)."""
+    if len(a) != len(b):
+        return math.inf
+    if not len(a):
+        return 0.0
+    d = np.abs((a[:, None, :] - b[None, :, :] + math.pi) % (2 * math.pi) - math.pi).max(axis=2)
+    return float(max(d.min(axis=1).max(), d.min(axis=0).max()))
+
+
+def _agreement(ours, theirs) -> str:
+    """Poses whose sets agree within 1e-9 rad, and how far the others are."""
+    gaps = [_set_gap(a, b) for a, b in zip(ours, theirs, strict=True)]
+    same = sum(g <= 1e-9 for g in gaps)
+    text = f"{same}/{len(gaps)}"
+    others = [g for g in gaps if g > 1e-9]
+    if others:
+        counts = sum(math.isinf(g) for g in others)
+        finite = [g for g in others if math.isfinite(g)]
+        text += (f" (the {len(others)} others: " + (f"within {max(finite):.1e} rad" if finite
+                                                    else "") +
+                 (f"{', ' if finite else ''}{counts} with other counts" if counts else "") + ")")
+    return text
+
+
 def _same_set(a: np.ndarray, b: np.ndarray, atol: float = 1e-6) -> bool:
     def covered(x, y):
         return all(any(np.abs((u - v + math.pi) % (2 * math.pi) - math.pi).max() <= atol
@@ -181,7 +207,7 @@ def _rows(robot, qs, reference_poses, eaik_python, held, how):
     poses = robot.batch("fk", qs)
     d = ik.decomposition(robot, free=free)
     spec = _eaik_spec(robot, held, how)
-    rows = []
+    rows, ours = [], None
     if d.kind is None:
         rows.append([robot.name, "optarm", "–", "–", "–", "–", f"{d}"])
     else:
@@ -231,11 +257,11 @@ def _rows(robot, qs, reference_poses, eaik_python, held, how):
         return rows, d
     gap = float(np.abs(np.array(eaik["positions"]) - poses[:20, :3, 3]).max())
     theirs = [np.array(t).reshape(-1, robot.nq) for t in eaik["solutions"]]
-    agree = sum(_same_set(s.q, t, 1e-9) for s, t in zip(ours, theirs, strict=True))
+    agree = "– (optarm: no class)" if ours is None else _agreement([s.q for s in ours], theirs)
     rows += [[robot.name, f"eaik 1.2 ({eaik['family']}; {reader}), from Python (IK)",
               f"{eaik['per_pose_us']:.1f}", f"{np.mean([len(t) for t in theirs]):.2f}",
               f"{_true_found(qs, theirs)}/{len(qs)}",
-              f"positions vs optarm's {gap:.0e}" if how == "hp" else "–", f"{agree}/{len(qs)}"],
+              f"positions vs optarm's {gap:.0e}" if how == "hp" else "–", agree],
              [robot.name, "eaik 1.2, from Python (IK_batched, 1 thread)",
               f"{eaik['batched_us']:.1f}", "", "", "", ""]]
     return rows, d
@@ -268,7 +294,7 @@ def main() -> None:
         f"Command: `python benchmarks/ik_analytic.py --robots {' '.join(args.robots)} --poses "
         f"{args.poses} --seed {args.seed}` (random configurations within the limits and ±π; "
         "the same sets: every branch of one found by the other within 1e-9 rad, modulo 2π)",
-        "", "Class found by each:",
+        "", "The class optarm finds (eaik's family is in the table):",
         "", *(f"- {c}" for c in classes), "",
         markdown_table(["robot", "solver", "µs per pose", "branches per pose", "true q found",
                         "worst FK error", "same set as optarm's C"], rows), ""])

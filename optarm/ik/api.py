@@ -137,8 +137,8 @@ def solve_batch(robot: Robot, tasks: Sequence[Task | Sequence[Task] | Problem],
         workers: threads (default: the cores this process may use).
         wrap: wrap revolute joints of the results into [−π, π).
         seeds: optional (N,) restart seeds, one per problem (default: the `seed` option), or
-            "analytic": start each from its first goal `Pose`'s closed-form branches
-            (`optarm.ik.seeding.seeded_batch`; the option of `solve`).
+            the option of `solve`: "random" (the default) or "analytic" (each from its first
+            goal `Pose`'s closed-form branches: `optarm.ik.seeding.seeded_batch`).
         **options: the options of `solve` (`line_search`, `max_iter`, `limits`, `posture`...).
 
     Returns:
@@ -161,8 +161,8 @@ def solve_batch(robot: Robot, tasks: Sequence[Task | Sequence[Task] | Problem],
         raise InputError(f"The problems of {where} must share one structure (the same task "
                          f"kinds, frames and rows); got {len(digests)} structures.")
     start = time.perf_counter()
-    if isinstance(seeds, str) and seeds == "analytic":   # (ik.solve's option, not (N,) seeds)
-        options["seeds"], seeds = "analytic", None
+    if isinstance(seeds, str):   # (ik.solve's option "random" or "analytic", not (N,) seeds)
+        options["seeds"], seeds = seeds, None
     q_init = guesses(q_init, robot.nq, len(problems), where)
     seeds, workers = seeds_of(seeds, len(problems), where), workers_of(workers, where)
     chosen = get_method(method)
