@@ -39,12 +39,13 @@ BASE_SEVEN = [((0, 0, 0.1), (0, 0, 0), (1, 0, 0)), ((0, 0, 0.5), (0, 0, 0), (0, 
 TOOL = (0.05, 0.02, 0.12)
 
 
-def _urdf(name: str, joints, tool=TOOL, links=None) -> str:
+def _urdf(name: str, joints, tool=TOOL, links=None, prismatic=()) -> str:
     links = links or [f"l{k}" for k in range(len(joints) + 1)]
     inertial = ('<inertial><mass value="1"/><inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" '
                 'iyz="0" izz="0.01"/></inertial>')
     body = "".join(f'<link name="{link}">{inertial}</link>' for link in links) + "".join(
-        f'<joint name="j{k + 1}" type="revolute"><parent link="{links[k]}"/>'
+        f'<joint name="j{k + 1}" type="{"prismatic" if k in prismatic else "revolute"}">'
+        f'<parent link="{links[k]}"/>'
         f'<child link="{links[k + 1]}"/>'
         f'<origin xyz="{" ".join(map(str, xyz))}" rpy="{" ".join(map(str, rpy))}"/>'
         f'<axis xyz="{" ".join(map(str, axis))}"/>'
@@ -160,8 +161,8 @@ def test_a_redundant_arm_is_solved_with_its_free_joint_held():
 
 
 def test_the_python_call_and_the_ctypes_call_of_the_c_give_the_same_branches():
-    """(A (4, 4) float64 C-ordered pose goes through the CPython call compiled with the C;
-    anything else, as a Fortran-ordered array or a list, through ctypes.)"""
+    """(A (4, 4) float64 C-ordered pose, or a list made one, goes through the CPython call
+    compiled with the C; a Fortran-ordered array through ctypes.)"""
     robot = _robot("ur5")
     T = robot.fk(np.array([0.4, -1.0, 1.2, -0.8, 1.1, 0.2]))
     a = ik.all_solutions(robot, T)
@@ -171,12 +172,79 @@ def test_the_python_call_and_the_ctypes_call_of_the_c_give_the_same_branches():
     np.testing.assert_array_equal(a.q, b.q)
     np.testing.assert_array_equal(a.q, c.q)
     from optarm.ik.analytic.api import _entry
-    run = _entry(robot, None)[1]
+    run = _entry(robot, None)[2]
     assert run(T, [], 8)[0] == 0 and run(np.asfortranarray(T), [], 8)[0] == 0
     family = ik.all_solutions(robot, robot.fk(np.array([0.3, -1.2, 1.1, -0.4, 0.0, 0.7])),
                               samples=64)   # (more than the call's stack room: the heap)
     assert family.status == "singular" and len(family) > 64
     assert np.all(family.residual <= 1e-8)
+
+
+def test_the_ctypes_call_is_safe_from_threads():
+    """(ctypes lets go of the GIL during the call; its buffers are shared by every call of
+    a chain.)"""
+    import threading
+
+    robot = _robot("ur5")
+    rng = np.random.default_rng(51)
+    poses = [np.asfortranarray(robot.fk(_random_q(robot, rng))) for _ in range(40)]
+    found = [[] for _ in range(3)]
+
+    def work(out):
+        for _ in range(25):
+            for k, T in enumerate(poses):
+                out.append((k, ik.all_solutions(robot, T).q))
+    threads = [threading.Thread(target=work, args=(out,)) for out in found]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    for k, q in (item for out in found for item in out):   # (checked here: FK is not
+        assert len(q) and np.abs(robot.batch("fk", q) - poses[k]).max() < 1e-8   # threaded)
+
+
+def test_a_held_prismatic_joint_is_solved_in_numpy():
+    robot = optarm.Robot.from_urdf(_urdf("rail", BASE_SEVEN, prismatic=(0,)), ee_frame="tool",
+                                   name="rail")
+    rng = np.random.default_rng(52)
+    for _ in range(5):
+        q = _random_q(robot, rng)
+        T = _pin_pose(robot, q, "tool")
+        sols = ik.all_solutions(robot, T, free={"j1": float(q[0])})
+        assert sols.status == "ok" and any(_same(x, q) for x in sols.q)
+        for x in sols.q:
+            assert np.abs(_pin_pose(robot, x, "tool") - T).max() < 1e-8
+        batch = ik.all_solutions_batch(robot, T[None], free={"j1": float(q[0])})
+        np.testing.assert_array_equal(batch[0].q, sols.q)
+
+
+def test_empty_batches_and_indices_from_the_end():
+    robot = _robot("ur5")
+    empty = ik.all_solutions_batch(robot, np.zeros((0, 4, 4)))
+    assert len(empty) == 0 and empty.q.shape == (0, 6) and list(empty.first) == [0]
+    T = robot.fk(np.array([0.4, -1.0, 1.2, -0.8, 1.1, 0.2]))
+    far = T.copy()
+    far[:3, 3] = [5.0, 0.0, 0.0]
+    batch = ik.all_solutions_batch(robot, np.array([T, far]))
+    assert len(batch[-1]) == 0 and len(batch[-2]) == 8 and batch[-1].status == "unreachable"
+    with pytest.raises(IndexError):
+        batch[2]
+    solver = ik.Solver(robot, [ik.Pose(T)], seeds="analytic")
+    assert solver.solve_batch(np.zeros((0, 6))).q.shape == (0, 6)
+
+
+def test_a_batch_whose_branches_exceed_a_round_is_solved_in_rounds():
+    """(300 singular poses at 64 samples: more branches than one round's room.)"""
+    robot = _robot("ur5")
+    T = robot.fk(np.array([0.3, -1.2, 1.1, -0.4, 0.0, 0.7]))
+    one = ik.all_solutions(robot, T, samples=64)
+    from optarm.ik.analytic.export import CAPACITY
+    count = CAPACITY // len(one) + 20
+    batch = ik.all_solutions_batch(robot, np.repeat(T[None], count, axis=0), samples=64)
+    assert len(batch.q) == count * len(one) > CAPACITY
+    assert set(batch.status) == {"singular"}
+    for k in (0, count // 2, count - 1):
+        np.testing.assert_array_equal(batch[k].q, one.q)
 
 
 def test_a_seven_joint_arm_names_the_joints_to_hold():

@@ -403,15 +403,24 @@ def test_eaik_is_a_peer_with_the_closed_form_and_each_success_names_the_branch_i
     by = {m: [r for r in rows if r["method"] == m] for m in ("qp", "analytic", "eaik")}
     for method in ("analytic", "eaik"):
         assert all(r["success"] and r["branch"] == "nearest" for r in by[method]), method
-    for a, b in zip(by["analytic"], by["eaik"], strict=True):   # the same pick, the same q
+    for a, b in zip(by["analytic"], by["eaik"], strict=True):
         assert a["position_error"] < 1e-9 and b["position_error"] < 1e-9
+    from optarm import peers
+
+    robot = cached_robot("ur5")   # the same pick, the same q
+    closed, theirs = (peers.make_peer(m, robot, 1e-5, 0.005) for m in ("analytic", "eaik"))
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        T = robot.fk(rng.uniform(robot.lower, robot.upper))
+        seed = rng.uniform(robot.lower, robot.upper)
+        (qa, ca), (qb, cb) = closed(T, seed), theirs(T, seed)
+        assert ca and cb
+        np.testing.assert_allclose(qa, qb, atol=1e-9)
     numerical = [r["branch"] for r in by["qp"] if r["success"]]
     assert numerical and set(numerical) <= {"nearest", "other"}
     assert "other" in numerical   # (a random seed is often nearer another branch's basin)
     assert all(r["branch"] == "" for r in by["qp"] if not r["success"])
     summary = (tmp_path / "out" / "summary.md").read_text()
     assert "| ur5 | eaik | 30 | 0 | 100.0 % |" in summary
-    from optarm import peers
-
     with pytest.raises(optarm.PeerError, match="4 joints move"):
         peers.make_peer("eaik", cached_robot("ur4"), 1e-5, 0.005)

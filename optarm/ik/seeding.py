@@ -9,7 +9,8 @@ from `q_init` with the method's random restarts follows, within what is left of 
 budget. The result counts the branch attempts in ``restarts`` and every iteration.
 
 A batch (`seeded_batch`) does the same in rounds that stay in the compiled batch solver: the
-branches of every pose in one call (`all_solutions_batch`), then round r solves, for every
+branches of every pose in one call (`all_solutions_batch`; a 7-joint arm, whose held joint
+takes each problem's q_init value, pose by pose), then round r solves, for every
 problem not yet converged, its r-th nearest branch; the problems left are solved from their
 `q_init` with the random restarts. (The time budget then bounds each attempt, not the sum.)
 """
@@ -79,6 +80,9 @@ def nearest_equivalents(robot: Robot, q: np.ndarray, q_init: np.ndarray, lower: 
                         upper: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Per row, the 2π-equivalent of q inside [lower, upper] nearest q_init, joint by joint.
 
+    Exact for any q_init (inside the limits or not): the turns that keep a revolute joint
+    inside its limits are an interval, and the nearest of them is the nearest turn clipped.
+
     Args:
         robot: the robot (its joint kinds).
         q: (m, nq) branches [rad].
@@ -90,15 +94,15 @@ def nearest_equivalents(robot: Robot, q: np.ndarray, q_init: np.ndarray, lower: 
         ((m, nq) the equivalents, (m,) whether each row has one inside the limits).
     """
     revolute = np.array([k in ("revolute", "continuous") for k in robot.joint_types])
-    turns = np.where(revolute, np.round((q_init - q) / (2 * np.pi)), 0.0)
-    best, gap = q.copy(), np.full(q.shape, np.inf)
-    for step in (-1.0, 0.0, 1.0):   # (the nearest inside is within a turn of the nearest)
-        x = q + 2 * np.pi * np.where(revolute, turns + step, 0.0)
-        inside = (x >= lower) & (x <= upper)
-        d = np.where(inside, np.abs(x - q_init), np.inf)
-        better = d < gap
-        best, gap = np.where(better, x, best), np.where(better, d, gap)
-    return best, np.isfinite(gap).all(axis=1)
+    turn = 2 * np.pi
+    with np.errstate(invalid="ignore"):   # (infinite limits: every turn allowed)
+        lowest = np.where(revolute, np.ceil((lower - q) / turn), 0.0)
+        highest = np.where(revolute, np.floor((upper - q) / turn), 0.0)
+    # |q + 2πn − q_init| is convex in n: the nearest allowed turn is the nearest one clipped
+    n = np.clip(np.where(revolute, np.round((q_init - q) / turn), 0.0), lowest, highest)
+    near = q + turn * n
+    ok = ((lowest <= highest) & (near >= lower) & (near <= upper)).all(axis=1)
+    return near, ok
 
 
 def branch_guesses(ready: Prepared, tasks: Sequence[Task], q_init: np.ndarray) -> np.ndarray:

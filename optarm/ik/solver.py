@@ -304,7 +304,7 @@ class Solver:
         elif analytic:
             goals = [goal_pose(self.robot, tasks) for tasks in soft_tasks]
             result = seeded_batch(self._prepared, parameters, q_inits, seeds, workers,
-                                  None if goals[0] is None else goals)
+                                  None if not goals or goals[0] is None else goals)
         else:
             result = self._prepared.solve_batch(parameters, q_inits, seeds, workers)
         if self.wrap:

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -13,7 +12,7 @@ from numpy.typing import ArrayLike
 from optarm._validate import as_int
 from optarm.errors import InputError
 from optarm.ik.analytic.decompose import Chain, Decomposition, chain, checked_free, decompose
-from optarm.ik.analytic.export import STATUS_CODES, compiled_solver, default_free, result_of
+from optarm.ik.analytic.export import compiled_solver, default_free, result_of, status_of
 from optarm.ik.analytic.records import AnalyticBatch, AnalyticSolutions, finish
 from optarm.ik.analytic.solutions import MAX_SAMPLES, pose_of, reference_solutions
 from optarm.robot import built_once
@@ -45,10 +44,13 @@ def held_joints(robot: Robot, frame: str) -> tuple[str, ...] | None:
 
 
 @built_once(key=lambda robot, frame: frame)
-def _entry(robot: Robot, frame: str | None) -> tuple[Decomposition, Callable[..., tuple] | None]:
-    """A frame's class and compiled solver (None: not decomposable, or no compiler)."""
+def _entry(robot: Robot, frame: str | None) -> tuple:
+    """What the C needs for a frame with no joint held, in `_held_entry`'s shape.
+
+    ((), the frame's class, its compiled solver (None: not decomposable, or no compiler), ()).
+    """
     c, d = decomposed(robot, robot.frame(frame).name)
-    return d, compiled_solver(robot, c.frame) if d.kind is not None else None
+    return (), d, compiled_solver(robot, c.frame) if d.kind is not None else None, ()
 
 
 @built_once(key=lambda robot, frame, names: (frame, names))
@@ -131,22 +133,14 @@ def all_solutions(robot: Robot, T: ArrayLike, frame: str | None = None,
         FrameNotFound: no such frame.
     """
     start = time.perf_counter()
-    if free is None and type(samples) is int and 1 <= samples <= MAX_SAMPLES:
-        d, run = _entry(robot, frame)   # (the common call: one lookup, the pose checked in C)
-        if run is not None:
-            try:
-                pose = np.asarray(T, dtype=float)
-            except (TypeError, ValueError):
-                pose = None
-            if pose is not None and pose.shape == (4, 4):
-                code, q, residual = run(pose, _NONE, samples)
-                if code != 3:
-                    return result_of(robot, d, code, q, residual, start)
-    elif type(free) is dict and type(samples) is int and 1 <= samples <= MAX_SAMPLES:
-        held = _held_entry(robot, frame, tuple(free))   # (the same with joints held)
-        if held is not None:
-            order, d, run, others = held
-            values = [free[n] for n in order]
+    if type(samples) is int and 1 <= samples <= MAX_SAMPLES and (free is None
+                                                                  or type(free) is dict):
+        # (the common calls: one lookup, the pose checked in C; the checked path below says
+        # what is wrong with anything else, or answers in NumPy)
+        fast = _entry(robot, frame) if free is None else _held_entry(robot, frame, tuple(free))
+        if fast is not None and fast[2] is not None:
+            order, d, run, others = fast
+            values = [free[n] for n in order] if free else _NONE
             if all(type(v) is float and math.isfinite(v) for v in values):
                 try:
                     pose = np.asarray(T, dtype=float)
@@ -247,7 +241,7 @@ def all_solutions_batch(robot: Robot, poses: ArrayLike, frame: str | None = None
                else None)
     else:
         order = ()
-        d, run = _entry(robot, name)
+        _, d, run, _ = _entry(robot, name)
     if run is None or samples > MAX_SAMPLES:
         parts = [all_solutions(robot, pose_of(T, f"{where} (pose {k})"), name, values or None,
                                samples) for k, T in enumerate(P)]
@@ -265,9 +259,10 @@ def all_solutions_batch(robot: Robot, poses: ArrayLike, frame: str | None = None
         raise InputError(f"The pose {int(bad[0])} of {where} must be a finite rigid transform.")
     for n, v in values.items():   # (joints that do not move the frame keep their values)
         q[:, robot.joint_names.index(n)] = v
+    counts = np.diff(first)
     return AnalyticBatch(q=q, residual=residual, first=first,
-                         status=tuple(STATUS_CODES.get(int(c), Status.SOLVER_ERROR)
-                                      for c in codes),
+                         status=tuple(status_of(int(c), int(n)) for c, n in zip(codes, counts,
+                                                                                 strict=True)),
                          decomposition=d, solve_time=time.perf_counter() - start, robot=robot)
 
 

@@ -93,7 +93,8 @@ class Decomposition:
             decomposable).
         axes: the axes that define the class (1-based along the chain), e.g. (4, 5, 6).
         position: how the position part is solved ("axes 1 and 2 meet", "axes 2 and 3
-            parallel", "axes 5 and 6 meet").
+            parallel", "axes 5 and 6 meet"; read from the tool back: "axes 5 and 6 meet",
+            "axes 4 and 5 parallel", "axes 1 and 2 meet").
         max_solutions: the most branches of a pose (0 when not decomposable).
         reason: why not, when not decomposable ("" otherwise).
         center: the point where the defining axes meet at q_ref (spherical wrist or

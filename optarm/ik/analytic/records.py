@@ -91,8 +91,8 @@ class AnalyticBatch:
         q: (M, nq) the branches of every pose, pose by pose [rad].
         residual: (M,) FK error of each (as `AnalyticSolutions.residual`).
         first: (N + 1,) pose k's branches are rows ``first[k]:first[k + 1]``.
-        status: (N,) each pose's status ("ok", "singular", "unreachable"; "capacity" for a
-            pose whose family exceeded every room).
+        status: (N,) each pose's status ("ok", "singular", "unreachable"), as
+            `all_solutions` gives it.
         decomposition: the class used.
         solve_time: [s] for all N.
         robot: the robot.
@@ -101,7 +101,7 @@ class AnalyticBatch:
     q: np.ndarray
     residual: np.ndarray
     first: np.ndarray
-    status: tuple[Status | str, ...]
+    status: tuple[Status, ...]
     decomposition: Decomposition
     solve_time: float
     robot: Robot = field(repr=False)
@@ -110,7 +110,15 @@ class AnalyticBatch:
         return len(self.status)
 
     def __getitem__(self, k: int) -> AnalyticSolutions:
-        """The `AnalyticSolutions` of pose k."""
+        """The `AnalyticSolutions` of pose k (negative: from the end).
+
+        Raises:
+            IndexError: k outside the batch.
+        """
+        count = len(self)
+        if not -count <= k < count:
+            raise IndexError(f"pose {k} of an AnalyticBatch of {count} poses")
+        k %= count
         a, b = int(self.first[k]), int(self.first[k + 1])
         return AnalyticSolutions(q=self.q[a:b], residual=self.residual[a:b],
                                  status=self.status[k], decomposition=self.decomposition,
