@@ -668,3 +668,63 @@ def test_a_failed_build_of_ik_all_warns_and_numpy_answers(monkeypatch):
     with pytest.warns(CacheWarning, match="ik_all C of 'ur5'.*not today.*NumPy"):
         sols = ik.all_solutions(robot, T)
     assert sols.status == "ok" and len(sols) == 8
+
+
+def _random_arm(kind: str, rng: np.random.Generator) -> list:
+    """(origin, rpy, axis) per joint of a random arm whose axes fall in `kind` at q = 0.
+
+    The joint frames keep the world's orientation at q = 0 (rpy 0), so each axis is its world
+    axis and each origin the step from the joint before; "rev-" kinds are the arm of the
+    class read from the tool back (its joints in reverse order).
+    """
+    base = kind.removeprefix("rev-")
+    w = [_unit(rng.normal(size=3)) for _ in range(6)]
+    p = [rng.uniform(-0.35, 0.35, 3) + [0.0, 0.0, 0.3 * k] for k in range(6)]
+    if base in ("wrist12", "wrist23"):
+        centre = p[4]
+        for k in (3, 4, 5):
+            p[k] = centre + rng.uniform(-0.2, 0.2) * w[k]
+        if base == "wrist12":
+            p[1] = p[0] + rng.uniform(-0.2, 0.2) * w[0]
+        else:
+            w[2] = w[1] * rng.choice([-1.0, 1.0])
+    else:   # three parallel axes 2, 3, 4; 5 and 6 meeting
+        w[2], w[3] = w[1] * rng.choice([-1.0, 1.0]), w[1].copy()
+        p[5] = p[4] + rng.uniform(-0.2, 0.2) * w[4]
+    if kind.startswith("rev-"):
+        w, p = w[::-1], p[::-1]
+    steps = [p[0], *(p[k] - p[k - 1] for k in range(1, 6))]
+    return [(tuple(s), (0, 0, 0), tuple(a)) for s, a in zip(steps, w, strict=True)]
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    return v / np.linalg.norm(v)
+
+
+@pytest.mark.parametrize("kind", ["wrist12", "wrist23", "parallel", "rev-wrist12",
+                                  "rev-wrist23", "rev-parallel"])
+def test_random_arms_of_every_class_give_every_branch_in_c_as_in_numpy(kind):
+    """Seeded random geometries of each class (axes in any direction, offsets along them):
+    the class is found, every branch reaches the pose by Pinocchio, the true configuration is
+    among them, and the C gives the NumPy reference's set."""
+    from optarm.ik.analytic.api import decomposed
+    from optarm.ik.analytic.solutions import reference_solutions
+
+    rng = np.random.default_rng(["wrist12", "wrist23", "parallel", "rev-wrist12",
+                                 "rev-wrist23", "rev-parallel"].index(kind) + 60)
+    robot = optarm.Robot.from_urdf(_urdf(kind, _random_arm(kind, rng)), ee_frame="tool",
+                                   name=kind)   # (one arm each: every one builds its C)
+    c, d = decomposed(robot, "tool")
+    assert d.kind is not None, (kind, str(d))
+    assert d.reversed == kind.startswith("rev-"), str(d)
+    for _ in range(12):
+        q_true = _random_q(robot, rng)
+        T = _pin_pose(robot, q_true, "tool")
+        ours = ik.all_solutions(robot, T)   # (the C)
+        ref = reference_solutions(robot, T, c, d, 8, 0.0)
+        assert ours.status == ref.status and len(ours) == len(ref), kind
+        for x in ref.q:
+            assert any(_same(x, y, 1e-8) for y in ours.q), kind
+        for x in ours.q:
+            assert np.abs(_pin_pose(robot, x, "tool") - T).max() < 1e-8
+        assert any(_same(x, q_true, 1e-6) for x in ours.q), (kind, ours.status)
