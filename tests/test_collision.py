@@ -12,7 +12,7 @@ from conftest import cached_robot
 
 import optarm
 from optarm import collision
-from optarm.collision import Capsule, CollisionModel, Plane, Sphere
+from optarm.collision import Box, Capsule, CollisionModel, Plane, Sphere
 
 SCENE = [Sphere([0.35, 0.15, 0.4], 0.1), Capsule([0.4, -0.3, 0.2], [0.2, -0.2, 0.6], 0.05),
          Plane([0, 0, 1], -0.05)]
@@ -46,6 +46,8 @@ def _coal_capsule(a, b, radius, placement: pin.SE3):
 
 
 def _coal_obstacle(o):
+    if isinstance(o, Box):
+        return coal.Box(*o.size), pin.SE3(o.pose[:3, :3], o.pose[:3, 3])
     if isinstance(o, Sphere):
         return coal.Sphere(o.radius), pin.SE3(np.eye(3), o.center)
     if isinstance(o, Capsule):
@@ -205,7 +207,7 @@ def test_the_collision_matrix_leaves_out_what_sampling_finds_and_says_why(name):
 
 
 @pytest.mark.parametrize("bad, message", [
-    ({"obstacles": ["sphere"]}, "must be a collision.Sphere, Capsule or Plane"),
+    ({"obstacles": ["sphere"]}, "must be a collision.Sphere, Capsule, Plane or Box"),
     ({"obstacles": 5}, "'obstacles' of collision.CollisionModel must be a list"),
     ({"samples": -1}, "'samples' option of collision.CollisionModel must be an integer"),
     ({"near": "far"}, "'near' option of collision.CollisionModel must be a float"),
@@ -491,7 +493,19 @@ def test_optarm_codegen_takes_a_collision_file(tmp_path):
                           capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr
     assert "ur5_ik_pose_solve_clear" in (tmp_path / "c" / "ur5.h").read_text()
-    for text, message in (("[collision]\nboxes = 1\n", "unknown key(s) ['boxes']"),
+    scene.write_text("[collision]\nboxes = [[0.5, 0.3, 0.2, 0, 0, 0.3, 0.4, 0.1, 0.4]]\n")
+    proc = subprocess.run([sys.executable, "-m", "optarm", "codegen", "ur5", "--functions",
+                           "ik_pose", "--out", str(tmp_path / "b"), "--collision", str(scene)],
+                          capture_output=True, text=True)   # (a box: its distance in C too)
+    assert proc.returncode == 0, proc.stderr
+    assert "box (centre (3), rotation (9, row by row), half sizes (3))" in (
+        tmp_path / "b" / "README.md").read_text()
+    from optarm.experiments.ik import collision_file
+
+    box = collision_file(scene, cached_robot("ur5")).obstacles[0]
+    assert isinstance(box, Box) and np.allclose(box.size, [0.4, 0.1, 0.4])
+    assert np.allclose(box.pose[:3, 3], [0.5, 0.3, 0.2])
+    for text, message in (("[collision]\ncubes = 1\n", "unknown key(s) ['cubes']"),
                           ("[solver]\nx = 1\n", "a collision file has one [collision] table"),
                           ("[collision\n", "TOML syntax error")):
         scene.write_text(text)
@@ -545,3 +559,71 @@ def test_the_distance_speed_bounds_hold_at_random_states(name):
         assert (rate <= bound + 1e-12).all()
         tightest = max(tightest, float(np.max(rate / bound)))
     assert tightest > 1 / 3
+
+
+# -- boxes --------------------------------------------------------------------------------
+
+def _box_pose(xyz, rpy) -> np.ndarray:
+    from optarm.rotations import matrix_from_rpy
+
+    T = np.eye(4)
+    T[:3, :3], T[:3, 3] = matrix_from_rpy(rpy), xyz
+    return T
+
+
+BOXES = [Box([0.3, 0.6, 0.05], _box_pose([0.45, 0.0, 0.3], [0.2, -0.1, 0.4])),   # a shelf
+         Box([0.08, 0.08, 0.7], _box_pose([0.3, -0.35, 0.35], [0.0, 0.3, 0.0]))]  # a post
+
+
+@pytest.mark.parametrize("name", ["ur5", "panda"])
+def test_box_distances_equal_coals_outside_and_are_negative_inside(name):
+    """(Outside, the capsule-to-box distance is exact; inside it is the depth of the
+    capsule's deepest point, negative as coal's penetration depth is.)"""
+    cm = CollisionModel(cached_robot(name), obstacles=BOXES, self_collision=False)
+    rng = np.random.default_rng(3)
+    lower, upper = np.maximum(cm.robot.lower, -np.pi), np.minimum(cm.robot.upper, np.pi)
+    worst, apart, inside = 0.0, 0, 0
+    for _ in range(150):
+        q = rng.uniform(lower, upper)
+        ours, theirs = cm.distances(q), _coal_distances(cm, q)
+        out = theirs > 0
+        worst = max(worst, float(np.abs(ours[out] - theirs[out]).max(initial=0)))
+        deep = theirs < -1e-3
+        assert np.all(ours[deep] < 0), (q, ours[deep], theirs[deep])
+        apart, inside = apart + int(out.sum()), inside + int(deep.sum())
+    assert worst < 1e-9, worst
+    assert apart > 200 and inside > 10   # both exercised
+
+
+def test_a_moved_box_changes_numbers_not_code_and_ik_stays_clear_of_it():
+    from optarm import ik
+
+    robot = cached_robot("ur5")
+    cm = CollisionModel(robot, obstacles=BOXES)
+    moved = cm.with_obstacles([BOXES[0], Box([0.08, 0.08, 0.7], _box_pose([0.3, 0.35, 0.35],
+                                                                          [0, -0.3, 0]))])
+    assert moved.function is cm.function   # (the obstacles' numbers are an input)
+    q = np.array([0.5, -1.2, 1.4, -1.6, -1.5, 0.3])
+    assert not np.allclose(moved.distances(q), cm.distances(q))
+    targets = _clear_targets(cm, 12, seed=8)
+    converged = 0
+    for T, guess in targets:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", ik.IKWarning)
+            result = ik.solve(robot, ik.Pose(T), guess, method="qp", collision=cm,
+                              min_distance=MIN_DISTANCE)
+        if result.converged:
+            converged += 1   # clear by coal's distances too
+            assert _coal_distances(cm, result.q).min() >= MIN_DISTANCE - 1e-6
+            assert np.abs(robot.fk(result.q) - T).max() < 1e-5
+    assert converged >= 10, converged
+
+
+@pytest.mark.parametrize("make, message", [
+    (lambda: Box([0.1, 0.0, 0.2]), "3 positive lengths"),
+    (lambda: Box([0.1, 0.1, 0.1], np.diag([1.0, 1.0, 2.0, 1.0])), "rigid transform"),
+    (lambda: Box([0.1, 0.1, 0.1], np.eye(3)), r"\(4, 4\)"),
+])
+def test_bad_boxes_are_refused(make, message):
+    with pytest.raises(optarm.InputError, match=message):
+        make()

@@ -123,8 +123,10 @@ BAD_FILES = [
     (GOOD.replace("[expect]", "[collision]\nspheres = [[0.4, 0, 0.3, -1]]\n[expect]"),
      r"\[collision\] spheres: The 'radius' option of collision.Sphere must be a float >= 0. "
      r"Got -1.0"),
+    (GOOD.replace("[expect]", "[collision]\ncubes = [[0.4, 0, 0.3, 1]]\n[expect]"),
+     r"unknown key\(s\) \['cubes'\] in \[collision\]"),
     (GOOD.replace("[expect]", "[collision]\nboxes = [[0.4, 0, 0.3, 1]]\n[expect]"),
-     r"unknown key\(s\) \['boxes'\] in \[collision\]"),
+     r"boxes"),
     # fields validated for sense, not only type (issue 16's examples)
     (GOOD.replace("line_search = true", "line_search = true\ntol = nan"),
      r"\[solver\] tol must be a number, not nan"),

@@ -1,6 +1,7 @@
 """Collision models: one capsule per link, obstacles, and their signed distances in CasADi.
 
-    cm = CollisionModel(robot, obstacles=[Sphere(c, r), Capsule(a, b, r), Plane(n, o)])
+    cm = CollisionModel(robot, obstacles=[Sphere(c, r), Capsule(a, b, r), Plane(n, o),
+                                          Box(size, pose)])
     cm.distances(q)                 # (len(cm.pairs),) signed distances [m]
     cm.with_obstacles(new_scene)    # same kinds of obstacles, new numbers: no rebuild
 
@@ -53,13 +54,13 @@ from numpy.typing import ArrayLike
 
 from optarm._validate import as_float, as_int, as_vector
 from optarm.collision.geometry import body_names, fit_capsule, link_points
-from optarm.collision.shapes import SIZES, Capsule, Obstacle, Sphere, checked_obstacles
+from optarm.collision.shapes import SIZES, Box, Capsule, Obstacle, Sphere, checked_obstacles
 from optarm.compile import fast_checked, fast_evaluator, with_finite_flag
 from optarm.compile.constants import CLEARANCE_TOL
 from optarm.compile.native import fast_call
 from optarm.errors import FrameNotFound, InputError
 from optarm.robot import as_robot
-from optarm.symbolic.collision import segment_plane, segment_point, segment_segment
+from optarm.symbolic.collision import segment_box, segment_plane, segment_point, segment_segment
 
 if TYPE_CHECKING:
     from optarm.robot import Robot
@@ -222,6 +223,8 @@ class CollisionModel:
             return segment_point(a1, b1, x[0:3]) - r1 - x[3]
         if kind is Capsule:
             return segment_segment(a1, b1, x[0:3], x[3:6]) - r1 - x[6]
+        if kind is Box:
+            return segment_box(a1, b1, x[0:3], ca.reshape(x[3:12], 3, 3).T, x[12:15]) - r1
         return segment_plane(a1, b1, x[0:3], x[3]) - r1
 
     def _function(self) -> ca.Function:

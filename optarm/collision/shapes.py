@@ -1,4 +1,4 @@
-"""The obstacles of a collision model: spheres, capsules and half-spaces, in the world frame.
+"""The obstacles of a collision model: spheres, capsules, half-spaces and boxes, in the world.
 
 Each has a parameter vector (`parameters()`), the numbers the compiled distance function takes,
 so moving an obstacle changes numbers, not code.
@@ -13,7 +13,7 @@ import numpy as np
 from optarm._validate import as_float, as_vector
 from optarm.errors import InputError
 
-__all__ = ["Sphere", "Capsule", "Plane", "Obstacle", "SIZES", "checked_obstacles"]
+__all__ = ["Sphere", "Capsule", "Plane", "Box", "Obstacle", "SIZES", "checked_obstacles"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -71,22 +71,62 @@ class Plane:
         return np.r_[self.normal, self.offset]
 
 
-Obstacle = Sphere | Capsule | Plane
-SIZES = {Sphere: 4, Capsule: 7, Plane: 4}
+@dataclasses.dataclass(frozen=True)
+class Box:
+    """A box: `size` (3,) its full extents [m] along its own axes, placed by `pose`.
+
+    `pose` (4, 4): its centre and orientation in the world (default the identity). The
+    distance of a link's capsule to it is exact outside (`symbolic.collision.segment_box`).
+    """
+
+    size: np.ndarray
+    pose: np.ndarray = dataclasses.field(default_factory=lambda: np.eye(4))
+
+    def __post_init__(self):
+        size = as_vector("size", self.size, 3, "collision.Box")
+        if (size <= 0).any():
+            raise InputError(f"The 'size' of collision.Box must be 3 positive lengths [m]. Got "
+                             f"{size.tolist()}.")
+        object.__setattr__(self, "size", size)
+        object.__setattr__(self, "pose", _rigid(self.pose, "collision.Box"))
+
+    def parameters(self) -> np.ndarray:
+        """(15,) centre (3), rotation (9, row by row), half sizes (3)."""
+        return np.r_[self.pose[:3, 3], self.pose[:3, :3].ravel(), self.size / 2]
+
+
+def _rigid(T, where: str) -> np.ndarray:
+    try:
+        T = np.array(T, dtype=float)
+    except (TypeError, ValueError):
+        T = None
+    if T is None or T.shape != (4, 4) or not np.isfinite(T).all():
+        raise InputError(f"The 'pose' of {where} must be a finite (4, 4) homogeneous transform.")
+    R = T[:3, :3]
+    if np.abs(R @ R.T - np.eye(3)).max() > 1e-6 or abs(np.linalg.det(R) - 1) > 1e-6 or \
+            not np.array_equal(T[3], [0.0, 0.0, 0.0, 1.0]):
+        raise InputError(f"The 'pose' of {where} must be a rigid transform: a rotation "
+                         "(orthonormal, det +1) and a last row [0, 0, 0, 1].")
+    return T
+
+
+Obstacle = Sphere | Capsule | Plane | Box
+SIZES = {Sphere: 4, Capsule: 7, Plane: 4, Box: 15}
 """Parameters of each kind of obstacle."""
 
 
 
 
 def checked_obstacles(obstacles) -> tuple[Obstacle, ...]:
-    """`obstacles` as a tuple, each checked to be a Sphere, Capsule or Plane."""
+    """`obstacles` as a tuple, each checked to be a Sphere, Capsule, Plane or Box."""
     try:
         out = tuple(obstacles)
     except TypeError:
         raise InputError("The 'obstacles' of collision.CollisionModel must be a list of "
-                         f"collision.Sphere, Capsule or Plane. Got {obstacles!r}.") from None
+                         f"collision.Sphere, Capsule, Plane or Box. Got {obstacles!r}.") from None
     for i, o in enumerate(out):
-        if not isinstance(o, Sphere | Capsule | Plane):
+        if not isinstance(o, Sphere | Capsule | Plane | Box):
             raise InputError(f"Obstacle {i} of collision.CollisionModel must be a "
-                             f"collision.Sphere, Capsule or Plane. Got {type(o).__name__}.")
+                             f"collision.Sphere, Capsule, Plane or Box. Got "
+                             f"{type(o).__name__}.")
     return out

@@ -11,6 +11,7 @@ from optarm.errors import InputError, ProblemError
 from optarm.experiments.schema import Kind, Outcome, Problem, Reader, read_toml
 from optarm.experiments.tasks import TASK_KEYS, problem_tasks
 from optarm.robot import Robot
+from optarm.rotations import matrix_from_rpy
 
 SOLVER_KEYS = ("method", "q_init", "line_search", "damping", "tol", "max_iter", "beta", "wrap",
                "error_tol", "solver", "lower", "upper", "restarts", "time_budget", "seed",
@@ -19,7 +20,7 @@ EXPECT_KEYS = ("converged", "status", "max_iterations", "min_iterations", "max_e
                "min_error", "max_abs_q", "min_abs_q", "max_limit_violation",
                "min_limit_violation", "max_gradient", "min_restarts", "max_restarts",
                "lower", "upper", "min_clearance", "max_clearance", "max_violation")
-COLLISION_KEYS = ("spheres", "capsules", "planes", "self_collision", "min_distance")
+COLLISION_KEYS = ("spheres", "capsules", "planes", "boxes", "self_collision", "min_distance")
 """The [collision] table: obstacles as rows [x, y, z, r], [ax, ay, az, bx, by, bz, r],
 [nx, ny, nz, offset] (world frame, m), whether self pairs count, and the clearance."""
 
@@ -54,7 +55,8 @@ def _collision_model(table: Reader, robot: Robot) -> collision.CollisionModel:
     for key, columns, make in (
             ("spheres", 4, lambda r: collision.Sphere(r[:3], r[3])),
             ("capsules", 7, lambda r: collision.Capsule(r[:3], r[3:6], r[6])),
-            ("planes", 4, lambda r: collision.Plane(r[:3], r[3]))):
+            ("planes", 4, lambda r: collision.Plane(r[:3], r[3])),
+            ("boxes", 9, lambda r: collision.Box(r[6:9], _pose(r[:6])))):
         if table.has(key):
             for row in table.matrix(key, columns):
                 try:
@@ -63,6 +65,14 @@ def _collision_model(table: Reader, robot: Robot) -> collision.CollisionModel:
                     raise ProblemError(f"{table.path}: [collision] {key}: {error}") from None
     return collision.CollisionModel(robot, obstacles=obstacles,
                                     self_collision=table.boolean("self_collision", True))
+
+
+def _pose(row: list[float]) -> np.ndarray:
+    """(4, 4) from x, y, z [m], roll, pitch, yaw [rad] (a box row: pose, then its size)."""
+    T = np.eye(4)
+    T[:3, 3] = row[:3]
+    T[:3, :3] = matrix_from_rpy(row[3:6])
+    return T
 
 
 def make_task(problem: Problem, robot: Robot) -> ik.Task:

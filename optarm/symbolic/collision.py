@@ -1,4 +1,4 @@
-"""Signed distances between capsules, spheres and planes, as CasADi SX expressions.
+"""Signed distances between capsules, spheres, planes and boxes, as CasADi SX expressions.
 
 A capsule is a segment [a, b] swept by a ball of radius r; a sphere is a capsule whose segment
 is a point; a plane (unit normal n, offset o) bounds the free half-space n·x >= o. Each distance
@@ -17,14 +17,23 @@ How the non-smooth parts are handled (the solvers need gradients):
   the generated C inlines them;
 - the Euclidean norm is sqrt(max(‖v‖², 1e-24)): exact above 1e-12 m and without the NaN
   gradient of ‖v‖ at v = 0 (crossing cores);
-- a segment of zero length (a sphere) divides by max(‖b − a‖², 1e-24), so its parameter is 0.
+- a segment of zero length (a sphere) divides by max(‖b − a‖², 1e-24), so its parameter is 0;
+- a segment and a box (`segment_box`): the box's signed distance function along the segment
+  is convex and piecewise smooth in the segment's parameter, so its minimum is at an end, a
+  kink (a face plane crossed, two faces' depths equal inside, a coordinate crossing 0 inside)
+  or where a smooth piece is stationary (the closest point to one face, edge or corner: a
+  quadratic's minimum); the distance is the least of its values at all of them, exact where
+  the segment is outside the box. Inside it is the depth of the segment's deepest point
+  (negative; not the penetration depth of the two shapes, which only a separating search
+  gives).
 """
 
 from __future__ import annotations
 
 import casadi as ca
 
-__all__ = ["segment_segment", "segment_point", "segment_plane", "point_plane"]
+__all__ = ["segment_segment", "segment_point", "segment_plane", "point_plane", "segment_box",
+           "point_box"]
 
 _TINY = 1e-24
 
@@ -96,3 +105,61 @@ def point_plane(p: ca.SX, normal: ca.SX, offset: ca.SX) -> ca.SX:
 def segment_plane(a: ca.SX, b: ca.SX, normal: ca.SX, offset: ca.SX) -> ca.SX:
     """Signed distance of the segment [a, b] to the plane: its lower end's (fmin)."""
     return _min(point_plane(a, normal, offset), point_plane(b, normal, offset))
+
+
+def point_box(x: ca.SX, half: ca.SX) -> ca.SX:
+    """Signed distance of x (in the box's frame) to the box [−half, half] [m]."""
+    depth = [ca.fabs(x[i]) - half[i] for i in range(3)]
+    outside = ca.vertcat(*(_max(d, 0) for d in depth))
+    inside = _min(_max(_max(depth[0], depth[1]), depth[2]), 0)
+    return ca.sqrt(_max(ca.dot(outside, outside), _TINY)) * ca.if_else(
+        ca.dot(outside, outside) > _TINY, 1, 0) + inside
+
+
+def _ratio(num: ca.SX, den: ca.SX) -> ca.SX:
+    """The ratio num / den clamped to [0, 1]; 0 where den vanishes."""
+    return ca.if_else(ca.fabs(den) > 1e-12, _clamp(num / ca.if_else(ca.fabs(den) > 1e-12, den,
+                                                                      1)), 0)
+
+
+def segment_box(a: ca.SX, b: ca.SX, center: ca.SX, rotation: ca.SX, half: ca.SX) -> ca.SX:
+    """Signed distance between the segment [a, b] and a box [m] (the module docstring).
+
+    Args:
+        a: the segment's first end in the world (3-vector) [m].
+        b: its other end [m].
+        center: the box's centre (3,) [m].
+        rotation: its orientation (3, 3), box to world.
+        half: its half sizes (3,) [m].
+    """
+    p, q = rotation.T @ (a - center), rotation.T @ (b - center)
+    d = q - p
+    candidates = [ca.SX(0), ca.SX(1)]
+    for i in range(3):
+        for sign in (-1, 1):   # a face plane x_i = ±half_i crossed
+            candidates.append(_ratio(sign * half[i] - p[i], d[i]))
+        candidates.append(_ratio(-p[i], d[i]))   # x_i = 0 (|x_i| bends there)
+    for i in range(3):   # inside: two faces as deep
+        for j in range(i + 1, 3):
+            for si in (-1, 1):
+                for sj in (-1, 1):
+                    candidates.append(_ratio(half[i] - half[j] - si * p[i] + sj * p[j],
+                                             si * d[i] - sj * d[j]))
+    for signs in _outside_sets():   # the closest point to a face, an edge or a corner
+        num = sum(-(p[i] - s * half[i]) * d[i] for i, s in signs)
+        den = sum(d[i] * d[i] for i, _ in signs)
+        candidates.append(_ratio(num, den))
+    best = None
+    for t in candidates:
+        value = point_box(p + t * d, half)
+        best = value if best is None else _min(best, value)
+    return best
+
+
+def _outside_sets() -> list[tuple[tuple[int, int], ...]]:
+    """Every non-empty set of coordinates outside the box, each below (−1) or above (+1)."""
+    out = []
+    for code in range(1, 27):
+        digits = [(code // 3**i) % 3 for i in range(3)]   # 0 inside, 1 below, 2 above
+        out.append(tuple((i, -1 if v == 1 else 1) for i, v in enumerate(digits) if v))
+    return out

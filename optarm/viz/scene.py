@@ -109,9 +109,12 @@ class Scene:
                 T[:3, 3] = o.offset * z - 0.0005 * z
                 self.vis[path].set_object(mc.geometry.Box([2.0, 2.0, 0.001]), material)
                 self.vis[path].set_transform(T)
+            elif kind == "Box":
+                self.vis[path].set_object(mc.geometry.Box(list(o.size)), material)
+                self.vis[path].set_transform(o.pose)
             else:
-                raise InputError(f"Scene.add_obstacles draws collision.Sphere, Capsule and "
-                                 f"Plane obstacles. Got {kind}.")
+                raise InputError(f"Scene.add_obstacles draws collision.Sphere, Capsule, Plane "
+                                 f"and Box obstacles. Got {kind}.")
 
     def add_capsules(self, model, q: ArrayLike, color: int = 0x30A0E0,
                      opacity: float = 0.35) -> None:

@@ -179,7 +179,8 @@ Build: `cc -std=c99 -O2 -Wall -Wextra -Werror my_program.c {prefix}.c -lm` (add
 
 def _clear_readme(symbol: str, cm: CollisionModel) -> str:
     kinds = {"Sphere": "x, y, z, radius", "Capsule": "a (3), b (3), radius",
-             "Plane": "normal (3), offset"}
+             "Plane": "normal (3), offset",
+             "Box": "centre (3), rotation (9, row by row), half sizes (3)"}
     layout = "; ".join(f"{i}: {type(o).__name__.lower()} ({kinds[type(o).__name__]})"
                        for i, o in enumerate(cm.obstacles)) or "none"
     return f"""
