@@ -19,13 +19,12 @@ How the non-smooth parts are handled (the solvers need gradients):
   gradient of ‖v‖ at v = 0 (crossing cores);
 - a segment of zero length (a sphere) divides by max(‖b − a‖², 1e-24), so its parameter is 0;
 - a segment and a box (`segment_box`): the box's signed distance function along the segment
-  is convex and piecewise smooth in the segment's parameter, so its minimum is at an end, a
-  kink (a face plane crossed, two faces' depths equal inside, a coordinate crossing 0 inside)
-  or where a smooth piece is stationary (the closest point to one face, edge or corner: a
-  quadratic's minimum); the distance is the least of its values at all of them, exact where
-  the segment is outside the box. Inside it is the depth of the segment's deepest point
-  (negative; not the penetration depth of the two shapes, which only a separating search
-  gives).
+  is convex and piecewise smooth in the segment's parameter; its least value at the
+  breakpoints (the ends, the face planes crossed) brackets the minimum, which is that value
+  or a piece's stationary point next to it (the closest point to a face, an edge or a corner:
+  a quadratic's minimum), exact where the segment is outside the box. Inside it is negative,
+  at most the depth of the segment's deepest point (not the penetration depth of the two
+  shapes, which only a separating search gives).
 """
 
 from __future__ import annotations
@@ -125,6 +124,13 @@ def _ratio(num: ca.SX, den: ca.SX) -> ca.SX:
 def segment_box(a: ca.SX, b: ca.SX, center: ca.SX, rotation: ca.SX, half: ca.SX) -> ca.SX:
     """Signed distance between the segment [a, b] and a box [m] (the module docstring).
 
+    φ(t), the box's signed distance at a + t (b − a), is convex; between the breakpoints (the
+    ends and where the segment crosses a face plane) each coordinate stays inside its slab or
+    on one side, so φ is the root of one quadratic there (outside) and its minimum is the
+    quadratic's, clamped to the piece. The least of φ at the breakpoints is in the piece that
+    holds the minimum or next to it: φ at that breakpoint and at the two neighbouring pieces'
+    minima is exact outside the box (and ≤ 0, of the right sign, inside).
+
     Args:
         a: the segment's first end in the world (3-vector) [m].
         b: its other end [m].
@@ -134,32 +140,27 @@ def segment_box(a: ca.SX, b: ca.SX, center: ca.SX, rotation: ca.SX, half: ca.SX)
     """
     p, q = rotation.T @ (a - center), rotation.T @ (b - center)
     d = q - p
-    candidates = [ca.SX(0), ca.SX(1)]
-    for i in range(3):
-        for sign in (-1, 1):   # a face plane x_i = ±half_i crossed
-            candidates.append(_ratio(sign * half[i] - p[i], d[i]))
-        candidates.append(_ratio(-p[i], d[i]))   # x_i = 0 (|x_i| bends there)
-    for i in range(3):   # inside: two faces as deep
-        for j in range(i + 1, 3):
-            for si in (-1, 1):
-                for sj in (-1, 1):
-                    candidates.append(_ratio(half[i] - half[j] - si * p[i] + sj * p[j],
-                                             si * d[i] - sj * d[j]))
-    for signs in _outside_sets():   # the closest point to a face, an edge or a corner
-        num = sum(-(p[i] - s * half[i]) * d[i] for i, s in signs)
-        den = sum(d[i] * d[i] for i, _ in signs)
-        candidates.append(_ratio(num, den))
-    best = None
-    for t in candidates:
-        value = point_box(p + t * d, half)
-        best = value if best is None else _min(best, value)
+    breaks = [ca.SX(0), ca.SX(1)] + [_ratio(sign * half[i] - p[i], d[i])
+                                     for i in range(3) for sign in (-1, 1)]
+    values = [point_box(p + t * d, half) for t in breaks]
+    best, t_best = values[0], breaks[0]
+    for v, t in zip(values[1:], breaks[1:], strict=True):
+        better = v < best
+        best, t_best = ca.if_else(better, v, best), ca.if_else(better, t, t_best)
+    left, right = ca.SX(0), ca.SX(1)   # the breakpoints next to t_best
+    for t in breaks:
+        left = ca.if_else(ca.logic_and(t < t_best, t > left), t, left)
+        right = ca.if_else(ca.logic_and(t > t_best, t < right), t, right)
+    for lo, hi in ((left, t_best), (t_best, right)):
+        mid = p + 0.5 * (lo + hi) * d
+        num, den = ca.SX(0), ca.SX(0)
+        for i in range(3):   # the coordinates outside their slab in this piece, and on which side
+            below, above = mid[i] < -half[i], mid[i] > half[i]
+            target = ca.if_else(below, -half[i], ca.if_else(above, half[i], 0))
+            active = ca.if_else(ca.logic_or(below, above), 1, 0)
+            num += active * (target - p[i]) * d[i]
+            den += active * d[i] * d[i]
+        t = ca.if_else(den > 1e-24, num / ca.if_else(den > 1e-24, den, 1), t_best)
+        t = _min(_max(t, lo), hi)
+        best = _min(best, point_box(p + t * d, half))
     return best
-
-
-def _outside_sets() -> list[tuple[tuple[int, int], ...]]:
-    """Every non-empty set of coordinates outside the box, each below (−1) or above (+1)."""
-    out = []
-    for code in range(1, 27):
-        digits = [(code // 3**i) % 3 for i in range(3)]   # 0 inside, 1 below, 2 above
-        out.append(tuple((i, -1 if v == 1 else 1) for i, v in enumerate(digits) if v))
-    return out
