@@ -577,8 +577,8 @@ BOXES = [Box([0.3, 0.6, 0.05], _box_pose([0.45, 0.0, 0.3], [0.2, -0.1, 0.4])),  
 
 @pytest.mark.parametrize("name", ["ur5", "panda"])
 def test_box_distances_equal_coals_outside_and_are_negative_inside(name):
-    """(Outside, the capsule-to-box distance is exact; inside it is the depth of the
-    capsule's deepest point, negative as coal's penetration depth is.)"""
+    """(Outside, the capsule-to-box distance is exact; inside it is the depth of the capsule
+    segment's deepest point minus the radius, negative as coal's penetration depth is.)"""
     cm = CollisionModel(cached_robot(name), obstacles=BOXES, self_collision=False)
     rng = np.random.default_rng(3)
     lower, upper = np.maximum(cm.robot.lower, -np.pi), np.minimum(cm.robot.upper, np.pi)
@@ -619,8 +619,59 @@ def test_a_moved_box_changes_numbers_not_code_and_ik_stays_clear_of_it():
     assert converged >= 10, converged
 
 
+def test_the_segment_box_distance_equals_an_independent_search():
+    """Against a ternary search of the box's signed distance along the segment (convex:
+    exact to rounding), on segments through the box's extended edge and corner lines (ties
+    of breakpoints), through the box, and anywhere."""
+    import casadi as ca
+    from scipy.spatial.transform import Rotation
+
+    from optarm.symbolic.collision import segment_box
+
+    a, b, c, h = (ca.SX.sym(n, 3) for n in "abch")
+    R = ca.SX.sym("R", 3, 3)
+    f = ca.Function("f", [a, b, c, R, h], [segment_box(a, b, c, R, h)])
+
+    def sdf(x, half):
+        depth = np.abs(x) - half
+        return np.linalg.norm(np.maximum(depth, 0)) + min(depth.max(), 0)
+
+    def search(p, q, half):
+        lo, hi = 0.0, 1.0
+        for _ in range(200):
+            m1, m2 = lo + (hi - lo) / 3, hi - (hi - lo) / 3
+            if sdf(p + m1 * (q - p), half) <= sdf(p + m2 * (q - p), half):
+                hi = m2
+            else:
+                lo = m1
+        return min(sdf(p + t * (q - p), half) for t in (0.0, 1.0, (lo + hi) / 2))
+
+    rng = np.random.default_rng(7)
+    for k in range(300):
+        C, Rm = rng.uniform(-0.3, 0.3, 3), Rotation.random(random_state=k).as_matrix()
+        H = rng.uniform(0.05, 0.5, 3)
+        if k % 3 == 0:   # through an extended edge or corner line
+            corner, direction = C + Rm @ (H * rng.choice([-1, 1], 3)), rng.normal(size=3)
+            A = corner if k % 2 else corner - rng.uniform(0.1, 1) * direction
+            B = corner + rng.uniform(0.1, 1) * direction
+        elif k % 3 == 1:   # through the box
+            A, B = C - Rm @ (3 * H * rng.uniform(0.5, 1, 3)), C + Rm @ (3 * H * rng.uniform(
+                0.5, 1, 3))
+        else:
+            A, B = rng.uniform(-1, 1, 3), rng.uniform(-1, 1, 3)
+        ours = float(f(A, B, C, Rm, H))
+        assert ours == pytest.approx(search(Rm.T @ (A - C), Rm.T @ (B - C), H), abs=1e-9), k
+    # a segment end 4e-16 off a face plane (rounding) used to hide the piece of the minimum
+    assert float(f([0.1, -1, 0.5], [0.6, -0.5, 1.0], [0.4, 0, 0], np.eye(3),
+                   [0.3, 0.2, 0.2])) == pytest.approx(0.7778174593052023, abs=1e-12)
+    assert float(f([-2, 0, 0], [2, 0, 0], [0, 0, 0], np.eye(3), [0.5] * 3)) == -0.5
+
+
 @pytest.mark.parametrize("make, message", [
     (lambda: Box([0.1, 0.0, 0.2]), "3 positive lengths"),
+    (lambda: Box([0.1, np.nan, 0.2]), "'size'"),
+    (lambda: Box([0.1, 0.1, 0.1], np.diag([1.0, 1.0, -1.0, 1.0])), "rigid transform"),
+    (lambda: Box([0.1, 0.1, 0.1], np.full((4, 4), np.inf)), "finite"),
     (lambda: Box([0.1, 0.1, 0.1], np.diag([1.0, 1.0, 2.0, 1.0])), "rigid transform"),
     (lambda: Box([0.1, 0.1, 0.1], np.eye(3)), r"\(4, 4\)"),
 ])

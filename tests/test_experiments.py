@@ -126,7 +126,7 @@ BAD_FILES = [
     (GOOD.replace("[expect]", "[collision]\ncubes = [[0.4, 0, 0.3, 1]]\n[expect]"),
      r"unknown key\(s\) \['cubes'\] in \[collision\]"),
     (GOOD.replace("[expect]", "[collision]\nboxes = [[0.4, 0, 0.3, 1]]\n[expect]"),
-     r"boxes"),
+     r"boxes must be a list of at least 1 lists of 9 numbers"),
     # fields validated for sense, not only type (issue 16's examples)
     (GOOD.replace("line_search = true", "line_search = true\ntol = nan"),
      r"\[solver\] tol must be a number, not nan"),

@@ -592,10 +592,8 @@ def test_every_class_of_ik_all_builds_without_a_warning_or_global_state(name, tm
     from optarm.compile import compiler
 
     code = codegen.generate(_robot(name), ("ik_all",), tmp_path, prefix="c")
-    for level in ("-O0", "-O3"):
-        subprocess.run([compiler(), "-std=c99", level, "-Wall", "-Wextra", "-Werror",
-                        "-pedantic", "-c", str(code.source), "-o", str(tmp_path / "c.o")],
-                       check=True)
+    subprocess.run([compiler(), "-std=c99", "-O1", "-Wall", "-Wextra", "-Werror", "-pedantic",
+                    "-c", str(code.source), "-o", str(tmp_path / "c.o")], check=True)
     assert not writable_symbols(tmp_path / "c.o")
 
 

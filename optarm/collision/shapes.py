@@ -95,18 +95,22 @@ class Box:
         return np.r_[self.pose[:3, 3], self.pose[:3, :3].ravel(), self.size / 2]
 
 
-def _rigid(T, where: str) -> np.ndarray:
+def _rigid(pose, where: str) -> np.ndarray:
     try:
-        T = np.array(T, dtype=float)
+        T = np.array(pose, dtype=float)
     except (TypeError, ValueError):
         T = None
     if T is None or T.shape != (4, 4) or not np.isfinite(T).all():
-        raise InputError(f"The 'pose' of {where} must be a finite (4, 4) homogeneous transform.")
+        got = type(pose).__name__ if T is None else (f"shape {T.shape}" if T.shape != (4, 4)
+                                                     else "non-finite entries")
+        raise InputError(f"The 'pose' of {where} must be a finite (4, 4) homogeneous transform. "
+                         f"Got {got}.")
     R = T[:3, :3]
     if np.abs(R @ R.T - np.eye(3)).max() > 1e-6 or abs(np.linalg.det(R) - 1) > 1e-6 or \
             not np.array_equal(T[3], [0.0, 0.0, 0.0, 1.0]):
         raise InputError(f"The 'pose' of {where} must be a rigid transform: a rotation "
-                         "(orthonormal, det +1) and a last row [0, 0, 0, 1].")
+                         "(orthonormal, det +1) and a last row [0, 0, 0, 1]. Got det "
+                         f"{np.linalg.det(R):.3g} and last row {T[3].tolist()}.")
     return T
 
 

@@ -22,7 +22,8 @@ EXPECT_KEYS = ("converged", "status", "max_iterations", "min_iterations", "max_e
                "lower", "upper", "min_clearance", "max_clearance", "max_violation")
 COLLISION_KEYS = ("spheres", "capsules", "planes", "boxes", "self_collision", "min_distance")
 """The [collision] table: obstacles as rows [x, y, z, r], [ax, ay, az, bx, by, bz, r],
-[nx, ny, nz, offset] (world frame, m), whether self pairs count, and the clearance."""
+[nx, ny, nz, offset], [x, y, z, roll, pitch, yaw, sx, sy, sz] (a box: its centre, orientation
+and full sizes; world frame, m, rad), whether self pairs count, and the clearance."""
 
 
 def collision_options(problem: Problem, robot: Robot) -> dict:

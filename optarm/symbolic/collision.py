@@ -22,9 +22,10 @@ How the non-smooth parts are handled (the solvers need gradients):
   is convex and piecewise smooth in the segment's parameter; its least value at the
   breakpoints (the ends, the face planes crossed) brackets the minimum, which is that value
   or a piece's stationary point next to it (the closest point to a face, an edge or a corner:
-  a quadratic's minimum), exact where the segment is outside the box. Inside it is negative,
-  at most the depth of the segment's deepest point (not the penetration depth of the two
-  shapes, which only a separating search gives).
+  a quadratic's minimum), exact where the segment is outside the box; inside, the least of the
+  depths at their kinks is the depth of the segment's deepest point (negative, with a
+  gradient; not the penetration depth of the two shapes, which only a separating search
+  gives).
 """
 
 from __future__ import annotations
@@ -129,7 +130,9 @@ def segment_box(a: ca.SX, b: ca.SX, center: ca.SX, rotation: ca.SX, half: ca.SX)
     on one side, so φ is the root of one quadratic there (outside) and its minimum is the
     quadratic's, clamped to the piece. The least of φ at the breakpoints is in the piece that
     holds the minimum or next to it: φ at that breakpoint and at the two neighbouring pieces'
-    minima is exact outside the box (and ≤ 0, of the right sign, inside).
+    minima is exact outside the box. Inside, φ is the greatest of the faces' depths, least at
+    one of its kinks (`_inside_kinks`): the value there is the depth of the segment's deepest
+    point.
 
     Args:
         a: the segment's first end in the world (3-vector) [m].
@@ -147,10 +150,10 @@ def segment_box(a: ca.SX, b: ca.SX, center: ca.SX, rotation: ca.SX, half: ca.SX)
     for v, t in zip(values[1:], breaks[1:], strict=True):
         better = v < best
         best, t_best = ca.if_else(better, v, best), ca.if_else(better, t, t_best)
-    left, right = ca.SX(0), ca.SX(1)   # the breakpoints next to t_best
-    for t in breaks:
-        left = ca.if_else(ca.logic_and(t < t_best, t > left), t, left)
-        right = ca.if_else(ca.logic_and(t > t_best, t < right), t, right)
+    left, right = ca.SX(0), ca.SX(1)   # the breakpoints next to t_best, past any tied with it
+    for t in breaks:   # (rounding: a breakpoint 1e-16 from an end is the end's twin)
+        left = ca.if_else(ca.logic_and(t < t_best - _TIE, t > left), t, left)
+        right = ca.if_else(ca.logic_and(t > t_best + _TIE, t < right), t, right)
     for lo, hi in ((left, t_best), (t_best, right)):
         mid = p + 0.5 * (lo + hi) * d
         num, den = ca.SX(0), ca.SX(0)
@@ -163,4 +166,26 @@ def segment_box(a: ca.SX, b: ca.SX, center: ca.SX, rotation: ca.SX, half: ca.SX)
         t = ca.if_else(den > 1e-24, num / ca.if_else(den > 1e-24, den, 1), t_best)
         t = _min(_max(t, lo), hi)
         best = _min(best, point_box(p + t * d, half))
+    for t in _inside_kinks(p, d, half):   # inside: the deepest point (a kink of the depths)
+        best = _min(best, point_box(p + t * d, half))
     return best
+
+
+_TIE = 1e-12
+"""Breakpoints this close [of the segment's parameter] are one."""
+
+
+def _inside_kinks(p: ca.SX, d: ca.SX, half: ca.SX) -> list[ca.SX]:
+    """Where the depth max_i(|x_i| − half_i) bends inside the box.
+
+    Two faces as deep, or a coordinate crossing 0: the deepest point of a segment through
+    the box is one of them.
+    """
+    out = [_ratio(-p[i], d[i]) for i in range(3)]
+    for i in range(3):
+        for j in range(i + 1, 3):
+            for si in (-1, 1):
+                for sj in (-1, 1):
+                    out.append(_ratio(half[i] - half[j] - si * p[i] + sj * p[j],
+                                      si * d[i] - sj * d[j]))
+    return out
