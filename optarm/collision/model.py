@@ -1,7 +1,9 @@
 """Collision models: one capsule per link, obstacles, and their signed distances in CasADi.
 
-    cm = CollisionModel(robot, obstacles=[Sphere(c, r), Capsule(a, b, r), Plane(n, o),
-                                          Box(size, pose)])
+::
+
+    scene = [Sphere(c, r), Capsule(a, b, r), Plane(n, o), Box(size, pose)]
+    cm = CollisionModel(robot, obstacles=scene)
     cm.distances(q)                 # (len(cm.pairs),) signed distances [m]
     cm.with_obstacles(new_scene)    # same kinds of obstacles, new numbers: no rebuild
 
