@@ -140,13 +140,6 @@ def _agreement(ours, theirs) -> str:
     return text
 
 
-def _same_set(a: np.ndarray, b: np.ndarray, atol: float = 1e-6) -> bool:
-    def covered(x, y):
-        return all(any(np.abs((u - v + math.pi) % (2 * math.pi) - math.pi).max() <= atol
-                       for v in y) for u in x)
-    return len(a) == len(b) and covered(a, b) and covered(b, a)
-
-
 _TIMER = textwrap.dedent("""
     #define _POSIX_C_SOURCE 199309L
     #include <stdio.h>
@@ -237,7 +230,7 @@ def _rows(robot, qs, reference_poses, eaik_python, held, how):
         start = time.perf_counter()
         ref = [reference_solutions(robot, T, c, d, 8, 0.0) for T in poses[:m]]
         per = (time.perf_counter() - start) / m
-        same = sum(_same_set(a.q, b.q, 1e-9) for a, b in zip(ours[:m], ref, strict=True))
+        same = sum(_set_gap(a.q, b.q) <= 1e-9 for a, b in zip(ours[:m], ref, strict=True))
         rows.append([robot.name, f"optarm, NumPy reference (first {m})", f"{per * 1e6:.0f}",
                      f"{np.mean([len(s) for s in ref]):.2f}", "", "", f"{same}/{m}"])
     reader = "its URDF reader" if how == "urdf" else "HPRobot of optarm's axes"

@@ -297,8 +297,9 @@ def _binding(robot: Robot, library: Path, prefix: str, nfree: int,
     return run
 
 
-_RESULT = (Status.OK, Status.SINGULAR, Status.UNREACHABLE, Status.BAD_INPUT, Status.SINGULAR)
-"""The status of a result by the C's code (4, more than the room: the family's first rows)."""
+_RESULT = tuple(Status.SINGULAR if s == "capacity" else s for s in STATUS_CODES.values())
+"""The status of a result by the C's code (4, more than the room: a sampled family's first
+rows, "singular")."""
 
 
 def result_of(robot: Robot, d: Decomposition, code: int, q: np.ndarray,
