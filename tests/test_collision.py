@@ -60,18 +60,23 @@ def _coal_distances(cm: CollisionModel, q: np.ndarray) -> np.ndarray:
     model = robot.pinocchio_model
     data = model.createData()
     pin.forwardKinematics(model, data, robot.pinocchio_configuration(q))
-    placements = {}
-    for link, (a, b, r) in cm.capsules.items():
-        joint = cm.joint_of(link)
-        placements[link] = _coal_capsule(a, b, r, data.oMi[joint + 1])
-    out = []
-    for first, second in cm.pairs:
-        s1, T1 = placements[first]
-        s2, T2 = placements[second] if isinstance(second, str) else \
-            _coal_obstacle(cm.obstacles[second])
+    placements = {link: [_coal_capsule(a, b, r, data.oMi[cm.joint_of(link) + 1])
+                         for a, b, r in capsules] for link, capsules in cm.capsules.items()}
+
+    def distance(first, second):
+        (s1, T1), (s2, T2) = first, second
         request, result = coal.DistanceRequest(), coal.DistanceResult()
-        out.append(coal.distance(s1, coal.Transform3s(T1.rotation, T1.translation), s2,
-                                 coal.Transform3s(T2.rotation, T2.translation), request, result))
+        return coal.distance(s1, coal.Transform3s(T1.rotation, T1.translation), s2,
+                             coal.Transform3s(T2.rotation, T2.translation), request, result)
+
+    out = []
+    for first, second in cm.pairs:   # a pair's distance: the least over its capsules
+        if isinstance(second, str):
+            out.append(min(distance(placements[first][i], placements[second][j])
+                           for i, j in cm.shape_pairs[(first, second)]))
+        else:
+            out.append(min(distance(c, _coal_obstacle(cm.obstacles[second]))
+                           for c in placements[first]))
     return np.array(out)
 
 
@@ -97,20 +102,39 @@ def test_distances_equal_coals(name):
     assert separated > 100 and contact > 10   # both cases were exercised
 
 
-def test_every_panda_mesh_vertex_is_inside_its_capsule():
-    robot = cached_robot("panda")
-    cm = CollisionModel(robot)
-    assert cm.geometry == "collision"
-    points, kind = collision.link_points(robot)
-    assert kind == "collision" and len(points) == len(cm.capsules)
-    for joint, cloud in points.items():
+def _outside(points: np.ndarray, capsule) -> np.ndarray:
+    """How far points (..., 3) are outside a capsule [m] (negative: inside)."""
+    a, b, r = capsule
+    d = b - a
+    s = np.clip((points - a) @ d / max(d @ d, 1e-24), 0, 1)
+    return np.linalg.norm(a + s[..., None] * d - points, axis=-1) - r
+
+
+@pytest.mark.parametrize("name, fit", [("panda", 1), ("panda", 6), ("ur5", 6)])
+def test_every_mesh_triangle_is_inside_one_capsule_of_its_link(name, fit):
+    """Conservative: every point of every triangle inside a capsule of its link (the corners,
+    the edges' midpoints and 16 random points of each), on the Panda's collision meshes and the
+    UR5's visual meshes (its URDF has no collision)."""
+    robot = cached_robot(name)
+    cm = CollisionModel(robot, fit=fit)
+    triangles, kind = collision.link_triangles(robot)
+    rng = np.random.default_rng(4)
+    assert kind == cm.geometry == ("collision" if name == "panda" else "visual")
+    assert len(triangles) == len(cm.capsules)
+    for joint, tris in triangles.items():
         link = next(name for name in cm.capsules if cm.joint_of(name) == joint)
-        a, b, r = cm.capsules[link]
-        d = b - a
-        s = np.clip((cloud - a) @ d / max(d @ d, 1e-24), 0, 1)
-        outside = np.linalg.norm(a + s[:, None] * d - cloud, axis=1) - r
-        assert outside.max() <= 1e-12, (link, outside.max())
-        assert len(cloud) > 100   # the meshes' vertices, not a handful of points
+        assert 1 <= len(cm.capsules[link]) <= fit
+        weights = np.vstack([np.eye(3), [[0.5, 0.5, 0], [0, 0.5, 0.5], [0.5, 0, 0.5]],
+                             rng.dirichlet(np.ones(3), 16)])
+        points = np.einsum("kv,tvx->tkx", weights, tris)
+        worst = np.min([_outside(points, c) for c in cm.capsules[link]], axis=0)
+        assert worst.max() <= 1e-12, (link, worst.max())
+        assert len(tris) > 100   # the meshes' triangles, not a handful of points
+    if fit > 1:   # and tighter: less volume than one capsule per link, on every link together
+        one = CollisionModel(robot, fit=1)
+        volume = {m: sum(collision.capsule_volume(c) for cs in m.capsules.values() for c in cs)
+                  for m in (cm, one)}
+        assert volume[cm] < 0.85 * volume[one], volume
 
 
 def test_capsules_contain_cylinders_exactly_sampled():
@@ -119,13 +143,12 @@ def test_capsules_contain_cylinders_exactly_sampled():
     rng = np.random.default_rng(2)
     angle, z = rng.uniform(0, 2 * np.pi, 2000), rng.uniform(0, 0.1, 2000)
     surface = np.c_[0.02 * np.cos(angle), 0.02 * np.sin(angle), z]   # radius 0.02, length 0.1
-    for link, (a, b, r) in cm.capsules.items():
+    for link, capsules in cm.capsules.items():
         if link == "base":
             continue
-        d = b - a
-        s = np.clip((surface - a) @ d / (d @ d), 0, 1)
-        assert (np.linalg.norm(a + s[:, None] * d - surface, axis=1) <= r + 1e-12).all(), link
-        assert r < 0.021   # and hardly bigger: the circumscribed polygon's 0.5 %
+        assert len(capsules) == 1, link   # a cylinder is one capsule: no split makes it smaller
+        assert (_outside(surface, capsules[0]) <= 1e-12).all(), link
+        assert capsules[0][2] < 0.021   # and hardly bigger: the circumscribed polygon's 0.5 %
 
 
 def test_with_obstacles_changes_numbers_not_code():
@@ -200,10 +223,13 @@ def test_the_collision_matrix_leaves_out_what_sampling_finds_and_says_why(name):
         clear = np.mean([cm.distances(q).min() > 0.01 for q in Q])
         clear_before = np.mean((d[:, [column[p] for p in full.pairs
                                       if cm.disabled.get(p) != "default"]] > 0.02).all(axis=1))
-        # the README's figures: 12 pairs, 47 % clear at 1 cm (1 000 samples: ±1.6 % one sigma,
-        # so ±6 % is four), none clear at 2 cm before the matrix
+        # the README's figures: 12 pairs, 75 % clear at 1 cm with the fitted capsules (47 % with
+        # one per link; coal on the meshes: 74 %; 1 000 samples: ±1.6 % one sigma, so ±6 % is
+        # four), none clear at 2 cm before the matrix
         assert len(cm.pairs) == 12, cm.pairs
-        assert abs(clear - 0.47) < 0.06 and clear_before < 0.01, clear
+        assert abs(clear - 0.75) < 0.06 and clear_before < 0.01, clear
+        one = CollisionModel(robot, fit=1)
+        assert abs(np.mean([one.distances(q).min() > 0.01 for q in Q]) - 0.47) < 0.06
 
 
 @pytest.mark.parametrize("bad, message", [
@@ -309,7 +335,8 @@ def test_binding_clearances_hold_exactly_and_a_miss_is_reported_in_collision():
             hand, joint = robot.fk(q)[:3, 3], robot.fk(q, frame=frame)[:3, 3]
             away = (joint - hand) / np.linalg.norm(joint - hand)
             center = joint + offset * away if frame == "panda_link4" else joint + [offset, 0, 0]
-            cm = CollisionModel(robot, self_collision=False, obstacles=[Sphere(center, 0.05)])
+            cm = CollisionModel(robot, self_collision=False, obstacles=[Sphere(center, 0.05)],
+                                fit=1)   # (the offsets put the ball into one capsule per link)
             assert cm.distances(q).min() < 0   # the guess is in collision
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", ik.IKWarning)

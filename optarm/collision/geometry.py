@@ -1,85 +1,93 @@
-"""Capsules fitted to a robot's URDF geometry (Pinocchio's geometry loading, meshes by coal).
+"""A robot's link geometry as triangles (Pinocchio's geometry loading, meshes by coal).
 
-`link_points` collects, per link, points whose convex hull contains its collision geometry
-(else its visual geometry) in the frame of the joint that moves it; `fit_capsule` returns the
-capsule along their principal axis that contains them all: its radius is the largest distance
-of a point from the axis, its segment the shortest whose end balls still contain every point
-beyond them. Cylinders are sampled on circumscribed polygons and spheres on circumscribed
-cubes, so their hulls, and the shapes, are inside.
+`link_triangles` collects, per link, triangles whose union's convex pieces contain its collision
+geometry (else its visual geometry) in the frame of the joint that moves it: a mesh's own
+triangles, a box's faces, and for cylinders, capsules and cones the faces of a circumscribed
+prism (32 sides), for spheres those of a circumscribed cube, so that whatever holds the
+triangles holds the shapes (`optarm.collision.fit`).
 """
 
 from __future__ import annotations
 
+import hashlib
 import warnings
 from typing import TYPE_CHECKING
 
 import numpy as np
 import pinocchio as pin
 
-from optarm.errors import URDFWarning
+from optarm.collision.fit import fit_capsules
+from optarm.compile import store
+from optarm.errors import CompilerError, URDFWarning
+from optarm.robot.cache import built_once
 from optarm.robot.console import parser_console
 from optarm.robot.registry import mesh_dirs
 
 if TYPE_CHECKING:
     from optarm.robot import Robot
 
-__all__ = ["fit_capsule", "link_points", "body_names"]
+__all__ = ["link_triangles", "link_points", "body_names", "robot_capsules", "FIT"]
+
+FIT = 6
+"""The default most capsules per link (`optarm.collision.fit`): chosen by measurement,
+`benchmarks/collision_fit.py`."""
+FIT_VERSION = 1   # (raise it when the fit changes: fits in the store are keyed by it)
+
 
 _CIRCLE = 32   # sides of the polygon circumscribing a cylinder's circles
 
 
-def fit_capsule(points: np.ndarray, radii: np.ndarray | None = None
-                ) -> tuple[np.ndarray, np.ndarray, float]:
-    """The capsule (a, b, radius) along the principal axis that contains the given balls.
-
-    Args:
-        points: (N, 3) centers [m].
-        radii: (N,) their radii [m] (default 0: points).
-
-    Returns:
-        (a (3,), b (3,), radius): the segment's ends [m] and the radius [m], in the frame of
-        the points.
-    """
-    points = np.asarray(points, dtype=float).reshape(-1, 3)
-    radii = np.zeros(len(points)) if radii is None else np.asarray(radii, dtype=float)
-    center = points.mean(axis=0)
-    spread = points - center
-    axis = np.linalg.svd(spread, full_matrices=False)[2][0] if len(points) > 1 else \
-        np.array([0.0, 0.0, 1.0])
-    t = spread @ axis
-    perp = np.linalg.norm(spread - np.outer(t, axis), axis=1)
-    radius = float((perp + radii).max())
-    reach = np.sqrt(np.maximum((radius - radii) ** 2 - perp**2, 0.0))
-    upper, lower = float((t - reach).max()), float((t + reach).min())
-    if lower > upper:   # short and thick: the segment collapses to the point between
-        middle = 0.5 * (lower + upper)
-        lower = upper = middle
-    return center + lower * axis, center + upper * axis, radius
-
-
-def _shape_points(geometry) -> np.ndarray | None:
-    """Points whose convex hull contains a coal geometry, in its own frame (None: unknown)."""
+def _shape_triangles(geometry) -> np.ndarray | None:
+    """(T, 3, 3) triangles whose hulls contain a coal geometry, in its frame (None: unknown)."""
     kind = type(geometry).__name__
-    if kind == "Box":
-        h = np.asarray(geometry.halfSide)
-        return np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)]) * h
-    if kind == "Sphere":
-        r = geometry.radius
-        return np.array([[x, y, z] for x in (-r, r) for y in (-r, r) for z in (-r, r)])
+    if kind in ("Box", "Sphere"):
+        h = np.asarray(geometry.halfSide) if kind == "Box" else np.full(3, geometry.radius)
+        corners = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)]) * h
+        return corners[_CUBE_FACES]
     if kind in ("Cylinder", "Capsule", "Cone"):
         r, h = geometry.radius, geometry.halfLength
         if kind == "Capsule":   # its end balls: a cylinder of length 2(h + r) contains it
             h = h + r
         angle = np.linspace(0, 2 * np.pi, _CIRCLE, endpoint=False)
         ring = r / np.cos(np.pi / _CIRCLE) * np.c_[np.cos(angle), np.sin(angle)]
-        return np.vstack([np.c_[ring, np.full(_CIRCLE, z)] for z in (-h, h)])
-    if hasattr(geometry, "vertices"):
-        return np.asarray(geometry.vertices(), dtype=float).reshape(-1, 3)
+        low, high = np.c_[ring, np.full(_CIRCLE, -h)], np.c_[ring, np.full(_CIRCLE, h)]
+        turn = np.roll(np.arange(_CIRCLE), -1)
+        sides = np.concatenate([np.stack([low, low[turn], high], axis=1),
+                                np.stack([high, low[turn], high[turn]], axis=1)])
+        caps = [np.stack([np.broadcast_to([0.0, 0.0, z], (_CIRCLE, 3)), rim, rim[turn]], axis=1)
+                for z, rim in ((-h, low), (h, high))]
+        return np.concatenate([sides, *caps])
+    if hasattr(geometry, "vertices") and hasattr(geometry, "tri_indices"):
+        vertices = np.asarray(geometry.vertices(), dtype=float).reshape(-1, 3)
+        faces = np.array([(t[0], t[1], t[2]) for t in map(geometry.tri_indices,
+                                                           range(geometry.num_tris))],
+                         dtype=int).reshape(-1, 3)
+        return vertices[faces] if len(faces) else vertices[:, None]
+    if hasattr(geometry, "vertices"):   # a point set (a convex hull without faces)
+        return np.asarray(geometry.vertices(), dtype=float).reshape(-1, 1, 3)
     return None
 
 
+# the 12 triangles of the cube whose corners are ordered x, y, z in (-1, 1)
+_CUBE_FACES = np.array([[0, 1, 3], [0, 3, 2], [4, 6, 7], [4, 7, 5], [0, 4, 5], [0, 5, 1],
+                        [2, 3, 7], [2, 7, 6], [0, 2, 6], [0, 6, 4], [1, 5, 7], [1, 7, 3]])
+
+
 def link_points(robot: Robot) -> tuple[dict[int, np.ndarray], str]:
-    """Geometry points per body (joint index, -1 the base) in that joint's frame, and the kind.
+    """The corners of `link_triangles` per body.
+
+    Args:
+        robot: the robot.
+
+    Returns:
+        ({joint index (-1: the base): (N, 3) points [m]}, kind), as `link_triangles`.
+    """
+    triangles, kind = link_triangles(robot)
+    return {k: t.reshape(-1, 3) for k, t in triangles.items()}, kind
+
+
+def link_triangles(robot: Robot) -> tuple[dict[int, np.ndarray], str]:
+    """Geometry triangles per body (joint index, -1 the base) in that joint's frame, and kind.
 
     The collision geometry, else the visual geometry (Pinocchio's URDF geometry loading);
     ({}, "none") when neither loads (no robot file, meshes that do not resolve). MJCF models
@@ -89,7 +97,8 @@ def link_points(robot: Robot) -> tuple[dict[int, np.ndarray], str]:
         robot: the robot (its Pinocchio model and URDF or MJCF file).
 
     Returns:
-        ({joint index: (N, 3) points [m]}, kind), kind "collision", "visual" or "none".
+        ({joint index: (T, 3, 3) triangles' corners [m]}, kind), kind "collision", "visual"
+        or "none".
     """
     if robot.pinocchio_model is None or (robot.urdf is None and robot.mjcf_path is None):
         return {}, "none"
@@ -111,14 +120,14 @@ def link_points(robot: Robot) -> tuple[dict[int, np.ndarray], str]:
             continue
         out: dict[int, list[np.ndarray]] = {}
         for g in geometry.geometryObjects:
-            points = _shape_points(g.geometry)
-            if points is None or not len(points):
+            triangles = _shape_triangles(g.geometry)
+            if triangles is None or not len(triangles):
                 continue
-            placed = points @ np.asarray(g.placement.rotation).T + np.asarray(
+            placed = triangles @ np.asarray(g.placement.rotation).T + np.asarray(
                 g.placement.translation)
             out.setdefault(int(g.parentJoint) - 1, []).append(placed)
         if out:
-            return {k: np.vstack(v) for k, v in out.items()}, kind
+            return {k: _joined(v) for k, v in out.items()}, kind
     if failures:   # (a robot without geometry tags loads none silently: nothing failed)
         warnings.warn(URDFWarning(f"{robot.name}: its geometry did not load "
                                   f"({'; '.join(failures)}): no capsule is fitted; give "
@@ -139,3 +148,45 @@ def body_names(robot: Robot) -> dict[int, str]:
     for k in range(-1, len(robot.joints)):   # a joint whose link has no frame: its name
         names.setdefault(k, "universe" if k < 0 else robot.joints[k].name)
     return dict(sorted(names.items()))
+
+
+def _joined(parts: list[np.ndarray]) -> np.ndarray:
+    """Triangles (T_i, 3, 3) and point sets (N_i, 1, 3) of one body as (T, 3, 3) triangles."""
+    return np.concatenate([p if p.shape[1] == 3 else np.repeat(p, 3, axis=1) for p in parts])
+
+
+@built_once()
+def robot_capsules(robot: Robot, count: int = FIT) -> tuple[dict[int, tuple], str]:
+    """The capsules fitted to each body's triangles (`optarm.collision.fit.fit_capsules`).
+
+    Fitted once per robot, and kept in the store under a digest of the triangles (a fit of a
+    large mesh takes seconds).
+
+    Args:
+        robot: the robot.
+        count: the most capsules per body.
+
+    Returns:
+        ({joint index (-1: the base): ((a (3,), b (3,), radius), ...) [m]}, kind), kind as
+        `link_triangles` gives it.
+    """
+    triangles, kind = link_triangles(robot)
+    digest = hashlib.sha256(f"{FIT_VERSION} {count}".encode())
+    for k in sorted(triangles):
+        digest.update(f"{k}:".encode() + np.ascontiguousarray(triangles[k]).tobytes())
+    path = store.entry("capsules", digest.hexdigest()[:20]) / "capsules.npz"
+
+    def build() -> None:
+        rows = {str(k): np.array([np.r_[a, b, r] for a, b, r in fit_capsules(t, count)])
+                for k, t in triangles.items()}
+        partial = path.with_suffix(".partial.npz")
+        np.savez(partial, **rows)
+        partial.replace(path)
+
+    try:
+        with np.load(store.ensure(path, build, function=f"the capsules of {robot.name}")) as f:
+            rows = {int(k): f[k] for k in f.files}
+    except (OSError, ValueError, CompilerError):   # an unusable store: fit without it
+        rows = {k: np.array([np.r_[a, b, r] for a, b, r in fit_capsules(t, count)])
+                for k, t in triangles.items()}
+    return {k: tuple((c[:3], c[3:6], float(c[6])) for c in rows[k]) for k in sorted(rows)}, kind

@@ -7,11 +7,14 @@
     cm.distances(q)                 # (len(cm.pairs),) signed distances [m]
     cm.with_obstacles(new_scene)    # same kinds of obstacles, new numbers: no rebuild
 
-**Capsules.** Each link that moves with a joint (and the fixed base) gets one capsule that
-contains its collision geometry, or its visual geometry when the URDF has no collision tags
-(`optarm.collision.geometry`); links fixed to it are merged into it. `capsules` overrides them
-per link; a link without geometry gets none (listed in `uncovered`).
-Capsules are given in the frame of the joint that moves the link (the link's URDF frame).
+**Capsules.** Each link that moves with a joint (and the fixed base) gets up to `fit` capsules
+whose union contains its collision geometry, or its visual geometry when the URDF has no
+collision tags (`optarm.collision.geometry` gives the triangles, `optarm.collision.fit` the
+capsules: every triangle inside their union); links fixed to it are merged into it. ``fit=1`` is
+one capsule per link. `capsules` overrides them per link; a link without geometry gets none
+(listed in `uncovered`). Capsules are given in the frame of the joint that moves the link (the
+link's URDF frame). A pair's distance is the least over its two links' capsules (for an
+obstacle, over the link's capsules): one number per pair, however many capsules.
 
 **Pairs.** Self pairs are every two links but those a collision matrix leaves out, found as
 MoveIt's setup assistant finds its own, by sampling `samples` seeded configurations within the
@@ -32,8 +35,12 @@ limits (continuous joints within ±π); `disabled` gives each left-out pair its 
 
 Sampling is a heuristic, as MoveIt's is (a pair sampled never near could come nearer in a
 configuration no sample hit); ``samples=0`` keeps every pair but the adjacent, default, SRDF and
-ignored ones. Obstacle pairs are every moving link with every obstacle (the fixed base is not:
-its distance to a fixed obstacle cannot change); `ignore` removes them too.
+ignored ones. Within a kept pair, the two links' capsules that were never nearer than `near`
+in any sample are left out of its least (the same rule, one level down: the hand's capsule
+and the far end of the upper arm's); `shape_pairs` lists what is kept.
+
+Obstacle pairs are every moving link with every obstacle (the fixed base is not: its distance
+to a fixed obstacle cannot change); `ignore` removes them too.
 
 **Distances** are one CasADi function of (q, the obstacles' parameters), written with
 `optarm.symbolic.collision` on the robot's symbolic kinematics, so the solvers use its exact
@@ -47,7 +54,6 @@ import hashlib
 import os
 import xml.etree.ElementTree as ET
 from collections.abc import Iterable, Sequence
-from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import casadi as ca
@@ -55,19 +61,27 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from optarm._validate import as_float, as_int, as_vector
-from optarm.collision.geometry import body_names, fit_capsule, link_points
+from optarm.collision.geometry import FIT, body_names, robot_capsules
+from optarm.collision.matrix import Sampling
 from optarm.collision.shapes import SIZES, Box, Capsule, Obstacle, Sphere, checked_obstacles
 from optarm.compile import fast_checked, fast_evaluator, with_finite_flag
 from optarm.compile.constants import CLEARANCE_TOL
 from optarm.compile.native import fast_call
 from optarm.errors import FrameNotFound, InputError
 from optarm.robot import as_robot
-from optarm.symbolic.collision import segment_box, segment_plane, segment_point, segment_segment
+from optarm.symbolic.collision import (
+    least,
+    segment_box,
+    segment_plane,
+    segment_point,
+    segment_segment,
+)
 
 if TYPE_CHECKING:
     from optarm.robot import Robot
 
 __all__ = ["CollisionModel"]
+
 
 
 class CollisionModel:
@@ -77,7 +91,8 @@ class CollisionModel:
         robot: the robot.
         obstacles: spheres, capsules and planes in the world frame.
         self_collision: check pairs of links (see the module docstring for which).
-        capsules: {link name: (a (3,), b (3,), radius)} replacing fitted capsules (link frame).
+        capsules: {link name: (a (3,), b (3,), radius), or a list of them} replacing fitted
+            capsules (link frame).
         srdf: an SRDF file whose ``<disable_collisions link1= link2=>`` pairs are not checked.
         ignore: more pairs not to check: (link, link) or (link, obstacle index).
         touching: the distance [m] below which two capsules count as touching (see the module
@@ -85,9 +100,12 @@ class CollisionModel:
         samples: configurations sampled for the collision matrix (0: no sampling).
         near: self pairs never closer than this [m] in any sample are not checked.
         seed: the seed of the samples (the same seed gives the same pairs).
+        fit: the most capsules fitted to one link (>= 1; `optarm.collision.fit`).
 
     Attributes:
-        capsules: {link name: (a, b, radius)} in the frame of the joint moving the link.
+        capsules: {link name: ((a, b, radius), ...)} in the frame of the joint moving the link.
+        shape_pairs: {self pair: [(i, j), ...]} the capsules of its two links whose least is its
+            distance (indices into `capsules` of each).
         pairs: [(link, link) self pairs, then (link, obstacle index) pairs].
         disabled: {(link, link): reason} the self pairs left out (see the module docstring).
         near: the distance [m] beyond which sampled pairs were left out as "never" near (inf
@@ -108,31 +126,32 @@ class CollisionModel:
                  capsules: dict[str, tuple[ArrayLike, ArrayLike, float]] | None = None,
                  srdf: str | os.PathLike | None = None,
                  ignore: Sequence[tuple[str, str | int]] = (), touching: float = 0.01,
-                 samples: int = 2000, near: float = 0.1, seed: int = 0):
-        self.robot = as_robot(robot, "collision.CollisionModel")
+                 samples: int = 2000, near: float = 0.1, seed: int = 0, fit: int = FIT):
+        where = "collision.CollisionModel"
+        self.robot = as_robot(robot, where)
         self.obstacles = checked_obstacles(obstacles)
         bodies = body_names(robot)
         self._body = {name: k for k, name in bodies.items()}
-        points, self.geometry = link_points(robot)
-        fitted = {bodies[k]: fit_capsule(p) for k, p in points.items() if k in bodies}
-        for link, capsule in (capsules or {}).items():
-            fitted[self.resolve_link(link, "capsules")] = _checked_capsule(link, capsule)
+        shapes, self.geometry = robot_capsules(self.robot, as_int("fit", fit, where, 1, 64))
+        fitted = {bodies[k]: c for k, c in shapes.items() if k in bodies}
+        for link, given in (capsules or {}).items():
+            fitted[self.resolve_link(link, "capsules")] = _checked_capsules(link, given)
         order = [bodies[k] for k in sorted(bodies)]
         self.capsules = {name: fitted[name] for name in order if name in fitted}
         self.uncovered = [name for name in order if name not in fitted]
-        where = "collision.CollisionModel"
         if isinstance(ignore, str | bytes) or not isinstance(ignore, Iterable):
             raise InputError(f"The 'ignore' option of {where} must be a list of pairs. "
                              f"Got {ignore!r}.")
         skipped = {frozenset(self._pair_names(p)): "ignored" for p in ignore}
         if srdf is not None:
             skipped.update(dict.fromkeys(_srdf_pairs(srdf, self) - set(skipped), "srdf"))
-        matrix = _Sampling(as_float("touching", touching, where, 0),
+        matrix = Sampling(as_float("touching", touching, where, 0),
                            as_int("samples", samples, where, 0, 1_000_000),
                            as_float("near", near, where, 0), as_int("seed", seed, where, 0))
         self.near = matrix.near if matrix.samples else np.inf
         self.pairs: list[tuple[str, str | int]] = []
         self.disabled: dict[tuple[str, str], str] = {}
+        self.shape_pairs: dict[tuple[str, str], list[tuple[int, int]]] = {}
         if self_collision:
             self.pairs += self._self_pairs(skipped, matrix)
         self.pairs += [(link, i) for link in self.capsules if self._body[link] >= 0
@@ -182,7 +201,7 @@ class CollisionModel:
             return first, second
         return first, self.resolve_link(second, "ignore pairs")
 
-    def _self_pairs(self, skipped: dict, matrix: _Sampling) -> list[tuple[str, str]]:
+    def _self_pairs(self, skipped: dict, matrix: Sampling) -> list[tuple[str, str]]:
         parents = {k: j.parent for k, j in enumerate(self.robot.joints)}
         names = list(self.capsules)
         candidates = []
@@ -197,37 +216,49 @@ class CollisionModel:
                     self.disabled[(first, second)] = reason
         if not candidates:
             return []
+        rows = [(p, i, j) for p in candidates for i in range(len(self.capsules[p[0]]))
+                for j in range(len(self.capsules[p[1]]))]
         probe = ca.Function("probe", [self.robot.symbolic.q],
-                            [ca.vertcat(*[self._distance(p, None) for p in candidates])])
-        reasons = matrix.reasons(probe, self.robot)
-        self.disabled.update({p: r for p, r in zip(candidates, reasons, strict=True) if r})
-        return [p for p, r in zip(candidates, reasons, strict=True) if r is None]
+                            [ca.vertcat(*[self._capsule_distance(p[0], i, p[1], j)
+                                          for p, i, j in rows])])
+        at_zero, sampled = matrix.sample(probe, self.robot)
+        of = np.array([candidates.index(p) for p, _, _ in rows])
+        least_of = [np.flatnonzero(of == k) for k in range(len(candidates))]
+        reasons = matrix.reasons(np.array([at_zero[r].min() for r in least_of]),
+                                 None if sampled is None else
+                                 np.array([sampled[r].min(axis=0) for r in least_of]))
+        kept = []
+        for k, (pair, reason) in enumerate(zip(candidates, reasons, strict=True)):
+            if reason:
+                self.disabled[pair] = reason
+                continue
+            near = least_of[k] if sampled is None else \
+                least_of[k][sampled[least_of[k]].min(axis=1) <= matrix.near]
+            self.shape_pairs[pair] = [rows[r][1:] for r in near]
+            kept.append(pair)
+        return kept
 
-    def _world(self, link: str) -> tuple[ca.SX, ca.SX, float]:
-        a, b, r = self.capsules[link]
+    def _world(self, link: str) -> list[tuple[ca.SX, ca.SX, float]]:
         k = self._body[link]
         if k < 0:
-            return ca.SX(ca.DM(a)), ca.SX(ca.DM(b)), r
+            return [(ca.SX(ca.DM(a)), ca.SX(ca.DM(b)), r) for a, b, r in self.capsules[link]]
         model = self.robot.symbolic
         R, p = model.rotations[k], model.positions[k]
-        return p + R @ ca.DM(a), p + R @ ca.DM(b), r
+        return [(p + R @ ca.DM(a), p + R @ ca.DM(b), r) for a, b, r in self.capsules[link]]
 
-    def _distance(self, pair: tuple[str, str | int], params: ca.SX | None) -> ca.SX:
+    def _capsule_distance(self, first: str, i: int, second: str, j: int) -> ca.SX:
+        (a1, b1, r1), (a2, b2, r2) = self._world(first)[i], self._world(second)[j]
+        lengths = tuple(float(np.sum((c[1] - c[0]) ** 2))
+                        for c in (self.capsules[first][i], self.capsules[second][j]))
+        return segment_segment(a1, b1, a2, b2, lengths) - r1 - r2
+
+    def _distance(self, pair: tuple[str, str | int], params: ca.SX) -> ca.SX:
         first, second = pair
-        a1, b1, r1 = self._world(first)
         if isinstance(second, str):
-            a2, b2, r2 = self._world(second)
-            lengths = tuple(float(np.sum((c[1] - c[0]) ** 2))
-                            for c in (self.capsules[first], self.capsules[second]))
-            return segment_segment(a1, b1, a2, b2, lengths) - r1 - r2
+            return least([self._capsule_distance(first, i, second, j)
+                          for i, j in self.shape_pairs[pair]])
         kind, x = self.kinds[second], params[self._offsets[second]:][:SIZES[self.kinds[second]]]
-        if kind is Sphere:
-            return segment_point(a1, b1, x[0:3]) - r1 - x[3]
-        if kind is Capsule:
-            return segment_segment(a1, b1, x[0:3], x[3:6]) - r1 - x[6]
-        if kind is Box:
-            return segment_box(a1, b1, x[0:3], ca.reshape(x[3:12], 3, 3).T, x[12:15]) - r1
-        return segment_plane(a1, b1, x[0:3], x[3]) - r1
+        return least([_to_obstacle(kind, x, a, b, r) for a, b, r in self._world(first)])
 
     def _function(self) -> ca.Function:
         sizes = [SIZES[k] for k in self.kinds]
@@ -310,14 +341,36 @@ class CollisionModel:
                 f"{len(self.pairs)} pairs, {len(self.obstacles)} obstacles)")
 
 
-def _checked_capsule(link: str, capsule) -> tuple[np.ndarray, np.ndarray, float]:
+def _to_obstacle(kind: type, x: ca.SX, a: ca.SX, b: ca.SX, r: float) -> ca.SX:
+    """The signed distance of the capsule (a, b, r) to an obstacle of `kind`, parameters x."""
+    if kind is Sphere:
+        return segment_point(a, b, x[0:3]) - r - x[3]
+    if kind is Capsule:
+        return segment_segment(a, b, x[0:3], x[3:6]) - r - x[6]
+    if kind is Box:
+        return segment_box(a, b, x[0:3], ca.reshape(x[3:12], 3, 3).T, x[12:15]) - r
+    return segment_plane(a, b, x[0:3], x[3]) - r
+
+
+def _checked_capsules(link: str, given) -> tuple[tuple[np.ndarray, np.ndarray, float], ...]:
+    """A link's capsules given as (a, b, r) or a list of them, checked."""
     where = f"collision.CollisionModel capsule of '{link}'"
+    single = isinstance(given, tuple | list) and len(given) == 3 and \
+        np.ndim(given[2]) == 0 and np.size(given[0]) == 3
     try:
-        a, b, r = capsule
+        items = [given] if single else list(given)
+        out = []
+        for capsule in items:
+            a, b, r = capsule
+            out.append((as_vector("a", a, 3, where), as_vector("b", b, 3, where),
+                        as_float("radius", r, where, 0)))
     except (TypeError, ValueError):
-        raise InputError(f"The {where} must be (a (3,), b (3,), radius).") from None
-    return as_vector("a", a, 3, where), as_vector("b", b, 3, where), as_float("radius", r, where,
-                                                                              0)
+        raise InputError(f"The {where} must be (a (3,), b (3,), radius) or a list of them. "
+                         f"Got {given!r}.") from None
+    if not out:
+        raise InputError(f"The {where} must be (a (3,), b (3,), radius) or a non-empty list "
+                         "of them.")
+    return tuple(out)
 
 
 def _srdf_pairs(path: str | os.PathLike, cm: CollisionModel) -> set[frozenset]:
@@ -336,36 +389,3 @@ def _srdf_pairs(path: str | os.PathLike, cm: CollisionModel) -> set[frozenset]:
         except InputError:
             continue   # a link the (reduced) robot does not have
     return pairs
-
-
-@dataclass(frozen=True)
-class _Sampling:
-    """The collision matrix's rules (the module docstring): which self pairs to leave out."""
-
-    touching: float
-    samples: int
-    near: float
-    seed: int
-    always: float = 0.95   # the share of samples closer than `touching` that makes "always"
-
-    def reasons(self, probe: ca.Function, robot: Robot) -> list[str | None]:
-        """Per candidate pair of `probe` (q -> (P,) distances), why it is left out (None: kept)."""
-        at_zero = np.asarray(probe(np.zeros(robot.nq))).ravel()
-        reasons: list[str | None] = [None if d > self.touching else "default" for d in at_zero]
-        if self.samples == 0:
-            return reasons
-        low = np.where(np.isfinite(robot.lower), robot.lower, -np.pi)
-        high = np.where(np.isfinite(robot.upper), robot.upper, np.pi)
-        rng = np.random.default_rng(self.seed)
-        q = rng.uniform(low, high, (self.samples, robot.nq))
-        d = np.asarray(probe.map(self.samples)(q.T)).reshape(len(at_zero), self.samples)
-        for k, row in enumerate(d):
-            if reasons[k] is not None:
-                continue
-            if np.mean(row < self.touching) >= self.always:
-                reasons[k] = "always"
-            elif row.max() - row.min() < self.touching:
-                reasons[k] = "fixed"
-            elif row.min() > self.near:
-                reasons[k] = "never"
-        return reasons

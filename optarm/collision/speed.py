@@ -6,9 +6,9 @@ both links of a self pair move them rigidly together and count for nothing). A p
 link moved by joints k (angles θ_k about axes through origins o_k) moves at
 ``‖ṗ‖ ≤ Σ_k |θ̇_k| ‖p − o_k‖`` (revolute; ``|θ̇_k|`` prismatic), and ‖p − o_k‖ is at most the
 length of the chain from o_k to the link's frame (the joints' offsets, a prismatic joint's
-largest travel) plus the link's capsule's farthest point and radius. So ``|ḋ_i| ≤ Σ_c ρ_ic |q̇_c|``
-with a constant (P, nq) ρ, whatever q is: what a trajectory needs to keep its clearance
-*between* knots (`optarm.trajectory.transcription`).
+largest travel) plus the farthest point and radius of the link's capsules. So
+``|ḋ_i| ≤ Σ_c ρ_ic |q̇_c|`` with a constant (P, nq) ρ, whatever q is: what a trajectory needs to
+keep its clearance *between* knots (`optarm.trajectory.transcription`).
 """
 
 from __future__ import annotations
@@ -43,8 +43,8 @@ def _reach(cm: CollisionModel, link: str, shared: set[int] = frozenset()) -> np.
     joint = cm.joint_of(link)
     if joint < 0:
         return out
-    a, b, radius = cm.capsules[link]
-    extent = max(np.linalg.norm(a), np.linalg.norm(b)) + radius
+    extent = max(max(np.linalg.norm(a), np.linalg.norm(b)) + radius
+                 for a, b, radius in cm.capsules[link])
     chain = model.ancestors(joint)
     for i, k in enumerate(chain):
         if k in shared:

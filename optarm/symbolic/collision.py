@@ -33,7 +33,7 @@ from __future__ import annotations
 import casadi as ca
 
 __all__ = ["segment_segment", "segment_point", "segment_plane", "point_plane", "segment_box",
-           "point_box"]
+           "point_box", "least"]
 
 _TINY = 1e-24
 
@@ -41,6 +41,14 @@ _TINY = 1e-24
 def _min(x: ca.SX, y: ca.SX) -> ca.SX:
     """min(x, y) as a selection: generated C inlines it (fmin is a libm call, ~5 ns)."""
     return ca.if_else(x < y, x, y)
+
+
+def least(values: list[ca.SX]) -> ca.SX:
+    """The least of scalar expressions, by selections (the distance of two sets of shapes)."""
+    out = values[0]
+    for value in values[1:]:
+        out = _min(out, value)
+    return out
 
 
 def _max(x: ca.SX, y: ca.SX) -> ca.SX:

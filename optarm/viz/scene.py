@@ -123,10 +123,11 @@ class Scene:
         material = mc.geometry.MeshLambertMaterial(color=color, opacity=opacity,
                                                    transparent=True)
         q = as_vector("q", q, model.robot.nq, "Scene.add_capsules")
-        for link, (a, b, radius) in model.capsules.items():
+        for link, capsules in model.capsules.items():
             T = model.robot.fk(q, frame=link)
-            self._capsule(mc, f"capsules/{link}", T[:3, :3] @ a + T[:3, 3],
-                          T[:3, :3] @ b + T[:3, 3], radius, material)
+            for i, (a, b, radius) in enumerate(capsules):
+                self._capsule(mc, f"capsules/{link}/{i}", T[:3, :3] @ a + T[:3, 3],
+                              T[:3, :3] @ b + T[:3, 3], radius, material)
 
     def _ball(self, mc, path: str, center: np.ndarray, radius: float, material) -> None:
         T = np.eye(4)
