@@ -5,7 +5,8 @@
 
 - distances: `CollisionModel.distances(q)` (self pairs, no obstacle) against Pinocchio's
   ``computeDistances`` (forward kinematics, geometry placements and coal's distances) on a
-  GeometryModel of the same capsules (``coal.Capsule`` on the same joints) and the same pairs;
+  GeometryModel of the same capsules (``coal.Capsule`` on the same joints) and the same capsule
+  pairs (a pair's distance the least over its capsule pairs);
   best-of-5 mean per call, both from Python, alternately. The distances are checked equal
   (separated pairs) first. `with_obstacles` (new placements, no rebuild) is timed too.
 - IK, TRAC-IK protocol with one obstacle: random configurations within the limits whose
@@ -35,37 +36,47 @@ from optarm.collision import CollisionModel, Sphere
 OBSTACLE = Sphere([0.45, 0.0, 0.45], 0.1)
 
 
-def coal_model(cm: CollisionModel) -> tuple[pin.GeometryModel, pin.GeometryData]:
-    """The capsules and pairs of `cm` as a Pinocchio GeometryModel of coal capsules."""
+def coal_model(cm: CollisionModel) -> tuple[pin.GeometryModel, pin.GeometryData, list]:
+    """The capsules and pairs of `cm` as a Pinocchio GeometryModel of coal capsules.
+
+    Returns the model, its data, and per self pair of `cm` the rows of its capsule pairs (a
+    pair's distance is the least over them).
+    """
     geometry = pin.GeometryModel()
     ids = {}
-    for link, (a, b, r) in cm.capsules.items():
-        axis = b - a
-        length = float(np.linalg.norm(axis))
-        z = axis / length if length > 1e-12 else np.array([0.0, 0.0, 1.0])
-        x = np.cross(z, [1.0, 0, 0]) if abs(z[0]) < 0.9 else np.cross(z, [0, 1.0, 0])
-        x /= np.linalg.norm(x)
-        placement = pin.SE3(np.c_[x, np.cross(z, x), z], 0.5 * (a + b))
-        obj = pin.GeometryObject(link, cm.joint_of(link) + 1, placement,
-                                 coal.Capsule(r, length))
-        ids[link] = geometry.addGeometryObject(obj)
+    for link, capsules in cm.capsules.items():
+        for k, (a, b, r) in enumerate(capsules):
+            axis = b - a
+            length = float(np.linalg.norm(axis))
+            z = axis / length if length > 1e-12 else np.array([0.0, 0.0, 1.0])
+            x = np.cross(z, [1.0, 0, 0]) if abs(z[0]) < 0.9 else np.cross(z, [0, 1.0, 0])
+            x /= np.linalg.norm(x)
+            placement = pin.SE3(np.c_[x, np.cross(z, x), z], 0.5 * (a + b))
+            obj = pin.GeometryObject(f"{link}_{k}", cm.joint_of(link) + 1, placement,
+                                     coal.Capsule(r, length))
+            ids[link, k] = geometry.addGeometryObject(obj)
+    rows = []
     for first, second in cm.pairs:
-        geometry.addCollisionPair(pin.CollisionPair(ids[first], ids[second]))
-    return geometry, pin.GeometryData(geometry)
+        rows.append([])
+        for i, j in cm.shape_pairs[(first, second)]:
+            rows[-1].append(len(geometry.collisionPairs))
+            geometry.addCollisionPair(pin.CollisionPair(ids[first, i], ids[second, j]))
+    return geometry, pin.GeometryData(geometry), rows
 
 
 def distances_row(name: str, samples: int) -> list[str]:
     robot = optarm.load_robot(name)
     cm = CollisionModel(robot)
     model, data = robot.pinocchio_model, robot.pinocchio_model.createData()
-    geometry, geometry_data = coal_model(cm)
+    geometry, geometry_data, rows = coal_model(cm)
     rng = np.random.default_rng(0)
     qs = rng.uniform(np.maximum(robot.lower, -np.pi), np.minimum(robot.upper, np.pi),
                      (samples, robot.nq))
     worst = 0.0
     for q in qs:
         pin.computeDistances(model, data, geometry, geometry_data, q)
-        theirs = np.array([r.min_distance for r in geometry_data.distanceResults])
+        each = np.array([r.min_distance for r in geometry_data.distanceResults])
+        theirs = np.array([each[r].min() for r in rows])
         ours = cm.distances(q)
         apart = theirs > 1e-6
         worst = max(worst, float(np.abs(ours[apart] - theirs[apart]).max(initial=0)))
@@ -75,8 +86,8 @@ def distances_row(name: str, samples: int) -> list[str]:
     t_ours, t_pin = per_call_pair(lambda: cm.distances(q),
                                   lambda: pin.computeDistances(model, data, geometry,
                                                                geometry_data, q))
-    return [name, str(len(cm.pairs)), f"{t_ours * 1e6:.2f}", f"{t_pin * 1e6:.2f}",
-            f"{t_ours / t_pin:.2f}", f"{worst:.1e}", f"{t_move * 1e6:.0f}"]
+    return [name, f"{len(cm.pairs)} / {len(geometry.collisionPairs)}", f"{t_ours * 1e6:.2f}",
+            f"{t_pin * 1e6:.2f}", f"{t_ours / t_pin:.2f}", f"{worst:.1e}", f"{t_move * 1e6:.0f}"]
 
 
 def ik_rows(name: str, samples: int, min_distance: float) -> list[list[str]]:
@@ -129,8 +140,9 @@ def main() -> None:
         f"Machine: {machine()}. Command: `python benchmarks/collision_vs_coal.py --robots "
         f"{' '.join(args.robots)} --samples {args.samples}`.", "",
         "## Distances, self pairs (per call, from Python)", "",
-        markdown_table(["robot", "pairs", "optarm [µs]", "Pinocchio + coal [µs]", "ratio",
-                        "largest difference [m]", "with_obstacles [µs]"], distance_rows), "",
+        markdown_table(["robot", "pairs / capsule pairs", "optarm [µs]",
+                        "Pinocchio + coal [µs]", "ratio", "largest difference [m]",
+                        "with_obstacles [µs]"], distance_rows), "",
         f"## IK, TRAC-IK protocol, one sphere obstacle, min_distance {args.min_distance} m", "",
         markdown_table(["robot", "method", "solved [%]", "mean [ms]", "median [ms]"], ik_table),
         ""])
