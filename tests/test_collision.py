@@ -80,9 +80,14 @@ def _coal_distances(cm: CollisionModel, q: np.ndarray) -> np.ndarray:
     return np.array(out)
 
 
-@pytest.mark.parametrize("name", ["ur5", "panda", "odd", "chain9"])
-def test_distances_equal_coals(name):
-    cm = _model(name)
+@pytest.mark.parametrize("name, fit", [("ur5", 1), ("panda", 1), ("odd", 1), ("chain9", 1),
+                                       ("ur5", 6), ("panda", 6)])
+def test_distances_equal_coals(name, fit):
+    """Every pair's distance is coal's (the least over its capsule pairs with fit=6)."""
+    cm = _model(name, fit=fit)
+    if fit > 1:
+        assert max(len(c) for c in cm.capsules.values()) > 1
+        assert any(len(s) > 1 for s in cm.shape_pairs.values())
     assert cm.pairs and len(cm.capsules) >= 2
     rng = np.random.default_rng(1)
     lower, upper = np.maximum(cm.robot.lower, -np.pi), np.minimum(cm.robot.upper, np.pi)
@@ -223,13 +228,14 @@ def test_the_collision_matrix_leaves_out_what_sampling_finds_and_says_why(name):
         clear = np.mean([cm.distances(q).min() > 0.01 for q in Q])
         clear_before = np.mean((d[:, [column[p] for p in full.pairs
                                       if cm.disabled.get(p) != "default"]] > 0.02).all(axis=1))
-        # the README's figures: 12 pairs, 75 % clear at 1 cm with the fitted capsules (47 % with
-        # one per link; coal on the meshes: 74 %; 1 000 samples: ±1.6 % one sigma, so ±6 % is
-        # four), none clear at 2 cm before the matrix
+        # the README's figures: 12 pairs, 47 % clear at 1 cm with one capsule per link (75 % with
+        # fit=6; coal on the meshes: 74 %; 1 000 samples: ±1.6 % one sigma, so ±6 % is four),
+        # none clear at 2 cm before the matrix
         assert len(cm.pairs) == 12, cm.pairs
-        assert abs(clear - 0.75) < 0.06 and clear_before < 0.01, clear
-        one = CollisionModel(robot, fit=1)
-        assert abs(np.mean([one.distances(q).min() > 0.01 for q in Q]) - 0.47) < 0.06
+        assert abs(clear - 0.47) < 0.06 and clear_before < 0.01, clear
+        fitted = CollisionModel(robot, fit=6)
+        assert fitted.pairs == cm.pairs
+        assert abs(np.mean([fitted.distances(q).min() > 0.01 for q in Q]) - 0.75) < 0.06
 
 
 @pytest.mark.parametrize("bad, message", [

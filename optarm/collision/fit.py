@@ -95,8 +95,8 @@ def fit_capsules(triangles: np.ndarray, count: int, seed: int = 0) -> list[Capsu
     """
     triangles = np.asarray(triangles, dtype=float)
     points = triangles.reshape(-1, 3)
-    if count <= 1 or len(triangles) < 2:
-        return [fit_capsule(points)]
+    if count <= 1 or len(triangles) < 2:   # (each corner once: the vertices' capsule)
+        return [fit_capsule(np.unique(points, axis=0))]
     extent = float(np.ptp(points, axis=0).max())
     pieces = _subdivide(triangles, extent / _SPLIT)
     members = _split(pieces, count, np.random.default_rng(seed))

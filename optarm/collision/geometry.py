@@ -28,10 +28,11 @@ if TYPE_CHECKING:
 
 __all__ = ["link_triangles", "link_points", "body_names", "robot_capsules", "FIT"]
 
-FIT = 6
-"""The default most capsules per link (`optarm.collision.fit`): chosen by measurement,
-`benchmarks/collision_fit.py`."""
-FIT_VERSION = 1   # (raise it when the fit changes: fits in the store are keyed by it)
+FIT = 1
+"""The default most capsules per link (`optarm.collision.fit`). One, for now: 6 fit the meshes
+within 3 points of coal's verdict (`benchmarks/collision_fit.py`), but their distance functions
+with box obstacles take minutes to compile (a UR5 with two boxes: gcc past 2 GB)."""
+FIT_VERSION = 2   # (raise it when the fit changes: fits in the store are keyed by it)
 
 
 _CIRCLE = 32   # sides of the polygon circumscribing a cylinder's circles
