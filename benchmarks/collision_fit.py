@@ -4,7 +4,7 @@ meshes, and what a distance call costs, for one capsule per link and for the fit
     python benchmarks/collision_fit.py [--robots ur5 panda z1] [--samples 2000] [--band 0.01]
                                        [--out benchmarks/results/collision_fit.md]
 
-For each robot and each `fit` (1 and `collision.model.FIT`), at `--samples` seeded random
+For each robot and each `fit` (1 and 6), at `--samples` seeded random
 configurations within the limits (continuous joints within ±π):
 
 - flagged: the share of configurations in which some pair the model checks (its collision
@@ -31,8 +31,9 @@ from _common import machine, markdown_table
 import optarm
 from optarm.benchmark import per_call_pair
 from optarm.collision import CollisionModel, fit_capsules, link_triangles
-from optarm.collision.model import FIT
 from optarm.robot.registry import mesh_dirs
+
+FIT_MEASURED = 6   # the fitted sets measured beside one capsule per link
 
 
 def mesh_model(robot, cm: CollisionModel) -> tuple[pin.GeometryModel, dict, list]:
@@ -75,8 +76,8 @@ def robot_rows(name: str, samples: int, band: float) -> list[list[str]]:
     high = np.where(np.isfinite(robot.upper), robot.upper, np.pi)
     qs = np.random.default_rng(7).uniform(low, high, (samples, robot.nq))
     triangles, _ = link_triangles(robot)
-    out = []
-    for fit in (1, FIT):
+    out, theirs = [], None
+    for fit in (1, FIT_MEASURED):
         start = time.perf_counter()
         for t in triangles.values():
             fit_capsules(t, fit)
@@ -86,12 +87,13 @@ def robot_rows(name: str, samples: int, band: float) -> list[list[str]]:
         geometry_data = pin.GeometryData(geometry)
         checked = [all_pairs.index(p) for p in cm.pairs if isinstance(p[1], str)]
         ours = np.array([cm.distances(q) for q in qs])
-        theirs = np.empty((samples, len(all_pairs)))
-        for s, q in enumerate(qs):
-            pin.computeDistances(model, data, geometry, geometry_data,
-                                 robot.pinocchio_configuration(q))
-            d = np.array([r.min_distance for r in geometry_data.distanceResults])
-            theirs[s] = [d[rows[p]].min() if p in rows else np.inf for p in all_pairs]
+        if theirs is None:   # (every non-adjacent pair of links: the same for every fit)
+            theirs = np.empty((samples, len(all_pairs)))
+            for s, q in enumerate(qs):
+                pin.computeDistances(model, data, geometry, geometry_data,
+                                     robot.pinocchio_configuration(q))
+                d = np.array([r.min_distance for r in geometry_data.distanceResults])
+                theirs[s] = [d[rows[p]].min() if p in rows else np.inf for p in all_pairs]
         flagged = float(np.mean(ours.min(axis=1) < band))
         mesh_flags = float(np.mean(theirs[:, checked].min(axis=1) < band))
         contact = theirs.min(axis=1) <= 0

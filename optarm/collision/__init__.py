@@ -1,11 +1,11 @@
 """Collision avoidance: capsules fitted to a robot's links, obstacles, signed distances.
 
-`shapes` (Sphere, Capsule, Plane, Box: obstacles in the world), `geometry` (the URDF geometry as
-triangles per link), `fit` (sets of capsules that hold those triangles), `matrix` (which self pairs to leave
-out, by sampling), `model`
-(`CollisionModel`: the pairs and their distances, one CasADi function of q and the obstacles'
-parameters, written with `optarm.symbolic.collision`), `speed` (bounds on how fast those
-distances can change, for clearance between a trajectory's knots).
+`shapes` (Sphere, Capsule, Plane, Box: obstacles in the world), `geometry` (the URDF geometry
+as triangles per link), `fit` (sets of capsules that hold those triangles), `matrix` (which
+self pairs to leave out, by sampling), `model` (`CollisionModel`: the pairs and their
+distances, one CasADi function of q and the obstacles' parameters, written with
+`optarm.symbolic.collision`), `speed` (bounds on how fast those distances can change, for
+clearance between a trajectory's knots).
 """
 
 from optarm.collision.fit import capsule_volume, fit_capsule, fit_capsules

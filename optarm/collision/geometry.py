@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import pinocchio as pin
 
-from optarm.collision.fit import fit_capsules
+from optarm.collision.fit import fit_capsule, fit_capsules
 from optarm.compile import store
 from optarm.errors import CompilerError, URDFWarning
 from optarm.robot.cache import built_once
@@ -38,13 +38,17 @@ FIT_VERSION = 2   # (raise it when the fit changes: fits in the store are keyed 
 _CIRCLE = 32   # sides of the polygon circumscribing a cylinder's circles
 
 
-def _shape_triangles(geometry) -> np.ndarray | None:
-    """(T, 3, 3) triangles whose hulls contain a coal geometry, in its frame (None: unknown)."""
+def _shape_triangles(geometry) -> tuple[np.ndarray, np.ndarray] | None:
+    """Triangles (T, 3, 3) whose hulls contain a coal geometry, and their points (N, 3).
+
+    The points are a mesh's vertices as the file has them; both in the geometry's frame; None
+    for a geometry of unknown kind.
+    """
     kind = type(geometry).__name__
     if kind in ("Box", "Sphere"):
         h = np.asarray(geometry.halfSide) if kind == "Box" else np.full(3, geometry.radius)
         corners = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)]) * h
-        return corners[_CUBE_FACES]
+        return corners[_CUBE_FACES], corners
     if kind in ("Cylinder", "Capsule", "Cone"):
         r, h = geometry.radius, geometry.halfLength
         if kind == "Capsule":   # its end balls: a cylinder of length 2(h + r) contains it
@@ -57,15 +61,15 @@ def _shape_triangles(geometry) -> np.ndarray | None:
                                 np.stack([high, low[turn], high[turn]], axis=1)])
         caps = [np.stack([np.broadcast_to([0.0, 0.0, z], (_CIRCLE, 3)), rim, rim[turn]], axis=1)
                 for z, rim in ((-h, low), (h, high))]
-        return np.concatenate([sides, *caps])
-    if hasattr(geometry, "vertices") and hasattr(geometry, "tri_indices"):
+        return np.concatenate([sides, *caps]), np.vstack([low, high])
+    if hasattr(geometry, "vertices"):
         vertices = np.asarray(geometry.vertices(), dtype=float).reshape(-1, 3)
         faces = np.array([(t[0], t[1], t[2]) for t in map(geometry.tri_indices,
                                                            range(geometry.num_tris))],
-                         dtype=int).reshape(-1, 3)
-        return vertices[faces] if len(faces) else vertices[:, None]
-    if hasattr(geometry, "vertices"):   # a point set (a convex hull without faces)
-        return np.asarray(geometry.vertices(), dtype=float).reshape(-1, 1, 3)
+                         dtype=int).reshape(-1, 3) if hasattr(geometry, "tri_indices") else \
+            np.zeros((0, 3), dtype=int)
+        return (vertices[faces] if len(faces) else np.repeat(vertices[:, None], 3, axis=1),
+                vertices)   # (a point set without faces: each point a triangle)
     return None
 
 
@@ -75,7 +79,7 @@ _CUBE_FACES = np.array([[0, 1, 3], [0, 3, 2], [4, 6, 7], [4, 7, 5], [0, 4, 5], [
 
 
 def link_points(robot: Robot) -> tuple[dict[int, np.ndarray], str]:
-    """The corners of `link_triangles` per body.
+    """The points `link_triangles`' triangles are made of, per body (a mesh's vertices).
 
     Args:
         robot: the robot.
@@ -83,8 +87,8 @@ def link_points(robot: Robot) -> tuple[dict[int, np.ndarray], str]:
     Returns:
         ({joint index (-1: the base): (N, 3) points [m]}, kind), as `link_triangles`.
     """
-    triangles, kind = link_triangles(robot)
-    return {k: t.reshape(-1, 3) for k, t in triangles.items()}, kind
+    bodies, kind = _link_geometry(robot)
+    return {k: points for k, (_, points) in bodies.items()}, kind
 
 
 def link_triangles(robot: Robot) -> tuple[dict[int, np.ndarray], str]:
@@ -101,6 +105,13 @@ def link_triangles(robot: Robot) -> tuple[dict[int, np.ndarray], str]:
         ({joint index: (T, 3, 3) triangles' corners [m]}, kind), kind "collision", "visual"
         or "none".
     """
+    bodies, kind = _link_geometry(robot)
+    return {k: triangles for k, (triangles, _) in bodies.items()}, kind
+
+
+@built_once()
+def _link_geometry(robot: Robot) -> tuple[dict[int, tuple[np.ndarray, np.ndarray]], str]:
+    """({joint index: (triangles (T, 3, 3), points (N, 3))}, kind), loaded once per robot."""
     if robot.pinocchio_model is None or (robot.urdf is None and robot.mjcf_path is None):
         return {}, "none"
     failures: list[str] = []
@@ -119,16 +130,17 @@ def link_triangles(robot: Robot) -> tuple[dict[int, np.ndarray], str]:
             text = str(error).strip()
             failures.append(f"{kind}: {text.splitlines()[-1] if text else repr(error)}")
             continue
-        out: dict[int, list[np.ndarray]] = {}
+        out: dict[int, list[tuple[np.ndarray, np.ndarray]]] = {}
         for g in geometry.geometryObjects:
-            triangles = _shape_triangles(g.geometry)
-            if triangles is None or not len(triangles):
+            shape = _shape_triangles(g.geometry)
+            if shape is None or not len(shape[1]):
                 continue
-            placed = triangles @ np.asarray(g.placement.rotation).T + np.asarray(
-                g.placement.translation)
-            out.setdefault(int(g.parentJoint) - 1, []).append(placed)
+            R, p = np.asarray(g.placement.rotation), np.asarray(g.placement.translation)
+            out.setdefault(int(g.parentJoint) - 1, []).append(
+                (shape[0] @ R.T + p, shape[1] @ R.T + p))
         if out:
-            return {k: _joined(v) for k, v in out.items()}, kind
+            return {k: (np.concatenate([t for t, _ in v]), np.vstack([x for _, x in v]))
+                    for k, v in out.items()}, kind
     if failures:   # (a robot without geometry tags loads none silently: nothing failed)
         warnings.warn(URDFWarning(f"{robot.name}: its geometry did not load "
                                   f"({'; '.join(failures)}): no capsule is fitted; give "
@@ -151,10 +163,6 @@ def body_names(robot: Robot) -> dict[int, str]:
     return dict(sorted(names.items()))
 
 
-def _joined(parts: list[np.ndarray]) -> np.ndarray:
-    """Triangles (T_i, 3, 3) and point sets (N_i, 1, 3) of one body as (T, 3, 3) triangles."""
-    return np.concatenate([p if p.shape[1] == 3 else np.repeat(p, 3, axis=1) for p in parts])
-
 
 @built_once()
 def robot_capsules(robot: Robot, count: int = FIT) -> tuple[dict[int, tuple], str]:
@@ -171,7 +179,10 @@ def robot_capsules(robot: Robot, count: int = FIT) -> tuple[dict[int, tuple], st
         ({joint index (-1: the base): ((a (3,), b (3,), radius), ...) [m]}, kind), kind as
         `link_triangles` gives it.
     """
-    triangles, kind = link_triangles(robot)
+    bodies, kind = _link_geometry(robot)
+    if count == 1:   # the principal-axis capsule of the points: immediate
+        return {k: (fit_capsule(points),) for k, (_, points) in sorted(bodies.items())}, kind
+    triangles = {k: t for k, (t, _) in bodies.items()}
     digest = hashlib.sha256(f"{FIT_VERSION} {count}".encode())
     for k in sorted(triangles):
         digest.update(f"{k}:".encode() + np.ascontiguousarray(triangles[k]).tobytes())
