@@ -711,3 +711,23 @@ def test_the_segment_box_distance_equals_an_independent_search():
 def test_bad_boxes_are_refused(make, message):
     with pytest.raises(optarm.InputError, match=message):
         make()
+
+
+def test_a_collision_file_takes_the_fit(tmp_path):
+    from optarm.errors import ProblemError
+    from optarm.experiments.ik import collision_file
+
+    robot = cached_robot("panda")
+    path = tmp_path / "c.toml"
+    path.write_text("[collision]\nspheres = [[0.4, 0.0, 0.4, 0.1]]\nfit = 6\n")
+    model = collision_file(path, robot)
+    assert max(len(c) for c in model.capsules.values()) > 1
+    fitted = CollisionModel(robot, fit=6).capsules
+    assert list(model.capsules) == list(fitted)
+    for link, capsules in model.capsules.items():
+        assert len(capsules) == len(fitted[link])
+        for (a, b, r), (a2, b2, r2) in zip(capsules, fitted[link], strict=True):
+            np.testing.assert_allclose(np.r_[a, b, r], np.r_[a2, b2, r2], atol=1e-12)
+    path.write_text("[collision]\nspheres = [[0.4, 0.0, 0.4, 0.1]]\nfit = 0\n")
+    with pytest.raises(ProblemError, match="fit.*must be an integer in \\[1, 64\\]"):
+        collision_file(path, robot)

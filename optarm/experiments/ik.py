@@ -20,10 +20,12 @@ EXPECT_KEYS = ("converged", "status", "max_iterations", "min_iterations", "max_e
                "min_error", "max_abs_q", "min_abs_q", "max_limit_violation",
                "min_limit_violation", "max_gradient", "min_restarts", "max_restarts",
                "lower", "upper", "min_clearance", "max_clearance", "max_violation")
-COLLISION_KEYS = ("spheres", "capsules", "planes", "boxes", "self_collision", "min_distance")
+COLLISION_KEYS = ("spheres", "capsules", "planes", "boxes", "self_collision", "min_distance",
+                  "fit")
 """The [collision] table: obstacles as rows [x, y, z, r], [ax, ay, az, bx, by, bz, r],
 [nx, ny, nz, offset], [x, y, z, roll, pitch, yaw, sx, sy, sz] (a box: its centre, orientation
-and full sizes; world frame, m, rad), whether self pairs count, and the clearance."""
+and full sizes; world frame, m, rad), whether self pairs count, the clearance, and the most
+capsules fitted to a link (`fit`, 1 to 64; default 1)."""
 
 
 def collision_options(problem: Problem, robot: Robot) -> dict:
@@ -65,7 +67,8 @@ def _collision_model(table: Reader, robot: Robot) -> collision.CollisionModel:
                 except InputError as error:
                     raise ProblemError(f"{table.path}: [collision] {key}: {error}") from None
     return collision.CollisionModel(robot, obstacles=obstacles,
-                                    self_collision=table.boolean("self_collision", True))
+                                    self_collision=table.boolean("self_collision", True),
+                                    fit=table.integer("fit", 1, minimum=1, maximum=64))
 
 
 def _pose(row: list[float]) -> np.ndarray:
