@@ -11,8 +11,9 @@ configurations within the limits (continuous joints within ±π):
   matrix, found from its own capsules) is closer than `--band`; coal's column is the same pairs
   on the description's meshes (Pinocchio's geometry loading; a pair's distance the least over
   the two links' geometry objects);
-- missed: configurations in which coal finds two non-adjacent links' meshes in contact (every
-  such pair, checked or not) while the model finds every pair it checks apart;
+- missed: configurations in which coal finds the meshes of a pair the model checks in contact
+  while the model finds that pair apart (the issue's figure: 0); and, beside it, those in which
+  coal finds a pair the collision matrix leaves out in contact, with the matrix's reasons;
 - per call: `CollisionModel.distances(q)` against Pinocchio's `computeDistances` on the meshes
   of the same pairs, best-of-5 mean per call, alternately;
 - fit: the time to fit the capsules (no store), and the capsules and capsule pairs.
@@ -96,8 +97,13 @@ def robot_rows(name: str, samples: int, band: float) -> list[list[str]]:
                 theirs[s] = [d[rows[p]].min() if p in rows else np.inf for p in all_pairs]
         flagged = float(np.mean(ours.min(axis=1) < band))
         mesh_flags = float(np.mean(theirs[:, checked].min(axis=1) < band))
-        contact = theirs.min(axis=1) <= 0
-        missed = int(np.sum(contact & (ours.min(axis=1) > 0)))
+        self_rows = [k for k, p in enumerate(cm.pairs) if isinstance(p[1], str)]
+        contact = theirs[:, checked] <= 0
+        missed = int(np.sum((contact & (ours[:, self_rows] > 0)).any(axis=1)))
+        left = [k for k, p in enumerate(all_pairs) if k not in checked]
+        left_contact = theirs[:, left] <= 0
+        reasons = sorted({cm.disabled[all_pairs[left[k]]]
+                          for k in np.flatnonzero(left_contact.any(axis=0))})
         timed = checked_only(geometry, rows, cm)
         timed_data = pin.GeometryData(timed)
         q = qs[0]
@@ -110,7 +116,9 @@ def robot_rows(name: str, samples: int, band: float) -> list[list[str]]:
         shape_pairs = sum(len(v) for v in cm.shape_pairs.values())
         out.append([name, cm.geometry, str(fit), str(capsules), f"{len(cm.pairs)} / {shape_pairs}",
                     f"{100 * flagged:.1f}", f"{100 * mesh_flags:.1f}",
-                    f"{100 * (flagged - mesh_flags):+.1f}", f"{missed} of {int(contact.sum())}",
+                    f"{100 * (flagged - mesh_flags):+.1f}",
+                    f"{missed} of {int(contact.any(axis=1).sum())}",
+                    f"{int(left_contact.any(axis=1).sum())} ({', '.join(reasons) or '-'})",
                     f"{t_ours * 1e6:.2f}", f"{t_coal * 1e6:.0f}", f"{fit_time:.1f}"])
         print(" | ".join(out[-1]), flush=True)
     return out
@@ -130,7 +138,8 @@ def main() -> None:
         f"{' '.join(args.robots)} --samples {args.samples} --band {args.band}`.", "",
         markdown_table(["robot", "geometry", "fit", "capsules", "pairs / capsule pairs",
                         f"flagged < {args.band} m [%]", "coal on meshes [%]", "gap [pp]",
-                        "mesh contacts missed", "optarm [µs/call]", "coal meshes [µs/call]",
+                        "mesh contacts missed", "contacts on left-out pairs",
+                        "optarm [µs/call]", "coal meshes [µs/call]",
                         "fit [s]"], table), ""])
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(text)
