@@ -731,3 +731,15 @@ def test_a_collision_file_takes_the_fit(tmp_path):
     path.write_text("[collision]\nspheres = [[0.4, 0.0, 0.4, 0.1]]\nfit = 0\n")
     with pytest.raises(ProblemError, match="fit.*must be an integer in \\[1, 64\\]"):
         collision_file(path, robot)
+
+
+def test_given_capsules_are_one_or_a_list_per_link():
+    robot = cached_robot("panda")
+    one = ([0.0, 0.0, -0.1], [0.0, 0.0, 0.1], 0.06)
+    three = [one, ([0.0, 0.0, 0.0], [0.1, 0.0, 0.0], 0.05), ([0, 0, 0], [0, 0, 0], 0.08)]
+    cm = CollisionModel(robot, capsules={"panda_link3": one, "panda_link4": three}, samples=0)
+    assert len(cm.capsules["panda_link3"]) == 1 and len(cm.capsules["panda_link4"]) == 3
+    np.testing.assert_array_equal(cm.capsules["panda_link4"][2][0], np.zeros(3))
+    for bad in ([], [(1, 2)], "capsule"):
+        with pytest.raises(optarm.InputError, match="capsule of 'panda_link4'"):
+            CollisionModel(robot, capsules={"panda_link4": bad}, samples=0)

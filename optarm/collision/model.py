@@ -356,7 +356,7 @@ def _checked_capsules(link: str, given) -> tuple[tuple[np.ndarray, np.ndarray, f
     """A link's capsules given as (a, b, r) or a list of them, checked."""
     where = f"collision.CollisionModel capsule of '{link}'"
     single = isinstance(given, tuple | list) and len(given) == 3 and \
-        np.ndim(given[2]) == 0 and np.size(given[0]) == 3
+        isinstance(given[2], int | float | np.number) and not isinstance(given[2], bool)
     try:
         items = [given] if single else list(given)
         out = []
