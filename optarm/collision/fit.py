@@ -17,7 +17,7 @@ holding a piece's three corners holds the piece). How they are found:
    (Bădoiu–Clarkson iterations), the radius is the largest distance of a point from that line
    (exact, so the capsule holds every point whatever the centre), the segment the shortest whose
    end balls still hold the points beyond it;
-4. every triangle then moves to the capsule that holds it with the least volume (else to the
+4. every piece then moves to the capsule that holds it with the least volume (else to the
    one that must grow least) and the capsules are refitted, while the sum of volumes falls.
 
 One capsule (``count=1``) is `fit_capsule`'s: along the points' principal axis, its radius the
@@ -171,7 +171,7 @@ def _axes(points: np.ndarray) -> np.ndarray:
 
 
 def _refined(pieces: np.ndarray, capsules: list[Capsule], steps: int = 6) -> list[Capsule]:
-    """Capsules refitted after moving each triangle to its best capsule (step 4)."""
+    """Capsules refitted after moving each piece to its best capsule (step 4)."""
     best, total = capsules, sum(map(capsule_volume, capsules))
     for _ in range(steps):
         growth = np.array([np.maximum(_segment_distances(pieces, c).max(axis=1) - c[2], 0)

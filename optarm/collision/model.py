@@ -152,6 +152,7 @@ class CollisionModel:
         self.pairs: list[tuple[str, str | int]] = []
         self.disabled: dict[tuple[str, str], str] = {}
         self.shape_pairs: dict[tuple[str, str], list[tuple[int, int]]] = {}
+        self._placed: dict[str, list] = {}
         if self_collision:
             self.pairs += self._self_pairs(skipped, matrix)
         self.pairs += [(link, i) for link in self.capsules if self._body[link] >= 0
@@ -239,6 +240,12 @@ class CollisionModel:
         return kept
 
     def _world(self, link: str) -> list[tuple[ca.SX, ca.SX, float]]:
+        """The link's capsules in the world, as expressions of q (made once per link)."""
+        if link not in self._placed:
+            self._placed[link] = self._placed_capsules(link)
+        return self._placed[link]
+
+    def _placed_capsules(self, link: str) -> list[tuple[ca.SX, ca.SX, float]]:
         k = self._body[link]
         if k < 0:
             return [(ca.SX(ca.DM(a)), ca.SX(ca.DM(b)), r) for a, b, r in self.capsules[link]]
