@@ -82,13 +82,18 @@ def capsule_volume(capsule: Capsule) -> float:
     return float(np.pi * r * r * np.linalg.norm(np.asarray(b) - a) + 4 / 3 * np.pi * r**3)
 
 
-def fit_capsules(triangles: np.ndarray, count: int, seed: int = 0) -> list[Capsule]:
+def fit_capsules(triangles: np.ndarray, count: int, seed: int = 0,
+                 thin: bool = False) -> list[Capsule]:
     """At most `count` capsules whose union holds every triangle (the module docstring).
 
     Args:
         triangles: (T, 3, 3) corners [m] (a point set: (N, 1, 3)).
         count: the largest number of capsules (>= 1).
         seed: the seed of the samples that decide the splits.
+        thin: use all `count` capsules, splitting the thickest part where volume alone would
+            stop (plates and hollow shapes, whose capsules' end balls outweigh a split's
+            saving: a bin's walls); an obstacle's fit, where a thinner union is a smaller
+            margin.
 
     Returns:
         [(a (3,), b (3,), radius)], the segments' ends and radii [m], by decreasing volume.
@@ -99,8 +104,10 @@ def fit_capsules(triangles: np.ndarray, count: int, seed: int = 0) -> list[Capsu
         return [fit_capsule(np.unique(points, axis=0))]
     extent = float(np.ptp(points, axis=0).max())
     pieces = _subdivide(triangles, extent / _SPLIT)
-    members = _split(pieces, count, np.random.default_rng(seed))
-    capsules = _refined(pieces, [_best_capsule(m.reshape(-1, 3)) for m in members])
+    members = _split(pieces, count, np.random.default_rng(seed), thin)
+    capsules = [_best_capsule(m.reshape(-1, 3)) for m in members]
+    if not thin:   # (moving pieces for volume would thicken a thin fit)
+        capsules = _refined(pieces, capsules)
     return sorted(capsules, key=capsule_volume, reverse=True)
 
 
@@ -122,15 +129,34 @@ def _subdivide(triangles: np.ndarray, longest: float) -> np.ndarray:
     return np.concatenate(done)
 
 
-def _split(pieces: np.ndarray, count: int, rng: np.random.Generator) -> list[np.ndarray]:
+def _split(pieces: np.ndarray, count: int, rng: np.random.Generator,
+           thin: bool = False) -> list[np.ndarray]:
     """Groups of triangles, split in two by planes, best first (the module docstring, step 2).
 
     A group's candidate planes are normal to its candidate axes (`_axes`) at seven positions
     (its centroids' eighth to seventh octiles along the axis); a triangle goes with its centroid.
     A split's worth is the fall of the sum of volumes (capsules of up to `_SAMPLE` of the
     group's points: a decision, not the fit); the best split of any group is made while it
-    makes the sum fall and fewer than `count` groups exist.
+    makes the sum fall and fewer than `count` groups exist. With `thin`, splitting goes on
+    until `count` groups: the thickest group's split that leaves the thinner halves.
     """
+    def thinnest_split(group: np.ndarray):
+        centroids = group.mean(axis=1)
+        pick = rng.choice(len(group), min(len(group), _SAMPLE // 3), replace=False)
+        sample, sample_centroids = group[pick].reshape(-1, 3), centroids[pick]
+        best = (np.inf, None)
+        for axis in _axes(group.reshape(-1, 3)):
+            t, ts = centroids @ axis, sample_centroids @ axis
+            for cut in np.quantile(ts, np.arange(1, 8) / 8):
+                left = np.repeat(ts < cut, 3)
+                if left.all() or not left.any():
+                    continue
+                radius = max(_best_capsule(half, steps=_DECISION_STEPS)[2]
+                             for half in (sample[left], sample[~left]))
+                if radius < best[0]:
+                    best = (radius, t < cut)
+        return best[1]
+
     def best_split(group: np.ndarray):
         centroids = group.mean(axis=1)
         pick = rng.choice(len(group), min(len(group), _SAMPLE // 3), replace=False)
@@ -149,15 +175,27 @@ def _split(pieces: np.ndarray, count: int, rng: np.random.Generator) -> list[np.
                     best = (gain, t < cut)
         return best
 
+    def thickness(group: np.ndarray) -> float:
+        return _best_capsule(group.reshape(-1, 3), steps=_DECISION_STEPS)[2] \
+            if len(group) > 1 else 0.0
+
     groups = [pieces]
-    options = [best_split(pieces)]
+    options = [(0.0, None) if thin else best_split(pieces)]
+    radii = [thickness(pieces)] if thin else []
     while len(groups) < count:
         k = int(np.argmax([gain for gain, _ in options]))
         gain, left = options[k]
+        if thin:   # the thickest group, split into the thinnest halves
+            k = int(np.argmax(radii))
+            left = thinnest_split(groups[k]) if radii[k] > 0 else None
         if left is None:
             break
         parts = [groups[k][left], groups[k][~left]]
         groups[k:k + 1] = parts
+        if thin:
+            radii[k:k + 1] = [thickness(part) for part in parts]
+            options[k:k + 1] = [(0.0, None)] * 2
+            continue
         options[k:k + 1] = [best_split(part) if len(part) > 1 else (0.0, None) for part in parts]
     return groups
 

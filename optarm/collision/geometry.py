@@ -10,15 +10,18 @@ triangles holds the shapes (`optarm.collision.fit`).
 from __future__ import annotations
 
 import hashlib
+import os
 import warnings
+from pathlib import Path
 from typing import TYPE_CHECKING
 
+import coal
 import numpy as np
 import pinocchio as pin
 
 from optarm.collision.fit import fit_capsule, fit_capsules
 from optarm.compile import store
-from optarm.errors import CompilerError, URDFWarning
+from optarm.errors import CompilerError, InputError, URDFWarning
 from optarm.robot.cache import built_once
 from optarm.robot.console import parser_console
 from optarm.robot.registry import mesh_dirs
@@ -26,7 +29,8 @@ from optarm.robot.registry import mesh_dirs
 if TYPE_CHECKING:
     from optarm.robot import Robot
 
-__all__ = ["link_triangles", "link_points", "body_names", "robot_capsules", "FIT"]
+__all__ = ["link_triangles", "link_points", "body_names", "robot_capsules", "stored_fit",
+           "mesh_triangles", "FIT"]
 
 FIT = 1
 """The default most capsules per link (`optarm.collision.fit`). One, for now: 6 fit the meshes
@@ -182,23 +186,62 @@ def robot_capsules(robot: Robot, count: int = FIT) -> tuple[dict[int, tuple], st
     bodies, kind = _link_geometry(robot)
     if count == 1:   # the principal-axis capsule of the points: immediate
         return {k: (fit_capsule(points),) for k, (_, points) in sorted(bodies.items())}, kind
-    triangles = {k: t for k, (t, _) in bodies.items()}
-    digest = hashlib.sha256(f"{FIT_VERSION} {count}".encode())
+    fitted = stored_fit({str(k): t for k, (t, _) in bodies.items()}, count,
+                        f"the capsules of {robot.name}")
+    return {int(k): c for k, c in sorted(fitted.items(), key=lambda kc: int(kc[0]))}, kind
+
+
+def stored_fit(triangles: dict[str, np.ndarray], count: int, what: str, thin: bool = False
+               ) -> dict[str, tuple[tuple[np.ndarray, np.ndarray, float], ...]]:
+    """`fit_capsules` of each set of triangles, kept in the store under a digest of them all.
+
+    Args:
+        triangles: {name: (T, 3, 3) corners [m]}.
+        count: the most capsules per set.
+        what: what the fit is of, for the store's messages.
+        thin: `fit_capsules`' option (all `count` capsules, thinnest first).
+
+    Returns:
+        {name: ((a (3,), b (3,), radius), ...)} [m], in the triangles' frame.
+    """
+    digest = hashlib.sha256(f"{FIT_VERSION} {count}{' thin' if thin else ''}".encode())
     for k in sorted(triangles):
         digest.update(f"{k}:".encode() + np.ascontiguousarray(triangles[k]).tobytes())
     path = store.entry("capsules", digest.hexdigest()[:20]) / "capsules.npz"
 
-    def build() -> None:
-        rows = {str(k): np.array([np.r_[a, b, r] for a, b, r in fit_capsules(t, count)])
+    def fit() -> dict[str, np.ndarray]:
+        return {k: np.array([np.r_[a, b, r] for a, b, r in fit_capsules(t, count, thin=thin)])
                 for k, t in triangles.items()}
+
+    def build() -> None:
         partial = path.with_suffix(".partial.npz")
-        np.savez(partial, **rows)
+        np.savez(partial, **fit())
         partial.replace(path)
 
     try:
-        with np.load(store.ensure(path, build, function=f"the capsules of {robot.name}")) as f:
-            rows = {int(k): f[k] for k in f.files}
+        with np.load(store.ensure(path, build, function=what)) as f:
+            rows = {k: f[k] for k in f.files}
     except (OSError, ValueError, CompilerError):   # an unusable store: fit without it
-        rows = {k: np.array([np.r_[a, b, r] for a, b, r in fit_capsules(t, count)])
-                for k, t in triangles.items()}
-    return {k: tuple((c[:3], c[3:6], float(c[6])) for c in rows[k]) for k in sorted(rows)}, kind
+        rows = fit()
+    return {k: tuple((c[:3], c[3:6], float(c[6])) for c in rows[k]) for k in rows}
+
+
+def mesh_triangles(path: str | os.PathLike, scale: float = 1.0) -> np.ndarray:
+    """The triangles (T, 3, 3) [m] of a mesh file (STL, OBJ, DAE, ...: coal's loader).
+
+    Raises:
+        InputError: the file does not exist, does not load, or has no triangles.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"The mesh file '{path}' does not exist.")
+    try:
+        with parser_console():
+            bvh = coal.MeshLoader().load(str(path), np.full(3, float(scale)))
+    except (RuntimeError, ValueError) as error:
+        raise InputError(f"The mesh file '{path}' does not load: "
+                         f"{str(error).strip().splitlines()[-1:] or error!r}") from None
+    shape = _shape_triangles(bvh)
+    if shape is None or not len(shape[0]) or shape[0].shape[1] != 3:
+        raise InputError(f"The mesh file '{path}' has no triangles.")
+    return shape[0]

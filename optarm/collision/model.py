@@ -2,7 +2,8 @@
 
 ::
 
-    scene = [Sphere(c, r), Capsule(a, b, r), Plane(n, o), Box(size, pose)]
+    scene = [Sphere(c, r), Capsule(a, b, r), Plane(n, o), Box(size, pose),
+             Mesh.from_file(path, pose)]
     cm = CollisionModel(robot, obstacles=scene)
     cm.distances(q)                 # (len(cm.pairs),) signed distances [m]
     cm.with_obstacles(new_scene)    # same kinds of obstacles, new numbers: no rebuild
@@ -63,19 +64,13 @@ from numpy.typing import ArrayLike
 from optarm._validate import as_float, as_int, as_vector
 from optarm.collision.geometry import FIT, body_names, robot_capsules
 from optarm.collision.matrix import Sampling
-from optarm.collision.shapes import SIZES, Box, Capsule, Obstacle, Sphere, checked_obstacles
+from optarm.collision.shapes import Obstacle, checked_obstacles
 from optarm.compile import fast_checked, fast_evaluator, with_finite_flag
 from optarm.compile.constants import CLEARANCE_TOL
 from optarm.compile.native import fast_call
 from optarm.errors import FrameNotFound, InputError
 from optarm.robot import as_robot
-from optarm.symbolic.collision import (
-    least,
-    segment_box,
-    segment_plane,
-    segment_point,
-    segment_segment,
-)
+from optarm.symbolic.collision import least, segment_segment
 
 if TYPE_CHECKING:
     from optarm.robot import Robot
@@ -89,7 +84,7 @@ class CollisionModel:
 
     Args:
         robot: the robot.
-        obstacles: spheres, capsules and planes in the world frame.
+        obstacles: spheres, capsules, planes, boxes and meshes in the world frame.
         self_collision: check pairs of links (see the module docstring for which).
         capsules: {link name: (a (3,), b (3,), radius), or a list of them} replacing fitted
             capsules (link frame).
@@ -159,6 +154,7 @@ class CollisionModel:
                        for i in range(len(self.obstacles))
                        if frozenset((link, i)) not in skipped]
         self.kinds = tuple(type(o) for o in self.obstacles)
+        self._signatures = tuple(o.signature() for o in self.obstacles)
         self.function = self._function()
         q, params = self.function.mx_in()
         d = self.function(q, params)
@@ -264,11 +260,14 @@ class CollisionModel:
         if isinstance(second, str):
             return least([self._capsule_distance(first, i, second, j)
                           for i, j in self.shape_pairs[pair]])
-        kind, x = self.kinds[second], params[self._offsets[second]:][:SIZES[self.kinds[second]]]
-        return least([_to_obstacle(kind, x, a, b, r) for a, b, r in self._world(first)])
+        obstacle = self.obstacles[second]
+        x = params[self._offsets[second]:][:obstacle.n_parameters]
+        return least([obstacle.distance(x, a, b, r, float(np.sum((end - start) ** 2)))
+                      for (a, b, r), (start, end, _) in zip(self._world(first),
+                                                            self.capsules[first], strict=True)])
 
     def _function(self) -> ca.Function:
-        sizes = [SIZES[k] for k in self.kinds]
+        sizes = [o.n_parameters for o in self.obstacles]
         self._offsets = np.r_[0, np.cumsum(sizes)].astype(int).tolist()
         params = ca.SX.sym("obstacles", int(sum(sizes)))
         d = ca.vertcat(*[self._distance(p, params) for p in self.pairs]) if self.pairs else \
@@ -326,7 +325,7 @@ class CollisionModel:
         """The same model with other obstacles of the same kinds, in the same order.
 
         Numbers change, code does not: the distance function (and its compiled code) is
-        shared.
+        shared. A mesh must be the same mesh (`Mesh.moved`: its capsules are in the code).
 
         Raises:
             InputError: the kinds or their order differ (that needs a new model).
@@ -338,25 +337,21 @@ class CollisionModel:
                 "CollisionModel.with_obstacles takes obstacles of the same kinds in the same "
                 f"order ({[k.__name__ for k in self.kinds]}); got {[k.__name__ for k in kinds]}. "
                 "Build a new CollisionModel for another scene.")
+        other = [i for i, o in enumerate(new) if o.signature() != self._signatures[i]]
+        if other:
+            raise InputError(
+                f"CollisionModel.with_obstacles: obstacle {other[0]} is another mesh than the "
+                "model's (its fitted capsules are in the model's code); move the model's own "
+                "with Mesh.moved(pose), or build a new CollisionModel.")
         moved = copy.copy(self)   # shares the pairs, the function and its evaluator
         moved.obstacles = new
         moved.parameters = self.parameters_of(new)
         return moved
 
     def __repr__(self) -> str:
-        return (f"CollisionModel({self.robot.name!r}, {len(self.capsules)} capsules, "
+        return (f"CollisionModel({self.robot.name!r}, "
+                f"{sum(len(c) for c in self.capsules.values())} capsules, "
                 f"{len(self.pairs)} pairs, {len(self.obstacles)} obstacles)")
-
-
-def _to_obstacle(kind: type, x: ca.SX, a: ca.SX, b: ca.SX, r: float) -> ca.SX:
-    """The signed distance of the capsule (a, b, r) to an obstacle of `kind`, parameters x."""
-    if kind is Sphere:
-        return segment_point(a, b, x[0:3]) - r - x[3]
-    if kind is Capsule:
-        return segment_segment(a, b, x[0:3], x[3:6]) - r - x[6]
-    if kind is Box:
-        return segment_box(a, b, x[0:3], ca.reshape(x[3:12], 3, 3).T, x[12:15]) - r
-    return segment_plane(a, b, x[0:3], x[3]) - r
 
 
 def _checked_capsules(link: str, given) -> tuple[tuple[np.ndarray, np.ndarray, float], ...]:

@@ -86,7 +86,7 @@ class Scene:
                           f"{name}/{axis}", color, width=3.0)
 
     def add_obstacles(self, obstacles, color: int = 0xE08020, opacity: float = 0.6) -> None:
-        """Collision obstacles (`optarm.collision` spheres, capsules and planes) in the world.
+        """Collision obstacles (`optarm.collision` spheres, capsules, planes, boxes, meshes).
 
         A plane is drawn as a 2 m square, 1 mm thick, on its free side's boundary.
         """
@@ -112,9 +112,19 @@ class Scene:
             elif kind == "Box":
                 self.vis[path].set_object(mc.geometry.Box(list(o.size)), material)
                 self.vis[path].set_transform(o.pose)
+            elif kind == "Mesh":   # its triangles, and the capsules that stand for it
+                corners = o.triangles.reshape(-1, 3)
+                self.vis[f"{path}/mesh"].set_object(mc.geometry.TriangularMeshGeometry(
+                    corners, np.arange(len(corners)).reshape(-1, 3)), material)
+                self.vis[f"{path}/mesh"].set_transform(o.pose)
+                for k, (a, b, r) in enumerate(o.capsules):
+                    R, p = o.pose[:3, :3], o.pose[:3, 3]
+                    self._capsule(mc, f"{path}/capsules/{k}", R @ a + p, R @ b + p, r,
+                                  mc.geometry.MeshLambertMaterial(color=color, opacity=0.2,
+                                                                  transparent=True))
             else:
-                raise InputError(f"Scene.add_obstacles draws collision.Sphere, Capsule, Plane "
-                                 f"and Box obstacles. Got {kind}.")
+                raise InputError(f"Scene.add_obstacles draws collision.Sphere, Capsule, Plane, "
+                                 f"Box and Mesh obstacles. Got {kind}.")
 
     def add_capsules(self, model, q: ArrayLike, color: int = 0x30A0E0,
                      opacity: float = 0.35) -> None:

@@ -178,10 +178,7 @@ Build: `cc -std=c99 -O2 -Wall -Wextra -Werror my_program.c {prefix}.c -lm` (add
 
 
 def _clear_readme(symbol: str, cm: CollisionModel) -> str:
-    kinds = {"Sphere": "x, y, z, radius", "Capsule": "a (3), b (3), radius",
-             "Plane": "normal (3), offset",
-             "Box": "centre (3), rotation (9, row by row), half sizes (3)"}
-    layout = "; ".join(f"{i}: {type(o).__name__.lower()} ({kinds[type(o).__name__]})"
+    layout = "; ".join(f"{i}: {type(o).__name__.lower()} ({o.layout})"
                        for i, o in enumerate(cm.obstacles)) or "none"
     return f"""
 ## Clear of collisions
