@@ -15,10 +15,12 @@ import numpy as np
 from optarm import codegen, ik, viz
 from optarm._validate import output_directory, output_file
 from optarm.benchmark import FUNCTIONS, machine, markdown_table, python_calls
+from optarm.collision import CollisionModel
 from optarm.compile import c_name, store
 from optarm.errors import InputError, MissingDependency, OptarmError, URDFWarning
 from optarm.experiments import load_problem, load_problems, plot_outcome, run_problem, scene_of
 from optarm.experiments.ik import collision_file, problem_of
+from optarm.experiments.scene import read_scene
 from optarm.experiments.servo import controller_of
 from optarm.robot import Robot, robot_from_spec, shared_robot
 from optarm.robot.registry import SHIPPED, robot_names
@@ -192,6 +194,10 @@ def _cmd_view(args: argparse.Namespace) -> int:
         scene = viz.Scene()
         scene.add_robot(robot, q)
         what = f"{robot.name} at q = {q.round(4).tolist()}"
+    if args.scene is not None:
+        obstacles = read_scene(args.scene)
+        scene.add_obstacles(obstacles)
+        what += f" in {Path(args.scene).name} ({len(obstacles)} obstacles)"
     if args.html is not None:
         path = scene.save_html(args.html)
         print(f"wrote {path} ({what}); open it in a browser, offline")
@@ -224,7 +230,11 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 def _cmd_codegen(args: argparse.Namespace) -> int:
     robot = robot_from_spec(args.robot)
     names = [n.strip() for n in args.functions.split(",") if n.strip()]
-    cm = None if args.collision is None else collision_file(args.collision, robot)
+    if args.collision is not None and args.scene is not None:
+        raise InputError("optarm codegen takes --collision or --scene, not both (a collision "
+                         "file names its scene with scene = \"FILE.toml\").")
+    cm = collision_file(args.collision, robot) if args.collision is not None else \
+        CollisionModel(robot, read_scene(args.scene)) if args.scene is not None else None
     prefix = args.prefix
     chosen = [flag for flag, value in (("--functions", args.functions != FUNCTIONS_DEFAULT),
                                        ("--problem", args.problem is not None),
@@ -311,6 +321,8 @@ def build_parser() -> argparse.ArgumentParser:
     view.add_argument("--q", nargs="+", type=float, default=None, help="joint positions")
     view.add_argument("--html", default=None, help="write a self-contained HTML page")
     view.add_argument("--port", type=int, default=None, help="port of the live server")
+    view.add_argument("--scene", default=None, metavar="FILE.toml",
+                      help="a scene file ([[obstacles]]): its obstacles drawn too")
     view.set_defaults(run=_cmd_view)
     gen = sub.add_parser("codegen", help="write C code of a robot's functions")
     gen.add_argument("robot", help="a robot name or a URDF path")
@@ -330,6 +342,9 @@ def build_parser() -> argparse.ArgumentParser:
     gen.add_argument("--collision", default=None, metavar="FILE.toml",
                      help="a [collision] table (problem-file format): the IK solvers also "
                           "solve clear of those obstacles (*_solve_clear, obstacles an input)")
+    gen.add_argument("--scene", default=None, metavar="FILE.toml",
+                     help="a scene file ([[obstacles]]): as --collision, with self pairs and "
+                          "the default capsules")
     gen.set_defaults(run=_cmd_codegen)
     cache = sub.add_parser("cache", help="the compile cache: what it holds, or clear it")
     cache.add_argument("action", choices=("info", "clear"))

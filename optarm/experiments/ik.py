@@ -8,6 +8,7 @@ import numpy as np
 
 from optarm import collision, ik, plots, viz
 from optarm.errors import InputError, ProblemError
+from optarm.experiments.scene import read_scene
 from optarm.experiments.schema import Kind, Outcome, Problem, Reader, read_toml
 from optarm.experiments.tasks import TASK_KEYS, problem_tasks
 from optarm.robot import Robot
@@ -20,9 +21,10 @@ EXPECT_KEYS = ("converged", "status", "max_iterations", "min_iterations", "max_e
                "min_error", "max_abs_q", "min_abs_q", "max_limit_violation",
                "min_limit_violation", "max_gradient", "min_restarts", "max_restarts",
                "lower", "upper", "min_clearance", "max_clearance", "max_violation")
-COLLISION_KEYS = ("spheres", "capsules", "planes", "boxes", "self_collision", "min_distance",
-                  "fit")
-"""The [collision] table: obstacles as rows [x, y, z, r], [ax, ay, az, bx, by, bz, r],
+COLLISION_KEYS = ("scene", "spheres", "capsules", "planes", "boxes", "self_collision",
+                  "min_distance", "fit")
+"""The [collision] table: a scene file's obstacles (`optarm.experiments.scene`, its path
+relative to the file), then obstacles as rows [x, y, z, r], [ax, ay, az, bx, by, bz, r],
 [nx, ny, nz, offset], [x, y, z, roll, pitch, yaw, sx, sy, sz] (a box: its centre, orientation
 and full sizes; world frame, m, rad), whether self pairs count, the clearance, and the most
 capsules fitted to a link (`fit`, 1 to 64; default 1)."""
@@ -54,7 +56,8 @@ def collision_file(path: str | Path, robot: Robot) -> collision.CollisionModel:
 
 
 def _collision_model(table: Reader, robot: Robot) -> collision.CollisionModel:
-    obstacles = []
+    obstacles = read_scene(Path(table.path).parent / table.string("scene")) \
+        if table.has("scene") else []
     for key, columns, make in (
             ("spheres", 4, lambda r: collision.Sphere(r[:3], r[3])),
             ("capsules", 7, lambda r: collision.Capsule(r[:3], r[3:6], r[6])),

@@ -2,7 +2,9 @@
 
 ``kind = "trajopt"``: [trajopt] q_start, and goal (a configuration) or a [task] table (an IK
 goal); duration (absent: free), cost ("time", "effort", "acceleration", "jerk"), knots,
-velocity/acceleration/jerk/effort limits, solver. ``kind = "retime"``: [retime] waypoints (a
+velocity/acceleration/jerk/effort limits, solver; an optional [collision] table as in ik
+problems (a scene file, obstacles, the clearance kept at and between the knots).
+``kind = "retime"``: [retime] waypoints (a
 list of configurations) or the joint path of a Cartesian line (line_q_init, line_end_point,
 line_waypoints: `track_line` from the ee position at line_q_init, sampled at that many
 waypoints), velocity/acceleration/effort limits, grid. A limit is a number or a
@@ -17,14 +19,14 @@ import numpy as np
 
 from optarm import plots, trajectory, viz
 from optarm.errors import ProblemError
+from optarm.experiments.ik import COLLISION_KEYS, collision_options, make_task
 from optarm.experiments.ik import KIND as IK
-from optarm.experiments.ik import make_task
 from optarm.experiments.schema import Kind, Outcome, Problem, Reader
 from optarm.trajectory.layout import COSTS
 from optarm.trajectory.optimize import SOLVERS
 
 EXPECT_KEYS = ("status", "converged", "max_duration", "min_duration", "max_torque_ratio",
-               "max_solve_time", "max_goal_error", "max_line_deviation")
+               "max_solve_time", "max_goal_error", "max_line_deviation", "min_clearance")
 TRAJOPT_KEYS = ("q_start", "goal", "duration", "cost", "knots", "velocity_limit",
                 "acceleration_limit", "jerk_limit", "effort_limit", "solver")
 RETIME_KEYS = ("waypoints", "line_q_init", "line_end_point", "line_waypoints",
@@ -62,6 +64,7 @@ def run_trajopt(problem: Problem):
         raise ProblemError(f"{problem.path}: give either [trajopt] goal or a [task] table.")
     task = make_task(problem, robot) if "task" in problem.tables else None
     goal = task if task is not None else table.vector("goal", nq)
+    clear = collision_options(problem, robot)
     result = trajectory.optimize(
         robot, table.vector("q_start", nq), goal,
         duration=table.number("duration") if table.has("duration") else None,
@@ -71,10 +74,14 @@ def run_trajopt(problem: Problem):
         acceleration_limit=_limit(table, "acceleration_limit", nq, None),
         jerk_limit=_limit(table, "jerk_limit", nq, None),
         effort_limit=_limit(table, "effort_limit", nq, robot.effort_limit),
-        solver=table.string("solver", "auto", choices=SOLVERS))
+        solver=table.string("solver", "auto", choices=SOLVERS), **clear)
     summary = _summary(result)
     summary.update(method=f"trajopt/{result.solver}", iterations=result.iterations,
                    q=result.q[-1].tolist())
+    if clear and result.converged:   # the least distance over a dense resampling [m]
+        q = result.sample(np.linspace(0.0, result.duration, 20 * len(result.t)))[0]
+        summary["clearance"] = float(min(clear["collision"].distances(x).min(initial=np.inf)
+                                         for x in q))
     if task is not None:
         target = task.target[:3, 3] if task.target.ndim == 2 else task.target[:3]
         summary["goal_error"] = float(np.linalg.norm(robot.fk(result.q[-1])[:3, 3] - target))
@@ -134,10 +141,14 @@ def scene(outcome: Outcome) -> viz.Scene:
     s = viz.Scene()
     s.add_path(robot.batch("fk", q)[:, :3, 3], name="end_effector")
     s.animate(s.add_robot(robot, q[0]), t, q)
+    cm = collision_options(outcome.problem, robot).get("collision")   # (none in retime)
+    if cm is not None:
+        s.add_obstacles(cm.obstacles)
     return s
 
 
 TRAJOPT = Kind(tables={"trajopt": TRAJOPT_KEYS, "task": IK.tables["task"],
-                       "expect": EXPECT_KEYS}, run=run_trajopt, plot=plot, scene=scene)
+                       "collision": COLLISION_KEYS, "expect": EXPECT_KEYS}, run=run_trajopt,
+               plot=plot, scene=scene)
 RETIME = Kind(tables={"retime": RETIME_KEYS, "expect": EXPECT_KEYS}, run=run_retime, plot=plot,
               scene=scene)
