@@ -424,3 +424,34 @@ def test_eaik_is_a_peer_with_the_closed_form_and_each_success_names_the_branch_i
     assert "| ur5 | eaik | 30 | 0 | 100.0 % |" in summary
     with pytest.raises(optarm.PeerError, match="4 joints move"):
         peers.make_peer("eaik", cached_robot("ur4"), 1e-5, 0.005)
+
+
+def test_a_study_with_a_scene_judges_every_method_by_its_clearance(tmp_path):
+    """Targets clear of the shelf; "qp" and "nlp" solve clear of it; a solution closer than
+    the clearance fails as "collision", whatever the method (Gauss-Newton knows no obstacles).
+    """
+    from pathlib import Path
+
+    from optarm.study.runner import collision_model
+
+    shelf = Path(__file__).parents[1] / "problems" / "scenes" / "shelf.toml"
+    text = STUDY.format(regime="random", task="pose").replace(
+        'robots = ["ur4", "ur5"]', f'robots = ["ur5"]\nscene = "{shelf}"\nmin_distance = 0.01')
+    study = _study(tmp_path, text=text)
+    assert study.scene == str(shelf) and study.min_distance == 0.01
+    rows = run_study(study, tmp_path / "out", progress=False)
+    robot = cached_robot("ur5")
+    cm = collision_model(study, robot)
+    assert len(cm.obstacles) == 3
+    from optarm.study.runner import _task_and_target
+
+    for index in range(study.samples):   # every target's configuration was clear
+        T = _task_and_target(study, robot, index)[1]
+        assert np.isfinite(T).all()
+    solved = {m: [r for r in rows if r["method"] == m and r["success"]]
+              for m in ("gauss-newton", "qp", "nlp")}
+    assert len(solved["qp"]) >= 10 and len(solved["nlp"]) >= 10
+    collided = [r for r in rows if r["failure"] == "collision"]
+    assert all(r["method"] == "gauss-newton" for r in collided)
+    md = (tmp_path / "out" / "summary.md").read_text()
+    assert "| tolerance | limits | budget | error | collision |" in md

@@ -19,7 +19,8 @@ METHODS = (*OPTARM_METHODS, *PEERS)
 """Method names a study may list."""
 
 STUDY_KEYS = ("name", "seed", "samples", "regime", "tolerance", "time_budget", "robots",
-              "methods", "task", "restarts", "targets", "description", "task_tolerance")
+              "methods", "task", "restarts", "targets", "description", "task_tolerance",
+              "scene", "min_distance")
 MAX_STUDY_SAMPLES = 10_000_000
 """The most samples per robot a study may ask for (the result rows stay in memory)."""
 MAX_STUDY_RESTARTS = 10_000
@@ -52,6 +53,13 @@ class Study:
     tasks: list[dict[str, Any]] = field(default_factory=list)
     """``[[tasks]]`` tables: tasks every optarm method solves with each sample's (a posture, a
     centring), in the problem files' format; peers solve the sample task alone."""
+    scene: str | None = None
+    """A scene file (`optarm.experiments.scene`, its path relative to the study's): random
+    targets come from configurations clear of it (and of self-collision) by `min_distance`,
+    optarm's "qp" and "nlp" solve clear of it, and every method's solution closer than
+    `min_distance` to a collision fails ("collision"): one test for every solver."""
+    min_distance: float = 0.01
+    """The clearance [m] of a study with a scene."""
 
 
 def load_study(path: str | Path) -> Study:
@@ -62,7 +70,8 @@ def load_study(path: str | Path) -> Study:
 
     Returns:
         The `Study`, with its defaults filled in (seed 0, 100 samples, regime "tracik",
-        task "pose", tolerance 1e-5, time budget 0.005 s, 20 restarts).
+        task "pose", tolerance 1e-5, time budget 0.005 s, 20 restarts, no scene, a 1 cm
+        clearance with one).
 
     Raises:
         ProblemError: an unreadable file, unknown tables or keys, or invalid values.
@@ -126,4 +135,6 @@ def load_study(path: str | Path) -> Study:
         time_budget=s.number("time_budget", 0.005, positive=True),
         robots=robots, methods=methods, task=task,
         restarts=s.integer("restarts", 20, 0, MAX_STUDY_RESTARTS),
-        targets=targets, options=options, task_tolerance=tolerance, tasks=extra)
+        targets=targets, options=options, task_tolerance=tolerance, tasks=extra,
+        scene=str(path.parent / s.string("scene")) if s.has("scene") else None,
+        min_distance=s.number("min_distance", 0.01, positive=True))

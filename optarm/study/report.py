@@ -21,20 +21,21 @@ COLUMNS = ("robot", "method", "sample", "success", "failure", "time_s", "charged
            "claimed", "branch", "message")
 """Columns of results.csv. success: within the tolerance and the limits (deterministic for
 optarm's methods); failure: empty on success, else why (`FAILURES`: tolerance, limits, budget,
-error); within_budget: time_s <= time_budget (timing-dependent); charged_time_s: time_s for a
-success, at least the budget for a failure; branch: for a solved plain pose study, "nearest"
-when the solution is the closed-form branch nearest the seed, "other" when another ("" not
-judged: the chain does not decompose); position_error, orientation_error: for pose tasks
-the largest component of the error twist in the target's frame (`runner.pose_errors`, TRAC-IK's
-own test), else the largest world-axis position error and the roll error (position_roll) or 0;
-claimed: the solver's own verdict of success (optarm: status converged; TRAC-IK: a solution
-returned; rtb: solution.success; the loops: their stopping test); message: what a solver
-raised, if it did."""
+error, collision); within_budget: time_s <= time_budget (timing-dependent); charged_time_s:
+time_s for a success, at least the budget for a failure; branch: for a solved plain pose
+study, "nearest" when the solution is the closed-form branch nearest the seed, "other" when
+another ("" not judged: the chain does not decompose); position_error, orientation_error: for
+pose tasks the largest component of the error twist in the target's frame (`runner.pose_errors`,
+TRAC-IK's own test), else the largest world-axis position error and the roll error
+(position_roll) or 0; claimed: the solver's own verdict of success (optarm: status converged;
+TRAC-IK: a solution returned; rtb: solution.success; the loops: their stopping test); message:
+what a solver raised, if it did."""
 
-FAILURES = ("tolerance", "limits", "budget", "error")
+FAILURES = ("tolerance", "limits", "budget", "error", "collision")
 """Why a sample failed, in this order of precedence: the solver raised ("error"); its q misses
 the target by the tolerance, after at least the time budget ("budget") or sooner
-("tolerance"); it reaches the target outside the joint limits ("limits")."""
+("tolerance"); it reaches the target outside the joint limits ("limits"); in a study with a
+scene, it reaches it closer than the clearance to a collision ("collision")."""
 
 
 def _percentile(values: Iterable[float], q: float) -> float:
@@ -143,7 +144,9 @@ def summary_markdown(study: Study, summary: list[dict],
             f"{s['p98_position_error_mm']:.2e} | {s['p98_orientation_error_rad']:.2e} |")
     lines += ["", "Failures by reason (tolerance: missed the target before the budget; budget: "
               "missed it after at least the budget; limits: reached it outside the joint "
-              "limits; error: the solver raised), and where this study's test and the solver's "
+              "limits; error: the solver raised; collision: reached it closer than the clearance "
+              "to a collision, in a study with a scene), and where this study's test and the "
+              "solver's "
               "own verdict differ:", "",
               "| robot | method | " + " | ".join(FAILURES)
               + " | claimed, not solved | solved, not claimed |",

@@ -21,6 +21,7 @@ import numpy as np
 
 from optarm import ik
 from optarm._validate import as_int, output_directory
+from optarm.collision import CollisionModel
 from optarm.errors import (
     InputError,
     MissingDependency,
@@ -30,6 +31,7 @@ from optarm.errors import (
     SolveWarning,
 )
 from optarm.experiments import Reader
+from optarm.experiments.scene import read_scene
 from optarm.experiments.tasks import TASK_KEYS, task_from
 from optarm.peers import make_peer, package_version
 from optarm.robot import Robot, random_configuration, shared_robot
@@ -38,13 +40,36 @@ from optarm.study.config import MAX_STUDY_RESTARTS, OPTARM_METHODS, Study
 from optarm.study.judge import branch_reached, failure, pose_errors, within_limits
 from optarm.study.report import write_results
 
-__all__ = ["run_study", "run_chunk", "pose_errors", "within_limits", "failure", "extra_tasks"]
+__all__ = ["run_study", "run_chunk", "pose_errors", "within_limits", "failure", "extra_tasks",
+           "collision_model"]
 
 _SOLVERS: dict[tuple, Any] = {}
 
 
+def collision_model(study: Study, robot: Robot) -> CollisionModel | None:
+    """The collision model of a study's scene for a robot (self pairs too), built once."""
+    if study.scene is None:
+        return None
+    key = (study.scene, robot.name)
+    if key not in _MODELS:
+        _MODELS[key] = CollisionModel(robot, read_scene(study.scene))
+    return _MODELS[key]
+
+
+_MODELS: dict[tuple[str, str], CollisionModel] = {}
+CLEAR_DRAWS = 1000
+"""The most configurations drawn for one clear target of a study with a scene."""
+
+
 def _task_and_target(study: Study, robot: Robot, index: int) -> tuple[ik.Task, np.ndarray]:
-    """The sample's task object and its target pose (4, 4), reproducible from the seed."""
+    """The sample's task object and its target pose (4, 4), reproducible from the seed.
+
+    With a scene, a random target is the pose of the first configuration drawn that is clear
+    of it by the study's clearance.
+
+    Raises:
+        ProblemError: no clear configuration in `CLEAR_DRAWS` draws.
+    """
     if study.targets is not None:
         value = np.array(study.targets[index])
         T = np.eye(4)
@@ -53,7 +78,16 @@ def _task_and_target(study: Study, robot: Robot, index: int) -> tuple[ik.Task, n
             T[:3, :3] = matrix_from_rpy(value[3:6])
     else:
         rng = np.random.default_rng([study.seed, index])
-        T = robot.fk(random_configuration(rng, robot.lower, robot.upper))
+        cm = collision_model(study, robot)
+        for _ in range(CLEAR_DRAWS):
+            q = random_configuration(rng, robot.lower, robot.upper)
+            if cm is None or cm.is_clear(q, study.min_distance):
+                break
+        else:
+            raise ProblemError(f"{study.path}: no configuration of {robot.name} clear of the "
+                               f"scene {study.scene} by {study.min_distance} m in "
+                               f"{CLEAR_DRAWS} draws.")
+        T = robot.fk(q)
         value = None
     tolerance = 0.0 if study.task_tolerance is None else study.task_tolerance
     if study.task == "pose":
@@ -110,12 +144,15 @@ def _solver(study: Study, robot_name: str, method: str):
     options = dict(study.options.get(method, {}))
     # everything that changes the solver: another study in this process gets its own
     key = (study.path, robot_name, method, repr(sorted(options.items())), study.restarts,
-           study.task, study.tolerance, study.time_budget)
+           study.task, study.tolerance, study.time_budget, study.scene, study.min_distance)
     if key in _SOLVERS:
         return _SOLVERS[key]
     robot = shared_robot(robot_name)
     if method in OPTARM_METHODS:
         _study_defaults(study, method, options)
+        cm = collision_model(study, robot)
+        if cm is not None and method != "gauss-newton":   # (Gauss-Newton knows no obstacles)
+            options.update(collision=cm, min_distance=study.min_distance)
 
         extra = extra_tasks(study, robot)
 
@@ -191,6 +228,7 @@ def run_chunk(study: Study, robot_name: str, method: str, indices: list[int]) ->
     samples = [(index, *_task_and_target(study, robot, index), _guess(study, robot, index))
                for index in indices]
     branches = study.task == "pose" and study.task_tolerance is None and not study.tasks
+    cm = collision_model(study, robot)
     rows = []
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -200,6 +238,8 @@ def run_chunk(study: Study, robot_name: str, method: str, indices: list[int]) ->
             position, orientation = _errors(study, robot, q, task, T)
             inside = within_limits(robot, q)
             reason = failure(position, orientation, inside, elapsed, study, message)
+            if not reason and cm is not None and not cm.is_clear(q, study.min_distance):
+                reason = "collision"
             branch = branch_reached(robot, q, seed, T) if branches and not reason else ""
             rows.append({
                 "robot": robot_name, "method": method, "sample": index,
