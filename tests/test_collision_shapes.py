@@ -116,9 +116,11 @@ def test_the_capsules_hold_every_triangle_of_the_mesh(which):
 
 
 def test_the_margin_is_small_for_a_compact_mesh_and_large_for_a_hollow_one():
-    """(As measured: capsules suit solid shapes; a bin's walls are better five Boxes.)"""
-    assert fixture_mesh().margin < 0.03, fixture_mesh().margin
-    assert BIN.margin > 0.1, BIN.margin
+    """Relative to the mesh's largest extent (as measured: 10 % for the fixture, 35 % for the
+    bin; capsules suit solid shapes, a bin's walls are better five Boxes)."""
+    for mesh, low, high in ((fixture_mesh(), 0.0, 0.12), (BIN, 0.25, 0.5)):
+        extent = float(np.ptp(mesh.triangles.reshape(-1, 3), axis=0).max())
+        assert low * extent < mesh.margin < high * extent, (mesh.name, mesh.margin, extent)
 
 
 @pytest.mark.parametrize("which", ["bin", "fixture"])

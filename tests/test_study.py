@@ -188,9 +188,9 @@ def test_every_failure_has_its_reason(tmp_path, monkeypatch):
     results = _read(tmp_path / "out" / "results.csv")
     assert [r["failure"] for r in results] == [r["failure"] for r in rows]
     md = (tmp_path / "out" / "summary.md").read_text()
-    assert "| panda | tracik | 0 | 0 | 0 | 4 | 0 | 0 |" in md
-    assert "| panda | pink | 0 | 0 | 4 | 0 | 0 | 0 |" in md
-    assert "| panda | rtb-lm | 0 | 4 | 0 | 0 | 4 | 0 |" in md
+    assert "| panda | tracik | 0 | 0 | 0 | 4 | 0 | 0 | 0 |" in md   # (no scene: no collision)
+    assert "| panda | pink | 0 | 0 | 4 | 0 | 0 | 0 | 0 |" in md
+    assert "| panda | rtb-lm | 0 | 4 | 0 | 0 | 0 | 4 | 0 |" in md
 
 
 def test_cli_compare(tmp_path):
@@ -432,7 +432,7 @@ def test_a_study_with_a_scene_judges_every_method_by_its_clearance(tmp_path):
     """
     from pathlib import Path
 
-    from optarm.study.runner import collision_model
+    from optarm.study.clearance import collision_model
 
     shelf = Path(__file__).parents[1] / "problems" / "scenes" / "shelf.toml"
     text = STUDY.format(regime="random", task="pose").replace(

@@ -50,13 +50,18 @@ def pose_errors(T_reached: np.ndarray, T_target: np.ndarray,
 
 
 def failure(position: float, orientation: float, inside: bool, elapsed: float, study: Study,
-            message: str = "") -> str:
-    """The failure reason of one sample (one of `report.FAILURES`), or "" for a success."""
+            message: str = "", collided: bool = False) -> str:
+    """The failure reason of one sample (one of `report.FAILURES`), or "" for a success.
+
+    `collided`: the solution is closer than a study's clearance to a collision.
+    """
     if message:
         return "error"
     if not (position < study.tolerance and orientation < study.tolerance):
         return "budget" if elapsed >= study.time_budget else "tolerance"
-    return "" if inside else "limits"
+    if not inside:
+        return "limits"
+    return "collision" if collided else ""
 
 
 LIMIT_SLACK = 2.0**-23

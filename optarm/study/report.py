@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import csv
 import math
+import sys
+import time
 from collections.abc import Iterable
 from pathlib import Path
 
@@ -14,7 +16,7 @@ from optarm.benchmark import machine
 from optarm.errors import MissingDependency
 from optarm.study.config import Study
 
-__all__ = ["COLUMNS", "summarize", "write_results", "summary_markdown"]
+__all__ = ["COLUMNS", "summarize", "write_results", "summary_markdown", "progress_bar"]
 
 COLUMNS = ("robot", "method", "sample", "success", "failure", "time_s", "charged_time_s",
            "iterations", "position_error", "orientation_error", "within_limits", "within_budget",
@@ -170,3 +172,15 @@ def summary_markdown(study: Study, summary: list[dict],
         lines += ["", "Solvers (package version; settings):", ""]
         lines += [f"- {method}: {text}" for method, text in solvers.items()]
     return "\n".join(lines) + "\n"
+
+
+def progress_bar(done: int, total: int, start: float) -> None:
+    """A progress bar of `done` of `total` chunks with its ETA, on a terminal (stderr)."""
+    if sys.stderr.isatty():
+        rate = done / max(time.perf_counter() - start, 1e-9)
+        eta = (total - done) / rate if rate > 0 else float("inf")
+        bar = "#" * int(30 * done / total)
+        print(f"\r[{bar:<30}] {done}/{total} chunks, ETA {eta:5.0f} s", end="", file=sys.stderr,
+              flush=True)
+        if done == total:
+            print(file=sys.stderr)

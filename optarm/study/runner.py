@@ -11,7 +11,6 @@ from __future__ import annotations
 import dataclasses
 import multiprocessing
 import os
-import sys
 import time
 import warnings
 from pathlib import Path
@@ -21,7 +20,6 @@ import numpy as np
 
 from optarm import ik
 from optarm._validate import as_int, output_directory
-from optarm.collision import CollisionModel
 from optarm.errors import (
     InputError,
     MissingDependency,
@@ -31,45 +29,22 @@ from optarm.errors import (
     SolveWarning,
 )
 from optarm.experiments import Reader
-from optarm.experiments.scene import read_scene
 from optarm.experiments.tasks import TASK_KEYS, task_from
 from optarm.peers import make_peer, package_version
 from optarm.robot import Robot, random_configuration, shared_robot
 from optarm.rotations import matrix_from_rpy, rpy_from_matrix, wrap_angles
+from optarm.study.clearance import clear_configuration, in_collision, solver_options
 from optarm.study.config import MAX_STUDY_RESTARTS, OPTARM_METHODS, Study
 from optarm.study.judge import branch_reached, failure, pose_errors, within_limits
-from optarm.study.report import write_results
+from optarm.study.report import progress_bar, write_results
 
-__all__ = ["run_study", "run_chunk", "pose_errors", "within_limits", "failure", "extra_tasks",
-           "collision_model"]
+__all__ = ["run_study", "run_chunk", "pose_errors", "within_limits", "failure", "extra_tasks"]
 
 _SOLVERS: dict[tuple, Any] = {}
 
 
-def collision_model(study: Study, robot: Robot) -> CollisionModel | None:
-    """The collision model of a study's scene for a robot (self pairs too), built once."""
-    if study.scene is None:
-        return None
-    key = (study.scene, robot.name)
-    if key not in _MODELS:
-        _MODELS[key] = CollisionModel(robot, read_scene(study.scene))
-    return _MODELS[key]
-
-
-_MODELS: dict[tuple[str, str], CollisionModel] = {}
-CLEAR_DRAWS = 1000
-"""The most configurations drawn for one clear target of a study with a scene."""
-
-
 def _task_and_target(study: Study, robot: Robot, index: int) -> tuple[ik.Task, np.ndarray]:
-    """The sample's task object and its target pose (4, 4), reproducible from the seed.
-
-    With a scene, a random target is the pose of the first configuration drawn that is clear
-    of it by the study's clearance.
-
-    Raises:
-        ProblemError: no clear configuration in `CLEAR_DRAWS` draws.
-    """
+    """The sample's task object and target pose (4, 4), from the seed (clear of a scene)."""
     if study.targets is not None:
         value = np.array(study.targets[index])
         T = np.eye(4)
@@ -77,17 +52,7 @@ def _task_and_target(study: Study, robot: Robot, index: int) -> tuple[ik.Task, n
         if study.task == "pose":
             T[:3, :3] = matrix_from_rpy(value[3:6])
     else:
-        rng = np.random.default_rng([study.seed, index])
-        cm = collision_model(study, robot)
-        for _ in range(CLEAR_DRAWS):
-            q = random_configuration(rng, robot.lower, robot.upper)
-            if cm is None or cm.is_clear(q, study.min_distance):
-                break
-        else:
-            raise ProblemError(f"{study.path}: no configuration of {robot.name} clear of the "
-                               f"scene {study.scene} by {study.min_distance} m in "
-                               f"{CLEAR_DRAWS} draws.")
-        T = robot.fk(q)
+        T = robot.fk(clear_configuration(study, robot, np.random.default_rng([study.seed, index])))
         value = None
     tolerance = 0.0 if study.task_tolerance is None else study.task_tolerance
     if study.task == "pose":
@@ -150,9 +115,7 @@ def _solver(study: Study, robot_name: str, method: str):
     robot = shared_robot(robot_name)
     if method in OPTARM_METHODS:
         _study_defaults(study, method, options)
-        cm = collision_model(study, robot)
-        if cm is not None and method != "gauss-newton":   # (Gauss-Newton knows no obstacles)
-            options.update(collision=cm, min_distance=study.min_distance)
+        options.update(solver_options(study, robot, method))
 
         extra = extra_tasks(study, robot)
 
@@ -228,7 +191,6 @@ def run_chunk(study: Study, robot_name: str, method: str, indices: list[int]) ->
     samples = [(index, *_task_and_target(study, robot, index), _guess(study, robot, index))
                for index in indices]
     branches = study.task == "pose" and study.task_tolerance is None and not study.tasks
-    cm = collision_model(study, robot)
     rows = []
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -237,9 +199,8 @@ def run_chunk(study: Study, robot_name: str, method: str, indices: list[int]) ->
                 samples, solved, strict=True):
             position, orientation = _errors(study, robot, q, task, T)
             inside = within_limits(robot, q)
-            reason = failure(position, orientation, inside, elapsed, study, message)
-            if not reason and cm is not None and not cm.is_clear(q, study.min_distance):
-                reason = "collision"
+            reason = failure(position, orientation, inside, elapsed, study, message,
+                             in_collision(study, robot, q))
             branch = branch_reached(robot, q, seed, T) if branches and not reason else ""
             rows.append({
                 "robot": robot_name, "method": method, "sample": index,
@@ -337,17 +298,6 @@ def _settings_text(settings: dict[str, Any]) -> str:
     return ", ".join(f"{k} {text(v)}" for k, v in settings.items())
 
 
-def _progress(done: int, total: int, start: float) -> None:
-    if sys.stderr.isatty():
-        rate = done / max(time.perf_counter() - start, 1e-9)
-        eta = (total - done) / rate if rate > 0 else float("inf")
-        bar = "#" * int(30 * done / total)
-        print(f"\r[{bar:<30}] {done}/{total} chunks, ETA {eta:5.0f} s", end="", file=sys.stderr,
-              flush=True)
-        if done == total:
-            print(file=sys.stderr)
-
-
 def run_study(study: Study, out: str | Path, workers: int = 1, dask: str | None = None,
               chunk: int = 50, progress: bool = True) -> list[dict]:
     """Run every sample with every method and write the result files into `out`.
@@ -384,7 +334,7 @@ def run_study(study: Study, out: str | Path, workers: int = 1, dask: str | None 
             results.append(run_chunk(study, *job))
             done += 1
             if progress:
-                _progress(done, len(jobs), start)
+                progress_bar(done, len(jobs), start)
     for part in results:
         rows.extend(part)
     order = {(r, m): i for i, (r, m) in enumerate((r, m) for r in study.robots
