@@ -31,15 +31,18 @@ from optarm.symbolic.collision import (
     segment_segment,
 )
 
-__all__ = ["Sphere", "Capsule", "Plane", "Box", "Mesh", "Obstacle", "checked_obstacles",
-           "MESH_FIT"]
+__all__ = ["Sphere", "Capsule", "Plane", "Box", "Mesh", "Obstacle", "ObstacleKind",
+           "checked_obstacles", "rigid_transform", "MESH_FIT"]
 
 MESH_FIT = 16
 """The default number of capsules fitted to a mesh obstacle (`Mesh`)."""
 
 
-class _Kind:
-    """What every obstacle has: its parameters' size and layout, signature and distance."""
+class ObstacleKind:
+    """What every obstacle has: its parameters' size and layout, signature and distance.
+
+    A new kind of obstacle subclasses it (`optarm.collision.cloud.PointCloud` does).
+    """
 
     n_parameters: ClassVar[int]
     layout: ClassVar[str]
@@ -62,7 +65,7 @@ class _Kind:
 
 
 @dataclasses.dataclass(frozen=True)
-class Sphere(_Kind):
+class Sphere(ObstacleKind):
     """A ball: center (3,) [m], radius [m]."""
 
     center: np.ndarray
@@ -79,12 +82,12 @@ class Sphere(_Kind):
         return np.r_[self.center, self.radius]
 
     def distance(self, x, a, b, radius, length):
-        """The capsule's distance to the ball (see `_Kind.distance`)."""
+        """The capsule's distance to the ball (see `ObstacleKind.distance`)."""
         return segment_point(a, b, x[0:3]) - radius - x[3]
 
 
 @dataclasses.dataclass(frozen=True)
-class Capsule(_Kind):
+class Capsule(ObstacleKind):
     """A segment [a, b] (3,) [m] swept by a ball of `radius` [m]."""
 
     a: np.ndarray
@@ -104,12 +107,12 @@ class Capsule(_Kind):
         return np.r_[self.a, self.b, self.radius]
 
     def distance(self, x, a, b, radius, length):
-        """The capsule's distance to the capsule (`_Kind.distance`)."""
+        """The capsule's distance to the capsule (`ObstacleKind.distance`)."""
         return segment_segment(a, b, x[0:3], x[3:6]) - radius - x[6]
 
 
 @dataclasses.dataclass(frozen=True)
-class Plane(_Kind):
+class Plane(ObstacleKind):
     """The plane n·x = offset; the half-space n·x >= offset is free (n is normalised)."""
 
     normal: np.ndarray
@@ -135,7 +138,7 @@ class Plane(_Kind):
 
 
 @dataclasses.dataclass(frozen=True)
-class Box(_Kind):
+class Box(ObstacleKind):
     """A box: `size` (3,) its full extents [m] along its own axes, placed by `pose`.
 
     `pose` (4, 4): its centre and orientation in the world (default the identity). The
@@ -153,7 +156,7 @@ class Box(_Kind):
             raise InputError(f"The 'size' of collision.Box must be 3 positive lengths [m]. Got "
                              f"{size.tolist()}.")
         object.__setattr__(self, "size", size)
-        object.__setattr__(self, "pose", _rigid(self.pose, "collision.Box"))
+        object.__setattr__(self, "pose", rigid_transform(self.pose, "collision.Box"))
 
     def parameters(self) -> np.ndarray:
         """(15,) centre (3), rotation (9, row by row), half sizes (3)."""
@@ -165,7 +168,7 @@ class Box(_Kind):
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
-class Mesh(_Kind):
+class Mesh(ObstacleKind):
     """A rigid mesh (convex or not: a fixture, a bin), as capsules whose union holds it.
 
     The capsules are fitted to its triangles once (`optarm.collision.fit.fit_capsules`, kept in
@@ -206,7 +209,7 @@ class Mesh(_Kind):
                              f"array of corners [m]. Got {got}.")
         triangles.setflags(write=False)
         object.__setattr__(self, "triangles", triangles)
-        object.__setattr__(self, "pose", _rigid(self.pose, where))
+        object.__setattr__(self, "pose", rigid_transform(self.pose, where))
         object.__setattr__(self, "count", as_int("count", self.count, where, 1, 64))
         fitted = stored_fit({"mesh": triangles}, self.count, f"the capsules of {self.name}",
                             thin=True)
@@ -227,7 +230,7 @@ class Mesh(_Kind):
     def moved(self, pose) -> Mesh:
         """The same mesh (and capsules: no refit, no rebuild) at another (4, 4) pose."""
         out = copy.copy(self)
-        object.__setattr__(out, "pose", _rigid(pose, "collision.Mesh.moved"))
+        object.__setattr__(out, "pose", rigid_transform(pose, "collision.Mesh.moved"))
         return out
 
     def parameters(self) -> np.ndarray:
@@ -271,7 +274,12 @@ class Mesh(_Kind):
         return float(worst)
 
 
-def _rigid(pose, where: str) -> np.ndarray:
+def rigid_transform(pose, where: str) -> np.ndarray:
+    """`pose` as a (4, 4) rigid transform (an obstacle's placement), checked.
+
+    Raises:
+        InputError: not a finite (4, 4) array, or not a rotation and [0, 0, 0, 1].
+    """
     try:
         T = np.array(pose, dtype=float)
     except (TypeError, ValueError):
@@ -322,20 +330,21 @@ def _union_surface(capsules) -> np.ndarray:
     return points[~inside]
 
 
-Obstacle = Sphere | Capsule | Plane | Box | Mesh
-KINDS = (Sphere, Capsule, Plane, Box, Mesh)
+Obstacle = ObstacleKind
+"""Any obstacle: a Sphere, Capsule, Plane, Box, Mesh or PointCloud (`ObstacleKind`'s)."""
 
 
 def checked_obstacles(obstacles) -> tuple[Obstacle, ...]:
-    """`obstacles` as a tuple, each checked to be a Sphere, Capsule, Plane, Box or Mesh."""
-    names = ", ".join(k.__name__ for k in KINDS[:-1]) + f" or {KINDS[-1].__name__}"
+    """`obstacles` as a tuple, each checked to be an obstacle (an `ObstacleKind`)."""
+    kinds = [k.__name__ for k in ObstacleKind.__subclasses__()]
+    names = ", ".join(kinds[:-1]) + f" or {kinds[-1]}"
     try:
         out = tuple(obstacles)
     except TypeError:
         raise InputError("The 'obstacles' of collision.CollisionModel must be a list of "
                          f"collision.{names}. Got {obstacles!r}.") from None
     for i, o in enumerate(out):
-        if not isinstance(o, KINDS):
+        if not isinstance(o, ObstacleKind):
             raise InputError(f"Obstacle {i} of collision.CollisionModel must be a "
                              f"collision.{names}. Got {type(o).__name__}.")
     return out

@@ -7,7 +7,7 @@
     description = "a shelf of three boards in front of the robot"   # optional
 
     [[obstacles]]
-    kind = "box"               # box | sphere | capsule | plane | mesh
+    kind = "box"               # box | sphere | capsule | plane | mesh | points
     size = [0.8, 0.3, 0.02]    # full extents [m] along its own axes
     xyz = [0.5, 0.0, 0.4]      # its centre in the world [m]
     rpy = [0.0, 0.0, 0.0]      # roll, pitch, yaw [rad] (optional)
@@ -26,7 +26,10 @@ The keys of each kind (numbers may be expressions of pi, as in problem files):
 - ``plane``: ``normal`` (3), ``offset`` (the half-space normal·x >= offset is free);
 - ``box``: ``size`` (3), ``xyz`` (3), ``rpy`` (3, optional);
 - ``mesh``: ``path``, ``scale`` (optional, 1), ``xyz``, ``rpy`` (optional), ``capsules``
-  (optional, `optarm.collision.MESH_FIT`).
+  (optional, `optarm.collision.MESH_FIT`);
+- ``points``: ``path`` (a ``.npy`` file of an (N, 3) array [m]), ``radius`` (optional, 0),
+  ``spheres`` (optional, `optarm.collision.CLOUD_SPHERES`), ``xyz``, ``rpy`` (optional: where
+  the points' frame is; the identity without).
 
 A problem names its scene in its ``[collision]`` table (``scene = "scenes/shelf.toml"``,
 relative to the problem file), a study in its ``[study]`` table, and ``optarm view`` and
@@ -52,6 +55,7 @@ OBSTACLE_KEYS = {
     "plane": ("normal", "offset"),
     "box": ("size", "xyz", "rpy"),
     "mesh": ("path", "scale", "xyz", "rpy", "capsules"),
+    "points": ("path", "radius", "spheres", "xyz", "rpy"),
 }
 """The keys of each kind of obstacle (besides ``kind``)."""
 
@@ -92,8 +96,13 @@ def _obstacle(path: Path, k: int, entry: dict) -> collision.Obstacle:
         if kind == "plane":
             return collision.Plane(table.vector("normal", 3), table.number("offset", 0.0))
         pose = np.eye(4)
-        pose[:3, 3] = table.vector("xyz", 3)
+        pose[:3, 3] = table.vector("xyz", 3, default=np.zeros(3) if kind == "points" else None)
         pose[:3, :3] = matrix_from_rpy(table.vector("rpy", 3, default=np.zeros(3)))
+        if kind == "points":
+            return collision.PointCloud(_points(path.parent / table.string("path"), table),
+                                        table.number("radius", 0.0),
+                                        table.integer("spheres", collision.CLOUD_SPHERES, 1,
+                                                      256)).moved(pose)
         if kind == "box":
             return collision.Box(table.vector("size", 3), pose)
         mesh = path.parent / table.string("path")
@@ -101,3 +110,17 @@ def _obstacle(path: Path, k: int, entry: dict) -> collision.Obstacle:
                                         table.integer("capsules", collision.MESH_FIT, 1, 64))
     except InputError as error:
         raise ProblemError(f"{path}: [[obstacles]] {k} ({kind}): {error}") from None
+
+
+def _points(path: Path, table: Reader) -> np.ndarray:
+    """The (N, 3) array of a ``.npy`` file."""
+    try:
+        points = np.load(path, allow_pickle=False)
+    except (OSError, ValueError) as error:
+        raise ProblemError(f"{table.path}: [{table.table}] path: cannot read the point cloud "
+                           f"'{path}' (a .npy file of an (N, 3) array): {error}") from None
+    if points.ndim != 2 or points.shape[1] != 3 or not np.issubdtype(points.dtype, np.number):
+        raise ProblemError(f"{table.path}: [{table.table}] path: '{path}' holds a "
+                           f"{points.dtype} array of shape {points.shape}; a point cloud is "
+                           "(N, 3) numbers [m].")
+    return points.astype(float)

@@ -86,7 +86,9 @@ class Scene:
                           f"{name}/{axis}", color, width=3.0)
 
     def add_obstacles(self, obstacles, color: int = 0xE08020, opacity: float = 0.6) -> None:
-        """Collision obstacles (`optarm.collision` spheres, capsules, planes, boxes, meshes).
+        """Collision obstacles (`optarm.collision` spheres, capsules, planes, boxes, ...).
+
+        Meshes are drawn with their capsules, point clouds with their balls.
 
         A plane is drawn as a 2 m square, 1 mm thick, on its free side's boundary.
         """
@@ -122,9 +124,17 @@ class Scene:
                     self._capsule(mc, f"{path}/capsules/{k}", R @ a + p, R @ b + p, r,
                                   mc.geometry.MeshLambertMaterial(color=color, opacity=0.2,
                                                                   transparent=True))
+            elif kind == "PointCloud":   # its points, and the balls that stand for them
+                if len(o.points):
+                    self.vis[f"{path}/points"].set_object(mc.geometry.PointCloud(
+                        o.points.T, np.tile([[0.9], [0.5], [0.1]], len(o.points)), size=0.005))
+                for k, (c, r) in enumerate(zip(o.centres, o.radii, strict=True)):
+                    self._ball(mc, f"{path}/balls/{k}", c, r,
+                               mc.geometry.MeshLambertMaterial(color=color, opacity=0.15,
+                                                               transparent=True))
             else:
                 raise InputError(f"Scene.add_obstacles draws collision.Sphere, Capsule, Plane, "
-                                 f"Box and Mesh obstacles. Got {kind}.")
+                                 f"Box, Mesh and PointCloud obstacles. Got {kind}.")
 
     def add_capsules(self, model, q: ArrayLike, color: int = 0x30A0E0,
                      opacity: float = 0.35) -> None:
