@@ -239,7 +239,8 @@ def test_the_collision_matrix_leaves_out_what_sampling_finds_and_says_why(name):
 
 
 @pytest.mark.parametrize("bad, message", [
-    ({"obstacles": ["sphere"]}, "must be a collision.Sphere, Capsule, Plane, Box or Mesh"),
+    ({"obstacles": ["sphere"]},
+     "must be a collision.Sphere, Capsule, Plane, Box, Mesh or PointCloud"),
     ({"obstacles": 5}, "'obstacles' of collision.CollisionModel must be a list"),
     ({"samples": -1}, "'samples' option of collision.CollisionModel must be an integer"),
     ({"near": "far"}, "'near' option of collision.CollisionModel must be a float"),

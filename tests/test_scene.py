@@ -71,7 +71,7 @@ def test_a_scene_gives_every_kind_of_obstacle(scene_file):
     assert np.allclose(box.size, [0.3, 0.6, 0.05])
     assert np.allclose(mesh.pose[:3, 3], [-0.4, 0.3, 0]) and len(mesh.capsules) == 4
     assert np.allclose(np.ptp(mesh.triangles.reshape(-1, 3), axis=0), [0.2, 0.15, 0.1])
-    assert set(OBSTACLE_KEYS) == {"sphere", "capsule", "plane", "box", "mesh"}
+    assert set(OBSTACLE_KEYS) == {"sphere", "capsule", "plane", "box", "mesh", "points"}
 
 
 @pytest.mark.parametrize("text, message", [

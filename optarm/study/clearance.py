@@ -14,7 +14,7 @@ from optarm.robot import Robot, random_configuration
 if TYPE_CHECKING:
     from optarm.study.config import Study
 
-__all__ = ["collision_model", "clear_configuration", "in_collision", "solver_options",
+__all__ = ["collision_model", "clear_configuration", "collides", "solver_options",
            "CLEAR_DRAWS"]
 
 CLEAR_DRAWS = 1000
@@ -48,7 +48,7 @@ def clear_configuration(study: Study, robot: Robot, rng: np.random.Generator) ->
                        f"{study.scene} by {study.min_distance} m in {CLEAR_DRAWS} draws.")
 
 
-def in_collision(study: Study, robot: Robot, q: np.ndarray) -> bool:
+def collides(study: Study, robot: Robot, q: np.ndarray) -> bool:
     """Whether a solution is closer than the study's clearance to a collision (no scene: no)."""
     cm = collision_model(study, robot)
     return cm is not None and not cm.is_clear(q, study.min_distance)

@@ -33,7 +33,7 @@ from optarm.experiments.tasks import TASK_KEYS, task_from
 from optarm.peers import make_peer, package_version
 from optarm.robot import Robot, random_configuration, shared_robot
 from optarm.rotations import matrix_from_rpy, rpy_from_matrix, wrap_angles
-from optarm.study.clearance import clear_configuration, in_collision, solver_options
+from optarm.study.clearance import clear_configuration, collides, solver_options
 from optarm.study.config import MAX_STUDY_RESTARTS, OPTARM_METHODS, Study
 from optarm.study.judge import branch_reached, failure, pose_errors, within_limits
 from optarm.study.report import progress_bar, write_results
@@ -200,7 +200,7 @@ def run_chunk(study: Study, robot_name: str, method: str, indices: list[int]) ->
             position, orientation = _errors(study, robot, q, task, T)
             inside = within_limits(robot, q)
             reason = failure(position, orientation, inside, elapsed, study, message,
-                             in_collision(study, robot, q))
+                             collides(study, robot, q))
             branch = branch_reached(robot, q, seed, T) if branches and not reason else ""
             rows.append({
                 "robot": robot_name, "method": method, "sample": index,
