@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import numpy as np
@@ -10,6 +11,11 @@ import pytest
 
 import optarm
 from optarm.robot import random_configuration
+
+# The suite compiles at -O0 (`optarm.compile.background.level_override`): from a cold cache
+# compiling is most of its time, and it checks numbers, not speed. OPTARM_OPT=-O3 tests the
+# default level; builds at each level are kept apart.
+os.environ.setdefault("OPTARM_OPT", "-O0")
 
 DATA = Path(__file__).parent / "data"
 ODD_URDF = DATA / "odd.urdf"

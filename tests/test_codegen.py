@@ -178,11 +178,22 @@ def test_cli_codegen(tmp_path, capsys):
     assert not (tmp_path / "no").exists()
 
 
-def test_huge_generated_units_compile_unoptimized_others_as_asked():
-    """(Issue 32, item 8: a 300-constraint problem's C took 14 GB in the compiler at -O3.)"""
+def test_huge_generated_units_compile_unoptimized_others_as_asked(monkeypatch):
+    """(Issue 32, item 8: a 300-constraint problem's C took 14 GB in the compiler at -O3.)
+    OPTARM_OPT lowers every build's level (the suite's -O0) and keys the builds apart."""
     from optarm.compile.background import HUGE_SOURCE, sized_flags
-    from optarm.compile.cache import FLAGS
+    from optarm.compile.cache import FLAGS, cache_key
 
+    monkeypatch.delenv("OPTARM_OPT", raising=False)
     assert sized_flags(FLAGS, HUGE_SOURCE) == FLAGS
     assert sized_flags(FLAGS, HUGE_SOURCE + 1) == ("-O0", "-fPIC", "-shared")
     assert sized_flags(("-O1", "-fPIC"), 10 * HUGE_SOURCE) == ("-O0", "-fPIC")
+    plain = cache_key("a function")
+    monkeypatch.setenv("OPTARM_OPT", "-O1")
+    assert sized_flags(FLAGS, 10) == ("-O1", "-fPIC", "-shared")
+    assert sized_flags(FLAGS, HUGE_SOURCE + 1) == ("-O0", "-fPIC", "-shared")   # the lower
+    assert sized_flags(("-O0", "-fPIC"), 10) == ("-O0", "-fPIC")
+    assert cache_key("a function") != plain
+    monkeypatch.setenv("OPTARM_OPT", "-Ofast")
+    with pytest.raises(optarm.OptarmError, match="OPTARM_OPT must be one of -O0, -O1"):
+        sized_flags(FLAGS, 10)

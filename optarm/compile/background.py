@@ -33,10 +33,10 @@ from typing import Any
 import casadi as ca
 
 from optarm.compile.store import BUILD_THREAD
-from optarm.errors import CacheWarning
+from optarm.errors import CacheWarning, InputError
 
 __all__ = ["SYNC_LIMIT", "Build", "build_cost", "in_background", "submit", "wait_for_builds",
-           "run_compiler", "sized_flags", "HUGE_SOURCE", "mode"]
+           "run_compiler", "sized_flags", "HUGE_SOURCE", "mode", "level_override", "LEVELS"]
 
 SYNC_LIMIT = 4000
 """Functions with more scalar instructions than this compile in the background (default
@@ -193,11 +193,41 @@ UR5 problem with 300 constraints (1.8 MB): -O0 8.4 s and 0.47 GB, -O1 198 s and 
 more: the 14 GB of issue 32); with 100 (0.64 MB): -O0 2.3 s, -O1 and -O3 14 s."""
 
 
+LEVELS = ("-O0", "-O1", "-O2", "-O3")
+"""The optimization levels ``OPTARM_OPT`` may ask for."""
+
+
+def level_override() -> str | None:
+    """The optimization level ``OPTARM_OPT`` asks for every build (None: the builds' own).
+
+    The test suite sets -O0: compiling is most of its time from a cold cache, and its checks
+    are of numbers, not speed. `optarm.compile.cache.cache_key` keys builds by it, so they
+    never stand in for the default ones.
+
+    Raises:
+        InputError: a value that is not one of `LEVELS`.
+    """
+    value = os.environ.get("OPTARM_OPT", "").strip()
+    if not value:
+        return None
+    if value not in LEVELS:
+        raise InputError(f"OPTARM_OPT must be one of {', '.join(LEVELS)} (or unset). Got "
+                         f"{value!r}.")
+    return value
+
+
 def sized_flags(flags: tuple[str, ...], source_bytes: int) -> tuple[str, ...]:
-    """`flags`, with -O0 for its optimization level when the source exceeds `HUGE_SOURCE`."""
-    if source_bytes <= HUGE_SOURCE:
+    """`flags`, with -O0 for its optimization level when the source exceeds `HUGE_SOURCE`.
+
+    Or the level ``OPTARM_OPT`` asks for, when lower (`level_override`).
+    """
+    levels = [f for f in flags if f in LEVELS]
+    levels += ["-O0"] if source_bytes > HUGE_SOURCE else []
+    override = level_override()
+    levels += [] if override is None else [override]
+    if not levels:
         return flags
-    return tuple("-O0" if f.startswith("-O") else f for f in flags)
+    return tuple(min(levels) if f.startswith("-O") else f for f in flags)
 
 
 def run_compiler(args: list[str]) -> subprocess.CompletedProcess:

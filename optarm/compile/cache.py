@@ -19,7 +19,13 @@ from pathlib import Path
 import casadi as ca
 
 from optarm.compile import store
-from optarm.compile.background import in_background, run_compiler, sized_flags, submit
+from optarm.compile.background import (
+    in_background,
+    level_override,
+    run_compiler,
+    sized_flags,
+    submit,
+)
 from optarm.compile.evaluator import CheckedEvaluator, Evaluator
 from optarm.compile.names import check_identifier
 from optarm.errors import CacheWarning, CompilerError
@@ -97,7 +103,8 @@ def cache_key(*parts: str) -> str:
         The first 20 hex digits of their SHA-256.
     """
     digest = hashlib.sha256()
-    for part in parts:
+    override = level_override()   # (builds at another level are other builds)
+    for part in (*parts, *([] if override is None else [f"OPTARM_OPT={override}"])):
         digest.update(part.encode())
         digest.update(b"\0")
     return digest.hexdigest()[:20]
