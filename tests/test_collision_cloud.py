@@ -116,6 +116,8 @@ def test_bad_clouds_are_refused():
         PointCloud([[0, 0, np.nan]])
     with pytest.raises(InputError, match="'points'"):
         PointCloud("cloud")
+    with pytest.raises(InputError, match=r"Got shape \(3, 2\)"):   # (never reshaped)
+        PointCloud(np.zeros((3, 2)))
     with pytest.raises(InputError, match="spheres"):
         PointCloud(table_cloud(10), spheres=0)
     with pytest.raises(InputError, match="radius"):

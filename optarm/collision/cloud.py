@@ -89,14 +89,18 @@ class PointCloud(ObstacleKind):
     def __post_init__(self):
         where = "collision.PointCloud"
         try:
-            points = np.array(self.points, dtype=float).reshape(-1, 3) if np.size(
-                self.points) else np.zeros((0, 3))
+            points = np.array(self.points, dtype=float)
         except (TypeError, ValueError):
             points = None
-        if points is None or not np.isfinite(points).all():
+        if points is not None and points.size == 0:
+            points = np.zeros((0, 3))
+        if points is None or points.ndim != 2 or points.shape[1] != 3 or \
+                not np.isfinite(points).all():
+            got = type(self.points).__name__ if points is None else (
+                f"shape {points.shape}" if points.ndim != 2 or points.shape[1] != 3 else
+                "non-finite entries")
             raise InputError(f"The 'points' of {where} must be a finite (N, 3) array [m]. Got "
-                             f"{type(self.points).__name__}"
-                             f"{'' if points is None else ' with non-finite entries'}.")
+                             f"{got}.")
         points.setflags(write=False)
         object.__setattr__(self, "points", points)
         object.__setattr__(self, "radius", as_float("radius", self.radius, where, 0))
