@@ -129,74 +129,87 @@ def _subdivide(triangles: np.ndarray, longest: float) -> np.ndarray:
     return np.concatenate(done)
 
 
+def _cuts(group: np.ndarray, rng: np.random.Generator):
+    """A seeded sample of a group's points, and its candidate cuts (the `_split` docstring).
+
+    Returns:
+        (sample (S, 3), [(which of the sample's points go left, which of the group's
+        triangles go left)]): a plane normal to each candidate axis (`_axes`) at seven
+        positions (the sample's centroids' octiles); a triangle goes with its centroid.
+    """
+    centroids = group.mean(axis=1)
+    pick = rng.choice(len(group), min(len(group), _SAMPLE // 3), replace=False)
+    sample, sample_centroids = group[pick].reshape(-1, 3), centroids[pick]
+    cuts = []
+    for axis in _axes(group.reshape(-1, 3)):
+        t, ts = centroids @ axis, sample_centroids @ axis
+        for cut in np.quantile(ts, np.arange(1, 8) / 8):
+            left = np.repeat(ts < cut, 3)
+            if left.any() and not left.all():
+                cuts.append((left, t < cut))
+    return sample, cuts
+
+
+def _thickness(points: np.ndarray) -> float:
+    """The radius of a decision's capsule of points (N, 3) [m]."""
+    return _best_capsule(points, steps=_DECISION_STEPS)[2]
+
+
 def _split(pieces: np.ndarray, count: int, rng: np.random.Generator,
            thin: bool = False) -> list[np.ndarray]:
     """Groups of triangles, split in two by planes, best first (the module docstring, step 2).
 
-    A group's candidate planes are normal to its candidate axes (`_axes`) at seven positions
-    (its centroids' eighth to seventh octiles along the axis); a triangle goes with its centroid.
-    A split's worth is the fall of the sum of volumes (capsules of up to `_SAMPLE` of the
-    group's points: a decision, not the fit); the best split of any group is made while it
-    makes the sum fall and fewer than `count` groups exist. With `thin`, splitting goes on
-    until `count` groups: the thickest group's split that leaves the thinner halves.
+    A group's candidate planes are `_cuts`. A split's worth is the fall of the sum of volumes
+    (capsules of up to `_SAMPLE` of the group's points: a decision, not the fit); the best
+    split of any group is made while it makes the sum fall and fewer than `count` groups
+    exist. With `thin`, `_thinned`'s splits instead.
     """
-    def thinnest_split(group: np.ndarray):
-        centroids = group.mean(axis=1)
-        pick = rng.choice(len(group), min(len(group), _SAMPLE // 3), replace=False)
-        sample, sample_centroids = group[pick].reshape(-1, 3), centroids[pick]
-        best = (np.inf, None)
-        for axis in _axes(group.reshape(-1, 3)):
-            t, ts = centroids @ axis, sample_centroids @ axis
-            for cut in np.quantile(ts, np.arange(1, 8) / 8):
-                left = np.repeat(ts < cut, 3)
-                if left.all() or not left.any():
-                    continue
-                radius = max(_best_capsule(half, steps=_DECISION_STEPS)[2]
-                             for half in (sample[left], sample[~left]))
-                if radius < best[0]:
-                    best = (radius, t < cut)
-        return best[1]
+    if thin:
+        return _thinned(pieces, count, rng)
 
     def best_split(group: np.ndarray):
-        centroids = group.mean(axis=1)
-        pick = rng.choice(len(group), min(len(group), _SAMPLE // 3), replace=False)
-        sample, sample_centroids = group[pick].reshape(-1, 3), centroids[pick]
+        sample, cuts = _cuts(group, rng)
         whole = capsule_volume(_best_capsule(sample, steps=_DECISION_STEPS))
         best = (0.0, None)
-        for axis in _axes(group.reshape(-1, 3)):
-            t, ts = centroids @ axis, sample_centroids @ axis
-            for cut in np.quantile(ts, np.arange(1, 8) / 8):
-                left = np.repeat(ts < cut, 3)
-                if left.all() or not left.any():
-                    continue
-                gain = whole - sum(capsule_volume(_best_capsule(half, steps=_DECISION_STEPS))
-                                   for half in (sample[left], sample[~left]))
-                if gain > best[0]:
-                    best = (gain, t < cut)
+        for left, members in cuts:
+            gain = whole - sum(capsule_volume(_best_capsule(half, steps=_DECISION_STEPS))
+                               for half in (sample[left], sample[~left]))
+            if gain > best[0]:
+                best = (gain, members)
         return best
 
-    def thickness(group: np.ndarray) -> float:
-        return _best_capsule(group.reshape(-1, 3), steps=_DECISION_STEPS)[2] \
-            if len(group) > 1 else 0.0
-
     groups = [pieces]
-    options = [(0.0, None) if thin else best_split(pieces)]
-    radii = [thickness(pieces)] if thin else []
+    options = [best_split(pieces)]
     while len(groups) < count:
         k = int(np.argmax([gain for gain, _ in options]))
         gain, left = options[k]
-        if thin:   # the thickest group, split into the thinnest halves
-            k = int(np.argmax(radii))
-            left = thinnest_split(groups[k]) if radii[k] > 0 else None
         if left is None:
             break
         parts = [groups[k][left], groups[k][~left]]
         groups[k:k + 1] = parts
-        if thin:
-            radii[k:k + 1] = [thickness(part) for part in parts]
-            options[k:k + 1] = [(0.0, None)] * 2
-            continue
         options[k:k + 1] = [best_split(part) if len(part) > 1 else (0.0, None) for part in parts]
+    return groups
+
+
+def _thinned(pieces: np.ndarray, count: int, rng: np.random.Generator) -> list[np.ndarray]:
+    """`count` groups (fewer with too few triangles), for `fit_capsules`' `thin`.
+
+    Each time the thickest group is split by the cut whose thicker half is thinnest.
+    """
+    groups = [pieces]
+    radii = [_thickness(pieces.reshape(-1, 3)) if len(pieces) > 1 else 0.0]
+    while len(groups) < count:
+        k = int(np.argmax(radii))
+        if radii[k] <= 0:
+            break
+        sample, cuts = _cuts(groups[k], rng)
+        if not cuts:
+            break
+        _, left = min(((max(_thickness(sample[side]), _thickness(sample[~side])), members)
+                       for side, members in cuts), key=lambda c: c[0])
+        parts = [groups[k][left], groups[k][~left]]
+        groups[k:k + 1] = parts
+        radii[k:k + 1] = [_thickness(p.reshape(-1, 3)) if len(p) > 1 else 0.0 for p in parts]
     return groups
 
 
