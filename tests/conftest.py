@@ -89,3 +89,26 @@ def writable_symbols(object_file) -> list[str]:
                 ".data.rel.ro") and fields[-1] != section:
             out.append(line)
     return out
+
+
+def clear_pose_solves(cm, count: int, seed: int, **options) -> list:
+    """`count` "qp" solves, 1 cm clear of `cm`, each of the pose of a random configuration
+    clear of it by 2 cm from a random guess (continuous joints within ±π): the results."""
+    import warnings
+
+    from optarm import ik
+
+    robot = cm.robot
+    rng = np.random.default_rng(seed)
+    lower, upper = np.maximum(robot.lower, -np.pi), np.minimum(robot.upper, np.pi)
+    results = []
+    while len(results) < count:
+        goal = rng.uniform(lower, upper)
+        if not cm.is_clear(goal, 0.02):
+            continue
+        guess = rng.uniform(lower, upper)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", ik.IKWarning)
+            results.append(ik.solve(robot, ik.Pose(robot.fk(goal)), guess, method="qp",
+                                    collision=cm, min_distance=0.01, **options))
+    return results

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 import pytest
-from conftest import cached_robot
+from conftest import cached_robot, clear_pose_solves
 
 from optarm import collision
 from optarm.collision import CollisionModel, PointCloud
@@ -141,27 +141,10 @@ def test_a_scene_file_takes_a_point_cloud(tmp_path):
 
 
 def test_ik_stays_clear_of_a_cloud_by_the_points_themselves():
-    import warnings
-
-    from optarm import ik
-
-    robot = cached_robot("ur5")
     points = table_cloud()
-    cm = CollisionModel(robot, obstacles=[PointCloud(points, radius=0.005)],
+    cm = CollisionModel(cached_robot("ur5"), obstacles=[PointCloud(points, radius=0.005)],
                         self_collision=False)
-    rng = np.random.default_rng(3)
-    lower, upper = np.maximum(robot.lower, -np.pi), np.minimum(robot.upper, np.pi)
-    converged = tried = 0
-    while tried < 8:
-        goal = rng.uniform(lower, upper)
-        if not cm.is_clear(goal, 0.02):
-            continue
-        tried += 1
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", ik.IKWarning)
-            result = ik.solve(robot, ik.Pose(robot.fk(goal)), rng.uniform(lower, upper),
-                              method="qp", collision=cm, min_distance=0.01)
-        if result.converged:
-            converged += 1
-            assert _exact(cm, points, 0.005, result.q).min() >= 0.01 - 1e-6
-    assert converged >= 6, converged
+    converged = [r for r in clear_pose_solves(cm, 8, seed=3) if r.converged]
+    for result in converged:
+        assert _exact(cm, points, 0.005, result.q).min() >= 0.01 - 1e-6
+    assert len(converged) >= 6, len(converged)

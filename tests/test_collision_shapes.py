@@ -2,15 +2,13 @@
 
 from __future__ import annotations
 
-import warnings
-
 import coal
 import numpy as np
 import pinocchio as pin
 import pytest
-from conftest import cached_robot
+from conftest import cached_robot, clear_pose_solves
 
-from optarm import collision, ik
+from optarm import collision
 from optarm.collision import CollisionModel, Mesh
 from optarm.errors import InputError
 
@@ -162,27 +160,13 @@ def test_a_moved_mesh_changes_numbers_not_code():
 
 
 def test_ik_stays_clear_of_a_mesh_by_coals_distances():
-    robot = cached_robot("ur5")
     mesh = fixture_mesh()
-    cm = CollisionModel(robot, obstacles=[mesh])
+    cm = CollisionModel(cached_robot("ur5"), obstacles=[mesh])
     bvh = _coal_mesh(mesh)
-    rng = np.random.default_rng(5)
-    lower, upper = np.maximum(robot.lower, -np.pi), np.minimum(robot.upper, np.pi)
-    converged = tried = 0
-    while tried < 12:
-        goal = rng.uniform(lower, upper)
-        if not cm.is_clear(goal, 0.02):
-            continue
-        tried += 1
-        guess = rng.uniform(lower, upper)
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", ik.IKWarning)
-            result = ik.solve(robot, ik.Pose(robot.fk(goal)), guess, method="qp", collision=cm,
-                              min_distance=0.01, restarts=5)
-        if result.converged:
-            converged += 1
-            assert _coal_link_to_mesh(cm, result.q, bvh).min() >= 0.01 - 1e-6
-    assert converged >= 8, converged
+    converged = [r for r in clear_pose_solves(cm, 12, seed=5, restarts=5) if r.converged]
+    for result in converged:
+        assert _coal_link_to_mesh(cm, result.q, bvh).min() >= 0.01 - 1e-6
+    assert len(converged) >= 8, len(converged)
 
 
 def test_mesh_files_load_and_bad_meshes_are_refused(tmp_path):
