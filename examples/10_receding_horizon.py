@@ -3,10 +3,12 @@
 `trajectory.Optimizer` holds one NLP (20 knots over a 1 s horizon, minimum jerk, the URDF's
 velocity and torque limits, rest at a Cartesian goal); `trajectory.receding_horizon` re-solves
 it after every control interval from the state the last plan reached, warm (the last plan
-shifted, with its multipliers), while the goal circles 1 cm per re-solve. The script checks
-that every re-solve converged, that each executed state is within the limits and that the tool
-ends where the last plan said, prints the re-solve times, and draws the tool's path against the
-goal's with the time and iterations of each re-solve.
+shifted, with its multipliers), while the goal circles 1 cm per re-solve. The same loop runs
+again with real-time iterations (``mode="rti"``: one condensed QP per step, a full solve as its
+safeguard). The script checks that every re-solve converged (or, with RTI, was accepted), that
+the executed motion keeps every limit on a dense resampling and that the tool ends where the
+last plan said, prints both loops' step times and tracking errors, and draws both tool paths
+against the goal's with the time of each step.
 
 Run: ``python examples/10_receding_horizon.py [OUT]`` (the picture goes to OUT, default out/)
 """
@@ -31,24 +33,32 @@ def main(out: str = "out") -> None:
     centre = robot.fk(Q_START)[:3, 3]
     targets = np.array([centre + 0.1 * np.array([np.cos(0.1 * k) - 1, np.sin(0.1 * k), 0])
                         for k in range(STEPS)])
-    mpc = trajectory.Optimizer(robot, knots=20, cost="jerk")
-    log = trajectory.receding_horizon(mpc, Q_START, lambda k: ik.Position(targets[k]),
-                                      steps=STEPS, duration=1.0)
-    limits = mpc.limits
-    assert log.statuses == ["converged"] * STEPS, log.statuses
-    assert (log.q >= limits.lower).all() and (log.q <= limits.upper).all()
-    assert (np.abs(log.qd) <= limits.velocity).all()
-    tool = np.array([robot.fk(q)[:3, 3] for q in log.q])
-    planned_end = robot.fk(log.plan.q[-1])[:3, 3]
-    assert np.linalg.norm(planned_end - targets[-1]) < 1e-6
-    lag = np.linalg.norm(tool[-1] - targets[-1])
-    times = log.solve_times[1:] * 1e3
-    picture = plots.receding_horizon(log, tool, targets, Path(out) / "receding_horizon.png",
-                                     title="UR5: 20 knots over 1 s, re-solved every 1/19 s")
-    print(f"{STEPS} re-solves, all converged: median {np.median(times):.1f} ms, p99 "
-          f"{np.percentile(times, 99):.1f} ms (the first {log.solve_times[0] * 1e3:.0f} ms), "
-          f"{np.median(log.iterations):.0f} iterations; the tool trails the moving goal by "
-          f"{lag * 100:.1f} cm; picture: {picture}")
+
+    def goal(k: int) -> ik.Position:
+        return ik.Position(targets[k])
+
+    runs = {}
+    for label, mode in (("full re-solves", "full"), ("real-time iterations", "rti")):
+        mpc = trajectory.Optimizer(robot, knots=20, cost="jerk", mode=mode)
+        log = trajectory.receding_horizon(mpc, Q_START, goal, steps=STEPS, duration=1.0)
+        accepted = "converged" if mode == "full" else "ok"
+        assert log.statuses[0] == "converged", log.statuses
+        assert set(log.statuses[1:]) <= {accepted, "converged"}, log.statuses
+        assert log.largest_violation(robot) <= 1e-6   # (the executed motion, densely sampled)
+        planned_end = robot.fk(log.plan.q[-1])[:3, 3]   # (RTI: one QP step from the goal)
+        tolerance = 1e-6 if mode == "full" else trajectory.RTI_RESIDUAL
+        assert np.linalg.norm(planned_end - targets[-1]) < tolerance
+        tool = np.array([robot.fk(q)[:3, 3] for q in log.q])
+        runs[label] = (log, tool)
+        times = log.solve_times[1:] * 1e3
+        error = np.linalg.norm(tool[1:] - targets, axis=1)
+        print(f"{label}: {log.statuses.count(accepted)} of {STEPS} steps {accepted}, median "
+              f"{np.median(times):.2f} ms, p99 {np.percentile(times, 99):.2f} ms (the first "
+              f"{log.solve_times[0] * 1e3:.0f} ms); the tool trails the moving goal by "
+              f"{error.mean() * 100:.1f} cm on average")
+    picture = plots.receding_horizons(runs, targets, Path(out) / "receding_horizon.png",
+                                      title="UR5: 20 knots over 1 s, re-solved every 1/19 s")
+    print(f"picture: {picture}")
 
 
 if __name__ == "__main__":

@@ -12,7 +12,8 @@ import numpy as np
 from optarm.errors import MissingDependency
 
 __all__ = ["ik_convergence", "joint_trajectories", "line_tracking", "simulation",
-           "quintic_vs_ruckig", "joint_path", "study_summary", "servo", "pyplot", "save"]
+           "quintic_vs_ruckig", "joint_path", "study_summary", "servo", "receding_horizon",
+           "receding_horizons", "pyplot", "save"]
 
 
 def pyplot():
@@ -274,24 +275,46 @@ def receding_horizon(log, tool, targets, path, title: str = "") -> Path:
     Returns:
         The path written.
     """
+    return receding_horizons({"tool, executed": (log, tool)}, targets, path, title)
+
+
+def receding_horizons(runs: dict, targets, path, title: str = "") -> Path:
+    """Model-predictive loops side by side (full re-solves and real-time iterations, say).
+
+    Args:
+        runs: label → (`trajectory.RecedingLog`, (S + 1, 3) the tool's positions at its
+            executed states [m]).
+        targets: (S, 3) the goal position of each step [m] (the same for every run).
+        path: the PNG file to write.
+        title: the figure's title.
+
+    Returns:
+        The path written: the tool paths against the goal (top), each step's wall time
+        (bottom; the iterations on the right axis for a single run).
+    """
     plt = pyplot()
     fig, (top, middle) = plt.subplots(2, 1, figsize=(8, 6.5))
-    top.plot(targets[:, 0], targets[:, 1], "k--", lw=1, label="goal (moves 1 cm per re-solve)")
-    top.plot(tool[:, 0], tool[:, 1], lw=1.5, label="tool, executed")
+    top.plot(targets[:, 0], targets[:, 1], "k--", lw=1, label="goal (moves 1 cm per step)")
+    for label, (log, tool) in runs.items():
+        top.plot(tool[:, 0], tool[:, 1], lw=1.5, label=label)
+        steps = np.arange(len(log.solve_times))
+        middle.semilogy(steps, log.solve_times * 1e3, ".", ms=3, label=label)
     top.set_xlabel("x [m]")
     top.set_ylabel("y [m]")
     top.set_aspect("equal", adjustable="datalim")
     top.grid(True, alpha=0.3)
     top.legend(fontsize=7)
-    steps = np.arange(len(log.solve_times))
-    middle.semilogy(steps, log.solve_times * 1e3, ".", ms=3)
-    middle.set_xlabel("re-solve (the first builds the solver)")
+    middle.set_xlabel("step (the first builds the solver)")
     middle.set_ylabel("wall time [ms]")
     middle.grid(True, alpha=0.3)
-    twin = middle.twinx()
-    twin.step(steps, log.iterations, "C1", where="mid", lw=0.8)
-    twin.set_ylabel("iterations", color="C1")
-    twin.yaxis.get_major_locator().set_params(integer=True)
+    if len(runs) == 1:
+        (log, _), = runs.values()
+        twin = middle.twinx()
+        twin.step(np.arange(len(log.iterations)), log.iterations, "C1", where="mid", lw=0.8)
+        twin.set_ylabel("iterations", color="C1")
+        twin.yaxis.get_major_locator().set_params(integer=True)
+    else:
+        middle.legend(fontsize=7)
     fig.suptitle(title)
     return save(fig, path)
 

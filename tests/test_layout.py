@@ -41,7 +41,7 @@ RANK = {unit: rank for rank, units in enumerate(LAYERS) for unit in units}
 # Optional dependencies (extras): imported inside the functions that need them, never at the
 # top of a module, so that `import optarm` works without them.
 OPTIONAL = {"meshcat", "matplotlib", "umsgpack", "zmq", "tornado", "trac_ik", "pink",
-            "qpsolvers", "roboticstoolbox", "dask", "ruckig", "scipy", "xacro", "eaik"}
+            "qpsolvers", "roboticstoolbox", "dask", "ruckig", "scipy", "xacro", "eaik", "daqp"}
 
 MAX_MODULE_LINES = 400
 MAX_FUNCTION_LINES = 80   # the body, docstring aside

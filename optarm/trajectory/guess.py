@@ -20,15 +20,16 @@ from optarm.ik.problem import lower
 from optarm.trajectory.layout import COSTS, KnotLayout
 from optarm.trajectory.limits import TrajectoryLimits
 from optarm.trajectory.quintic import Quintic
+from optarm.trajectory.result import Trajectory
 
 if TYPE_CHECKING:
     from optarm.collision import CollisionModel
     from optarm.robot import Robot
-    from optarm.trajectory.result import Trajectory
     from optarm.trajectory.transcription import Transcription
 
 __all__ = ["CostWeights", "weights_of", "goal_guess", "guess_duration", "cold_guess", "bounds",
-           "shifted", "MIN_STEP", "MAX_DURATION"]
+           "shifted", "resampled", "Posed", "checked_duration", "checked_warm_start", "MIN_STEP",
+           "MAX_DURATION"]
 
 MIN_STEP = 1e-5         # the smallest interval length [s] of a free-time motion
 MAX_DURATION = 1e4      # the longest free-time motion [s]
@@ -46,6 +47,68 @@ class CostWeights:
     def vector(self) -> np.ndarray:
         """(4,) the weights in the order of `COSTS` (the NLP's weight parameters)."""
         return np.array([getattr(self, k) for k in COSTS])
+
+
+@dataclass
+class Posed:
+    """A goal posed on its transcription: the goal, the rows' bounds, the parameters.
+
+    q_goal is the end configuration's guess; a task goal (`task`) holds the end by its rows, a
+    joint goal by bounds (`end`).
+    """
+
+    tr: Transcription
+    task: Task | None
+    q_goal: np.ndarray
+    lbg: np.ndarray
+    ubg: np.ndarray
+    p: np.ndarray
+    duration: float | None
+
+    @property
+    def end(self) -> np.ndarray | None:
+        """The end configuration the bounds hold (None: the task's rows hold it)."""
+        return None if self.task is not None else self.q_goal
+
+
+def checked_duration(duration: float | None, knots: int, time_cost: bool,
+                     where: str) -> float | None:
+    """A motion's duration checked against its knots and cost (None: free, a time cost).
+
+    Raises:
+        InputError: not a number in [MIN_STEP·(knots − 1), MAX_DURATION], or None without a
+            time cost, or given with one.
+    """
+    if duration is not None:
+        duration = as_float("duration", duration, where, 0.0, strict=True)
+        shortest = MIN_STEP * (knots - 1)
+        if not shortest <= duration <= MAX_DURATION:
+            raise InputError(f"The 'duration' of {where} must be in [{shortest:g}, "
+                             f"{MAX_DURATION:g}] s ({knots} knots, each interval at "
+                             f"least {MIN_STEP:g} s). Got {duration:g}.")
+    if duration is None and not time_cost:
+        raise InputError(f"{where} needs a 'duration' unless the cost includes 'time'.")
+    if duration is not None and time_cost:
+        raise InputError(f"The 'time' cost of {where} needs duration=None (free final time).")
+    return duration
+
+
+def checked_warm_start(warm_start, shift, robot: Robot, where: str) -> None:
+    """A warm start (a `Trajectory` of this robot's joints, or None) and its shift checked.
+
+    Raises:
+        InputError: a shift without a warm start, not a `Trajectory`, another robot's plan.
+    """
+    if shift is not None and warm_start is None:
+        raise InputError(f"The 'shift' of {where} applies to a warm_start; none was given.")
+    if warm_start is not None and not isinstance(warm_start, Trajectory):
+        raise InputError(f"The 'warm_start' of {where} must be a Trajectory or None. Got "
+                         f"{type(warm_start).__name__}.")
+    if warm_start is not None and (warm_start.q.ndim != 2 or
+                                   warm_start.q.shape[1] != robot.nq):
+        raise InputError(f"The 'warm_start' of {where} is a motion of "
+                         f"{warm_start.q.shape[-1]} joints; this optimizer moves "
+                         f"{robot.nq} ({robot.name}'s): another robot's plan.")
 
 
 def weights_of(cost: str | dict[str, float], where: str) -> CostWeights:
@@ -202,3 +265,24 @@ def shifted(tr: Transcription, previous: Trajectory, shift: float | None, where:
     lam_g = np.concatenate([lam_g[:n * rows].reshape(n, rows)[blocks].ravel(),
                             lam_g[n * rows:]])
     return w0, lam_x, lam_g
+
+
+def resampled(layout: KnotLayout, previous: Trajectory, shift: float) -> np.ndarray:
+    """The decision vector of `previous` advanced by `shift` [s], any time (fixed step).
+
+    Knot k of the guess is the state of `previous` at t_k + shift (its end state, at rest,
+    beyond its end): the represented motion sampled exactly, so the guess has shooting gaps
+    only where an interval of the guess spans a knot of `previous`. The controls are those
+    that join the sampled states' highest derivative (the jerk model's q̈; the acceleration
+    model's q̈ at the interval's middle), zero beyond the end.
+    """
+    h = previous.t[1] - previous.t[0]
+    t = previous.t + shift
+    q, qd, qdd = previous.sample(t)
+    if layout.model == "jerk":
+        X, U = np.hstack([q, qd, qdd]), np.diff(qdd, axis=0) / h
+    else:
+        middle = t[:-1] + h / 2
+        U = np.where((middle < previous.duration)[:, None], previous.sample(middle)[2], 0.0)
+        X = np.hstack([q, qd])
+    return layout.join(X, U)

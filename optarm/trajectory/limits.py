@@ -8,7 +8,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import ArrayLike
 
-from optarm._validate import per_joint
+from optarm._validate import as_vector, per_joint
+from optarm.errors import InputError
 
 if TYPE_CHECKING:
     from optarm.robot import Robot
@@ -37,6 +38,30 @@ class TrajectoryLimits:
     acceleration: np.ndarray
     jerk: np.ndarray
     effort: np.ndarray
+
+    def start_state(self, q: ArrayLike, qd: ArrayLike | None, qdd: ArrayLike | None,
+                    jerk_model: bool, where: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """A motion's start state (q, q̇, q̈) checked against the limits (None: zero).
+
+        Raises:
+            InputError: outside the limits, the wrong size, or q̈ given to the acceleration
+                model (whose q̈ jumps at knots).
+        """
+        nq = len(self.lower)
+        q0 = as_vector("q_start", q, nq, where)
+        if (q0 < self.lower).any() or (q0 > self.upper).any():
+            raise InputError(f"The 'q_start' of {where} is outside the joint limits.")
+        qd0 = np.zeros(nq) if qd is None else as_vector("start_velocity", qd, nq, where)
+        if (np.abs(qd0) > self.velocity).any():
+            raise InputError(f"The 'start_velocity' of {where} exceeds the velocity limit.")
+        if qdd is not None and not jerk_model:
+            raise InputError(f"The 'start_acceleration' of {where} needs the jerk model (a jerk "
+                             "cost or a jerk limit); the acceleration model's q̈ jumps at knots.")
+        qdd0 = np.zeros(nq) if qdd is None else as_vector("start_acceleration", qdd, nq, where)
+        if (np.abs(qdd0) > self.acceleration).any():
+            raise InputError(f"The 'start_acceleration' of {where} exceeds the acceleration "
+                             "limit.")
+        return q0, qd0, qdd0
 
     def as_dict(self) -> dict[str, list[float]]:
         """The limits as lists (for reports; inf kept as float inf)."""

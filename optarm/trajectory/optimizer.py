@@ -9,13 +9,14 @@ chosen solver, then IPOPT when fatrop fails) and the `Trajectory`.
 
 from __future__ import annotations
 
+import importlib.util
 import warnings
 from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import ArrayLike
 
-from optarm._validate import as_float, as_int, as_vector
+from optarm._validate import as_float, as_int
 from optarm.collision import CollisionModel
 from optarm.errors import InputError, SolveWarning
 from optarm.ik import Task
@@ -23,9 +24,10 @@ from optarm.ik.problem import lower
 from optarm.robot import as_robot
 from optarm.status import Status
 from optarm.trajectory.guess import (
-    MAX_DURATION,
-    MIN_STEP,
+    Posed,
     bounds,
+    checked_duration,
+    checked_warm_start,
     cold_guess,
     goal_guess,
     overdetermined,
@@ -35,14 +37,16 @@ from optarm.trajectory.guess import (
 from optarm.trajectory.limits import trajectory_limits
 from optarm.trajectory.outcome import run
 from optarm.trajectory.result import Trajectory
+from optarm.trajectory.rti import RealTimeIterations
 from optarm.trajectory.transcription import transcription
 
 if TYPE_CHECKING:
     from optarm.robot import Robot
 
-__all__ = ["Optimizer", "SOLVERS", "MAX_KNOTS", "FATROP_KNOTS"]
+__all__ = ["Optimizer", "SOLVERS", "MODES", "MAX_KNOTS", "FATROP_KNOTS"]
 
 SOLVERS = ("auto", "fatrop", "ipopt")
+MODES = ("full", "rti")
 MAX_KNOTS = 2000
 FATROP_KNOTS = 400
 """The most knots "auto" gives fatrop; IPOPT above. CasADi's fatrop interface prepares an NLP in
@@ -80,6 +84,10 @@ class Optimizer:
         collision: an `optarm.collision.CollisionModel` whose distances stay >= `min_distance`
             [m] at every instant, between knots too.
         min_distance: the clearance [m].
+        mode: "full" (every `solve` to convergence) or "rti": a warm `solve` is one real-time
+            iteration (`prepare`, then `feedback`: one QP of HPIPM's Riccati solver,
+            `optarm.trajectory.rti`), with a full solve as its safeguard. RTI needs a fixed
+            duration.
 
     Raises:
         InputError: a bad argument (named).
@@ -95,9 +103,13 @@ class Optimizer:
                  jerk_limit: ArrayLike | None = None, effort_limit: ArrayLike | None = None,
                  solver: str = "auto", max_iter: int = 500, tol: float = 1e-8,
                  fallback: bool = True, collision: CollisionModel | None = None,
-                 min_distance: float = 0.0):
+                 min_distance: float = 0.0, mode: str = "full"):
         where = self.where
         self.robot = robot = as_robot(robot, where)
+        if mode not in MODES:
+            raise InputError(f"The 'mode' of {where} must be one of {list(MODES)}. Got "
+                             f"{mode!r}.")
+        self.mode = mode
         self.knots = as_int("knots", knots, where, 3)
         if self.knots > MAX_KNOTS:
             raise InputError(f"The 'knots' argument of {where} must be <= {MAX_KNOTS}. "
@@ -126,13 +138,24 @@ class Optimizer:
                       else "acceleration")
         self.torque = bool(np.isfinite(self.limits.effort).any())   # torque rows
         self.effort = bool(self.weights.effort > 0)   # an effort term in the cost
+        self._fixed = (3 if self.model == "jerk" else 2) * robot.nq   # (the start state's size)
         self._rows: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}   # by the rows' structure
+        if mode == "rti" and self.weights.time > 0:
+            raise InputError(f"mode='rti' of {where} needs a fixed duration: a cost without "
+                             "'time'.")
+        if mode == "rti" and importlib.util.find_spec("daqp") is None:
+            raise InputError(f"mode='rti' of {where} needs daqp (its QP solver): pip install "
+                             "'optarm[trajectory]'.")
+        self._rti = RealTimeIterations(robot, self.limits, self._fixed)
 
     def solve(self, q_start: ArrayLike, goal: ArrayLike | Task, duration: float | None = None,
               start_velocity: ArrayLike | None = None,
               start_acceleration: ArrayLike | None = None,
               warm_start: Trajectory | None = None, shift: float | None = None) -> Trajectory:
         """A motion from a start state to rest at a goal, within every limit.
+
+        With ``mode="rti"`` and a `warm_start`, one real-time iteration: `prepare` then
+        `feedback` (the status "ok" when it is accepted).
 
         Args:
             q_start: (nq,) start configuration, within the joint limits [rad, m].
@@ -145,7 +168,7 @@ class Optimizer:
             warm_start: a previous result of this optimizer: the guess is that motion
                 shifted by `shift`, with its multipliers (a model-predictive loop).
             shift: the time [s] elapsed since `warm_start` started, rounded to whole
-                intervals; None: one interval.
+                intervals by full solves (any time in RTI mode); None: one interval.
 
         Returns:
             A `Trajectory`; a failed solve has converged=False and a status, with a
@@ -155,78 +178,125 @@ class Optimizer:
             InputError: bad arguments (named); the start or goal outside the limits.
         """
         where = self.solve_where
+        duration = checked_duration(duration, self.knots, self.weights.time > 0, where)
+        start = self.limits.start_state(q_start, start_velocity, start_acceleration,
+                                        self.model == "jerk", where)
+        checked_warm_start(warm_start, shift, self.robot, where)
+        if self.mode == "rti" and warm_start is not None:
+            self._linearized(goal, duration, warm_start, shift, where)
+            return self._feedback(start, where)
+        posed = self._posed(goal, duration, start[0] if warm_start is None else
+                            warm_start.q[-1], warm_start is not None, where)
+        if warm_start is not None:
+            w0, lam_x, lam_g = shifted(posed.tr, warm_start, shift, where)
+        else:
+            w0, lam_x, lam_g = cold_guess(posed.tr.layout, start, posed.q_goal, duration,
+                                          self.limits), None, None
+        result = self._full(posed, start, w0, lam_x, lam_g, [], where)
+        if self.mode == "rti" and duration is not None:   # (the next steps' QP, built now)
+            self._rti.build(posed)
+        return result
+
+    def prepare(self, goal: ArrayLike | Task, duration: float, warm_start: Trajectory,
+                shift: float | None = None) -> None:
+        """A real-time iteration's preparation, before the state is measured (``mode="rti"``).
+
+        Linearizes around `warm_start` advanced by `shift` (any time: the plan is sampled
+        between its knots) toward `goal` (which may have moved); `feedback` solves the QP.
+
+        Args:
+            goal: as `solve`'s.
+            duration: the horizon [s] (fixed: RTI needs it).
+            warm_start: the last plan of this optimizer.
+            shift: the time [s] elapsed since `warm_start` started; None: one interval.
+
+        Raises:
+            InputError: not in RTI mode, no duration, a bad argument (named).
+        """
+        where = f"{self.where}.prepare"
+        if self.mode != "rti":
+            raise InputError(f"{where} needs mode='rti'; this optimizer has mode="
+                             f"{self.mode!r} (solve re-solves in full).")
+        duration = checked_duration(duration, self.knots, self.weights.time > 0, where)
+        if warm_start is None:
+            raise InputError(f"{where} needs a 'warm_start' (the last plan); the first plan "
+                             "comes from solve.")
+        checked_warm_start(warm_start, shift, self.robot, where)
+        self._linearized(goal, duration, warm_start, shift, where)
+
+    def feedback(self, q_start: ArrayLike, start_velocity: ArrayLike | None = None,
+                 start_acceleration: ArrayLike | None = None) -> Trajectory:
+        """A real-time iteration's feedback: the measured start state, one QP, the new plan.
+
+        The step is accepted (status "ok") when its QP solved and the new plan keeps every
+        limit; otherwise, or after steps without progress, a full solve from the same guess
+        takes over (its status; both calls in `attempts`): `optarm.trajectory.rti`.
+
+        Args:
+            q_start: (nq,) the measured configuration [rad, m].
+            start_velocity: (nq,) the measured q̇ [rad/s] (None: at rest).
+            start_acceleration: (nq,) the measured q̈ [rad/s²] (None: zero; jerk model).
+
+        Returns:
+            The new plan (a `Trajectory`; never an exception on a failed step).
+
+        Raises:
+            InputError: no `prepare` before, or a bad state (named).
+        """
+        where = f"{self.where}.feedback"
+        if self._rti.prepared is None:
+            raise InputError(f"{where} needs a prepare first (one prepare per feedback).")
+        start = self.limits.start_state(q_start, start_velocity, start_acceleration,
+                                        self.model == "jerk", where)
+        return self._feedback(start, where)
+
+    def _posed(self, goal, duration, seed, warm: bool, where) -> Posed:
+        """The transcription, goal and row bounds of a goal (the start state not yet set)."""
         robot, limits = self.robot, self.limits
-        if duration is not None:
-            duration = as_float("duration", duration, where, 0.0, strict=True)
-            shortest = MIN_STEP * (self.knots - 1)
-            if not shortest <= duration <= MAX_DURATION:
-                raise InputError(f"The 'duration' of {where} must be in [{shortest:g}, "
-                                 f"{MAX_DURATION:g}] s ({self.knots} knots, each interval at "
-                                 f"least {MIN_STEP:g} s). Got {duration:g}.")
-        if duration is None and self.weights.time == 0:
-            raise InputError(f"{where} needs a 'duration' unless the cost includes 'time'.")
-        if duration is not None and self.weights.time > 0:
-            raise InputError(f"The 'time' cost of {where} needs duration=None (free final "
-                             "time).")
-        start = self._start(q_start, start_velocity, start_acceleration, where)
-        if shift is not None and warm_start is None:
-            raise InputError(f"The 'shift' of {where} applies to a warm_start; none was given.")
-        if warm_start is not None and not isinstance(warm_start, Trajectory):
-            raise InputError(f"The 'warm_start' of {where} must be a Trajectory or None. Got "
-                             f"{type(warm_start).__name__}.")
-        if warm_start is not None and (warm_start.q.ndim != 2 or
-                                       warm_start.q.shape[1] != robot.nq):
-            raise InputError(f"The 'warm_start' of {where} is a motion of "
-                             f"{warm_start.q.shape[-1]} joints; this optimizer moves {robot.nq} "
-                             f"({robot.name}'s): another robot's plan.")
-        if warm_start is not None and isinstance(goal, Task) and not overdetermined(robot, goal):
-            q_goal, task = warm_start.q[-1], goal   # (the guess is the last plan's)
+        if warm and isinstance(goal, Task) and not overdetermined(robot, goal):
+            q_goal, task = seed, goal   # (the guess is the last plan's)
         else:   # (an over-determined goal's end state is its IK's, on the last plan's branch)
-            seed = start[0] if warm_start is None else warm_start.q[-1]
             q_goal, task = goal_guess(robot, goal, seed, limits, self.collision,
                                       self.min_distance, where)
         problem = None if task is None else lower(robot, (task,), ())
         tr = transcription(robot, self.knots, self.model, self.torque, problem,
                            self.collision, duration is None, self.effort)
-        lbx, ubx = bounds(tr.layout, limits, start, None if task is not None else q_goal,
-                          duration)
         rows = (tr.layout, tr.stage_groups, tr.end_groups)
         if rows not in self._rows:
             self._rows[rows] = tr.row_bounds(limits, self.min_distance)
-        lbg, ubg = self._rows[rows]
-        if warm_start is not None:
-            w0, lam_x, lam_g = shifted(tr, warm_start, shift, where)
-        else:
-            w0, lam_x, lam_g = cold_guess(tr.layout, start, q_goal, duration, limits), None, None
-        w0 = np.clip(w0, lbx, ubx)
         target = np.zeros(0) if task is None else problem.parameters((task,), ())
         obstacles = np.zeros(0) if self.collision is None else self.collision.parameters
-        arguments = {"x0": w0, "lbx": lbx, "ubx": ubx, "lbg": lbg, "ubg": ubg,
-                     "p": tr.parameters.vector(
-                         weights=self.weights.vector(), obstacles=obstacles, target=target,
-                         step=[] if duration is None else [duration / tr.layout.intervals])}
-        blocked = self._blocked(start[0], None if task is not None else q_goal)
-        attempts, outcome = self._attempts(tr, arguments, lam_x, lam_g, blocked)
-        return self._result(tr, outcome, attempts, blocked, w0, duration, where)
+        p = tr.parameters.vector(
+            weights=self.weights.vector(), obstacles=obstacles, target=target,
+            step=[] if duration is None else [duration / tr.layout.intervals])
+        return Posed(tr, task, q_goal, *self._rows[rows], p, duration)
 
-    def _start(self, q_start, start_velocity, start_acceleration, where):
-        robot, limits = self.robot, self.limits
-        q0 = as_vector("q_start", q_start, robot.nq, where)
-        if (q0 < limits.lower).any() or (q0 > limits.upper).any():
-            raise InputError(f"The 'q_start' of {where} is outside the joint limits.")
-        qd0 = np.zeros(robot.nq) if start_velocity is None else as_vector(
-            "start_velocity", start_velocity, robot.nq, where)
-        if (np.abs(qd0) > limits.velocity).any():
-            raise InputError(f"The 'start_velocity' of {where} exceeds the velocity limit.")
-        if start_acceleration is not None and self.model != "jerk":
-            raise InputError(f"The 'start_acceleration' of {where} needs the jerk model (a jerk "
-                             "cost or a jerk limit); the acceleration model's q̈ jumps at knots.")
-        qdd0 = np.zeros(robot.nq) if start_acceleration is None else as_vector(
-            "start_acceleration", start_acceleration, robot.nq, where)
-        if (np.abs(qdd0) > limits.acceleration).any():
-            raise InputError(f"The 'start_acceleration' of {where} exceeds the acceleration "
-                             "limit.")
-        return q0, qd0, qdd0
+    def _full(self, posed, start, w0, lam_x, lam_g, attempts, where) -> Trajectory:
+        """A full solve of a posed problem from the start state and a guess."""
+        tr = posed.tr
+        lbx, ubx = bounds(tr.layout, self.limits, start, posed.end, posed.duration)
+        w0 = np.clip(w0, lbx, ubx)
+        arguments = {"x0": w0, "lbx": lbx, "ubx": ubx, "lbg": posed.lbg, "ubg": posed.ubg,
+                     "p": posed.p}
+        blocked = self._blocked(start[0], posed.end)
+        calls, outcome = self._attempts(tr, arguments, lam_x, lam_g, blocked)
+        self._rti.restart()
+        return self._result(tr, outcome, attempts + calls, blocked, w0, posed.duration, where)
+
+    def _linearized(self, goal, duration, warm_start, shift, where) -> None:
+        """Prepare the RTI step around `warm_start` advanced by `shift`."""
+        if duration is None:
+            raise InputError(f"mode='rti' of {where} needs a fixed 'duration' (the horizon).")
+        posed = self._posed(goal, duration, warm_start.q[-1], True, where)
+        self._rti.prepare(posed, warm_start, shift, where)
+
+    def _feedback(self, start, where) -> Trajectory:
+        prepared, outcome, attempts, tau = self._rti.step(
+            np.concatenate(start[:3 if self.model == "jerk" else 2]))
+        posed, w = prepared.posed, prepared.linearization.w
+        if outcome.status != Status.OK:   # the safeguard: a full solve from the same guess
+            return self._full(posed, start, w, None, None, attempts, where)
+        return self._result(posed.tr, outcome, attempts, None, w, posed.duration, where, tau)
 
     def _blocked(self, q0: np.ndarray, q_goal: np.ndarray | None) -> str | None:
         """Why the start or goal cannot be held (None: they can)."""
@@ -264,7 +334,8 @@ class Optimizer:
                 break
         return attempts, outcome
 
-    def _result(self, tr, outcome, attempts, blocked, w0, duration, where) -> Trajectory:
+    def _result(self, tr, outcome, attempts, blocked, w0, duration, where,
+                tau=None) -> Trajectory:
         layout, robot = tr.layout, self.robot
         if outcome is None:
             w, status, iterations, value = w0, Status.INFEASIBLE, 0, float("nan")
@@ -282,10 +353,12 @@ class Optimizer:
             outcome.lam_x, outcome.lam_g)
         result = Trajectory(status, h * layout.intervals, sum(a[3] for a in attempts),
                             iterations, solver, self.model, h * np.arange(self.knots), q, qd, qdd,
-                            robot.batch("rnea", q, qd, qdd), U, self.limits, value, attempts,
+                            robot.batch("rnea", q, qd, qdd) if tau is None else tau, U,
+                            self.limits, value, attempts,
                             multipliers)
-        if not result.converged:
+        if not result.usable:
             reason = blocked or f"{solver}: {status}"
             warnings.warn(f"{where} did not converge ({reason}); see the result's status.",
                           SolveWarning, stacklevel=3)
         return result
+

@@ -12,6 +12,7 @@ import time
 import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -21,7 +22,11 @@ from optarm.errors import InputError, SolveWarning
 from optarm.ik import Task
 from optarm.status import Status
 from optarm.trajectory.optimizer import Optimizer
+from optarm.trajectory.outcome import violation
 from optarm.trajectory.result import Trajectory
+
+if TYPE_CHECKING:
+    from optarm.robot import Robot
 
 __all__ = ["RecedingLog", "receding_horizon"]
 
@@ -35,8 +40,12 @@ class RecedingLog:
         q, qd, qdd: (S + 1, nq) the executed states (the start, then one per re-solve).
         solve_times: (S,) wall time of each re-solve, Python included [s].
         iterations: (S,) solver iterations of each re-solve (all attempts).
-        statuses: (S,) each re-solve's status; a failed one keeps the last plan running.
-        plan: the last converged plan.
+        statuses: (S,) each re-solve's status ("converged"; "ok": an accepted real-time
+            iteration); a failed one keeps the last plan running.
+        plan: the last usable plan.
+        plans: (S,) the plan executed during each control period (the last usable one).
+        periods: (S,) where each period started in its plan [s] (0 after a usable re-solve;
+            later when a failed re-solve kept an older plan running).
     """
 
     t: np.ndarray
@@ -47,6 +56,36 @@ class RecedingLog:
     iterations: np.ndarray
     statuses: list[str] = field(default_factory=list)
     plan: Trajectory | None = None
+    plans: list[Trajectory] = field(default_factory=list)
+    periods: np.ndarray = field(default_factory=lambda: np.zeros(0))
+
+    def largest_violation(self, robot: Robot, samples: int = 20) -> float:
+        """The largest limit violation of the executed motion, on a dense resampling.
+
+        Each executed period of each plan is sampled at `samples` instants (its ends
+        included); q, q̇, q̈ against the plan's limits and the torques RNEA(q, q̇, q̈) against
+        its effort limits, relative to the limit where it is above 1 (`outcome.violation`).
+
+        Args:
+            robot: the loop's robot (for the torques).
+            samples: instants per period (>= 2).
+
+        Returns:
+            0 when every sampled instant is within every limit.
+        """
+        samples = as_int("samples", samples, "RecedingLog.largest_violation", 2)
+        worst = 0.0
+        for plan, begin, dt in zip(self.plans, self.periods, np.diff(self.t), strict=False):
+            q, qd, qdd = plan.sample(np.linspace(begin, begin + dt, samples))
+            limits = plan.limits
+            tau = robot.batch("rnea", q, qd, qdd)
+            for values, lo, hi in ((q, limits.lower, limits.upper),
+                                   (qd, -limits.velocity, limits.velocity),
+                                   (qdd, -limits.acceleration, limits.acceleration),
+                                   (tau, -limits.effort, limits.effort)):
+                worst = max(worst, violation(values.ravel(), np.tile(lo, samples),
+                                             np.tile(hi, samples)))
+        return worst
 
 
 def receding_horizon(optimizer: Optimizer, q_start: ArrayLike,
@@ -84,7 +123,7 @@ def receding_horizon(optimizer: Optimizer, q_start: ArrayLike,
         "start_velocity", start_velocity, robot.nq, where)
     qdd = np.zeros(robot.nq)
     jerk = optimizer.model == "jerk"
-    states, times, iterations, statuses = [(q, qd, qdd)], [], [], []
+    states, times, iterations, statuses, executed = [(q, qd, qdd)], [], [], [], []
     plan, started, clock = None, 0.0, [0.0]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", SolveWarning)
@@ -97,11 +136,12 @@ def receding_horizon(optimizer: Optimizer, q_start: ArrayLike,
             times.append(time.perf_counter() - begin)
             iterations.append(sum(a[2] for a in new.attempts))
             statuses.append(new.status)
-            if new.converged:
+            if new.usable:
                 plan, started = new, 0.0
             elif plan is None:
                 break
             dt = period or plan.t[1] - plan.t[0]
+            executed.append((plan, started))
             started += dt
             q, qd, qdd = (x[0] for x in plan.sample([started]))
             q = np.clip(q, limits.lower, limits.upper)   # (rounding at a limit)
@@ -109,11 +149,12 @@ def receding_horizon(optimizer: Optimizer, q_start: ArrayLike,
             qdd = np.clip(qdd, -limits.acceleration, limits.acceleration)
             states.append((q, qd, qdd))
             clock.append(clock[-1] + dt)
-    failed = sum(s != Status.CONVERGED for s in statuses)
+    failed = sum(s not in (Status.CONVERGED, Status.OK) for s in statuses)
     if failed:
         warnings.warn(f"{where}: {failed} of {len(statuses)} re-solves did not converge (the "
                       "last plan kept running); see the log's statuses.", SolveWarning,
                       stacklevel=2)
     q_all, qd_all, qdd_all = (np.array([s[i] for s in states]) for i in range(3))
     return RecedingLog(np.array(clock), q_all, qd_all, qdd_all, np.array(times),
-                       np.array(iterations), statuses, plan)
+                       np.array(iterations), statuses, plan, [p for p, _ in executed],
+                       np.array([s for _, s in executed]))

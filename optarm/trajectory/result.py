@@ -19,7 +19,8 @@ class Trajectory:
     """An optimized motion: knots and the exact piecewise polynomial between them.
 
     Attributes:
-        status: "converged", "infeasible", "max_iter", "solver_failed", "solver_error" (the
+        status: "converged", "ok" (an accepted real-time iteration, `Optimizer(mode="rti")`),
+            "infeasible", "max_iter", "solver_failed", "solver_error" (the
             solver raised, e.g. fatrop on a problem shape it does not take; IPOPT is tried
             next) or "constraint_violation" (the solver stopped on a point that breaks a
             limit). A goal task with more rows than joints (a pose on a 4-joint arm) goes to
@@ -58,6 +59,15 @@ class Trajectory:
         """Whether the solve converged to a point within every limit."""
         return self.status == Status.CONVERGED
 
+    @property
+    def usable(self) -> bool:
+        """Whether the plan keeps every limit: converged, or an accepted real-time iteration.
+
+        (Status "ok": one QP step from the last plan, within every limit, not iterated to
+        convergence.)
+        """
+        return self.status in (Status.CONVERGED, Status.OK)
+
     def sample(self, times: ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """q, q̇, q̈ (len(times), nq) of the represented motion at `times` (clamped to [0, T])."""
         t = np.clip(np.atleast_1d(as_array("times", times, "Trajectory.sample")), 0.0,
@@ -65,9 +75,9 @@ class Trajectory:
         h = self.t[1] - self.t[0]
         k = np.minimum((t / h).astype(int), len(self.t) - 2)
         s = (t - self.t[k])[:, None]
-        u = self.controls[k]
-        q, qd = self.q[k], self.qd[k]
-        if self.model == "acceleration":
-            return q + qd * s + u * s**2 / 2, qd + u * s, u.copy()
+        u, qd = self.controls[k], self.qd[k]
+        if self.model == "acceleration":   # (Horner's rule: fewer temporaries)
+            return self.q[k] + s * (qd + 0.5 * s * u), qd + s * u, u
         a = self.qdd[k]
-        return (q + qd * s + a * s**2 / 2 + u * s**3 / 6, qd + a * s + u * s**2 / 2, a + u * s)
+        return (self.q[k] + s * (qd + s * (0.5 * a + s * u / 6)), qd + s * (a + 0.5 * s * u),
+                a + s * u)

@@ -236,12 +236,17 @@ class Transcription:
     end: ca.Function
     compiled: list | None = None
     """The compiled `derivative_functions` of the stage and the end (None: the VM's)."""
+    effort_cost: bool = False
+    """Whether the cost has an effort term (without one it is quadratic in the stage)."""
     solvers: dict[tuple, ca.Function] = field(default_factory=dict)
+    iterations: dict[int, object] = field(default_factory=dict)
+    """The real-time iteration of each start-state size, built once
+    (`optarm.trajectory.condensed.real_time_iteration`)."""
     pending: Build | None = None
     """The background build of the compiled stage and end (None: none under way)."""
     label: str = ""
 
-    def _upgrade(self) -> None:
+    def upgrade(self) -> None:
         """Switch to the compiled stages once their background builds are done."""
         pending = self.pending
         if pending is None or not pending.done():
@@ -254,6 +259,7 @@ class Transcription:
         self.nlp = _nlp(self.layout, stage, end, self.parameters)
         self.stage, self.end, self.compiled, self.expand = stage, end, built, False
         self.solvers.clear()
+        self.iterations.clear()
 
     def solver(self, name: str, options: tuple[tuple[str, object], ...]) -> ca.Function:
         """The nlpsol of `name` ("fatrop" or "ipopt") with its own options, built once.
@@ -262,7 +268,7 @@ class Transcription:
         virtual machine (a line on stderr when that takes over 2 s); the next call after the
         build uses the compiled stages.
         """
-        self._upgrade()
+        self.upgrade()
         key = (name, options)
         if key not in self.solvers:
             inner = dict(options)
@@ -333,7 +339,7 @@ def transcription(robot: Robot, knots: int, model: str, torque: bool,
     return Transcription(layout=layout, parameters=parameters, torque=torque, goal=goal,
                          stage_groups=stage_groups, end_groups=end_groups, nlp=nlp,
                          equality=equality, expand=compiled is None, stage=stage, end=end,
-                         compiled=compiled,
+                         compiled=compiled, effort_cost=effort_cost,
                          pending=pending, label=f"of {robot.name} ({knots} knots, {model} model"
                                                 f"{', torques' if torque else ''}"
                                                 f"{', effort' if effort_cost else ''}"

@@ -1,0 +1,129 @@
+"""Real-time iterations of an `Optimizer`: prepare before the state is measured, feed back after.
+
+`RealTimeIterations` holds what one `trajectory.Optimizer(mode="rti")` carries from step to
+step: the linearization `prepare` left for `feedback` (`optarm.trajectory.condensed`), the
+bounds of each goal and duration, and the safeguard's count of steps without progress. A step
+is accepted when its QP solved and the new plan keeps every limit within `CONSTRAINT_TOL` (the
+torque and clearance rows, which the QP only linearized, checked at every knot); otherwise, or
+after `RTI_PATIENCE` steps in a row whose goal error grew beyond `RTI_RESIDUAL`, the optimizer
+solves in full from the same guess.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from optarm._validate import as_float
+from optarm.errors import InputError
+from optarm.status import Status
+from optarm.trajectory.condensed import Linearization, RealTimeIteration, real_time_iteration
+from optarm.trajectory.guess import Posed, bounds, resampled
+from optarm.trajectory.outcome import CONSTRAINT_TOL, Outcome, violation
+
+if TYPE_CHECKING:
+    from optarm.robot import Robot
+    from optarm.trajectory.limits import TrajectoryLimits
+    from optarm.trajectory.result import Trajectory
+
+__all__ = ["RealTimeIterations", "Prepared", "RTI_PATIENCE", "RTI_RESIDUAL"]
+
+RTI_PATIENCE = 5
+RTI_RESIDUAL = 1e-3
+"""A full solve takes over after `RTI_PATIENCE` real-time iterations in a row whose goal error
+(the largest equality row at the new plan: metres, radians) grew and exceeds `RTI_RESIDUAL`.
+(A goal that moves leaves a small error at the plan's end, which each step reduces: UR5,
+example 10, 5e-5 to 1.3e-4 m.)"""
+
+
+@dataclass
+class Prepared:
+    """A prepared step: the posed goal, its QP, its linearization and the bounds of w."""
+
+    posed: Posed
+    qp: RealTimeIteration
+    linearization: Linearization
+    lbx: np.ndarray
+    ubx: np.ndarray
+
+
+class RealTimeIterations:
+    """The step-to-step state of an optimizer's real-time iterations.
+
+    Args:
+        robot: the optimizer's robot; limits: its limits; fixed: the start state's size (q, q̇
+            and, with the jerk model, q̈).
+    """
+
+    def __init__(self, robot: Robot, limits: TrajectoryLimits, fixed: int):
+        self.robot, self.limits, self.fixed = robot, limits, fixed
+        self.prepared: Prepared | None = None
+        self.stalled, self.residual = 0, np.inf
+        self._bounds: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}   # by goal and duration
+
+    def restart(self) -> None:
+        """Forget the progress count (after a full solve)."""
+        self.stalled, self.residual = 0, np.inf
+
+    def build(self, posed: Posed) -> None:
+        """Build the posed goal's QP now (after the first, full solve: the steps start fast)."""
+        real_time_iteration(self.robot, posed.tr, self.fixed)
+
+    def prepare(self, posed: Posed, warm_start: Trajectory, shift: float | None,
+                where: str) -> None:
+        """Linearize around `warm_start` advanced by `shift` [s], for the next `step`.
+
+        `shift` is any time (None: one interval).
+
+        Raises:
+            InputError: `warm_start` of another knot count or model, a bad shift.
+        """
+        tr = posed.tr
+        layout = tr.layout
+        if len(warm_start.t) != layout.knots or warm_start.model != layout.model:
+            raise InputError(f"The 'warm_start' of {where} is a {len(warm_start.t)}-knot "
+                             f"{warm_start.model} motion; this optimizer solves "
+                             f"{layout.knots}-knot {layout.model} ones.")
+        h = warm_start.t[1] - warm_start.t[0]
+        shift = h if shift is None else as_float("shift", shift, where, 0.0)
+        w = resampled(layout, warm_start, shift)
+        key = (layout, posed.duration, None if posed.end is None else posed.end.tobytes())
+        if key not in self._bounds:   # (the start state free: `step` fixes it)
+            if len(self._bounds) > 16:
+                self._bounds.clear()
+            zero = np.zeros(self.robot.nq)
+            lbx, ubx = bounds(layout, self.limits, (zero,) * 3, posed.end, posed.duration)
+            lbx[:self.fixed], ubx[:self.fixed] = -np.inf, np.inf
+            self._bounds[key] = lbx, ubx
+        lbx, ubx = self._bounds[key]
+        qp = real_time_iteration(self.robot, tr, self.fixed)
+        linearization = qp.prepare(np.clip(w, lbx, ubx), posed.p, lbx, ubx, posed.lbg, posed.ubg)
+        self.prepared = Prepared(posed, qp, linearization, lbx, ubx)
+
+    def step(self, start: np.ndarray) -> tuple[Prepared, Outcome, list, np.ndarray | None]:
+        """The prepared QP with the measured start state `start` ((fixed,)).
+
+        Returns:
+            (the prepared step, the outcome (status "ok" when accepted, else why not), the
+            attempts so far, the new plan's torques at the knots (None when not accepted)).
+        """
+        prepared, self.prepared = self.prepared, None
+        posed, qp, lin = prepared.posed, prepared.qp, prepared.linearization
+        step = qp.feedback(lin, start)
+        seconds = lin.time + step.time
+        status, cost, tau = Status.SOLVER_FAILED, float("nan"), None
+        if step.solved:
+            g, cost, tau = qp.residuals(step.w, posed.p)
+            m, free = self.fixed, ~qp.equality
+            broken = max(violation(g[free], posed.lbg[free], posed.ubg[free]),
+                         violation(step.w[m:], prepared.lbx[m:], prepared.ubx[m:]))
+            residual = float(np.max(np.abs(g[qp.equality]), initial=0.0))
+            grew = residual > max(self.residual, RTI_RESIDUAL)
+            self.stalled, self.residual = (self.stalled + 1 if grew else 0), residual
+            status = (Status.CONSTRAINT_VIOLATION if broken > CONSTRAINT_TOL else
+                      Status.MAX_ITER if self.stalled >= RTI_PATIENCE else Status.OK)
+        attempts = [("rti", status, step.iterations, seconds)]
+        outcome = Outcome(status, step.w, None, None, cost, seconds, 1)
+        return prepared, outcome, attempts, tau if status == Status.OK else None
