@@ -28,7 +28,7 @@ if TYPE_CHECKING:
     from optarm.trajectory.limits import TrajectoryLimits
     from optarm.trajectory.result import Trajectory
 
-__all__ = ["RealTimeIterations", "Prepared", "RTI_PATIENCE", "RTI_RESIDUAL"]
+__all__ = ["RealTimeIterations", "PreparedStep", "RTI_PATIENCE", "RTI_RESIDUAL"]
 
 RTI_PATIENCE = 5
 RTI_RESIDUAL = 1e-3
@@ -39,7 +39,7 @@ example 10, 5e-5 to 1.3e-4 m.)"""
 
 
 @dataclass
-class Prepared:
+class PreparedStep:
     """A prepared step: the posed goal, its QP, its linearization and the bounds of w."""
 
     posed: Posed
@@ -59,7 +59,7 @@ class RealTimeIterations:
 
     def __init__(self, robot: Robot, limits: TrajectoryLimits, fixed: int):
         self.robot, self.limits, self.fixed = robot, limits, fixed
-        self.prepared: Prepared | None = None
+        self.prepared: PreparedStep | None = None
         self.stalled, self.residual = 0, np.inf
         self._bounds: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}   # by goal and duration
 
@@ -100,9 +100,9 @@ class RealTimeIterations:
         lbx, ubx = self._bounds[key]
         qp = real_time_iteration(self.robot, tr, self.fixed)
         linearization = qp.prepare(np.clip(w, lbx, ubx), posed.p, lbx, ubx, posed.lbg, posed.ubg)
-        self.prepared = Prepared(posed, qp, linearization, lbx, ubx)
+        self.prepared = PreparedStep(posed, qp, linearization, lbx, ubx)
 
-    def step(self, start: np.ndarray) -> tuple[Prepared, Outcome, list, np.ndarray | None]:
+    def step(self, start: np.ndarray) -> tuple[PreparedStep, Outcome, list, np.ndarray | None]:
         """The prepared QP with the measured start state `start` ((fixed,)).
 
         Returns:
