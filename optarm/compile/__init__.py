@@ -25,6 +25,7 @@ from optarm.compile.cache import (
     stored_library,
     write_c,
 )
+from optarm.compile.derived import DerivedLibrary
 from optarm.compile.evaluator import CheckedEvaluator, Evaluator, with_finite_flag
 from optarm.compile.exports import (
     EXPORTABLE,
@@ -44,7 +45,8 @@ from optarm.compile.exports import (
 from optarm.compile.names import c_name, check_identifier
 from optarm.compile.native import extension
 
-__all__ = ["C_PRELUDE", "FLAGS", "build_library", "cached_library", "stored_library", "write_c",
+__all__ = ["C_PRELUDE", "FLAGS", "build_library", "cached_library", "DerivedLibrary",
+           "stored_library", "write_c",
            "library_in_store", "cache_dir",
            "cache_key", "compiler", "fast", "fast_evaluator", "fast_checked", "wait_for_builds",
            "jit", "jit_enabled", "Evaluator", "CheckedEvaluator", "with_finite_flag",

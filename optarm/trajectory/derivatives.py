@@ -14,7 +14,15 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-__all__ = ["assembled", "derivative_functions"]
+__all__ = ["assembled", "derivative_functions", "derivative_names", "RECIPE"]
+
+RECIPE = "trajopt stage derivatives 1"
+"""The name of `derivative_functions` in the libraries' keys: change it when they change."""
+
+
+def derivative_names(name: str) -> list[str]:
+    """The names of `derivative_functions` of the function `name`, in their order."""
+    return [name, f"dz_{name}", f"lag_{name}", f"adj1_{name}"]
 
 
 def derivative_functions(function: ca.Function) -> list[ca.Function]:

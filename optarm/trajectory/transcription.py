@@ -35,19 +35,17 @@ import casadi as ca
 import numpy as np
 
 from optarm.collision.speed import speed_bounds
-from optarm.compile import (
-    c_name,
-    cache_dir,
-    cache_key,
-    cached_library,
-    jit_enabled,
-    library_in_store,
-)
+from optarm.compile import DerivedLibrary, c_name, cache_dir, jit_enabled
 from optarm.compile.background import Build, mode, submit
 from optarm.compile.store import slow_notice
 from optarm.robot import built_once
 from optarm.symbolic import GRAVITY
-from optarm.trajectory.derivatives import assembled, derivative_functions
+from optarm.trajectory.derivatives import (
+    RECIPE,
+    assembled,
+    derivative_functions,
+    derivative_names,
+)
 from optarm.trajectory.layout import COSTS, KnotLayout, Parameters
 from optarm.trajectory.limits import TrajectoryLimits
 from optarm.trajectory.rows import EQUALITIES, group_bounds
@@ -164,31 +162,24 @@ def _terminal(robot: Robot, layout: KnotLayout, torque: bool, goal: Lowered | No
 def _compiled(functions: list[ca.Function]):
     """(the `derivative_functions` of each, compiled, or None; the build under way, or None).
 
-    Compiled forms are cached on disk. Under the default policy, libraries not in the store yet
-    are built in the background while the solvers expand the functions in CasADi's virtual
-    machine (a first solve in seconds, not the build's minute); "sync" builds them first;
-    without a compiler there are none.
+    Compiled forms are cached on disk, keyed by the stage functions alone (`DerivedLibrary`:
+    a warm store loads them without building the derivatives). Under the default policy,
+    libraries not in the store yet are built in the background while the solvers expand the
+    functions in CasADi's virtual machine (a first solve in seconds, not the build's minute);
+    "sync" builds them first; without a compiler there are none.
     """
     if not jit_enabled():
         return None, None
-
-    def builder(parts: list[ca.Function]):
-        name = parts[0].name()
-        return lambda: [ca.external(part.name(), str(library)) for part in parts
-                        for library in [cached_library(parts, name, flags=STAGE_FLAGS)]]
-
-    builders, stored, parts_of = [], [], []
-    for function in functions:
-        parts = derivative_functions(function)
-        stored.append(library_in_store(parts, function.name(), STAGE_FLAGS) is not None)
-        builders.append(builder(parts))
-        parts_of.append(parts)
-    if mode() == "1" and not all(stored):
-        key = ("trajopt", str(cache_dir()), *(cache_key(*(p.serialize() for p in parts))
-                                              for parts in parts_of))   # one build per content
+    libraries = [DerivedLibrary(function, RECIPE, derivative_functions,
+                                derivative_names(function.name()), STAGE_FLAGS)
+                 for function in functions]
+    if mode() == "1" and not all(library.stored for library in libraries):
+        for library in libraries:   # (CasADi's symbolic work stays in this thread)
+            library.prepare()
+        key = ("trajopt", str(cache_dir()), *(str(library.library) for library in libraries))
         return None, submit(key, functions[0].name(),
-                            lambda: [build() for build in builders])
-    return [build() for build in builders], None
+                            lambda: [library.load() for library in libraries])
+    return [library.load() for library in libraries], None
 
 
 def _nlp(layout: KnotLayout, stage: ca.Function, end: ca.Function,
