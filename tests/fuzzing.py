@@ -386,9 +386,10 @@ def trajectory_call(draw: Draw, folder: Path) -> None:
 
 
 def trajopt_call(draw: Draw, folder: Path) -> None:
-    """trajectory.optimize, retime, Optimizer.solve and receding_horizon with hostile goals,
-    durations, costs, limits and knots (small: bounded costs) on the ur4; a converged motion
-    is within its limits on a dense resampling and ends at rest."""
+    """trajectory.optimize, retime, Optimizer.solve (full or a real-time iteration: prepare and
+    feedback with hostile shifts and states) and receding_horizon with hostile goals,
+    durations, costs, limits and knots (small: bounded costs) on the ur4; a usable motion is
+    within its limits on a dense resampling and ends at rest."""
     from optarm import ik, trajectory
 
     robot = _robot("ur4")
@@ -415,16 +416,23 @@ def trajopt_call(draw: Draw, folder: Path) -> None:
         assert np.isfinite(timed.duration)
         return
     else:
+        mode = draw(mostly(["full", "rti"], ["fast", 3, None]), "mode")
         optimizer = trajectory.Optimizer(robot, knots, cost if isinstance(cost, str) else "jerk",
-                                         velocity_limit=limit)
+                                         velocity_limit=limit, mode=mode)
         if entry == "optimizer":
             traj = optimizer.solve(q0, goal, duration)
+            if mode == "rti" and traj.usable:   # one real-time iteration, hostile parts
+                shift = draw(mostly([0.05, 0.0], [-1.0, math.nan, "s", 1e9]), "shift")
+                state = draw(mostly([traj.sample([0.05])[0][0]], [q0 + 100.0, [np.nan] * 4,
+                                                                  "q", np.zeros(3)]), "state")
+                optimizer.prepare(goal, duration, traj, shift)
+                traj = optimizer.feedback(state)
         else:
             log = trajectory.receding_horizon(optimizer, q0, goal, steps=draw([1, 3], "steps"),
                                               duration=duration)
             assert len(log.q) >= 1
             return
-    if traj.converged:
+    if traj.usable:
         q, qd, _ = traj.sample(np.linspace(0, traj.duration, 101))
         assert (q >= robot.lower - 1e-6).all() and (q <= robot.upper + 1e-6).all()
         assert (np.abs(qd) <= traj.limits.velocity * (1 + 1e-6)).all()

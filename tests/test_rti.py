@@ -184,3 +184,21 @@ def test_rti_arguments_are_named(ur5):
     rti.prepare(Q_START + 0.1, 1.0, plan)
     with pytest.raises(InputError, match="'q_start' of trajectory.Optimizer.feedback"):
         rti.feedback(np.full(6, 9.0))
+
+
+def test_an_effort_cost_and_a_collision_model(ur5):
+    """The effort term's Hessian (convexified per step) and clearance rows (nonlinear path rows,
+    recomputed per step): the RTI loop stays usable, clear of the obstacle and within limits."""
+    from optarm.collision import CollisionModel, Sphere
+
+    goal = circle(ur5)
+    centre = ur5.fk(Q_START)[:3, 3]
+    model = CollisionModel(ur5, [Sphere(centre + [0.0, 0.0, 0.25], 0.05)])
+    optimizer = trajectory.Optimizer(ur5, 12, {"jerk": 1.0, "effort": 0.01}, mode="rti",
+                                     collision=model, min_distance=0.02)
+    log = trajectory.receding_horizon(optimizer, Q_START, goal, steps=12, duration=1.0)
+    assert log.statuses[0] == "converged" and log.statuses.count("ok") >= 9, log.statuses
+    assert log.largest_violation(ur5) <= 1e-6
+    for plan in log.plans:
+        q = plan.sample(np.linspace(0.0, plan.duration, 60))[0]
+        assert min(model.distances(x).min() for x in q) >= 0.02 - 1e-6
