@@ -17,6 +17,34 @@ from optarm.robot import random_configuration
 # default level; builds at each level are kept apart.
 os.environ.setdefault("OPTARM_OPT", "-O0")
 
+# The longest tests from a cold cache (seconds each, measured on 2 cores), run first: two
+# workers then finish together instead of one waiting on a long test at the end.
+FIRST = ("test_receding.py::test_every_goal_kind_and_cost_gives_a_status_never_an_exception",
+         "test_collision.py::test_an_optimized_motion_goes_around_an_obstacle_on_its_straight",
+         "test_ik_compose.py::test_exported_problems_of_every_flag_combination_build_under",
+         "test_experiments.py::test_every_shipped_problem_meets_its_expectations",
+         "test_robot_files.py::test_every_description_of_example_robot_data_loads_and_agrees",
+         "test_collision.py::test_distances_equal_coals",
+         "test_collision.py::test_an_exported_c_solver_takes_the_obstacles_as_an_input",
+         "test_readme.py::test_every_readme_python_block_runs_as_written",
+         "test_examples.py::test_example_runs",
+         "test_collision.py::test_optarm_codegen_takes_a_collision_file",
+         "test_collision.py::test_a_collision_file_takes_the_fit",
+         "test_trajopt.py::test_trajopt_and_retime_problems_run_plot_and_animate",
+         "test_ik_velocity.py::test_the_exported_tick_equals_the_controller_over_a_loop",
+         "test_cli.py::test_output_paths_that_cannot_be_written_are_one_line",
+         "test_viz.py::test_static_page_draws_the_robot_and_different_q_look_different")
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """Run the `FIRST` tests first, in that order (the others keep theirs)."""
+    def rank(item: pytest.Item) -> int:
+        node = item.nodeid.split("/")[-1]
+        return next((k for k, prefix in enumerate(FIRST) if node.startswith(prefix)),
+                    len(FIRST))
+    items.sort(key=rank)
+
+
 DATA = Path(__file__).parent / "data"
 ODD_URDF = DATA / "odd.urdf"
 PROBLEMS_DIR = Path(__file__).parents[1] / "problems"

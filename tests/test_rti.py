@@ -186,17 +186,25 @@ def test_rti_arguments_are_named(ur5):
         rti.feedback(np.full(6, 9.0))
 
 
-def test_an_effort_cost_and_a_collision_model(ur5):
-    """The effort term's Hessian (convexified per step) and clearance rows (nonlinear path rows,
-    recomputed per step): the RTI loop stays usable, clear of the obstacle and within limits."""
+def test_an_effort_cost(ur5):
+    """The effort term's Hessian (second derivatives of the RNEA, convexified per step): the
+    RTI loop stays usable and within every limit (the goal matrix's structure: no new build)."""
+    optimizer = trajectory.Optimizer(ur5, 12, "effort", mode="rti")
+    log = trajectory.receding_horizon(optimizer, Q_START, circle(ur5), steps=12, duration=1.0)
+    assert log.statuses[0] == "converged" and log.statuses.count("ok") >= 9, log.statuses
+    assert log.largest_violation(ur5) <= 1e-6
+
+
+def test_a_collision_model(ur5):
+    """Clearance rows (nonlinear path rows, condensed per step): every RTI plan stays clear of
+    the sphere at every sampled instant (the obstacle test's structure: no new build)."""
     from optarm.collision import CollisionModel, Sphere
 
-    goal = circle(ur5)
     centre = ur5.fk(Q_START)[:3, 3]
     model = CollisionModel(ur5, [Sphere(centre + [0.0, 0.0, 0.25], 0.05)])
-    optimizer = trajectory.Optimizer(ur5, 12, {"jerk": 1.0, "effort": 0.01}, mode="rti",
-                                     collision=model, min_distance=0.02)
-    log = trajectory.receding_horizon(optimizer, Q_START, goal, steps=12, duration=1.0)
+    optimizer = trajectory.Optimizer(ur5, 12, "jerk", mode="rti", collision=model,
+                                     min_distance=0.02)
+    log = trajectory.receding_horizon(optimizer, Q_START, circle(ur5), steps=12, duration=1.0)
     assert log.statuses[0] == "converged" and log.statuses.count("ok") >= 9, log.statuses
     assert log.largest_violation(ur5) <= 1e-6
     for plan in log.plans:
