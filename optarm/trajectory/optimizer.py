@@ -194,7 +194,7 @@ class Optimizer:
                                           self.limits), None, None
         result = self._full(posed, start, w0, lam_x, lam_g, [], where)
         if self.mode == "rti" and duration is not None:   # (the next steps' QP, built now)
-            self._rti.build(posed)
+            self._rti.build(posed, result)
         return result
 
     def prepare(self, goal: ArrayLike | Task, duration: float, warm_start: Trajectory,

@@ -67,9 +67,17 @@ class RealTimeIterations:
         """Forget the progress count (after a full solve)."""
         self.stalled, self.residual = 0, np.inf
 
-    def build(self, posed: Posed) -> None:
-        """Build the posed goal's QP now (after the first, full solve: the steps start fast)."""
-        real_time_iteration(self.robot, posed.tr, self.fixed)
+    def build(self, posed: Posed, plan: Trajectory) -> None:
+        """Build the posed goal's QP now and condense it once around `plan`.
+
+        `plan` is the first, full solve's; the steps that follow then start fast (Γ, Φ and the
+        linear rows ready).
+        """
+        if plan.usable:
+            self.prepare(posed, plan, 0.0, "RealTimeIterations.build")
+            self.prepared = None
+        else:
+            real_time_iteration(self.robot, posed.tr, self.fixed)
 
     def prepare(self, posed: Posed, warm_start: Trajectory, shift: float | None,
                 where: str) -> None:
