@@ -36,6 +36,13 @@ FIRST = ("test_receding.py::test_every_goal_kind_and_cost_gives_a_status_never_a
          "test_viz.py::test_static_page_draws_the_robot_and_different_q_look_different")
 
 
+def pytest_configure(config: pytest.Config) -> None:
+    """Under pytest-xdist, hand out tests two at a time: with the `FIRST` tests first, the
+    workers then finish together (by default each starts with a quarter of the suite)."""
+    if getattr(config.option, "maxschedchunk", 0) is None:
+        config.option.maxschedchunk = 2
+
+
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
     """Run the `FIRST` tests first, in that order (the others keep theirs)."""
     def rank(item: pytest.Item) -> int:

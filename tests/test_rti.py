@@ -82,7 +82,7 @@ def test_one_step_is_the_sparse_qp_condensed(ur5, monkeypatch):
     assert step.status == "ok" and step.attempts[0][0] == "rti", step.attempts
     layout = transcription(ur5, 12, "jerk", True, lower(ur5, (goal(1),), ()), None, False,
                            False).layout
-    w = resampled(layout, plan, shift)
+    w = resampled(layout, plan, shift, 1.0 / 11)
     expected = sparse_step(optimizer, goal(1), w, (q, qd, qdd), 1.0, monkeypatch)
     X, U = layout.split(expected)
     np.testing.assert_allclose(step.q, X[:, :6], rtol=0, atol=1e-6)
@@ -177,10 +177,10 @@ def test_rti_arguments_are_named(ur5):
     rti = trajectory.Optimizer(ur5, 10, "jerk", mode="rti")
     with pytest.raises(InputError, match="feedback needs a prepare first"):
         rti.feedback(Q_START)
-    with pytest.raises(InputError, match="prepare needs a 'warm_start'"):
-        rti.prepare(Q_START, 1.0, None)
-    with pytest.raises(InputError, match="needs a 'duration'"):
-        rti.prepare(Q_START, None, plan)
+    with pytest.raises(InputError, match="prepare needs a plan: solve once first"):
+        rti.prepare(Q_START)
+    with pytest.raises(InputError, match="'duration' option of trajectory.Optimizer.prepare"):
+        rti.prepare(Q_START, -1.0, plan)
     rti.prepare(Q_START + 0.1, 1.0, plan)
     with pytest.raises(InputError, match="'q_start' of trajectory.Optimizer.feedback"):
         rti.feedback(np.full(6, 9.0))
@@ -210,3 +210,35 @@ def test_a_collision_model(ur5):
     for plan in log.plans:
         q = plan.sample(np.linspace(0.0, plan.duration, 60))[0]
         assert min(model.distances(x).min() for x in q) >= 0.02 - 1e-6
+
+
+def test_two_optimizers_interleaved_and_a_horizon_that_shrinks(ur5):
+    """Each optimizer owns its QP (two on one robot, interleaved, give the plans each gives
+    alone), and a horizon that changes between steps re-steps the guess (a shrinking horizon
+    still lands each plan at the goal, from the measured state)."""
+    goal = circle(ur5)
+
+    def loop(*optimizers):
+        plans = [o.solve(Q_START, goal(0), 1.0) for o in optimizers]
+        for k in range(1, 4):
+            for o in optimizers:
+                o.prepare(goal(k), 1.0)
+            for i, o in enumerate(optimizers):
+                q, qd, qdd = (x[0] for x in plans[i].sample([plans[i].t[1]]))
+                plans[i] = o.feedback(q, qd, qdd)
+        return plans
+
+    alone = loop(trajectory.Optimizer(ur5, 12, "jerk", mode="rti"))[0]
+    both = loop(trajectory.Optimizer(ur5, 12, "jerk", mode="rti"),
+                trajectory.Optimizer(ur5, 12, "jerk", mode="rti", effort_limit=np.inf))
+    assert alone.status == both[0].status == "ok", (alone.attempts, both[0].attempts)
+    np.testing.assert_allclose(both[0].q, alone.q, rtol=0, atol=1e-9)
+    shrinking = trajectory.Optimizer(ur5, 12, "jerk", mode="rti")
+    plan = shrinking.solve(Q_START, goal(0), 1.0)
+    for duration in (0.95, 0.9, 0.85):
+        q, qd, qdd = (x[0] for x in plan.sample([0.05]))
+        shrinking.prepare(goal(0), duration, shift=0.05)
+        plan = shrinking.feedback(q, qd, qdd)
+        assert plan.usable and plan.duration == pytest.approx(duration), plan.attempts
+        np.testing.assert_allclose(plan.q[0], q, atol=1e-12)
+        np.testing.assert_allclose(ur5.fk(plan.q[-1])[:3, 3], goal(0).target, atol=1e-3)

@@ -464,3 +464,16 @@ def test_auto_gives_fatrop_up_to_its_knot_limit_and_ipopt_above_which_solves_a_l
     assert (np.abs(qd) <= ur4.velocity_limit + 1e-6).all()
     assert (q >= ur4.lower - 1e-6).all() and (q <= ur4.upper + 1e-6).all()
     np.testing.assert_allclose(traj.q[[0, -1]], [q0, q1], atol=1e-9)
+
+
+def test_the_stage_librarys_names_are_its_derivations():
+    """`derivative_names` (what a warm store loads without deriving) names exactly what
+    `derivative_functions` builds, in its order."""
+    import casadi as ca
+
+    from optarm.trajectory.derivatives import derivative_functions, derivative_names
+
+    z, p = ca.SX.sym("z", 3), ca.SX.sym("p", 2)
+    stage = ca.Function("tiny_stage", [z, p], [ca.vertcat(z[0] * p[0], ca.sin(z[1])),
+                                               ca.sumsqr(z) * p[1]])
+    assert [f.name() for f in derivative_functions(stage)] == derivative_names("tiny_stage")

@@ -46,12 +46,13 @@ if TYPE_CHECKING:
     from optarm.robot import Robot
     from optarm.trajectory.transcription import Transcription
 
-__all__ = ["RealTimeIteration", "Linearization", "Step", "real_time_iteration"]
+__all__ = ["RealTimeIteration", "Linearization", "Step"]
 
 _INF = 1e20
 _LINEAR = ("position", "velocity")
 """Path rows linear in the stage with a fixed step (hull points): their condensed rows are
-computed once per step length; the torque and clearance rows are recomputed per prepare."""
+computed once per step length; the torque and clearance rows, and the last knot's rows, are
+recomputed per prepare."""
 
 
 @dataclass
@@ -63,13 +64,15 @@ class Linearization:
 
     Attributes:
         w: (size,) the guess w̄ the QP is linearized at; p: the NLP's parameters.
-        H, f, F, A, lo, hi, P, sense: the condensed QP and its sensitivities to δ.
+        H, f, F, A, lo, hi, P, sense: the condensed QP and its sensitivities to δ (H None: the
+            cost's Hessian could not be made positive definite).
+        e: (N+1, nx) the states' offsets from the guess's gaps; Gamma, Phi: the state maps.
         time: the preparation's wall time [s].
     """
 
     w: np.ndarray
     p: np.ndarray
-    H: np.ndarray
+    H: np.ndarray | None
     f: np.ndarray
     F: np.ndarray
     A: np.ndarray
@@ -78,6 +81,8 @@ class Linearization:
     P: np.ndarray
     sense: np.ndarray
     e: np.ndarray
+    Gamma: np.ndarray
+    Phi: np.ndarray
     time: float
 
 
@@ -85,17 +90,17 @@ class Linearization:
 class _Maps:
     """The condensing of the shooting rows A_k, B_k: Δx_k = Φ_k δ + Γ_k Δu (+ the gaps' e_k).
 
-    Gamma (N+1, nx, N·nq), Phi (N+1, nx, nx); M (N, nz, N·nq) (M_T: (N·nq, N·nz)) and Psi
-    (N, nz, nx) give Δz_k = M_k Δu + Ψ_k δ (+ ε_k); gaps ((N+1)·nx, N·nx) gives e from the
-    gaps; rows_A and rows_P are the QP's rows in Δu and δ (the buffers `prepare` updates).
+    A (N, nx, nx) the shooting rows' state blocks; Gamma (N+1, nx, N·nq), Phi (N+1, nx, nx);
+    M (N, nz, N·nq) (M_T: (N·nq, N·nz)) and Psi (N, nz, nx) give Δz_k = M_k Δu + Ψ_k δ (+ ε_k);
+    rows_A and rows_P are the QP's rows in Δu and δ (the buffers `prepare` updates).
     """
 
     step: float
+    A: np.ndarray
     Gamma: np.ndarray
     Phi: np.ndarray
     M: np.ndarray
     Psi: np.ndarray
-    gaps: np.ndarray
     rows_A: np.ndarray
     rows_P: np.ndarray
     M_T: np.ndarray
@@ -157,8 +162,11 @@ class RealTimeIteration:
                                   for _ in range(r)] * n
                                  + [kind in EQUALITIES for kind, r in tr.end_groups
                                     for _ in range(r)], dtype=bool)
-        kinds = [kind for kind, r in tr.stage_groups for _ in range(r)][nx:]
-        self._nonlinear = np.flatnonzero([kind not in _LINEAR for kind in kinds])
+        kinds = [kind for kind, r in tr.stage_groups for _ in range(r)]
+        self._nonlinear = np.flatnonzero([kind not in _LINEAR for kind in kinds[nx:]])
+        self.dynamics = np.array([kind == "dynamics" for kind in kinds] * n
+                                 + [False] * self.end_rows, dtype=bool)
+        """Which rows of g are shooting rows (linear: a step keeps them to its QP's accuracy)."""
         self.fixed = fixed
         self._maps: _Maps | None = None   # of the last shooting rows seen
         self._hessian: tuple | None = None   # (the stage Hessians, the condensed H, F)
@@ -183,14 +191,11 @@ class RealTimeIteration:
         layout = self.layout
         n, nx, nz, nu = layout.intervals, layout.nx, layout.nz, layout.nq
         Gamma, Phi = np.zeros((n + 1, nx, n * nu)), np.zeros((n + 1, nx, nx))
-        gaps = np.zeros((n + 1, nx, n * nx))   # e_k = Σ_j (gap map) d_j
         Phi[0] = np.eye(nx)
         for k in range(n):
             Gamma[k + 1] = A[k] @ Gamma[k]
             Gamma[k + 1][:, k * nu:(k + 1) * nu] += B[k]
             Phi[k + 1] = A[k] @ Phi[k]
-            gaps[k + 1] = A[k] @ gaps[k]
-            gaps[k + 1][:, k * nx:(k + 1) * nx] += np.eye(nx)
         M = np.zeros((n, nz, n * nu))   # Δz_k = M_k Δu + Ψ_k δ + ε_k
         M[:, :nx] = Gamma[:n]
         for k in range(n):
@@ -201,8 +206,8 @@ class RealTimeIteration:
         rows_A, rows_P = np.zeros((size, n * nu)), np.zeros((size, nx))
         rows_A[path:path + n * nx] = Gamma[1:].reshape(n * nx, n * nu)
         rows_P[path:path + n * nx] = Phi[1:].reshape(n * nx, nx)
-        self._maps = maps = _Maps(step, Gamma, Phi, M, Psi, gaps.reshape((n + 1) * nx, n * nx),
-                                  rows_A, rows_P, M.reshape(n * nz, n * nu).T.copy())
+        self._maps = maps = _Maps(step, A.copy(), Gamma, Phi, M, Psi, rows_A, rows_P,
+                                  M.reshape(n * nz, n * nu).T.copy())
         self._hessian, self._rows_ready = None, False
         return maps
 
@@ -229,7 +234,7 @@ class RealTimeIteration:
             return cached[1], cached[2]
         HM = H @ maps.M
         Hc = np.einsum("kzi,kzj->ij", maps.M, HM)
-        Hc = convexified(0.5 * (Hc + Hc.T))
+        Hc = convexified(0.5 * (Hc + Hc.T))   # (None: not even shifted; the step fails)
         F = np.einsum("kzi,kzx->ix", HM, maps.Psi)
         self._hessian = (H, Hc, F)
         return Hc, F
@@ -271,7 +276,10 @@ class RealTimeIteration:
         Z = w[:n * nz].reshape(n, nz)
         X = np.vstack([Z[:, :nx], w[n * nz:]])   # (n+1, nx)
         maps = self._state_maps(float(p[self.step_index]), J)
-        e = (maps.gaps @ (c[:nx].T - X[1:]).ravel()).reshape(n + 1, nx)   # d_k = F(z̄_k) − x̄_{k+1}
+        gaps = c[:nx].T - X[1:]   # d_k = F(z̄_k) − x̄_{k+1}
+        e = np.zeros((n + 1, nx))
+        for k in range(n):   # e_{k+1} = A_k e_k + d_k
+            e[k + 1] = maps.A[k] @ e[k] + gaps[k]
         grad, H = self._stage_costs(w, p, Z)
         Hc, F = self._cost(H, maps)
         eps = np.zeros((n, nz))
@@ -296,7 +304,7 @@ class RealTimeIteration:
                              (X_hi - X[1:] - e[1:]).ravel(), ubg[n * rows:] - end_offset])
         sense = np.where(lo == hi, EQUALITY, 0).astype(np.intc)
         return Linearization(w, p, Hc, f, F, maps.rows_A, np.maximum(lo, -_INF),
-                             np.minimum(hi, _INF), maps.rows_P, sense, e,
+                             np.minimum(hi, _INF), maps.rows_P, sense, e, maps.Gamma, maps.Phi,
                              time.perf_counter() - begin)
 
     def feedback(self, lin: Linearization, start: np.ndarray) -> Step:
@@ -305,14 +313,14 @@ class RealTimeIteration:
         layout = self.layout
         n, nx, nz, nu = layout.intervals, layout.nx, layout.nz, layout.nq
         delta = start - lin.w[:nx]
+        if lin.H is None:   # (the cost's Hessian could not be made positive definite)
+            return Step(lin.w, False, 0, time.perf_counter() - begin)
         shift = np.concatenate([np.zeros(n * nu), lin.P @ delta])   # (Δu's own bounds first)
         du, solved, iterations, active = screened_qp(lin.H, lin.f + lin.F @ delta, lin.A,
                                                    lin.lo - shift, lin.hi - shift, lin.sense,
                                                    self._active)
-        if solved:
-            self._active = active
-        maps = self._maps
-        dX = maps.Gamma @ du + maps.Phi @ delta + lin.e   # (n+1, nx)
+        self._active = active if solved else None   # (a hint that failed is not kept)
+        dX = lin.Gamma @ du + lin.Phi @ delta + lin.e   # (n+1, nx)
         dw = np.concatenate([np.hstack([dX[:n], du.reshape(n, nu)]).ravel(), dX[n]])
         assert dw.size == layout.size and nz == nx + nu
         return Step(lin.w + dw, solved, iterations, time.perf_counter() - begin)
@@ -346,14 +354,3 @@ class RealTimeIteration:
         torques.evaluate()
         return torques.outputs[0].T.copy()
 
-
-def real_time_iteration(robot: Robot, tr: Transcription, fixed: int) -> RealTimeIteration:
-    """The `RealTimeIteration` of a transcription, built once.
-
-    Its start state sets the first `fixed` entries of w; the transcription keeps it, and
-    forgets it when its compiled stages come in.
-    """
-    tr.upgrade()
-    if fixed not in tr.iterations:
-        tr.iterations[fixed] = RealTimeIteration(robot, tr, fixed)
-    return tr.iterations[fixed]

@@ -28,8 +28,8 @@ if TYPE_CHECKING:
     from optarm.trajectory.transcription import Transcription
 
 __all__ = ["CostWeights", "weights_of", "goal_guess", "guess_duration", "cold_guess", "bounds",
-           "shifted", "resampled", "Posed", "checked_duration", "checked_warm_start", "MIN_STEP",
-           "MAX_DURATION"]
+           "shifted", "resampled", "check_plan", "Posed", "checked_duration",
+           "checked_warm_start", "blocked_reason", "MIN_STEP", "MAX_DURATION"]
 
 MIN_STEP = 1e-5         # the smallest interval length [s] of a free-time motion
 MAX_DURATION = 1e4      # the longest free-time motion [s]
@@ -236,14 +236,7 @@ def shifted(tr: Transcription, previous: Trajectory, shift: float | None, where:
         InputError: `previous` has another knot count or model, or `shift` is not >= 0.
     """
     layout = tr.layout
-    if previous.q.ndim != 2 or previous.q.shape[1] != layout.nq:
-        raise InputError(f"The 'warm_start' of {where} is a motion of {previous.q.shape[-1]} "
-                         f"joints; this optimizer moves {layout.nq}.")
-    if len(previous.t) != layout.knots or previous.model != layout.model or \
-            previous.controls.shape != (layout.intervals, layout.nq):
-        raise InputError(f"The 'warm_start' of {where} is a {len(previous.t)}-knot "
-                         f"{previous.model} motion; this optimizer solves {layout.knots}-knot "
-                         f"{layout.model} ones.")
+    check_plan(layout, previous, where)
     h = previous.t[1] - previous.t[0]
     shift = h if shift is None else as_float("shift", shift, where, 0.0)
     s = int(round(min(shift / h, layout.intervals))) if h > 0 else 0
@@ -267,17 +260,55 @@ def shifted(tr: Transcription, previous: Trajectory, shift: float | None, where:
     return w0, lam_x, lam_g
 
 
-def resampled(layout: KnotLayout, previous: Trajectory, shift: float) -> np.ndarray:
-    """The decision vector of `previous` advanced by `shift` [s], any time (fixed step).
+def blocked_reason(robot: Robot, limits: TrajectoryLimits | None,
+                   collision: CollisionModel | None, min_distance: float, q0: np.ndarray,
+                   q_goal: np.ndarray | None) -> str | None:
+    """Why the start or goal cannot be held (None: they can).
 
-    Knot k of the guess is the state of `previous` at t_k + shift (its end state, at rest,
-    beyond its end): the represented motion sampled exactly, so the guess has shooting gaps
-    only where an interval of the guess spans a knot of `previous`. The controls are those
-    that join the sampled states' highest derivative (the jerk model's q̈; the acceleration
-    model's q̈ at the interval's middle), zero beyond the end.
+    Args:
+        robot: the robot.
+        limits: its limits when torques are bounded (None: they are not).
+        collision: the collision model or None.
+        min_distance: its clearance [m].
+        q0: (nq,) the start.
+        q_goal: (nq,) the goal held by bounds, or None.
     """
-    h = previous.t[1] - previous.t[0]
-    t = previous.t + shift
+    holding = [q0] + ([] if q_goal is None else [q_goal])
+    if collision is not None and any(
+            collision.distances(q).min(initial=np.inf) < min_distance for q in holding):
+        return "the start or goal is closer than min_distance to a collision"
+    if limits is not None and any((np.abs(robot.gravity(q)) > limits.effort).any()
+                                  for q in holding):
+        return "the start or goal cannot be held at rest within the effort limit"
+    return None
+
+
+def check_plan(layout: KnotLayout, previous: Trajectory, where: str) -> None:
+    """A warm start's shape checked against the layout.
+
+    Raises:
+        InputError: another joint count, knot count or model, or controls of another shape.
+    """
+    if previous.q.ndim != 2 or previous.q.shape[1] != layout.nq:
+        raise InputError(f"The 'warm_start' of {where} is a motion of {previous.q.shape[-1]} "
+                         f"joints; this optimizer moves {layout.nq}.")
+    if len(previous.t) != layout.knots or previous.model != layout.model or \
+            np.shape(previous.controls) != (layout.intervals, layout.nq):
+        raise InputError(f"The 'warm_start' of {where} is a {len(previous.t)}-knot "
+                         f"{previous.model} motion; this optimizer solves {layout.knots}-knot "
+                         f"{layout.model} ones.")
+
+
+def resampled(layout: KnotLayout, previous: Trajectory, shift: float, h: float) -> np.ndarray:
+    """The decision vector of `previous` advanced by `shift` [s], any time, at the step `h`.
+
+    Knot k of the guess is the state of `previous` at k·h + shift (its end state, at rest,
+    beyond its end): the represented motion sampled exactly, so the guess has shooting gaps
+    only where an interval of the guess spans a knot of `previous` (or the step changed). The
+    controls are those that join the sampled states' highest derivative (the jerk model's q̈;
+    the acceleration model's q̈ at the interval's middle), zero beyond the end.
+    """
+    t = h * np.arange(layout.knots) + shift
     q, qd, qdd = previous.sample(t)
     if layout.model == "jerk":
         X, U = np.hstack([q, qd, qdd]), np.diff(qdd, axis=0) / h

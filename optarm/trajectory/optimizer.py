@@ -25,6 +25,7 @@ from optarm.robot import as_robot
 from optarm.status import Status
 from optarm.trajectory.guess import (
     Posed,
+    blocked_reason,
     bounds,
     checked_duration,
     checked_warm_start,
@@ -37,7 +38,7 @@ from optarm.trajectory.guess import (
 from optarm.trajectory.limits import trajectory_limits
 from optarm.trajectory.outcome import run
 from optarm.trajectory.result import Trajectory
-from optarm.trajectory.rti import RealTimeIterations
+from optarm.trajectory.rti import RTI_MAX_KNOTS, RealTimeIterations
 from optarm.trajectory.transcription import transcription
 
 if TYPE_CHECKING:
@@ -85,9 +86,9 @@ class Optimizer:
             [m] at every instant, between knots too.
         min_distance: the clearance [m].
         mode: "full" (every `solve` to convergence) or "rti": a warm `solve` is one real-time
-            iteration (`prepare`, then `feedback`: one QP of HPIPM's Riccati solver,
+            iteration (`prepare`, then `feedback`: one condensed QP solved by daqp,
             `optarm.trajectory.rti`), with a full solve as its safeguard. RTI needs a fixed
-            duration.
+            duration and at most `RTI_MAX_KNOTS` knots.
 
     Raises:
         InputError: a bad argument (named).
@@ -143,6 +144,9 @@ class Optimizer:
         if mode == "rti" and self.weights.time > 0:
             raise InputError(f"mode='rti' of {where} needs a fixed duration: a cost without "
                              "'time'.")
+        if mode == "rti" and self.knots > RTI_MAX_KNOTS:
+            raise InputError(f"mode='rti' of {where} takes at most {RTI_MAX_KNOTS} knots (its "
+                             f"condensed QP is dense). Got {knots}.")
         if mode == "rti" and importlib.util.find_spec("daqp") is None:
             raise InputError(f"mode='rti' of {where} needs daqp (its QP solver): pip install "
                              "'optarm[trajectory]'.")
@@ -171,7 +175,7 @@ class Optimizer:
                 intervals by full solves (any time in RTI mode); None: one interval.
 
         Returns:
-            A `Trajectory`; a failed solve has converged=False and a status, with a
+            A `Trajectory`; a failed solve is not `usable` and has a status, with a
             `SolveWarning`.
 
         Raises:
@@ -197,8 +201,8 @@ class Optimizer:
             self._rti.build(posed, result)
         return result
 
-    def prepare(self, goal: ArrayLike | Task, duration: float, warm_start: Trajectory,
-                shift: float | None = None) -> None:
+    def prepare(self, goal: ArrayLike | Task, duration: float | None = None,
+                warm_start: Trajectory | None = None, shift: float | None = None) -> None:
         """A real-time iteration's preparation, before the state is measured (``mode="rti"``).
 
         Linearizes around `warm_start` advanced by `shift` (any time: the plan is sampled
@@ -206,22 +210,23 @@ class Optimizer:
 
         Args:
             goal: as `solve`'s.
-            duration: the horizon [s] (fixed: RTI needs it).
-            warm_start: the last plan of this optimizer.
-            shift: the time [s] elapsed since `warm_start` started; None: one interval.
+            duration: the horizon [s]; None: the plan's.
+            warm_start: the plan; None: this optimizer's last usable one.
+            shift: the time [s] elapsed since the plan started; None: one interval.
 
         Raises:
-            InputError: not in RTI mode, no duration, a bad argument (named).
+            InputError: not in RTI mode, no plan yet, a bad argument (named).
         """
         where = f"{self.where}.prepare"
         if self.mode != "rti":
             raise InputError(f"{where} needs mode='rti'; this optimizer has mode="
                              f"{self.mode!r} (solve re-solves in full).")
-        duration = checked_duration(duration, self.knots, self.weights.time > 0, where)
+        warm_start = self._rti.plan if warm_start is None else warm_start
         if warm_start is None:
-            raise InputError(f"{where} needs a 'warm_start' (the last plan); the first plan "
-                             "comes from solve.")
+            raise InputError(f"{where} needs a plan: solve once first, or give a 'warm_start'.")
         checked_warm_start(warm_start, shift, self.robot, where)
+        duration = checked_duration(warm_start.duration if duration is None else duration,
+                                    self.knots, self.weights.time > 0, where)
         self._linearized(goal, duration, warm_start, shift, where)
 
     def feedback(self, q_start: ArrayLike, start_velocity: ArrayLike | None = None,
@@ -278,10 +283,14 @@ class Optimizer:
         w0 = np.clip(w0, lbx, ubx)
         arguments = {"x0": w0, "lbx": lbx, "ubx": ubx, "lbg": posed.lbg, "ubg": posed.ubg,
                      "p": posed.p}
-        blocked = self._blocked(start[0], posed.end)
+        blocked = blocked_reason(self.robot, self.limits if self.torque else None,
+                                 self.collision, self.min_distance, start[0], posed.end)
         calls, outcome = self._attempts(tr, arguments, lam_x, lam_g, blocked)
         self._rti.restart()
-        return self._result(tr, outcome, attempts + calls, blocked, w0, posed.duration, where)
+        result = self._result(tr, outcome, attempts + calls, blocked, w0, posed.duration, where)
+        if result.usable:
+            self._rti.plan = result
+        return result
 
     def _linearized(self, goal, duration, warm_start, shift, where) -> None:
         """Prepare the RTI step around `warm_start` advanced by `shift`."""
@@ -296,19 +305,9 @@ class Optimizer:
         posed, w = prepared.posed, prepared.linearization.w
         if outcome.status != Status.OK:   # the safeguard: a full solve from the same guess
             return self._full(posed, start, w, None, None, attempts, where)
-        return self._result(posed.tr, outcome, attempts, None, w, posed.duration, where, tau)
-
-    def _blocked(self, q0: np.ndarray, q_goal: np.ndarray | None) -> str | None:
-        """Why the start or goal cannot be held (None: they can)."""
-        holding = [q0] + ([] if q_goal is None else [q_goal])
-        collision, limits = self.collision, self.limits
-        if collision is not None and any(
-                collision.distances(q).min(initial=np.inf) < self.min_distance for q in holding):
-            return "the start or goal is closer than min_distance to a collision"
-        if self.torque and any((np.abs(self.robot.gravity(q)) > limits.effort).any()
-                               for q in holding):
-            return "the start or goal cannot be held at rest within the effort limit"
-        return None
+        self._rti.plan = plan = self._result(posed.tr, outcome, attempts, None, w,
+                                             posed.duration, where, tau)
+        return plan
 
     def _attempts(self, tr, arguments, lam_x, lam_g, blocked):
         """The solver calls: (attempts, the last outcome)."""

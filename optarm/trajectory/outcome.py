@@ -66,8 +66,10 @@ def violation(values: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> float:
         hi: (n,) upper bounds (inf allowed).
 
     Returns:
-        0 when every value is within its bounds.
+        0 when every value is within its bounds; inf when a value is not a number.
     """
+    if np.isnan(values).any():
+        return float("inf")
     excess = np.maximum(lo - values, values - hi)
     bound = np.where(values > hi, hi, lo)
     scale = np.maximum(1.0, np.abs(np.where(np.isfinite(bound), bound, 1.0)))

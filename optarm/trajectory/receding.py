@@ -20,6 +20,7 @@ from numpy.typing import ArrayLike
 from optarm._validate import as_float, as_int, as_vector
 from optarm.errors import InputError, SolveWarning
 from optarm.ik import Task
+from optarm.robot import as_robot
 from optarm.status import Status
 from optarm.trajectory.optimizer import Optimizer
 from optarm.trajectory.outcome import violation
@@ -46,6 +47,7 @@ class RecedingLog:
         plans: (S,) the plan executed during each control period (the last usable one).
         periods: (S,) where each period started in its plan [s] (0 after a usable re-solve;
             later when a failed re-solve kept an older plan running).
+        robot: the robot's name.
     """
 
     t: np.ndarray
@@ -58,6 +60,7 @@ class RecedingLog:
     plan: Trajectory | None = None
     plans: list[Trajectory] = field(default_factory=list)
     periods: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    robot: str = ""
 
     def largest_violation(self, robot: Robot, samples: int = 20) -> float:
         """The largest limit violation of the executed motion, on a dense resampling.
@@ -73,7 +76,13 @@ class RecedingLog:
         Returns:
             0 when every sampled instant is within every limit.
         """
-        samples = as_int("samples", samples, "RecedingLog.largest_violation", 2)
+        where = "RecedingLog.largest_violation"
+        robot = as_robot(robot, where)
+        samples = as_int("samples", samples, where, 2)
+        if samples > 10_000:
+            raise InputError(f"The 'samples' of {where} must be <= 10000. Got {samples}.")
+        if self.robot and robot.name != self.robot:
+            raise InputError(f"{where} was given {robot.name!r}; the loop ran {self.robot!r}.")
         worst = 0.0
         for plan, begin, dt in zip(self.plans, self.periods, np.diff(self.t), strict=False):
             q, qd, qdd = plan.sample(np.linspace(begin, begin + dt, samples))
@@ -104,8 +113,8 @@ def receding_horizon(optimizer: Optimizer, q_start: ArrayLike,
         start_velocity: (nq,) q̇ at the start [rad/s] (None: at rest).
 
     Returns:
-        The `RecedingLog`. Failed re-solves keep the last converged plan running (status
-        recorded, one `SolveWarning` at the end); the loop stops when no plan ever converged.
+        The `RecedingLog`. Failed re-solves keep the last usable plan running (status
+        recorded, one `SolveWarning` at the end); the loop stops when no plan was ever usable.
 
     Raises:
         InputError: bad arguments (named), as `Optimizer.solve`'s.
@@ -157,4 +166,4 @@ def receding_horizon(optimizer: Optimizer, q_start: ArrayLike,
     q_all, qd_all, qdd_all = (np.array([s[i] for s in states]) for i in range(3))
     return RecedingLog(np.array(clock), q_all, qd_all, qdd_all, np.array(times),
                        np.array(iterations), statuses, plan, [p for p, _ in executed],
-                       np.array([s for _, s in executed]))
+                       np.array([s for _, s in executed]), robot.name)

@@ -17,19 +17,24 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from optarm._validate import as_float
-from optarm.errors import InputError
 from optarm.status import Status
-from optarm.trajectory.condensed import Linearization, RealTimeIteration, real_time_iteration
-from optarm.trajectory.guess import Posed, bounds, resampled
+from optarm.trajectory.condensed import Linearization, RealTimeIteration
+from optarm.trajectory.guess import Posed, bounds, check_plan, resampled
 from optarm.trajectory.outcome import CONSTRAINT_TOL, Outcome, violation
 
 if TYPE_CHECKING:
     from optarm.robot import Robot
     from optarm.trajectory.limits import TrajectoryLimits
     from optarm.trajectory.result import Trajectory
+    from optarm.trajectory.transcription import Transcription
 
-__all__ = ["RealTimeIterations", "PreparedStep", "RTI_PATIENCE", "RTI_RESIDUAL"]
+__all__ = ["RealTimeIterations", "PreparedStep", "RTI_PATIENCE", "RTI_RESIDUAL",
+           "RTI_MAX_KNOTS"]
 
+RTI_MAX_KNOTS = 100
+"""The most knots of an RTI optimizer: the condensed QP is dense (its matrices grow as K², its
+Hessian's factorization as K³: ~50 MB at 100 knots on a UR5)."""
+_KEPT = 16   # goals' bounds and transcriptions' QPs kept per optimizer
 RTI_PATIENCE = 5
 RTI_RESIDUAL = 1e-3
 """A full solve takes over after `RTI_PATIENCE` real-time iterations in a row whose goal error
@@ -60,8 +65,24 @@ class RealTimeIterations:
     def __init__(self, robot: Robot, limits: TrajectoryLimits, fixed: int):
         self.robot, self.limits, self.fixed = robot, limits, fixed
         self.prepared: PreparedStep | None = None
+        self.plan: Trajectory | None = None
+        """The last usable plan (a full solve's or an accepted step's): `prepare`'s default."""
         self.stalled, self.residual = 0, np.inf
         self._bounds: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}   # by goal and duration
+        self._qps: list[tuple[Transcription, object, RealTimeIteration]] = []
+        """This optimizer's own QPs (their buffers and warm starts are its state, not the
+        shared transcription's), with the transcription's compiled stages they were built on."""
+
+    def qp(self, tr: Transcription) -> RealTimeIteration:
+        """The QP of a transcription, built once per optimizer (again once it is compiled)."""
+        tr.upgrade()
+        for held, compiled, qp in self._qps:
+            if held is tr and compiled is tr.compiled:
+                return qp
+        self._qps = [entry for entry in self._qps if entry[0] is not tr][-_KEPT:]
+        qp = RealTimeIteration(self.robot, tr, self.fixed)
+        self._qps.append((tr, tr.compiled, qp))
+        return qp
 
     def restart(self) -> None:
         """Forget the progress count (after a full solve)."""
@@ -74,10 +95,11 @@ class RealTimeIterations:
         linear rows ready).
         """
         if plan.usable:
+            self.plan = plan
             self.prepare(posed, plan, 0.0, "RealTimeIterations.build")
             self.prepared = None
         else:
-            real_time_iteration(self.robot, posed.tr, self.fixed)
+            self.qp(posed.tr)
 
     def prepare(self, posed: Posed, warm_start: Trajectory, shift: float | None,
                 where: str) -> None:
@@ -90,23 +112,20 @@ class RealTimeIterations:
         """
         tr = posed.tr
         layout = tr.layout
-        if len(warm_start.t) != layout.knots or warm_start.model != layout.model:
-            raise InputError(f"The 'warm_start' of {where} is a {len(warm_start.t)}-knot "
-                             f"{warm_start.model} motion; this optimizer solves "
-                             f"{layout.knots}-knot {layout.model} ones.")
+        check_plan(layout, warm_start, where)
         h = warm_start.t[1] - warm_start.t[0]
         shift = h if shift is None else as_float("shift", shift, where, 0.0)
-        w = resampled(layout, warm_start, shift)
+        w = resampled(layout, warm_start, shift, posed.duration / layout.intervals)
         key = (layout, posed.duration, None if posed.end is None else posed.end.tobytes())
         if key not in self._bounds:   # (the start state free: `step` fixes it)
-            if len(self._bounds) > 16:
+            if len(self._bounds) >= _KEPT:
                 self._bounds.clear()
             zero = np.zeros(self.robot.nq)
             lbx, ubx = bounds(layout, self.limits, (zero,) * 3, posed.end, posed.duration)
             lbx[:self.fixed], ubx[:self.fixed] = -np.inf, np.inf
             self._bounds[key] = lbx, ubx
         lbx, ubx = self._bounds[key]
-        qp = real_time_iteration(self.robot, tr, self.fixed)
+        qp = self.qp(tr)
         linearization = qp.prepare(np.clip(w, lbx, ubx), posed.p, lbx, ubx, posed.lbg, posed.ubg)
         self.prepared = PreparedStep(posed, qp, linearization, lbx, ubx)
 
@@ -124,9 +143,11 @@ class RealTimeIterations:
         status, cost, tau = Status.SOLVER_FAILED, float("nan"), None
         if step.solved:
             g, cost, tau = qp.residuals(step.w, posed.p)
-            m, free = self.fixed, ~qp.equality
+            m, free, gaps = self.fixed, ~qp.equality, qp.dynamics
             broken = max(violation(g[free], posed.lbg[free], posed.ubg[free]),
-                         violation(step.w[m:], prepared.lbx[m:], prepared.ubx[m:]))
+                         violation(step.w[m:], prepared.lbx[m:], prepared.ubx[m:]),
+                         violation(g[gaps], posed.lbg[gaps], posed.ubg[gaps]),
+                         0.0 if np.isfinite(tau).all() and np.isfinite(cost) else np.inf)
             residual = float(np.max(np.abs(g[qp.equality]), initial=0.0))
             grew = residual > max(self.residual, RTI_RESIDUAL)
             self.stalled, self.residual = (self.stalled + 1 if grew else 0), residual

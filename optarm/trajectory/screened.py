@@ -13,7 +13,7 @@ import numpy as np
 
 __all__ = ["screened_qp", "EQUALITY"]
 
-EQUALITY, _ACTIVE = 5, 1   # daqp's sense flags
+EQUALITY, _ACTIVE, _LOWER = 5, 1, 2   # daqp's sense flags
 _DAQP = {"primal_tol": 1e-10, "dual_tol": 1e-12, "iter_limit": 2000}
 _ROUNDS = 20   # each adds the rows the last one broke
 _ROW_TOL = 1e-10   # a row the screened solution breaks by more (relative above 1) is added
@@ -21,7 +21,7 @@ _ROW_TOL = 1e-10   # a row the screened solution breaks by more (relative above 
 
 def screened_qp(H: np.ndarray, f: np.ndarray, A: np.ndarray, lo: np.ndarray, hi: np.ndarray,
               sense: np.ndarray, hint: np.ndarray | None
-              ) -> tuple[np.ndarray, bool, int, np.ndarray]:
+              ) -> tuple[np.ndarray, bool, int, np.ndarray | None]:
     """Min ½xᵀHx + fᵀx s.t. lo ≤ [x; Ax] ≤ hi by daqp on the rows of A that may bind.
 
     Args:
@@ -31,37 +31,41 @@ def screened_qp(H: np.ndarray, f: np.ndarray, A: np.ndarray, lo: np.ndarray, hi:
         lo: (n + m,) lower bounds of x (simple bounds, always in), then of Ax.
         hi: (n + m,) upper bounds, likewise.
         sense: (n + m,) daqp's flags (EQUALITY where lo = hi).
-        hint: (m,) the rows active at a previous solution, or None.
+        hint: (m,) the rows active at a previous solution: −1 at the lower bound, +1 at the
+            upper, 0 inactive (the returned one), or None.
 
     Returns:
-        (x, solved, daqp's iterations (all rounds), (m,) the rows of A active at x).
+        (x, solved, daqp's iterations (all rounds), the (m,) hint of the solution (None when
+        not solved)).
     """
     import daqp
 
     nb = H.shape[0]
     rows_lo, rows_hi, rows_sense = lo[nb:], hi[nb:], sense[nb:]
     chosen = (rows_sense == EQUALITY) | (rows_lo > 0) | (rows_hi < 0)
-    if hint is not None and len(hint) == len(chosen):
-        chosen |= hint
+    hinted = hint is not None and len(hint) == len(chosen)
+    if hinted:
+        chosen |= hint != 0
     tol = _ROW_TOL * (1.0 + np.minimum(np.abs(rows_lo), np.abs(rows_hi)))
     iterations, x = 0, np.zeros(nb)
     for _ in range(_ROUNDS):
         index = np.flatnonzero(chosen)
         sub_sense = np.concatenate([sense[:nb], rows_sense[index]])
-        if hint is not None and len(hint) == len(chosen):
-            sub_sense[nb:][hint[index] & (rows_sense[index] != EQUALITY)] = _ACTIVE
+        if hinted:   # (warm start: the rows active at the last solution, at their side)
+            side, free = hint[index], rows_sense[index] != EQUALITY
+            sub_sense[nb:][(side > 0) & free] = _ACTIVE
+            sub_sense[nb:][(side < 0) & free] = _ACTIVE | _LOWER
         x, _, flag, info = daqp.solve(H, f, A[index], np.concatenate([hi[:nb], rows_hi[index]]),
                                       np.concatenate([lo[:nb], rows_lo[index]]), sub_sense,
                                       **_DAQP)
         iterations += int(info.get("iterations", 0))
         if flag != 1 or not np.isfinite(x).all():
-            return x, False, iterations, chosen
+            return x, False, iterations, None
         r = A @ x
         broken = ~chosen & ((r > rows_hi + tol) | (r < rows_lo - tol))
         if not broken.any():
-            active = np.zeros(len(chosen), dtype=bool)
-            active[index] = np.abs(info["lam"][nb:]) > 0
+            active = np.zeros(len(chosen), dtype=np.int8)
+            active[index] = np.sign(info["lam"][nb:])
             return x, True, iterations, active
         chosen |= broken
-    return x, False, iterations, chosen
-
+    return x, False, iterations, None

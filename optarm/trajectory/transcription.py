@@ -178,7 +178,7 @@ def _compiled(functions: list[ca.Function]):
             library.prepare()
         key = ("trajopt", str(cache_dir()), *(str(library.library) for library in libraries))
         return None, submit(key, functions[0].name(),
-                            lambda: [library.load() for library in libraries])
+                            lambda: [library.load(derive=False) for library in libraries])
     return [library.load() for library in libraries], None
 
 
@@ -230,9 +230,6 @@ class Transcription:
     effort_cost: bool = False
     """Whether the cost has an effort term (without one it is quadratic in the stage)."""
     solvers: dict[tuple, ca.Function] = field(default_factory=dict)
-    iterations: dict[int, object] = field(default_factory=dict)
-    """The real-time iteration of each start-state size, built once
-    (`optarm.trajectory.condensed.real_time_iteration`)."""
     pending: Build | None = None
     """The background build of the compiled stage and end (None: none under way)."""
     label: str = ""
@@ -250,7 +247,6 @@ class Transcription:
         self.nlp = _nlp(self.layout, stage, end, self.parameters)
         self.stage, self.end, self.compiled, self.expand = stage, end, built, False
         self.solvers.clear()
-        self.iterations.clear()
 
     def solver(self, name: str, options: tuple[tuple[str, object], ...]) -> ca.Function:
         """The nlpsol of `name` ("fatrop" or "ipopt") with its own options, built once.
