@@ -268,7 +268,8 @@ def test_retime_reports_a_path_it_cannot_time(ur5):
     with pytest.warns(SolveWarning):
         timed = trajectory.retime(ur5, waypoints, acceleration_limit=5.0, effort_limit=1.0)
     assert timed.status == "infeasible" and not timed.converged
-    for bad in (dict(grid=0), dict(velocity_limit=np.inf), dict(acceleration_limit="x")):
+    for bad in (dict(grid=0), dict(grid=1), dict(velocity_limit=np.inf),
+                dict(acceleration_limit="x")):
         with pytest.raises(InputError):
             trajectory.retime(ur5, waypoints, **bad)
     with pytest.raises(InputError, match="waypoints"):

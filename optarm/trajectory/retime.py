@@ -307,7 +307,7 @@ def retime(robot: Robot, waypoints: ArrayLike, velocity_limit: ArrayLike | None 
         acceleration_limit: scalar or (nq,) [rad/s²]; None: unlimited.
         effort_limit: scalar or (nq,) [N·m]; None: unlimited (inf); give ``robot.effort_limit``
             for the URDF's.
-        grid: n, the number of segments (n + 1 grid points), 1 ≤ n ≤ 100 000: the first
+        grid: n, the number of segments (n + 1 grid points), 2 ≤ n ≤ 100 000: the first
             grid; "interpolation" refines it where a limit is exceeded between its points.
         discretization: "interpolation" (default: the limits at both ends of every segment,
             as toppra's `Interpolation`, then a check of the represented motion at
@@ -329,7 +329,7 @@ def retime(robot: Robot, waypoints: ArrayLike, velocity_limit: ArrayLike | None 
                          f"M >= 2. Got shape {wp.shape}.")
     if np.ptp(wp, axis=0).max() == 0:
         raise InputError(f"The 'waypoints' of {where} do not move: there is no path to time.")
-    grid = as_int("grid", grid, where, 1)
+    grid = as_int("grid", grid, where, 2)   # (one segment from rest to rest cannot move)
     if grid > _MAX_GRID:
         raise InputError(f"The 'grid' of {where} must be <= {_MAX_GRID}. Got {grid}.")
     limits = trajectory_limits(robot, where, velocity_limit, acceleration_limit, None,
