@@ -247,6 +247,8 @@ def test_the_collision_matrix_leaves_out_what_sampling_finds_and_says_why(name):
     ({"ignore": "panda_link1"}, "'ignore' option of collision.CollisionModel must be a list"),
     ({"capsules": {"nowhere": ([0, 0, 0], [0, 0, 1], 0.1)}}, "'nowhere' in the capsules"),
     ({"capsules": {"panda_link3": ([0, 0, 0], 0.1)}}, r"must be \(a \(3,\), b \(3,\), radius\)"),
+    ({"capsules": -1}, "'capsules' option of collision.CollisionModel must be a dict"),
+    ({"srdf": 0}, "'srdf' option of collision.CollisionModel must be a path"),
     ({"ignore": [("panda_link1", 3)]}, r"Obstacle index 3 in 'ignore' is not in \[0, 0\)"),
     ({"srdf": "/nonexistent.srdf"}, "Cannot read the SRDF"),
 ])

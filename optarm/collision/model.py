@@ -54,7 +54,7 @@ import copy
 import hashlib
 import os
 import xml.etree.ElementTree as ET
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from typing import TYPE_CHECKING
 
 import casadi as ca
@@ -129,6 +129,9 @@ class CollisionModel:
         self._body = {name: k for k, name in bodies.items()}
         shapes, self.geometry = robot_capsules(self.robot, as_int("fit", fit, where, 1, 64))
         fitted = {bodies[k]: c for k, c in shapes.items() if k in bodies}
+        if capsules is not None and not isinstance(capsules, Mapping):
+            raise InputError(f"The 'capsules' option of {where} must be a dict of link name -> "
+                             f"(a, b, radius) (or a list of them), or None. Got {capsules!r}.")
         for link, given in (capsules or {}).items():
             fitted[self.resolve_link(link, "capsules")] = _checked_capsules(link, given)
         order = [bodies[k] for k in sorted(bodies)]
@@ -376,6 +379,9 @@ def _checked_capsules(link: str, given) -> tuple[tuple[np.ndarray, np.ndarray, f
 
 
 def _srdf_pairs(path: str | os.PathLike, cm: CollisionModel) -> set[frozenset]:
+    if not isinstance(path, str | os.PathLike):   # (an int would be read as a file descriptor)
+        raise InputError(f"The 'srdf' option of collision.CollisionModel must be a path. Got "
+                         f"{path!r}.")
     try:
         root = ET.parse(path).getroot()
     except (OSError, ET.ParseError) as error:
