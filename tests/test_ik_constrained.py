@@ -201,3 +201,16 @@ def test_the_budget_is_the_solves_not_the_first_calls_preparation(method, monkey
                  constraints=[ik.Axis(None, [0, 0, 1], robot.fk(q_true)[:3, 2],
                                       tolerance=0.2)])
     assert res.iterations >= 1, res   # (then the budget may stop it: "budget plus one step")
+
+
+def test_a_solver_that_refuses_the_problem_gives_a_status():
+    """fatrop takes no more equality rows than the joints that move: a pose constraint on the
+    4-joint ur4 under solver='fatrop' ends 'solver_failed', never an exception (a longer
+    fuzzing run found the raw RuntimeError)."""
+    robot = cached_robot("ur4")
+    T = robot.fk(np.full(4, 0.2))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        result = ik.solve(robot, ik.Position(T[:3, 3]), np.zeros(4), method="nlp",
+                          constraints=[ik.Pose(T)], solver="fatrop")
+    assert result.status == "solver_failed" and not result.converged

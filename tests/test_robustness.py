@@ -137,6 +137,8 @@ def test_a_kinematic_loop_is_refused_not_a_crash(tmp_path):
     ({"mass": "inf"}, "link 'a' has the mass"),
     ({"mass": ""}, "link 'a' has the mass"),
     ({"mass": "-2"}, "link 'a' has the mass \"-2\""),
+    ({"mass": "1e+308"}, r"link 'a' has the mass \"1e\+308\": it must be a finite number in"),
+    ({"inertia": ("0.01", "1e300", "0.01")}, "link 'a' has an inertia that is not six finite"),
     ({"inertia": ("0.01", "x", "0.01")}, "link 'a' has an inertia that is not six finite"),
     ({"inertia": ("0.01", "inf", "0.01")}, "link 'a' has an inertia that is not six finite"),
 ])

@@ -16,7 +16,7 @@ import numpy as np
 from optarm.errors import UnsupportedJointError, URDFError, URDFWarning
 
 __all__ = ["check_urdf_text", "check_mjcf_size", "is_number", "URDF_JOINT_TYPES", "MAX_ELEMENTS",
-           "MAX_DISTANCE"]
+           "MAX_DISTANCE", "MAX_MASS", "MAX_INERTIA"]
 
 URDF_JOINT_TYPES = ("revolute", "continuous", "prismatic", "fixed")
 """The URDF joint types optarm models."""
@@ -29,6 +29,10 @@ humanoids have ~100)."""
 MAX_DISTANCE = 1e6
 """The largest placement coordinate [m] a robot file may give (larger ones overflow the
 products of the dynamics)."""
+MAX_MASS = 1e9
+MAX_INERTIA = 1e12
+"""The largest mass [kg] and inertia entry [kg·m²] read: beyond them the mass matrix of a
+robot MAX_DISTANCE long overflows (a mass of 1e308 loaded, and M(q) was inf)."""
 
 
 def check_urdf_text(path: str, text: str) -> None:
@@ -194,15 +198,17 @@ def _check_inertial(path: str, link) -> bool:
     if mass is not None:
         text = mass.get("value", "")
         value = float(text) if is_number(text) else np.nan
-        if not np.isfinite(value) or value < 0:
+        if not np.isfinite(value) or value < 0 or value > MAX_MASS:
             raise URDFError(path, f"link '{name}' has the mass \"{text}\": it must be a finite "
-                            "number >= 0")
+                            f"number in [0, {MAX_MASS:g}] kg")
     tensor = inertial.find("inertia")
     if tensor is not None:
         keys = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
         texts = [tensor.get(k, "0") for k in keys]
-        if not all(is_number(t) and np.isfinite(float(t)) for t in texts):
-            raise URDFError(path, f"link '{name}' has an inertia that is not six finite numbers")
+        if not all(is_number(t) and np.isfinite(float(t)) and abs(float(t)) <= MAX_INERTIA
+                   for t in texts):
+            raise URDFError(path, f"link '{name}' has an inertia that is not six finite numbers "
+                            f"of at most {MAX_INERTIA:g} kg·m²")
         xx, xy, xz, yy, yz, zz = (float(t) for t in texts)
         moments = np.linalg.eigvalsh(np.array([[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]]))
         slack = 1e-9 * max(1.0, float(np.abs(moments).max()))

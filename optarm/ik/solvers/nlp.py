@@ -167,11 +167,15 @@ class NLP(Method):
             measure.input["x"][:] = x0
             measure.evaluate()
             e0 = float(measure.output["error"][0])
-            out = nlp(x0=x0, p=p, lbx=lbx, ubx=ubx, **bounds)
-            x = inner.into_range(np.array(out["x"]).ravel())
-            stats = nlp.stats()
+            try:
+                out = nlp(x0=x0, p=p, lbx=lbx, ubx=ubx, **bounds)
+            except RuntimeError:   # (fatrop refuses more equality rows than the joints move)
+                out = None
+            raised = out is None
+            x = x0.copy() if raised else inner.into_range(np.array(out["x"]).ravel())
+            stats = {} if raised else nlp.stats()
             iterations = int(stats.get("iter_count", 0))
-            if polish is not None:   # the second stage: without the secondary tasks
+            if polish is not None and not raised:   # the second stage: without the secondaries
                 q = q0.copy()
                 q[active] = x
                 second = polish.solve(problem.primary(parameters), q)
@@ -181,7 +185,9 @@ class NLP(Method):
             error, violation = (float(measure.output[k][0]) for k in ("error", "violation"))
             q = q0.copy()
             q[active] = x
-            if cm is not None and not cm.is_clear(q, options.min_distance):
+            if raised:   # (the solver's own refusal: a failure of the solver, as IK_STATUSES says)
+                status = Status.SOLVER_FAILED
+            elif cm is not None and not cm.is_clear(q, options.min_distance):
                 status = Status.IN_COLLISION
             elif violation > CONSTRAINT_TOLERANCE:
                 status = Status.INFEASIBLE
