@@ -6,6 +6,7 @@ import os
 import shutil
 import subprocess
 import sys
+import threading
 import time
 import warnings
 
@@ -185,6 +186,27 @@ def test_a_failed_background_build_warns_once_and_stays_interpreted(
         warnings.simplefilter("error")
         np.testing.assert_allclose(ev(np.array([1.0, 2, 3])), [2, 5, 10])   # warned once
     assert not ev.compiled
+
+
+def test_a_background_build_lands_in_the_store_it_was_submitted_under(
+        everything_in_background, tmp_path, monkeypatch):
+    # The build thread reaches a build later; by then the environment may name another store.
+    from optarm.compile import fast_evaluator, wait_for_builds
+
+    first, second = tmp_path / "first", tmp_path / "second"
+    monkeypatch.setenv("OPTARM_CACHE_DIR", str(first))
+    gate = threading.Event()
+    background = everything_in_background
+    background.submit(("blocker", str(tmp_path)), "square_blocker",   # holds the thread
+                      lambda: gate.wait(600))
+    ev = fast_evaluator(square_function("square_submitted_here"))
+    monkeypatch.setenv("OPTARM_CACHE_DIR", str(second))
+    gate.set()
+    assert wait_for_builds(timeout=600, matching="square_submitted_here")
+    np.testing.assert_allclose(ev(np.array([1.0, 2, 3])), [2, 5, 10])
+    assert ev.compiled
+    assert library_of(first, "square_submitted_here").exists()
+    assert not second.exists() or not any(second.iterdir())
 
 
 def test_robot_calls_and_ik_answer_while_building_then_run_compiled(everything_in_background):

@@ -32,6 +32,7 @@ from typing import Any
 
 import casadi as ca
 
+from optarm.compile import store
 from optarm.compile.store import BUILD_THREAD
 from optarm.errors import CacheWarning, InputError
 
@@ -89,6 +90,7 @@ class Build:
     def __init__(self, label: str, work: Callable[[], Any]):
         self.label = label
         self._work = work
+        self._root = store.root()   # where the submitter's libraries live (`store.rooted`)
         self._event = threading.Event()
         self._claimed = threading.Lock()   # held by whoever runs the work (once)
         self._value: Any = None
@@ -103,7 +105,8 @@ class Build:
         if not self._claimed.acquire(blocking=False):
             return
         try:
-            self._value = self._work()
+            with store.rooted(self._root):
+                self._value = self._work()
         except Exception as error:   # recorded and warned: the build thread must not die
             self._error = str(error).strip().splitlines()[-1] if str(error).strip() else \
                 type(error).__name__
@@ -151,6 +154,7 @@ def _serve() -> None:
 def submit(key: object, label: str, work: Callable[[], Any]) -> Build:
     """The background build of `key` (submitted once per process; later calls share it)."""
     global _worker
+    key = (store.root(), key)   # (a build lands in the store it was submitted under)
     with _lock:
         build = _builds.get(key)
         if build is None:

@@ -34,7 +34,7 @@ from optarm.errors import CacheWarning, CompilerError
 
 __all__ = ["root", "entry", "KEEP", "ensure", "verified", "record", "entries", "clear", "MANIFEST",
            "SLOW_BUILD", "private_directory", "remove", "loads", "invalidate", "digest",
-           "is_entry"]
+           "is_entry", "rooted"]
 
 MANIFEST = "manifest.json"
 SLOW_BUILD = 2.0
@@ -80,9 +80,32 @@ def _root(configured: str) -> Path:
     return private
 
 
+_pinned = threading.local()
+
+
 def root() -> Path:
-    """The cache root: $OPTARM_CACHE_DIR, else ~/.cache/optarm (or a private temporary one)."""
-    return _root(str(_configured()))
+    """The cache root: $OPTARM_CACHE_DIR, else ~/.cache/optarm (or a private temporary one).
+
+    Inside `rooted` (a background build), the root that build was submitted under.
+    """
+    pinned = getattr(_pinned, "root", None)
+    return pinned if pinned is not None else _root(str(_configured()))
+
+
+@contextlib.contextmanager
+def rooted(path: Path):
+    """Resolve `root()` to `path` in this thread while the block runs.
+
+    A build submitted to the background thread runs under the root of its submitter: the
+    environment may have changed by the time it runs (a test's private cache, a study that
+    moved its store), and the library must land where its caller will look.
+    """
+    before = getattr(_pinned, "root", None)
+    _pinned.root = path
+    try:
+        yield path
+    finally:
+        _pinned.root = before
 
 
 KEEP = 2
