@@ -18,14 +18,13 @@ How the non-smooth parts are handled (the solvers need gradients):
 - the Euclidean norm is sqrt(max(‖v‖², 1e-24)): exact above 1e-12 m and without the NaN
   gradient of ‖v‖ at v = 0 (crossing cores);
 - a segment of zero length (a sphere) divides by max(‖b − a‖², 1e-24), so its parameter is 0;
-- a segment and a box (`segment_box`): the box's signed distance function along the segment
-  is convex and piecewise smooth in the segment's parameter; its least value at the
-  breakpoints (the ends, the face planes crossed) brackets the minimum, which is that value
-  or a piece's stationary point next to it (the closest point to a face, an edge or a corner:
-  a quadratic's minimum), exact where the segment is outside the box; inside, the least of the
-  depths at their kinks is the depth of the segment's deepest point (negative, with a
-  gradient; not the penetration depth of the two shapes, which only a separating search
-  gives).
+- a segment and a box (`segment_box`): the squared distance to the box along the segment is
+  convex and piecewise quadratic in the segment's parameter, its slope piecewise linear; the
+  two breakpoints (the ends, the face planes crossed) where the slope changes sign bracket
+  the minimum, the slope's root between them (the closest point to a face, an edge or a
+  corner), exact where the segment is outside the box; inside, the least of the depths at
+  their kinks is the depth of the segment's deepest point (negative, with a gradient; not the
+  penetration depth of the two shapes, which only a separating search gives).
 """
 
 from __future__ import annotations
@@ -133,14 +132,17 @@ def _ratio(num: ca.SX, den: ca.SX) -> ca.SX:
 def segment_box(a: ca.SX, b: ca.SX, center: ca.SX, rotation: ca.SX, half: ca.SX) -> ca.SX:
     """Signed distance between the segment [a, b] and a box [m] (the module docstring).
 
-    φ(t), the box's signed distance at a + t (b − a), is convex; between the breakpoints (the
-    ends and where the segment crosses a face plane) each coordinate stays inside its slab or
-    on one side, so φ is the root of one quadratic there (outside) and its minimum is the
-    quadratic's, clamped to the piece. The least of φ at the breakpoints is in the piece that
-    holds the minimum or next to it: φ at that breakpoint and at the two neighbouring pieces'
-    minima is exact outside the box. Inside, φ is the greatest of the faces' depths, least at
-    one of its kinks (`_inside_kinks`): the value there is the depth of the segment's deepest
-    point.
+    Outside: ψ(t), the squared distance to the box of a + t (b − a), is convex and piecewise
+    quadratic between the breakpoints (the ends and where the segment crosses a face plane),
+    so its slope ψ' is continuous, non-decreasing and linear between them. The minimum lies
+    between the last breakpoint where ψ' ≤ 0 and the first where ψ' ≥ 0 (no breakpoint
+    between them): where ψ' interpolated there vanishes. That search only selects: the
+    coordinates outside their slabs there, on which side, and whether the minimum is at an
+    end; the distance is then written in closed form from them (the piece's own quadratic),
+    so its derivatives are the piece's, exact, and cost no more than it (first and second
+    derivatives do not go through the search: 1 200 instructions, Hessian in the ends ~2 000).
+    Inside, the depth max_i(|x_i| − half_i) is least at one of its kinks (`_inside_kinks`):
+    the depth of the segment's deepest point.
 
     Args:
         a: the segment's first end in the world (3-vector) [m].
@@ -151,49 +153,61 @@ def segment_box(a: ca.SX, b: ca.SX, center: ca.SX, rotation: ca.SX, half: ca.SX)
     """
     p, q = rotation.T @ (a - center), rotation.T @ (b - center)
     d = q - p
-    breaks = [ca.SX(0), ca.SX(1)] + [_ratio(sign * half[i] - p[i], d[i])
-                                     for i in range(3) for sign in (-1, 1)]
-    values = [point_box(p + t * d, half) for t in breaks]
-    best, t_best = values[0], breaks[0]
-    for v, t in zip(values[1:], breaks[1:], strict=True):
-        better = v < best
-        best, t_best = ca.if_else(better, v, best), ca.if_else(better, t, t_best)
-    left, right = ca.SX(0), ca.SX(1)   # the breakpoints next to t_best, past any tied with it
-    for t in breaks:   # (rounding: a breakpoint 1e-16 from an end is the end's twin)
-        left = ca.if_else(ca.logic_and(t < t_best - _TIE, t > left), t, left)
-        right = ca.if_else(ca.logic_and(t > t_best + _TIE, t < right), t, right)
-    for lo, hi in ((left, t_best), (t_best, right)):
-        mid = p + 0.5 * (lo + hi) * d
-        num, den = ca.SX(0), ca.SX(0)
-        for i in range(3):   # the coordinates outside their slab in this piece, and on which side
-            below, above = mid[i] < -half[i], mid[i] > half[i]
-            target = ca.if_else(below, -half[i], ca.if_else(above, half[i], 0))
-            active = ca.if_else(ca.logic_or(below, above), 1, 0)
-            num += active * (target - p[i]) * d[i]
-            den += active * d[i] * d[i]
-        t = ca.if_else(den > 1e-24, num / ca.if_else(den > 1e-24, den, 1), t_best)
-        t = _min(_max(t, lo), hi)
-        best = _min(best, point_box(p + t * d, half))
+    breaks = [_ratio(sign * half[i] - p[i], d[i]) for i in range(3) for sign in (-1, 1)]
+    t_lo, s_lo = ca.SX(0), _slope(p, d, half, 0)
+    t_hi, s_hi = ca.SX(1), _slope(p, d, half, 1)
+    for t in breaks:
+        s = _slope(p, d, half, t)
+        later = ca.logic_and(s <= 0, t > t_lo)
+        earlier = ca.logic_and(s >= 0, t < t_hi)
+        t_lo, s_lo = ca.if_else(later, t, t_lo), ca.if_else(later, s, s_lo)
+        t_hi, s_hi = ca.if_else(earlier, t, t_hi), ca.if_else(earlier, s, s_hi)
+    rise = s_hi - s_lo
+    t = ca.if_else(rise > _TINY, t_lo - s_lo * (t_hi - t_lo) / ca.if_else(rise > _TINY, rise, 1),
+                   t_lo)
+    t = ca.if_else(s_lo > 0, 0, ca.if_else(s_hi < 0, 1, _min(_max(t, t_lo), t_hi)))
+    # the piece there (selections: 0/1 and ±half, no derivative) and its closed form
+    x = p + t * d
+    active = [ca.if_else(ca.fabs(x[i]) > half[i], 1, 0) for i in range(3)]
+    face = [ca.if_else(x[i] > 0, half[i], -half[i]) for i in range(3)]
+    num = sum(m * (f - p[i]) * d[i] for i, (m, f) in enumerate(zip(active, face, strict=True)))
+    den = sum(m * d[i] * d[i] for i, m in enumerate(active))
+    interior = ca.logic_and(ca.logic_and(s_lo <= 0, s_hi >= 0), den > _TINY)
+    t = ca.if_else(interior, num / ca.if_else(interior, den, 1), ca.if_else(s_hi < 0, 1, 0))
+    gap = sum(m * (p[i] + t * d[i] - f) ** 2
+              for i, (m, f) in enumerate(zip(active, face, strict=True)))
+    best = ca.sqrt(_max(gap, _TINY))
+    touching = ca.logic_not(ca.logic_or(ca.logic_or(active[0], active[1]), active[2]))
+    best = ca.if_else(touching, 0, best)
     for t in _inside_kinks(p, d, half):   # inside: the deepest point (a kink of the depths)
-        best = _min(best, point_box(p + t * d, half))
+        x = p + t * d
+        depth = _max(_max(ca.fabs(x[0]) - half[0], ca.fabs(x[1]) - half[1]),
+                     ca.fabs(x[2]) - half[2])
+        best = ca.if_else(ca.logic_and(depth < 0, depth < best), depth, best)
     return best
 
 
-_TIE = 1e-12
-"""Breakpoints this close [of the segment's parameter] are one."""
+def _slope(p: ca.SX, d: ca.SX, half: ca.SX, t) -> ca.SX:
+    """ψ'(t)/2: the slope of the squared distance to the box of p + t d (box frame)."""
+    out = 0
+    for i in range(3):
+        x = p[i] + t * d[i]
+        above, below = x - half[i], x + half[i]
+        out += ca.if_else(above > 0, above, ca.if_else(below < 0, below, 0)) * d[i]
+    return out
 
 
 def _inside_kinks(p: ca.SX, d: ca.SX, half: ca.SX) -> list[ca.SX]:
-    """Where the depth max_i(|x_i| − half_i) bends inside the box.
+    """Where the depth max_i(|x_i| − half_i) along the segment may be least.
 
-    Two faces as deep, or a coordinate crossing 0: the deepest point of a segment through
-    the box is one of them.
+    Its ends, and where an increasing face depth meets a decreasing one: the depth is the
+    greatest of three increasing lines σ_i x_i − half_i (σ_i the sign of d_i) and three
+    decreasing ones −σ_i x_i − half_i; the greatest of each kind is monotone, so the least
+    of the two together is at an end or where one of each crosses (nine candidates; i = j
+    is where x_i crosses 0).
     """
-    out = [_ratio(-p[i], d[i]) for i in range(3)]
-    for i in range(3):
-        for j in range(i + 1, 3):
-            for si in (-1, 1):
-                for sj in (-1, 1):
-                    out.append(_ratio(half[i] - half[j] - si * p[i] + sj * p[j],
-                                      si * d[i] - sj * d[j]))
-    return out
+    signed = [ca.if_else(d[i] >= 0, p[i], -p[i]) for i in range(3)]   # σ_i p_i
+    rate = [ca.fabs(d[i]) for i in range(3)]
+    return [ca.SX(0), ca.SX(1)] + [_ratio(half[i] - half[j] - signed[i] - signed[j],
+                                          rate[i] + rate[j])
+                                   for i in range(3) for j in range(3)]
