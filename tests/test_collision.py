@@ -703,6 +703,48 @@ def test_the_segment_box_distance_equals_an_independent_search():
     assert float(f([-2, 0, 0], [2, 0, 0], [0, 0, 0], np.eye(3), [0.5] * 3)) == -0.5
 
 
+def test_the_segment_box_derivatives_equal_finite_differences():
+    """Its derivatives come from the piece's closed form, not through the search that finds
+    the piece: first and second derivatives in the segment's ends against central
+    differences of its values, outside the box (faces, edges, corners, an end nearest) and
+    through it, at seeded random segments."""
+    import casadi as ca
+    from scipy.spatial.transform import Rotation
+
+    from optarm.symbolic.collision import segment_box
+
+    e, c, h = ca.SX.sym("e", 6), ca.SX.sym("c", 3), ca.SX.sym("h", 3)
+    R = ca.SX.sym("R", 3, 3)
+    value = segment_box(e[:3], e[3:], c, R, h)
+    f = ca.Function("f", [e, c, R, h], [value])
+    H, g = ca.hessian(value, e)
+    df = ca.Function("df", [e, c, R, h], [g, H])
+    rng = np.random.default_rng(11)
+    checked = {"outside": 0, "inside": 0}
+    for k in range(400):
+        C, Rm = rng.uniform(-0.3, 0.3, 3), Rotation.random(random_state=100 + k).as_matrix()
+        half = rng.uniform(0.05, 0.4, 3)
+        E = np.r_[rng.uniform(-1, 1, 3), rng.uniform(-1, 1, 3)]
+        if k % 4 == 0:   # through the box
+            E = np.r_[C - Rm @ (2 * half * rng.uniform(0.6, 1, 3)),
+                      C + Rm @ (2 * half * rng.uniform(0.6, 1, 3))]
+        d0 = float(f(E, C, Rm, half))
+        grad, hess = (np.array(x) for x in df(E, C, Rm, half))
+        step = 1e-6
+        fd_grad = np.array([(float(f(E + step * u, C, Rm, half)) - float(f(E - step * u, C, Rm,
+                                                                           half))) / (2 * step)
+                            for u in np.eye(6)])
+        values_fd = [np.array(df(E + step * u, C, Rm, half)[0]).ravel() for u in np.eye(6)]
+        values_bk = [np.array(df(E - step * u, C, Rm, half)[0]).ravel() for u in np.eye(6)]
+        fd_hess = np.array([(a - b) / (2 * step) for a, b in zip(values_fd, values_bk,
+                                                                   strict=True)])
+        np.testing.assert_allclose(grad.ravel(), fd_grad, atol=1e-6, err_msg=str(k))
+        np.testing.assert_allclose(hess, fd_hess, atol=1e-3 * max(1.0, np.abs(hess).max()),
+                                   err_msg=str(k))
+        checked["inside" if d0 < 0 else "outside"] += 1
+    assert checked["outside"] > 200 and checked["inside"] > 100, checked   # both exercised
+
+
 @pytest.mark.parametrize("make, message", [
     (lambda: Box([0.1, 0.0, 0.2]), "3 positive lengths"),
     (lambda: Box([0.1, np.nan, 0.2]), "'size'"),
