@@ -184,16 +184,21 @@ def test_huge_generated_units_compile_unoptimized_others_as_asked(monkeypatch):
     from optarm.compile.background import HUGE_SOURCE, sized_flags
     from optarm.compile.cache import FLAGS, cache_key
 
+    def source(*sizes):   # C functions of about these many bytes each
+        return "".join("int f(void) {\n" + "x;" * (size // 2) + "\n}\n" for size in sizes)
+
     monkeypatch.delenv("OPTARM_OPT", raising=False)
-    assert sized_flags(FLAGS, HUGE_SOURCE) == FLAGS
-    assert sized_flags(FLAGS, HUGE_SOURCE + 1) == ("-O0", "-fPIC", "-shared")
-    assert sized_flags(("-O1", "-fPIC"), 10 * HUGE_SOURCE) == ("-O0", "-fPIC")
+    assert sized_flags(FLAGS, source(HUGE_SOURCE - 100)) == FLAGS
+    assert sized_flags(FLAGS, source(HUGE_SOURCE + 100)) == ("-O0", "-fPIC", "-shared")
+    assert sized_flags(("-O1", "-fPIC"), source(10 * HUGE_SOURCE)) == ("-O0", "-fPIC")
+    # many functions of moderate size keep their level (GCC's cost grows per function)
+    assert sized_flags(FLAGS, source(*[HUGE_SOURCE // 3] * 5)) == FLAGS
     plain = cache_key("a function")
     monkeypatch.setenv("OPTARM_OPT", "-O1")
-    assert sized_flags(FLAGS, 10) == ("-O1", "-fPIC", "-shared")
-    assert sized_flags(FLAGS, HUGE_SOURCE + 1) == ("-O0", "-fPIC", "-shared")   # the lower
-    assert sized_flags(("-O0", "-fPIC"), 10) == ("-O0", "-fPIC")
+    assert sized_flags(FLAGS, source(10)) == ("-O1", "-fPIC", "-shared")
+    assert sized_flags(FLAGS, source(HUGE_SOURCE + 100)) == ("-O0", "-fPIC", "-shared")  # lower
+    assert sized_flags(("-O0", "-fPIC"), source(10)) == ("-O0", "-fPIC")
     assert cache_key("a function") != plain
     monkeypatch.setenv("OPTARM_OPT", "-Ofast")
     with pytest.raises(optarm.OptarmError, match="OPTARM_OPT must be one of -O0, -O1"):
-        sized_flags(FLAGS, 10)
+        sized_flags(FLAGS, source(10))

@@ -37,7 +37,8 @@ from optarm.compile.store import BUILD_THREAD
 from optarm.errors import CacheWarning, InputError
 
 __all__ = ["SYNC_LIMIT", "Build", "build_cost", "in_background", "submit", "wait_for_builds",
-           "run_compiler", "sized_flags", "HUGE_SOURCE", "mode", "level_override", "LEVELS"]
+           "run_compiler", "sized_flags", "HUGE_SOURCE", "largest_function", "mode",
+           "level_override", "LEVELS"]
 
 SYNC_LIMIT = 4000
 """Functions with more scalar instructions than this compile in the background (default
@@ -191,10 +192,20 @@ def wait_for_builds(timeout: float | None = None, matching: str | None = None) -
 
 
 HUGE_SOURCE = 1_000_000
-"""Generated C beyond this many bytes compiles at -O0 (`sized_flags`): GCC's optimizers grow
-faster than linearly on one huge straight-line function. Measured on the exported solver of a
-UR5 problem with 300 constraints (1.8 MB): -O0 8.4 s and 0.47 GB, -O1 198 s and 11.4 GB (-O3
-more: the 14 GB of issue 32); with 100 (0.64 MB): -O0 2.3 s, -O1 and -O3 14 s."""
+"""Generated C with a function beyond this many bytes compiles at -O0 (`sized_flags`): GCC's
+optimizers grow faster than linearly on one huge straight-line function. Measured on the
+exported solver of a UR5 problem with 300 constraints (1.8 MB): -O0 8.4 s and 0.47 GB, -O1
+198 s and 11.4 GB (-O3 more: the 14 GB of issue 32); with 100 (0.64 MB): -O0 2.3 s, -O1 and
+-O3 14 s. Many functions of moderate size (a trajectory stage calling its distances' pieces:
+1.6 MB, the largest 0.4 MB) keep their level: their time grows with their sum."""
+
+
+def largest_function(text: str) -> int:
+    """The bytes of the longest top-level function of C `text`.
+
+    (Each ends in a "}" at column 0, as generated C's do.)
+    """
+    return max((len(part) for part in text.split("\n}\n")), default=0)
 
 
 LEVELS = ("-O0", "-O1", "-O2", "-O3")
@@ -220,13 +231,13 @@ def level_override() -> str | None:
     return value
 
 
-def sized_flags(flags: tuple[str, ...], source_bytes: int) -> tuple[str, ...]:
-    """`flags`, with -O0 for its optimization level when the source exceeds `HUGE_SOURCE`.
+def sized_flags(flags: tuple[str, ...], source: str) -> tuple[str, ...]:
+    """`flags`, with -O0 when a function of the C text `source` exceeds `HUGE_SOURCE` bytes.
 
     Or the level ``OPTARM_OPT`` asks for, when lower (`level_override`).
     """
     levels = [f for f in flags if f in LEVELS]
-    levels += ["-O0"] if source_bytes > HUGE_SOURCE else []
+    levels += ["-O0"] if largest_function(source) > HUGE_SOURCE else []
     override = level_override()
     levels += [] if override is None else [override]
     if not levels:

@@ -179,7 +179,7 @@ def build_library(functions: list[ca.Function], name: str, directory: Path,
     library = directory / f"{name}.so"
     fd, tmp = tempfile.mkstemp(suffix=".so", dir=directory)
     os.close(fd)
-    flags = sized_flags(flags, Path(source).stat().st_size)
+    flags = sized_flags(flags, Path(source).read_text())
     proc = run_compiler([cc, *flags, f"-I{directory}", str(source), *extra, "-o", tmp, "-lm"])
     if proc.returncode != 0:
         os.unlink(tmp)

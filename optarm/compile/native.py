@@ -208,7 +208,7 @@ def _build(f: ca.Function, module: str, directory: Path, library: Path, include:
         sz_arg=max(f.sz_arg(), 1), sz_res=max(f.sz_res(), 1), sz_iw=f.sz_iw(), sz_w=f.sz_w()))
     fd, tmp = tempfile.mkstemp(suffix=".so", dir=directory)
     os.close(fd)
-    flags = sized_flags(FLAGS, (directory / f"{name}.c").stat().st_size)
+    flags = sized_flags(FLAGS, (directory / f"{name}.c").read_text())
     proc = run_compiler([compiler(), *flags, f"-I{include}", f"-I{np.get_include()}",
                          f"-I{directory}", str(wrapper), "-o", tmp, "-lm"])
     if proc.returncode != 0:
