@@ -478,3 +478,67 @@ def test_the_stage_librarys_names_are_its_derivations():
     stage = ca.Function("tiny_stage", [z, p], [ca.vertcat(z[0] * p[0], ca.sin(z[1])),
                                                ca.sumsqr(z) * p[1]])
     assert [f.name() for f in derivative_functions(stage)] == derivative_names("tiny_stage")
+
+
+@pytest.mark.parametrize("free_time", [False, True])
+def test_a_stage_with_distances_is_differentiated_through_them_as_written_out(ur5, free_time):
+    """`Composed.derive` (the chain rule through the collision model's derivatives, in the
+    joints' dimensions) gives what differentiating the whole stage written out gives, with the
+    same sparsity, when every obstacle keeps its curvature (a sphere and self pairs); and
+    the names a warm store loads."""
+
+    from optarm.collision import CollisionModel, Sphere
+    from optarm.trajectory.derivatives import derivative_functions, derivative_names
+    from optarm.trajectory.layout import KnotLayout
+    from optarm.trajectory.transcription import _stage
+
+    robot = ur5
+    cm = CollisionModel(robot, obstacles=[Sphere([0.4, 0.1, 0.3], 0.08)])
+    layout = KnotLayout(robot.nq, 12, "jerk", free_time)
+    stage, _, composed = _stage(robot, layout, True, cm)
+    ours = composed.derive(stage)
+    assert [f.name() for f in ours] == derivative_names(stage.name())
+    whole = derivative_functions(stage.expand())
+    rng = np.random.default_rng(5)
+    for _ in range(5):
+        z = rng.normal(size=stage.size1_in(0)) * 0.5
+        p = rng.uniform(0.05, 0.2, stage.size1_in(1))
+        p[-cm.function.size1_in(1):] = [0.4, 0.1, 0.3, 0.08]
+        if free_time:
+            z[layout.nx - 1] = 0.15
+        lam = rng.normal(size=stage.size1_out(0))
+        for a, b in zip(whole[1:3], ours[1:3], strict=True):
+            args = [z, p] if a.n_in() == 2 else [z, p, lam, 0.7]
+            for k, (x, y) in enumerate(zip(a.call(args), b.call(args), strict=True)):
+                assert a.sparsity_out(k) == b.sparsity_out(k), (a.name(), k)
+                np.testing.assert_allclose(np.array(y), np.array(x), atol=1e-12, rtol=1e-12)
+
+
+def test_the_gauss_newton_curvature_of_a_box_keeps_the_kinematics(ur5):
+    """`CollisionModel.curvature` of a box: the gradient is exact, and the Hessian equals the
+    exact one where the box's distance is flat in the capsules' ends (each capsule nearest
+    the box's top face: the geometry's curvature is zero there, the kinematics' is not)."""
+    import casadi as ca
+
+    from optarm.collision import Box, CollisionModel
+
+    robot = ur5
+    floor = np.eye(4)
+    floor[:3, 3] = [0.0, 0.0, -0.6]
+    cm = CollisionModel(robot, obstacles=[Box([4.0, 4.0, 0.2], floor)], self_collision=False)
+    q, x, w = ca.SX.sym("q", robot.nq), ca.SX.sym("x", 15), ca.SX.sym("w", len(cm.pairs))
+    d = cm.function(q, x)
+    exact = ca.Function("exact", [q, x, w], [ca.gradient(ca.dot(w, d), q),
+                                             ca.hessian(ca.dot(w, d), q)[0]])
+    rng = np.random.default_rng(2)
+    tried = 0
+    for _ in range(20):
+        qv = rng.uniform(-1.0, 1.0, robot.nq) + np.array([0, -1.57, 0, -1.57, 0, 0])
+        if not (cm.distances(qv) > 0.05).all():
+            continue
+        wv = rng.uniform(-1, 1, len(cm.pairs))
+        (g, H), (g0, H0) = cm.curvature(qv, cm.parameters, wv), exact(qv, cm.parameters, wv)
+        np.testing.assert_allclose(np.array(g), np.array(g0), atol=1e-12)
+        np.testing.assert_allclose(np.array(H), np.array(H0), atol=1e-10)
+        tried += 1
+    assert tried >= 8, tried

@@ -85,6 +85,7 @@ class PointCloud(ObstacleKind):
     centres: np.ndarray = dataclasses.field(init=False, repr=False)
     radii: np.ndarray = dataclasses.field(init=False, repr=False)
     layout: ClassVar[str] = "balls' centres (3) and radii, ball by ball"
+    curved: ClassVar[bool] = False
 
     def __post_init__(self):
         where = "collision.PointCloud"

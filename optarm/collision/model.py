@@ -51,6 +51,7 @@ derivatives, it compiles, and C exports take the obstacles as an input.
 from __future__ import annotations
 
 import copy
+import functools
 import hashlib
 import os
 import xml.etree.ElementTree as ET
@@ -258,16 +259,22 @@ class CollisionModel:
                         for c in (self.capsules[first][i], self.capsules[second][j]))
         return segment_segment(a1, b1, a2, b2, lengths) - r1 - r2
 
-    def _distance(self, pair: tuple[str, str | int], params: ca.SX) -> ca.SX:
+    def _distance(self, pair: tuple[str, str | int], params: ca.SX, world=None) -> ca.SX:
+        """The pair's distance, an expression of q (and of the obstacles' parameters).
+
+        `world` (link -> its capsules (a, b, r)) gives the capsules' ends to use instead of
+        their places in the world (`curvature` writes them as symbols).
+        """
         first, second = pair
         if isinstance(second, str):
             return least([self._capsule_distance(first, i, second, j)
                           for i, j in self.shape_pairs[pair]])
         obstacle = self.obstacles[second]
         x = params[self._offsets[second]:][:obstacle.n_parameters]
+        ends = (world or self._world)(first)
         return least([obstacle.distance(x, a, b, r, float(np.sum((end - start) ** 2)))
-                      for (a, b, r), (start, end, _) in zip(self._world(first),
-                                                            self.capsules[first], strict=True)])
+                      for (a, b, r), (start, end, _) in zip(ends, self.capsules[first],
+                                                            strict=True)])
 
     def _function(self) -> ca.Function:
         sizes = [o.n_parameters for o in self.obstacles]
@@ -278,6 +285,49 @@ class CollisionModel:
         name = f"collision_distances_{len(self.pairs)}"
         return ca.Function(name, [self.robot.symbolic.q, params], [ca.densify(d)],
                            ["q", "obstacles"], ["d"], {"cse": True})
+
+    @functools.cached_property
+    def curvature(self) -> ca.Function:
+        """(q, obstacle parameters, w (P,)) -> (∇_q wᵀd (nq,), H (nq, nq)): for Lagrangians.
+
+        H is ∇²_q wᵀd where the pair's obstacle kind is `curved` (self pairs, spheres,
+        capsules, planes): exact. For the other kinds (boxes, meshes, point clouds: a least
+        over many pieces) H keeps the kinematics' curvature and leaves out the distance's own
+        in the capsules' ends: with e(q) the ends and d = g(e(q)),
+        ∇²(wᵀd) = Jₑᵀ ∇²ₑ(wᵀg) Jₑ + Σ_k ∂(wᵀg)/∂e_k ∇²e_k, and the first term is dropped
+        (Gauss–Newton in the geometry; a box's is zero on its faces anyway). Its exact
+        Hessian is 43 000 instructions a capsule and box; this one costs their gradient.
+        The trajectory optimizer's stage Hessians use it (`optarm.trajectory.derivatives`).
+        """
+        q = self.robot.symbolic.q
+        params = ca.SX.sym("obstacles", self.function.size1_in(1))
+        w = ca.SX.sym("w", len(self.pairs))
+        curved = [k for k, (_, second) in enumerate(self.pairs)
+                  if isinstance(second, str) or self.obstacles[second].curved]
+        flat = [k for k in range(len(self.pairs)) if k not in set(curved)]
+        d = ca.vertcat(*[self._distance(p, params) for p in self.pairs]) if self.pairs else \
+            ca.SX(0, 1)
+        gradient = ca.gradient(ca.dot(w, d), q)
+        hessian = ca.SX(self.robot.nq, self.robot.nq)
+        if curved:
+            hessian += ca.hessian(ca.dot(w[curved], d[curved]), q)[0]
+        if flat:   # (the ends of the capsules these pairs use, as symbols and as e(q))
+            links = list(dict.fromkeys(self.pairs[k][0] for k in flat))
+            ends = {link: [(ca.SX.sym(f"a_{n}_{i}", 3), ca.SX.sym(f"b_{n}_{i}", 3), r)
+                           for i, (_, _, r) in enumerate(self._world(link))]
+                    for n, link in enumerate(links)}
+            symbols = ca.vertcat(*(ca.vertcat(a, b) for link in links for a, b, _ in ends[link]))
+            values = ca.vertcat(*(ca.vertcat(a, b) for link in links
+                                  for a, b, _ in self._world(link)))
+            geometric = ca.vertcat(*[self._distance(self.pairs[k], params, ends.__getitem__)
+                                     for k in flat])
+            slope = ca.substitute(ca.gradient(ca.dot(w[flat], geometric), symbols), symbols,
+                                  values)   # ∂(wᵀg)/∂e at e(q)
+            seed = ca.SX.sym("seed", symbols.numel())
+            hessian += ca.substitute(ca.hessian(ca.dot(seed, values), q)[0], seed, slope)
+        return ca.Function(f"{self.function.name()}_curvature", [q, params, w],
+                           [gradient, ca.densify(hessian)], ["q", "obstacles", "w"],
+                           ["grad", "H"], {"cse": True})
 
     # -- use ----------------------------------------------------------------------------------
 

@@ -46,6 +46,11 @@ class ObstacleKind:
 
     n_parameters: ClassVar[int]
     layout: ClassVar[str]
+    curved: ClassVar[bool] = True
+    """Whether the solvers' Hessians keep this distance's own curvature in the capsule's ends
+    (`CollisionModel.curvature`); False for kinds whose distance is a least over many pieces
+    (boxes, meshes, point clouds): their exact second derivatives are tens of thousands of
+    instructions per capsule (a box: 43 000 against its value's 1 900)."""
 
     def signature(self) -> tuple:
         """What the distance expression depends on besides the parameters (its kind)."""
@@ -149,6 +154,7 @@ class Box(ObstacleKind):
     pose: np.ndarray = dataclasses.field(default_factory=lambda: np.eye(4))
     n_parameters: ClassVar[int] = 15
     layout: ClassVar[str] = "centre (3), rotation (9, row by row), half sizes (3)"
+    curved: ClassVar[bool] = False
 
     def __post_init__(self):
         size = as_vector("size", self.size, 3, "collision.Box")
@@ -194,6 +200,7 @@ class Mesh(ObstacleKind):
     capsules: tuple = dataclasses.field(init=False, repr=False)
     n_parameters: ClassVar[int] = 12
     layout: ClassVar[str] = "position (3), rotation (9, row by row) of its frame"
+    curved: ClassVar[bool] = False
 
     def __post_init__(self):
         where = "collision.Mesh"

@@ -38,7 +38,6 @@ from optarm.compile import fast_evaluator
 from optarm.compile.evaluator import Evaluator
 from optarm.ik.backends import convexified
 from optarm.symbolic import GRAVITY
-from optarm.trajectory.derivatives import derivative_functions
 from optarm.trajectory.rows import EQUALITIES
 from optarm.trajectory.screened import EQUALITY, screened_qp
 
@@ -129,7 +128,7 @@ class RealTimeIteration:
         layout = self.layout = tr.layout
         n, nx, nz = layout.intervals, layout.nx, layout.nz
         assert fixed == nx and not layout.free_time, (fixed, layout)
-        pieces = tr.compiled or [derivative_functions(tr.stage), derivative_functions(tr.end)]
+        pieces = tr.derived()
         (stage, jac, lag, _), (end, end_jac, _, _) = pieces
         w, p = ca.MX.sym("w", layout.size), ca.MX.sym("p", tr.nlp["p"].size1())
         Z = ca.reshape(w[:n * nz], nz, n)

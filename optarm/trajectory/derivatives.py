@@ -11,10 +11,12 @@ stage k linearly). The functions are handed to the solvers through nlpsol's func
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import casadi as ca
 import numpy as np
 
-__all__ = ["assembled", "derivative_functions", "derivative_names", "RECIPE"]
+__all__ = ["assembled", "derivative_functions", "derivative_names", "RECIPE", "Composed"]
 
 RECIPE = "trajopt stage derivatives 1"
 """The name of `derivative_functions` in the libraries' keys: change it when they change."""
@@ -48,6 +50,95 @@ def derivative_functions(function: ca.Function) -> list[ca.Function]:
             ca.Function(f"lag_{name}", [z, p, lam, sigma], [g, H], ["z", "p", "lam", "sigma"],
                         ["grad", "H"], options),
             function.reverse(1)]
+
+
+@dataclass(frozen=True)
+class Composed:
+    """A stage whose rows hold a vector function D (distances) at points y_j(z, p) of it.
+
+    c(z, p) = outer(z, p, D(y_1), ..., D(y_m)), affine in each D(y_j) with constant
+    coefficients (a distance row minus a margin). The stage and its derivatives are MX
+    functions that call D's functions (compiled once into the stage's library, whichever
+    point and whichever derivative calls them), and the derivatives go through D's own in
+    y's nq dimensions by the chain rule: a distance at the interval's end q_{k+1}(q, q̇, q̈, u)
+    is differentiated in 6 directions instead of the stage's 24; D's curvature is the
+    collision model's (`CollisionModel.curvature`: Gauss–Newton in the geometry of boxes,
+    meshes and clouds). A UR5 jerk stage with one box: the library's functions written out
+    were 279 000 instructions (1 000 000 before `segment_box`'s closed form), and are 52 000
+    this way.
+
+    Attributes:
+        outer: (z, p, v_1, ..., v_m) -> (c[, cost]), SX: the rows with v_j in D(y_j)'s place.
+        points: (z, p) -> (y_1, ..., y_m), SX, each (nq,).
+        distances: (y, p) -> D (P,), SX.
+        jacobian: (y, p) -> ∂D/∂y (P, nq), SX.
+        curvature: (y, p, w) -> ∇²_y wᵀD (or its approximation), SX.
+    """
+
+    outer: ca.Function
+    points: ca.Function
+    distances: ca.Function
+    jacobian: ca.Function
+    curvature: ca.Function
+
+    RECIPE = "trajopt stage derivatives through distances 1"
+    """The name of `derive` in the libraries' keys: change it when it changes."""
+
+    def function(self, name: str, names: tuple[str, ...]) -> ca.Function:
+        """The stage (z, p) -> outer(z, p, D(y_1), ...), an MX function named `name`."""
+        z, p = (ca.MX.sym(n, self.outer.sparsity_in(k)) for k, n in enumerate("zp"))
+        ys = self.points.call([z, p])
+        out = self.outer.call([z, p, *(self.distances.call([y, p])[0] for y in ys)])
+        return ca.Function(name, [z, p], out, ["z", "p"], list(names))
+
+    def derive(self, function: ca.Function) -> list[ca.Function]:
+        """`derivative_functions` of the stage `function` (`self.function`), by the chain rule.
+
+        The same four functions, names, signatures and sparsity.
+        """
+        name = function.name()
+        m = len(self.points.sx_out())
+        zs, ps, *vs = self.outer.sx_in()
+        out = self.outer.call([zs, ps, *vs])
+        c, cost = out[0], (out[1] if self.outer.n_out() > 1 else 0)
+        lam, sigma = ca.SX.sym("lam", c.size1()), ca.SX.sym("sigma")
+        H0, g0 = ca.hessian(ca.dot(lam, c) + sigma * cost, zs)   # (the D(y_j) held)
+        J0 = ca.jacobian(c, zs)
+        if any(ca.depends_on(x, ca.vertcat(*vs)) for x in (J0, g0, H0)):
+            raise ValueError(f"{name}: the rows are not affine in the distances")
+        rows = [ca.evalf(ca.jacobian(c, v)) for v in vs]   # where each D(y_j) enters
+        outer_jac = ca.Function(f"outer_dz_{name}", [zs, ps], [J0], {"cse": True})
+        outer_lag = ca.Function(f"outer_lag_{name}", [zs, ps, lam, sigma], [g0, H0],
+                                {"cse": True})
+        ys = self.points.call([zs, ps])
+        seeds = [ca.SX.sym(f"seed{j}", y.size1()) for j, y in enumerate(ys)]
+        shape = ca.Function(f"points_d_{name}", [zs, ps],
+                            [*ys, *(ca.jacobian(y, zs) for y in ys)], {"cse": True})
+        bent = ca.Function(f"points_dd_{name}", [zs, ps, *seeds],   # y's curvature (free h)
+                           [ca.hessian(sum(ca.dot(s, y) for s, y in zip(seeds, ys,
+                                                                         strict=True)), zs)[0]],
+                           {"cse": True})
+        z, p = (ca.MX.sym(n, self.outer.sparsity_in(k)) for k, n in enumerate("zp"))
+        lam_mx, sigma_mx = ca.MX.sym("lam", c.size1()), ca.MX.sym("sigma")
+        J = outer_jac(z, p)
+        g, H = outer_lag(z, p, lam_mx, sigma_mx)
+        points = shape(z, p)
+        gradients = []
+        for j in range(m):
+            y, Jy = points[j], points[m + j]
+            dD = self.jacobian(y, p)
+            w = ca.mtimes(rows[j].T, lam_mx)
+            gy = ca.mtimes(dD.T, w)
+            gradients.append(gy)
+            J = J + ca.mtimes([rows[j], dD, Jy])
+            g = g + ca.mtimes(Jy.T, gy)
+            H = H + ca.mtimes([Jy.T, self.curvature(y, p, w), Jy])
+        H = H + bent(z, p, *gradients)
+        return [function,
+                ca.Function(f"dz_{name}", [z, p], [J], ["z", "p"], ["J"]),
+                ca.Function(f"lag_{name}", [z, p, lam_mx, sigma_mx], [g, H],
+                            ["z", "p", "lam", "sigma"], ["grad", "H"]),
+                function.reverse(1)]
 
 
 def _blocks(matrix: ca.MX, rows: int, cols: int, count: int) -> list[ca.MX]:

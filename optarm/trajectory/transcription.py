@@ -28,6 +28,7 @@ get the NLP's Jacobian and Hessian assembled from them block by block
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
@@ -42,6 +43,7 @@ from optarm.robot import built_once
 from optarm.symbolic import GRAVITY
 from optarm.trajectory.derivatives import (
     RECIPE,
+    Composed,
     assembled,
     derivative_functions,
     derivative_names,
@@ -112,20 +114,47 @@ def _stage(robot: Robot, layout: KnotLayout, torque: bool, collision: CollisionM
         groups.append(("effort", ca.vertcat(*taus)))
     if not effort_cost:
         effort = 0
+    held = []   # (the distances at q and q_{k+1}, as symbols: `Composed`)
     if distances is not None:
         fastest = ca.sqrt(sum(v**2 for v in hull) + 1e-6)   # >= |q̇_c| on the interval
         margin = h / 2 * (ca.DM(speed_bounds(collision)) @ fastest)
-        groups.append(("clearance", ca.vertcat(distances(q, obstacles) - margin,
-                                               distances(qn, obstacles) - margin)))
+        held = [ca.SX.sym(f"d{j}", distances.size1_out(0)) for j in range(2)]
+        groups.append(("clearance", ca.vertcat(held[0] - margin, held[1] - margin)))
     w = dict(zip(COSTS, ca.vertsplit(wts), strict=True))
     cost = h * (w["time"] + w["effort"] * effort + w["acceleration"] * acc + w["jerk"] * jerk)
     name = f"trajopt_{c_name(robot.name)}_{layout.model}{'_tau' if torque else ''}" + (
         "_effort" if effort_cost else "") + ("_free" if layout.free_time else "") + (
         "" if distances is None else f"_{distances.name()}")
-    function = ca.Function(name, [z, ca.vertcat(wts, step, obstacles)],
-                           [ca.vertcat(*(rows for _, rows in groups)), cost],
-                           ["z", "parameters"], ["c", "cost"], {"cse": True})
-    return function, tuple((kind, rows.size1()) for kind, rows in groups)
+    parameters = ca.vertcat(wts, step, obstacles)
+    rows = ca.vertcat(*(rows for _, rows in groups))
+    groups = tuple((kind, rows.size1()) for kind, rows in groups)
+    if distances is None:
+        return ca.Function(name, [z, parameters], [rows, cost], ["z", "parameters"],
+                           ["c", "cost"], {"cse": True}), groups, None
+    composed = _composed(name, collision, obstacles, [z, parameters], [q, qn], held,
+                         [rows, cost])
+    return composed.function(name, ("c", "cost")), groups, composed
+
+
+def _composed(name: str, collision: CollisionModel, obstacles: ca.SX, inputs: list[ca.SX],
+              points: list[ca.SX], held: list[ca.SX], outputs: list[ca.SX]) -> Composed:
+    """The stage (or last knot) `inputs` -> `outputs`, its distances `held` at `points`.
+
+    As `Composed`: its derivatives go by the chain rule through the collision model's.
+    """
+    y = ca.SX.sym("y", collision.robot.nq)
+    w = ca.SX.sym("w", collision.function.size1_out(0))
+    p = inputs[1]
+    d = collision.function.call([y, obstacles])[0]
+    options = {"cse": True}
+    return Composed(
+        outer=ca.Function(f"outer_{name}", [*inputs, *held], outputs, options),
+        points=ca.Function(f"points_{name}", inputs, points, options),
+        distances=ca.Function(f"d_{name}", [y, p], [d], options),
+        jacobian=ca.Function(f"dd_{name}", [y, p], [ca.vertcat(ca.SX(0, y.size1()), *(
+            ca.jacobian(d[i], y) for i in range(d.size1())))], options),   # (row by row)
+        curvature=ca.Function(f"ddd_{name}", [y, p, w],
+                              [collision.curvature.call([y, obstacles, w])[1]], options))
 
 
 def _terminal(robot: Robot, layout: KnotLayout, torque: bool, goal: Lowered | None,
@@ -147,19 +176,30 @@ def _terminal(robot: Robot, layout: KnotLayout, torque: bool, goal: Lowered | No
     if torque:
         groups.append(("effort", robot.functions["rnea"](
             q, np.zeros(layout.nq), np.zeros(layout.nq), GRAVITY, np.zeros(6))))
+    held = [] if distances is None else [ca.SX.sym("d", distances.size1_out(0))]
     if distances is not None:
-        groups.append(("clearance", distances(q, obstacles)))
+        groups.append(("clearance", held[0]))
     suffix = "" if goal is None else "_" + goal.digest[:12]
     name = f"trajopt_{c_name(robot.name)}_{layout.model}{'_tau' if torque else ''}_end{suffix}" + (
         "_free" if layout.free_time else "") + ("" if distances is None else
                                                 f"_{distances.name()}")
     rows = ca.vertcat(*(r for _, r in groups)) if groups else ca.SX(0, 1)
-    function = ca.Function(name, [x, ca.vertcat(obstacles, target)], [rows],
-                           ["x", "parameters"], ["c"], {"cse": True})
-    return function, tuple((kind, r.size1()) for kind, r in groups)
+    parameters = ca.vertcat(obstacles, target)
+    groups = tuple((kind, r.size1()) for kind, r in groups)
+    if distances is None:
+        return ca.Function(name, [x, parameters], [rows], ["x", "parameters"], ["c"],
+                           {"cse": True}), groups, None
+    composed = _composed(name, collision, obstacles, [x, parameters], [q], held, [rows])
+    return composed.function(name, ("c",)), groups, composed
 
 
-def _compiled(functions: list[ca.Function]):
+def _derivation(composed: Composed | None) -> tuple[str, Callable[[ca.Function], list]]:
+    """(the recipe's name, the derivation) of a stage: through its distances when it has them."""
+    return (RECIPE, derivative_functions) if composed is None else (composed.RECIPE,
+                                                                     composed.derive)
+
+
+def _compiled(functions: list[ca.Function], composed: list[Composed | None]):
     """(the `derivative_functions` of each, compiled, or None; the build under way, or None).
 
     Compiled forms are cached on disk, keyed by the stage functions alone (`DerivedLibrary`:
@@ -170,9 +210,9 @@ def _compiled(functions: list[ca.Function]):
     """
     if not jit_enabled():
         return None, None
-    libraries = [DerivedLibrary(function, RECIPE, derivative_functions,
-                                derivative_names(function.name()), STAGE_FLAGS)
-                 for function in functions]
+    libraries = [DerivedLibrary(function, *_derivation(c), derivative_names(function.name()),
+                                STAGE_FLAGS) for function, c in zip(functions, composed,
+                                                                    strict=True)]
     if mode() == "1" and not all(library.stored for library in libraries):
         for library in libraries:   # (CasADi's symbolic work stays in this thread)
             library.prepare()
@@ -233,6 +273,19 @@ class Transcription:
     pending: Build | None = None
     """The background build of the compiled stage and end (None: none under way)."""
     label: str = ""
+    composed: list = field(default_factory=lambda: [None, None])
+    """The stage's and the end's `Composed` (their distances' chain rule), or None each."""
+    interpreted: list | None = None
+    """`derived` before the compiled stages are there (made once)."""
+
+    def derived(self) -> list[list[ca.Function]]:
+        """The `derivative_functions` of the stage and the end (compiled when they are)."""
+        if self.compiled is not None:
+            return self.compiled
+        if self.interpreted is None:
+            self.interpreted = [_derivation(c)[1](f) for f, c in zip(
+                (self.stage, self.end), self.composed, strict=True)]
+        return self.interpreted
 
     def upgrade(self) -> None:
         """Switch to the compiled stages once their background builds are done."""
@@ -252,8 +305,9 @@ class Transcription:
         """The nlpsol of `name` ("fatrop" or "ipopt") with its own options, built once.
 
         While the compiled stages build in the background, the NLP is expanded in CasADi's
-        virtual machine (a line on stderr when that takes over 2 s); the next call after the
-        build uses the compiled stages.
+        virtual machine (a line on stderr when that takes over 2 s), and a stage with distances
+        gets its derivatives from `Composed` there too; the next call after the build uses the
+        compiled stages.
         """
         self.upgrade()
         key = (name, options)
@@ -265,8 +319,10 @@ class Transcription:
             else:
                 opts = {"ipopt": {"print_level": 0, "sb": "yes", **inner}}
             opts.update({"print_time": False, "expand": self.expand, "error_on_fail": False})
-            if not self.expand:   # compiled stages: the block-structured derivatives
-                opts["cache"] = assembled(name, self.nlp, *self.compiled,
+            if not self.expand or any(self.composed):
+                # the block-structured derivatives: compiled, or (stages with distances, whose
+                # derivatives written out are 4-40x larger) in the virtual machine
+                opts["cache"] = assembled(name, self.nlp, *self.derived(),
                                           self.layout.intervals, self.layout.nx,
                                           self.parameters.stage, self.parameters.end_from)
             if self.expand:
@@ -313,9 +369,11 @@ def transcription(robot: Robot, knots: int, model: str, torque: bool,
     """
     layout = KnotLayout(robot.nq, knots, model, free_time)
     n = layout.intervals
-    stage_sx, stage_groups = _stage(robot, layout, torque, collision, effort_cost)
-    end_sx, end_groups = _terminal(robot, layout, torque, goal, collision)
-    compiled, pending = _compiled([stage_sx, end_sx])
+    stage_sx, stage_groups, stage_composed = _stage(robot, layout, torque, collision,
+                                                    effort_cost)
+    end_sx, end_groups, end_composed = _terminal(robot, layout, torque, goal, collision)
+    composed = [stage_composed, end_composed]
+    compiled, pending = _compiled([stage_sx, end_sx], composed)
     stage, end = (stage_sx, end_sx) if compiled is None else (compiled[0][0], compiled[1][0])
     parameters = Parameters(step=0 if free_time else 1,
                             obstacles=0 if collision is None else collision.function.size1_in(1),
@@ -326,7 +384,7 @@ def transcription(robot: Robot, knots: int, model: str, torque: bool,
     return Transcription(layout=layout, parameters=parameters, torque=torque, goal=goal,
                          stage_groups=stage_groups, end_groups=end_groups, nlp=nlp,
                          equality=equality, expand=compiled is None, stage=stage, end=end,
-                         compiled=compiled, effort_cost=effort_cost,
+                         compiled=compiled, effort_cost=effort_cost, composed=composed,
                          pending=pending, label=f"of {robot.name} ({knots} knots, {model} model"
                                                 f"{', torques' if torque else ''}"
                                                 f"{', effort' if effort_cost else ''}"
