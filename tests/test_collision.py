@@ -415,6 +415,29 @@ def test_an_optimized_motion_goes_around_an_obstacle_on_its_straight_path():
     assert blocked.status == "infeasible" and blocked.iterations == 0
 
 
+def test_an_optimized_motion_goes_around_a_box_on_its_straight_path():
+    """A box's stage derivatives go through the distances (Gauss–Newton in the box's
+    geometry): the motion converges and keeps its clearance between the knots."""
+    from optarm import trajectory
+
+    robot = cached_robot("ur5")
+    q0 = np.array([0.0, -1.2, 1.5, -1.9, -1.57, 0.0])
+    q1 = np.array([1.6, -1.2, 1.5, -1.9, -1.57, 0.0])
+    free = trajectory.optimize(robot, q0, q1, duration=2.0, cost="jerk")
+    pose = np.eye(4)
+    pose[:3, :3] = _box_pose([0, 0, 0], [0.3, 0.2, 0.5])[:3, :3]
+    pose[:3, 3] = robot.fk(free.q[len(free.q) // 2])[:3, 3]
+    cm = CollisionModel(robot, obstacles=[Box([0.16, 0.12, 0.2], pose)])
+    assert min(cm.distances(q).min() for q in free.q) < -0.05   # the plain motion hits it
+    clear = trajectory.optimize(robot, q0, q1, duration=2.0, cost="jerk", collision=cm,
+                                min_distance=0.005)
+    assert clear.converged, clear.attempts
+    dense = clear.sample(np.linspace(0.0, clear.duration, 2001))[0]   # between knots too
+    assert min(cm.distances(q).min() for q in dense) >= 0.005 - 1e-6
+    assert min(_coal_distances(cm, q).min() for q in dense[::20]) >= 0.005 - 1e-6
+    np.testing.assert_allclose(clear.q[[0, -1]], [q0, q1], atol=1e-9)
+
+
 def test_obstacle_problems_run_and_draw_the_obstacles_and_capsules():
     from pathlib import Path
 
