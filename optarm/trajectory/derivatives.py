@@ -70,9 +70,9 @@ class Composed:
     Attributes:
         outer: (z, p, v_1, ..., v_m) -> (c[, cost]), SX: the rows with v_j in D(y_j)'s place.
         points: (z, p) -> (y_1, ..., y_m), SX, each (nq,).
-        distances: (y, p) -> D (P,), SX.
-        jacobian: (y, p) -> ∂D/∂y (P, nq), SX.
-        curvature: (y, p, w) -> ∇²_y wᵀD (or its approximation), SX.
+        distances: (y, p) -> D (P,).
+        jacobian: (y, p) -> ∂D/∂y (P, nq).
+        curvature: (y, p, w) -> ∇²_y wᵀD (or its approximation).
     """
 
     outer: ca.Function
