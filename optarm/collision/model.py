@@ -160,11 +160,13 @@ class CollisionModel:
         self.kinds = tuple(type(o) for o in self.obstacles)
         self._signatures = tuple(o.signature() for o in self.obstacles)
         self.function = self._function()
-        q, params = self.function.mx_in()
+        q, params = self.function.sx_in()
         d = self.function(q, params)
-        self.with_jacobian = ca.Function(f"{self.function.name()}_jacobian", [q, params],
-                                         [d, ca.densify(ca.jacobian(d, q))], ["q", "obstacles"],
-                                         ["d", "J"]).expand()
+        rows = [ca.jacobian(d[i], q) for i in range(d.size1())]   # (row by row: each row's
+        self.with_jacobian = ca.Function(                          # own graph, reversed)
+            f"{self.function.name()}_jacobian", [q, params],
+            [d, ca.densify(ca.vertcat(ca.SX(0, q.size1()), *rows))], ["q", "obstacles"],
+            ["d", "J"], {"cse": True})
         self._call = self._jacobian_evaluator = None
         self.parameters = self.parameters_of(self.obstacles)
         self.digest = hashlib.sha256(self.function.serialize().encode()).hexdigest()[:16]
