@@ -19,6 +19,7 @@ import coal
 import numpy as np
 import pinocchio as pin
 
+from optarm._validate import as_float, as_vector
 from optarm.collision.fit import fit_capsule, fit_capsules
 from optarm.compile import store
 from optarm.errors import CompilerError, InputError, URDFWarning
@@ -30,7 +31,7 @@ if TYPE_CHECKING:
     from optarm.robot import Robot
 
 __all__ = ["link_triangles", "link_points", "body_names", "robot_capsules", "stored_fit",
-           "mesh_triangles", "FIT"]
+           "checked_capsules", "mesh_triangles", "FIT"]
 
 FIT = 1
 """The default most capsules per link (`optarm.collision.fit`). One, for now: 6 fit the meshes
@@ -245,3 +246,24 @@ def mesh_triangles(path: str | os.PathLike, scale: float = 1.0) -> np.ndarray:
     if shape is None or not len(shape[0]) or shape[0].shape[1] != 3:
         raise InputError(f"The mesh file '{path}' has no triangles.")
     return shape[0]
+
+
+def checked_capsules(link: str, given) -> tuple[tuple[np.ndarray, np.ndarray, float], ...]:
+    """A link's capsules given as (a, b, r) or a list of them, checked."""
+    where = f"collision.CollisionModel capsule of '{link}'"
+    single = isinstance(given, tuple | list) and len(given) == 3 and \
+        isinstance(given[2], int | float | np.number) and not isinstance(given[2], bool)
+    try:
+        items = [given] if single else list(given)
+        out = []
+        for capsule in items:
+            a, b, r = capsule
+            out.append((as_vector("a", a, 3, where), as_vector("b", b, 3, where),
+                        as_float("radius", r, where, 0)))
+    except (TypeError, ValueError):
+        raise InputError(f"The {where} must be (a (3,), b (3,), radius) or a list of them. "
+                         f"Got {given!r}.") from None
+    if not out:
+        raise InputError(f"The {where} must be (a (3,), b (3,), radius) or a non-empty list "
+                         "of them.")
+    return tuple(out)

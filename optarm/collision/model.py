@@ -63,7 +63,8 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from optarm._validate import as_float, as_int, as_vector
-from optarm.collision.geometry import FIT, body_names, robot_capsules
+from optarm.collision.curvature import curvature_function
+from optarm.collision.geometry import FIT, body_names, checked_capsules, robot_capsules
 from optarm.collision.matrix import Sampling
 from optarm.collision.shapes import Obstacle, checked_obstacles
 from optarm.compile import fast_checked, fast_evaluator, with_finite_flag
@@ -134,7 +135,7 @@ class CollisionModel:
             raise InputError(f"The 'capsules' option of {where} must be a dict of link name -> "
                              f"(a, b, radius) (or a list of them), or None. Got {capsules!r}.")
         for link, given in (capsules or {}).items():
-            fitted[self.resolve_link(link, "capsules")] = _checked_capsules(link, given)
+            fitted[self.resolve_link(link, "capsules")] = checked_capsules(link, given)
         order = [bodies[k] for k in sorted(bodies)]
         self.capsules = {name: fitted[name] for name in order if name in fitted}
         self.uncovered = [name for name in order if name not in fitted]
@@ -241,8 +242,8 @@ class CollisionModel:
             kept.append(pair)
         return kept
 
-    def _world(self, link: str) -> list[tuple[ca.SX, ca.SX, float]]:
-        """The link's capsules in the world, as expressions of q (made once per link)."""
+    def world_capsules(self, link: str) -> list[tuple[ca.SX, ca.SX, float]]:
+        """The link's capsules (a, b, radius) in the world, as expressions of q (made once)."""
         if link not in self._placed:
             self._placed[link] = self._placed_capsules(link)
         return self._placed[link]
@@ -256,16 +257,16 @@ class CollisionModel:
         return [(p + R @ ca.DM(a), p + R @ ca.DM(b), r) for a, b, r in self.capsules[link]]
 
     def _capsule_distance(self, first: str, i: int, second: str, j: int) -> ca.SX:
-        (a1, b1, r1), (a2, b2, r2) = self._world(first)[i], self._world(second)[j]
+        (a1, b1, r1), (a2, b2, r2) = self.world_capsules(first)[i], self.world_capsules(second)[j]
         lengths = tuple(float(np.sum((c[1] - c[0]) ** 2))
                         for c in (self.capsules[first][i], self.capsules[second][j]))
         return segment_segment(a1, b1, a2, b2, lengths) - r1 - r2
 
-    def _distance(self, pair: tuple[str, str | int], params: ca.SX, world=None) -> ca.SX:
+    def pair_distance(self, pair: tuple[str, str | int], params: ca.SX, world=None) -> ca.SX:
         """The pair's distance, an expression of q (and of the obstacles' parameters).
 
         `world` (link -> its capsules (a, b, r)) gives the capsules' ends to use instead of
-        their places in the world (`curvature` writes them as symbols).
+        their places in the world (`optarm.collision.curvature` writes them as symbols).
         """
         first, second = pair
         if isinstance(second, str):
@@ -273,7 +274,7 @@ class CollisionModel:
                           for i, j in self.shape_pairs[pair]])
         obstacle = self.obstacles[second]
         x = params[self._offsets[second]:][:obstacle.n_parameters]
-        ends = (world or self._world)(first)
+        ends = (world or self.world_capsules)(first)
         return least([obstacle.distance(x, a, b, r, float(np.sum((end - start) ** 2)))
                       for (a, b, r), (start, end, _) in zip(ends, self.capsules[first],
                                                             strict=True)])
@@ -282,7 +283,7 @@ class CollisionModel:
         sizes = [o.n_parameters for o in self.obstacles]
         self._offsets = np.r_[0, np.cumsum(sizes)].astype(int).tolist()
         params = ca.SX.sym("obstacles", int(sum(sizes)))
-        d = ca.vertcat(*[self._distance(p, params) for p in self.pairs]) if self.pairs else \
+        d = ca.vertcat(*[self.pair_distance(p, params) for p in self.pairs]) if self.pairs else \
             ca.SX(0, 1)
         name = f"collision_distances_{len(self.pairs)}"
         return ca.Function(name, [self.robot.symbolic.q, params], [ca.densify(d)],
@@ -290,46 +291,12 @@ class CollisionModel:
 
     @functools.cached_property
     def curvature(self) -> ca.Function:
-        """(q, obstacle parameters, w (P,)) -> (∇_q wᵀd (nq,), H (nq, nq)): for Lagrangians.
-
-        H is ∇²_q wᵀd where the pair's obstacle kind is `curved` (self pairs, spheres,
-        capsules, planes): exact. For the other kinds (boxes, meshes, point clouds: a least
-        over many pieces) H keeps the kinematics' curvature and leaves out the distance's own
-        in the capsules' ends: with e(q) the ends and d = g(e(q)),
-        ∇²(wᵀd) = Jₑᵀ ∇²ₑ(wᵀg) Jₑ + Σ_k ∂(wᵀg)/∂e_k ∇²e_k, and the first term is dropped
-        (Gauss–Newton in the geometry; a box's is zero on its faces anyway). Its exact
-        Hessian is 43 000 instructions a capsule and box; this one costs their gradient.
-        The trajectory optimizer's stage Hessians use it (`optarm.trajectory.derivatives`).
-        """
-        q = self.robot.symbolic.q
-        params = ca.SX.sym("obstacles", self.function.size1_in(1))
-        w = ca.SX.sym("w", len(self.pairs))
-        curved = [k for k, (_, second) in enumerate(self.pairs)
-                  if isinstance(second, str) or self.obstacles[second].curved]
-        flat = [k for k in range(len(self.pairs)) if k not in set(curved)]
-        d = ca.vertcat(*[self._distance(p, params) for p in self.pairs]) if self.pairs else \
-            ca.SX(0, 1)
-        gradient = ca.gradient(ca.dot(w, d), q)
-        hessian = ca.SX(self.robot.nq, self.robot.nq)
-        if curved:
-            hessian += ca.hessian(ca.dot(w[curved], d[curved]), q)[0]
-        if flat:   # (the ends of the capsules these pairs use, as symbols and as e(q))
-            links = list(dict.fromkeys(self.pairs[k][0] for k in flat))
-            ends = {link: [(ca.SX.sym(f"a_{n}_{i}", 3), ca.SX.sym(f"b_{n}_{i}", 3), r)
-                           for i, (_, _, r) in enumerate(self._world(link))]
-                    for n, link in enumerate(links)}
-            symbols = ca.vertcat(*(ca.vertcat(a, b) for link in links for a, b, _ in ends[link]))
-            values = ca.vertcat(*(ca.vertcat(a, b) for link in links
-                                  for a, b, _ in self._world(link)))
-            geometric = ca.vertcat(*[self._distance(self.pairs[k], params, ends.__getitem__)
-                                     for k in flat])
-            slope = ca.substitute(ca.gradient(ca.dot(w[flat], geometric), symbols), symbols,
-                                  values)   # ∂(wᵀg)/∂e at e(q)
-            seed = ca.SX.sym("seed", symbols.numel())
-            hessian += ca.substitute(ca.hessian(ca.dot(seed, values), q)[0], seed, slope)
-        return ca.Function(f"{self.function.name()}_curvature", [q, params, w],
-                           [gradient, ca.densify(hessian)], ["q", "obstacles", "w"],
-                           ["grad", "H"], {"cse": True})
+        """(q, obstacles, w) -> (∇_q wᵀd, ∇²_q wᵀd or its Gauss–Newton): `collision.curvature`."""
+        curved = [isinstance(second, str) or self.obstacles[second].curved
+                  for _, second in self.pairs]
+        return curvature_function(f"{self.function.name()}_curvature", self.robot.symbolic.q,
+                                  self.function.size1_in(1), self.pairs, curved,
+                                  self.pair_distance, self.world_capsules)
 
     # -- use ----------------------------------------------------------------------------------
 
@@ -407,27 +374,6 @@ class CollisionModel:
         return (f"CollisionModel({self.robot.name!r}, "
                 f"{sum(len(c) for c in self.capsules.values())} capsules, "
                 f"{len(self.pairs)} pairs, {len(self.obstacles)} obstacles)")
-
-
-def _checked_capsules(link: str, given) -> tuple[tuple[np.ndarray, np.ndarray, float], ...]:
-    """A link's capsules given as (a, b, r) or a list of them, checked."""
-    where = f"collision.CollisionModel capsule of '{link}'"
-    single = isinstance(given, tuple | list) and len(given) == 3 and \
-        isinstance(given[2], int | float | np.number) and not isinstance(given[2], bool)
-    try:
-        items = [given] if single else list(given)
-        out = []
-        for capsule in items:
-            a, b, r = capsule
-            out.append((as_vector("a", a, 3, where), as_vector("b", b, 3, where),
-                        as_float("radius", r, where, 0)))
-    except (TypeError, ValueError):
-        raise InputError(f"The {where} must be (a (3,), b (3,), radius) or a list of them. "
-                         f"Got {given!r}.") from None
-    if not out:
-        raise InputError(f"The {where} must be (a (3,), b (3,), radius) or a non-empty list "
-                         "of them.")
-    return tuple(out)
 
 
 def _srdf_pairs(path: str | os.PathLike, cm: CollisionModel) -> set[frozenset]:

@@ -2,20 +2,17 @@
 
 Every library lives in its own entry directory under `root()` with a ``manifest.json`` that
 records its SHA-256 (and what it is); a library is loaded only when its digest matches
-(`verified`), else it is rebuilt (`ensure`). Directories are created with mode 0700; a root
-that is not owned by the user, is writable by others, or cannot be used at all (a file, /proc,
-a read-only disk) is replaced by a private temporary directory, with one `CacheWarning`.
+(`verified`), else it is rebuilt (`ensure`). Directories are created with mode 0700; the root
+is checked once (`optarm.compile.root`).
 Builds of one entry are serialised by a lock file, so concurrent processes (study workers,
 Dask) build it once and never load a half-written file.
 """
 
 from __future__ import annotations
 
-import atexit
 import contextlib
 import ctypes
 import fcntl
-import functools
 import hashlib
 import json
 import os
@@ -26,11 +23,11 @@ import sys
 import tempfile
 import threading
 import time
-import warnings
 from collections.abc import Callable
 from pathlib import Path
 
-from optarm.errors import CacheWarning, CompilerError
+from optarm.compile.root import root, rooted
+from optarm.errors import CompilerError
 
 __all__ = ["root", "entry", "KEEP", "ensure", "verified", "record", "entries", "clear", "MANIFEST",
            "SLOW_BUILD", "private_directory", "remove", "loads", "invalidate", "digest",
@@ -41,71 +38,6 @@ SLOW_BUILD = 2.0
 """A build longer than this [s] is announced with one line on stderr."""
 BUILD_THREAD = "optarm-build"
 """The name of the thread of background builds (`optarm.compile.background`)."""
-
-
-def _configured() -> Path:
-    return Path(os.environ.get("OPTARM_CACHE_DIR") or os.path.join(
-        os.environ.get("XDG_CACHE_HOME") or os.path.expanduser("~/.cache"), "optarm"))
-
-
-def _problem(path: Path) -> str | None:
-    """Why `path` cannot be the cache root, or None."""
-    try:
-        path.mkdir(mode=0o700, parents=True, exist_ok=True)
-        info = path.stat()
-    except OSError as error:
-        return f"it cannot be created ({error.strerror or error})"
-    if not stat.S_ISDIR(info.st_mode):
-        return "it is not a directory"
-    if info.st_uid != os.getuid():
-        return "it belongs to another user"
-    if info.st_mode & (stat.S_IWGRP | stat.S_IWOTH):
-        return "others can write to it"
-    if not os.access(path, os.W_OK | os.X_OK):
-        return "it is not writable"
-    return None
-
-
-@functools.lru_cache(maxsize=8)
-def _root(configured: str) -> Path:
-    path = Path(configured)
-    reason = _problem(path)
-    if reason is None:
-        return path
-    private = Path(tempfile.mkdtemp(prefix="optarm-cache-"))
-    atexit.register(shutil.rmtree, private, ignore_errors=True)
-    warnings.warn(f"optarm: not using the compile cache {path}: {reason}; using the private "
-                  f"directory {private} for this process (set OPTARM_CACHE_DIR).", CacheWarning,
-                  stacklevel=3)
-    return private
-
-
-_pinned = threading.local()
-
-
-def root() -> Path:
-    """The cache root: $OPTARM_CACHE_DIR, else ~/.cache/optarm (or a private temporary one).
-
-    Inside `rooted` (a background build), the root that build was submitted under.
-    """
-    pinned = getattr(_pinned, "root", None)
-    return pinned if pinned is not None else _root(str(_configured()))
-
-
-@contextlib.contextmanager
-def rooted(path: Path):
-    """Resolve `root()` to `path` in this thread while the block runs.
-
-    A build submitted to the background thread runs under the root of its submitter: the
-    environment may have changed by the time it runs (a test's private cache, a study that
-    moved its store), and the library must land where its caller will look.
-    """
-    before = getattr(_pinned, "root", None)
-    _pinned.root = path
-    try:
-        yield path
-    finally:
-        _pinned.root = before
 
 
 KEEP = 2

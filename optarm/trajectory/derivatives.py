@@ -12,11 +12,16 @@ stage k linearly). The functions are handed to the solvers through nlpsol's func
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import casadi as ca
 import numpy as np
 
-__all__ = ["assembled", "derivative_functions", "derivative_names", "RECIPE", "Composed"]
+if TYPE_CHECKING:
+    from optarm.collision import CollisionModel
+
+__all__ = ["assembled", "derivative_functions", "derivative_names", "RECIPE", "Composed",
+           "composed_stage", "GROUP_INSTRUCTIONS"]
 
 RECIPE = "trajopt stage derivatives 1"
 """The name of `derivative_functions` in the libraries' keys: change it when they change."""
@@ -139,6 +144,54 @@ class Composed:
                 ca.Function(f"lag_{name}", [z, p, lam_mx, sigma_mx], [g, H],
                             ["z", "p", "lam", "sigma"], ["grad", "H"]),
                 function.reverse(1)]
+
+
+GROUP_INSTRUCTIONS = 4000
+"""Distance rows are packed into functions of at most this many instructions (or one row
+each): each of their derivatives' C functions then compiles at its level (one function of a
+UR5's 30 shelf pairs' curvature, 60 000 instructions and 2.4 MB, would go to -O0: 4x slower
+to run, `optarm.compile.background.HUGE_SOURCE`)."""
+
+
+def composed_stage(name: str, collision: CollisionModel, obstacles: ca.SX, inputs: list[ca.SX],
+              points: list[ca.SX], held: list[ca.SX], outputs: list[ca.SX]) -> Composed:
+    """The stage (or last knot) `inputs` -> `outputs`, its distances `held` at `points`.
+
+    As `Composed`: its derivatives go by the chain rule through the collision model's. The
+    distances, their Jacobian and curvature are MX functions of row groups' SX functions
+    (`GROUP_INSTRUCTIONS`).
+    """
+    nq, rows = collision.robot.nq, collision.function.size1_out(0)
+    y, p = ca.SX.sym("y", nq), inputs[1]
+    d = collision.function.call([y, obstacles])[0]
+    options = {"cse": True}
+    groups: list[list[int]] = []
+    size = 0
+    for i in range(rows):
+        cost = ca.Function("row", [y, p], [d[i]]).n_instructions()
+        if not groups or size + cost > GROUP_INSTRUCTIONS:
+            groups.append([])
+            size = 0
+        groups[-1].append(i)
+        size += cost
+    y_mx, p_mx, w_mx = ca.MX.sym("y", nq), ca.MX.sym("p", p.sparsity()), ca.MX.sym("w", rows)
+    values, jacobians, curvature = [], [], ca.MX(nq, nq)
+    for k, group in enumerate(groups):
+        w = ca.SX.sym("w", len(group))
+        scattered = ca.SX(rows, 1)
+        scattered[group] = w   # (the other rows' weights are zeros: their terms drop out)
+        values.append(ca.Function(f"d{k}_{name}", [y, p], [d[group]], options)(y_mx, p_mx))
+        jacobians.append(ca.Function(f"dd{k}_{name}", [y, p], [ca.vertcat(*(
+            ca.jacobian(d[i], y) for i in group))], options)(y_mx, p_mx))   # (row by row)
+        curvature += ca.Function(f"ddd{k}_{name}", [y, p, w], [collision.curvature.call(
+            [y, obstacles, scattered])[1]], options)(y_mx, p_mx, w_mx[group])
+    empty = ca.MX(0, 1), ca.MX(0, nq)
+    return Composed(
+        outer=ca.Function(f"outer_{name}", [*inputs, *held], outputs, options),
+        points=ca.Function(f"points_{name}", inputs, points, options),
+        distances=ca.Function(f"d_{name}", [y_mx, p_mx], [ca.vertcat(empty[0], *values)]),
+        jacobian=ca.Function(f"dd_{name}", [y_mx, p_mx], [ca.vertcat(empty[1], *jacobians)]),
+        curvature=ca.Function(f"ddd_{name}", [y_mx, p_mx, w_mx], [curvature]))
 
 
 def _blocks(matrix: ca.MX, rows: int, cols: int, count: int) -> list[ca.MX]:
