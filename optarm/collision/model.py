@@ -291,7 +291,7 @@ class CollisionModel:
 
     @functools.cached_property
     def curvature(self) -> ca.Function:
-        """(q, obstacles, w) -> (∇_q wᵀd, ∇²_q wᵀd or its Gauss–Newton): `collision.curvature`."""
+        """The distances' gradient and Hessian for Lagrangians (`optarm.collision.curvature`)."""
         curved = [isinstance(second, str) or self.obstacles[second].curved
                   for _, second in self.pairs]
         return curvature_function(f"{self.function.name()}_curvature", self.robot.symbolic.q,

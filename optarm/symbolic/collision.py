@@ -141,7 +141,7 @@ def segment_box(a: ca.SX, b: ca.SX, center: ca.SX, rotation: ca.SX, half: ca.SX)
     end; the distance is then written in closed form from them (the piece's own quadratic),
     so its derivatives are the piece's, exact, and cost no more than it (first and second
     derivatives do not go through the search: 1 200 instructions, Hessian in the ends ~2 000).
-    Inside, the depth max_i(|x_i| − half_i) is least at one of its kinks (`_inside_kinks`):
+    Inside, the depth max_i(abs(x_i) − half_i) is least at one of its kinks (`_inside_kinks`):
     the depth of the segment's deepest point.
 
     Args:
@@ -198,7 +198,7 @@ def _slope(p: ca.SX, d: ca.SX, half: ca.SX, t) -> ca.SX:
 
 
 def _inside_kinks(p: ca.SX, d: ca.SX, half: ca.SX) -> list[ca.SX]:
-    """Where the depth max_i(|x_i| − half_i) along the segment may be least.
+    """Where the depth max_i(abs(x_i) − half_i) along the segment may be least.
 
     Its ends, and where an increasing face depth meets a decreasing one: the depth is the
     greatest of three increasing lines σ_i x_i − half_i (σ_i the sign of d_i) and three
