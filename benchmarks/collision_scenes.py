@@ -1,7 +1,7 @@
 """Reaching into a shelf and a bin: one capsule per link against the fitted capsules.
 
     python benchmarks/collision_scenes.py [--targets 40] [--fits 1 6] [--motions 6]
-        [--trajectory-fits 1]
+        [--trajectory-fits 1] [--part ik|trajectories|both] [--out FILE]
 
 Two scenes of `problems/scenes/`: a UR5 reaching into a shelf of three boxes (the tool level,
 pointing in, at random points between the boards) and a Panda reaching into an open bin on a
@@ -205,36 +205,39 @@ def main() -> None:
     parser.add_argument("--fits", type=int, nargs="+", default=[1, 6])
     parser.add_argument("--motions", type=int, default=6)
     parser.add_argument("--trajectory-fits", type=int, nargs="+", default=[1])
+    parser.add_argument("--part", choices=["ik", "trajectories", "both"], default="both")
     parser.add_argument("--out", default=str(Path(__file__).parent / "results" /
                                              "collision_scenes.md"))
     args = parser.parse_args()
     ik_table, motion_table = [], []
     for label in CASES:
-        ik_table += ik_rows(label, args.fits, args.targets)
+        ik_table += ik_rows(label, args.fits, args.targets) if args.part != "trajectories" \
+            else []
     for label in CASES:
-        motion_table += trajectory_rows(label, args.trajectory_fits, args.motions)
+        motion_table += trajectory_rows(label, args.trajectory_fits, args.motions) if \
+            args.part != "ik" else []
     sync = "OPTARM_JIT=sync " if os.environ.get("OPTARM_JIT") == "sync" else ""
     text = "\n\n".join([
         "# Reaching into a shelf and a bin: one capsule per link against fitted capsules",
         f"Machine: {machine()}. Command: `{sync}python benchmarks/collision_scenes.py --targets "
         f"{args.targets} --fits {' '.join(map(str, args.fits))} --motions {args.motions} "
-        f"--trajectory-fits {' '.join(map(str, args.trajectory_fits))}`.",
+        f"--trajectory-fits {' '.join(map(str, args.trajectory_fits))} --part {args.part}`.",
         f"Composed IK (position + tool axis, `method=\"qp\"`, {MIN_DISTANCE * 100:.0f} cm "
         f"clearance, {RESTARTS} restarts), each target from one random guess (the same for "
         "every model); a converged result counts when coal's distance between the robot's "
         "meshes and the boxes is > 0.",
         markdown_table(["scene", "fit", "capsules", "reached, clear on the meshes",
                         "median [ms]", "p90 [ms]", "least mesh distance", "model build"],
-                       ik_table),
+                       ik_table) if ik_table else "(IK not run: `--part trajectories`.)",
         f"Trajectories into the scenes (2 s, minimum jerk, {TRAJECTORY_KNOTS} knots, "
         f"{MIN_DISTANCE * 100:.0f} cm clearance between the knots, the URDF's limits), from "
         "a start in front of the shelf or over the bin to a target inside; a converged motion "
         "counts when coal's least distance between the meshes and the boxes over 201 "
-        "instants is > 0. The first motion's time includes building the stage's library; "
-        "median and largest are of the others.",
+        "instants is > 0. The first motion's time includes building the stage's library when "
+        "the store does not have it; median and largest are of the others.",
         markdown_table(["scene", "fit", "converged, clear on the meshes", "median [s]",
-                        "largest [s]", "first (with the build) [s]", "least mesh distance"],
-                       motion_table)])
+                        "largest [s]", "first [s]", "least mesh distance"],
+                       motion_table) if motion_table else "(Trajectories not run: `--part ik`.)"])
     Path(args.out).write_text(text + "\n")
     print(f"\nwrote {args.out}")
 
