@@ -69,7 +69,7 @@ class Composed:
     is differentiated in 6 directions instead of the stage's 24; D's curvature is the
     collision model's (`CollisionModel.curvature`: Gauss–Newton in the geometry of boxes,
     meshes and clouds). A UR5 jerk stage with one box: the library's functions written out
-    were 279 000 instructions (1 000 000 before `segment_box`'s closed form), and are 52 000
+    were 286 000 instructions (1 000 000 before `segment_box`'s closed form), and are 53 500
     this way.
 
     Attributes:
@@ -153,8 +153,9 @@ UR5's 30 shelf pairs' curvature, 60 000 instructions and 2.4 MB, would go to -O0
 to run, `optarm.compile.background.HUGE_SOURCE`)."""
 
 
-def composed_stage(name: str, collision: CollisionModel, obstacles: ca.SX, inputs: list[ca.SX],
-              points: list[ca.SX], held: list[ca.SX], outputs: list[ca.SX]) -> Composed:
+def composed_stage(name: str, collision: CollisionModel, obstacles: ca.SX,
+                   inputs: list[ca.SX], points: list[ca.SX], held: list[ca.SX],
+                   outputs: list[ca.SX]) -> Composed:
     """The stage (or last knot) `inputs` -> `outputs`, its distances `held` at `points`.
 
     As `Composed`: its derivatives go by the chain rule through the collision model's. The
