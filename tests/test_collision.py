@@ -382,15 +382,22 @@ def test_collision_options_are_checked():
 # -- trajectories clear of collisions ------------------------------------------------------
 
 
+def _straight_motion(robot):
+    """(q0, q1, the unobstructed minimum-jerk motion between them, its middle's position)."""
+    from optarm import trajectory
+
+    q0 = np.array([0.0, -1.2, 1.5, -1.9, -1.57, 0.0])
+    q1 = np.array([1.6, -1.2, 1.5, -1.9, -1.57, 0.0])
+    free = trajectory.optimize(robot, q0, q1, duration=2.0, cost="jerk")
+    return q0, q1, free, robot.fk(free.q[len(free.q) // 2])[:3, 3]
+
+
 def test_an_optimized_motion_goes_around_an_obstacle_on_its_straight_path():
     from optarm import trajectory
     from optarm.errors import SolveWarning
 
     robot = cached_robot("ur5")
-    q0 = np.array([0.0, -1.2, 1.5, -1.9, -1.57, 0.0])
-    q1 = np.array([1.6, -1.2, 1.5, -1.9, -1.57, 0.0])
-    free = trajectory.optimize(robot, q0, q1, duration=2.0, cost="jerk")
-    middle = robot.fk(free.q[len(free.q) // 2])[:3, 3]
+    q0, q1, free, middle = _straight_motion(robot)
     cm = CollisionModel(robot, obstacles=[Sphere(middle, 0.08)])
     assert min(cm.distances(q).min() for q in free.q) < -0.05   # the plain motion hits it
     clear = trajectory.optimize(robot, q0, q1, duration=2.0, cost="jerk", collision=cm,
@@ -421,12 +428,8 @@ def test_an_optimized_motion_goes_around_a_box_on_its_straight_path():
     from optarm import trajectory
 
     robot = cached_robot("ur5")
-    q0 = np.array([0.0, -1.2, 1.5, -1.9, -1.57, 0.0])
-    q1 = np.array([1.6, -1.2, 1.5, -1.9, -1.57, 0.0])
-    free = trajectory.optimize(robot, q0, q1, duration=2.0, cost="jerk")
-    pose = np.eye(4)
-    pose[:3, :3] = _box_pose([0, 0, 0], [0.3, 0.2, 0.5])[:3, :3]
-    pose[:3, 3] = robot.fk(free.q[len(free.q) // 2])[:3, 3]
+    q0, q1, free, middle = _straight_motion(robot)
+    pose = _box_pose(middle, [0.3, 0.2, 0.5])
     cm = CollisionModel(robot, obstacles=[Box([0.16, 0.12, 0.2], pose)])
     assert min(cm.distances(q).min() for q in free.q) < -0.05   # the plain motion hits it
     clear = trajectory.optimize(robot, q0, q1, duration=2.0, cost="jerk", collision=cm,
