@@ -76,6 +76,11 @@ def _numbers(values) -> str:
     return ", ".join(repr(float(v)) for v in np.ravel(values))
 
 
+def _rows(arrays) -> str:
+    """C initializers of a table's rows: {a, b, c}, {d, e, f}."""
+    return ", ".join("{" + _numbers(a) + "}" for a in arrays)
+
+
 def layout(robot: Robot, frame: str | None,
            free: tuple[str, ...] = ()) -> tuple[Chain, Decomposition]:
     """The chain with the `free` joints held at 0, and its class, as the C solves it.
@@ -140,14 +145,18 @@ def _source(robot: Robot, prefix: str, frame: str | None,
     kinds = [0 if k == "revolute" else 1 if k == "continuous" else 2 for k in robot.joint_types]
     meet = meeting_point(c, 0, 1) if d.form == 0 else (
         meeting_point(c, 4, 5) if d.form == 2 else np.zeros(3))
+    axes = [np.asarray(w, float) for w in [*c.axes, *free_axes]]
+    points = [np.asarray(p, float) for p in [*c.points, *free_points]]
     values = {
         "P": prefix, "PU": prefix.upper(), "FRAME": c.frame, "KIND": str(d), "NQ": robot.nq,
         "TOL": repr(float(c.tol)), "SIZE": repr(float(c.size)), "TANGENT": repr(TANGENT),
         "RESIDUAL": repr(RESIDUAL), "POLISH_FROM": repr(POLISH_FROM),
         "ROTATION_TOLERANCE": repr(ROTATION_TOLERANCE),
         "POLISH_STEPS": POLISH_STEPS, "JOINTS": ", ".join(map(str, c.coordinates)),
-        "AXES": ", ".join("{" + _numbers(a) + "}" for a in [*c.axes, *free_axes]),
-        "POINTS": ", ".join("{" + _numbers(p) + "}" for p in [*c.points, *free_points]),
+        "AXES": _rows(axes), "POINTS": _rows(points),
+        "OUTER": _rows(np.outer(w, w) for w in axes),
+        "PERP": _rows(p - (w @ p) * w for w, p in zip(axes, points, strict=True)),
+        "WXP": _rows(np.cross(w, p) for w, p in zip(axes, points, strict=True)),
         "NFREE": len(held),
         "FREE_JOINTS": ", ".join(str(robot.symbolic.coordinate_of[k]) for k in held),
         "FREE_AFTER": ", ".join(str(int(w == "after")) for _, w in held_chain.held),
@@ -293,6 +302,8 @@ def _binding(robot: Robot, library: Path, prefix: str, nfree: int,
             start += done
         return (np.concatenate(qs), np.concatenate(residuals), np.array(firsts), codes)
     run.many = run_many
+    run.direct = fast   # (the CPython call itself: (T, free list or None, samples) ->
+    # (code, q, residual), NotImplemented for what it does not take; None when not built in)
     run.library = lib   # (kept alive with the closure, as are the arrays)
     return run
 
