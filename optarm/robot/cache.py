@@ -31,6 +31,14 @@ class BuildCache:
             self._entries[entry] = build()
         return self._entries[entry]
 
+    def peek(self, builder: Callable, key: Hashable) -> Any:
+        """The object of `builder` under `key` if it is built, else None (builds nothing).
+
+        For a hot path's lookup: no closure made per call, as `built_once`'s wrapper makes
+        one for `get`.
+        """
+        return self._entries.get((builder, key))
+
     def __len__(self) -> int:
         return len(self._entries)
 

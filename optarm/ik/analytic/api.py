@@ -133,6 +133,17 @@ def all_solutions(robot: Robot, T: ArrayLike, frame: str | None = None,
         FrameNotFound: no such frame.
     """
     start = time.perf_counter()
+    if free is None and type(samples) is int and 0 < samples <= MAX_SAMPLES:
+        # (the most common call, no joint held: one lookup, a float64 pose checked in C, the
+        # CPython call of the C when it is compiled in; anything else takes the next path)
+        fast = robot.build_cache.peek(_entry, frame) or _entry(robot, frame)
+        direct = fast[2].direct if fast[2] is not None else None
+        if direct is not None and type(T) is np.ndarray and T.dtype is _FLOAT:
+            out = direct(T, None, samples)
+            if out is not NotImplemented and out[0] != 3:
+                code, q, residual = out
+                return AnalyticSolutions.made(q, residual, status_of(code, len(q)), fast[1],
+                                              time.perf_counter() - start, robot)
     if type(samples) is int and 1 <= samples <= MAX_SAMPLES and (free is None
                                                                   or type(free) is dict):
         # (the common calls: one lookup, the pose checked in C; the checked path below says
@@ -192,6 +203,7 @@ def all_solutions(robot: Robot, T: ArrayLike, frame: str | None = None,
 
 
 _NONE = np.zeros(0)
+_FLOAT = np.dtype(float)   # (NumPy keeps one of each built-in dtype: `is` tells float64)
 
 
 def all_solutions_batch(robot: Robot, poses: ArrayLike, frame: str | None = None,
