@@ -133,17 +133,10 @@ def all_solutions(robot: Robot, T: ArrayLike, frame: str | None = None,
         FrameNotFound: no such frame.
     """
     start = time.perf_counter()
-    if free is None and type(samples) is int and 0 < samples <= MAX_SAMPLES:
-        # (the most common call, no joint held: one lookup, a float64 pose checked in C, the
-        # CPython call of the C when it is compiled in; anything else takes the next path)
-        fast = robot.build_cache.peek(_entry, frame) or _entry(robot, frame)
-        direct = fast[2].direct if fast[2] is not None else None
-        if direct is not None and type(T) is np.ndarray and T.dtype is _FLOAT:
-            out = direct(T, None, samples)
-            if out is not NotImplemented and out[0] != 3:
-                code, q, residual = out
-                return AnalyticSolutions.made(q, residual, status_of(code, len(q)), fast[1],
-                                              time.perf_counter() - start, robot)
+    if (free is None or type(free) is dict) and type(samples) is int and 0 < samples <= MAX_SAMPLES:
+        out = _direct(robot, T, frame, free, samples, start)
+        if out is not None:
+            return out
     if type(samples) is int and 1 <= samples <= MAX_SAMPLES and (free is None
                                                                   or type(free) is dict):
         # (the common calls: one lookup, the pose checked in C; the checked path below says
@@ -204,6 +197,40 @@ def all_solutions(robot: Robot, T: ArrayLike, frame: str | None = None,
 
 _NONE = np.zeros(0)
 _FLOAT = np.dtype(float)   # (NumPy keeps one of each built-in dtype: `is` tells float64)
+
+
+def _direct(robot: Robot, T: object, frame: str | None, free: dict | None, samples: int,
+            start: float) -> AnalyticSolutions | None:
+    """The most common calls straight to the CPython call of the C; None when it takes no part.
+
+    A float64 ndarray pose (the C checks it is a (4, 4) rigid transform), no joint held or
+    held at floats: one lookup of what was built, no closure, no copy. None for anything
+    else, and when the C refuses the pose (code 3): `all_solutions`'s checked path then
+    answers, or says what is wrong.
+    """
+    if free is None:
+        fast = robot.build_cache.peek(_entry, frame) or _entry(robot, frame)
+        values = None
+    else:
+        names = tuple(free)
+        fast = (robot.build_cache.peek(_held_entry, (frame, names))
+                or _held_entry(robot, frame, names))
+        if fast is None:
+            return None
+        values = [free[n] for n in fast[0]] or None
+        if values is not None and not all(type(v) is float for v in values):
+            return None
+    direct = fast[2].direct if fast[2] is not None else None
+    if direct is None or type(T) is not np.ndarray or T.dtype is not _FLOAT:
+        return None
+    out = direct(T, values, samples)
+    if out is NotImplemented or out[0] == 3:
+        return None
+    code, q, residual = out
+    for k, n in fast[3]:   # (held joints that do not move the frame keep their values)
+        q[:, k] = free[n]
+    return AnalyticSolutions.made(q, residual, status_of(code, len(q)), fast[1],
+                                  time.perf_counter() - start, robot)
 
 
 def all_solutions_batch(robot: Robot, poses: ArrayLike, frame: str | None = None,
