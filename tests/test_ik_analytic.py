@@ -582,16 +582,19 @@ def test_ik_all_is_exported_as_c_that_builds_standalone_and_returns_a_status(tmp
     assert sols.status == "ok" and len(sols) == 8
 
 
-@pytest.mark.parametrize("name", ["kinova", "abb", "shoulder", "panda", "base_seven"])
+@pytest.mark.parametrize("name", ["kinova", "abb", "shoulder", "panda", "base_seven", "ur5",
+                                  "wrist23m", "wrist12p"])
 def test_every_class_of_ik_all_builds_without_a_warning_or_global_state(name, tmp_path):
     """(Axes 1 and 2 meeting, 2 and 3 parallel, a chain read from the tool, a joint held
-    after and before the six: each leaves different helpers out of the C.)"""
+    after and before the six, three parallel axes, axes 2 and 3 meeting, 1 and 2 parallel:
+    each leaves different helpers out of the C.)"""
     import subprocess
 
     from optarm import codegen
     from optarm.compile import compiler
 
-    code = codegen.generate(_robot(name), ("ik_all",), tmp_path, prefix="c")
+    robot = _random_robot(name) if name in _KINDS else _robot(name)
+    code = codegen.generate(robot, ("ik_all",), tmp_path, prefix="c")
     subprocess.run([compiler(), "-std=c99", "-O1", "-Wall", "-Wextra", "-Werror", "-pedantic",
                     "-c", str(code.source), "-o", str(tmp_path / "c.o")], check=True)
     assert not writable_symbols(tmp_path / "c.o")
@@ -678,14 +681,18 @@ def _random_arm(kind: str, rng: np.random.Generator) -> list:
     base = kind.removeprefix("rev-")
     w = [_unit(rng.normal(size=3)) for _ in range(6)]
     p = [rng.uniform(-0.35, 0.35, 3) + [0.0, 0.0, 0.3 * k] for k in range(6)]
-    if base in ("wrist12", "wrist23"):
+    if base.startswith("wrist"):
         centre = p[4]
         for k in (3, 4, 5):
             p[k] = centre + rng.uniform(-0.2, 0.2) * w[k]
-        if base == "wrist12":
+        if base == "wrist12":   # axes 1 and 2 meet
             p[1] = p[0] + rng.uniform(-0.2, 0.2) * w[0]
-        else:
+        elif base == "wrist23":   # axes 2 and 3 parallel
             w[2] = w[1] * rng.choice([-1.0, 1.0])
+        elif base == "wrist23m":   # axes 2 and 3 meet
+            p[2] = p[1] + rng.uniform(-0.2, 0.2) * w[1]
+        else:   # "wrist12p": axes 1 and 2 parallel
+            w[1] = w[0] * rng.choice([-1.0, 1.0])
     else:   # three parallel axes 2, 3, 4; 5 and 6 meeting
         w[2], w[3] = w[1] * rng.choice([-1.0, 1.0]), w[1].copy()
         p[5] = p[4] + rng.uniform(-0.2, 0.2) * w[4]
@@ -699,8 +706,23 @@ def _unit(v: np.ndarray) -> np.ndarray:
     return v / np.linalg.norm(v)
 
 
-@pytest.mark.parametrize("kind", ["wrist12", "wrist23", "parallel", "rev-wrist12",
-                                  "rev-wrist23", "rev-parallel"])
+_KINDS = {   # kind: (seed, how its position is solved)
+    "wrist12": (60, "axes 1 and 2 meet"), "wrist23": (61, "axes 2 and 3 parallel"),
+    "parallel": (62, "axes 5 and 6 meet"), "rev-wrist12": (63, "axes 5 and 6 meet"),
+    "rev-wrist23": (64, "axes 4 and 5 parallel"), "rev-parallel": (65, "axes 1 and 2 meet"),
+    "wrist23m": (70, "axes 2 and 3 meet"), "wrist12p": (71, "axes 1 and 2 parallel"),
+    "rev-wrist23m": (72, "axes 4 and 5 meet"), "rev-wrist12p": (73, "axes 5 and 6 parallel")}
+
+
+def _random_robot(kind: str, with_rng: bool = False):
+    """The seeded random arm of a class kind (`_KINDS`), and the generator after it."""
+    rng = np.random.default_rng(_KINDS[kind][0])
+    robot = optarm.Robot.from_urdf(_urdf(kind, _random_arm(kind, rng)), ee_frame="tool",
+                                   name=kind)
+    return (robot, rng) if with_rng else robot
+
+
+@pytest.mark.parametrize("kind", list(_KINDS))
 def test_random_arms_of_every_class_give_every_branch_in_c_as_in_numpy(kind):
     """Seeded random geometries of each class (axes in any direction, offsets along them):
     the class is found, every branch reaches the pose by Pinocchio, the true configuration is
@@ -708,13 +730,11 @@ def test_random_arms_of_every_class_give_every_branch_in_c_as_in_numpy(kind):
     from optarm.ik.analytic.api import decomposed
     from optarm.ik.analytic.solutions import reference_solutions
 
-    rng = np.random.default_rng(["wrist12", "wrist23", "parallel", "rev-wrist12",
-                                 "rev-wrist23", "rev-parallel"].index(kind) + 60)
-    robot = optarm.Robot.from_urdf(_urdf(kind, _random_arm(kind, rng)), ee_frame="tool",
-                                   name=kind)   # (one arm each: every one builds its C)
+    robot, rng = _random_robot(kind, with_rng=True)   # (one arm each: every one builds its C)
+    position = _KINDS[kind][1]
     c, d = decomposed(robot, "tool")
     assert d.kind is not None, (kind, str(d))
-    assert d.reversed == kind.startswith("rev-"), str(d)
+    assert d.reversed == kind.startswith("rev-") and d.position == position, str(d)
     for _ in range(12):
         q_true = _random_q(robot, rng)
         T = _pin_pose(robot, q_true, "tool")

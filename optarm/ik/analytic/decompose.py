@@ -9,8 +9,9 @@ world axis ω_i and a point p_i on it (from the symbolic model's placements), an
 over the six solved joints (product of exponentials; a free joint is constant). The classes,
 tested on the lines (ω_i, p_i) with tolerances relative to the chain's size:
 
-- "spherical wrist": axes 4, 5, 6 meet in one point (Pieper), with axes 1 and 2 meeting or
-  axes 2 and 3 parallel for the position: up to 8 solutions;
+- "spherical wrist": axes 4, 5, 6 meet in one point (Pieper), with axes 1 and 2 meeting, axes
+  2 and 3 parallel, axes 2 and 3 meeting or axes 1 and 2 parallel for the position: up to 8
+  solutions;
 - "three parallel axes": axes 2, 3, 4 parallel and axes 5 and 6 meeting (UR): up to 8;
 - the same read from the frame back (`reversed_chain`): "spherical shoulder", axes 1, 2, 3
   meeting with axes 5 and 6 meeting or axes 4 and 5 parallel (the Panda with joint 7 held),
@@ -93,8 +94,9 @@ class Decomposition:
             decomposable).
         axes: the axes that define the class (1-based along the chain), e.g. (4, 5, 6).
         position: how the position part is solved ("axes 1 and 2 meet", "axes 2 and 3
-            parallel", "axes 5 and 6 meet"; read from the tool back: "axes 5 and 6 meet",
-            "axes 4 and 5 parallel", "axes 1 and 2 meet").
+            parallel", "axes 2 and 3 meet", "axes 1 and 2 parallel", "axes 5 and 6 meet";
+            read from the tool back: "axes 5 and 6 meet", "axes 4 and 5 parallel", "axes 4
+            and 5 meet", "axes 5 and 6 parallel", "axes 1 and 2 meet").
         max_solutions: the most branches of a pose (0 when not decomposable).
         reason: why not, when not decomposable ("" otherwise).
         center: the point where the defining axes meet at q_ref (spherical wrist or
@@ -261,7 +263,8 @@ def _why(c: Chain, i: int, j: int, wanted: str) -> str:
 
 
 FORMS = ("spherical wrist, axes 1 and 2 meet", "spherical wrist, axes 2 and 3 parallel",
-         "three parallel axes, axes 5 and 6 meet")
+         "three parallel axes, axes 5 and 6 meet", "spherical wrist, axes 2 and 3 meet",
+         "spherical wrist, axes 1 and 2 parallel")
 """The solvers, by `Decomposition.form` (the chain read in the order it is solved)."""
 
 
@@ -293,8 +296,14 @@ def _classify(c: Chain) -> tuple[Decomposition | None, list[str]]:
             if _parallel(c, 1, 2):
                 return Decomposition("spherical wrist", (4, 5, 6), "axes 2 and 3 parallel", 8,
                                      center=center, form=1), []
+            if _meet(c, 1, 2):
+                return Decomposition("spherical wrist", (4, 5, 6), "axes 2 and 3 meet", 8,
+                                     center=center, form=3), []
+            if _parallel(c, 0, 1):
+                return Decomposition("spherical wrist", (4, 5, 6), "axes 1 and 2 parallel", 8,
+                                     center=center, form=4), []
             reasons.append(f"a spherical wrist, but {_why(c, 0, 1, 'meet')} and "
-                           f"{_why(c, 1, 2, 'parallel')}")
+                           f"{_why(c, 1, 2, 'meet')}")
     if _parallel(c, 1, 2) and _parallel(c, 2, 3):
         if _meet(c, 4, 5):
             return Decomposition("three parallel axes", (2, 3, 4), "axes 5 and 6 meet", 8,

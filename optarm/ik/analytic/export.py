@@ -143,8 +143,8 @@ def _source(robot: Robot, prefix: str, frame: str | None,
     fk = renamed(functions["fk"], f"{prefix}_ia_fk")
     jac = renamed(functions["jacobian"], f"{prefix}_ia_jac")
     kinds = [0 if k == "revolute" else 1 if k == "continuous" else 2 for k in robot.joint_types]
-    meet = meeting_point(c, 0, 1) if d.form == 0 else (
-        meeting_point(c, 4, 5) if d.form == 2 else np.zeros(3))
+    meet = {0: (0, 1), 2: (4, 5), 3: (1, 2)}.get(d.form)   # (the axes whose point the C uses)
+    meet = meeting_point(c, *meet) if meet else np.zeros(3)
     axes = [np.asarray(w, float) for w in [*c.axes, *free_axes]]
     points = [np.asarray(p, float) for p in [*c.points, *free_points]]
     values = {

@@ -6,8 +6,10 @@ exp(ξ_6 q_6) =: G, solved by the subproblems (`subproblems`):
 - spherical wrist, centre c: the centre moves with joints 1–3 only, G c = e1 e2 e3 c.
   Axes 1 and 2 meeting at r: ‖e3 c − r‖ = ‖G c − r‖ gives q3 (subproblem 3), then (q1, q2)
   (subproblem 2). Axes 2 and 3 parallel (ω): ωᵀ(e1⁻¹ G c − p2) = ωᵀ(c − p2) gives q1
-  (subproblem 4), the distance from axis 2 q3 (3), then q2 (1). Then R4 R5 R6 = (R1 R2 R3)ᵀ G_R:
-  (q4, q5) moving ω6 (2), q6 (1);
+  (subproblem 4), the distance from axis 2 q3 (3), then q2 (1). Axes 2 and 3 meeting at r:
+  ‖e1⁻¹ G c − r‖ = ‖c − r‖ gives q1 (3), then (q2, q3) (2). Axes 1 and 2 parallel (ω):
+  ωᵀ(e3 c) = ωᵀ(G c) gives q3 (4), the distance from axis 1 q2 (3), then q1 (1). Then
+  R4 R5 R6 = (R1 R2 R3)ᵀ G_R: (q4, q5) moving ω6 (2), q6 (1);
 - three parallel axes 2, 3, 4 (ω), axes 5 and 6 meeting at w: ωᵀ(e1⁻¹ G w − p2) = ωᵀ(w − p2)
   gives q1 (4); ωᵀ R1ᵀ G_R ω6 = ωᵀ R5 ω6 gives q5 (4); R5ᵀ ω = R6 G_Rᵀ R1 ω gives q6 (1); what is
   left, e2 e3 e4, is a planar 3R: q3 (3), q2 (1), q4 (1);
@@ -144,6 +146,31 @@ def _spherical(P: _Problem, d: Decomposition) -> list[np.ndarray]:
                     for q2 in P.angles([(t2, True)]):
                         R123 = P.rot(0, q1) @ P.rot(1, q2) @ P.rot(2, q3)
                         branches += [np.array([q1, q2, q3, *t]) for t in P.wrist(R123)]
+    elif d.form == 3:   # axes 2 and 3 meet
+        r = meeting_point(P.c, 1, 2)
+        delta = float(np.linalg.norm(center - r))
+        for minus in P.angles(to_distance(ct - p[0], r - p[0], w[0], delta, tol)):
+            q1 = -minus
+            c1 = P.move(0, -q1, ct)
+            for t2, t3, exact in two_axes(center - r, c1 - r, w[1], w[2], tol):
+                if not exact:
+                    continue
+                for q2 in P.angles([(t2, True)]):
+                    for q3 in P.angles([(t3, True)]):
+                        R123 = P.rot(0, q1) @ P.rot(1, q2) @ P.rot(2, q3)
+                        branches += [np.array([q1, q2, q3, *t]) for t in P.wrist(R123)]
+    elif d.form == 4:   # axes 1 and 2 parallel
+        axis = w[0]
+        foot = p[0] + float(axis @ (ct - p[0])) * axis   # (on axis 1, level with G c)
+        for q3 in P.angles(to_plane(center - p[2], w[2], axis, float(axis @ (ct - p[2])),
+                                    tol)):
+            c3 = P.move(2, q3, center)
+            for q2 in P.angles(to_distance(c3 - p[1], foot - p[1], w[1],
+                                           float(np.linalg.norm(ct - foot)), tol)):
+                c2 = P.move(1, q2, c3)
+                for q1 in P.angles([rotate_onto(c2 - p[0], ct - p[0], w[0], tol)]):
+                    R123 = P.rot(0, q1) @ P.rot(1, q2) @ P.rot(2, q3)
+                    branches += [np.array([q1, q2, q3, *t]) for t in P.wrist(R123)]
     else:   # axes 2 and 3 parallel
         axis = w[1]
         for minus in P.angles(to_plane(ct - p[0], w[0], axis, float(axis @ (center - p[0])),
