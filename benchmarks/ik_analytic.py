@@ -91,6 +91,27 @@ def _rtb(relative: str) -> Path:
     return Path(list(spec.submodule_search_locations)[0]) / relative
 
 
+def _arm(name: str, joints: list[tuple[tuple, tuple]]) -> optarm.Robot:
+    """A 6R arm of revolute joints (origin from the joint before [m], axis), limits ±3.1 rad,
+    a tool 0.1 m out along z (rolled 0.3 rad)."""
+    inertial = ('<inertial><mass value="1"/><inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" '
+                'iyz="0" izz="0.01"/></inertial>')
+    links = "".join(f'<link name="l{k}">{inertial}</link>' for k in range(7))
+    body = "".join(
+        f'<joint name="j{k + 1}" type="revolute"><parent link="l{k}"/><child link="l{k + 1}"/>'
+        f'<origin xyz="{" ".join(map(str, xyz))}"/><axis xyz="{" ".join(map(str, axis))}"/>'
+        '<limit lower="-3.1" upper="3.1" effort="10" velocity="2"/></joint>'
+        for k, (xyz, axis) in enumerate(joints))
+    tool = ('<link name="tool"/><joint name="tool_joint" type="fixed"><parent link="l6"/>'
+            '<child link="tool"/><origin xyz="0 0 0.1" rpy="0.3 0 0"/></joint>')
+    return optarm.Robot.from_urdf(f'<robot name="{name}">{links}{body}{tool}</robot>',
+                                  ee_frame="tool", name=name)
+
+
+WRIST = [((0.3, 0.0, 0.05), (0, 0, 1)), ((0.0, 0.0, 0.0), (0, 1, 0)),
+         ((0.0, 0.0, 0.0), (0, 0, 1))]
+"""A ZYZ spherical wrist (joints 4-6)."""
+
 ROBOTS = {
     "ur5": (lambda: optarm.load_robot("ur5"), None, "urdf"),
     "ur10": (lambda: optarm.load_robot("ur10"), None, "urdf"),
@@ -101,6 +122,15 @@ ROBOTS = {
     "panda": (lambda: optarm.load_robot("panda"), "panda_joint7", "hp"),
     "xarm6": (lambda: optarm.Robot.from_urdf(_rtb(
         "armer_xarm/data/xacro/robots/xarm6/xarm6.xacro")), None, "hp"),
+    # (made here: a spherical wrist with axes 2 and 3 meeting, and with axes 1 and 2 parallel)
+    "wrist23m": (lambda: _arm("wrist_2_3_meet", [((0, 0, 0), (0, 0, 1)),
+                                                ((0.1, 0, 0.4), (0, 1, 0)),
+                                                ((0, 0.15, 0), (1, 0, 0)), *WRIST]),
+                 None, "hp"),
+    "wrist12p": (lambda: _arm("wrist_1_2_parallel", [((0, 0, 0), (0, 0, 1)),
+                                                    ((0.3, 0, 0.2), (0, 0, 1)),
+                                                    ((0.25, 0, 0), (0, 1, 0)), *WRIST]),
+                 None, "hp"),
 }
 """name: (loader, the joint held at `HELD` or None, how eaik reads it)."""
 
