@@ -249,10 +249,27 @@ def test_a_batch_whose_branches_exceed_a_round_is_solved_in_rounds():
 
 def test_a_seven_joint_arm_names_the_joints_to_hold():
     found = str(ik.decomposition(_robot("panda")))
-    assert "hold one of ['panda_joint7']" in found, found   # (joint 5 decomposes at 0 only)
+    # (joint 5 decomposes at 0 only; holding joint 4 leaves axes 4 and 5 of the six meeting,
+    # a spherical wrist read from the hand back)
+    assert "hold one of ['panda_joint4', 'panda_joint6', 'panda_joint7']" in found, found
     assert str(ik.decomposition(_robot("panda"), free={"panda_joint7": 0.3})) == (
         "analytic: spherical shoulder (1, 2, 3; axes 5 and 6 meet); up to 8 solutions")
     assert "hold one of ['j1'" in str(ik.decomposition(_robot("base_seven")))
+
+
+@pytest.mark.parametrize("held", ["panda_joint4", "panda_joint6"])
+def test_the_panda_held_at_its_elbow_or_joint_6_gives_every_branch(held):
+    """(Held between the six solved: the NumPy subproblems; at random values of the held
+    joint, the configuration a pose came from is among the branches, each on the pose.)"""
+    robot = _robot("panda")
+    rng = np.random.default_rng(8)
+    for _ in range(6):
+        q = _random_q(robot, rng)
+        T = robot.fk(q)
+        sols = ik.all_solutions(robot, T, free={held: float(q[robot.joint_names.index(held)])})
+        assert sols.status == "ok" and any(_same(x, q, 1e-6) for x in sols.q)
+        assert all(np.abs(_pin_pose(robot, x, robot.ee_frame) - T).max() < 1e-8
+                   for x in sols.q)
 
 
 @pytest.mark.parametrize("name, held", [("panda", "panda_joint7"), ("base_seven", "j1")])
