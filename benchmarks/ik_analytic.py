@@ -91,6 +91,14 @@ def _rtb(relative: str) -> Path:
     return Path(list(spec.submodule_search_locations)[0]) / relative
 
 
+def _erd(file: str) -> optarm.Robot:
+    """A description of example-robot-data by its file name."""
+    from optarm.robot.registry import example_robot_data_share
+    share = example_robot_data_share()
+    path = next((share / "example-robot-data" / "robots").rglob(file))
+    return optarm.Robot.from_urdf(path, package_dirs=[share])
+
+
 def _arm(name: str, joints: list[tuple[tuple, tuple]]) -> optarm.Robot:
     """A 6R arm of revolute joints (origin from the joint before [m], axis), limits ±3.1 rad,
     a tool 0.1 m out along z (rolled 0.3 rad)."""
@@ -122,6 +130,7 @@ ROBOTS = {
     "panda": (lambda: optarm.load_robot("panda"), "panda_joint7", "hp"),
     "xarm6": (lambda: optarm.Robot.from_urdf(_rtb(
         "armer_xarm/data/xacro/robots/xarm6/xarm6.xacro")), None, "hp"),
+    "so100": (lambda: _erd("so100.urdf"), None, "hp"),
     # (made here: a spherical wrist with axes 2 and 3 meeting, and with axes 1 and 2 parallel)
     "wrist23m": (lambda: _arm("wrist_2_3_meet", [((0, 0, 0), (0, 0, 1)),
                                                 ((0.1, 0, 0.4), (0, 1, 0)),

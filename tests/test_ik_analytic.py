@@ -600,11 +600,11 @@ def test_ik_all_is_exported_as_c_that_builds_standalone_and_returns_a_status(tmp
 
 
 @pytest.mark.parametrize("name", ["kinova", "abb", "shoulder", "panda", "base_seven", "ur5",
-                                  "wrist23m", "wrist12p"])
+                                  "wrist23m", "wrist12p", "parallel6"])
 def test_every_class_of_ik_all_builds_without_a_warning_or_global_state(name, tmp_path):
     """(Axes 1 and 2 meeting, 2 and 3 parallel, a chain read from the tool, a joint held
-    after and before the six, three parallel axes, axes 2 and 3 meeting, 1 and 2 parallel:
-    each leaves different helpers out of the C.)"""
+    after and before the six, three parallel axes, axes 2 and 3 meeting, 1 and 2 parallel,
+    three parallel axes by subproblem 6: each leaves different helpers out of the C.)"""
     import subprocess
 
     from optarm import codegen
@@ -710,9 +710,10 @@ def _random_arm(kind: str, rng: np.random.Generator) -> list:
             p[2] = p[1] + rng.uniform(-0.2, 0.2) * w[1]
         else:   # "wrist12p": axes 1 and 2 parallel
             w[1] = w[0] * rng.choice([-1.0, 1.0])
-    else:   # three parallel axes 2, 3, 4; 5 and 6 meeting
+    else:   # three parallel axes 2, 3, 4; 5 and 6 meeting ("parallel") or not ("parallel6")
         w[2], w[3] = w[1] * rng.choice([-1.0, 1.0]), w[1].copy()
-        p[5] = p[4] + rng.uniform(-0.2, 0.2) * w[4]
+        if base == "parallel":
+            p[5] = p[4] + rng.uniform(-0.2, 0.2) * w[4]
     if kind.startswith("rev-"):
         w, p = w[::-1], p[::-1]
     steps = [p[0], *(p[k] - p[k - 1] for k in range(1, 6))]
@@ -728,7 +729,9 @@ _KINDS = {   # kind: (seed, how its position is solved)
     "parallel": (62, "axes 5 and 6 meet"), "rev-wrist12": (63, "axes 5 and 6 meet"),
     "rev-wrist23": (64, "axes 4 and 5 parallel"), "rev-parallel": (65, "axes 1 and 2 meet"),
     "wrist23m": (70, "axes 2 and 3 meet"), "wrist12p": (71, "axes 1 and 2 parallel"),
-    "rev-wrist23m": (72, "axes 4 and 5 meet"), "rev-wrist12p": (73, "axes 5 and 6 parallel")}
+    "rev-wrist23m": (72, "axes 4 and 5 meet"), "rev-wrist12p": (73, "axes 5 and 6 parallel"),
+    "parallel6": (74, "axes 1 and 5 by subproblem 6"),
+    "rev-parallel6": (75, "axes 2 and 6 by subproblem 6")}
 
 
 def _random_robot(kind: str, with_rng: bool = False):

@@ -12,7 +12,9 @@ tested on the lines (ω_i, p_i) with tolerances relative to the chain's size:
 - "spherical wrist": axes 4, 5, 6 meet in one point (Pieper), with axes 1 and 2 meeting, axes
   2 and 3 parallel, axes 2 and 3 meeting or axes 1 and 2 parallel for the position: up to 8
   solutions;
-- "three parallel axes": axes 2, 3, 4 parallel and axes 5 and 6 meeting (UR): up to 8;
+- "three parallel axes": axes 2, 3, 4 parallel and axes 5 and 6 meeting (UR), or not (the
+  SO-100: q1 and q5 together by subproblem 6, when axes 1 and 5 are not parallel to them):
+  up to 8;
 - the same read from the frame back (`reversed_chain`): "spherical shoulder", axes 1, 2, 3
   meeting with axes 5 and 6 meeting or axes 4 and 5 parallel (the Panda with joint 7 held),
   and three parallel axes 3, 4, 5 with axes 1 and 2 meeting.
@@ -94,7 +96,8 @@ class Decomposition:
             decomposable).
         axes: the axes that define the class (1-based along the chain), e.g. (4, 5, 6).
         position: how the position part is solved ("axes 1 and 2 meet", "axes 2 and 3
-            parallel", "axes 2 and 3 meet", "axes 1 and 2 parallel", "axes 5 and 6 meet";
+            parallel", "axes 2 and 3 meet", "axes 1 and 2 parallel", "axes 5 and 6 meet",
+            "axes 1 and 5 by subproblem 6";
             read from the tool back: "axes 5 and 6 meet", "axes 4 and 5 parallel", "axes 4
             and 5 meet", "axes 5 and 6 parallel", "axes 1 and 2 meet").
         max_solutions: the most branches of a pose (0 when not decomposable).
@@ -264,7 +267,7 @@ def _why(c: Chain, i: int, j: int, wanted: str) -> str:
 
 FORMS = ("spherical wrist, axes 1 and 2 meet", "spherical wrist, axes 2 and 3 parallel",
          "three parallel axes, axes 5 and 6 meet", "spherical wrist, axes 2 and 3 meet",
-         "spherical wrist, axes 1 and 2 parallel")
+         "spherical wrist, axes 1 and 2 parallel", "three parallel axes, subproblem 6")
 """The solvers, by `Decomposition.form` (the chain read in the order it is solved)."""
 
 
@@ -308,7 +311,11 @@ def _classify(c: Chain) -> tuple[Decomposition | None, list[str]]:
         if _meet(c, 4, 5):
             return Decomposition("three parallel axes", (2, 3, 4), "axes 5 and 6 meet", 8,
                                  form=2), []
-        reasons.append(f"axes 2, 3 and 4 are parallel, but {_why(c, 4, 5, 'meet')}")
+        if _fifth_fixed(c):
+            return Decomposition("three parallel axes", (2, 3, 4),
+                                 "axes 1 and 5 by subproblem 6", 8, form=5), []
+        reasons.append(f"axes 2, 3 and 4 are parallel, but {_why(c, 4, 5, 'meet')} and "
+                       "axes 1 and 5 do not fix each other (subproblem 6 degenerates)")
     if not reasons:
         for i, j in ((3, 4), (4, 5), (3, 5)):
             if not _meet(c, i, j):
@@ -319,6 +326,26 @@ def _classify(c: Chain) -> tuple[Decomposition | None, list[str]]:
                 reasons.append(_why(c, i, j, "parallel") + " (no three parallel axes)")
                 break
     return None, reasons
+
+
+def _fifth_fixed(c: Chain) -> bool:
+    """Whether subproblem 6 fixes (q1, q5) of three parallel axes 2, 3, 4 at every pose.
+
+    With h along the parallel axes, the two equations along h that give q1 and q5 fix them
+    when axis 1 is not parallel to h and their q5 parts are independent.
+
+    The q5 parts are hᵀ rot(ω5, q5) (p6 − p5) (the height of axis 6's point) and
+    hᵀ rot(ω5, q5) ω6 (of its direction): their (cos, sin) coefficients, a 2 × 2 matrix whose
+    determinant, over the chain's size, must exceed the tolerance (it does not depend on the
+    points taken on the axes).
+    """
+    h, w5, w6 = c.axes[1], c.axes[4], c.axes[5]
+    if _parallel(c, 0, 1):
+        return False
+    rows = []
+    for v in (c.points[5] - c.points[4], w6):
+        rows.append([float(h @ (v - (w5 @ v) * w5)), float(h @ np.cross(w5, v))])
+    return abs(np.linalg.det(np.array(rows))) > 1e-6 * c.size
 
 
 def _renumbered(text: str) -> str:

@@ -11,8 +11,9 @@ exp(ξ_6 q_6) =: G, solved by the subproblems (`subproblems`):
   ωᵀ(e3 c) = ωᵀ(G c) gives q3 (4), the distance from axis 1 q2 (3), then q1 (1). Then
   R4 R5 R6 = (R1 R2 R3)ᵀ G_R: (q4, q5) moving ω6 (2), q6 (1);
 - three parallel axes 2, 3, 4 (ω), axes 5 and 6 meeting at w: ωᵀ(e1⁻¹ G w − p2) = ωᵀ(w − p2)
-  gives q1 (4); ωᵀ R1ᵀ G_R ω6 = ωᵀ R5 ω6 gives q5 (4); R5ᵀ ω = R6 G_Rᵀ R1 ω gives q6 (1); what is
-  left, e2 e3 e4, is a planar 3R: q3 (3), q2 (1), q4 (1);
+  gives q1 (4); ωᵀ R1ᵀ G_R ω6 = ωᵀ R5 ω6 gives q5 (4); axes 5 and 6 not meeting, the same two
+  equations at a point of axis 6 give (q1, q5) together (6). R5ᵀ ω = R6 G_Rᵀ R1 ω gives q6
+  (1); what is left, e2 e3 e4, is a planar 3R: q3 (3), q2 (1), q4 (1);
 - a class found on the chain read from the frame back (`Decomposition.reversed`: a spherical
   shoulder) solves G⁻¹ on the reversed screws, and its angles negated are the chain's.
 
@@ -38,6 +39,7 @@ from optarm.ik.analytic.subproblems import (
     to_distance,
     to_plane,
     two_axes,
+    two_planes,
 )
 from optarm.ik.tasks.numbers import ROTATION_TOLERANCE, rotation_entries
 from optarm.status import Status
@@ -186,32 +188,50 @@ def _spherical(P: _Problem, d: Decomposition) -> list[np.ndarray]:
     return branches
 
 
-def _three_parallel(P: _Problem) -> list[np.ndarray]:
+def _first_and_fifth(P: _Problem, form: int) -> list[tuple[float, float]]:
+    """The (q1, q5) pairs of the three parallel axes 2, 3, 4 (ω).
+
+    The joints 2–4 keep heights along ω and turn ω onto itself, so ωᵀ(e1⁻¹ G x) = ωᵀ(e5 x)
+    for a point x of axis 6 and ωᵀ R1ᵀ G_R ω6 = ωᵀ R5 ω6. Axes 5 and 6 meeting at x, the
+    first gives q1 alone (4), the second then q5 (4); else both together (subproblem 6).
+    """
     w, p, G, tol = P.w, P.p, P.G, P.tol
     axis = w[1]
+    if form == 5:
+        pairs, family = two_planes(axis, w[0], G[:3, :3] @ p[5] + G[:3, 3] - p[0],
+                                   G[:3, :3] @ w[5], w[4], p[4] - p[5], -w[5],
+                                   float(axis @ (p[4] - p[0])), 0.0, tol, P.samples)
+        P.singular |= family
+        return [(-t1, t5) for t1, t5 in pairs]
     wp = meeting_point(P.c, 4, 5)
     gw = G[:3, :3] @ wp + G[:3, 3]
-    branches = []
+    pairs = []
     for minus in P.angles(to_plane(gw - p[0], w[0], axis, float(axis @ (wp - p[0])), tol)):
-        q1 = -minus
-        R1 = P.rot(0, q1)
+        R1 = P.rot(0, -minus)
         target = float(axis @ (R1.T @ G[:3, :3] @ w[5]))
-        for q5 in P.angles(to_plane(w[5], w[4], axis, target, 1e-9)):
-            R5 = P.rot(4, q5)
-            u = G[:3, :3].T @ R1 @ axis
-            for q6 in P.angles([rotate_onto(u, R5.T @ axis, w[5], 1e-9)]):
-                H = (np.linalg.inv(P.screw(0, q1)) @ G @ np.linalg.inv(P.screw(5, q6))
-                     @ np.linalg.inv(P.screw(4, q5)))
-                h4 = H[:3, :3] @ p[3] + H[:3, 3]
-                for q3 in P.angles(to_distance(p[3] - p[2], p[1] - p[2], w[2],
-                                               float(np.linalg.norm(h4 - p[1])), tol)):
-                    e3 = P.move(2, q3, p[3])
-                    for q2 in P.angles([rotate_onto(e3 - p[1], h4 - p[1], w[1], tol)]):
-                        R23 = P.rot(1, q2) @ P.rot(2, q3)
-                        v = _perpendicular(w[3])
-                        for q4 in P.angles([rotate_onto(v, R23.T @ H[:3, :3] @ v, w[3],
-                                                        1e-9)]):
-                            branches.append(np.array([q1, q2, q3, q4, q5, q6]))
+        pairs += [(-minus, q5) for q5 in P.angles(to_plane(w[5], w[4], axis, target, 1e-9))]
+    return pairs
+
+
+def _three_parallel(P: _Problem, form: int) -> list[np.ndarray]:
+    w, p, G, tol = P.w, P.p, P.G, P.tol
+    axis = w[1]
+    branches = []
+    for q1, q5 in _first_and_fifth(P, form):
+        R1, R5 = P.rot(0, q1), P.rot(4, q5)
+        u = G[:3, :3].T @ R1 @ axis
+        for q6 in P.angles([rotate_onto(u, R5.T @ axis, w[5], 1e-9)]):
+            H = (np.linalg.inv(P.screw(0, q1)) @ G @ np.linalg.inv(P.screw(5, q6))
+                 @ np.linalg.inv(P.screw(4, q5)))
+            h4 = H[:3, :3] @ p[3] + H[:3, 3]
+            for q3 in P.angles(to_distance(p[3] - p[2], p[1] - p[2], w[2],
+                                           float(np.linalg.norm(h4 - p[1])), tol)):
+                e3 = P.move(2, q3, p[3])
+                for q2 in P.angles([rotate_onto(e3 - p[1], h4 - p[1], w[1], tol)]):
+                    R23 = P.rot(1, q2) @ P.rot(2, q3)
+                    v = _perpendicular(w[3])
+                    for q4 in P.angles([rotate_onto(v, R23.T @ H[:3, :3] @ v, w[3], 1e-9)]):
+                        branches.append(np.array([q1, q2, q3, q4, q5, q6]))
     return branches
 
 
@@ -299,7 +319,7 @@ def reference_solutions(robot: Robot, T: np.ndarray, c: Chain, d: Decomposition,
     G = T @ np.linalg.inv(c.home)
     solved = solved_chain(c, d)
     P = _Problem(solved, _inverse(G) if d.reversed else G, samples)
-    found = _three_parallel(P) if d.form == 2 else _spherical(P, d)
+    found = _three_parallel(P, d.form) if d.form in (2, 5) else _spherical(P, d)
     rows, residuals = [], []
     for angles in found:
         q = c.q_ref.copy()

@@ -8,7 +8,9 @@ one whose angle is undetermined (the point on the axis) returns None, for the ca
 - `rotate_onto` (1): θ with rot(k, θ) p = q;
 - `two_axes` (2): (θ1, θ2) with rot(k1, θ1) rot(k2, θ2) p = q, the axes intersecting;
 - `to_distance` (3): θ with ‖rot(k, θ) p − q‖ = δ;
-- `to_plane` (4): θ with hᵀ rot(k, θ) p = d.
+- `to_plane` (4): θ with hᵀ rot(k, θ) p = d;
+- `two_planes` (6, both equations along one direction h): (θ1, θ2) with
+  hᵀ rot(k1, θ1) p1 + hᵀ rot(k2, θ2) p2 = d1 and hᵀ rot(k1, θ1) p3 + hᵀ rot(k2, θ2) p4 = d2.
 
 Tolerances are absolute, in the caller's units: `optarm.ik.analytic.decompose` scales them by
 the robot's size.
@@ -20,7 +22,8 @@ import math
 
 import numpy as np
 
-__all__ = ["rotation", "rotate_onto", "two_axes", "to_distance", "to_plane", "TANGENT"]
+__all__ = ["rotation", "rotate_onto", "two_axes", "to_distance", "to_plane", "two_planes",
+           "plane_terms", "TANGENT"]
 
 TANGENT = 1e-12
 """Two roots θ0 ± acos(x) with 1 − abs(x) below this are one tangent root: acos is ill-conditioned
@@ -134,3 +137,77 @@ def to_plane(p: np.ndarray, k: np.ndarray, h: np.ndarray, d: float,
         return [(phi if x > 0 else phi + math.pi, True)]
     e = math.acos(x)
     return [(phi - e, True), (phi + e, True)]
+
+
+def plane_terms(h: np.ndarray, k: np.ndarray, p: np.ndarray) -> tuple[float, float, float]:
+    """(a, b, c) with hᵀ rot(k, θ) p = a cos θ + b sin θ + c."""
+    kp = float(k @ p)
+    return float(h @ (p - kp * k)), float(h @ np.cross(k, p)), kp * float(h @ k)
+
+
+def two_planes(h: np.ndarray, k1: np.ndarray, p1: np.ndarray, p3: np.ndarray, k2: np.ndarray,
+               p2: np.ndarray, p4: np.ndarray, d1: float, d2: float, tol: float,
+               samples: int = 8) -> tuple[list[tuple[float, float]], bool]:
+    """Subproblem 6 along one direction h: every (θ1, θ2) of two equations.
+
+    hᵀ rot(k1, θ1) p1 + hᵀ rot(k2, θ2) p2 = d1 and hᵀ rot(k1, θ1) p3 + hᵀ rot(k2, θ2) p4 = d2.
+
+    Each term is a cos θ + b sin θ + c (`plane_terms`): two linear equations in
+    x = (cos θ1, sin θ1, cos θ2, sin θ2). Their solutions x0 + N z (N an orthonormal basis of
+    the null space, x0 ⊥ N) have ‖x‖² = 2 on the circle ‖z‖² = 2 − ‖x0‖², and
+    ‖x[:2]‖ = 1 on that circle is a trigonometric polynomial of degree 2 in its angle φ:
+    a quartic in e^{iφ}, whose roots on the unit circle are the solutions (up to 4).
+
+    Returns:
+        ([(θ1, θ2), ...], family): [] when none, or when the equations do not fix both angles
+        (rank < 2: the caller's class excludes that); family True when every point of the
+        circle solves them, `samples` of them returned.
+    """
+    t1, t3 = plane_terms(h, k1, p1), plane_terms(h, k1, p3)
+    t2, t4 = plane_terms(h, k2, p2), plane_terms(h, k2, p4)
+    M = np.array([[t1[0], t1[1], t2[0], t2[1]], [t3[0], t3[1], t4[0], t4[1]]])
+    rhs = np.array([d1 - t1[2] - t2[2], d2 - t3[2] - t4[2]])
+    U, S, Vt = np.linalg.svd(M)
+    if not S[1] > 1e-12 * max(S[0], 1.0):
+        return [], False
+    x0 = Vt[:2].T @ ((U.T @ rhs) / S)
+    N = Vt[2:].T
+    rho2 = 2.0 - float(x0 @ x0)
+    if rho2 < -tol:
+        return [], False
+    rho = math.sqrt(max(rho2, 0.0))
+    u1, N1 = x0[:2], N[:2]
+    A, g = N1.T @ N1, N1.T @ u1
+    K0 = float(u1 @ u1) + rho * rho * (A[0, 0] + A[1, 1]) / 2 - 1.0
+    K1 = 2 * rho * g                                  # (cos φ, sin φ)
+    K2 = rho * rho * np.array([(A[0, 0] - A[1, 1]) / 2, A[0, 1]])   # (cos 2φ, sin 2φ)
+
+    def f(phi: float) -> tuple[float, float]:
+        c, s, c2, s2 = math.cos(phi), math.sin(phi), math.cos(2 * phi), math.sin(2 * phi)
+        return (K0 + K1[0] * c + K1[1] * s + K2[0] * c2 + K2[1] * s2,
+                -K1[0] * s + K1[1] * c - 2 * K2[0] * s2 + 2 * K2[1] * c2)
+
+    family = rho > tol and abs(K0) + np.abs(K1).sum() + np.abs(K2).sum() <= 1e-12
+    if rho <= tol:   # (the circle is a point)
+        phis = [0.0] if abs(K0) <= tol else []
+    elif family:   # (f = 0 on the whole circle)
+        phis = list(np.linspace(-math.pi, math.pi, samples, endpoint=False))
+    else:
+        coefficients = [(K2[0] - 1j * K2[1]) / 2, (K1[0] - 1j * K1[1]) / 2, K0,
+                        (K1[0] + 1j * K1[1]) / 2, (K2[0] + 1j * K2[1]) / 2]
+        phis = []
+        for w in np.roots(coefficients):
+            if abs(abs(w) - 1.0) > 1e-5:
+                continue
+            phi = float(np.angle(w))
+            for _ in range(3):   # (Newton on f: the roots of a polynomial to full precision)
+                value, slope = f(phi)
+                if abs(slope) > 1e-300:
+                    phi -= value / slope
+            if all(abs(math.remainder(phi - other, 2 * math.pi)) > 1e-9 for other in phis):
+                phis.append(phi)
+    out = []
+    for phi in phis:
+        x = x0 + N @ (rho * np.array([math.cos(phi), math.sin(phi)]))
+        out.append((math.atan2(x[1], x[0]), math.atan2(x[3], x[2])))
+    return out, family
