@@ -208,12 +208,12 @@ def test_every_description_of_example_robot_data_loads_and_agrees_with_pinocchio
                     for x in sols.q]
             assert gaps and min(gaps) < 1e-6, (path.name, sols.status)
             decomposed.append(path.name)
-    # the UR family (8 files), Kinova's j2s6s200, TALOS's left arm and the human model's arm
-    # (a spherical shoulder: solved read from the hand back; the SO-100 was classified, and
-    # returned no branch, while its joint screws were read from frames by name: its links
-    # share its joints' names)
-    assert len(decomposed) == 11 and "human.urdf" in decomposed, decomposed
-    assert not any("so100" in name for name in decomposed)
+    # the UR family (8 files), Kinova's j2s6s200, TALOS's left arm, the human model's arm
+    # (a spherical shoulder: solved read from the hand back) and the SO-100 (three parallel
+    # axes, axes 5 and 6 apart: subproblem 6; it was once classified and returned no branch,
+    # while its joint screws were read from frames by name: its links share its joints' names)
+    assert len(decomposed) == 12 and "human.urdf" in decomposed, decomposed
+    assert "so100.urdf" in decomposed
     assert set(refused) == {"quadrotor_base.urdf", "iris_simple.urdf", "ur3.urdf"}, refused
     assert "no moving joint" in refused["iris_simple.urdf"]
     assert "it defines no link" in refused["ur3.urdf"]
