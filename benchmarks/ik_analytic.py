@@ -2,15 +2,18 @@
 
 For seeded random configurations q_k (within the limits and ±π; a 7-joint arm's held joint at
 0.3 rad) of the UR5 and the UR10 (example-robot-data), a Puma 560, a KUKA iiwa 14 (joint 1
-held), the Panda (joint 7 held) and an xArm 6 (robotics-toolbox-python's rtbdata
-descriptions), each solver gets the pose of q_k by its own forward kinematics (optarm's ee
-frame; eaik's end frame) and returns every branch;
-the joint-angle sets are compared modulo 2π (eaik's least-squares branches, `is_LS`, are left
-out: they do not reach the pose). Reported: poses whose sets agree, branches per pose, the
-true q among them, the worst FK residual of optarm's branches, and the time per pose (eaik's
-C++ from Python, one pose a call and batched on one thread; optarm's generated C from Python,
-one pose a call (`ik.all_solutions`) and batched (`ik.all_solutions_batch`), and timed in C,
-and its NumPy reference on the first `--reference-poses`; best of 5 loops over the poses).
+held), the Panda (joint 7 held), an xArm 6 (robotics-toolbox-python's rtbdata descriptions),
+the SO-100 (example-robot-data) and three arms made here (spherical wrists whose position
+axes meet 2-3, are parallel 1-2, or are general), each solver gets the pose of q_k by its own
+forward kinematics (optarm's ee frame; eaik's end frame) and returns every branch; the
+joint-angle sets are compared modulo 2π (eaik's branches: those on the pose by its own
+forward kinematics within 1e-9, duplicates merged; its `is_LS` flag is not used, as it marks
+every branch of some classes, the exact ones too). Reported: poses whose sets agree, branches
+per pose, the true q among them, the worst FK residual of optarm's branches, and the time per
+pose (eaik's C++ from Python, one pose a call and batched on one thread; optarm's generated C
+from Python, one pose a call (`ik.all_solutions`) and batched (`ik.all_solutions_batch`), and
+timed in C, and its NumPy reference on the first `--reference-poses`; best of 5 loops over the
+poses).
 
 eaik runs in its own environment (``--eaik-python``, default ``/work/venvs/eaik/bin/python``;
 ``pip install eaik numpy`` there); without it only optarm's rows are printed. eaik reads the
@@ -63,7 +66,12 @@ _EAIK = textwrap.dedent("""
     out = []
     for T in poses:
         s = robot.IK(T)
-        out.append([list(map(float, q)) for q, ls in zip(s.Q, s.is_LS) if not ls])
+        kept = []   # (on the pose by its own FK, duplicates merged: its is_LS flags mark
+        for q in s.Q:   # every branch of some classes, the exact ones too)
+            if np.abs(robot.fwdKin(q) - T).max() <= 1e-9 and all(
+                    np.abs((q - o + np.pi) % (2 * np.pi) - np.pi).max() > 1e-9 for o in kept):
+                kept.append(q)
+        out.append([list(map(float, q)) for q in kept])
     best = batched = float("inf")
     for _ in range(5):
         start = time.perf_counter()
@@ -131,7 +139,8 @@ ROBOTS = {
     "xarm6": (lambda: optarm.Robot.from_urdf(_rtb(
         "armer_xarm/data/xacro/robots/xarm6/xarm6.xacro")), None, "hp"),
     "so100": (lambda: _erd("so100.urdf"), None, "hp"),
-    # (made here: a spherical wrist with axes 2 and 3 meeting, and with axes 1 and 2 parallel)
+    # (made here: spherical wrists with axes 2 and 3 meeting, with axes 1 and 2 parallel, and
+    # with axes 1 to 3 general)
     "wrist23m": (lambda: _arm("wrist_2_3_meet", [((0, 0, 0), (0, 0, 1)),
                                                 ((0.1, 0, 0.4), (0, 1, 0)),
                                                 ((0, 0.15, 0), (1, 0, 0)), *WRIST]),
@@ -140,6 +149,8 @@ ROBOTS = {
                                                     ((0.3, 0, 0.2), (0, 0, 1)),
                                                     ((0.25, 0, 0), (0, 1, 0)), *WRIST]),
                  None, "hp"),
+    "wrist5": (lambda: _arm("wrist_general", [((0, 0, 0), (0, 0, 1)), ((0.1, 0, 0.4), (0, 1, 0)),
+                                             ((0, 0.15, 0.3), (1, 0, 0)), *WRIST]), None, "hp"),
 }
 """name: (loader, the joint held at `HELD` or None, how eaik reads it)."""
 

@@ -10,8 +10,8 @@ over the six solved joints (product of exponentials; a free joint is constant). 
 tested on the lines (ω_i, p_i) with tolerances relative to the chain's size:
 
 - "spherical wrist": axes 4, 5, 6 meet in one point (Pieper), with axes 1 and 2 meeting, axes
-  2 and 3 parallel, axes 2 and 3 meeting or axes 1 and 2 parallel for the position: up to 8
-  solutions;
+  2 and 3 parallel, axes 2 and 3 meeting, axes 1 and 2 parallel, or none of these (q1 and q3
+  together by subproblem 5) for the position: up to 8 solutions;
 - "three parallel axes": axes 2, 3, 4 parallel and axes 5 and 6 meeting (UR), or not (the
   SO-100: q1 and q5 together by subproblem 6, when axes 1 and 5 are not parallel to them):
   up to 8;
@@ -97,7 +97,7 @@ class Decomposition:
         axes: the axes that define the class (1-based along the chain), e.g. (4, 5, 6).
         position: how the position part is solved ("axes 1 and 2 meet", "axes 2 and 3
             parallel", "axes 2 and 3 meet", "axes 1 and 2 parallel", "axes 5 and 6 meet",
-            "axes 1 and 5 by subproblem 6";
+            "axes 1 and 5 by subproblem 6", "axes 1 to 3 by subproblem 5";
             read from the tool back: "axes 5 and 6 meet", "axes 4 and 5 parallel", "axes 4
             and 5 meet", "axes 5 and 6 parallel", "axes 1 and 2 meet").
         max_solutions: the most branches of a pose (0 when not decomposable).
@@ -267,7 +267,8 @@ def _why(c: Chain, i: int, j: int, wanted: str) -> str:
 
 FORMS = ("spherical wrist, axes 1 and 2 meet", "spherical wrist, axes 2 and 3 parallel",
          "three parallel axes, axes 5 and 6 meet", "spherical wrist, axes 2 and 3 meet",
-         "spherical wrist, axes 1 and 2 parallel", "three parallel axes, subproblem 6")
+         "spherical wrist, axes 1 and 2 parallel", "three parallel axes, subproblem 6",
+         "spherical wrist, subproblem 5")
 """The solvers, by `Decomposition.form` (the chain read in the order it is solved)."""
 
 
@@ -305,8 +306,12 @@ def _classify(c: Chain) -> tuple[Decomposition | None, list[str]]:
             if _parallel(c, 0, 1):
                 return Decomposition("spherical wrist", (4, 5, 6), "axes 1 and 2 parallel", 8,
                                      center=center, form=4), []
+            if _general_fixed(c, center):
+                return Decomposition("spherical wrist", (4, 5, 6),
+                                     "axes 1 to 3 by subproblem 5", 8, center=center,
+                                     form=6), []
             reasons.append(f"a spherical wrist, but {_why(c, 0, 1, 'meet')} and "
-                           f"{_why(c, 1, 2, 'meet')}")
+                           f"{_why(c, 1, 2, 'meet')}, and subproblem 5 degenerates")
     if _parallel(c, 1, 2) and _parallel(c, 2, 3):
         if _meet(c, 4, 5):
             return Decomposition("three parallel axes", (2, 3, 4), "axes 5 and 6 meet", 8,
@@ -348,8 +353,28 @@ def _fifth_fixed(c: Chain) -> bool:
     return abs(np.linalg.det(np.array(rows))) > 1e-6 * c.size
 
 
+def _general_fixed(c: Chain, center: np.ndarray) -> bool:
+    """Whether subproblem 5 fixes (q1, q3) of a spherical wrist at every pose.
+
+    The wrist centre c moves with joints 1–3 only: e2 (e3 c) = e1⁻¹ G c, so e3 c and
+    e1⁻¹ G c are as far from axis 2's point p2 and as high along ω2; both equations are
+    linear in the cosines and sines of −q1 and q3 (`solutions`). Their q3 parts do not depend
+    on the pose: they fix q3 when independent (the sine of the angle between their
+    coefficient rows above the tolerance).
+    """
+    w2, w3, p2, p3 = c.axes[1], c.axes[2], c.points[1], c.points[2]
+    C, E = center - p3, p3 - p2
+    perp = C - (w3 @ C) * w3
+    rows = np.array([[-2 * float(E @ perp), -2 * float(E @ np.cross(w3, C))],
+                     [-float(w2 @ perp), -float(w2 @ np.cross(w3, C))]])
+    norms = np.linalg.norm(rows, axis=1)
+    return bool(norms.min() > 0 and abs(np.linalg.det(rows)) > 1e-6 * norms.prod())
+
+
 def _renumbered(text: str) -> str:
-    """"axes i and j" of the reversed chain as the chain's own (k -> 7 - k, ascending)."""
+    """The reversed chain's "axes i and j" ("axes i to j") as the chain's own (k -> 7 - k)."""
+    text = re.sub(r"axes (\d) to (\d)", lambda m: "axes {} to {}".format(
+        *sorted(7 - int(k) for k in m.groups())), text)
     return re.sub(r"axes (\d) and (\d)", lambda m: "axes {} and {}".format(
         *sorted(7 - int(k) for k in m.groups())), text)
 

@@ -40,6 +40,7 @@ from optarm.ik.analytic.subproblems import (
     to_plane,
     two_axes,
     two_planes,
+    unit_pairs,
 )
 from optarm.ik.tasks.numbers import ROTATION_TOLERANCE, rotation_entries
 from optarm.status import Status
@@ -173,6 +174,12 @@ def _spherical(P: _Problem, d: Decomposition) -> list[np.ndarray]:
                 for q1 in P.angles([rotate_onto(c2 - p[0], ct - p[0], w[0], tol)]):
                     R123 = P.rot(0, q1) @ P.rot(1, q2) @ P.rot(2, q3)
                     branches += [np.array([q1, q2, q3, *t]) for t in P.wrist(R123)]
+    elif d.form == 6:   # axes 1 to 3 general (subproblem 5)
+        for q1, q3 in _general_position(P, ct, center):
+            c1, c3 = P.move(0, -q1, ct), P.move(2, q3, center)
+            for q2 in P.angles([rotate_onto(c3 - p[1], c1 - p[1], w[1], tol)]):
+                R123 = P.rot(0, q1) @ P.rot(1, q2) @ P.rot(2, q3)
+                branches += [np.array([q1, q2, q3, *t]) for t in P.wrist(R123)]
     else:   # axes 2 and 3 parallel
         axis = w[1]
         for minus in P.angles(to_plane(ct - p[0], w[0], axis, float(axis @ (center - p[0])),
@@ -200,7 +207,7 @@ def _first_and_fifth(P: _Problem, form: int) -> list[tuple[float, float]]:
     if form == 5:
         pairs, family = two_planes(axis, w[0], G[:3, :3] @ p[5] + G[:3, 3] - p[0],
                                    G[:3, :3] @ w[5], w[4], p[4] - p[5], -w[5],
-                                   float(axis @ (p[4] - p[0])), 0.0, tol, P.samples)
+                                   float(axis @ (p[4] - p[0])), 0.0, P.samples)
         P.singular |= family
         return [(-t1, t5) for t1, t5 in pairs]
     wp = meeting_point(P.c, 4, 5)
@@ -211,6 +218,27 @@ def _first_and_fifth(P: _Problem, form: int) -> list[tuple[float, float]]:
         target = float(axis @ (R1.T @ G[:3, :3] @ w[5]))
         pairs += [(-minus, q5) for q5 in P.angles(to_plane(w[5], w[4], axis, target, 1e-9))]
     return pairs
+
+
+def _general_position(P: _Problem, ct: np.ndarray,
+                      center: np.ndarray) -> list[tuple[float, float]]:
+    """The (q1, q3) of a spherical wrist's centre c, G c = ct, axes 1–3 general (5).
+
+    e2 (e3 c) = e1⁻¹ ct: a(θ1) = rot(ω1, θ1) A + D and b(θ3) = rot(ω3, θ3) C + E (A = ct − p1,
+    D = p1 − p2, C = c − p3, E = p3 − p2; θ1 = −q1) have equal norms and heights along ω2,
+    two equations linear in (cos θ1, sin θ1, cos θ3, sin θ3) (`unit_pairs`).
+    """
+    w, p = P.w, P.p
+    A, D, C, E = ct - p[0], p[0] - p[1], center - p[2], p[2] - p[1]
+    A_par, C_par = (w[0] @ A) * w[0], (w[2] @ C) * w[2]
+    A_perp, C_perp, A_x, C_x = A - A_par, C - C_par, np.cross(w[0], A), np.cross(w[2], C)
+    M = np.array([[2 * D @ A_perp, 2 * D @ A_x, -2 * E @ C_perp, -2 * E @ C_x],
+                  [w[1] @ A_perp, w[1] @ A_x, -(w[1] @ C_perp), -(w[1] @ C_x)]])
+    rhs = np.array([C @ C + E @ E + 2 * E @ C_par - A @ A - D @ D - 2 * D @ A_par,
+                    w[1] @ (E + C_par) - w[1] @ (D + A_par)])
+    pairs, family = unit_pairs(M, rhs, P.samples)
+    P.singular |= family
+    return [(-t1, t3) for t1, t3 in pairs]
 
 
 def _three_parallel(P: _Problem, form: int) -> list[np.ndarray]:

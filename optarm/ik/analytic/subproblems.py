@@ -10,7 +10,9 @@ one whose angle is undetermined (the point on the axis) returns None, for the ca
 - `to_distance` (3): θ with ‖rot(k, θ) p − q‖ = δ;
 - `to_plane` (4): θ with hᵀ rot(k, θ) p = d;
 - `two_planes` (6, both equations along one direction h): (θ1, θ2) with
-  hᵀ rot(k1, θ1) p1 + hᵀ rot(k2, θ2) p2 = d1 and hᵀ rot(k1, θ1) p3 + hᵀ rot(k2, θ2) p4 = d2.
+  hᵀ rot(k1, θ1) p1 + hᵀ rot(k2, θ2) p2 = d1 and hᵀ rot(k1, θ1) p3 + hᵀ rot(k2, θ2) p4 = d2;
+- `unit_pairs`: (θ1, θ2) of two linear equations in their cosines and sines (what 5 and 6
+  come to).
 
 Tolerances are absolute, in the caller's units: `optarm.ik.analytic.decompose` scales them by
 the robot's size.
@@ -23,7 +25,7 @@ import math
 import numpy as np
 
 __all__ = ["rotation", "rotate_onto", "two_axes", "to_distance", "to_plane", "two_planes",
-           "plane_terms", "TANGENT"]
+           "plane_terms", "unit_pairs", "TANGENT", "UNIT_EPS"]
 
 TANGENT = 1e-12
 """Two roots θ0 ± acos(x) with 1 − abs(x) below this are one tangent root: acos is ill-conditioned
@@ -146,34 +148,50 @@ def plane_terms(h: np.ndarray, k: np.ndarray, p: np.ndarray) -> tuple[float, flo
 
 
 def two_planes(h: np.ndarray, k1: np.ndarray, p1: np.ndarray, p3: np.ndarray, k2: np.ndarray,
-               p2: np.ndarray, p4: np.ndarray, d1: float, d2: float, tol: float,
+               p2: np.ndarray, p4: np.ndarray, d1: float, d2: float,
                samples: int = 8) -> tuple[list[tuple[float, float]], bool]:
     """Subproblem 6 along one direction h: every (θ1, θ2) of two equations.
 
-    hᵀ rot(k1, θ1) p1 + hᵀ rot(k2, θ2) p2 = d1 and hᵀ rot(k1, θ1) p3 + hᵀ rot(k2, θ2) p4 = d2.
-
-    Each term is a cos θ + b sin θ + c (`plane_terms`): two linear equations in
-    x = (cos θ1, sin θ1, cos θ2, sin θ2). Their solutions x0 + N z (N an orthonormal basis of
-    the null space, x0 ⊥ N) have ‖x‖² = 2 on the circle ‖z‖² = 2 − ‖x0‖², and
-    ‖x[:2]‖ = 1 on that circle is a trigonometric polynomial of degree 2 in its angle φ:
-    a quartic in e^{iφ}, whose roots on the unit circle are the solutions (up to 4).
-
-    Returns:
-        ([(θ1, θ2), ...], family): [] when none, or when the equations do not fix both angles
-        (rank < 2: the caller's class excludes that); family True when every point of the
-        circle solves them, `samples` of them returned.
+    hᵀ rot(k1, θ1) p1 + hᵀ rot(k2, θ2) p2 = d1 and hᵀ rot(k1, θ1) p3 + hᵀ rot(k2, θ2) p4 = d2:
+    each term is a cos θ + b sin θ + c (`plane_terms`), two linear equations in the angles'
+    cosines and sines (`unit_pairs`).
     """
     t1, t3 = plane_terms(h, k1, p1), plane_terms(h, k1, p3)
     t2, t4 = plane_terms(h, k2, p2), plane_terms(h, k2, p4)
     M = np.array([[t1[0], t1[1], t2[0], t2[1]], [t3[0], t3[1], t4[0], t4[1]]])
-    rhs = np.array([d1 - t1[2] - t2[2], d2 - t3[2] - t4[2]])
+    return unit_pairs(M, np.array([d1 - t1[2] - t2[2], d2 - t3[2] - t4[2]]), samples)
+
+
+UNIT_EPS = 1e-9
+"""The tolerance of `unit_pairs` on its (dimensionless) cosines and sines."""
+
+
+def unit_pairs(M: np.ndarray, rhs: np.ndarray,
+               samples: int = 8) -> tuple[list[tuple[float, float]], bool]:
+    """Every (θ1, θ2) with M (cos θ1, sin θ1, cos θ2, sin θ2) = rhs, M (2, 4) of rank 2.
+
+    (Subproblems 5 and 6 come to this.) The rows scaled to unit norm, the solutions
+    x0 + N z (N an orthonormal basis of the null space, x0 ⊥ N) have ‖x‖² = 2 on the circle
+    ‖z‖² = 2 − ‖x0‖², and ‖x[:2]‖ = 1 on that circle is a trigonometric polynomial of degree
+    2 in its angle φ: a quartic in e^{iφ}, whose roots on the unit circle are the solutions
+    (up to 4), polished by Newton on the polynomial itself.
+
+    Returns:
+        ([(θ1, θ2), ...], family): [] when none, or when M has rank < 2 (the caller's class
+        excludes that); family True when every point of the circle solves them, `samples` of
+        them returned.
+    """
+    norms = np.linalg.norm(M, axis=1)
+    if not norms.min() > 1e-300:
+        return [], False
+    M, rhs = M / norms[:, None], rhs / norms
     U, S, Vt = np.linalg.svd(M)
-    if not S[1] > 1e-12 * max(S[0], 1.0):
+    if not S[1] > 1e-12:
         return [], False
     x0 = Vt[:2].T @ ((U.T @ rhs) / S)
     N = Vt[2:].T
     rho2 = 2.0 - float(x0 @ x0)
-    if rho2 < -tol:
+    if rho2 < -UNIT_EPS:
         return [], False
     rho = math.sqrt(max(rho2, 0.0))
     u1, N1 = x0[:2], N[:2]
@@ -187,9 +205,9 @@ def two_planes(h: np.ndarray, k1: np.ndarray, p1: np.ndarray, p3: np.ndarray, k2
         return (K0 + K1[0] * c + K1[1] * s + K2[0] * c2 + K2[1] * s2,
                 -K1[0] * s + K1[1] * c - 2 * K2[0] * s2 + 2 * K2[1] * c2)
 
-    family = rho > tol and abs(K0) + np.abs(K1).sum() + np.abs(K2).sum() <= 1e-12
-    if rho <= tol:   # (the circle is a point)
-        phis = [0.0] if abs(K0) <= tol else []
+    family = rho > UNIT_EPS and abs(K0) + np.abs(K1).sum() + np.abs(K2).sum() <= 1e-12
+    if rho <= UNIT_EPS:   # (the circle is a point)
+        phis = [0.0] if abs(K0) <= UNIT_EPS else []
     elif family:   # (f = 0 on the whole circle)
         phis = list(np.linspace(-math.pi, math.pi, samples, endpoint=False))
     else:
@@ -200,7 +218,7 @@ def two_planes(h: np.ndarray, k1: np.ndarray, p1: np.ndarray, p3: np.ndarray, k2
             if abs(abs(w) - 1.0) > 1e-5:
                 continue
             phi = float(np.angle(w))
-            for _ in range(3):   # (Newton on f: the roots of a polynomial to full precision)
+            for _ in range(3):
                 value, slope = f(phi)
                 if abs(slope) > 1e-300:
                     phi -= value / slope
