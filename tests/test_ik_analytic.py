@@ -249,16 +249,17 @@ def test_a_batch_whose_branches_exceed_a_round_is_solved_in_rounds():
 
 def test_a_seven_joint_arm_names_the_joints_to_hold():
     found = str(ik.decomposition(_robot("panda")))
-    # (joint 5 decomposes at 0 only; holding joint 4 leaves axes 4 and 5 of the six meeting,
-    # a spherical wrist read from the hand back)
-    assert "hold one of ['panda_joint4', 'panda_joint6', 'panda_joint7']" in found, found
+    # (holding joint 4 leaves axes 4 and 5 of the six meeting, a spherical wrist read from the
+    # hand back; joint 5, the wrist's position by subproblem 5)
+    assert ("hold one of ['panda_joint4', 'panda_joint5', 'panda_joint6', 'panda_joint7']"
+            in found), found
     assert str(ik.decomposition(_robot("panda"), free={"panda_joint7": 0.3})) == (
         "analytic: spherical shoulder (1, 2, 3; axes 5 and 6 meet); up to 8 solutions")
     assert "hold one of ['j1'" in str(ik.decomposition(_robot("base_seven")))
 
 
-@pytest.mark.parametrize("held", ["panda_joint4", "panda_joint6"])
-def test_the_panda_held_at_its_elbow_or_joint_6_gives_every_branch(held):
+@pytest.mark.parametrize("held", ["panda_joint4", "panda_joint5", "panda_joint6"])
+def test_the_panda_held_at_its_elbow_or_joint_5_or_6_gives_every_branch(held):
     """(Held between the six solved: the NumPy subproblems; at random values of the held
     joint, the configuration a pose came from is among the branches, each on the pose.)"""
     robot = _robot("panda")
@@ -323,14 +324,15 @@ def test_a_swept_joint_takes_samples_values_over_its_limits_each_with_every_bran
 
 
 def test_a_joint_held_between_the_solved_ones_is_solved_in_numpy_when_it_decomposes():
-    robot = _robot("panda")   # joint 5 held: a chain that decomposes at 0 only
-    T = robot.fk(np.array([0.3, -0.4, 0.5, -2.0, 0.0, 1.6, 0.2]))
-    sols = ik.all_solutions(robot, T, free={"panda_joint5": 0.0})
-    assert sols.status == "ok" and len(sols)
+    robot = _robot("base_seven")   # j5 held: three parallel axes at 0 only
+    q = np.array([2.94, -1.25, -1.15, 2.43, 0.0, -0.18, 1.69])
+    T = robot.fk(q)
+    sols = ik.all_solutions(robot, T, free={"j5": 0.0})
+    assert sols.status == "ok" and any(_same(x, q) for x in sols.q)
     for x in sols.q:
         assert np.abs(_pin_pose(robot, x, robot.ee_frame) - T).max() < 1e-8
-    with pytest.raises(InputError, match="neither intersect nor are parallel"):
-        ik.all_solutions(robot, T, free={"panda_joint5": 0.7})
+    with pytest.raises(InputError, match="axes 4 and 5 neither intersect nor are parallel"):
+        ik.all_solutions(robot, T, free={"j5": 0.7})
 
 
 @pytest.mark.parametrize("name, free", [("ur5", None), ("panda", {"panda_joint7": 0.4}),
