@@ -43,7 +43,7 @@ from _common import machine, markdown_table
 import optarm
 from optarm import codegen, ik
 from optarm.compile import FLAGS, compiler
-from optarm.ik.analytic.decompose import chain
+from optarm.ik.analytic.chains import chain
 from optarm.ik.analytic.export import compiled_solver
 from optarm.ik.analytic.solutions import reference_solutions
 

@@ -1,6 +1,6 @@
 """Every IK branch in closed form, for chains whose axes decompose (issue 33).
 
-`decomposition(robot)` says which class a frame's chain falls in (or why none), from the
+`decomposition(robot)` says which class a frame's chain (`chains`) falls in (or why none), from the
 joint screws of the symbolic model (`decompose`); `all_solutions(robot, T)` returns every
 branch of a pose by the Paden–Kahan subproblems (`all_solutions_batch`: of many poses at
 once), in generated C (`export`: also
@@ -14,7 +14,8 @@ import dataclasses
 from typing import TYPE_CHECKING
 
 from optarm.ik.analytic.api import all_solutions, all_solutions_batch
-from optarm.ik.analytic.decompose import Decomposition, chain, decompose
+from optarm.ik.analytic.chains import Decomposition, chain
+from optarm.ik.analytic.decompose import decompose
 from optarm.ik.analytic.records import AnalyticBatch, AnalyticSolutions
 from optarm.ik.analytic.solutions import RESIDUAL
 

@@ -11,7 +11,8 @@ from numpy.typing import ArrayLike
 
 from optarm._validate import as_int
 from optarm.errors import InputError
-from optarm.ik.analytic.decompose import Chain, Decomposition, chain, checked_free, decompose
+from optarm.ik.analytic.chains import Chain, Decomposition, chain, checked_free
+from optarm.ik.analytic.decompose import decompose
 from optarm.ik.analytic.export import compiled_solver, default_free, result_of, status_of
 from optarm.ik.analytic.records import AnalyticBatch, AnalyticSolutions, finish
 from optarm.ik.analytic.solutions import MAX_SAMPLES, pose_of, reference_solutions

@@ -46,16 +46,15 @@ from optarm.compile.constants import ROTATION_TOLERANCE
 from optarm.compile.native import load_module, python_flags
 from optarm.compile.templates import fill, template
 from optarm.errors import CacheWarning, CompilerError, InputError, OptarmError
-from optarm.ik.analytic.decompose import (
+from optarm.ik.analytic.chains import (
     Chain,
     Decomposition,
     chain,
     checked_free,
-    decompose,
-    meeting_point,
     screws,
     solved_chain,
 )
+from optarm.ik.analytic.decompose import decompose, meeting_point
 from optarm.ik.analytic.records import AnalyticSolutions
 from optarm.ik.analytic.solutions import POLISH_FROM, POLISH_STEPS, RESIDUAL, pose_of
 from optarm.ik.analytic.subproblems import TANGENT, UNIT_EPS, rotation

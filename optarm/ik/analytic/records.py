@@ -11,7 +11,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from optarm.ik.analytic.decompose import Decomposition
+from optarm.ik.analytic.chains import Decomposition
 from optarm.status import Status
 
 if TYPE_CHECKING:
