@@ -1,11 +1,10 @@
 """Every IK branch in closed form, for chains whose axes decompose (issue 33).
 
-`decomposition(robot)` says which class a frame's chain (`chains`) falls in (or why none), from the
-joint screws of the symbolic model (`decompose`); `all_solutions(robot, T)` returns every
-branch of a pose by the Paden–Kahan subproblems (`all_solutions_batch`: of many poses at
-once), in generated C (`export`: also
-``codegen.generate(robot, ("ik_all",), ...)``) or, without a compiler, in NumPy
-(`subproblems`, `solutions`).
+`decomposition(robot)` says which class a frame's chain (`chains`) falls in (or why none),
+from the joint screws of the symbolic model (`decompose`); `all_solutions(robot, T)` returns
+every branch of a pose by the Paden–Kahan subproblems (`all_solutions_batch`: of many poses
+at once), in generated C (`export`: also ``codegen.generate(robot, ("ik_all",), ...)``) or,
+without a compiler, in NumPy (`subproblems`, `branches`, `solutions`).
 """
 
 from __future__ import annotations
