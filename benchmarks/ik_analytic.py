@@ -3,9 +3,10 @@
 For seeded random configurations q_k (within the limits and ±π; a 7-joint arm's held joint at
 0.3 rad) of the UR5 and the UR10 (example-robot-data), a Puma 560, a KUKA iiwa 14 (joint 1
 held), the Panda (joint 7 held), an xArm 6 (robotics-toolbox-python's rtbdata descriptions),
-the SO-100 (example-robot-data) and three arms made here (spherical wrists whose position
-axes meet 2-3, are parallel 1-2, or are general), each solver gets the pose of q_k by its own
-forward kinematics (optarm's ee frame; eaik's end frame) and returns every branch; the
+the SO-100 (example-robot-data) and four arms made here (spherical wrists whose position
+axes meet 2-3, are parallel 1-2, or are general; axes 1-3 parallel), each solver gets the
+pose of q_k by its own forward kinematics (optarm's ee frame; eaik's end frame) and returns
+every branch; the
 joint-angle sets are compared modulo 2π (eaik's branches: those on the pose by its own
 forward kinematics within 1e-9, duplicates merged; its `is_LS` flag is not used, as it marks
 every branch of some classes, the exact ones too). Reported: poses whose sets agree, branches
@@ -140,7 +141,7 @@ ROBOTS = {
         "armer_xarm/data/xacro/robots/xarm6/xarm6.xacro")), None, "hp"),
     "so100": (lambda: _erd("so100.urdf"), None, "hp"),
     # (made here: spherical wrists with axes 2 and 3 meeting, with axes 1 and 2 parallel, and
-    # with axes 1 to 3 general)
+    # with axes 1 to 3 general; three parallel axes 1, 2, 3 with axes 5 and 6 meeting)
     "wrist23m": (lambda: _arm("wrist_2_3_meet", [((0, 0, 0), (0, 0, 1)),
                                                 ((0.1, 0, 0.4), (0, 1, 0)),
                                                 ((0, 0.15, 0), (1, 0, 0)), *WRIST]),
@@ -151,6 +152,12 @@ ROBOTS = {
                  None, "hp"),
     "wrist5": (lambda: _arm("wrist_general", [((0, 0, 0), (0, 0, 1)), ((0.1, 0, 0.4), (0, 1, 0)),
                                              ((0, 0.15, 0.3), (1, 0, 0)), *WRIST]), None, "hp"),
+    "parallel123": (lambda: _arm("parallel_1_2_3", [((0, 0, 0), (0, 1, 0)),
+                                                   ((0.3, 0, 0.1), (0, 1, 0)),
+                                                   ((0.25, 0, 0.05), (0, 1, 0)),
+                                                   ((0.1, 0, 0), (0, 0, 1)),
+                                                   ((0, 0.08, 0.1), (1, 0, 0)),
+                                                   ((0, 0, 0), (0, 0, 1))]), None, "hp"),
 }
 """name: (loader, the joint held at `HELD` or None, how eaik reads it)."""
 

@@ -602,12 +602,13 @@ def test_ik_all_is_exported_as_c_that_builds_standalone_and_returns_a_status(tmp
 
 
 @pytest.mark.parametrize("name", ["kinova", "abb", "shoulder", "panda", "base_seven", "ur5",
-                                  "wrist23m", "wrist12p", "parallel6", "wrist5"])
+                                  "wrist23m", "wrist12p", "parallel6", "wrist5",
+                                  "parallel123"])
 def test_every_class_of_ik_all_builds_without_a_warning_or_global_state(name, tmp_path):
     """(Axes 1 and 2 meeting, 2 and 3 parallel, a chain read from the tool, a joint held
     after and before the six, three parallel axes, axes 2 and 3 meeting, 1 and 2 parallel,
-    three parallel axes by subproblem 6, a wrist by subproblem 5: each leaves different
-    helpers out of the C.)"""
+    three parallel axes by subproblem 6, a wrist by subproblem 5, axes 1-3 parallel: each
+    leaves different helpers out of the C.)"""
     import subprocess
 
     from optarm import codegen
@@ -714,6 +715,9 @@ def _random_arm(kind: str, rng: np.random.Generator) -> list:
         elif base == "wrist12p":   # axes 1 and 2 parallel
             w[1] = w[0] * rng.choice([-1.0, 1.0])
         # ("wrist5": axes 1 to 3 general)
+    elif base == "parallel123":   # three parallel axes 1, 2, 3; 5 and 6 meeting
+        w[1], w[2] = w[0] * rng.choice([-1.0, 1.0]), w[0].copy()
+        p[5] = p[4] + rng.uniform(-0.2, 0.2) * w[4]
     else:   # three parallel axes 2, 3, 4; 5 and 6 meeting ("parallel") or not ("parallel6")
         w[2], w[3] = w[1] * rng.choice([-1.0, 1.0]), w[1].copy()
         if base == "parallel":
@@ -737,7 +741,8 @@ _KINDS = {   # kind: (seed, how its position is solved)
     "parallel6": (74, "axes 1 and 5 by subproblem 6"),
     "rev-parallel6": (75, "axes 2 and 6 by subproblem 6"),
     "wrist5": (76, "axes 1 to 3 by subproblem 5"),
-    "rev-wrist5": (77, "axes 4 to 6 by subproblem 5")}
+    "rev-wrist5": (77, "axes 4 to 6 by subproblem 5"),
+    "parallel123": (78, "axes 5 and 6 meet"), "rev-parallel123": (79, "axes 1 and 2 meet")}
 
 
 def _random_robot(kind: str, with_rng: bool = False):

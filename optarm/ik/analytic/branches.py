@@ -40,7 +40,7 @@ from optarm.ik.analytic.subproblems import (
 )
 
 __all__ = ["Problem", "perpendicular", "spherical_branches", "three_parallel_branches",
-           "first_and_fifth", "general_position"]
+           "first_and_fifth", "general_position", "first_three_parallel_branches"]
 
 
 class Problem:
@@ -235,4 +235,40 @@ def three_parallel_branches(P: Problem, form: int) -> list[np.ndarray]:
                     v = perpendicular(w[3])
                     for q4 in P.angles([rotate_onto(v, R23.T @ H[:3, :3] @ v, w[3], 1e-9)]):
                         branches.append(np.array([q1, q2, q3, q4, q5, q6]))
+    return branches
+
+
+def first_three_parallel_branches(P: Problem) -> list[np.ndarray]:
+    """The six angles of every branch of three parallel axes 1, 2, 3 (form 7).
+
+    Axes 1, 2, 3 parallel (ω), axes 5 and 6 meeting at x: joints 1–3 keep heights along ω
+    and turn ω onto itself, so ωᵀ(G x) = ωᵀ(e4 x) gives q4 (4), ωᵀ R4 R5 ω6 = ωᵀ G_R ω6 q5 (4),
+    R6 G_Rᵀ ω = R5ᵀ R4ᵀ ω q6 (1); e1 e2 e3 = G e6⁻¹ e5⁻¹ e4⁻¹ is a planar 3R: the distance of
+    its point of axis 3 from axis 1 gives q2 (3), then q1 (1), q3 (1).
+    """
+    w, p, G, tol = P.w, P.p, P.G, P.tol
+    axis = w[0]
+    x = meeting_point(P.c, 4, 5)
+    gx = G[:3, :3] @ x + G[:3, 3]
+    branches = []
+    for q4 in P.angles(to_plane(x - p[3], w[3], axis, float(axis @ (gx - p[3])), tol)):
+        R4 = P.rot(3, q4)
+        for q5 in P.angles(to_plane(w[5], w[4], R4.T @ axis, float(axis @ (G[:3, :3] @ w[5])),
+                                    1e-9)):
+            R5 = P.rot(4, q5)
+            for q6 in P.angles([rotate_onto(G[:3, :3].T @ axis, R5.T @ R4.T @ axis, w[5],
+                                            1e-9)]):
+                M = (G @ np.linalg.inv(P.screw(5, q6)) @ np.linalg.inv(P.screw(4, q5))
+                     @ np.linalg.inv(P.screw(3, q4)))
+                m3 = M[:3, :3] @ p[2] + M[:3, 3]
+                foot = p[0] + float(axis @ (m3 - p[0])) * axis   # (on axis 1, level with it)
+                for q2 in P.angles(to_distance(p[2] - p[1], foot - p[1], w[1],
+                                               float(np.linalg.norm(m3 - foot)), tol)):
+                    e2 = P.move(1, q2, p[2])
+                    for q1 in P.angles([rotate_onto(e2 - p[0], m3 - p[0], w[0], tol)]):
+                        R12 = P.rot(0, q1) @ P.rot(1, q2)
+                        v = perpendicular(w[2])
+                        for q3 in P.angles([rotate_onto(v, R12.T @ M[:3, :3] @ v, w[2],
+                                                        1e-9)]):
+                            branches.append(np.array([q1, q2, q3, q4, q5, q6]))
     return branches

@@ -13,8 +13,8 @@ tested on the lines (ω_i, p_i) with tolerances relative to the chain's size:
   2 and 3 parallel, axes 2 and 3 meeting, axes 1 and 2 parallel, or none of these (q1 and q3
   together by subproblem 5) for the position: up to 8 solutions;
 - "three parallel axes": axes 2, 3, 4 parallel and axes 5 and 6 meeting (UR), or not (the
-  SO-100: q1 and q5 together by subproblem 6, when axes 1 and 5 are not parallel to them):
-  up to 8;
+  SO-100: q1 and q5 together by subproblem 6, when axes 1 and 5 are not parallel to them);
+  or axes 1, 2, 3 parallel and axes 5 and 6 meeting: up to 8;
 - the same read from the frame back (`reversed_chain`): "spherical shoulder", axes 1, 2, 3
   meeting with axes 5 and 6 meeting or axes 4 and 5 parallel (the Panda with joint 7 held),
   and three parallel axes 3, 4, 5 with axes 1 and 2 meeting.
@@ -79,7 +79,7 @@ def _why(c: Chain, i: int, j: int, wanted: str) -> str:
 FORMS = ("spherical wrist, axes 1 and 2 meet", "spherical wrist, axes 2 and 3 parallel",
          "three parallel axes, axes 5 and 6 meet", "spherical wrist, axes 2 and 3 meet",
          "spherical wrist, axes 1 and 2 parallel", "three parallel axes, subproblem 6",
-         "spherical wrist, subproblem 5")
+         "spherical wrist, subproblem 5", "three parallel axes 1, 2, 3, axes 5 and 6 meet")
 """The solvers, by `Decomposition.form` (the chain read in the order it is solved)."""
 
 
@@ -117,6 +117,13 @@ def _classify(c: Chain) -> tuple[Decomposition | None, list[str]]:
                                  "axes 1 and 5 by subproblem 6", 8, form=5), []
         reasons.append(f"axes 2, 3 and 4 are parallel, but {_why(c, 4, 5, 'meet')} and "
                        "axes 1 and 5 do not fix each other (subproblem 6 degenerates)")
+    if _parallel(c, 0, 1) and _parallel(c, 1, 2) and not _parallel(c, 2, 3):
+        if _meet(c, 4, 5) and line_distance_to_point(c, 3, meeting_point(c, 4, 5)) > c.tol:
+            return Decomposition("three parallel axes", (1, 2, 3), "axes 5 and 6 meet", 8,
+                                 form=7), []
+        reasons.append(f"axes 1, 2 and 3 are parallel, but {_why(c, 4, 5, 'meet')}"
+                       if not _meet(c, 4, 5) else "axes 1, 2 and 3 are parallel and axes 4, "
+                       "5 and 6 meet (a planar arm with a wrist: not six degrees of freedom)")
     if not reasons:
         for i, j in ((3, 4), (4, 5), (3, 5)):
             if not _meet(c, i, j):

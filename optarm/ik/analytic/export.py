@@ -142,7 +142,7 @@ def _source(robot: Robot, prefix: str, frame: str | None,
     fk = renamed(functions["fk"], f"{prefix}_ia_fk")
     jac = renamed(functions["jacobian"], f"{prefix}_ia_jac")
     kinds = [0 if k == "revolute" else 1 if k == "continuous" else 2 for k in robot.joint_types]
-    meet = {0: (0, 1), 2: (4, 5), 3: (1, 2)}.get(d.form)   # (the axes whose point the C uses)
+    meet = {0: (0, 1), 2: (4, 5), 3: (1, 2), 7: (4, 5)}.get(d.form)   # (the C's meeting point)
     meet = meeting_point(c, *meet) if meet else np.zeros(3)
     axes = [np.asarray(w, float) for w in [*c.axes, *free_axes]]
     points = [np.asarray(p, float) for p in [*c.points, *free_points]]

@@ -17,7 +17,12 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from optarm.errors import InputError
-from optarm.ik.analytic.branches import Problem, spherical_branches, three_parallel_branches
+from optarm.ik.analytic.branches import (
+    Problem,
+    first_three_parallel_branches,
+    spherical_branches,
+    three_parallel_branches,
+)
 from optarm.ik.analytic.chains import Chain, Decomposition, solved_chain
 from optarm.ik.analytic.records import AnalyticSolutions, finish
 from optarm.ik.tasks.numbers import ROTATION_TOLERANCE, rotation_entries
@@ -134,7 +139,8 @@ def reference_solutions(robot: Robot, T: np.ndarray, c: Chain, d: Decomposition,
     G = T @ np.linalg.inv(c.home)
     solved = solved_chain(c, d)
     P = Problem(solved, _inverse(G) if d.reversed else G, samples)
-    found = three_parallel_branches(P, d.form) if d.form in (2, 5) else spherical_branches(P, d)
+    found = (three_parallel_branches(P, d.form) if d.form in (2, 5) else
+             first_three_parallel_branches(P) if d.form == 7 else spherical_branches(P, d))
     rows, residuals = [], []
     for angles in found:
         q = c.q_ref.copy()
