@@ -32,6 +32,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import shutil
 import subprocess
 import tempfile
 import textwrap
@@ -230,21 +231,49 @@ _TIMER = textwrap.dedent("""
 """)
 
 
-def _c_time(robot, poses: np.ndarray) -> float:
-    """µs per pose of the generated <prefix>_ik_all timed in C (-O3, best of 5 loops; a held
-    joint at `HELD`)."""
-    with tempfile.TemporaryDirectory() as folder:
-        folder = Path(folder)
-        code = codegen.generate(robot, ("ik_all",), folder, prefix="bench")
-        (folder / "main.c").write_text(_TIMER.replace("NQ", str(robot.nq)).replace(
-            "HELD", repr(HELD)))
-        np.ascontiguousarray(np.transpose(poses, (0, 2, 1))).tofile(folder / "poses.bin")
-        subprocess.run([compiler(), "-std=c99", *FLAGS[:1], str(folder / "main.c"),
-                        str(code.source), "-I", str(folder), "-lm", "-o",
-                        str(folder / "timer")], check=True)
+def _c_timer(robot, poses: np.ndarray, folder: Path):
+    """A call that times the generated <prefix>_ik_all in C: µs per pose (-O3, best of 5
+    loops; a held joint at `HELD`), built once in `folder`."""
+    code = codegen.generate(robot, ("ik_all",), folder, prefix="bench")
+    (folder / "main.c").write_text(_TIMER.replace("NQ", str(robot.nq)).replace(
+        "HELD", repr(HELD)))
+    np.ascontiguousarray(np.transpose(poses, (0, 2, 1))).tofile(folder / "poses.bin")
+    subprocess.run([compiler(), "-std=c99", *FLAGS[:1], str(folder / "main.c"),
+                    str(code.source), "-I", str(folder), "-lm", "-o",
+                    str(folder / "timer")], check=True)
+
+    def run() -> float:
         out = subprocess.run([str(folder / "timer"), str(folder / "poses.bin"),
                               str(len(poses))], capture_output=True, text=True, check=True)
         return float(out.stdout.split()[0])
+    return run
+
+
+def _python_times(robot, poses: np.ndarray, free) -> tuple[float, float]:
+    """[s] per pose of `ik.all_solutions` one pose a call and of `all_solutions_batch`,
+    best of 5 loops."""
+    best = batched = math.inf
+    for _ in range(5):
+        start = time.perf_counter()
+        for T in poses:
+            ik.all_solutions(robot, T, free=free)
+        best = min(best, (time.perf_counter() - start) / len(poses))
+        start = time.perf_counter()
+        ik.all_solutions_batch(robot, poses, free=free)
+        batched = min(batched, (time.perf_counter() - start) / len(poses))
+    return best, batched
+
+
+def _eaik(eaik_python: str, spec: dict, qs: np.ndarray) -> dict:
+    """eaik's answers and times (its own environment); {"error": why} when it did not run."""
+    try:
+        proc = subprocess.run([eaik_python, "-c", _EAIK, json.dumps(spec)],
+                              input=json.dumps(qs.tolist()), capture_output=True, text=True,
+                              check=True, timeout=1200)
+    except (OSError, subprocess.SubprocessError) as error:
+        reason = getattr(error, "stderr", None) or str(error)
+        return {"error": reason.strip().splitlines()[-1][:80]}
+    return json.loads(proc.stdout)
 
 
 def _true_found(qs, sets) -> int:
@@ -252,69 +281,77 @@ def _true_found(qs, sets) -> int:
                    for x in found) for q, found in zip(qs, sets, strict=True))
 
 
-def _rows(robot, qs, reference_poses, eaik_python, held, how):
+def _rows(robot, qs, reference_poses, eaik_python, held, how, rounds):
+    """The table's rows of one robot. Timings in `rounds` interleaved rounds (optarm from
+    Python, its C, eaik), each figure the fastest of its rounds: the machine's speed swings."""
     free = {held: HELD} if held else None
     poses = robot.batch("fk", qs)
     d = ik.decomposition(robot, free=free)
     spec = _eaik_spec(robot, held, how)
-    rows, ours = [], None
-    if d.kind is None:
-        rows.append([robot.name, "optarm", "–", "–", "–", "–", f"{d}"])
-    else:
-        c = chain(robot, None, free)
+    rows, ours, timer = [], None, None
+    folder = Path(tempfile.mkdtemp())
+    if d.kind is not None:
         assert compiled_solver(robot, robot.ee_frame, (held,) if held else ()) is not None, \
             "no C compiler"
         ours = [ik.all_solutions(robot, T, free=free) for T in poses]
-        best = batched = math.inf
-        for _ in range(5):
-            start = time.perf_counter()
-            for T in poses:
-                ik.all_solutions(robot, T, free=free)
-            best = min(best, (time.perf_counter() - start) / len(poses))
-            start = time.perf_counter()
-            ik.all_solutions_batch(robot, poses, free=free)
-            batched = min(batched, (time.perf_counter() - start) / len(poses))
-        worst_fk = max(float(np.abs(robot.batch("fk", s.q) - T).max())
-                       for s, T in zip(ours, poses, strict=True) if len(s))
-        rows += [[robot.name, "optarm, generated C from Python (all_solutions)",
-                  f"{best * 1e6:.1f}", f"{np.mean([len(s) for s in ours]):.2f}",
-                  f"{_true_found(qs, [s.q for s in ours])}/{len(qs)}", f"{worst_fk:.1e}", "–"],
-                 [robot.name, "optarm, generated C from Python (all_solutions_batch)",
-                  f"{batched * 1e6:.1f}", "", "", "", ""],
-                 [robot.name, "optarm, generated C timed in C", f"{_c_time(robot, poses):.2f}",
-                  "", "", "", ""]]
-        m = min(reference_poses, len(poses))
-        start = time.perf_counter()
-        ref = [reference_solutions(robot, T, c, d, 8, 0.0) for T in poses[:m]]
-        per = (time.perf_counter() - start) / m
-        same = sum(_set_gap(a.q, b.q) <= 1e-9 for a, b in zip(ours[:m], ref, strict=True))
-        rows.append([robot.name, f"optarm, NumPy reference (first {m})", f"{per * 1e6:.0f}",
-                     f"{np.mean([len(s) for s in ref]):.2f}", "", "", f"{same}/{m}"])
+        timer = _c_timer(robot, poses, folder)
+    best = {"py": math.inf, "batch": math.inf, "c": math.inf, "e": math.inf, "eb": math.inf}
+    eaik = None
+    for _ in range(rounds):
+        if ours is not None:
+            py, batch = _python_times(robot, poses, free)
+            best.update(py=min(best["py"], py), batch=min(best["batch"], batch),
+                        c=min(best["c"], timer()))
+        run = _eaik(eaik_python, spec, qs)
+        eaik = eaik or run
+        if "solutions" in run:
+            best.update(e=min(best["e"], run["per_pose_us"]),
+                        eb=min(best["eb"], run["batched_us"]))
+        else:
+            break
+    shutil.rmtree(folder, ignore_errors=True)
+    if ours is None:
+        rows.append([robot.name, "optarm", "–", "–", "–", "–", f"{d}"])
+    else:
+        rows += _our_rows(robot, qs, poses, ours, best, reference_poses, d, free)
+    return rows + _eaik_rows(robot, qs, poses, ours, eaik, best, how), d
+
+
+def _our_rows(robot, qs, poses, ours, best, reference_poses, d, free) -> list:
+    worst_fk = max(float(np.abs(robot.batch("fk", s.q) - T).max())
+                   for s, T in zip(ours, poses, strict=True) if len(s))
+    c = chain(robot, None, free)
+    m = min(reference_poses, len(poses))
+    start = time.perf_counter()
+    ref = [reference_solutions(robot, T, c, d, 8, 0.0) for T in poses[:m]]
+    per = (time.perf_counter() - start) / m
+    same = sum(_set_gap(a.q, b.q) <= 1e-9 for a, b in zip(ours[:m], ref, strict=True))
+    return [[robot.name, "optarm, generated C from Python (all_solutions)",
+             f"{best['py'] * 1e6:.1f}", f"{np.mean([len(s) for s in ours]):.2f}",
+             f"{_true_found(qs, [s.q for s in ours])}/{len(qs)}", f"{worst_fk:.1e}", "–"],
+            [robot.name, "optarm, generated C from Python (all_solutions_batch)",
+             f"{best['batch'] * 1e6:.1f}", "", "", "", ""],
+            [robot.name, "optarm, generated C timed in C", f"{best['c']:.2f}", "", "", "", ""],
+            [robot.name, f"optarm, NumPy reference (first {m})", f"{per * 1e6:.0f}",
+             f"{np.mean([len(s) for s in ref]):.2f}", "", "", f"{same}/{m}"]]
+
+
+def _eaik_rows(robot, qs, poses, ours, eaik, best, how) -> list:
     reader = "its URDF reader" if how == "urdf" else "HPRobot of optarm's axes"
-    try:
-        proc = subprocess.run([eaik_python, "-c", _EAIK, json.dumps(spec)],
-                              input=json.dumps(qs.tolist()), capture_output=True, text=True,
-                              check=True, timeout=1200)
-        eaik = json.loads(proc.stdout)
-    except (OSError, subprocess.SubprocessError) as error:
-        reason = getattr(error, "stderr", None) or str(error)
-        rows.append([robot.name, "eaik 1.2", "–", "–", "–", "–",
-                     f"not run: {reason.strip().splitlines()[-1][:80]}"])
-        return rows, d
+    if "error" in eaik:
+        return [[robot.name, "eaik 1.2", "–", "–", "–", "–", f"not run: {eaik['error']}"]]
     if "solutions" not in eaik:
-        rows.append([robot.name, f"eaik 1.2 ({reader})", "–", "–", "–", "–",
-                     f"no decomposition: {eaik['family']}"])
-        return rows, d
+        return [[robot.name, f"eaik 1.2 ({reader})", "–", "–", "–", "–",
+                 f"no decomposition: {eaik['family']}"]]
     gap = float(np.abs(np.array(eaik["positions"]) - poses[:20, :3, 3]).max())
     theirs = [np.array(t).reshape(-1, robot.nq) for t in eaik["solutions"]]
     agree = "– (optarm: no class)" if ours is None else _agreement([s.q for s in ours], theirs)
-    rows += [[robot.name, f"eaik 1.2 ({eaik['family']}; {reader}), from Python (IK)",
-              f"{eaik['per_pose_us']:.1f}", f"{np.mean([len(t) for t in theirs]):.2f}",
-              f"{_true_found(qs, theirs)}/{len(qs)}",
-              f"positions vs optarm's {gap:.0e}" if how == "hp" else "–", agree],
-             [robot.name, "eaik 1.2, from Python (IK_batched, 1 thread)",
-              f"{eaik['batched_us']:.1f}", "", "", "", ""]]
-    return rows, d
+    return [[robot.name, f"eaik 1.2 ({eaik['family']}; {reader}), from Python (IK)",
+             f"{best['e']:.1f}", f"{np.mean([len(t) for t in theirs]):.2f}",
+             f"{_true_found(qs, theirs)}/{len(qs)}",
+             f"positions vs optarm's {gap:.0e}" if how == "hp" else "–", agree],
+            [robot.name, "eaik 1.2, from Python (IK_batched, 1 thread)", f"{best['eb']:.1f}",
+             "", "", "", ""]]
 
 
 def main() -> None:
@@ -324,6 +361,8 @@ def main() -> None:
     parser.add_argument("--reference-poses", type=int, default=300)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--eaik-python", default="/work/venvs/eaik/bin/python")
+    parser.add_argument("--rounds", type=int, default=3,
+                        help="interleaved timing rounds (each figure the fastest)")
     args = parser.parse_args()
     rows, classes = [], []
     for name in args.robots:
@@ -334,7 +373,8 @@ def main() -> None:
                          (args.poses, robot.nq))
         if held:
             qs[:, robot.joint_names.index(held)] = HELD
-        found, d = _rows(robot, qs, args.reference_poses, args.eaik_python, held, how)
+        found, d = _rows(robot, qs, args.reference_poses, args.eaik_python, held, how,
+                         args.rounds)
         rows += found
         classes.append(f"{name}" + (f" ({held} held at {HELD})" if held else "") + f": {d}")
         for row in found:
@@ -342,8 +382,9 @@ def main() -> None:
     text = "\n".join([
         "# Every IK branch in closed form: optarm against eaik", "", machine(), "",
         f"Command: `python benchmarks/ik_analytic.py --robots {' '.join(args.robots)} --poses "
-        f"{args.poses} --seed {args.seed}` (random configurations within the limits and ±π; "
-        "the same sets: every branch of one found by the other within 1e-9 rad, modulo 2π)",
+        f"{args.poses} --seed {args.seed} --rounds {args.rounds}` (random configurations within "
+        "the limits and ±π; the same sets: every branch of one found by the other within 1e-9 "
+        "rad, modulo 2π; each time the fastest of the interleaved rounds)",
         "", "The class optarm finds (eaik's family is in the table):",
         "", *(f"- {c}" for c in classes), "",
         markdown_table(["robot", "solver", "µs per pose", "branches per pose", "true q found",
