@@ -663,6 +663,27 @@ def test_a_held_solver_takes_its_new_pose_as_the_analytic_seeds():
     assert np.abs(robot.fk(res.q) - T2).max() < 1e-9
 
 
+def test_an_arm_of_its_class_only_within_the_tolerance_gets_branches_on_the_pose():
+    """(The Puma 560 of rtbdata has axes 4 and 6 1e-10 m apart: a spherical wrist within the
+    class's tolerance, whose closed-form branches were 2e-10 off the pose, accepted under
+    `RESIDUAL`; those above `POLISH_ABOVE` are now polished.) The PUMA with axis 6 moved
+    3e-10 m off the wrist centre: every branch, in C and in NumPy, within 1e-10 of the pose."""
+    from optarm.ik.analytic.api import decomposed
+    from optarm.ik.analytic.solutions import reference_solutions
+
+    joints = [*PUMA[:5], ((3e-10, 0, 0), (0, 0, 0), (0, 0, 1))]
+    robot = optarm.Robot.from_urdf(_urdf("near_puma", joints), ee_frame="tool", name="near")
+    c, d = decomposed(robot, "tool")
+    assert d.kind == "spherical wrist", str(d)
+    rng = np.random.default_rng(9)
+    for _ in range(6):
+        q = _random_q(robot, rng)
+        T = robot.fk(q)
+        for sols in (ik.all_solutions(robot, T), reference_solutions(robot, T, c, d, 8, 0.0)):
+            assert len(sols) and any(_same(x, q, 1e-6) for x in sols.q)
+            assert max(np.abs(robot.fk(x) - T).max() for x in sols.q) < 1e-10
+
+
 def test_links_named_like_the_joints_do_not_change_the_screws():
     """(The SO-100 of example-robot-data names the link after joint k like joint k + 1: the
     screws were read from the frames by name, took the link's, and the classified chain had no

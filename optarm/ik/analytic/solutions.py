@@ -4,8 +4,9 @@ The chain's screws at q_ref (`chains.chain`) give T(q) T(q_ref)⁻¹ = exp(ξ_1 
 exp(ξ_6 q_6) =: G, whose branches each class's solver gives (`branches`); a class found on
 the chain read from the frame back (`Decomposition.reversed`: a spherical shoulder) solves G⁻¹
 on the reversed screws, and its angles negated are the chain's. Every branch is checked by
-forward kinematics; only those within `RESIDUAL` of the pose are returned, those near it
-polished first (`POLISH_FROM`).
+forward kinematics; only those within `RESIDUAL` of the pose are returned, those between
+`POLISH_ABOVE` and `POLISH_FROM` polished first (an arm whose axes meet or are parallel only
+within the class's tolerance: its branches are off by about that).
 """
 
 from __future__ import annotations
@@ -31,12 +32,16 @@ from optarm.status import Status
 if TYPE_CHECKING:
     from optarm.robot import Robot
 
-__all__ = ["reference_solutions", "RESIDUAL", "pose_of", "POLISH_FROM", "POLISH_STEPS",
-           "MAX_SAMPLES"]
+__all__ = ["reference_solutions", "RESIDUAL", "pose_of", "POLISH_FROM", "POLISH_ABOVE",
+           "POLISH_STEPS", "MAX_SAMPLES"]
 
 RESIDUAL = 1e-8
 """A branch is returned when its FK is within this of the pose: position error over the
 chain's size plus the rotation angle [rad] (relative to a 1 m arm: 10 nm, 10 nrad)."""
+
+POLISH_ABOVE = 1e-11
+"""Branches further than this from the pose are polished (the Puma 560 of rtbdata, whose
+wrist axes meet within 1e-10 m: 2e-10 without)."""
 
 POLISH_FROM = 1e-3
 """Branches within this residual are polished (`_polished`); those further are dropped."""
@@ -98,7 +103,7 @@ def _polished(robot: Robot, c: Chain, q: np.ndarray, T: np.ndarray) -> np.ndarra
     """
     cols = list(c.coordinates)
     for _ in range(POLISH_STEPS):
-        if _residual(robot, c, q, T) <= RESIDUAL * 1e-3:
+        if _residual(robot, c, q, T) <= POLISH_ABOVE:
             break
         J = robot.jacobian(q, c.frame)[:, cols]
         q = q.copy()
@@ -146,7 +151,7 @@ def reference_solutions(robot: Robot, T: np.ndarray, c: Chain, d: Decomposition,
         q = c.q_ref.copy()
         q[list(solved.coordinates)] = -angles if d.reversed else angles
         r = _residual(robot, c, q, T)
-        if RESIDUAL < r <= POLISH_FROM:
+        if POLISH_ABOVE < r <= POLISH_FROM:
             q = _polished(robot, c, q, T)
             r = _residual(robot, c, q, T)
         q = _wrapped(robot, q, c.coordinates)   # (whole turns: the same pose and residual)
