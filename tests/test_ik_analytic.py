@@ -684,6 +684,25 @@ def test_an_arm_of_its_class_only_within_the_tolerance_gets_branches_on_the_pose
             assert max(np.abs(robot.fk(x) - T).max() for x in sols.q) < 1e-10
 
 
+def test_a_pose_in_fortran_order_takes_the_cpython_call_with_the_same_branches():
+    """(`Robot.fk` returns CasADi's column-major matrices: they went the ctypes way, 30 µs a
+    call instead of 5.)"""
+    from optarm.ik.analytic.api import _direct
+
+    for name, free in (("ur5", None), ("panda", {"panda_joint7": 0.3})):
+        robot = _robot(name)
+        q = _random_q(robot, np.random.default_rng(2))
+        if free:
+            q[robot.joint_names.index("panda_joint7")] = 0.3
+        T = robot.fk(q)
+        assert T.flags["F_CONTIGUOUS"] and not T.flags["C_CONTIGUOUS"]
+        fast = _direct(robot, T, None, free, 8, 0.0)
+        same = ik.all_solutions(robot, np.ascontiguousarray(T), free=free)
+        assert fast is not None and fast.status == same.status
+        np.testing.assert_array_equal(fast.q, same.q)
+        assert any(_same(x, q) for x in fast.q)
+
+
 def test_links_named_like_the_joints_do_not_change_the_screws():
     """(The SO-100 of example-robot-data names the link after joint k like joint k + 1: the
     screws were read from the frames by name, took the link's, and the classified chain had no

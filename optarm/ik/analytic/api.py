@@ -204,7 +204,8 @@ def _direct(robot: Robot, T: object, frame: str | None, free: dict | None, sampl
             start: float) -> AnalyticSolutions | None:
     """The most common calls straight to the CPython call of the C; None when it takes no part.
 
-    A float64 ndarray pose (the C checks it is a (4, 4) rigid transform), no joint held or
+    A float64 ndarray pose (C or Fortran order, as `Robot.fk` gives it; the C checks it is a
+    (4, 4) rigid transform), no joint held or
     held at floats: one lookup of what was built, no closure, no copy. None for anything
     else, and when the C refuses the pose (code 3): `all_solutions`'s checked path then
     answers, or says what is wrong.
@@ -219,7 +220,8 @@ def _direct(robot: Robot, T: object, frame: str | None, free: dict | None, sampl
         if fast is None:
             return None
         values = [free[n] for n in fast[0]] or None
-        if values is not None and not all(type(v) is float for v in values):
+        if values is not None and not (type(values[0]) is float if len(values) == 1 else
+                                       all(type(v) is float for v in values)):
             return None
     direct = fast[2].direct if fast[2] is not None else None
     if direct is None or type(T) is not np.ndarray or T.dtype is not _FLOAT:
