@@ -703,6 +703,17 @@ def test_a_pose_in_fortran_order_takes_the_cpython_call_with_the_same_branches()
         assert any(_same(x, q) for x in fast.q)
 
 
+def test_a_held_joint_that_does_not_move_the_frame_keeps_its_value():
+    """(The common path set it to 0: the joints that do not move the frame were counted among
+    those that do. Found by review.)"""
+    robot = _robot("panda")
+    q = np.array([0.3, -0.5, 0.2, -1.8, 0.4, 1.5, 0.3])
+    T = robot.fk(q, "panda_link6")
+    for value in (1.0, 1, np.float64(1.0)):
+        sols = ik.all_solutions(robot, T, frame="panda_link6", free={"panda_joint7": value})
+        assert sols.status == "ok" and len(sols) and np.all(sols.q[:, 6] == 1.0), value
+
+
 def test_links_named_like_the_joints_do_not_change_the_screws():
     """(The SO-100 of example-robot-data names the link after joint k like joint k + 1: the
     screws were read from the frames by name, took the link's, and the classified chain had no

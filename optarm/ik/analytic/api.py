@@ -69,9 +69,8 @@ def _held_entry(robot: Robot, frame: str | None, names: tuple[str, ...]) -> tupl
     run = compiled_solver(robot, name, order) if d is not None and d.kind is not None else None
     if run is None:
         return None
-    moving = {robot.joint_names.index(n) for n in order}
-    others = [(robot.joint_names.index(n), n) for n in names
-              if robot.joint_names.index(n) not in moving]
+    moving = {robot.joints[k].name for k, _ in chain(robot, name, dict.fromkeys(names, 0.0)).held}
+    others = [(robot.joint_names.index(n), n) for n in names if n not in moving]
     return order, d, run, others
 
 
