@@ -714,6 +714,28 @@ def test_a_held_joint_that_does_not_move_the_frame_keeps_its_value():
         assert sols.status == "ok" and len(sols) and np.all(sols.q[:, 6] == 1.0), value
 
 
+@pytest.mark.parametrize("name", ["puma", "abb"])
+def test_a_wrist_at_or_near_its_singularity_is_never_ok_without_its_branch(name):
+    """(Near q5 = 0 the wrist's subproblems lose digits; an exactness test at 1e-9 dropped the
+    true branch with status "ok" on every pose at q5 = 1e-7. Found by review.) At q5 = 0,
+    1e-9 and 1e-7: the configuration a pose came from is among the branches, or the result
+    says "singular" (a sampled family); never "ok" without it, never "unreachable"."""
+    from optarm.ik.analytic.api import decomposed
+
+    robot = _robot(name)
+    c, _ = decomposed(robot, robot.ee_frame)
+    k5 = list(c.coordinates)[4]
+    rng = np.random.default_rng(5)
+    for q5 in (0.0, 1e-9, 1e-7):
+        for _ in range(10):
+            q = _random_q(robot, rng)
+            q[k5] = q5
+            sols = ik.all_solutions(robot, robot.fk(q))
+            found = any(_same(x, q, 1e-4) for x in sols.q)
+            assert sols.status == "singular" or (sols.status == "ok" and found), (q5, sols.status)
+            assert all(np.abs(robot.fk(x) - robot.fk(q)).max() < 1e-8 for x in sols.q)
+
+
 def test_links_named_like_the_joints_do_not_change_the_screws():
     """(The SO-100 of example-robot-data names the link after joint k like joint k + 1: the
     screws were read from the frames by name, took the link's, and the classified chain had no

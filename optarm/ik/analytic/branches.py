@@ -30,6 +30,7 @@ import numpy as np
 from optarm.ik.analytic.chains import Chain, Decomposition
 from optarm.ik.analytic.decompose import meeting_point
 from optarm.ik.analytic.subproblems import (
+    UNIT_TOL,
     rotate_onto,
     rotation,
     to_distance,
@@ -85,14 +86,14 @@ class Problem:
         rest = R123.T @ self.G[:3, :3]
         w4, w5, w6 = self.w[i], self.w[i + 1], self.w[i + 2]
         out = []
-        for t4, t5, exact in two_axes(w6, rest @ w6, w4, w5, 1e-9):
+        for t4, t5, exact in two_axes(w6, rest @ w6, w4, w5, UNIT_TOL):
             if not exact:
                 continue
             for a4 in self.angles([(t4, True)]):
                 for a5 in self.angles([(t5, True)]):
                     R45 = rotation(w4, a4) @ rotation(w5, a5)
                     v = perpendicular(w6)
-                    for a6 in self.angles([rotate_onto(v, R45.T @ rest @ v, w6, 1e-9)]):
+                    for a6 in self.angles([rotate_onto(v, R45.T @ rest @ v, w6, UNIT_TOL)]):
                         out.append((a4, a5, a6))
         return out
 
@@ -190,7 +191,7 @@ def first_and_fifth(P: Problem, form: int) -> list[tuple[float, float]]:
     for minus in P.angles(to_plane(gw - p[0], w[0], axis, float(axis @ (wp - p[0])), tol)):
         R1 = P.rot(0, -minus)
         target = float(axis @ (R1.T @ G[:3, :3] @ w[5]))
-        pairs += [(-minus, q5) for q5 in P.angles(to_plane(w[5], w[4], axis, target, 1e-9))]
+        pairs += [(-minus, q5) for q5 in P.angles(to_plane(w[5], w[4], axis, target, UNIT_TOL))]
     return pairs
 
 
@@ -223,7 +224,7 @@ def three_parallel_branches(P: Problem, form: int) -> list[np.ndarray]:
     for q1, q5 in first_and_fifth(P, form):
         R1, R5 = P.rot(0, q1), P.rot(4, q5)
         u = G[:3, :3].T @ R1 @ axis
-        for q6 in P.angles([rotate_onto(u, R5.T @ axis, w[5], 1e-9)]):
+        for q6 in P.angles([rotate_onto(u, R5.T @ axis, w[5], UNIT_TOL)]):
             H = (np.linalg.inv(P.screw(0, q1)) @ G @ np.linalg.inv(P.screw(5, q6))
                  @ np.linalg.inv(P.screw(4, q5)))
             h4 = H[:3, :3] @ p[3] + H[:3, 3]
@@ -233,7 +234,7 @@ def three_parallel_branches(P: Problem, form: int) -> list[np.ndarray]:
                 for q2 in P.angles([rotate_onto(e3 - p[1], h4 - p[1], w[1], tol)]):
                     R23 = P.rot(1, q2) @ P.rot(2, q3)
                     v = perpendicular(w[3])
-                    for q4 in P.angles([rotate_onto(v, R23.T @ H[:3, :3] @ v, w[3], 1e-9)]):
+                    for q4 in P.angles([rotate_onto(v, R23.T @ H[:3, :3] @ v, w[3], UNIT_TOL)]):
                         branches.append(np.array([q1, q2, q3, q4, q5, q6]))
     return branches
 
@@ -254,10 +255,10 @@ def first_three_parallel_branches(P: Problem) -> list[np.ndarray]:
     for q4 in P.angles(to_plane(x - p[3], w[3], axis, float(axis @ (gx - p[3])), tol)):
         R4 = P.rot(3, q4)
         for q5 in P.angles(to_plane(w[5], w[4], R4.T @ axis, float(axis @ (G[:3, :3] @ w[5])),
-                                    1e-9)):
+                                    UNIT_TOL)):
             R5 = P.rot(4, q5)
             for q6 in P.angles([rotate_onto(G[:3, :3].T @ axis, R5.T @ R4.T @ axis, w[5],
-                                            1e-9)]):
+                                            UNIT_TOL)]):
                 M = (G @ np.linalg.inv(P.screw(5, q6)) @ np.linalg.inv(P.screw(4, q5))
                      @ np.linalg.inv(P.screw(3, q4)))
                 m3 = M[:3, :3] @ p[2] + M[:3, 3]
@@ -269,6 +270,6 @@ def first_three_parallel_branches(P: Problem) -> list[np.ndarray]:
                         R12 = P.rot(0, q1) @ P.rot(1, q2)
                         v = perpendicular(w[2])
                         for q3 in P.angles([rotate_onto(v, R12.T @ M[:3, :3] @ v, w[2],
-                                                        1e-9)]):
+                                                        UNIT_TOL)]):
                             branches.append(np.array([q1, q2, q3, q4, q5, q6]))
     return branches

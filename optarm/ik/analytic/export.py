@@ -57,7 +57,7 @@ from optarm.ik.analytic.chains import (
 from optarm.ik.analytic.decompose import decompose, meeting_point
 from optarm.ik.analytic.records import AnalyticSolutions
 from optarm.ik.analytic.solutions import POLISH_ABOVE, POLISH_FROM, POLISH_STEPS, RESIDUAL, pose_of
-from optarm.ik.analytic.subproblems import TANGENT, UNIT_EPS, rotation
+from optarm.ik.analytic.subproblems import TANGENT, UNIT_EPS, UNIT_TOL, rotation
 from optarm.robot import Robot, built_once
 from optarm.status import Status
 
@@ -148,8 +148,9 @@ def _source(robot: Robot, prefix: str, frame: str | None,
     points = [np.asarray(p, float) for p in [*c.points, *free_points]]
     values = {
         "P": prefix, "PU": prefix.upper(), "FRAME": c.frame, "KIND": str(d), "NQ": robot.nq,
-        "TOL": repr(float(c.tol)), "UNIT_EPS": repr(UNIT_EPS), "SIZE": repr(float(c.size)),
-        "TANGENT": repr(TANGENT), "RESIDUAL": repr(RESIDUAL), "POLISH_FROM": repr(POLISH_FROM),
+        "TOL": repr(float(c.tol)), "UNIT_EPS": repr(UNIT_EPS), "UNIT_TOL": repr(UNIT_TOL),
+        "SIZE": repr(float(c.size)), "TANGENT": repr(TANGENT), "RESIDUAL": repr(RESIDUAL),
+        "POLISH_FROM": repr(POLISH_FROM),
         "POLISH_ABOVE": repr(POLISH_ABOVE), "ROTATION_TOLERANCE": repr(ROTATION_TOLERANCE),
         "POLISH_STEPS": POLISH_STEPS, "JOINTS": ", ".join(map(str, c.coordinates)),
         "AXES": _rows(axes), "POINTS": _rows(points),

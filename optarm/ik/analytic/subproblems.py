@@ -25,7 +25,7 @@ import math
 import numpy as np
 
 __all__ = ["rotation", "rotate_onto", "two_axes", "to_distance", "to_plane", "two_planes",
-           "plane_terms", "unit_pairs", "TANGENT", "UNIT_EPS"]
+           "plane_terms", "unit_pairs", "TANGENT", "UNIT_EPS", "UNIT_TOL"]
 
 TANGENT = 1e-12
 """Two roots θ0 ± acos(x) with 1 − abs(x) below this are one tangent root: acos is ill-conditioned
@@ -161,6 +161,12 @@ def two_planes(h: np.ndarray, k1: np.ndarray, p1: np.ndarray, p3: np.ndarray, k2
     M = np.array([[t1[0], t1[1], t2[0], t2[1]], [t3[0], t3[1], t4[0], t4[1]]])
     return unit_pairs(M, np.array([d1 - t1[2] - t2[2], d2 - t3[2] - t4[2]]), samples)
 
+
+UNIT_TOL = 1e-6
+"""The subproblems of unit vectors (the wrist's rotation, q5 and q6 of the parallel axes) are
+exact within this: near a singularity they lose digits (an angle from acos near 1, a
+subproblem 2 whose two solutions are one), so a tighter test dropped true branches there with
+status "ok"; the branch's residual (`solutions.RESIDUAL`, after the polish) decides."""
 
 UNIT_EPS = 1e-9
 """The tolerance of `unit_pairs` on its (dimensionless) cosines and sines."""
