@@ -81,21 +81,27 @@ class Problem:
                 out.append(theta)
         return out
 
+    def pairs(self, found: list) -> list[tuple[float, float]]:
+        """The angle pairs of subproblem 2's exact answers; an undetermined angle sampled."""
+        return [(a, b) for ta, tb, exact in found if exact
+                for a in self.angles([(ta, True)]) for b in self.angles([(tb, True)])]
+
     def wrist(self, R123: np.ndarray, i: int = 3) -> list[tuple[float, float, float]]:
         """(q4, q5, q6) with R4 R5 R6 = R123ᵀ G_R, the axes i, i+1, i+2 meeting."""
         rest = R123.T @ self.G[:3, :3]
         w4, w5, w6 = self.w[i], self.w[i + 1], self.w[i + 2]
         out = []
-        for t4, t5, exact in two_axes(w6, rest @ w6, w4, w5, UNIT_TOL):
-            if not exact:
-                continue
-            for a4 in self.angles([(t4, True)]):
-                for a5 in self.angles([(t5, True)]):
-                    R45 = rotation(w4, a4) @ rotation(w5, a5)
-                    v = perpendicular(w6)
-                    for a6 in self.angles([rotate_onto(v, R45.T @ rest @ v, w6, UNIT_TOL)]):
-                        out.append((a4, a5, a6))
+        for a4, a5 in self.pairs(two_axes(w6, rest @ w6, w4, w5, UNIT_TOL)):
+            R45 = rotation(w4, a4) @ rotation(w5, a5)
+            v = perpendicular(w6)
+            for a6 in self.angles([rotate_onto(v, R45.T @ rest @ v, w6, UNIT_TOL)]):
+                out.append((a4, a5, a6))
         return out
+
+    def with_wrist(self, q1: float, q2: float, q3: float) -> list[np.ndarray]:
+        """Every branch (q1 … q6) of a spherical wrist's position angles."""
+        R123 = self.rot(0, q1) @ self.rot(1, q2) @ self.rot(2, q3)
+        return [np.array([q1, q2, q3, *t]) for t in self.wrist(R123)]
 
 
 def perpendicular(k: np.ndarray) -> np.ndarray:
@@ -117,26 +123,16 @@ def spherical_branches(P: Problem, d: Decomposition) -> list[np.ndarray]:
         delta = float(np.linalg.norm(ct - r))
         for q3 in P.angles(to_distance(center - p[2], r - p[2], w[2], delta, tol)):
             c3 = P.move(2, q3, center)
-            for t1, t2, exact in two_axes(c3 - r, ct - r, w[0], w[1], tol):
-                if not exact:
-                    continue
-                for q1 in P.angles([(t1, True)]):
-                    for q2 in P.angles([(t2, True)]):
-                        R123 = P.rot(0, q1) @ P.rot(1, q2) @ P.rot(2, q3)
-                        branches += [np.array([q1, q2, q3, *t]) for t in P.wrist(R123)]
+            for q1, q2 in P.pairs(two_axes(c3 - r, ct - r, w[0], w[1], tol)):
+                branches += P.with_wrist(q1, q2, q3)
     elif d.form == 3:   # axes 2 and 3 meet
         r = meeting_point(P.c, 1, 2)
         delta = float(np.linalg.norm(center - r))
         for minus in P.angles(to_distance(ct - p[0], r - p[0], w[0], delta, tol)):
             q1 = -minus
             c1 = P.move(0, -q1, ct)
-            for t2, t3, exact in two_axes(center - r, c1 - r, w[1], w[2], tol):
-                if not exact:
-                    continue
-                for q2 in P.angles([(t2, True)]):
-                    for q3 in P.angles([(t3, True)]):
-                        R123 = P.rot(0, q1) @ P.rot(1, q2) @ P.rot(2, q3)
-                        branches += [np.array([q1, q2, q3, *t]) for t in P.wrist(R123)]
+            for q2, q3 in P.pairs(two_axes(center - r, c1 - r, w[1], w[2], tol)):
+                branches += P.with_wrist(q1, q2, q3)
     elif d.form == 4:   # axes 1 and 2 parallel
         axis = w[0]
         foot = p[0] + float(axis @ (ct - p[0])) * axis   # (on axis 1, level with G c)
@@ -147,14 +143,12 @@ def spherical_branches(P: Problem, d: Decomposition) -> list[np.ndarray]:
                                            float(np.linalg.norm(ct - foot)), tol)):
                 c2 = P.move(1, q2, c3)
                 for q1 in P.angles([rotate_onto(c2 - p[0], ct - p[0], w[0], tol)]):
-                    R123 = P.rot(0, q1) @ P.rot(1, q2) @ P.rot(2, q3)
-                    branches += [np.array([q1, q2, q3, *t]) for t in P.wrist(R123)]
+                    branches += P.with_wrist(q1, q2, q3)
     elif d.form == 6:   # axes 1 to 3 general (subproblem 5)
         for q1, q3 in general_position(P, ct, center):
             c1, c3 = P.move(0, -q1, ct), P.move(2, q3, center)
             for q2 in P.angles([rotate_onto(c3 - p[1], c1 - p[1], w[1], tol)]):
-                R123 = P.rot(0, q1) @ P.rot(1, q2) @ P.rot(2, q3)
-                branches += [np.array([q1, q2, q3, *t]) for t in P.wrist(R123)]
+                branches += P.with_wrist(q1, q2, q3)
     else:   # axes 2 and 3 parallel
         axis = w[1]
         for minus in P.angles(to_plane(ct - p[0], w[0], axis, float(axis @ (center - p[0])),
@@ -165,8 +159,7 @@ def spherical_branches(P: Problem, d: Decomposition) -> list[np.ndarray]:
                                            float(np.linalg.norm(c1 - p[1])), tol)):
                 c3 = P.move(2, q3, center)
                 for q2 in P.angles([rotate_onto(c3 - p[1], c1 - p[1], w[1], tol)]):
-                    R123 = P.rot(0, q1) @ P.rot(1, q2) @ P.rot(2, q3)
-                    branches += [np.array([q1, q2, q3, *t]) for t in P.wrist(R123)]
+                    branches += P.with_wrist(q1, q2, q3)
     return branches
 
 
