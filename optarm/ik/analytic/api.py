@@ -204,10 +204,9 @@ def _direct(robot: Robot, T: object, frame: str | None, free: dict | None, sampl
     """The most common calls straight to the CPython call of the C; None when it takes no part.
 
     A float64 ndarray pose (C or Fortran order, as `Robot.fk` gives it; the C checks it is a
-    (4, 4) rigid transform), no joint held or
-    held at floats: one lookup of what was built, no closure, no copy. None for anything
-    else, and when the C refuses the pose (code 3): `all_solutions`'s checked path then
-    answers, or says what is wrong.
+    (4, 4) rigid transform), no joint held or each held at a float: one lookup of what was
+    built, no closure, no copy. None for anything else, and when the C refuses the pose
+    (code 3): `all_solutions`'s checked path then answers, or says what is wrong.
     """
     if free is None:
         fast = robot.build_cache.peek(_entry, frame) or _entry(robot, frame)
